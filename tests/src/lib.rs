@@ -1,0 +1,1 @@
+//! System tests for canjoint: they cross crates and processes.
