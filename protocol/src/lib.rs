@@ -1,1 +1,6 @@
-//! placeholder
+//! canjoint-protocol: pure CAN codec (no I/O, no allocation per frame).
+pub mod error;
+pub mod frame;
+
+pub use error::ProtocolError;
+pub use frame::{CanId, Frame};
