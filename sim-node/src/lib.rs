@@ -1,1 +1,2 @@
-//! placeholder
+//! canjoint-sim: the emulated joint driver and its physical plant.
+pub mod dynamics;
