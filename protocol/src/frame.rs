@@ -21,7 +21,10 @@ impl CanId {
     /// A standard id, checked against the 11-bit range.
     pub fn standard(id: u16) -> Result<Self, ProtocolError> {
         if id > STANDARD_ID_MAX {
-            return Err(ProtocolError::IdOutOfRange { id: u32::from(id), extended: false });
+            return Err(ProtocolError::IdOutOfRange {
+                id: u32::from(id),
+                extended: false,
+            });
         }
         Ok(CanId::Standard(id))
     }
@@ -67,15 +70,27 @@ impl Frame {
         }
         let mut bytes = [0u8; 8];
         bytes[..data.len()].copy_from_slice(data);
-        Ok(Frame { id, remote: false, len: data.len() as u8, bytes })
+        Ok(Frame {
+            id,
+            remote: false,
+            len: data.len() as u8,
+            bytes,
+        })
     }
 
     /// A remote (RTR) frame; fails if `dlc` is above 8.
     pub fn remote(id: CanId, dlc: u8) -> Result<Self, ProtocolError> {
         if dlc > 8 {
-            return Err(ProtocolError::DataTooLong { len: usize::from(dlc) });
+            return Err(ProtocolError::DataTooLong {
+                len: usize::from(dlc),
+            });
         }
-        Ok(Frame { id, remote: true, len: dlc, bytes: [0; 8] })
+        Ok(Frame {
+            id,
+            remote: true,
+            len: dlc,
+            bytes: [0; 8],
+        })
     }
 
     /// The identifier.
@@ -95,6 +110,10 @@ impl Frame {
 
     /// The payload; empty for a remote frame.
     pub fn payload(&self) -> &[u8] {
-        if self.remote { &[] } else { &self.bytes[..usize::from(self.len)] }
+        if self.remote {
+            &[]
+        } else {
+            &self.bytes[..usize::from(self.len)]
+        }
     }
 }

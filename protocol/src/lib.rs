@@ -1,7 +1,7 @@
 //! canjoint-protocol: pure CAN codec (no I/O, no allocation per frame).
 pub mod error;
 pub mod frame;
-pub mod socketcand;
+pub mod odrive;
 
 pub use error::ProtocolError;
 pub use frame::{CanId, Frame};

@@ -1,0 +1,348 @@
+//! Typed CANSimple messages of both profiles, in the drive's own units
+//! (turns, turn/s, motor-side N·m, A, V, °C, W).
+
+use super::{
+    AxisErrorV05, AxisErrorV06, AxisState, CmdId, ControlMode, InputMode, ProcedureResult, Profile,
+    RebootAction,
+};
+
+/// The cyclic status message (0x01).
+///
+/// One struct for both profiles: fw 0.6 fills `procedure_result`; fw 0.5 fills the three
+/// `*_error_flag`s. The encoder writes only the fields of the chosen profile and the decoder
+/// leaves the other profile's fields at their defaults (`Success`, `false`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
+pub struct Heartbeat {
+    /// Raw axis error word; see [`Heartbeat::errors_v06`] / [`Heartbeat::errors_v05`].
+    pub axis_error: u32,
+    /// Current axis state (one byte on the wire).
+    pub axis_state: AxisState,
+    /// fw 0.6: result of the last procedure (calibration etc.).
+    pub procedure_result: ProcedureResult,
+    /// Trajectory done (fw 0.6 byte 6 bit 0; fw 0.5 byte 7 bit 7).
+    pub trajectory_done: bool,
+    /// fw 0.5: motor error word is non-zero.
+    pub motor_error_flag: bool,
+    /// fw 0.5: encoder error word is non-zero.
+    pub encoder_error_flag: bool,
+    /// fw 0.5: controller error word is non-zero.
+    pub controller_error_flag: bool,
+}
+
+impl Heartbeat {
+    /// A heartbeat with no errors in `axis_state`, trajectory not done.
+    pub const fn new(axis_state: AxisState) -> Self {
+        Heartbeat {
+            axis_error: 0,
+            axis_state,
+            procedure_result: ProcedureResult::Success,
+            trajectory_done: false,
+            motor_error_flag: false,
+            encoder_error_flag: false,
+            controller_error_flag: false,
+        }
+    }
+
+    /// The axis error word read as fw 0.6 `ODriveError` bits.
+    pub const fn errors_v06(&self) -> AxisErrorV06 {
+        AxisErrorV06::from_bits_retain(self.axis_error)
+    }
+
+    /// The axis error word read as fw 0.5 `Axis.Error` bits.
+    pub const fn errors_v05(&self) -> AxisErrorV05 {
+        AxisErrorV05::from_bits_retain(self.axis_error)
+    }
+}
+
+/// fw 0.6 Get_Version payload (0x00).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
+pub struct Version {
+    pub protocol_version: u8,
+    pub hw_version_major: u8,
+    pub hw_version_minor: u8,
+    pub hw_version_variant: u8,
+    pub fw_version_major: u8,
+    pub fw_version_minor: u8,
+    pub fw_version_revision: u8,
+    /// Non-zero for an unreleased (development) firmware build.
+    pub fw_version_unreleased: u8,
+}
+
+/// One CANSimple message of either profile (the payload of a data frame).
+///
+/// Which profile a variant belongs to is in its doc; [`Message::exists_in`] tells.
+/// The same command id carries the request (RTR) and the reply; see [`super::Body`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
+pub enum Message {
+    /// 0x00, fw 0.6.
+    Version(Version),
+    /// 0x01, both.
+    Heartbeat(Heartbeat),
+    /// 0x02, both; no payload.
+    Estop,
+    /// 0x03, fw 0.6 Get_Error reply.
+    Error {
+        active_errors: AxisErrorV06,
+        disarm_reason: AxisErrorV06,
+    },
+    /// 0x03, fw 0.5 Get_Motor_Error reply (raw motor error word).
+    #[cfg_attr(feature = "serde", serde(serialize_with = "named::motor_error"))]
+    MotorError(u64),
+    /// 0x04, fw 0.6 SDO request (opcode 0 read, 1 write).
+    RxSdo {
+        opcode: u8,
+        endpoint_id: u16,
+        value: u32,
+    },
+    /// 0x05, fw 0.6 SDO reply.
+    TxSdo { endpoint_id: u16, value: u32 },
+    /// 0x04, fw 0.5 Get_Encoder_Error reply.
+    #[cfg_attr(feature = "serde", serde(serialize_with = "named::encoder_error"))]
+    EncoderError(u32),
+    /// 0x05, fw 0.5 Get_Sensorless_Error reply.
+    #[cfg_attr(feature = "serde", serde(serialize_with = "named::sensorless_error"))]
+    SensorlessError(u32),
+    /// 0x06, fw 0.6: node id and 48-bit serial number (reply, or set node id by serial).
+    Address { node_id: u8, serial_number: u64 },
+    /// 0x06, fw 0.5 Set_Axis_Node_ID.
+    #[cfg_attr(feature = "serde", serde(serialize_with = "named::node_id"))]
+    SetAxisNodeId(u32),
+    /// 0x07, both.
+    #[cfg_attr(feature = "serde", serde(serialize_with = "named::axis_state"))]
+    SetAxisState(AxisState),
+    /// 0x09, both.
+    EncoderEstimates { pos_turn: f32, vel_turn_s: f32 },
+    /// 0x0A, fw 0.5.
+    EncoderCount { shadow: i32, in_cpr: i32 },
+    /// 0x0B, both.
+    SetControllerMode {
+        control_mode: ControlMode,
+        input_mode: InputMode,
+    },
+    /// 0x0C, both; the feed-forwards travel as i16 × 0.001.
+    SetInputPos {
+        pos_turn: f32,
+        vel_ff_turn_s: f32,
+        torque_ff_nm: f32,
+    },
+    /// 0x0D, both.
+    SetInputVel { vel_turn_s: f32, torque_ff_nm: f32 },
+    /// 0x0E, both.
+    SetInputTorque { torque_nm: f32 },
+    /// 0x0F, both.
+    SetLimits {
+        vel_limit_turn_s: f32,
+        current_limit_a: f32,
+    },
+    /// 0x10, fw 0.5; no payload.
+    StartAnticogging,
+    /// 0x11, both.
+    SetTrajVelLimit { vel_limit_turn_s: f32 },
+    /// 0x12, both.
+    SetTrajAccelLimits {
+        accel_limit_turn_s2: f32,
+        decel_limit_turn_s2: f32,
+    },
+    /// 0x13, both.
+    SetTrajInertia { inertia_nm_per_turn_s2: f32 },
+    /// 0x14, both.
+    Iq { setpoint_a: f32, measured_a: f32 },
+    /// 0x15, fw 0.6.
+    Temperature { fet_c: f32, motor_c: f32 },
+    /// 0x15, fw 0.5.
+    SensorlessEstimates { pos_turn: f32, vel_turn_s: f32 },
+    /// 0x16, both (fw 0.5 sends no payload and only knows `Reboot`).
+    #[cfg_attr(feature = "serde", serde(serialize_with = "named::action"))]
+    Reboot(RebootAction),
+    /// 0x17, both.
+    BusVoltageCurrent { voltage_v: f32, current_a: f32 },
+    /// 0x18, both (fw 0.5 sends no payload: `identify` is false).
+    ClearErrors { identify: bool },
+    /// 0x19, fw 0.6.
+    SetAbsolutePosition { pos_turn: f32 },
+    /// 0x19, fw 0.5 (encoder counts).
+    #[cfg_attr(feature = "serde", serde(serialize_with = "named::linear_count"))]
+    SetLinearCount(i32),
+    /// 0x1A, both.
+    SetPosGain { pos_gain_turn_s_per_turn: f32 },
+    /// 0x1B, both.
+    SetVelGains {
+        vel_gain_nm_s_per_turn: f32,
+        vel_integrator_gain_nm_per_turn: f32,
+    },
+    /// 0x1C, fw 0.6.
+    Torques { target_nm: f32, estimate_nm: f32 },
+    /// 0x1C, fw 0.5 request (a 1-byte data frame naming the GPIO).
+    GetAdcVoltage { gpio: u8 },
+    /// 0x1C, fw 0.5 reply.
+    AdcVoltage { voltage_v: f32 },
+    /// 0x1D, fw 0.6.
+    Powers {
+        electrical_w: f32,
+        mechanical_w: f32,
+    },
+    /// 0x1D, fw 0.5 Get_Controller_Error reply.
+    #[cfg_attr(feature = "serde", serde(serialize_with = "named::controller_error"))]
+    ControllerError(u32),
+}
+
+/// Which profiles define a message.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Scope {
+    Both,
+    V06,
+    V05,
+}
+
+impl Message {
+    /// The command id this message travels under.
+    pub const fn cmd(&self) -> CmdId {
+        match self {
+            Message::Version(_) => CmdId::GetVersion,
+            Message::Heartbeat(_) => CmdId::Heartbeat,
+            Message::Estop => CmdId::Estop,
+            Message::Error { .. } | Message::MotorError(_) => CmdId::GetError,
+            Message::RxSdo { .. } | Message::EncoderError(_) => CmdId::RxSdo,
+            Message::TxSdo { .. } | Message::SensorlessError(_) => CmdId::TxSdo,
+            Message::Address { .. } | Message::SetAxisNodeId(_) => CmdId::Address,
+            Message::SetAxisState(_) => CmdId::SetAxisState,
+            Message::EncoderEstimates { .. } => CmdId::GetEncoderEstimates,
+            Message::EncoderCount { .. } => CmdId::GetEncoderCount,
+            Message::SetControllerMode { .. } => CmdId::SetControllerMode,
+            Message::SetInputPos { .. } => CmdId::SetInputPos,
+            Message::SetInputVel { .. } => CmdId::SetInputVel,
+            Message::SetInputTorque { .. } => CmdId::SetInputTorque,
+            Message::SetLimits { .. } => CmdId::SetLimits,
+            Message::StartAnticogging => CmdId::StartAnticogging,
+            Message::SetTrajVelLimit { .. } => CmdId::SetTrajVelLimit,
+            Message::SetTrajAccelLimits { .. } => CmdId::SetTrajAccelLimits,
+            Message::SetTrajInertia { .. } => CmdId::SetTrajInertia,
+            Message::Iq { .. } => CmdId::GetIq,
+            Message::Temperature { .. } | Message::SensorlessEstimates { .. } => {
+                CmdId::GetTemperature
+            }
+            Message::Reboot(_) => CmdId::Reboot,
+            Message::BusVoltageCurrent { .. } => CmdId::GetBusVoltageCurrent,
+            Message::ClearErrors { .. } => CmdId::ClearErrors,
+            Message::SetAbsolutePosition { .. } | Message::SetLinearCount(_) => {
+                CmdId::SetAbsolutePosition
+            }
+            Message::SetPosGain { .. } => CmdId::SetPosGain,
+            Message::SetVelGains { .. } => CmdId::SetVelGains,
+            Message::Torques { .. }
+            | Message::GetAdcVoltage { .. }
+            | Message::AdcVoltage { .. } => CmdId::GetTorques,
+            Message::Powers { .. } | Message::ControllerError(_) => CmdId::GetPowers,
+        }
+    }
+
+    const fn scope(&self) -> Scope {
+        match self {
+            Message::Version(_)
+            | Message::Error { .. }
+            | Message::RxSdo { .. }
+            | Message::TxSdo { .. }
+            | Message::Address { .. }
+            | Message::Temperature { .. }
+            | Message::SetAbsolutePosition { .. }
+            | Message::Torques { .. }
+            | Message::Powers { .. } => Scope::V06,
+            Message::MotorError(_)
+            | Message::EncoderError(_)
+            | Message::SensorlessError(_)
+            | Message::SetAxisNodeId(_)
+            | Message::EncoderCount { .. }
+            | Message::StartAnticogging
+            | Message::SensorlessEstimates { .. }
+            | Message::SetLinearCount(_)
+            | Message::GetAdcVoltage { .. }
+            | Message::AdcVoltage { .. }
+            | Message::ControllerError(_) => Scope::V05,
+            _ => Scope::Both,
+        }
+    }
+
+    /// True if `profile` defines this message.
+    pub const fn exists_in(&self, profile: Profile) -> bool {
+        match self.scope() {
+            Scope::Both => true,
+            Scope::V06 => matches!(profile, Profile::Odrive),
+            Scope::V05 => matches!(profile, Profile::OdriveV3),
+        }
+    }
+
+    /// The documented name of this message's command id in `profile`
+    /// (`cmd().name(profile)`; e.g. `Get_Encoder_Estimates`).
+    pub const fn name(&self, profile: Profile) -> &'static str {
+        self.cmd().name(profile)
+    }
+
+    /// The name in the profile that defines it (fw 0.6 for messages of both).
+    pub const fn own_name(&self) -> &'static str {
+        match self.scope() {
+            Scope::V05 => self.name(Profile::OdriveV3),
+            Scope::Both | Scope::V06 => self.name(Profile::Odrive),
+        }
+    }
+}
+
+/// A decoded CANSimple frame: who it is for/from, which command, and what it carries.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
+pub struct Decoded {
+    pub node_id: u8,
+    pub cmd: CmdId,
+    pub body: Body,
+}
+
+/// What a CANSimple frame carries.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
+pub enum Body {
+    /// A request for a Get_* message: a remote frame, or (fw 0.5) an empty data frame.
+    Request,
+    /// A message with its payload.
+    Message(Message),
+}
+
+/// Serializes tuple variants as one-entry maps so every message's fields are a JSON object
+/// with unit-carrying keys.
+#[cfg(feature = "serde")]
+mod named {
+    use serde::Serializer;
+    use serde::ser::SerializeMap;
+
+    use crate::odrive::{AxisState, RebootAction};
+
+    fn entry<S: Serializer, T: serde::Serialize>(
+        serializer: S,
+        key: &'static str,
+        value: &T,
+    ) -> Result<S::Ok, S::Error> {
+        let mut map = serializer.serialize_map(Some(1))?;
+        map.serialize_entry(key, value)?;
+        map.end()
+    }
+
+    macro_rules! named {
+        ($($fn_name:ident: $ty:ty;)+) => {
+            $(pub fn $fn_name<S: Serializer>(value: &$ty, serializer: S) -> Result<S::Ok, S::Error> {
+                entry(serializer, stringify!($fn_name), value)
+            })+
+        };
+    }
+
+    named! {
+        motor_error: u64;
+        encoder_error: u32;
+        sensorless_error: u32;
+        controller_error: u32;
+        node_id: u32;
+        axis_state: AxisState;
+        action: RebootAction;
+        linear_count: i32;
+    }
+}
