@@ -2,6 +2,7 @@
 pub mod error;
 pub mod frame;
 pub mod odrive;
+pub mod socketcand;
 
 pub use error::ProtocolError;
 pub use frame::{CanId, Frame};
