@@ -14,9 +14,6 @@ pub enum ProtocolError {
     /// An ODrive node id above 0x3F (6 bits).
     #[error("ODrive node id {node_id} (0x{node_id:X}) is out of range 0..=0x3F")]
     NodeIdOutOfRange { node_id: u8 },
-    /// An MIT motor id that does not fit an 11-bit identifier.
-    #[error("MIT motor id {motor_id} is not a usable standard CAN id")]
-    MotorIdOutOfRange { motor_id: u8 },
     /// A 29-bit frame given to a codec that only uses 11-bit identifiers.
     #[error("extended CAN id 0x{id:08X}: this protocol uses 11-bit identifiers")]
     ExtendedId { id: u32 },

@@ -1,6 +1,7 @@
 //! Little-endian payload reading and writing with length and range checks.
 
 use crate::error::ProtocolError;
+use crate::finite::finite;
 
 /// A received payload, length-checked once, zero-padded to 8 bytes so reads cannot fail.
 pub(super) struct Payload {
@@ -151,14 +152,5 @@ impl Writer {
 
     pub(super) fn as_slice(&self) -> &[u8] {
         &self.bytes[..self.len]
-    }
-}
-
-/// Rejects NaN and infinities.
-pub(crate) fn finite(field: &'static str, value: f32) -> Result<f32, ProtocolError> {
-    if value.is_finite() {
-        Ok(value)
-    } else {
-        Err(ProtocolError::NotFinite { field, value })
     }
 }

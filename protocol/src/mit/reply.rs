@@ -1,0 +1,117 @@
+//! The motor → host state reply.
+
+use super::quantize::{float_to_uint, uint_to_float};
+use super::{MitRanges, standard_id};
+use crate::error::ProtocolError;
+use crate::finite::finite;
+use crate::frame::{CanId, Frame};
+
+/// A motor's state reply.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
+pub struct MitReply {
+    /// Byte 0: the replying motor's id.
+    pub motor_id: u8,
+    pub pos_rad: f32,
+    pub vel_rad_s: f32,
+    /// The motor's torque estimate (the 12-bit "current" field, scaled to ±t_max).
+    pub torque_nm: f32,
+    /// Byte 6 of the 7- and 8-byte forms, whole °C (0–255).
+    pub temperature_c: Option<f32>,
+    /// Byte 7 of the 8-byte CubeMars form (0 no fault, 1 over-temperature, 2 over-current,
+    /// 3 over-voltage, 4 under-voltage, 5 encoder, 6 phase current unbalance).
+    pub error: Option<u8>,
+}
+
+/// Which reply layout a motor sends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ReplyVariant {
+    /// 6 bytes: id, p16, v12, t12 (Ben Katz's Mini Cheetah firmware).
+    MiniCheetah,
+    /// 7 bytes: the 6 above plus byte 6 = temperature in whole °C (the CubeMars layout without
+    /// the error byte). Some clones put the bus voltage there; this crate reads it as temperature.
+    WithTemperature,
+    /// 8 bytes: temperature and error code (CubeMars AK firmware).
+    CubeMars,
+}
+
+/// The reply frame, sent under the motor's own id (CubeMars does; Ben Katz's firmware uses
+/// the master id 0; [`decode_reply`] ignores the CAN id and reads byte 0). Values are
+/// clamped into the ranges; missing temperature/error are sent as 0.
+pub fn encode_reply(
+    reply: &MitReply,
+    ranges: &MitRanges,
+    variant: ReplyVariant,
+) -> Result<Frame, ProtocolError> {
+    let p = float_to_uint(
+        finite("pos_rad", reply.pos_rad)?,
+        -ranges.p_max_rad,
+        ranges.p_max_rad,
+        16,
+    );
+    let v = float_to_uint(
+        finite("vel_rad_s", reply.vel_rad_s)?,
+        -ranges.v_max_rad_s,
+        ranges.v_max_rad_s,
+        12,
+    );
+    let t = float_to_uint(
+        finite("torque_nm", reply.torque_nm)?,
+        -ranges.t_max_nm,
+        ranges.t_max_nm,
+        12,
+    );
+    let temperature = match reply.temperature_c {
+        Some(temperature_c) => finite("temperature_c", temperature_c)?
+            .round()
+            .clamp(0.0, 255.0) as u8,
+        None => 0,
+    };
+    let data = [
+        reply.motor_id,
+        (p >> 8) as u8,
+        p as u8,
+        (v >> 4) as u8,
+        ((v & 0xF) << 4 | t >> 8) as u8,
+        t as u8,
+        temperature,
+        reply.error.unwrap_or(0),
+    ];
+    let len = match variant {
+        ReplyVariant::MiniCheetah => 6,
+        ReplyVariant::WithTemperature => 7,
+        ReplyVariant::CubeMars => 8,
+    };
+    Frame::data(standard_id(reply.motor_id), &data[..len])
+}
+
+/// Decodes a 6-, 7- or 8-byte reply. Never panics.
+pub fn decode_reply(frame: &Frame, ranges: &MitRanges) -> Result<MitReply, ProtocolError> {
+    if let CanId::Extended(id) = frame.id() {
+        return Err(ProtocolError::ExtendedId { id });
+    }
+    if frame.is_remote() {
+        return Err(ProtocolError::UnexpectedRemote {
+            message: "MIT reply",
+        });
+    }
+    let b = frame.payload();
+    if !(6..=8).contains(&b.len()) {
+        return Err(ProtocolError::BadLength {
+            message: "MIT reply",
+            expected: "6, 7 or 8",
+            actual: b.len(),
+        });
+    }
+    let p = u16::from(b[1]) << 8 | u16::from(b[2]);
+    let v = u16::from(b[3]) << 4 | u16::from(b[4] >> 4);
+    let t = u16::from(b[4] & 0xF) << 8 | u16::from(b[5]);
+    Ok(MitReply {
+        motor_id: b[0],
+        pos_rad: uint_to_float(p, -ranges.p_max_rad, ranges.p_max_rad, 16),
+        vel_rad_s: uint_to_float(v, -ranges.v_max_rad_s, ranges.v_max_rad_s, 12),
+        torque_nm: uint_to_float(t, -ranges.t_max_nm, ranges.t_max_nm, 12),
+        temperature_c: b.get(6).map(|c| f32::from(*c)),
+        error: b.get(7).copied(),
+    })
+}
