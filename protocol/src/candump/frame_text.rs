@@ -1,0 +1,165 @@
+//! The frame part of a candump line, which is also cansend's syntax: `02E#0000803F`,
+//! `12345678#DEAD`, `029#R`, `029#R8`, error frames `20000004#0000000000000000`.
+
+use std::fmt;
+
+use crate::error::ProtocolError;
+use crate::frame::{CanId, Frame};
+
+/// `CAN_ERR_FLAG` of `<linux/can.h>`: set in the 8-digit id of an error frame.
+pub const CAN_ERR_FLAG: u32 = 0x2000_0000;
+
+/// A parsed frame part.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Part {
+    /// A data frame, or a remote frame in its canonical form (`#R` for DLC 0, `#R<d>` otherwise).
+    Frame(Frame),
+    /// A remote frame with DLC 0 written `#R0`.
+    RemoteExplicitZero(CanId),
+    /// An error frame: class bits and data.
+    Error { class: u32, data: [u8; 8], len: u8 },
+}
+
+fn bad(reason: &'static str, column: usize) -> ProtocolError {
+    ProtocolError::BadLogLine { reason, column }
+}
+
+fn nibble(byte: u8) -> Option<u8> {
+    match byte {
+        b'0'..=b'9' => Some(byte - b'0'),
+        b'A'..=b'F' => Some(byte - b'A' + 10),
+        b'a'..=b'f' => Some(byte - b'a' + 10),
+        _ => None,
+    }
+}
+
+/// Parses `text`; `column` is the 1-based column of its first character (for error reports).
+pub(super) fn parse_part(text: &str, column: usize) -> Result<Part, ProtocolError> {
+    let bytes = text.as_bytes();
+    let hash = bytes
+        .iter()
+        .position(|b| *b == b'#')
+        .ok_or(bad("missing '#' after the CAN id", column))?;
+    let mut id = 0u32;
+    for (i, byte) in bytes[..hash].iter().enumerate() {
+        let digit = nibble(*byte).ok_or(bad("CAN id is not hexadecimal", column + i))?;
+        id = id << 4 | u32::from(digit);
+    }
+    let rest = &bytes[hash + 1..];
+    let rest_column = column + hash + 1;
+    if rest.first() == Some(&b'#') {
+        return Err(bad("CAN FD frames ('##') are not supported", rest_column));
+    }
+    match hash {
+        3 => {
+            let id = CanId::standard(id as u16)
+                .map_err(|_| bad("3-digit CAN id above 0x7FF", column))?;
+            parse_body(id, rest, rest_column)
+        }
+        8 if id & CAN_ERR_FLAG != 0 => {
+            if id > (CAN_ERR_FLAG | crate::frame::EXTENDED_ID_MAX) {
+                return Err(bad(
+                    "8-digit CAN id has flag bits above the error flag",
+                    column,
+                ));
+            }
+            let (data, len) = parse_data(rest, rest_column)?;
+            Ok(Part::Error {
+                class: id & !CAN_ERR_FLAG,
+                data,
+                len,
+            })
+        }
+        8 => {
+            let id =
+                CanId::extended(id).map_err(|_| bad("8-digit CAN id above 0x1FFFFFFF", column))?;
+            parse_body(id, rest, rest_column)
+        }
+        _ => Err(bad(
+            "CAN id must have 3 (standard) or 8 (extended) hex digits",
+            column,
+        )),
+    }
+}
+
+fn parse_body(id: CanId, rest: &[u8], column: usize) -> Result<Part, ProtocolError> {
+    match rest {
+        [b'R' | b'r'] => Frame::remote(id, 0).map(Part::Frame),
+        [b'R' | b'r', b'0'] => Ok(Part::RemoteExplicitZero(id)),
+        [b'R' | b'r', dlc] => {
+            let dlc = nibble(*dlc)
+                .filter(|d| *d <= 8)
+                .ok_or(bad("remote frame DLC must be 0..=8", column + 1))?;
+            Frame::remote(id, dlc).map(Part::Frame)
+        }
+        [b'R' | b'r', ..] => Err(bad(
+            "unexpected text after the remote frame DLC",
+            column + 2,
+        )),
+        _ => {
+            let (data, len) = parse_data(rest, column)?;
+            Frame::data(id, &data[..usize::from(len)]).map(Part::Frame)
+        }
+    }
+}
+
+fn parse_data(rest: &[u8], column: usize) -> Result<([u8; 8], u8), ProtocolError> {
+    if rest.len() % 2 != 0 {
+        return Err(bad(
+            "odd number of hex digits in the data",
+            column + rest.len() - 1,
+        ));
+    }
+    if rest.len() > 16 {
+        return Err(bad("more than 8 data bytes", column + 16));
+    }
+    let mut data = [0u8; 8];
+    for (i, pair) in rest.chunks_exact(2).enumerate() {
+        let high = nibble(pair[0]).ok_or(bad("data is not hexadecimal", column + 2 * i))?;
+        let low = nibble(pair[1]).ok_or(bad("data is not hexadecimal", column + 2 * i + 1))?;
+        data[i] = high << 4 | low;
+    }
+    Ok((data, (rest.len() / 2) as u8))
+}
+
+/// Parses cansend frame text (`02E#0000803F`, `029#R`) into a data or remote frame.
+pub fn parse_frame_text(text: &str) -> Result<Frame, ProtocolError> {
+    match parse_part(text, 1)? {
+        Part::Frame(frame) => Ok(frame),
+        Part::RemoteExplicitZero(id) => Frame::remote(id, 0),
+        Part::Error { .. } => Err(bad("an error frame cannot be sent", 1)),
+    }
+}
+
+/// The frame as cansend / candump write it: uppercase hex, id `%03X` or `%08X`,
+/// remote frames `#R` (DLC 0) or `#R<dlc>`.
+pub fn frame_text(frame: &Frame) -> FrameText {
+    FrameText(*frame)
+}
+
+/// [`frame_text`]'s `Display` value.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FrameText(Frame);
+
+pub(super) fn write_id(f: &mut fmt::Formatter<'_>, id: CanId) -> fmt::Result {
+    match id {
+        CanId::Standard(raw) => write!(f, "{raw:03X}"),
+        CanId::Extended(raw) => write!(f, "{raw:08X}"),
+    }
+}
+
+pub(super) fn write_hex(f: &mut fmt::Formatter<'_>, data: &[u8]) -> fmt::Result {
+    data.iter().try_for_each(|byte| write!(f, "{byte:02X}"))
+}
+
+impl fmt::Display for FrameText {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write_id(f, self.0.id())?;
+        f.write_str("#")?;
+        match (self.0.is_remote(), self.0.dlc()) {
+            (true, 0) => f.write_str("R"),
+            (true, dlc) => write!(f, "R{dlc}"),
+            (false, _) => write_hex(f, self.0.payload()),
+        }
+    }
+}
