@@ -1,0 +1,340 @@
+//! Fault injection: what can go wrong on the bus and in the drive, parsed from `--fault` strings
+//! and applied by [`crate::virtual_bus::VirtualBus`] with its seeded RNG.
+//!
+//! | spec | effect |
+//! |---|---|
+//! | `drop=P` | each frame (either direction) is lost with probability P |
+//! | `delay=D` | each frame arrives D late (`2ms`, `500us`, `0.1s`; a bare number is seconds) |
+//! | `jitter=D` | each frame arrives a further uniform 0..D late (frames stay in order) |
+//! | `corrupt=P` | with probability P one random payload bit of a frame flips |
+//! | `silent-after=T` | from bus time T the nodes neither send nor receive (unplugged) |
+//! | `reboot-at=T` | the nodes reboot at T |
+//! | `no-heartbeat` | the nodes never send heartbeats |
+//! | `drive-error=KIND[@T]` | the drive raises KIND at T (default 0) |
+//! | `bus-off@T` | the bus goes bus-off at T: no frame moves any more (in-process bus only) |
+//!
+//! Drive error kinds: `motor-over-temp`, `fet-over-temp`, `over-voltage`, `under-voltage`,
+//! `over-current`.
+
+use std::fmt;
+use std::str::FromStr;
+
+use rand::Rng;
+
+use canjoint_protocol::Frame;
+
+/// A drive error that a fault can raise.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DriveErrorKind {
+    /// Motor thermistor over temperature.
+    MotorOverTemp,
+    /// Power stage (FET) over temperature.
+    FetOverTemp,
+    /// DC bus over voltage.
+    OverVoltage,
+    /// DC bus under voltage.
+    UnderVoltage,
+    /// Over current.
+    OverCurrent,
+}
+
+impl DriveErrorKind {
+    const ALL: [DriveErrorKind; 5] = [
+        DriveErrorKind::MotorOverTemp,
+        DriveErrorKind::FetOverTemp,
+        DriveErrorKind::OverVoltage,
+        DriveErrorKind::UnderVoltage,
+        DriveErrorKind::OverCurrent,
+    ];
+
+    /// The name used in `--fault drive-error=NAME`.
+    pub fn name(self) -> &'static str {
+        match self {
+            DriveErrorKind::MotorOverTemp => "motor-over-temp",
+            DriveErrorKind::FetOverTemp => "fet-over-temp",
+            DriveErrorKind::OverVoltage => "over-voltage",
+            DriveErrorKind::UnderVoltage => "under-voltage",
+            DriveErrorKind::OverCurrent => "over-current",
+        }
+    }
+}
+
+impl fmt::Display for DriveErrorKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// One injected fault.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FaultSpec {
+    /// Lose each frame with this probability.
+    Drop { probability: f64 },
+    /// Deliver each frame this much later.
+    Delay { delay_s: f64 },
+    /// Deliver each frame a further uniform 0..jitter later.
+    Jitter { jitter_s: f64 },
+    /// Flip one payload bit of a frame with this probability.
+    Corrupt { probability: f64 },
+    /// From this bus time on the nodes neither send nor receive.
+    SilentAfter { t_s: f64 },
+    /// Reboot the nodes at this bus time.
+    RebootAt { t_s: f64 },
+    /// Never send heartbeats.
+    NoHeartbeat,
+    /// Raise a drive error at this bus time.
+    DriveError { kind: DriveErrorKind, at_s: f64 },
+    /// Go bus-off at this bus time.
+    BusOff { at_s: f64 },
+}
+
+/// A `--fault` string that could not be understood; the message names it.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("bad fault '{spec}': {reason}")]
+pub struct FaultParseError {
+    /// The offending text.
+    pub spec: String,
+    /// What is wrong with it.
+    pub reason: String,
+}
+
+impl FromStr for FaultSpec {
+    type Err = FaultParseError;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let fail = |reason: String| FaultParseError {
+            spec: s.to_owned(),
+            reason,
+        };
+        let text = s.trim();
+        if text == "no-heartbeat" {
+            return Ok(FaultSpec::NoHeartbeat);
+        }
+        if let Some(at) = text.strip_prefix("bus-off@") {
+            return Ok(FaultSpec::BusOff {
+                at_s: parse_duration_s(at).map_err(fail)?,
+            });
+        }
+        let Some((key, value)) = text.split_once('=') else {
+            return Err(fail(
+                "expected KEY=VALUE, no-heartbeat or bus-off@T (keys: drop, delay, jitter, corrupt, \
+                 silent-after, reboot-at, drive-error)"
+                    .into(),
+            ));
+        };
+        match key {
+            "drop" => Ok(FaultSpec::Drop {
+                probability: parse_probability(value).map_err(fail)?,
+            }),
+            "corrupt" => Ok(FaultSpec::Corrupt {
+                probability: parse_probability(value).map_err(fail)?,
+            }),
+            "delay" => Ok(FaultSpec::Delay {
+                delay_s: parse_duration_s(value).map_err(fail)?,
+            }),
+            "jitter" => Ok(FaultSpec::Jitter {
+                jitter_s: parse_duration_s(value).map_err(fail)?,
+            }),
+            "silent-after" => Ok(FaultSpec::SilentAfter {
+                t_s: parse_duration_s(value).map_err(fail)?,
+            }),
+            "reboot-at" => Ok(FaultSpec::RebootAt {
+                t_s: parse_duration_s(value).map_err(fail)?,
+            }),
+            "drive-error" => {
+                let (name, at) = value.split_once('@').unwrap_or((value, "0"));
+                let kind = DriveErrorKind::ALL
+                    .into_iter()
+                    .find(|k| k.name() == name)
+                    .ok_or_else(|| {
+                        let names: Vec<_> = DriveErrorKind::ALL.iter().map(|k| k.name()).collect();
+                        fail(format!(
+                            "unknown drive error '{name}' (expected one of: {})",
+                            names.join(", ")
+                        ))
+                    })?;
+                Ok(FaultSpec::DriveError {
+                    kind,
+                    at_s: parse_duration_s(at).map_err(fail)?,
+                })
+            }
+            other => Err(fail(format!(
+                "unknown fault '{other}' (expected drop, delay, jitter, corrupt, silent-after, reboot-at, \
+                 drive-error, no-heartbeat, bus-off@T)"
+            ))),
+        }
+    }
+}
+
+fn parse_probability(value: &str) -> Result<f64, String> {
+    match value.parse::<f64>() {
+        Ok(p) if (0.0..=1.0).contains(&p) => Ok(p),
+        _ => Err(format!("probability '{value}' must be a number in 0..=1")),
+    }
+}
+
+/// A non-negative duration: `2ms`, `500us`, `1.5s`, or a bare number of seconds.
+fn parse_duration_s(value: &str) -> Result<f64, String> {
+    let (number, scale) = if let Some(n) = value.strip_suffix("us") {
+        (n, 1e-6)
+    } else if let Some(n) = value.strip_suffix("ms") {
+        (n, 1e-3)
+    } else if let Some(n) = value.strip_suffix('s') {
+        (n, 1.0)
+    } else {
+        (value, 1.0)
+    };
+    match number.parse::<f64>() {
+        Ok(x) if x.is_finite() && x >= 0.0 => Ok(x * scale),
+        _ => Err(format!(
+            "duration '{value}' must be a non-negative number with unit us, ms or s"
+        )),
+    }
+}
+
+/// The link faults in force on a bus: what happens to each frame in flight.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LinkFaults {
+    /// Probability that a frame is lost.
+    pub drop_probability: f64,
+    /// Fixed extra latency in s.
+    pub delay_s: f64,
+    /// Upper bound of the uniform random extra latency in s.
+    pub jitter_s: f64,
+    /// Probability that one payload bit flips.
+    pub corrupt_probability: f64,
+}
+
+impl LinkFaults {
+    /// Takes a link fault into force (a later spec of the same kind replaces the earlier);
+    /// returns false for a fault that is not a link fault.
+    pub fn apply_spec(&mut self, spec: FaultSpec) -> bool {
+        match spec {
+            FaultSpec::Drop { probability } => self.drop_probability = probability,
+            FaultSpec::Delay { delay_s } => self.delay_s = delay_s,
+            FaultSpec::Jitter { jitter_s } => self.jitter_s = jitter_s,
+            FaultSpec::Corrupt { probability } => self.corrupt_probability = probability,
+            _ => return false,
+        }
+        true
+    }
+
+    /// What becomes of `frame`: `None` if lost, else the (maybe corrupted) frame and its extra latency in s.
+    pub fn transmit(&self, frame: Frame, rng: &mut impl Rng) -> Option<(Frame, f64)> {
+        if self.drop_probability > 0.0 && rng.random_bool(self.drop_probability) {
+            return None;
+        }
+        let mut frame = frame;
+        if self.corrupt_probability > 0.0
+            && !frame.payload().is_empty()
+            && rng.random_bool(self.corrupt_probability)
+        {
+            let mut bytes = [0u8; 8];
+            let len = frame.payload().len();
+            bytes[..len].copy_from_slice(frame.payload());
+            let bit = rng.random_range(0..len * 8);
+            bytes[bit / 8] ^= 1 << (bit % 8);
+            frame = Frame::data(frame.id(), &bytes[..len]).ok()?;
+        }
+        let jitter_s = if self.jitter_s > 0.0 {
+            rng.random_range(0.0..self.jitter_s)
+        } else {
+            0.0
+        };
+        Some((frame, self.delay_s + jitter_s))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use canjoint_protocol::CanId;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn parses_every_fault() {
+        let cases = [
+            ("drop=0.1", FaultSpec::Drop { probability: 0.1 }),
+            ("delay=2ms", FaultSpec::Delay { delay_s: 0.002 }),
+            ("jitter=500us", FaultSpec::Jitter { jitter_s: 0.0005 }),
+            ("corrupt=0.01", FaultSpec::Corrupt { probability: 0.01 }),
+            ("silent-after=3s", FaultSpec::SilentAfter { t_s: 3.0 }),
+            ("reboot-at=2", FaultSpec::RebootAt { t_s: 2.0 }),
+            ("no-heartbeat", FaultSpec::NoHeartbeat),
+            (
+                "drive-error=motor-over-temp@2s",
+                FaultSpec::DriveError {
+                    kind: DriveErrorKind::MotorOverTemp,
+                    at_s: 2.0,
+                },
+            ),
+            (
+                "drive-error=under-voltage",
+                FaultSpec::DriveError {
+                    kind: DriveErrorKind::UnderVoltage,
+                    at_s: 0.0,
+                },
+            ),
+            ("bus-off@1.5s", FaultSpec::BusOff { at_s: 1.5 }),
+        ];
+        for (text, expected) in cases {
+            assert_eq!(text.parse::<FaultSpec>().unwrap(), expected, "{text}");
+        }
+    }
+
+    #[test]
+    fn errors_name_the_value() {
+        for (text, needle) in [
+            ("drop=1.5", "'1.5'"),
+            ("delay=-2ms", "'-2ms'"),
+            ("delay=2min", "'2min'"),
+            ("drive-error=melted@1s", "'melted'"),
+            ("explode=1", "'explode'"),
+            ("whatever", "'whatever'"),
+            ("bus-off@soon", "'soon'"),
+        ] {
+            let err = text.parse::<FaultSpec>().unwrap_err().to_string();
+            assert!(err.contains(needle) && err.contains(text), "{err}");
+        }
+    }
+
+    #[test]
+    fn link_faults_drop_and_corrupt_at_the_configured_rate() {
+        let frame = Frame::data(CanId::standard(0x29).unwrap(), &[0; 8]).unwrap();
+        let mut faults = LinkFaults::default();
+        assert!(faults.apply_spec(FaultSpec::Drop { probability: 0.25 }));
+        assert!(faults.apply_spec(FaultSpec::Corrupt { probability: 0.5 }));
+        assert!(!faults.apply_spec(FaultSpec::NoHeartbeat));
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let (mut delivered, mut corrupted) = (0, 0);
+        for _ in 0..10_000 {
+            if let Some((out, latency_s)) = faults.transmit(frame, &mut rng) {
+                delivered += 1;
+                assert_eq!(latency_s, 0.0);
+                let ones: u32 = out.payload().iter().map(|b| b.count_ones()).sum();
+                assert!(ones <= 1);
+                corrupted += ones;
+            }
+        }
+        assert!((7_250..7_750).contains(&delivered), "{delivered}");
+        assert!((3_400..4_100).contains(&corrupted), "{corrupted}");
+    }
+
+    #[test]
+    fn latency_is_delay_plus_bounded_jitter() {
+        let frame = Frame::data(CanId::standard(1).unwrap(), &[1]).unwrap();
+        let faults = LinkFaults {
+            delay_s: 0.002,
+            jitter_s: 0.001,
+            ..LinkFaults::default()
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let latencies: Vec<f64> = (0..1000)
+            .map(|_| faults.transmit(frame, &mut rng).unwrap().1)
+            .collect();
+        assert!(latencies.iter().all(|l| (0.002..0.003).contains(l)));
+        let mean = latencies.iter().sum::<f64>() / 1000.0;
+        assert!((mean - 0.0025).abs() < 1e-4, "{mean}");
+    }
+}

@@ -1,0 +1,589 @@
+//! One emulated ODrive axis speaking CANSimple (fw 0.6 `odrive` or fw 0.5 `odrive-v3`), with
+//! the plant behind it. Sans-IO: frames in through [`OdriveNode::handle_frame`], time through
+//! [`OdriveNode::advance`], frames out into the caller's vector.
+//!
+//! Behaviour, after the firmware:
+//! - **States.** IDLE ⇄ CLOSED_LOOP_CONTROL on Set_Axis_State. A closed-loop request while an
+//!   error is latched is refused (state stays IDLE, the heartbeat shows the error; fw 0.6
+//!   procedure result DISARMED). Other requested states (calibrations, …) complete at once:
+//!   the emulated axis is calibrated. In IDLE the current is zero and the plant coasts.
+//! - **Errors** latch and disarm (IDLE): Estop (ESTOP_REQUESTED), watchdog, overspeed
+//!   (|vel| > `vel_limit_tolerance`·vel_limit: VELOCITY_LIMIT_VIOLATION, fw 0.5
+//!   CONTROLLER_FAILED) and injected drive errors. Clear_Errors clears all of them, Estop
+//!   included, in both profiles.
+//! - **Reboot** (fw 0.6 actions reboot and erase; fw 0.5 always): current off at once, the axis
+//!   is silent for `reboot_delay_s`, then comes back IDLE, errors cleared, gains and limits
+//!   from the configuration, with a heartbeat at once. Save-configuration and DFU do nothing.
+//! - **Controller** ([`controller`]): TORQUE (passthrough, torque-mode velocity limit),
+//!   VELOCITY and POSITION (P → PI cascade with feed-forwards). Input modes are accepted and
+//!   all act as PASSTHROUGH. On arming in POSITION mode, and on switching to it, the position
+//!   input takes the current position (no jump). Set_Limits sets the velocity limit (clamps the
+//!   velocity setpoint, drives the torque-mode limit and the overspeed error) and the current
+//!   limit (clamps the torque to `current_limit·K_t`).
+//! - **Watchdog**: with `watchdog_timeout_s > 0`, in closed loop, any frame addressed to the
+//!   axis feeds it; expiry latches WATCHDOG_TIMER_EXPIRED and disarms.
+//! - **Requests**: every Get_* remote frame (fw 0.5 also an empty data frame) of this node is
+//!   answered; frames of other nodes are ignored; undecodable frames of this node are counted
+//!   ([`OdriveNode::bad_frames`]) and logged, never a panic.
+//!
+//! Units: the drive speaks the motor shaft in turns and turn/s, torque in motor-side N·m
+//! (`K_t·i_q`); the plant's SI radians are converted here and only here.
+
+pub mod controller;
+mod cyclic;
+mod errors;
+
+use std::f64::consts::TAU;
+
+use canjoint_protocol::Frame;
+use canjoint_protocol::odrive::{
+    self, AxisState, Body, CmdId, ControlMode, Heartbeat, InputMode, Message, ProcedureResult,
+    Profile, RebootAction, Version,
+};
+
+use crate::faults::DriveErrorKind;
+use crate::node_config::NodeConfig;
+use crate::plant::{ConfigError, Plant, PlantConfig, Sensors};
+use controller::{Controller, Inputs, Tuning};
+use cyclic::Cyclic;
+pub use errors::{AxisFault, FaultSet};
+
+/// Longest plant step between two controller updates, s (the firmware runs at 8 kHz).
+const CONTROL_STEP_S: f64 = 1.0 / 8000.0;
+/// The serial number the axis reports (fw 0.6 Address).
+const SERIAL_NUMBER: u64 = 0x0000_3A5C_0DE0_0001;
+
+fn turn_from_rad(rad: f64) -> f64 {
+    rad / TAU
+}
+
+/// One emulated ODrive axis with its plant.
+#[derive(Debug)]
+pub struct OdriveNode {
+    node_id: u8,
+    profile: Profile,
+    config: NodeConfig,
+    plant: Plant,
+    kt_nm_per_a: f64,
+    encoder_cpr: f64,
+    state: AxisState,
+    procedure_result: ProcedureResult,
+    errors: FaultSet,
+    disarm_reason: FaultSet,
+    control_mode: ControlMode,
+    input_mode: InputMode,
+    inputs: Inputs,
+    tuning: Tuning,
+    controller: Controller,
+    torque_target_nm: f64,
+    pos_offset_turn: f64,
+    last_feed_s: f64,
+    rebooting_until_s: Option<f64>,
+    cyclic: Cyclic,
+    heartbeat_enabled: bool,
+    bad_frames: u64,
+    due: Vec<CmdId>,
+}
+
+impl OdriveNode {
+    /// An axis with node id `node_id` (0..=0x3F) in IDLE, POSITION/PASSTHROUGH like the firmware.
+    pub fn new(
+        node_id: u8,
+        profile: Profile,
+        plant_config: PlantConfig,
+        config: NodeConfig,
+        seed: u64,
+    ) -> Result<Self, ConfigError> {
+        if node_id > odrive::UNADDRESSED_NODE {
+            return Err(ConfigError::Invalid {
+                key: "node id".into(),
+                value: node_id.to_string(),
+                reason: "an ODrive node id is 0..=63".into(),
+            });
+        }
+        let kt_nm_per_a = plant_config.motor.kt_nm_per_a;
+        let encoder_cpr = 2f64.powi(plant_config.sensors.encoder_bits as i32);
+        let plant = Plant::new(plant_config, seed)?;
+        let start_s = plant.time_s();
+        let current_max_a = plant.config().motor.current_max_a;
+        Ok(OdriveNode {
+            node_id,
+            profile,
+            kt_nm_per_a,
+            encoder_cpr,
+            state: AxisState::Idle,
+            procedure_result: ProcedureResult::Success,
+            errors: FaultSet::default(),
+            disarm_reason: FaultSet::default(),
+            control_mode: ControlMode::PositionControl,
+            input_mode: InputMode::Passthrough,
+            inputs: Inputs::default(),
+            tuning: Tuning::from_config(&config.controller, current_max_a),
+            controller: Controller::new(&config.controller),
+            torque_target_nm: 0.0,
+            pos_offset_turn: 0.0,
+            last_feed_s: start_s,
+            rebooting_until_s: None,
+            cyclic: Cyclic::new(&config.cyclic.periods(profile), start_s),
+            heartbeat_enabled: true,
+            bad_frames: 0,
+            due: Vec::new(),
+            plant,
+            config,
+        })
+    }
+
+    /// The node id.
+    pub fn node_id(&self) -> u8 {
+        self.node_id
+    }
+
+    /// The protocol profile.
+    pub fn profile(&self) -> Profile {
+        self.profile
+    }
+
+    /// The current axis state.
+    pub fn state(&self) -> AxisState {
+        self.state
+    }
+
+    /// The latched errors.
+    pub fn errors(&self) -> FaultSet {
+        self.errors
+    }
+
+    /// Frames addressed to this node that could not be decoded or used.
+    pub fn bad_frames(&self) -> u64 {
+        self.bad_frames
+    }
+
+    /// The plant.
+    pub fn plant(&self) -> &Plant {
+        &self.plant
+    }
+
+    /// The plant, to set payload or external torque.
+    pub fn plant_mut(&mut self) -> &mut Plant {
+        &mut self.plant
+    }
+
+    /// Node time (the plant's), s.
+    pub fn time_s(&self) -> f64 {
+        self.plant.time_s()
+    }
+
+    /// Handles one frame from the bus that arrived at `now_s`; replies go to `out`.
+    pub fn handle_frame(&mut self, frame: &Frame, now_s: f64, out: &mut Vec<Frame>) {
+        if self.rebooting_until_s.is_some() {
+            return;
+        }
+        let decoded = match odrive::decode(self.profile, frame) {
+            Ok(decoded) => decoded,
+            Err(err) => {
+                if addressed_node(frame) == Some(self.node_id) {
+                    self.last_feed_s = now_s;
+                    self.count_bad(frame, &err.to_string());
+                }
+                return;
+            }
+        };
+        if decoded.node_id != self.node_id {
+            return;
+        }
+        self.last_feed_s = now_s;
+        match decoded.body {
+            Body::Request => self.answer(decoded.cmd, out),
+            Body::Message(message) => self.command(message, frame, out),
+        }
+    }
+
+    fn count_bad(&mut self, frame: &Frame, reason: &str) {
+        self.bad_frames += 1;
+        tracing::warn!(
+            node = self.node_id,
+            id = frame.id().raw(),
+            len = frame.dlc(),
+            "bad frame: {reason}"
+        );
+    }
+
+    fn command(&mut self, message: Message, frame: &Frame, out: &mut Vec<Frame>) {
+        match message {
+            Message::SetAxisState(requested) => self.request_state(requested),
+            Message::Estop => self.disarm(AxisFault::Estop),
+            Message::ClearErrors { .. } => {
+                self.errors = FaultSet::default();
+                self.disarm_reason = FaultSet::default();
+                self.procedure_result = ProcedureResult::Success;
+            }
+            Message::Reboot(action) => match action {
+                RebootAction::Reboot | RebootAction::EraseConfiguration => self.reboot(),
+                other => tracing::info!(
+                    node = self.node_id,
+                    ?other,
+                    "reboot action has no effect in the sim"
+                ),
+            },
+            Message::SetControllerMode {
+                control_mode,
+                input_mode,
+            } => self.set_mode(control_mode, input_mode, frame),
+            Message::SetInputPos {
+                pos_turn,
+                vel_ff_turn_s,
+                torque_ff_nm,
+            } => {
+                self.inputs = Inputs {
+                    pos_turn: f64::from(pos_turn),
+                    vel_turn_s: f64::from(vel_ff_turn_s),
+                    torque_nm: f64::from(torque_ff_nm),
+                };
+            }
+            Message::SetInputVel {
+                vel_turn_s,
+                torque_ff_nm,
+            } => {
+                self.inputs.vel_turn_s = f64::from(vel_turn_s);
+                self.inputs.torque_nm = f64::from(torque_ff_nm);
+            }
+            Message::SetInputTorque { torque_nm } => self.inputs.torque_nm = f64::from(torque_nm),
+            Message::SetLimits {
+                vel_limit_turn_s,
+                current_limit_a,
+            } => {
+                if vel_limit_turn_s > 0.0 && current_limit_a > 0.0 {
+                    self.tuning.vel_limit_turn_s = f64::from(vel_limit_turn_s);
+                    self.tuning.current_limit_a = f64::from(current_limit_a);
+                } else {
+                    self.count_bad(frame, "Set_Limits needs positive limits");
+                }
+            }
+            Message::SetPosGain {
+                pos_gain_turn_s_per_turn,
+            } => {
+                self.tuning.pos_gain_turn_s_per_turn = f64::from(pos_gain_turn_s_per_turn);
+            }
+            Message::SetVelGains {
+                vel_gain_nm_s_per_turn,
+                vel_integrator_gain_nm_per_turn,
+            } => {
+                self.tuning.vel_gain_nm_s_per_turn = f64::from(vel_gain_nm_s_per_turn);
+                self.tuning.vel_integrator_gain_nm_per_turn =
+                    f64::from(vel_integrator_gain_nm_per_turn);
+            }
+            Message::SetAbsolutePosition { pos_turn } => {
+                self.set_position_turn(f64::from(pos_turn))
+            }
+            Message::SetLinearCount(count) => {
+                self.set_position_turn(f64::from(count) / self.encoder_cpr)
+            }
+            Message::GetAdcVoltage { .. } => {
+                self.send(&Message::AdcVoltage { voltage_v: 0.0 }, out)
+            }
+            Message::SetTrajVelLimit { .. }
+            | Message::SetTrajAccelLimits { .. }
+            | Message::SetTrajInertia { .. }
+            | Message::StartAnticogging
+            | Message::RxSdo { .. }
+            | Message::Address { .. }
+            | Message::SetAxisNodeId(_) => {
+                tracing::debug!(
+                    node = self.node_id,
+                    ?message,
+                    "accepted; no effect in the sim"
+                );
+            }
+            other => tracing::debug!(
+                node = self.node_id,
+                ?other,
+                "drive-to-host message from the bus ignored"
+            ),
+        }
+    }
+
+    fn set_mode(&mut self, control_mode: ControlMode, input_mode: InputMode, frame: &Frame) {
+        if !matches!(
+            control_mode,
+            ControlMode::TorqueControl
+                | ControlMode::VelocityControl
+                | ControlMode::PositionControl
+        ) {
+            self.count_bad(
+                frame,
+                "only TORQUE, VELOCITY and POSITION control are emulated",
+            );
+            return;
+        }
+        if control_mode != self.control_mode {
+            self.controller.reset();
+            if control_mode == ControlMode::PositionControl {
+                self.inputs.pos_turn = self.pos_turn(&self.plant.sensors());
+            }
+        }
+        self.control_mode = control_mode;
+        self.input_mode = input_mode;
+    }
+
+    fn request_state(&mut self, requested: AxisState) {
+        match requested {
+            AxisState::ClosedLoopControl if !self.errors.is_empty() => {
+                self.procedure_result = ProcedureResult::Disarmed;
+                tracing::info!(
+                    node = self.node_id,
+                    "closed loop refused: errors are latched"
+                );
+            }
+            AxisState::ClosedLoopControl => {
+                self.state = AxisState::ClosedLoopControl;
+                self.procedure_result = ProcedureResult::Success;
+                self.controller.reset();
+                self.last_feed_s = self.plant.time_s();
+                if self.control_mode == ControlMode::PositionControl {
+                    self.inputs.pos_turn = self.pos_turn(&self.plant.sensors());
+                }
+            }
+            _ => {
+                self.state = AxisState::Idle;
+                self.procedure_result = ProcedureResult::Success;
+                self.plant.set_current_command_a(0.0);
+            }
+        }
+    }
+
+    fn disarm(&mut self, fault: AxisFault) {
+        self.errors.insert(fault);
+        self.disarm_reason.insert(fault);
+        self.state = AxisState::Idle;
+        self.plant.set_current_command_a(0.0);
+        tracing::info!(node = self.node_id, ?fault, "axis disarmed");
+    }
+
+    /// Latches an injected drive error (and disarms).
+    pub fn raise_drive_error(&mut self, kind: DriveErrorKind) {
+        self.disarm(AxisFault::Drive(kind));
+    }
+
+    /// Stops (or resumes) the cyclic heartbeat.
+    pub fn set_heartbeat_enabled(&mut self, enabled: bool) {
+        self.heartbeat_enabled = enabled;
+        self.cyclic.set_heartbeat_enabled(enabled);
+    }
+
+    /// Reboots: current off now, silent for `reboot_delay_s`, then back in IDLE with defaults.
+    pub fn reboot(&mut self) {
+        let now_s = self.plant.time_s();
+        self.plant.set_current_command_a(0.0);
+        self.state = AxisState::Idle;
+        self.rebooting_until_s = Some(now_s + self.config.reboot_delay_s);
+        tracing::info!(node = self.node_id, "rebooting");
+    }
+
+    fn finish_reboot(&mut self, now_s: f64) {
+        self.rebooting_until_s = None;
+        self.errors = FaultSet::default();
+        self.disarm_reason = FaultSet::default();
+        self.procedure_result = ProcedureResult::Success;
+        self.control_mode = ControlMode::PositionControl;
+        self.input_mode = InputMode::Passthrough;
+        self.inputs = Inputs::default();
+        self.tuning = Tuning::from_config(
+            &self.config.controller,
+            self.plant.config().motor.current_max_a,
+        );
+        self.controller = Controller::new(&self.config.controller);
+        self.torque_target_nm = 0.0;
+        self.cyclic = Cyclic::new(&self.config.cyclic.periods(self.profile), now_s);
+        self.cyclic.set_heartbeat_enabled(self.heartbeat_enabled);
+        self.last_feed_s = now_s;
+    }
+
+    fn set_position_turn(&mut self, pos_turn: f64) {
+        let raw_turn = turn_from_rad(self.plant.sensors().motor_pos_rad);
+        let old_offset = self.pos_offset_turn;
+        self.pos_offset_turn = pos_turn - raw_turn;
+        self.inputs.pos_turn += self.pos_offset_turn - old_offset;
+    }
+
+    fn pos_turn(&self, sensors: &Sensors) -> f64 {
+        turn_from_rad(sensors.motor_pos_rad) + self.pos_offset_turn
+    }
+
+    /// Advances the axis and its plant by `dt_s`; cyclic messages that fall due go to `out`.
+    pub fn advance(&mut self, dt_s: f64, out: &mut Vec<Frame>) {
+        let mut remaining_s = dt_s;
+        while remaining_s > 1e-12 {
+            let h_s = remaining_s.min(CONTROL_STEP_S);
+            self.control(h_s);
+            self.plant.step(h_s);
+            remaining_s -= h_s;
+            self.poll(out);
+        }
+    }
+
+    fn control(&mut self, dt_s: f64) {
+        if self.state != AxisState::ClosedLoopControl || self.rebooting_until_s.is_some() {
+            self.torque_target_nm = 0.0;
+            self.plant.set_current_command_a(0.0);
+            return;
+        }
+        let sensors = self.plant.sensors();
+        let output = self.controller.update(
+            self.control_mode,
+            &self.inputs,
+            &self.tuning,
+            self.kt_nm_per_a,
+            self.pos_turn(&sensors),
+            turn_from_rad(sensors.motor_vel_rad_s),
+            dt_s,
+        );
+        if output.overspeed {
+            self.disarm(AxisFault::Overspeed);
+            return;
+        }
+        self.torque_target_nm = output.torque_nm;
+        self.plant
+            .set_current_command_a(output.torque_nm / self.kt_nm_per_a);
+    }
+
+    fn poll(&mut self, out: &mut Vec<Frame>) {
+        let now_s = self.plant.time_s();
+        if let Some(until_s) = self.rebooting_until_s {
+            if now_s + 1e-9 < until_s {
+                return;
+            }
+            self.finish_reboot(now_s);
+        }
+        let watchdog_s = self.config.watchdog_timeout_s;
+        if watchdog_s > 0.0
+            && self.state == AxisState::ClosedLoopControl
+            && now_s - self.last_feed_s > watchdog_s
+        {
+            self.disarm(AxisFault::Watchdog);
+        }
+        let mut due = std::mem::take(&mut self.due);
+        due.clear();
+        self.cyclic.due(now_s, &mut due);
+        if !due.is_empty() {
+            let sensors = self.plant.sensors();
+            for cmd in &due {
+                if let Some(message) = self.message_for(*cmd, &sensors) {
+                    self.send(&message, out);
+                }
+            }
+        }
+        self.due = due;
+    }
+
+    fn answer(&mut self, cmd: CmdId, out: &mut Vec<Frame>) {
+        let sensors = self.plant.sensors();
+        match self.message_for(cmd, &sensors) {
+            Some(message) => self.send(&message, out),
+            None => tracing::debug!(
+                node = self.node_id,
+                ?cmd,
+                "request for a message the axis does not send"
+            ),
+        }
+    }
+
+    fn send(&mut self, message: &Message, out: &mut Vec<Frame>) {
+        match odrive::encode(self.profile, self.node_id, message) {
+            Ok(frame) => out.push(frame),
+            Err(err) => tracing::warn!(node = self.node_id, ?message, "cannot encode: {err}"),
+        }
+    }
+
+    /// The message the axis sends under `cmd` (a Get_* reply or a cyclic message).
+    fn message_for(&self, cmd: CmdId, s: &Sensors) -> Option<Message> {
+        let v06 = self.profile == Profile::Odrive;
+        let pos_turn = self.pos_turn(s);
+        let vel_turn_s = turn_from_rad(s.motor_vel_rad_s);
+        let f32_of = |x: f64| x as f32;
+        Some(match cmd {
+            CmdId::Heartbeat => Message::Heartbeat(self.heartbeat()),
+            CmdId::GetVersion => Message::Version(Version {
+                protocol_version: 2,
+                hw_version_major: 4,
+                hw_version_minor: 4,
+                hw_version_variant: 58,
+                fw_version_major: 0,
+                fw_version_minor: 6,
+                fw_version_revision: 10,
+                fw_version_unreleased: 0,
+            }),
+            CmdId::GetError if v06 => Message::Error {
+                active_errors: self.errors.v06(),
+                disarm_reason: self.disarm_reason.v06(),
+            },
+            CmdId::GetError => Message::MotorError(self.errors.v05_motor_error()),
+            CmdId::Address if v06 => Message::Address {
+                node_id: self.node_id,
+                serial_number: SERIAL_NUMBER,
+            },
+            CmdId::RxSdo if !v06 => Message::EncoderError(0),
+            CmdId::TxSdo if !v06 => Message::SensorlessError(0),
+            CmdId::GetEncoderEstimates => Message::EncoderEstimates {
+                pos_turn: f32_of(pos_turn),
+                vel_turn_s: f32_of(vel_turn_s),
+            },
+            CmdId::GetEncoderCount => {
+                let shadow = (pos_turn * self.encoder_cpr)
+                    .round()
+                    .clamp(i32::MIN.into(), i32::MAX.into()) as i32;
+                Message::EncoderCount {
+                    shadow,
+                    in_cpr: shadow.rem_euclid(self.encoder_cpr as i32),
+                }
+            }
+            CmdId::GetIq => Message::Iq {
+                setpoint_a: f32_of(s.iq_setpoint_a),
+                measured_a: f32_of(s.iq_measured_a),
+            },
+            CmdId::GetTemperature if v06 => Message::Temperature {
+                fet_c: f32_of(s.fet_temperature_c),
+                motor_c: f32_of(s.motor_temperature_c),
+            },
+            CmdId::GetTemperature => Message::SensorlessEstimates {
+                pos_turn: f32_of(pos_turn),
+                vel_turn_s: f32_of(vel_turn_s),
+            },
+            CmdId::GetBusVoltageCurrent => Message::BusVoltageCurrent {
+                voltage_v: f32_of(s.bus_voltage_v),
+                current_a: f32_of(s.bus_current_a),
+            },
+            CmdId::GetTorques if v06 => Message::Torques {
+                target_nm: f32_of(self.torque_target_nm),
+                estimate_nm: f32_of(self.kt_nm_per_a * s.iq_measured_a),
+            },
+            CmdId::GetPowers if v06 => Message::Powers {
+                electrical_w: f32_of(s.bus_voltage_v * s.bus_current_a),
+                mechanical_w: f32_of(self.kt_nm_per_a * s.iq_measured_a * s.motor_vel_rad_s),
+            },
+            CmdId::GetPowers => Message::ControllerError(self.errors.v05_controller_error()),
+            _ => return None,
+        })
+    }
+
+    fn heartbeat(&self) -> Heartbeat {
+        let mut heartbeat = Heartbeat::new(self.state);
+        heartbeat.axis_error = self.errors.axis_error(self.profile);
+        heartbeat.trajectory_done = true;
+        match self.profile {
+            Profile::Odrive => heartbeat.procedure_result = self.procedure_result,
+            Profile::OdriveV3 => {
+                heartbeat.motor_error_flag = self.errors.v05_motor_error() != 0;
+                heartbeat.controller_error_flag = self.errors.v05_controller_error() != 0;
+            }
+        }
+        heartbeat
+    }
+}
+
+/// The node id a standard CANSimple id addresses.
+fn addressed_node(frame: &Frame) -> Option<u8> {
+    match frame.id() {
+        canjoint_protocol::CanId::Standard(raw) => Some((raw >> 5) as u8),
+        canjoint_protocol::CanId::Extended(_) => None,
+    }
+}

@@ -1,0 +1,411 @@
+//! The emulated drive's settings (`[node]` of the sim-node TOML file) and the combined file
+//! (`[plant]` = [`PlantConfig`], `[node]` = [`NodeConfig`]).
+//!
+//! ```toml
+//! [plant.joint]
+//! payload_kg = 1.0
+//!
+//! [node]
+//! watchdog_timeout_s = 0.2      # 0 = off (the firmware's default)
+//! reboot_delay_s = 0.2
+//!
+//! [node.cyclic]                 # periods in s, 0 = off; absent = the profile's sim default
+//! heartbeat_s = 0.1
+//! encoder_s = 0.001
+//!
+//! [node.controller]             # ODrive units: turns, turn/s, motor-side N·m
+//! vel_limit_turn_s = 50.0
+//!
+//! [node.mit]
+//! preset = "ak80-6-v2"
+//! torque_limit_nm = 100.0
+//! ```
+//!
+//! Sim defaults of the cyclic messages (they differ from the firmware's on purpose, so that a
+//! 1 kHz loop gets feedback every cycle over socketcand, where there are no remote frames):
+//!
+//! | message | `odrive` (fw 0.6) | `odrive-v3` (fw 0.5) |
+//! |---|---|---|
+//! | heartbeat | 100 ms | 100 ms |
+//! | encoder estimates, Iq | 1 ms | 1 ms (firmware: encoder 10 ms, Iq off) |
+//! | torques | 1 ms | — (0x1C is Get_ADC_Voltage) |
+//! | temperature, bus voltage/current | 100 ms | off (0x15 is sensorless estimates) |
+//! | error | off | — |
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use canjoint_protocol::mit::{MitRanges, ReplyVariant};
+use canjoint_protocol::odrive::Profile;
+
+use crate::plant::{ConfigError, PlantConfig};
+
+/// A sim-node configuration that cannot be used; the message names the key and the value.
+#[derive(Debug, thiserror::Error)]
+pub enum SimConfigError {
+    /// A node setting out of range; `key` is its TOML path, e.g. `node.cyclic.heartbeat_s`.
+    #[error("invalid {key} = {value}: {reason}")]
+    Invalid {
+        key: String,
+        value: String,
+        reason: String,
+    },
+    /// The plant section is invalid.
+    #[error(transparent)]
+    Plant(#[from] ConfigError),
+    /// The TOML text is malformed or has an unknown key.
+    #[error("cannot parse sim-node configuration {origin}: {source}")]
+    Parse {
+        origin: String,
+        source: Box<toml::de::Error>,
+    },
+    /// The file cannot be read.
+    #[error("cannot read sim-node configuration {path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+}
+
+fn invalid(key: &str, value: impl ToString, reason: &str) -> SimConfigError {
+    SimConfigError::Invalid {
+        key: key.to_owned(),
+        value: value.to_string(),
+        reason: reason.to_owned(),
+    }
+}
+
+/// Cyclic message periods in s (0 = off); `None` takes the profile's sim default (module docs).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CyclicConfig {
+    pub heartbeat_s: Option<f64>,
+    pub encoder_s: Option<f64>,
+    pub iq_s: Option<f64>,
+    pub torques_s: Option<f64>,
+    pub error_s: Option<f64>,
+    pub temperature_s: Option<f64>,
+    pub bus_voltage_s: Option<f64>,
+}
+
+/// Resolved cyclic periods in s; 0 = off.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CyclicPeriods {
+    pub heartbeat_s: f64,
+    pub encoder_s: f64,
+    pub iq_s: f64,
+    pub torques_s: f64,
+    pub error_s: f64,
+    pub temperature_s: f64,
+    pub bus_voltage_s: f64,
+}
+
+impl CyclicConfig {
+    /// The periods for `profile`, defaults filled in; messages `profile` lacks are off.
+    pub fn periods(&self, profile: Profile) -> CyclicPeriods {
+        let v06 = profile == Profile::Odrive;
+        let only_v06 =
+            |value: Option<f64>, default_s: f64| if v06 { value.unwrap_or(default_s) } else { 0.0 };
+        CyclicPeriods {
+            heartbeat_s: self.heartbeat_s.unwrap_or(0.1),
+            encoder_s: self.encoder_s.unwrap_or(0.001),
+            iq_s: self.iq_s.unwrap_or(0.001),
+            torques_s: only_v06(self.torques_s, 0.001),
+            error_s: only_v06(self.error_s, 0.0),
+            temperature_s: only_v06(self.temperature_s, 0.1),
+            bus_voltage_s: self.bus_voltage_s.unwrap_or(if v06 { 0.1 } else { 0.0 }),
+        }
+    }
+
+    fn validate(&self) -> Result<(), SimConfigError> {
+        let fields = [
+            ("heartbeat_s", self.heartbeat_s),
+            ("encoder_s", self.encoder_s),
+            ("iq_s", self.iq_s),
+            ("torques_s", self.torques_s),
+            ("error_s", self.error_s),
+            ("temperature_s", self.temperature_s),
+            ("bus_voltage_s", self.bus_voltage_s),
+        ];
+        for (name, value) in fields {
+            if let Some(period_s) = value {
+                non_negative(&format!("node.cyclic.{name}"), period_s)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The ODrive controller's settings, in ODrive units (motor side).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerConfig {
+    /// Position gain, (turn/s)/turn. Default 20 (ODrive's).
+    pub pos_gain_turn_s_per_turn: f64,
+    /// Velocity gain, N·m/(turn/s). Default 1/6 (ODrive's).
+    pub vel_gain_nm_s_per_turn: f64,
+    /// Velocity integrator gain, N·m/turn. Default 1/3 (ODrive's).
+    pub vel_integrator_gain_nm_per_turn: f64,
+    /// Velocity limit, turn/s (motor). Default 50 (≈ 6.3 rad/s at the link with N = 50).
+    pub vel_limit_turn_s: f64,
+    /// Overspeed error when |vel| > tolerance · vel_limit. Default 1.2 (ODrive's).
+    pub vel_limit_tolerance: f64,
+    /// Current limit, A; absent = the plant's `motor.current_max_a`.
+    pub current_limit_a: Option<f64>,
+    /// Torque mode limits the torque so that |vel| stays under vel_limit. Default true.
+    pub enable_torque_mode_vel_limit: bool,
+    /// Raise VELOCITY_LIMIT_VIOLATION (fw 0.5: CONTROLLER_FAILED/OVERSPEED) above the tolerance. Default true.
+    pub enable_overspeed_error: bool,
+}
+
+impl Default for ControllerConfig {
+    fn default() -> Self {
+        ControllerConfig {
+            pos_gain_turn_s_per_turn: 20.0,
+            vel_gain_nm_s_per_turn: 1.0 / 6.0,
+            vel_integrator_gain_nm_per_turn: 1.0 / 3.0,
+            vel_limit_turn_s: 50.0,
+            vel_limit_tolerance: 1.2,
+            current_limit_a: None,
+            enable_torque_mode_vel_limit: true,
+            enable_overspeed_error: true,
+        }
+    }
+}
+
+impl ControllerConfig {
+    fn validate(&self) -> Result<(), SimConfigError> {
+        non_negative(
+            "node.controller.pos_gain_turn_s_per_turn",
+            self.pos_gain_turn_s_per_turn,
+        )?;
+        non_negative(
+            "node.controller.vel_gain_nm_s_per_turn",
+            self.vel_gain_nm_s_per_turn,
+        )?;
+        non_negative(
+            "node.controller.vel_integrator_gain_nm_per_turn",
+            self.vel_integrator_gain_nm_per_turn,
+        )?;
+        positive("node.controller.vel_limit_turn_s", self.vel_limit_turn_s)?;
+        if !(self.vel_limit_tolerance >= 1.0 && self.vel_limit_tolerance.is_finite()) {
+            return Err(invalid(
+                "node.controller.vel_limit_tolerance",
+                self.vel_limit_tolerance,
+                "must be ≥ 1",
+            ));
+        }
+        if let Some(current_a) = self.current_limit_a {
+            positive("node.controller.current_limit_a", current_a)?;
+        }
+        Ok(())
+    }
+}
+
+/// MIT motor settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MitConfig {
+    /// Range preset of the packed fields (`canjoint_protocol::mit::MitRanges::preset`). Default `ak80-6-v2`.
+    pub preset: String,
+    /// Overrides the preset's torque range ±T, N·m (link side). Default 100: the default plant
+    /// reaches η·N·K_t·I_max = 90 N·m, beyond the AK80-6's ±12 N·m.
+    pub torque_limit_nm: Option<f64>,
+    /// Reply layout: `cubemars` (8 bytes, with temperature and error; default),
+    /// `with-temperature` (7 bytes) or `mini-cheetah` (6 bytes).
+    pub reply: String,
+    /// Without a command for this long the motor zeroes kp, kd and t_ff, s; 0 = never. Default 0.5.
+    pub command_timeout_s: f64,
+}
+
+impl MitConfig {
+    /// The field ranges: the preset, with the torque range overridden if configured.
+    pub fn ranges(&self) -> Result<MitRanges, SimConfigError> {
+        let preset = MitRanges::preset(&self.preset)
+            .map_err(|e| invalid("node.mit.preset", &self.preset, &e.to_string()))?;
+        let Some(torque_nm) = self.torque_limit_nm else {
+            return Ok(preset);
+        };
+        MitRanges::custom(
+            preset.p_max_rad,
+            preset.v_max_rad_s,
+            torque_nm as f32,
+            preset.kp_max,
+            preset.kd_max,
+        )
+        .map_err(|e| invalid("node.mit.torque_limit_nm", torque_nm, &e.to_string()))
+    }
+
+    /// The reply layout named by `reply`.
+    pub fn reply_variant(&self) -> Result<ReplyVariant, SimConfigError> {
+        match self.reply.as_str() {
+            "cubemars" => Ok(ReplyVariant::CubeMars),
+            "with-temperature" => Ok(ReplyVariant::WithTemperature),
+            "mini-cheetah" => Ok(ReplyVariant::MiniCheetah),
+            other => Err(invalid(
+                "node.mit.reply",
+                other,
+                "expected cubemars, with-temperature or mini-cheetah",
+            )),
+        }
+    }
+}
+
+impl Default for MitConfig {
+    fn default() -> Self {
+        MitConfig {
+            preset: "ak80-6-v2".into(),
+            torque_limit_nm: Some(100.0),
+            reply: "cubemars".into(),
+            command_timeout_s: 0.5,
+        }
+    }
+}
+
+/// The emulated drive's settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NodeConfig {
+    /// ODrive watchdog timeout in s; 0 = off (the firmware's default). Runs in closed loop only.
+    pub watchdog_timeout_s: f64,
+    /// Time a rebooting drive stays silent, s. Default 0.2.
+    pub reboot_delay_s: f64,
+    pub cyclic: CyclicConfig,
+    pub controller: ControllerConfig,
+    pub mit: MitConfig,
+}
+
+impl Default for NodeConfig {
+    fn default() -> Self {
+        NodeConfig {
+            watchdog_timeout_s: 0.0,
+            reboot_delay_s: 0.2,
+            cyclic: CyclicConfig::default(),
+            controller: ControllerConfig::default(),
+            mit: MitConfig::default(),
+        }
+    }
+}
+
+impl NodeConfig {
+    /// Checks every value; the error names the first offending key.
+    pub fn validate(&self) -> Result<(), SimConfigError> {
+        non_negative("node.watchdog_timeout_s", self.watchdog_timeout_s)?;
+        non_negative("node.reboot_delay_s", self.reboot_delay_s)?;
+        non_negative("node.mit.command_timeout_s", self.mit.command_timeout_s)?;
+        if let Some(torque_nm) = self.mit.torque_limit_nm {
+            positive("node.mit.torque_limit_nm", torque_nm)?;
+        }
+        self.mit.ranges()?;
+        self.mit.reply_variant()?;
+        self.cyclic.validate()?;
+        self.controller.validate()
+    }
+}
+
+fn non_negative(key: &str, value: f64) -> Result<(), SimConfigError> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(key, value, "must be a finite number ≥ 0"))
+    }
+}
+
+fn positive(key: &str, value: f64) -> Result<(), SimConfigError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(key, value, "must be a finite number > 0"))
+    }
+}
+
+/// The whole sim-node file: `[plant]` and `[node]`, both optional.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimConfig {
+    pub plant: PlantConfig,
+    pub node: NodeConfig,
+}
+
+impl SimConfig {
+    /// Parses and validates a TOML document (`origin` names it in errors).
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, SimConfigError> {
+        let config: SimConfig = toml::from_str(text).map_err(|source| SimConfigError::Parse {
+            origin: origin.to_owned(),
+            source: Box::new(source),
+        })?;
+        config.plant.validate()?;
+        config.node.validate()?;
+        Ok(config)
+    }
+
+    /// Reads, parses and validates a file.
+    pub fn load(path: &Path) -> Result<Self, SimConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| SimConfigError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::from_toml_str(&text, &path.display().to_string())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_file_gives_defaults() {
+        let config = SimConfig::from_toml_str("", "test").unwrap();
+        assert_eq!(config, SimConfig::default());
+        let periods = config.node.cyclic.periods(Profile::Odrive);
+        assert_eq!(periods.heartbeat_s, 0.1);
+        assert_eq!(periods.encoder_s, 0.001);
+        assert_eq!(periods.torques_s, 0.001);
+        let v05 = config.node.cyclic.periods(Profile::OdriveV3);
+        assert_eq!(
+            (v05.iq_s, v05.torques_s, v05.temperature_s),
+            (0.001, 0.0, 0.0)
+        );
+    }
+
+    #[test]
+    fn reads_both_sections() {
+        let text = "[plant.joint]\npayload_kg = 1.5\n[node]\nwatchdog_timeout_s = 0.2\n[node.cyclic]\nheartbeat_s = 0.05\n";
+        let config = SimConfig::from_toml_str(text, "test").unwrap();
+        assert_eq!(config.plant.joint.payload_kg, 1.5);
+        assert_eq!(config.node.watchdog_timeout_s, 0.2);
+        assert_eq!(
+            config.node.cyclic.periods(Profile::Odrive).heartbeat_s,
+            0.05
+        );
+    }
+
+    #[test]
+    fn errors_name_the_key() {
+        for (text, key) in [
+            (
+                "[node]\nwatchdog_timeout_s = -1.0\n",
+                "node.watchdog_timeout_s",
+            ),
+            ("[node.cyclic]\nencoder_s = nan\n", "node.cyclic.encoder_s"),
+            (
+                "[node.controller]\nvel_limit_turn_s = 0.0\n",
+                "node.controller.vel_limit_turn_s",
+            ),
+            (
+                "[node.controller]\nvel_limit_tolerance = 0.5\n",
+                "node.controller.vel_limit_tolerance",
+            ),
+            ("[node]\nwatchdog = 1.0\n", "watchdog"),
+            ("[plant.joint]\ngear_ratio = 0.0\n", "joint.gear_ratio"),
+            ("[node.mit]\npreset = \"ak99\"\n", "node.mit.preset"),
+            ("[node.mit]\nreply = \"long\"\n", "node.mit.reply"),
+        ] {
+            let err = SimConfig::from_toml_str(text, "test")
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains(key), "{err}");
+        }
+    }
+}

@@ -1,0 +1,331 @@
+//! The in-process CAN bus: several emulated nodes and a host, in lockstep **virtual** time (no
+//! wall clock). The gateway's `sim` bus and the tests step it; the sim-node binary's realtime
+//! runner steps it by elapsed wall time.
+//!
+//! Host frames ([`VirtualBus::send`]) reach the nodes at the current bus time (plus injected
+//! latency); node frames come out of [`VirtualBus::recv`] in order with the time they reached
+//! the host. [`VirtualBus::step`] advances every node and its plant in sub-steps of 50 µs.
+//! Faults ([`crate::faults`]) apply to frames in both directions, with the bus's seeded RNG:
+//! a run is reproducible from its seed. Frames from one sender keep their order under jitter.
+//!
+//! ```
+//! use canjoint_protocol::odrive::{self, AxisState, Body, Message, Profile};
+//! use canjoint_sim::node_config::NodeConfig;
+//! use canjoint_sim::plant::PlantConfig;
+//! use canjoint_sim::virtual_bus::VirtualBus;
+//!
+//! let mut bus = VirtualBus::new(1);
+//! bus.add_odrive(3, Profile::Odrive, PlantConfig::default(), NodeConfig::default()).unwrap();
+//! bus.send(odrive::encode(Profile::Odrive, 3, &Message::SetAxisState(AxisState::ClosedLoopControl)).unwrap());
+//! bus.step(0.25);
+//! let mut heartbeats = 0;
+//! while let Some(timed) = bus.recv() {
+//!     if let Ok(d) = odrive::decode(Profile::Odrive, &timed.frame) {
+//!         if let Body::Message(Message::Heartbeat(hb)) = d.body {
+//!             heartbeats += 1;
+//!             assert_eq!(d.node_id, 3);
+//!             assert_eq!(hb.axis_state, AxisState::ClosedLoopControl);
+//!         }
+//!     }
+//! }
+//! assert_eq!(heartbeats, 3); // at t ≈ 0, 0.1, 0.2 s
+//! ```
+
+use std::collections::VecDeque;
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use canjoint_protocol::Frame;
+use canjoint_protocol::odrive::Profile;
+
+use crate::faults::{FaultSpec, LinkFaults};
+use crate::node::{MitNode, Node, OdriveNode, mit::MitNodeError};
+use crate::node_config::{NodeConfig, SimConfigError};
+use crate::plant::{ConfigError, Plant, PlantConfig, Truth};
+
+/// Default sub-step of [`VirtualBus::step`], s (the plant's 20 kHz).
+pub const SUB_STEP_S: f64 = 50e-6;
+
+/// A frame with the bus time at which it reached the host, s.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TimedFrame {
+    pub t_s: f64,
+    pub frame: Frame,
+}
+
+/// Why a node cannot be added.
+#[derive(Debug, thiserror::Error)]
+pub enum VirtualBusError {
+    #[error("node id {0} is already on the bus")]
+    DuplicateNode(u8),
+    #[error("nodes must be added before the bus is first stepped (bus time {0} s)")]
+    AlreadyRunning(f64),
+    #[error(transparent)]
+    Config(#[from] SimConfigError),
+    #[error(transparent)]
+    Plant(#[from] ConfigError),
+    #[error(transparent)]
+    Mit(#[from] MitNodeError),
+}
+
+#[derive(Debug, Clone, Copy)]
+struct InFlight {
+    due_s: f64,
+    frame: Frame,
+}
+
+/// A timed node fault waiting for its moment.
+#[derive(Debug, Clone, Copy)]
+struct Scheduled {
+    at_s: f64,
+    spec: FaultSpec,
+}
+
+/// Nodes and host on one in-process bus, in virtual time.
+#[derive(Debug)]
+pub struct VirtualBus {
+    seed: u64,
+    now_s: f64,
+    rng: ChaCha8Rng,
+    nodes: Vec<Node>,
+    link: LinkFaults,
+    scheduled: Vec<Scheduled>,
+    silent_after_s: Option<f64>,
+    no_heartbeat: bool,
+    bus_off: bool,
+    to_nodes: VecDeque<InFlight>,
+    to_host: VecDeque<InFlight>,
+    received: VecDeque<TimedFrame>,
+    scratch: Vec<Frame>,
+}
+
+impl VirtualBus {
+    /// An empty bus at time 0; `seed` drives fault injection and the nodes' plants.
+    pub fn new(seed: u64) -> Self {
+        VirtualBus {
+            seed,
+            now_s: 0.0,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            nodes: Vec::new(),
+            link: LinkFaults::default(),
+            scheduled: Vec::new(),
+            silent_after_s: None,
+            no_heartbeat: false,
+            bus_off: false,
+            to_nodes: VecDeque::new(),
+            to_host: VecDeque::new(),
+            received: VecDeque::new(),
+            scratch: Vec::new(),
+        }
+    }
+
+    fn check_new_id(&self, id: u8) -> Result<u64, VirtualBusError> {
+        if self.now_s > 0.0 {
+            return Err(VirtualBusError::AlreadyRunning(self.now_s));
+        }
+        if self.nodes.iter().any(|n| n.id() == id) {
+            return Err(VirtualBusError::DuplicateNode(id));
+        }
+        // A distinct, reproducible plant seed per node.
+        Ok(self.seed ^ (u64::from(id) + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15))
+    }
+
+    fn push_node(&mut self, mut node: Node) {
+        if self.no_heartbeat {
+            node.stop_heartbeat();
+        }
+        self.nodes.push(node);
+    }
+
+    /// Adds an ODrive axis.
+    pub fn add_odrive(
+        &mut self,
+        node_id: u8,
+        profile: Profile,
+        plant: PlantConfig,
+        config: NodeConfig,
+    ) -> Result<(), VirtualBusError> {
+        let seed = self.check_new_id(node_id)?;
+        config.validate()?;
+        let node = OdriveNode::new(node_id, profile, plant, config, seed)?;
+        self.push_node(Node::Odrive(node));
+        Ok(())
+    }
+
+    /// Adds an MIT motor.
+    pub fn add_mit(
+        &mut self,
+        motor_id: u8,
+        plant: PlantConfig,
+        config: NodeConfig,
+    ) -> Result<(), VirtualBusError> {
+        let seed = self.check_new_id(motor_id)?;
+        config.validate()?;
+        let node = MitNode::new(motor_id, plant, &config, seed)?;
+        self.push_node(Node::Mit(node));
+        Ok(())
+    }
+
+    /// Puts a fault into force. Link faults act from now on; node faults at their time
+    /// (`silent-after`, `reboot-at`, `drive-error`, `bus-off` are bus times); `no-heartbeat` at once.
+    pub fn inject(&mut self, spec: FaultSpec) {
+        if self.link.apply_spec(spec) {
+            return;
+        }
+        match spec {
+            FaultSpec::NoHeartbeat => {
+                self.no_heartbeat = true;
+                self.nodes.iter_mut().for_each(Node::stop_heartbeat);
+            }
+            FaultSpec::SilentAfter { t_s } => self.silent_after_s = Some(t_s),
+            FaultSpec::RebootAt { t_s: at_s }
+            | FaultSpec::DriveError { at_s, .. }
+            | FaultSpec::BusOff { at_s } => {
+                self.scheduled.push(Scheduled { at_s, spec });
+            }
+            _ => {}
+        }
+    }
+
+    /// Bus time, s.
+    pub fn now_s(&self) -> f64 {
+        self.now_s
+    }
+
+    /// True once a bus-off fault has struck: no frame moves any more.
+    pub fn bus_off(&self) -> bool {
+        self.bus_off
+    }
+
+    /// The ids of the nodes, in the order they were added.
+    pub fn node_ids(&self) -> Vec<u8> {
+        self.nodes.iter().map(Node::id).collect()
+    }
+
+    /// A node by id.
+    pub fn node(&self, id: u8) -> Option<&Node> {
+        self.nodes.iter().find(|n| n.id() == id)
+    }
+
+    /// Ground truth of a node's plant.
+    pub fn truth(&self, id: u8) -> Option<Truth> {
+        self.node(id).map(|n| n.plant().truth())
+    }
+
+    /// A node's plant, to set payload or external torque.
+    pub fn plant_mut(&mut self, id: u8) -> Option<&mut Plant> {
+        self.nodes
+            .iter_mut()
+            .find(|n| n.id() == id)
+            .map(Node::plant_mut)
+    }
+
+    fn silent(&self) -> bool {
+        self.bus_off || self.silent_after_s.is_some_and(|t_s| self.now_s >= t_s)
+    }
+
+    /// Sends a frame from the host; it reaches the nodes at the current time plus injected
+    /// latency. Lost while the bus is off or the nodes are silent.
+    pub fn send(&mut self, frame: Frame) {
+        if self.bus_off {
+            return;
+        }
+        if let Some((frame, latency_s)) = self.link.transmit(frame, &mut self.rng) {
+            enqueue(&mut self.to_nodes, self.now_s + latency_s, frame);
+        }
+    }
+
+    /// The next frame that reached the host, in order.
+    pub fn recv(&mut self) -> Option<TimedFrame> {
+        self.received.pop_front()
+    }
+
+    /// Advances every node and its plant by `dt_s` in sub-steps of at most [`SUB_STEP_S`].
+    pub fn step(&mut self, dt_s: f64) {
+        let end_s = self.now_s + dt_s.max(0.0);
+        while self.now_s < end_s - 1e-12 {
+            let h_s = SUB_STEP_S.min(end_s - self.now_s);
+            self.fire_scheduled();
+            self.deliver_to_nodes();
+            let mut out = std::mem::take(&mut self.scratch);
+            for node in &mut self.nodes {
+                node.advance(h_s, &mut out);
+            }
+            self.now_s += h_s;
+            self.transmit_from_nodes(&mut out);
+            self.scratch = out;
+            while self
+                .to_host
+                .front()
+                .is_some_and(|f| f.due_s <= self.now_s + 1e-12)
+            {
+                let InFlight { due_s, frame } = self.to_host.pop_front().expect("front exists");
+                self.received.push_back(TimedFrame { t_s: due_s, frame });
+            }
+        }
+    }
+
+    fn fire_scheduled(&mut self) {
+        let now_s = self.now_s;
+        let (due, rest): (Vec<_>, Vec<_>) =
+            self.scheduled.iter().partition(|s| s.at_s <= now_s + 1e-12);
+        if due.is_empty() {
+            return;
+        }
+        self.scheduled = rest;
+        for Scheduled { spec, .. } in due {
+            match spec {
+                FaultSpec::RebootAt { .. } => self.nodes.iter_mut().for_each(Node::reboot),
+                FaultSpec::DriveError { kind, .. } => self
+                    .nodes
+                    .iter_mut()
+                    .for_each(|n| n.raise_drive_error(kind)),
+                FaultSpec::BusOff { .. } => {
+                    tracing::warn!(t_s = now_s, "bus-off");
+                    self.bus_off = true;
+                    self.to_nodes.clear();
+                    self.to_host.clear();
+                }
+                _ => {}
+            }
+        }
+    }
+
+    fn deliver_to_nodes(&mut self) {
+        let mut replies = std::mem::take(&mut self.scratch);
+        while self
+            .to_nodes
+            .front()
+            .is_some_and(|f| f.due_s <= self.now_s + 1e-12)
+        {
+            let InFlight { frame, .. } = self.to_nodes.pop_front().expect("front exists");
+            if self.silent() {
+                continue;
+            }
+            for node in &mut self.nodes {
+                node.handle_frame(&frame, self.now_s, &mut replies);
+            }
+        }
+        self.transmit_from_nodes(&mut replies);
+        self.scratch = replies;
+    }
+
+    fn transmit_from_nodes(&mut self, frames: &mut Vec<Frame>) {
+        let silent = self.silent();
+        for frame in frames.drain(..) {
+            if silent {
+                continue;
+            }
+            if let Some((frame, latency_s)) = self.link.transmit(frame, &mut self.rng) {
+                enqueue(&mut self.to_host, self.now_s + latency_s, frame);
+            }
+        }
+    }
+}
+
+/// Queues a frame, never before the frame queued ahead of it (CAN keeps a sender's order).
+fn enqueue(queue: &mut VecDeque<InFlight>, due_s: f64, frame: Frame) {
+    let due_s = queue.back().map_or(due_s, |last| due_s.max(last.due_s));
+    queue.push_back(InFlight { due_s, frame });
+}
