@@ -1,0 +1,102 @@
+//! Parsing of the `--bus` value.
+
+use std::fmt;
+use std::str::FromStr;
+
+use super::BusError;
+
+/// Which transport `--bus` names.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum BusSpec {
+    /// The embedded simulated joint, in-process, in virtual time.
+    Sim,
+    /// A SocketCAN interface such as `can0` or `vcan0`.
+    SocketCan { interface: String },
+    /// A socketcand server in raw mode: `socketcand://HOST:PORT/CHANNEL`.
+    Socketcand { host: String, port: u16, channel: String },
+}
+
+/// Linux interface names are at most 15 bytes (IFNAMSIZ − 1).
+const IFNAME_MAX: usize = 15;
+
+fn valid_ifname(name: &str) -> bool {
+    !name.is_empty()
+        && name.len() <= IFNAME_MAX
+        && name.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-' || b == b'.')
+}
+
+impl FromStr for BusSpec {
+    type Err = BusError;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        if s == "sim" {
+            return Ok(BusSpec::Sim);
+        }
+        if let Some(rest) = s.strip_prefix("socketcand://") {
+            let bad = |why: &str| {
+                BusError::Invalid(format!(
+                    "--bus `{s}`: {why}; expected socketcand://HOST:PORT/CHANNEL, e.g. socketcand://127.0.0.1:29536/vcan0"
+                ))
+            };
+            let (addr, channel) = rest.split_once('/').ok_or_else(|| bad("no /CHANNEL"))?;
+            let (host, port) = addr.rsplit_once(':').ok_or_else(|| bad("no :PORT"))?;
+            let port: u16 = port.parse().map_err(|_| bad(&format!("port `{port}` is not a number in 1..=65535")))?;
+            if port == 0 {
+                return Err(bad("port 0"));
+            }
+            if host.is_empty() {
+                return Err(bad("empty host"));
+            }
+            if !valid_ifname(channel) {
+                return Err(bad(&format!("channel `{channel}` is not an interface name")));
+            }
+            return Ok(BusSpec::Socketcand { host: host.to_owned(), port, channel: channel.to_owned() });
+        }
+        if valid_ifname(s) {
+            return Ok(BusSpec::SocketCan { interface: s.to_owned() });
+        }
+        Err(BusError::Invalid(format!(
+            "--bus `{s}` is neither `sim`, a SocketCAN interface name (can0, vcan0) nor socketcand://HOST:PORT/CHANNEL"
+        )))
+    }
+}
+
+impl fmt::Display for BusSpec {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            BusSpec::Sim => f.write_str("sim"),
+            BusSpec::SocketCan { interface } => f.write_str(interface),
+            BusSpec::Socketcand { host, port, channel } => write!(f, "socketcand://{host}:{port}/{channel}"),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_each_form() {
+        assert_eq!("sim".parse::<BusSpec>().unwrap(), BusSpec::Sim);
+        assert_eq!("vcan0".parse::<BusSpec>().unwrap(), BusSpec::SocketCan { interface: "vcan0".into() });
+        assert_eq!(
+            "socketcand://127.0.0.1:29536/vcan0".parse::<BusSpec>().unwrap(),
+            BusSpec::Socketcand { host: "127.0.0.1".into(), port: 29536, channel: "vcan0".into() }
+        );
+    }
+
+    #[test]
+    fn rejects_bad_values_naming_them() {
+        for bad in ["socketcand://127.0.0.1/vcan0", "socketcand://127.0.0.1:99999/vcan0", "socketcand://h:1/", "a b", ""] {
+            let err = bad.parse::<BusSpec>().unwrap_err().to_string();
+            assert!(err.contains(bad) || bad.is_empty(), "{bad}: {err}");
+        }
+    }
+
+    #[test]
+    fn display_round_trips() {
+        for s in ["sim", "can0", "socketcand://localhost:29536/can1"] {
+            assert_eq!(s.parse::<BusSpec>().unwrap().to_string(), s);
+        }
+    }
+}

@@ -1,0 +1,157 @@
+//! MIT-mode session (CubeMars AK, T-Motor, Damiao, MyActuator).
+//!
+//! Start-up enters motor mode (and zeroes the position when asked). A MIT motor answers each
+//! command with one state reply and streams nothing, so its feedback is always polled: each
+//! cycle re-sends the previous command as the state request, then sends the new command
+//! computed from that reply. Feedback-to-command latency stays short, at the cost of two
+//! commands per cycle. Positions and torques are the motor's output side, i.e. the link.
+//! The stop sends a zero command (kp = kd = t_ff = 0) and exits motor mode.
+
+use canjoint_protocol::mit::{self, MitCommand, MitRanges};
+use canjoint_protocol::{Frame, ProtocolError};
+
+use super::sequence::{Step, Wait};
+use super::{DriveCommand, DriveSession, Fault, JointFeedback};
+use crate::bus::TimedFrame;
+
+/// Settings of a MIT session.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MitSessionConfig {
+    /// Motor id (the standard CAN id of its commands).
+    pub motor_id: u8,
+    /// The motor's wire ranges.
+    pub ranges: MitRanges,
+    /// Position and velocity gains used for [`DriveCommand::Position`] (kp N·m/rad, kd N·m·s/rad).
+    pub position_gains: (f32, f32),
+    /// Send the zero-position frame after entering motor mode.
+    pub zero_on_start: bool,
+    /// Reply silence that counts as a lost motor, in s.
+    pub reply_timeout_s: f64,
+}
+
+/// Sans-IO MIT session state.
+#[derive(Debug, Clone)]
+pub struct MitSession {
+    config: MitSessionConfig,
+    last_command: MitCommand,
+    last_reply_s: Option<f64>,
+}
+
+const ZERO_COMMAND: MitCommand = MitCommand { pos_rad: 0.0, vel_rad_s: 0.0, kp: 0.0, kd: 0.0, torque_ff_nm: 0.0 };
+
+impl MitSession {
+    /// A session that has heard nothing yet; fails for an id that is not a standard CAN id.
+    pub fn new(config: MitSessionConfig) -> Result<Self, ProtocolError> {
+        mit::enter(config.motor_id)?;
+        Ok(MitSession { config, last_command: ZERO_COMMAND, last_reply_s: None })
+    }
+
+    fn encode(&self, command: &MitCommand) -> Result<Frame, ProtocolError> {
+        mit::encode_command(self.config.motor_id, command, &self.config.ranges)
+    }
+}
+
+impl DriveSession for MitSession {
+    fn node_id(&self) -> u8 {
+        self.config.motor_id
+    }
+
+    fn startup_plan(&self) -> Vec<Step> {
+        let id = self.config.motor_id;
+        let checked = "the motor id was checked in new()";
+        let mut plan = vec![Step {
+            name: "enter motor mode",
+            frames: vec![mit::enter(id).expect(checked)],
+            wait: Wait::Alive { timeout_s: 0.5 },
+        }];
+        if self.config.zero_on_start {
+            plan.push(Step {
+                name: "zero position",
+                frames: vec![mit::zero(id).expect(checked)],
+                wait: Wait::Pause { duration_s: 0.01 },
+            });
+        }
+        plan
+    }
+
+    fn on_frame(&mut self, frame: &TimedFrame) -> Result<Option<JointFeedback>, Fault> {
+        if frame.frame.payload().first() != Some(&self.config.motor_id) || frame.frame.dlc() < 6 {
+            return Ok(None);
+        }
+        let Ok(reply) = mit::decode_reply(&frame.frame, &self.config.ranges) else {
+            return Ok(None);
+        };
+        self.last_reply_s = Some(frame.t_s);
+        if let Some(code) = reply.error.filter(|&c| c != 0) {
+            return Err(Fault::DriveError {
+                node_id: self.config.motor_id,
+                errors: format!("MIT error code {code}"),
+                state: "motor mode".to_owned(),
+            });
+        }
+        Ok(Some(JointFeedback {
+            t_s: frame.t_s,
+            q_rad: f64::from(reply.pos_rad),
+            qd_rad_s: f64::from(reply.vel_rad_s),
+            iq_measured_a: None,
+            tau_m_nm: f64::from(reply.torque_nm),
+        }))
+    }
+
+    fn check(&self, now_s: f64) -> Result<(), Fault> {
+        match self.last_reply_s {
+            Some(t) if now_s - t > self.config.reply_timeout_s => Err(Fault::NodeSilent {
+                node_id: self.config.motor_id,
+                what: "reply",
+                silent_for_ms: (now_s - t) * 1e3,
+                limit_ms: self.config.reply_timeout_s * 1e3,
+            }),
+            _ => Ok(()),
+        }
+    }
+
+    fn needs_polling(&self) -> bool {
+        true
+    }
+
+    fn poll_frames(&self, out: &mut Vec<Frame>) {
+        if let Ok(frame) = self.encode(&self.last_command) {
+            out.push(frame);
+        }
+    }
+
+    fn command_frame(&mut self, command: &DriveCommand) -> Result<Frame, Fault> {
+        let (kp, kd) = self.config.position_gains;
+        let next = match *command {
+            DriveCommand::Torque { torque_nm } => MitCommand { torque_ff_nm: torque_nm as f32, ..ZERO_COMMAND },
+            DriveCommand::Position { q_rad, qd_rad_s, torque_ff_nm } => MitCommand {
+                pos_rad: q_rad as f32,
+                vel_rad_s: qd_rad_s as f32,
+                kp,
+                kd,
+                torque_ff_nm: torque_ff_nm as f32,
+            },
+        };
+        let frame = self.encode(&next).map_err(|e| Fault::CommandRejected { reason: e.to_string() })?;
+        self.last_command = next;
+        Ok(frame)
+    }
+
+    fn stop_frames(&self) -> Vec<Frame> {
+        let id = self.config.motor_id;
+        let checked = "the motor id was checked in new()";
+        vec![self.encode(&ZERO_COMMAND).expect(checked), mit::exit(id).expect(checked)]
+    }
+
+    fn is_ready(&self) -> bool {
+        self.last_reply_s.is_some()
+    }
+
+    fn not_ready_reason(&self) -> String {
+        "no reply to the enter-motor-mode frame".to_owned()
+    }
+
+    fn accepts(&self, frame: &Frame) -> bool {
+        frame.payload().first() == Some(&self.config.motor_id) && frame.dlc() >= 6
+    }
+}
