@@ -13,7 +13,11 @@ pub trait RigidBodyModel<const N: usize> {
     fn mass_matrix(&self, q_rad: &SVector<f64, N>) -> SMatrix<f64, N, N>;
 
     /// Coriolis/centrifugal matrix `C(q, q̇)` in the Christoffel form, so `Ṁ − 2C` is skew-symmetric.
-    fn coriolis_matrix(&self, q_rad: &SVector<f64, N>, qd_rad_s: &SVector<f64, N>) -> SMatrix<f64, N, N>;
+    fn coriolis_matrix(
+        &self,
+        q_rad: &SVector<f64, N>,
+        qd_rad_s: &SVector<f64, N>,
+    ) -> SMatrix<f64, N, N>;
 
     /// Gravity torque `g(q)` in N·m.
     fn gravity_nm(&self, q_rad: &SVector<f64, N>) -> SVector<f64, N>;
@@ -22,7 +26,11 @@ pub trait RigidBodyModel<const N: usize> {
     fn rotor_inertia(&self) -> SVector<f64, N>;
 
     /// `C(q, q̇)ᵀ·q̇` in N·m: the term the total-momentum observer needs.
-    fn coriolis_transpose_qd_nm(&self, q_rad: &SVector<f64, N>, qd_rad_s: &SVector<f64, N>) -> SVector<f64, N> {
+    fn coriolis_transpose_qd_nm(
+        &self,
+        q_rad: &SVector<f64, N>,
+        qd_rad_s: &SVector<f64, N>,
+    ) -> SVector<f64, N> {
         self.coriolis_matrix(q_rad, qd_rad_s).transpose() * qd_rad_s
     }
 
@@ -31,3 +39,9 @@ pub trait RigidBodyModel<const N: usize> {
         self.mass_matrix(q_rad) + SMatrix::from_diagonal(&self.rotor_inertia())
     }
 }
+
+mod planar2;
+mod single_joint;
+
+pub use planar2::Planar2;
+pub use single_joint::SingleJoint;

@@ -1,0 +1,118 @@
+//! Friction laws the plant contains (and the observer must not know).
+//!
+//! Both are evaluated at the *end-of-sub-step* velocity, so the integrator can treat them
+//! implicitly (see [`super::implicit`]): neither the steep `tanh(v/ε)` nor the stiff bristle
+//! terms `σ₀z` and `σ₁ż` can make the sub-step chatter.
+
+use super::config::{LinkFrictionConfig, LuGreConfig};
+
+/// Motor-side LuGre friction with its bristle state `z` (rad, link side).
+#[derive(Debug, Clone)]
+pub struct LuGre {
+    params: LuGreConfig,
+    z_rad: f64,
+}
+
+/// The LuGre force for a candidate velocity held over one sub-step, and the bristle state it leads to.
+#[derive(Debug, Clone, Copy)]
+pub struct LuGreStep {
+    pub force_nm: f64,
+    pub z_next_rad: f64,
+}
+
+impl LuGre {
+    pub fn new(params: LuGreConfig) -> Self {
+        LuGre { params, z_rad: 0.0 }
+    }
+
+    /// Sets the bristle deflection (e.g. 0 when the joint is placed somewhere).
+    pub fn set_z_rad(&mut self, z_rad: f64) {
+        self.z_rad = z_rad;
+    }
+
+    /// `s(v) = F_c + (F_s − F_c)·e^{−(v/v_s)²}`, N·m.
+    fn stribeck_nm(&self, v_rad_s: f64) -> f64 {
+        let p = &self.params;
+        let r = v_rad_s / p.stribeck_velocity_rad_s;
+        p.coulomb_nm + (p.stiction_nm - p.coulomb_nm) * (-r * r).exp()
+    }
+
+    /// Exact bristle update for `v` held over `h`: `z⁺ = z_ss + (z − z_ss)·e^{−σ₀|v|h/s(v)}`,
+    /// `z_ss = sgn(v)·s(v)/σ₀`; force `σ₀z⁺ + σ₁(z⁺ − z)/h + σ₂v` (ż as the sub-step's mean rate).
+    pub fn evaluate(&self, v_rad_s: f64, h_s: f64) -> LuGreStep {
+        let p = &self.params;
+        let sigma0 = p.bristle_stiffness_nm_per_rad;
+        let viscous_nm = p.viscous_nm_s_per_rad * v_rad_s;
+        if sigma0 == 0.0 {
+            return LuGreStep {
+                force_nm: viscous_nm,
+                z_next_rad: 0.0,
+            };
+        }
+        let s_nm = self.stribeck_nm(v_rad_s);
+        let z_ss = v_rad_s.signum() * s_nm / sigma0;
+        let decay = (-sigma0 * v_rad_s.abs() * h_s / s_nm).exp();
+        let z_next_rad = z_ss + (self.z_rad - z_ss) * decay;
+        let z_dot = (z_next_rad - self.z_rad) / h_s;
+        LuGreStep {
+            force_nm: sigma0 * z_next_rad + p.bristle_damping_nm_s_per_rad * z_dot + viscous_nm,
+            z_next_rad,
+        }
+    }
+
+    /// Accepts a sub-step evaluated with [`LuGre::evaluate`].
+    pub fn commit(&mut self, step: LuGreStep) {
+        self.z_rad = step.z_next_rad;
+    }
+}
+
+/// Link-side Stribeck + Coulomb + viscous friction with load and temperature dependence.
+#[derive(Debug, Clone)]
+pub struct LinkFriction {
+    params: LinkFrictionConfig,
+    coulomb_nm: f64,
+    stiction_nm: f64,
+    viscous_nm_s_per_rad: f64,
+}
+
+impl LinkFriction {
+    /// Friction for a load torque `τ_load` (N·m) and a temperature rise over ambient (K).
+    pub fn new(params: LinkFrictionConfig, load_nm: f64, temperature_rise_k: f64) -> Self {
+        let mut f = LinkFriction {
+            params,
+            coulomb_nm: 0.0,
+            stiction_nm: 0.0,
+            viscous_nm_s_per_rad: 0.0,
+        };
+        f.set_load_nm(load_nm);
+        f.set_temperature_rise_k(temperature_rise_k);
+        f
+    }
+
+    /// `F_c = F_c0 + μ_l·|τ_load|`, `F_s = F_s0 + μ_l·|τ_load|`.
+    pub fn set_load_nm(&mut self, load_nm: f64) {
+        let extra_nm = self.params.load_coefficient * load_nm.abs();
+        self.coulomb_nm = self.params.coulomb_nm + extra_nm;
+        self.stiction_nm = self.params.stiction_nm + extra_nm;
+    }
+
+    /// `F_v = F_v0·max(0, 1 + α·ΔT)`.
+    pub fn set_temperature_rise_k(&mut self, temperature_rise_k: f64) {
+        let scale =
+            (1.0 + self.params.viscous_temperature_coefficient_per_k * temperature_rise_k).max(0.0);
+        self.viscous_nm_s_per_rad = self.params.viscous_nm_s_per_rad * scale;
+    }
+
+    /// Friction torque at velocity `v`, N·m.
+    pub fn torque_nm(&self, v_rad_s: f64) -> f64 {
+        let p = &self.params;
+        let r = v_rad_s.abs() / p.stribeck_velocity_rad_s;
+        let stribeck = if p.stribeck_exponent == 2.0 {
+            r * r
+        } else {
+            r.powf(p.stribeck_exponent)
+        };
+        let level_nm = self.coulomb_nm + (self.stiction_nm - self.coulomb_nm) * (-stribeck).exp();
+        level_nm * (v_rad_s / p.tanh_velocity_rad_s).tanh() + self.viscous_nm_s_per_rad * v_rad_s
+    }
+}

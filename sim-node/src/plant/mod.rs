@@ -1,0 +1,40 @@
+//! The physical plant behind the emulated drive: motor, current loop, gear, link, payload,
+//! motor-side LuGre and link-side Stribeck friction, encoders, velocity PLL, current noise and
+//! temperatures (design.md §2). Sans-IO: the caller steps it with explicit time.
+//!
+//! [`Plant`] is the single joint the sim-node serves (rigid, or elastic with a second encoder);
+//! [`Planar2Plant`] is the 2-DOF arm of the paper's simulation section, in-process only.
+//! Parameters are described on [`PlantConfig`] and in `sim-node/plant.example.toml`.
+//!
+//! ```
+//! use canjoint_sim::plant::{Plant, PlantConfig};
+//!
+//! let mut plant = Plant::new(PlantConfig::default(), 7).unwrap();
+//! plant.set_current_command_a(2.0); // 9 N·m at the link, well above the 3.5 N·m stiction
+//! for _ in 0..100 {
+//!     plant.step(0.001);
+//! }
+//! let truth = plant.truth();
+//! assert!((plant.time_s() - 0.1).abs() < 1e-12);
+//! assert!(truth.qd_rad_s > 0.5);
+//! assert!(truth.tau_f_total_nm > 2.0);
+//! ```
+
+mod clock;
+mod config;
+mod drive;
+mod friction;
+mod implicit;
+mod joint;
+mod planar2;
+mod signals;
+mod thermal;
+
+pub use clock::SubStepClock;
+pub use config::{
+    ConfigError, ElasticConfig, FrictionConfig, IntegrationConfig, JointConfig, LinkFrictionConfig,
+    LuGreConfig, MotorConfig, PlantConfig, STANDARD_GRAVITY_M_S2, SensorsConfig, ThermalConfig,
+};
+pub use joint::Plant;
+pub use planar2::{Planar2Config, Planar2JointConfig, Planar2Plant, Planar2Sensors, Planar2Truth};
+pub use signals::{Sensors, Truth};

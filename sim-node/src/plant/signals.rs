@@ -1,0 +1,77 @@
+//! What a drive measures ([`Sensors`]) and what really happened ([`Truth`], for scoring).
+
+use std::io::{self, Write};
+
+use serde::Serialize;
+
+/// The drive's measurements, sampled at the last sub-step.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Sensors {
+    /// Plant time, s.
+    pub t_s: f64,
+    /// Motor-shaft angle, rad, multi-turn, quantised to `sensors.encoder_bits` per motor turn.
+    pub motor_pos_rad: f64,
+    /// Motor-shaft velocity from the drive's PLL on the quantised angle, rad/s.
+    pub motor_vel_rad_s: f64,
+    /// Link angle, rad: the link encoder (elastic joint) or, rigid, the motor encoder's reading / N.
+    pub link_pos_rad: f64,
+    /// Link velocity, rad/s: PLL on the link encoder (elastic) or motor PLL / N (rigid).
+    pub link_vel_rad_s: f64,
+    /// Measured q-axis current (true current + Gaussian noise drawn once per `step` call), A.
+    pub iq_measured_a: f64,
+    /// Current setpoint after the ±I_max clamp, A.
+    pub iq_setpoint_a: f64,
+    pub motor_temperature_c: f64,
+    pub fet_temperature_c: f64,
+    pub bus_voltage_v: f64,
+    /// DC bus current (mechanical + copper + FET power over bus voltage; negative when regenerating), A.
+    pub bus_current_a: f64,
+}
+
+/// Ground truth, link side, at the last sub-step.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Truth {
+    pub t_s: f64,
+    /// Link angle `q`, rad.
+    pub q_rad: f64,
+    pub qd_rad_s: f64,
+    /// Motor angle reflected to the link `θ = θ_motor/N`, rad (equals `q` for a rigid joint).
+    pub theta_rad: f64,
+    pub theta_dot_rad_s: f64,
+    /// True q-axis current, A.
+    pub iq_a: f64,
+    /// Motor torque at the link `η·N·K_t·i_q`, N·m.
+    pub tau_m_nm: f64,
+    /// Motor-side (LuGre) friction at the link, N·m.
+    pub tau_f_motor_nm: f64,
+    /// Link-side friction, N·m.
+    pub tau_f_link_nm: f64,
+    /// `τ_f = τ_fm + τ_fl`: what the total-momentum observer estimates, N·m.
+    pub tau_f_total_nm: f64,
+    pub payload_kg: f64,
+    /// External disturbance torque at the link, N·m.
+    pub tau_external_nm: f64,
+}
+
+impl Truth {
+    /// Header of the `--truth FILE.csv` table (no line end); [`Truth::write_csv_row`] writes its rows.
+    pub const CSV_HEADER: &'static str = "t_s,q_rad,qd_rad_s,theta_dot_rad_s,iq_a,tau_m_nm,tau_f_motor_nm,tau_f_link_nm,tau_f_total_nm,payload_kg";
+
+    /// Writes one row matching [`Truth::CSV_HEADER`], ending in `\n` (shortest round-trip floats).
+    pub fn write_csv_row(&self, out: &mut impl Write) -> io::Result<()> {
+        writeln!(
+            out,
+            "{},{},{},{},{},{},{},{},{},{}",
+            self.t_s,
+            self.q_rad,
+            self.qd_rad_s,
+            self.theta_dot_rad_s,
+            self.iq_a,
+            self.tau_m_nm,
+            self.tau_f_motor_nm,
+            self.tau_f_link_nm,
+            self.tau_f_total_nm,
+            self.payload_kg
+        )
+    }
+}
