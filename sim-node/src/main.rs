@@ -1,1 +1,192 @@
-fn main() {}
+//! `sim-node`: emulated joint drivers (ODrive fw 0.6 / fw 0.5 or MIT) with their plants, served
+//! on a socketcand raw-mode TCP port (default 127.0.0.1:29536) or a SocketCAN interface,
+//! in real time, until Ctrl-C / SIGTERM or `--duration`.
+//!
+//! With `--listen`, the first line on stdout is `listening ADDR:PORT` (port 0 picks a free one).
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::{Context, bail};
+use canjoint_sim::attach::realtime::{Runner, TruthSink};
+use canjoint_sim::attach::{BusLink, socketcan, socketcand};
+use canjoint_sim::faults::FaultSpec;
+use canjoint_sim::node::NodeProtocol;
+use canjoint_sim::node_config::SimConfig;
+use canjoint_sim::virtual_bus::VirtualBus;
+use clap::Parser;
+use tracing_subscriber::EnvFilter;
+
+/// Emulated ODrive / MIT joint drivers with a physical plant, on socketcand TCP or SocketCAN.
+#[derive(Debug, Parser)]
+#[command(name = "sim-node", version)]
+struct Args {
+    /// SocketCAN interface to serve on (e.g. vcan0).
+    #[arg(long, value_name = "IFACE", conflicts_with = "listen")]
+    bus: Option<String>,
+    /// socketcand raw-mode TCP address to listen on [default: 127.0.0.1:29536].
+    #[arg(long, value_name = "ADDR:PORT")]
+    listen: Option<SocketAddr>,
+    /// Protocol: odrive (fw 0.6), odrive-v3 (fw 0.5) or mit.
+    #[arg(long, default_value = "odrive")]
+    protocol: NodeProtocol,
+    /// Node (MIT: motor) id; repeat or give a comma list for several nodes [default: 0, MIT 1].
+    #[arg(long, value_name = "N", value_delimiter = ',')]
+    node: Vec<u8>,
+    /// TOML file with [plant] and [node] sections.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Payload mass, kg (overrides plant.joint.payload_kg).
+    #[arg(long, value_name = "KG")]
+    payload: Option<f64>,
+    /// Seed of the plants' noise and of fault injection.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Write the ground truth every 1 ms to this CSV file.
+    #[arg(long, value_name = "FILE.csv")]
+    truth: Option<PathBuf>,
+    /// Inject a fault, e.g. drop=0.1, delay=2ms, jitter=1ms, corrupt=0.01, silent-after=3s,
+    /// reboot-at=2s, no-heartbeat, drive-error=motor-over-temp@2s (repeatable).
+    #[arg(long, value_name = "SPEC")]
+    fault: Vec<FaultSpec>,
+    /// Stop after this many seconds.
+    #[arg(long, value_name = "S")]
+    duration: Option<f64>,
+}
+
+fn build_bus(args: &Args) -> anyhow::Result<VirtualBus> {
+    let mut config = match &args.config {
+        Some(path) => SimConfig::load(path)?,
+        None => SimConfig::default(),
+    };
+    if let Some(payload_kg) = args.payload {
+        config.plant.joint.payload_kg = payload_kg;
+        config
+            .plant
+            .validate()
+            .with_context(|| format!("--payload {payload_kg}"))?;
+    }
+    let ids = match (args.node.is_empty(), args.protocol) {
+        (false, _) => args.node.clone(),
+        (true, NodeProtocol::Mit) => vec![1],
+        (true, NodeProtocol::Odrive(_)) => vec![0],
+    };
+    let mut bus = VirtualBus::new(args.seed);
+    for id in ids {
+        let added = match args.protocol {
+            NodeProtocol::Odrive(profile) => {
+                bus.add_odrive(id, profile, config.plant.clone(), config.node.clone())
+            }
+            NodeProtocol::Mit => bus.add_mit(id, config.plant.clone(), config.node.clone()),
+        };
+        added.with_context(|| format!("--node {id}"))?;
+    }
+    for spec in &args.fault {
+        if matches!(spec, FaultSpec::BusOff { .. }) {
+            bail!("--fault bus-off: bus-off is only available on the in-process bus");
+        }
+        bus.inject(*spec);
+    }
+    Ok(bus)
+}
+
+async fn wait_for_stop(duration: Option<f64>) -> anyhow::Result<()> {
+    let mut sigterm = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+        .context("cannot install the SIGTERM handler")?;
+    let timeout = async {
+        match duration {
+            Some(s) => tokio::time::sleep(Duration::from_secs_f64(s)).await,
+            None => std::future::pending().await,
+        }
+    };
+    tokio::select! {
+        _ = tokio::signal::ctrl_c() => tracing::info!("interrupted"),
+        _ = sigterm.recv() => tracing::info!("terminated"),
+        () = timeout => tracing::info!("duration reached"),
+    }
+    Ok(())
+}
+
+async fn run(args: Args) -> anyhow::Result<()> {
+    if let Some(s) = args.duration {
+        if !(s.is_finite() && s > 0.0) {
+            bail!("--duration {s}: must be a positive number of seconds");
+        }
+    }
+    let bus = build_bus(&args)?;
+    let truth: Option<TruthSink> = match &args.truth {
+        Some(path) => {
+            let file = File::create(path).with_context(|| format!("--truth {}", path.display()))?;
+            Some(Box::new(BufWriter::new(file)))
+        }
+        None => None,
+    };
+    let (link, from_hosts) = BusLink::new();
+    let transport = match &args.bus {
+        Some(interface) => {
+            let (interface, link) = (interface.clone(), link.clone());
+            tokio::spawn(async move {
+                socketcan::serve(&interface, link)
+                    .await
+                    .map_err(anyhow::Error::from)
+            })
+        }
+        None => {
+            let addr = args
+                .listen
+                .unwrap_or_else(|| SocketAddr::from(([127, 0, 0, 1], 29536)));
+            let listener = tokio::net::TcpListener::bind(addr)
+                .await
+                .with_context(|| format!("--listen {addr}: cannot bind"))?;
+            let local = listener.local_addr()?;
+            let mut stdout = std::io::stdout();
+            writeln!(stdout, "listening {local}")?;
+            stdout.flush()?;
+            let link = link.clone();
+            tokio::spawn(async move {
+                socketcand::serve(listener, link, Arc::default()).await;
+                Ok(())
+            })
+        }
+    };
+    let runner = Runner::start(bus, link, from_hosts, truth)?;
+    let outcome = tokio::select! {
+        stop = wait_for_stop(args.duration) => stop,
+        ended = transport => ended.context("transport task failed")?,
+    };
+    runner.stop().context("truth file")?;
+    outcome
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let args = Args::parse();
+    let runtime = match tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+    {
+        Ok(runtime) => runtime,
+        Err(err) => {
+            eprintln!("sim-node: cannot start the runtime: {err}");
+            return ExitCode::FAILURE;
+        }
+    };
+    match runtime.block_on(run(args)) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(err) => {
+            eprintln!("sim-node: {err:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,586 @@
+//! ODrive CANSimple conformance of the emulated axis, driven only with frames that the
+//! protocol crate builds and read only through its decoder.
+
+use canjoint_protocol::odrive::{
+    self, AxisErrorV05, AxisErrorV06, AxisState, Body, CmdId, ControlMode, Decoded, Heartbeat,
+    InputMode, Message, Profile, RebootAction,
+};
+use canjoint_protocol::{CanId, Frame};
+use canjoint_sim::faults::{DriveErrorKind, FaultSpec};
+use canjoint_sim::node::Node;
+use canjoint_sim::node_config::{CyclicConfig, NodeConfig};
+use canjoint_sim::plant::PlantConfig;
+use canjoint_sim::virtual_bus::VirtualBus;
+use proptest::prelude::*;
+
+const NODE: u8 = 1;
+
+struct Rig {
+    bus: VirtualBus,
+    profile: Profile,
+}
+
+impl Rig {
+    fn new(profile: Profile, config: NodeConfig) -> Self {
+        let mut bus = VirtualBus::new(42);
+        bus.add_odrive(NODE, profile, PlantConfig::default(), config)
+            .unwrap();
+        Rig { bus, profile }
+    }
+
+    fn send_to(&mut self, node: u8, message: Message) {
+        self.bus
+            .send(odrive::encode(self.profile, node, &message).unwrap());
+    }
+
+    fn send(&mut self, message: Message) {
+        self.send_to(NODE, message);
+    }
+
+    /// Steps `duration_s` and returns the decoded frames with their times.
+    fn run(&mut self, duration_s: f64) -> Vec<(f64, Decoded)> {
+        self.bus.step(duration_s);
+        let mut frames = Vec::new();
+        while let Some(timed) = self.bus.recv() {
+            frames.push((
+                timed.t_s,
+                odrive::decode(self.profile, &timed.frame).expect("the node sends valid frames"),
+            ));
+        }
+        frames
+    }
+
+    fn closed_loop_torque_mode(&mut self) {
+        self.send(Message::SetControllerMode {
+            control_mode: ControlMode::TorqueControl,
+            input_mode: InputMode::Passthrough,
+        });
+        self.send(Message::SetAxisState(AxisState::ClosedLoopControl));
+    }
+
+    fn bad_frames(&self) -> u64 {
+        self.bus.node(NODE).unwrap().bad_frames()
+    }
+}
+
+fn heartbeats(frames: &[(f64, Decoded)], node: u8) -> Vec<(f64, Heartbeat)> {
+    frames
+        .iter()
+        .filter_map(|(t, d)| match d.body {
+            Body::Message(Message::Heartbeat(hb)) if d.node_id == node => Some((*t, hb)),
+            _ => None,
+        })
+        .collect()
+}
+
+fn last_heartbeat(frames: &[(f64, Decoded)]) -> Heartbeat {
+    heartbeats(frames, NODE).last().expect("a heartbeat").1
+}
+
+fn encoder_velocities(frames: &[(f64, Decoded)]) -> Vec<f32> {
+    frames
+        .iter()
+        .filter_map(|(_, d)| match d.body {
+            Body::Message(Message::EncoderEstimates { vel_turn_s, .. }) => Some(vel_turn_s),
+            _ => None,
+        })
+        .collect()
+}
+
+fn last_encoder(frames: &[(f64, Decoded)]) -> (f32, f32) {
+    frames
+        .iter()
+        .rev()
+        .find_map(|(_, d)| match d.body {
+            Body::Message(Message::EncoderEstimates {
+                pos_turn,
+                vel_turn_s,
+            }) => Some((pos_turn, vel_turn_s)),
+            _ => None,
+        })
+        .expect("encoder estimates")
+}
+
+fn no_cyclic() -> NodeConfig {
+    let off = Some(0.0);
+    NodeConfig {
+        cyclic: CyclicConfig {
+            heartbeat_s: off,
+            encoder_s: off,
+            iq_s: off,
+            torques_s: off,
+            error_s: off,
+            temperature_s: off,
+            bus_voltage_s: off,
+        },
+        ..NodeConfig::default()
+    }
+}
+
+#[test]
+fn heartbeat_period_and_layout_in_both_profiles() {
+    for profile in Profile::ALL {
+        let mut rig = Rig::new(profile, NodeConfig::default());
+        rig.bus.step(1.0);
+        let mut times = Vec::new();
+        while let Some(timed) = rig.bus.recv() {
+            let id = odrive::frame_id(NODE, CmdId::Heartbeat).unwrap();
+            if timed.frame.id() == id {
+                // Golden layout: u32 error, u8 state (IDLE = 1), then the profile's flag bytes
+                // (fw 0.6: procedure result, trajectory done in bit 0; fw 0.5: motor, encoder and
+                // controller error flags, trajectory done in bit 7 of the last byte).
+                let golden: [u8; 8] = match profile {
+                    Profile::Odrive => [0, 0, 0, 0, 1, 0, 1, 0],
+                    Profile::OdriveV3 => [0, 0, 0, 0, 1, 0, 0, 0x80],
+                };
+                assert_eq!(timed.frame.payload(), golden, "{profile}");
+                times.push(timed.t_s);
+            }
+        }
+        // At t = 0 (sent after the first 50 µs sub-step), 0.1, …, 1.0 s.
+        assert_eq!(times.len(), 11, "{profile}: {times:?}");
+        for pair in times.windows(2) {
+            assert!(
+                (pair[1] - pair[0] - 0.1).abs() < 60e-6,
+                "{profile}: {pair:?}"
+            );
+        }
+    }
+}
+
+#[test]
+fn heartbeat_confirms_closed_loop_and_idle() {
+    for profile in Profile::ALL {
+        let mut rig = Rig::new(profile, NodeConfig::default());
+        assert_eq!(last_heartbeat(&rig.run(0.05)).axis_state, AxisState::Idle);
+        rig.send(Message::SetAxisState(AxisState::ClosedLoopControl));
+        let hb = last_heartbeat(&rig.run(0.11));
+        assert_eq!(
+            (hb.axis_state, hb.axis_error),
+            (AxisState::ClosedLoopControl, 0),
+            "{profile}"
+        );
+        rig.send(Message::SetAxisState(AxisState::Idle));
+        assert_eq!(last_heartbeat(&rig.run(0.11)).axis_state, AxisState::Idle);
+    }
+}
+
+#[test]
+fn torque_both_ways_moves_the_joint_both_ways() {
+    for profile in Profile::ALL {
+        let mut rig = Rig::new(profile, NodeConfig::default());
+        rig.closed_loop_torque_mode();
+        rig.send(Message::SetInputTorque { torque_nm: 0.4 });
+        let frames = rig.run(0.5);
+        let (pos_turn, vel_turn_s) = last_encoder(&frames);
+        assert!(
+            vel_turn_s > 5.0 && pos_turn > 1.0,
+            "{profile}: {pos_turn} {vel_turn_s}"
+        );
+        assert!(rig.bus.truth(NODE).unwrap().qd_rad_s > 0.5);
+        rig.send(Message::SetInputTorque { torque_nm: -0.4 });
+        let (_, vel_turn_s) = last_encoder(&rig.run(1.0));
+        assert!(vel_turn_s < -5.0, "{profile}: {vel_turn_s}");
+        assert!(rig.bus.truth(NODE).unwrap().qd_rad_s < -0.5);
+    }
+}
+
+#[test]
+fn idle_axis_applies_no_current() {
+    let mut rig = Rig::new(Profile::Odrive, NodeConfig::default());
+    rig.send(Message::SetInputTorque { torque_nm: 1.0 });
+    rig.run(0.2);
+    let truth = rig.bus.truth(NODE).unwrap();
+    assert!(truth.iq_a.abs() < 1e-9 && truth.qd_rad_s.abs() < 1e-9);
+}
+
+#[test]
+fn answers_every_get_request_with_data() {
+    for profile in Profile::ALL {
+        let mut rig = Rig::new(profile, no_cyclic());
+        for &cmd in CmdId::ALL.iter().filter(|c| c.is_requestable(profile)) {
+            let mut requests = vec![odrive::request(profile, NODE, cmd).unwrap()];
+            if profile == Profile::OdriveV3 {
+                requests.push(odrive::request_empty_data(NODE, cmd).unwrap());
+            }
+            for request in requests {
+                rig.bus.send(request);
+                rig.bus.step(0.001);
+                let reply = rig
+                    .bus
+                    .recv()
+                    .unwrap_or_else(|| panic!("{profile}: no answer to {cmd:?}"));
+                assert!(rig.bus.recv().is_none());
+                assert_eq!(reply.frame.id(), request.id());
+                assert!(!reply.frame.is_remote());
+                let decoded = odrive::decode(profile, &reply.frame).unwrap();
+                assert!(
+                    matches!(decoded.body, Body::Message(m) if m.cmd() == cmd),
+                    "{profile} {cmd:?}: {decoded:?}"
+                );
+            }
+        }
+        assert_eq!(rig.bad_frames(), 0);
+    }
+}
+
+#[test]
+fn frames_to_other_nodes_are_ignored() {
+    let mut rig = Rig::new(Profile::Odrive, NodeConfig::default());
+    rig.send_to(2, Message::SetAxisState(AxisState::ClosedLoopControl));
+    rig.bus
+        .send(odrive::request(Profile::Odrive, 2, CmdId::GetIq).unwrap());
+    let frames = rig.run(0.25);
+    assert!(frames.iter().all(|(_, d)| d.node_id == NODE));
+    assert_eq!(last_heartbeat(&frames).axis_state, AxisState::Idle);
+    assert_eq!(rig.bad_frames(), 0);
+}
+
+#[test]
+fn watchdog_expiry_sets_the_error_bit_and_idles() {
+    let expected = [
+        (Profile::Odrive, AxisErrorV06::WATCHDOG_TIMER_EXPIRED.bits()),
+        (
+            Profile::OdriveV3,
+            AxisErrorV05::WATCHDOG_TIMER_EXPIRED.bits(),
+        ),
+    ];
+    for (profile, bit) in expected {
+        let mut rig = Rig::new(
+            profile,
+            NodeConfig {
+                watchdog_timeout_s: 0.1,
+                ..NodeConfig::default()
+            },
+        );
+        rig.closed_loop_torque_mode();
+        for _ in 0..30 {
+            rig.send(Message::SetInputTorque { torque_nm: 0.05 });
+            rig.bus.step(0.02);
+        }
+        let hb = last_heartbeat(&rig.run(0.05));
+        assert_eq!(
+            (hb.axis_state, hb.axis_error),
+            (AxisState::ClosedLoopControl, 0),
+            "{profile}: fed watchdog"
+        );
+        let hb = last_heartbeat(&rig.run(0.3));
+        assert_eq!(
+            (hb.axis_state, hb.axis_error),
+            (AxisState::Idle, bit),
+            "{profile}"
+        );
+        assert!(rig.bus.truth(NODE).unwrap().iq_a.abs() < 1e-3);
+    }
+}
+
+#[test]
+fn estop_latches_until_clear_errors() {
+    let expected = [
+        (Profile::Odrive, AxisErrorV06::ESTOP_REQUESTED.bits()),
+        (Profile::OdriveV3, AxisErrorV05::ESTOP_REQUESTED.bits()),
+    ];
+    for (profile, bit) in expected {
+        let mut rig = Rig::new(profile, NodeConfig::default());
+        rig.closed_loop_torque_mode();
+        rig.send(Message::SetInputTorque { torque_nm: 0.3 });
+        rig.run(0.2);
+        rig.send(Message::Estop);
+        let hb = last_heartbeat(&rig.run(0.15));
+        assert_eq!(
+            (hb.axis_state, hb.axis_error),
+            (AxisState::Idle, bit),
+            "{profile}"
+        );
+        // Closed loop is refused while the error is latched.
+        rig.send(Message::SetAxisState(AxisState::ClosedLoopControl));
+        let hb = last_heartbeat(&rig.run(0.15));
+        assert_eq!(
+            (hb.axis_state, hb.axis_error),
+            (AxisState::Idle, bit),
+            "{profile}"
+        );
+        rig.send(Message::ClearErrors { identify: false });
+        assert_eq!(last_heartbeat(&rig.run(0.15)).axis_error, 0);
+        rig.send(Message::SetAxisState(AxisState::ClosedLoopControl));
+        assert_eq!(
+            last_heartbeat(&rig.run(0.15)).axis_state,
+            AxisState::ClosedLoopControl
+        );
+    }
+}
+
+#[test]
+fn get_error_reports_active_errors_and_disarm_reason() {
+    let mut rig = Rig::new(Profile::Odrive, no_cyclic());
+    rig.send(Message::Estop);
+    rig.bus
+        .send(odrive::request(Profile::Odrive, NODE, CmdId::GetError).unwrap());
+    let frames = rig.run(0.001);
+    let Body::Message(Message::Error {
+        active_errors,
+        disarm_reason,
+    }) = frames[0].1.body
+    else {
+        panic!("{frames:?}")
+    };
+    assert_eq!(active_errors, AxisErrorV06::ESTOP_REQUESTED);
+    assert_eq!(disarm_reason, AxisErrorV06::ESTOP_REQUESTED);
+}
+
+#[test]
+fn reboot_goes_silent_then_comes_back_idle() {
+    for profile in Profile::ALL {
+        let mut rig = Rig::new(profile, NodeConfig::default());
+        rig.closed_loop_torque_mode();
+        rig.run(0.05);
+        rig.send(Message::Reboot(RebootAction::Reboot));
+        let frames = rig.run(0.19);
+        assert!(
+            frames.iter().all(|(t, _)| *t < 0.051),
+            "{profile}: frames while rebooting"
+        );
+        let frames = rig.run(0.02);
+        let (t, hb) = heartbeats(&frames, NODE)[0];
+        assert!((0.2499..0.2502).contains(&t), "{profile}: back at {t}");
+        assert_eq!((hb.axis_state, hb.axis_error), (AxisState::Idle, 0));
+    }
+}
+
+fn iq_setpoints(frames: &[(f64, Decoded)]) -> Vec<f32> {
+    frames
+        .iter()
+        .filter_map(|(_, d)| match d.body {
+            Body::Message(Message::Iq { setpoint_a, .. }) => Some(setpoint_a),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn set_limits_clamps_the_current() {
+    let mut rig = Rig::new(Profile::Odrive, NodeConfig::default());
+    rig.closed_loop_torque_mode();
+    rig.send(Message::SetLimits {
+        vel_limit_turn_s: 50.0,
+        current_limit_a: 2.0,
+    });
+    rig.send(Message::SetInputTorque { torque_nm: 1.0 }); // 10 A at K_t = 0.1
+    let iq = iq_setpoints(&rig.run(0.1));
+    assert!(iq.iter().all(|i| *i <= 2.0 + 1e-6), "{iq:?}");
+    assert!((iq.last().unwrap() - 2.0).abs() < 1e-6);
+    rig.send(Message::SetLimits {
+        vel_limit_turn_s: 50.0,
+        current_limit_a: 20.0,
+    });
+    rig.send(Message::SetInputTorque { torque_nm: -0.5 });
+    let iq = iq_setpoints(&rig.run(0.01));
+    assert!((iq.last().unwrap() + 5.0).abs() < 1e-4, "{iq:?}");
+}
+
+#[test]
+fn torque_mode_velocity_limit_caps_the_speed() {
+    let mut rig = Rig::new(Profile::Odrive, NodeConfig::default());
+    rig.closed_loop_torque_mode();
+    rig.send(Message::SetLimits {
+        vel_limit_turn_s: 5.0,
+        current_limit_a: 20.0,
+    });
+    rig.send(Message::SetInputTorque { torque_nm: 0.5 });
+    let frames = rig.run(1.5);
+    let vel = encoder_velocities(&frames);
+    assert!(
+        vel.iter().all(|v| *v < 5.5),
+        "max {:?}",
+        vel.iter().cloned().fold(f32::MIN, f32::max)
+    );
+    assert!((vel.last().unwrap() - 5.0).abs() < 0.5, "{:?}", vel.last());
+    assert_eq!(
+        last_heartbeat(&frames).axis_state,
+        AxisState::ClosedLoopControl
+    );
+}
+
+#[test]
+fn overspeed_raises_velocity_limit_violation_without_the_torque_mode_limit() {
+    let mut config = NodeConfig::default();
+    config.controller.enable_torque_mode_vel_limit = false;
+    let mut rig = Rig::new(Profile::Odrive, config);
+    rig.closed_loop_torque_mode();
+    rig.send(Message::SetLimits {
+        vel_limit_turn_s: 5.0,
+        current_limit_a: 20.0,
+    });
+    rig.send(Message::SetInputTorque { torque_nm: 0.5 });
+    let hb = last_heartbeat(&rig.run(1.0));
+    assert_eq!(
+        (hb.axis_state, hb.errors_v06()),
+        (AxisState::Idle, AxisErrorV06::VELOCITY_LIMIT_VIOLATION)
+    );
+}
+
+#[test]
+fn velocity_mode_converges() {
+    for profile in Profile::ALL {
+        let mut rig = Rig::new(profile, NodeConfig::default());
+        rig.send(Message::SetControllerMode {
+            control_mode: ControlMode::VelocityControl,
+            input_mode: InputMode::Passthrough,
+        });
+        rig.send(Message::SetAxisState(AxisState::ClosedLoopControl));
+        rig.send(Message::SetInputVel {
+            vel_turn_s: 10.0,
+            torque_ff_nm: 0.0,
+        });
+        let vel = encoder_velocities(&rig.run(1.5));
+        let tail = &vel[vel.len() - 200..];
+        let mean = tail.iter().sum::<f32>() / tail.len() as f32;
+        assert!((mean - 10.0).abs() < 0.2, "{profile}: {mean}");
+        rig.send(Message::SetInputVel {
+            vel_turn_s: -4.0,
+            torque_ff_nm: 0.0,
+        });
+        let vel = encoder_velocities(&rig.run(1.5));
+        let tail = &vel[vel.len() - 200..];
+        let mean = tail.iter().sum::<f32>() / tail.len() as f32;
+        assert!((mean + 4.0).abs() < 0.2, "{profile}: {mean}");
+    }
+}
+
+#[test]
+fn position_mode_converges_and_gains_matter() {
+    let mut rig = Rig::new(Profile::Odrive, NodeConfig::default());
+    rig.send(Message::SetAxisState(AxisState::ClosedLoopControl)); // POSITION is the firmware default
+    rig.send(Message::SetInputPos {
+        pos_turn: 2.0,
+        vel_ff_turn_s: 0.0,
+        torque_ff_nm: 0.0,
+    });
+    let (pos_turn, vel_turn_s) = last_encoder(&rig.run(2.0));
+    assert!(
+        (pos_turn - 2.0).abs() < 0.01 && vel_turn_s.abs() < 0.2,
+        "{pos_turn} {vel_turn_s}"
+    );
+    // Zero gains: the axis no longer follows a new position.
+    rig.send(Message::SetPosGain {
+        pos_gain_turn_s_per_turn: 0.0,
+    });
+    rig.send(Message::SetVelGains {
+        vel_gain_nm_s_per_turn: 0.0,
+        vel_integrator_gain_nm_per_turn: 0.0,
+    });
+    rig.send(Message::SetInputPos {
+        pos_turn: -3.0,
+        vel_ff_turn_s: 0.0,
+        torque_ff_nm: 0.0,
+    });
+    let (pos_turn, _) = last_encoder(&rig.run(1.0));
+    assert!(pos_turn > 1.5, "{pos_turn}");
+}
+
+#[test]
+fn injected_drive_error_shows_in_both_profiles() {
+    for profile in Profile::ALL {
+        let mut rig = Rig::new(profile, NodeConfig::default());
+        rig.bus.inject(FaultSpec::DriveError {
+            kind: DriveErrorKind::MotorOverTemp,
+            at_s: 0.05,
+        });
+        rig.send(Message::SetAxisState(AxisState::ClosedLoopControl));
+        let hb = last_heartbeat(&rig.run(0.15));
+        assert_eq!(hb.axis_state, AxisState::Idle);
+        match profile {
+            Profile::Odrive => assert_eq!(hb.errors_v06(), AxisErrorV06::MOTOR_OVER_TEMP),
+            Profile::OdriveV3 => {
+                assert_eq!(hb.errors_v05(), AxisErrorV05::MOTOR_FAILED);
+                assert!(hb.motor_error_flag);
+            }
+        }
+    }
+}
+
+#[test]
+fn two_nodes_share_one_bus() {
+    let mut bus = VirtualBus::new(3);
+    for id in [1, 2] {
+        bus.add_odrive(
+            id,
+            Profile::Odrive,
+            PlantConfig::default(),
+            NodeConfig::default(),
+        )
+        .unwrap();
+    }
+    assert!(
+        bus.add_odrive(
+            2,
+            Profile::Odrive,
+            PlantConfig::default(),
+            NodeConfig::default()
+        )
+        .is_err()
+    );
+    let mut rig = Rig {
+        bus,
+        profile: Profile::Odrive,
+    };
+    rig.send_to(
+        2,
+        Message::SetControllerMode {
+            control_mode: ControlMode::TorqueControl,
+            input_mode: InputMode::Passthrough,
+        },
+    );
+    rig.send_to(2, Message::SetAxisState(AxisState::ClosedLoopControl));
+    rig.send_to(2, Message::SetInputTorque { torque_nm: 0.4 });
+    let frames = rig.run(0.35);
+    assert_eq!(
+        heartbeats(&frames, 1).last().unwrap().1.axis_state,
+        AxisState::Idle
+    );
+    assert_eq!(
+        heartbeats(&frames, 2).last().unwrap().1.axis_state,
+        AxisState::ClosedLoopControl
+    );
+    assert_eq!(heartbeats(&frames, 1).len(), heartbeats(&frames, 2).len());
+    assert!(rig.bus.truth(1).unwrap().qd_rad_s.abs() < 1e-9);
+    assert!(rig.bus.truth(2).unwrap().qd_rad_s > 0.5);
+}
+
+#[test]
+fn short_payloads_count_as_bad_frames() {
+    let mut rig = Rig::new(Profile::Odrive, NodeConfig::default());
+    let id = odrive::frame_id(NODE, CmdId::SetInputTorque).unwrap();
+    rig.bus.send(Frame::data(id, &[0x00, 0x00]).unwrap());
+    rig.bus.send(
+        Frame::data(
+            CanId::standard(u16::from(NODE) << 5 | 0x1F).unwrap(),
+            &[1, 2, 3],
+        )
+        .unwrap(),
+    );
+    rig.run(0.01);
+    assert_eq!(rig.bad_frames(), 2);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    #[test]
+    fn garbage_frames_never_crash_the_node(
+        frames in proptest::collection::vec((0u16..0x800, proptest::collection::vec(any::<u8>(), 0..=8), any::<bool>()), 1..40),
+        v3 in any::<bool>(),
+    ) {
+        let profile = if v3 { Profile::OdriveV3 } else { Profile::Odrive };
+        let mut rig = Rig::new(profile, NodeConfig::default());
+        for (id, data, remote) in frames {
+            let id = CanId::standard(id).unwrap();
+            let frame = if remote { Frame::remote(id, data.len() as u8).unwrap() } else { Frame::data(id, &data).unwrap() };
+            rig.bus.send(frame);
+            rig.bus.step(0.0005);
+        }
+        rig.run(0.01);
+        let Some(Node::Odrive(node)) = rig.bus.node(NODE) else { panic!() };
+        prop_assert!(node.bad_frames() <= 40);
+    }
+}
