@@ -59,7 +59,7 @@ pub fn parse_line(line: &str) -> Result<LogLine<'_>, ProtocolError> {
         .ok_or(bad("expected '(' opening the timestamp", 1))?;
     let close = rest
         .find(')')
-        .ok_or(bad("missing ')' closing the timestamp", line.len()))?;
+        .ok_or(bad("missing ')' closing the timestamp", line.len() + 1))?;
     let timestamp = parse_timestamp(&rest[..close])?;
     let after = &rest[close + 1..];
     let after_column = close + 3;
@@ -68,7 +68,7 @@ pub fn parse_line(line: &str) -> Result<LogLine<'_>, ProtocolError> {
         .ok_or(bad("expected one space after the timestamp", after_column))?;
     let space = after.find(' ').ok_or(bad(
         "missing the frame after the interface name",
-        line.len(),
+        line.len() + 1,
     ))?;
     let interface = &after[..space];
     if interface.is_empty()

@@ -72,6 +72,18 @@ impl MitRanges {
             })
     }
 
+    /// These ranges with the torque range replaced by ±`t_max_nm` (an actuator whose firmware
+    /// scales the torque field differently, or a geared joint).
+    pub fn with_torque_max(self, t_max_nm: f32) -> Result<Self, ProtocolError> {
+        Self::custom(
+            self.p_max_rad,
+            self.v_max_rad_s,
+            t_max_nm,
+            self.kp_max,
+            self.kd_max,
+        )
+    }
+
     /// Custom ranges; every limit must be finite and positive.
     pub fn custom(
         p_max_rad: f32,

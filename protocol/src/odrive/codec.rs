@@ -7,8 +7,8 @@ use super::{
 };
 use crate::error::ProtocolError;
 
-/// Scale of Set_Input_Pos's i16 feed-forward fields (0.001 turn/s, 0.001 N·m).
-const FF_SCALE: f32 = 0.001;
+/// Set_Input_Pos's i16 feed-forward fields count thousandths (0.001 turn/s, 0.001 N·m).
+const FF_PER_UNIT: f32 = 1000.0;
 
 /// The payload bytes of `msg` in `profile`. Host commands have their natural length; drive
 /// replies are padded to 8 bytes as the firmware sends them.
@@ -71,8 +71,8 @@ pub(super) fn encode_payload(profile: Profile, msg: &Message) -> Result<Writer, 
             torque_ff_nm,
         } => w
             .f32("pos_turn", pos_turn)?
-            .i16_scaled("vel_ff_turn_s", vel_ff_turn_s, FF_SCALE)?
-            .i16_scaled("torque_ff_nm", torque_ff_nm, FF_SCALE)?,
+            .i16_scaled("vel_ff_turn_s", vel_ff_turn_s, FF_PER_UNIT)?
+            .i16_scaled("torque_ff_nm", torque_ff_nm, FF_PER_UNIT)?,
         Message::SetInputVel {
             vel_turn_s,
             torque_ff_nm,
@@ -266,8 +266,8 @@ pub(super) fn decode_payload(
             let p = need(8)?;
             Message::SetInputPos {
                 pos_turn: p.f32(0),
-                vel_ff_turn_s: f32::from(p.i16(4)) * FF_SCALE,
-                torque_ff_nm: f32::from(p.i16(6)) * FF_SCALE,
+                vel_ff_turn_s: f32::from(p.i16(4)) / FF_PER_UNIT,
+                torque_ff_nm: f32::from(p.i16(6)) / FF_PER_UNIT,
             }
         }
         CmdId::SetInputVel => {

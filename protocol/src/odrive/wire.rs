@@ -126,14 +126,14 @@ impl Writer {
         Ok(self.put(&finite(field, value)?.to_le_bytes()))
     }
 
-    /// `value / scale` rounded to an i16.
+    /// `value * per_unit` rounded to an i16.
     pub(super) fn i16_scaled(
         self,
         field: &'static str,
         value: f32,
-        scale: f32,
+        per_unit: f32,
     ) -> Result<Self, ProtocolError> {
-        let raw = (finite(field, value)? / scale).round();
+        let raw = (finite(field, value)? * per_unit).round();
         if !(f32::from(i16::MIN)..=f32::from(i16::MAX)).contains(&raw) {
             return Err(ProtocolError::ValueOutOfRange {
                 field,
