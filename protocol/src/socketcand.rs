@@ -104,7 +104,7 @@ pub enum SocketcandError {
         value: String,
     },
     /// Bytes outside `< … >` in the stream.
-    #[error("socketcand stream: {0} stray bytes outside '<' … '>'")]
+    #[error("socketcand stream: {0} stray bytes outside '<' ... '>'")]
     StrayBytes(usize),
     /// A message longer than [`MAX_MESSAGE_LEN`].
     #[error("socketcand stream: message longer than {MAX_MESSAGE_LEN} bytes discarded")]

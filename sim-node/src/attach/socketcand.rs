@@ -72,9 +72,19 @@ enum Stage {
     Raw,
 }
 
-/// Text for `< error … >`: no angle brackets inside.
+/// Text for `< error … >`: printable ASCII without angle brackets.
 fn error_message(text: &str) -> String {
-    Message::Error(text.replace(['<', '>'], "'")).to_string()
+    let clean: String = text
+        .chars()
+        .map(|c| {
+            if c == '<' || c == '>' || !(c.is_ascii_graphic() || c == ' ') {
+                '\''
+            } else {
+                c
+            }
+        })
+        .collect();
+    Message::Error(clean).to_string()
 }
 
 async fn session(

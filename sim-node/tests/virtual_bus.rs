@@ -1,0 +1,153 @@
+//! The in-process bus: virtual time, ordering, determinism and injected faults.
+
+use canjoint_protocol::odrive::{self, AxisState, Body, CmdId, Message, Profile};
+use canjoint_sim::faults::FaultSpec;
+use canjoint_sim::node_config::NodeConfig;
+use canjoint_sim::plant::PlantConfig;
+use canjoint_sim::virtual_bus::{TimedFrame, VirtualBus};
+
+fn bus_with_node(seed: u64, faults: &[&str]) -> VirtualBus {
+    let mut bus = VirtualBus::new(seed);
+    bus.add_odrive(
+        1,
+        Profile::Odrive,
+        PlantConfig::default(),
+        NodeConfig::default(),
+    )
+    .unwrap();
+    for fault in faults {
+        bus.inject(fault.parse().unwrap());
+    }
+    bus
+}
+
+fn drain(bus: &mut VirtualBus) -> Vec<TimedFrame> {
+    std::iter::from_fn(|| bus.recv()).collect()
+}
+
+fn is_heartbeat(frame: &TimedFrame) -> bool {
+    frame.frame.id() == odrive::frame_id(1, CmdId::Heartbeat).unwrap()
+}
+
+#[test]
+fn frames_come_out_in_time_order_and_the_run_is_reproducible() {
+    let run = |seed| {
+        let mut bus = bus_with_node(seed, &["jitter=300us"]);
+        bus.step(0.5);
+        drain(&mut bus)
+    };
+    let a = run(9);
+    assert!(a.windows(2).all(|w| w[0].t_s <= w[1].t_s));
+    assert_eq!(a, run(9));
+    assert_ne!(a, run(10));
+    // 3 × 500 1 kHz frames, 6 heartbeats, 5 + 5 at 10 Hz; jitter holds back the last few.
+    assert!((1500..=1516).contains(&a.len()), "{}", a.len());
+}
+
+#[test]
+fn drop_loses_the_configured_fraction() {
+    let mut bus = bus_with_node(1, &["drop=0.2"]);
+    bus.step(2.0);
+    let n = drain(&mut bus).len() as f64;
+    let expected = 2000.0 * 3.0 + 21.0 + 40.0;
+    assert!((n / expected - 0.8).abs() < 0.02, "{n} of {expected}");
+}
+
+#[test]
+fn delay_shifts_every_frame() {
+    let mut plain = bus_with_node(1, &[]);
+    let mut delayed = bus_with_node(1, &["delay=2ms"]);
+    plain.step(0.3);
+    delayed.step(0.3);
+    let first_plain = drain(&mut plain).into_iter().find(is_heartbeat).unwrap();
+    let first_delayed = drain(&mut delayed).into_iter().find(is_heartbeat).unwrap();
+    assert!((first_delayed.t_s - first_plain.t_s - 0.002).abs() < 1e-9);
+}
+
+#[test]
+fn corrupt_flips_bits() {
+    let mut bus = bus_with_node(1, &["corrupt=1"]);
+    bus.step(0.001);
+    let frames = drain(&mut bus);
+    let heartbeat = frames.iter().find(|f| is_heartbeat(f)).unwrap();
+    assert_ne!(heartbeat.frame.payload(), [0, 0, 0, 0, 1, 0, 1, 0]);
+}
+
+#[test]
+fn silent_after_stops_all_traffic() {
+    let mut bus = bus_with_node(1, &["silent-after=0.2s"]);
+    bus.step(0.5);
+    let frames = drain(&mut bus);
+    assert!(!frames.is_empty() && frames.iter().all(|f| f.t_s <= 0.2 + 1e-9));
+}
+
+#[test]
+fn no_heartbeat_keeps_the_rest() {
+    let mut bus = bus_with_node(1, &["no-heartbeat"]);
+    bus.step(0.3);
+    let frames = drain(&mut bus);
+    assert!(frames.len() > 300 && !frames.iter().any(is_heartbeat));
+}
+
+#[test]
+fn reboot_at_resets_the_axis() {
+    let mut bus = bus_with_node(1, &["reboot-at=0.1s"]);
+    bus.send(
+        odrive::encode(
+            Profile::Odrive,
+            1,
+            &Message::SetAxisState(AxisState::ClosedLoopControl),
+        )
+        .unwrap(),
+    );
+    bus.step(0.5);
+    let frames = drain(&mut bus);
+    assert!(
+        frames
+            .iter()
+            .all(|f| f.t_s < 0.1 + 1e-6 || f.t_s > 0.3 - 1e-6),
+        "silent while rebooting"
+    );
+    let last = frames.iter().rev().find(|f| is_heartbeat(f)).unwrap();
+    let Body::Message(Message::Heartbeat(hb)) =
+        odrive::decode(Profile::Odrive, &last.frame).unwrap().body
+    else {
+        panic!()
+    };
+    assert_eq!(hb.axis_state, AxisState::Idle);
+}
+
+#[test]
+fn bus_off_stops_everything_and_says_so() {
+    let mut bus = bus_with_node(1, &[]);
+    bus.inject(FaultSpec::BusOff { at_s: 0.1 });
+    bus.step(0.099);
+    assert!(!bus.bus_off());
+    bus.step(0.2);
+    assert!(bus.bus_off());
+    assert!(drain(&mut bus).iter().all(|f| f.t_s <= 0.1 + 1e-9));
+    bus.send(odrive::encode(Profile::Odrive, 1, &Message::Estop).unwrap());
+    bus.step(0.1);
+    assert!(bus.recv().is_none());
+}
+
+#[test]
+fn plant_access_and_truth() {
+    let mut bus = bus_with_node(1, &[]);
+    bus.plant_mut(1).unwrap().set_payload_kg(2.0).unwrap();
+    bus.plant_mut(1).unwrap().set_external_torque_nm(30.0);
+    bus.step(0.2);
+    let truth = bus.truth(1).unwrap();
+    assert_eq!(truth.payload_kg, 2.0);
+    assert!(truth.qd_rad_s > 0.1 && (truth.t_s - 0.2).abs() < 1e-9);
+    assert!(bus.truth(7).is_none() && bus.plant_mut(7).is_none());
+    assert!(
+        bus.add_odrive(
+            2,
+            Profile::Odrive,
+            PlantConfig::default(),
+            NodeConfig::default()
+        )
+        .is_err()
+    );
+}
