@@ -1,0 +1,415 @@
+//! Inverse-dynamics (computed-torque) joint controller with friction compensation
+//! (design.md §3, the paper's controller):
+//!
+//! ```text
+//! τ_cmd = M̂(q)·(q̈_d + K_D·ė + K_P·e + K_I·∫e) + Ĉ(q,q̇)·q̇ + ĝ(q) + τ̂_f,   e = q_d − q
+//! i_cmd = τ_cmd / (η·N·K_t),  clamped at ±I_max
+//! ```
+//!
+//! `M̂ = M + B` is the total inertia (link plus reflected rotor). The friction term `τ̂_f` comes
+//! from [`InverseDynamicsController::friction_compensation_nm`]: zero, the observer's estimate
+//! of the previous cycle, or the identified Coulomb + viscous model.
+
+use std::f64::consts::TAU;
+use std::fmt;
+use std::str::FromStr;
+
+use nalgebra::SVector;
+use serde::{Deserialize, Serialize};
+
+use crate::dynamics::RigidBodyModel;
+use crate::friction_model::{CoulombViscous, FitError};
+use crate::units::{DriveUnits, UnitsError};
+
+/// Which friction term the controller adds (`--compensation none|observer|model`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Compensation {
+    /// No friction compensation.
+    #[default]
+    None,
+    /// The total-momentum observer's estimate of the previous cycle.
+    Observer,
+    /// The identified Coulomb + viscous model at the desired velocity.
+    Model,
+}
+
+impl Compensation {
+    /// The CLI/config spelling.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Compensation::None => "none",
+            Compensation::Observer => "observer",
+            Compensation::Model => "model",
+        }
+    }
+}
+
+impl fmt::Display for Compensation {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// An unknown compensation name.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown compensation `{0}` (expected none, observer or model)")]
+pub struct ParseCompensationError(pub String);
+
+impl FromStr for Compensation {
+    type Err = ParseCompensationError;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "none" => Ok(Compensation::None),
+            "observer" => Ok(Compensation::Observer),
+            "model" => Ok(Compensation::Model),
+            other => Err(ParseCompensationError(other.to_owned())),
+        }
+    }
+}
+
+/// Feedback gains of one joint, acting on the position error (the PD part is scaled by the
+/// total inertia, so these are in 1/s², 1/s and 1/s³).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Gains {
+    /// Position gain `K_P` in 1/s².
+    pub kp_per_s2: f64,
+    /// Velocity gain `K_D` in 1/s.
+    pub kd_per_s: f64,
+    /// Integral gain `K_I` in 1/s³ (default 0).
+    #[serde(default)]
+    pub ki_per_s3: f64,
+}
+
+impl Gains {
+    /// Critically damped PD at `bandwidth_hz`: `ω = 2πf`, `K_P = ω²`, `K_D = 2ω`, `K_I = 0`.
+    /// 10 Hz gives `K_P ≈ 3948`, `K_D ≈ 126` (the reference settings of design.md §4).
+    pub fn critically_damped(bandwidth_hz: f64) -> Gains {
+        let omega = TAU * bandwidth_hz;
+        Gains {
+            kp_per_s2: omega * omega,
+            kd_per_s: 2.0 * omega,
+            ki_per_s3: 0.0,
+        }
+    }
+
+    fn validate(&self, joint: usize) -> Result<(), ControllerError> {
+        for (key, value) in [
+            ("kp_per_s2", self.kp_per_s2),
+            ("kd_per_s", self.kd_per_s),
+            ("ki_per_s3", self.ki_per_s3),
+        ] {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(ControllerError::InvalidGain { joint, key, value });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The desired motion of `N` joints, link side.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Reference<const N: usize> {
+    /// Desired angle `q_d` in rad.
+    pub q_rad: SVector<f64, N>,
+    /// Desired velocity `q̇_d` in rad/s.
+    pub qd_rad_s: SVector<f64, N>,
+    /// Desired acceleration `q̈_d` in rad/s².
+    pub qdd_rad_s2: SVector<f64, N>,
+}
+
+impl<const N: usize> Reference<N> {
+    /// Hold the angle `q_rad` at rest.
+    pub fn hold(q_rad: SVector<f64, N>) -> Self {
+        Self {
+            q_rad,
+            qd_rad_s: SVector::zeros(),
+            qdd_rad_s2: SVector::zeros(),
+        }
+    }
+}
+
+/// One cycle's command.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControllerOutput<const N: usize> {
+    /// Requested link torque `τ_cmd` in N·m, before the current clamp.
+    pub tau_cmd_nm: SVector<f64, N>,
+    /// q-axis current command in A, clamped at the current limit.
+    pub current_cmd_a: SVector<f64, N>,
+    /// Whether each joint's current was clamped.
+    pub saturated: [bool; N],
+    /// The friction compensation `τ̂_f` included in `tau_cmd_nm`, in N·m.
+    pub tau_comp_nm: SVector<f64, N>,
+}
+
+/// Invalid controller configuration or input; the message names the key or input.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ControllerError {
+    /// A gain is negative or not finite.
+    #[error("controller: gains[{joint}].{key} must be a finite number >= 0, got {value}")]
+    InvalidGain {
+        /// Joint index.
+        joint: usize,
+        /// Gain name.
+        key: &'static str,
+        /// The offending value.
+        value: f64,
+    },
+    /// A drive's units are invalid.
+    #[error("controller: units[{joint}]: {source}")]
+    InvalidUnits {
+        /// Joint index.
+        joint: usize,
+        /// What is wrong.
+        #[source]
+        source: UnitsError,
+    },
+    /// A current limit is not a finite number > 0.
+    #[error("controller: current_limit_a[{joint}] must be a finite number > 0, got {value}")]
+    InvalidCurrentLimit {
+        /// Joint index.
+        joint: usize,
+        /// The offending value.
+        value: f64,
+    },
+    /// `model` compensation was chosen without a friction model.
+    #[error("controller: compensation `model` needs a friction model (run `identify` first)")]
+    MissingFrictionModel,
+    /// A friction model parameter is invalid.
+    #[error("controller: friction_model[{joint}]: {source}")]
+    InvalidFrictionModel {
+        /// Joint index.
+        joint: usize,
+        /// What is wrong.
+        #[source]
+        source: FitError,
+    },
+    /// An input or the computed torque is NaN or infinite: the caller must not send a command.
+    #[error("controller: {what}[{joint}] is not finite")]
+    NonFinite {
+        /// Which quantity, e.g. `qd_rad_s`.
+        what: &'static str,
+        /// Joint index.
+        joint: usize,
+    },
+    /// The period is not a finite number > 0.
+    #[error("controller: period_s must be a finite number > 0, got {value}")]
+    InvalidPeriod {
+        /// The offending value.
+        value: f64,
+    },
+}
+
+/// Computed-torque controller for `N` joints with friction compensation and a clamped,
+/// anti-windup integral.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InverseDynamicsController<const N: usize> {
+    gains: [Gains; N],
+    units: [DriveUnits; N],
+    current_limit_a: SVector<f64, N>,
+    friction_term: FrictionTerm<N>,
+    /// `∫e dt` in rad·s, per joint.
+    integral_rad_s: SVector<f64, N>,
+}
+
+impl<const N: usize> InverseDynamicsController<N> {
+    /// A controller with per-joint gains (pass `[gains; N]` to share them), drive units and
+    /// current limits. `friction_model` is required for [`Compensation::Model`] and ignored
+    /// otherwise (but validated whenever given).
+    pub fn new(
+        gains: [Gains; N],
+        units: [DriveUnits; N],
+        current_limit_a: SVector<f64, N>,
+        compensation: Compensation,
+        friction_model: Option<[CoulombViscous; N]>,
+    ) -> Result<Self, ControllerError> {
+        for (joint, g) in gains.iter().enumerate() {
+            g.validate(joint)?;
+        }
+        for (joint, u) in units.iter().enumerate() {
+            u.validate()
+                .map_err(|source| ControllerError::InvalidUnits { joint, source })?;
+        }
+        if let Some(joint) = current_limit_a
+            .iter()
+            .position(|i| !(i.is_finite() && *i > 0.0))
+        {
+            return Err(ControllerError::InvalidCurrentLimit {
+                joint,
+                value: current_limit_a[joint],
+            });
+        }
+        for (joint, m) in friction_model.iter().flatten().enumerate() {
+            m.validate()
+                .map_err(|source| ControllerError::InvalidFrictionModel { joint, source })?;
+        }
+        let friction_term = match (compensation, friction_model) {
+            (Compensation::None, _) => FrictionTerm::None,
+            (Compensation::Observer, _) => FrictionTerm::Observer,
+            (Compensation::Model, Some(models)) => FrictionTerm::Model(models),
+            (Compensation::Model, None) => return Err(ControllerError::MissingFrictionModel),
+        };
+        Ok(Self {
+            gains,
+            units,
+            current_limit_a,
+            friction_term,
+            integral_rad_s: SVector::zeros(),
+        })
+    }
+
+    /// The friction term `τ̂_f` to pass to [`update`](Self::update), per the compensation mode:
+    /// `none` → 0; `observer` → `observer_estimate_nm` (the estimate of the previous cycle);
+    /// `model` → `F_c·tanh(q̇_d/ε) + F_v·q̇_d`.
+    ///
+    /// The model is evaluated at the *desired* velocity `q̇_d`, not the measured one: it is
+    /// noise-free (no chatter of `±F_c` around rest), it leads at reversals and at break-away
+    /// instead of waiting for the joint to move, and it keeps the model out of the feedback
+    /// loop. This is the usual choice for model-based friction feed-forward.
+    pub fn friction_compensation_nm(
+        &self,
+        observer_estimate_nm: &SVector<f64, N>,
+        reference: &Reference<N>,
+    ) -> SVector<f64, N> {
+        match &self.friction_term {
+            FrictionTerm::None => SVector::zeros(),
+            FrictionTerm::Observer => *observer_estimate_nm,
+            FrictionTerm::Model(models) => {
+                SVector::from_fn(|j, _| models[j].torque_nm(reference.qd_rad_s[j]))
+            }
+        }
+    }
+
+    /// One control cycle: the command for measured `q_rad`, `qd_rad_s` against `reference`,
+    /// adding `friction_estimate_nm` (from
+    /// [`friction_compensation_nm`](Self::friction_compensation_nm)).
+    ///
+    /// Anti-windup: a joint's integral does not grow while its current is clamped in the
+    /// direction its error pushes. A non-finite input or result is an error and changes no
+    /// state; the caller must then command zero torque.
+    pub fn update<M: RigidBodyModel<N>>(
+        &mut self,
+        model: &M,
+        reference: &Reference<N>,
+        q_rad: &SVector<f64, N>,
+        qd_rad_s: &SVector<f64, N>,
+        friction_estimate_nm: &SVector<f64, N>,
+        period_s: f64,
+    ) -> Result<ControllerOutput<N>, ControllerError> {
+        if !(period_s.is_finite() && period_s > 0.0) {
+            return Err(ControllerError::InvalidPeriod { value: period_s });
+        }
+        for (what, v) in [
+            ("reference.q_rad", &reference.q_rad),
+            ("reference.qd_rad_s", &reference.qd_rad_s),
+            ("reference.qdd_rad_s2", &reference.qdd_rad_s2),
+            ("q_rad", q_rad),
+            ("qd_rad_s", qd_rad_s),
+            ("friction_estimate_nm", friction_estimate_nm),
+        ] {
+            check_finite(what, v)?;
+        }
+        let err_rad = reference.q_rad - q_rad;
+        let err_rad_s = reference.qd_rad_s - qd_rad_s;
+        let integral_candidate = SVector::<f64, N>::from_fn(|j, _| {
+            if self.gains[j].ki_per_s3 > 0.0 {
+                self.integral_rad_s[j] + err_rad[j] * period_s
+            } else {
+                0.0
+            }
+        });
+        let accel_cmd = SVector::<f64, N>::from_fn(|j, _| {
+            let g = &self.gains[j];
+            reference.qdd_rad_s2[j]
+                + g.kd_per_s * err_rad_s[j]
+                + g.kp_per_s2 * err_rad[j]
+                + g.ki_per_s3 * integral_candidate[j]
+        });
+        let tau_cmd_nm = model.total_inertia(q_rad) * accel_cmd
+            + model.coriolis_matrix(q_rad, qd_rad_s) * qd_rad_s
+            + model.gravity_nm(q_rad)
+            + friction_estimate_nm;
+        check_finite("tau_cmd_nm", &tau_cmd_nm)?;
+
+        let mut saturated = [false; N];
+        let mut current_cmd_a = SVector::<f64, N>::zeros();
+        for j in 0..N {
+            let wanted_a = self.units[j].current_for_link_torque_a(tau_cmd_nm[j]);
+            let limit_a = self.current_limit_a[j];
+            saturated[j] = wanted_a.abs() > limit_a;
+            current_cmd_a[j] = wanted_a.clamp(-limit_a, limit_a);
+            let winding_up = saturated[j] && wanted_a * err_rad[j] > 0.0;
+            if !winding_up {
+                self.integral_rad_s[j] = integral_candidate[j];
+            }
+        }
+        Ok(ControllerOutput {
+            tau_cmd_nm,
+            current_cmd_a,
+            saturated,
+            tau_comp_nm: *friction_estimate_nm,
+        })
+    }
+
+    /// Clears the integral.
+    pub fn reset(&mut self) {
+        self.integral_rad_s = SVector::zeros();
+    }
+
+    /// The integral of the position error, `∫e dt`, in rad·s.
+    pub fn integral_rad_s(&self) -> SVector<f64, N> {
+        self.integral_rad_s
+    }
+
+    /// The compensation mode.
+    pub fn compensation(&self) -> Compensation {
+        match self.friction_term {
+            FrictionTerm::None => Compensation::None,
+            FrictionTerm::Observer => Compensation::Observer,
+            FrictionTerm::Model(_) => Compensation::Model,
+        }
+    }
+
+    /// The per-joint gains.
+    pub fn gains(&self) -> &[Gains; N] {
+        &self.gains
+    }
+
+    /// The per-joint drive units.
+    pub fn units(&self) -> &[DriveUnits; N] {
+        &self.units
+    }
+
+    /// The per-joint current limits in A.
+    pub fn current_limit_a(&self) -> SVector<f64, N> {
+        self.current_limit_a
+    }
+
+    /// The friction model, when the compensation is `model`.
+    pub fn friction_model(&self) -> Option<&[CoulombViscous; N]> {
+        match &self.friction_term {
+            FrictionTerm::Model(models) => Some(models),
+            FrictionTerm::None | FrictionTerm::Observer => None,
+        }
+    }
+}
+
+/// The compensation mode together with the data it needs.
+#[derive(Debug, Clone, PartialEq)]
+enum FrictionTerm<const N: usize> {
+    None,
+    Observer,
+    Model([CoulombViscous; N]),
+}
+
+fn check_finite<const N: usize>(
+    what: &'static str,
+    v: &SVector<f64, N>,
+) -> Result<(), ControllerError> {
+    match v.iter().position(|x| !x.is_finite()) {
+        Some(joint) => Err(ControllerError::NonFinite { what, joint }),
+        None => Ok(()),
+    }
+}
