@@ -212,7 +212,7 @@ fn decodes_mit_frames_by_shape() {
 
 #[test]
 fn bad_lines_give_error_objects_and_decoding_goes_on() {
-    let input = "(1700000000.000001) can0 02E#0000803F\nnot a candump line\n\n(1700000000.000002) can0 02E#0000\n(1700000000.000003) can0 029#0000A03F000060C0\n";
+    let input = "(1700000000.000001) can0 02E#0000803F\nnot a candump line\n\n(1700000000.000002) can0 02E#0000\n(1700000000.000003) can0 029#0000A03F000060C0\n(1700000000.000004) can0 20000004#0000000000000000\n";
     let output = gateway()
         .args(["decode", "-"])
         .write_stdin(input)
@@ -220,7 +220,7 @@ fn bad_lines_give_error_objects_and_decoding_goes_on() {
         .unwrap();
     assert!(output.status.success());
     let values = parse_lines(&output.stdout);
-    assert_eq!(values.len(), 4, "{values:?}");
+    assert_eq!(values.len(), 5, "{values:?}");
     assert_eq!(values[0]["message"], "Set_Input_Torque");
     assert_eq!(values[1]["line"], 2);
     assert!(
@@ -236,6 +236,7 @@ fn bad_lines_give_error_objects_and_decoding_goes_on() {
     );
     assert_eq!(values[3]["line"], 5);
     assert_eq!(values[3]["fields"]["vel_turn_s"], -3.5);
+    assert_eq!(values[4]["error_frame"]["class"], "0x00000004");
 }
 
 #[test]

@@ -13,11 +13,12 @@ use std::io::{self, BufRead, BufReader, BufWriter, Write};
 use std::path::PathBuf;
 
 use anyhow::Context;
-use canjoint_protocol::candump::{self, Entry, LogLine, frame_text};
+use canjoint_protocol::candump::{self, Entry, frame_text};
 use canjoint_protocol::mit::{self, MitFrame, MitRanges};
 use canjoint_protocol::odrive::{self, Body, Message, Profile};
 use canjoint_protocol::{Frame, ProtocolError};
 use clap::Args;
+use serde::Serialize;
 use serde_json::{Map, Value, json};
 
 use super::Cli;
@@ -69,7 +70,10 @@ pub fn run(cli: &Cli, args: &DecodeArgs) -> anyhow::Result<()> {
                 }
                 decode_line(&decoder, number, text)
             }
-            Err(_) => json!({ "line": number, "error": "line is not UTF-8 text" }),
+            Err(_) => Record::Error {
+                line: number,
+                error: "line is not UTF-8 text".to_owned(),
+            },
         };
         serde_json::to_writer(&mut out, &value)?;
         writeln!(out)?;
@@ -77,46 +81,132 @@ pub fn run(cli: &Cli, args: &DecodeArgs) -> anyhow::Result<()> {
     out.flush().context("writing standard output")
 }
 
-fn error_object(number: usize, error: String) -> Value {
-    json!({ "line": number, "error": error })
+/// One output object per input line; keys appear in this order.
+#[derive(Serialize)]
+#[serde(untagged)]
+enum Record<'a> {
+    Frame {
+        line: usize,
+        timestamp_s: f64,
+        interface: &'a str,
+        id: String,
+        extended: bool,
+        rtr: bool,
+        dlc: u8,
+        node: u32,
+        message: &'static str,
+        request: bool,
+        fields: Map<String, Value>,
+    },
+    ErrorFrame {
+        line: usize,
+        timestamp_s: f64,
+        interface: &'a str,
+        error_frame: ErrorFrame,
+    },
+    Error {
+        line: usize,
+        error: String,
+    },
 }
 
-fn decode_line(decoder: &Decoder, number: usize, text: &str) -> Value {
+#[derive(Serialize)]
+struct ErrorFrame {
+    class: String,
+    dlc: u8,
+    data: String,
+}
+
+/// What a protocol decoder makes of one frame.
+struct Decoded {
+    node: u32,
+    message: &'static str,
+    request: bool,
+    fields: Map<String, Value>,
+}
+
+fn decode_line<'a>(decoder: &Decoder, number: usize, text: &'a str) -> Record<'a> {
     let line = match candump::parse_line(text) {
         Ok(line) => line,
-        Err(error) => return error_object(number, error.to_string()),
-    };
-    let mut object = Map::new();
-    object.insert("line".into(), json!(number));
-    object.insert("timestamp_s".into(), json!(line.timestamp.as_secs_f64()));
-    object.insert("interface".into(), json!(line.interface));
-    let Some(frame) = line.entry.frame() else {
-        return error_frame(object, &line);
-    };
-    match frame_fields(decoder, &frame) {
-        Ok(fields) => {
-            object.extend(fields);
-            Value::Object(object)
+        Err(error) => {
+            return Record::Error {
+                line: number,
+                error: error.to_string(),
+            };
         }
-        Err(error) => error_object(number, format!("{}: {error}", frame_text(&frame))),
+    };
+    let timestamp_s = line.timestamp.as_secs_f64();
+    if let Entry::Error { class, data, len } = line.entry {
+        let data = data[..usize::from(len.min(8))]
+            .iter()
+            .map(|b| format!("{b:02X}"))
+            .collect();
+        let error_frame = ErrorFrame {
+            class: format!("0x{class:08X}"),
+            dlc: len,
+            data,
+        };
+        return Record::ErrorFrame {
+            line: number,
+            timestamp_s,
+            interface: line.interface,
+            error_frame,
+        };
+    }
+    let Some(frame) = line.entry.frame() else {
+        return Record::Error {
+            line: number,
+            error: "not a data or remote frame".to_owned(),
+        };
+    };
+    let decoded = match decoder {
+        Decoder::Odrive(profile) => decode_odrive(*profile, &frame),
+        Decoder::Mit(ranges) => decode_mit(&frame, ranges),
+    };
+    match decoded {
+        Ok(Decoded {
+            node,
+            message,
+            request,
+            mut fields,
+        }) => {
+            fields.values_mut().for_each(shorten_floats);
+            Record::Frame {
+                line: number,
+                timestamp_s,
+                interface: line.interface,
+                id: hex_id(&frame),
+                extended: frame.id().is_extended(),
+                rtr: frame.is_remote(),
+                dlc: frame.dlc(),
+                node,
+                message,
+                request,
+                fields,
+            }
+        }
+        Err(error) => Record::Error {
+            line: number,
+            error: format!("{}: {error}", frame_text(&frame)),
+        },
     }
 }
 
-/// The JSON fields of one frame: id, extended, rtr, dlc, then node, message and its fields.
-pub(super) fn frame_fields(
-    decoder: &Decoder,
-    frame: &Frame,
-) -> Result<Map<String, Value>, ProtocolError> {
-    let mut object = Map::new();
-    object.insert("id".into(), json!(hex_id(frame)));
-    object.insert("extended".into(), json!(frame.id().is_extended()));
-    object.insert("rtr".into(), json!(frame.is_remote()));
-    object.insert("dlc".into(), json!(frame.dlc()));
-    object.extend(match decoder {
-        Decoder::Odrive(profile) => decode_odrive(*profile, frame),
-        Decoder::Mit(ranges) => decode_mit(frame, ranges),
-    }?);
-    Ok(object)
+/// Every wire float is an f32: print it with the f32's shortest digits (0.16, not 0.1599999964).
+fn shorten_floats(value: &mut Value) {
+    match value {
+        Value::Number(number) if number.is_f64() => {
+            if let Some(short) = number
+                .as_f64()
+                .and_then(|x| (x as f32).to_string().parse::<f64>().ok())
+            {
+                *value = json!(short);
+            }
+        }
+        Value::Array(items) => items.iter_mut().for_each(shorten_floats),
+        Value::Object(map) => map.values_mut().for_each(shorten_floats),
+        _ => {}
+    }
 }
 
 fn hex_id(frame: &Frame) -> String {
@@ -127,32 +217,18 @@ fn hex_id(frame: &Frame) -> String {
     }
 }
 
-fn error_frame(mut object: Map<String, Value>, line: &LogLine<'_>) -> Value {
-    if let Entry::Error { class, data, len } = line.entry {
-        let data: String = data[..usize::from(len.min(8))]
-            .iter()
-            .map(|b| format!("{b:02X}"))
-            .collect();
-        object.insert(
-            "error_frame".into(),
-            json!({ "class": format!("0x{class:08X}"), "dlc": len, "data": data }),
-        );
-    }
-    Value::Object(object)
-}
-
-fn decode_odrive(profile: Profile, frame: &Frame) -> Result<Map<String, Value>, ProtocolError> {
+fn decode_odrive(profile: Profile, frame: &Frame) -> Result<Decoded, ProtocolError> {
     let decoded = odrive::decode(profile, frame)?;
     let (request, fields) = match &decoded.body {
         Body::Request => (true, Map::new()),
         Body::Message(message) => (false, odrive_fields(profile, message)),
     };
-    Ok(Map::from_iter([
-        ("node".into(), json!(decoded.node_id)),
-        ("message".into(), json!(decoded.cmd.name(profile))),
-        ("request".into(), json!(request)),
-        ("fields".into(), Value::Object(fields)),
-    ]))
+    Ok(Decoded {
+        node: u32::from(decoded.node_id),
+        message: decoded.cmd.name(profile),
+        request,
+        fields,
+    })
 }
 
 /// The message's fields as a JSON object (serde's externally tagged form, untagged).
@@ -210,7 +286,7 @@ fn is_reply(frame: &Frame) -> bool {
     }
 }
 
-fn decode_mit(frame: &Frame, ranges: &MitRanges) -> Result<Map<String, Value>, ProtocolError> {
+fn decode_mit(frame: &Frame, ranges: &MitRanges) -> Result<Decoded, ProtocolError> {
     let (node, message, fields) = if is_reply(frame) {
         let reply = mit::decode_reply(frame, ranges)?;
         (u32::from(reply.motor_id), "Reply", struct_fields(&reply))
@@ -223,10 +299,10 @@ fn decode_mit(frame: &Frame, ranges: &MitRanges) -> Result<Map<String, Value>, P
             MitFrame::Command(command) => (node, "Command", struct_fields(&command)),
         }
     };
-    Ok(Map::from_iter([
-        ("node".into(), json!(node)),
-        ("message".into(), json!(message)),
-        ("request".into(), json!(false)),
-        ("fields".into(), Value::Object(fields)),
-    ]))
+    Ok(Decoded {
+        node,
+        message,
+        request: false,
+        fields,
+    })
 }
