@@ -1,6 +1,6 @@
 //! The 2-DOF planar arm plant of the paper's simulation section (in-process only).
 
-use nalgebra::{Matrix2, SVector, Vector2};
+use nalgebra::{Matrix2, Vector2};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
@@ -16,8 +16,8 @@ use super::friction::{LinkFriction, LuGre};
 use super::implicit::solve_velocity;
 use crate::dynamics::{Planar2, RigidBodyModel};
 
-/// Sweeps of the nonlinear Gauss–Seidel velocity solve; it contracts by roughly
-/// `M12²/(A11·A22)` (≈ 0.1 for the default arm) per sweep, so this is never reached in practice.
+/// Sweeps of the nonlinear Gauss–Seidel velocity solve; it contracts by at most about
+/// `A12²/(A11·A22)` (≈ 0.1 for the default arm) per sweep, so this is never reached in practice.
 const MAX_SWEEPS: usize = 50;
 
 /// One joint's drive, gear and friction (link-side units, like [`super::PlantConfig`]).
@@ -180,6 +180,10 @@ impl JointState {
     fn tau_m_nm(&self) -> f64 {
         self.torque_per_amp_nm_per_a * self.current.iq_a()
     }
+
+    fn tau_f_total_nm(&self) -> f64 {
+        self.tau_f_motor_nm + self.tau_f_link_nm
+    }
 }
 
 /// Two rigid geared joints driving a [`Planar2`] arm, each with motor-side LuGre and link-side
@@ -293,7 +297,7 @@ impl Planar2Plant {
         );
         let force = tau_m - arm.coriolis_matrix(q, qd) * qd - arm.gravity_nm(q) + tau_ext;
         let inertia = arm.total_inertia(q);
-        let v_free = qd + h_s * solve_spd(&inertia, &force);
+        let v_free = qd + h_s * inverse_spd(&inertia) * force;
         let v = self.solve_friction(&inertia, &v_free, h_s);
         for (i, joint) in self.joints.iter_mut().enumerate() {
             let lugre_step = joint.lugre.evaluate(v[i], h_s);
@@ -309,21 +313,32 @@ impl Planar2Plant {
         }
     }
 
-    /// Solves `A·(v − v_free)/h + F(v) = 0` with `F` diagonal, by nonlinear Gauss–Seidel.
+    /// Solves `A·(v − v_free)/h + F(v) = 0` with `F` diagonal, by nonlinear Gauss–Seidel on
+    /// `v = v_free − h·A⁻¹·F(v)`: joint `i` solves `(v_i − w_i)/(h·A⁻¹_ii) + F_i(v_i) = 0` with
+    /// `w_i = v_free_i − h·A⁻¹_ik·F_k` and the other joint's friction `F_k` from its latest solve,
+    /// warm-started from the previous sub-step's friction. Sliding joints (small `∂F/∂v`) are
+    /// nearly decoupled this way and converge in one or two sweeps.
     fn solve_friction(
         &self,
         inertia: &Matrix2<f64>,
         v_free: &Vector2<f64>,
         h_s: f64,
     ) -> Vector2<f64> {
+        let mobility = inverse_spd(inertia);
+        let mut friction_nm = [
+            self.joints[0].tau_f_total_nm(),
+            self.joints[1].tau_f_total_nm(),
+        ];
         let mut v = *v_free;
         for _ in 0..MAX_SWEEPS {
             let previous = v;
             for i in 0..2 {
                 let k = 1 - i;
-                let w = v_free[i] - inertia[(i, k)] / inertia[(i, i)] * (v[k] - v_free[k]);
+                let w = v_free[i] - h_s * mobility[(i, k)] * friction_nm[k];
+                let inertia_over_h = 1.0 / (h_s * mobility[(i, i)]);
                 let joint = &self.joints[i];
-                v[i] = solve_velocity(inertia[(i, i)] / h_s, w, |vi| joint.friction_nm(vi, h_s));
+                v[i] = solve_velocity(inertia_over_h, w, |vi| joint.friction_nm(vi, h_s));
+                friction_nm[i] = inertia_over_h * (w - v[i]);
             }
             if (v - previous).amax() <= 1e-13 * (1.0 + v.amax()) {
                 break;
@@ -368,17 +383,14 @@ impl Planar2Plant {
             tau_m_nm: per_joint(&|j| j.tau_m_nm()),
             tau_f_motor_nm: per_joint(&|j| j.tau_f_motor_nm),
             tau_f_link_nm: per_joint(&|j| j.tau_f_link_nm),
-            tau_f_total_nm: per_joint(&|j| j.tau_f_motor_nm + j.tau_f_link_nm),
+            tau_f_total_nm: per_joint(&|j| j.tau_f_total_nm()),
             tau_external_nm: per_joint(&|j| j.tau_external_nm),
         }
     }
 }
 
-/// `A⁻¹·b` for a symmetric positive definite 2×2 `A` (Cramer's rule; det > 0 by validation).
-fn solve_spd(a: &Matrix2<f64>, b: &SVector<f64, 2>) -> Vector2<f64> {
+/// `A⁻¹` of a symmetric positive definite 2×2 `A` (det > 0 by validation).
+fn inverse_spd(a: &Matrix2<f64>) -> Matrix2<f64> {
     let det = a[(0, 0)] * a[(1, 1)] - a[(0, 1)] * a[(1, 0)];
-    Vector2::new(
-        a[(1, 1)] * b[0] - a[(0, 1)] * b[1],
-        a[(0, 0)] * b[1] - a[(1, 0)] * b[0],
-    ) / det
+    Matrix2::new(a[(1, 1)], -a[(0, 1)], -a[(1, 0)], a[(0, 0)]) / det
 }
