@@ -11,6 +11,8 @@
 //! - [`controller`]: inverse-dynamics control with `none | observer | model` friction
 //!   compensation, current clamp and anti-windup.
 //! - [`friction_model`]: the Coulomb + viscous baseline model and its least-squares fit.
+//! - [`trajectory`]: 1-DOF references: velocity steps, sinusoids, identification plateaus.
+//! - [`metrics`]: the one definition of every experiment metric.
 //!
 //! # Example
 //!
@@ -56,11 +58,15 @@
 //! ```
 
 pub mod bus;
+pub mod config;
 pub mod control;
 pub mod controller;
+pub mod experiment;
 pub mod friction_model;
+pub mod metrics;
 pub mod observer;
 pub mod session;
+pub mod trajectory;
 pub mod units;
 
 /// Rigid-body models `M(q)`, `C(q, q̇)`, `g(q)`, `B` shared with the simulated plant.

@@ -17,7 +17,10 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {
             eprintln!("gateway: {error:#}");
-            ExitCode::FAILURE
+            match error.downcast_ref::<cli::ExitError>() {
+                Some(exit) => ExitCode::from(u8::try_from(exit.code).unwrap_or(1)),
+                None => ExitCode::FAILURE,
+            }
         }
     }
 }

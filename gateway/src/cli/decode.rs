@@ -306,3 +306,21 @@ fn decode_mit(frame: &Frame, ranges: &MitRanges) -> Result<Decoded, ProtocolErro
         fields,
     })
 }
+
+/// One live frame as `monitor` prints it: the `decode` object without line and interface.
+pub(super) fn frame_json(decoder: &Decoder, frame: &Frame) -> Result<Value, ProtocolError> {
+    let mut decoded = match decoder {
+        Decoder::Odrive(profile) => decode_odrive(*profile, frame),
+        Decoder::Mit(ranges) => decode_mit(frame, ranges),
+    }?;
+    decoded.fields.values_mut().for_each(shorten_floats);
+    Ok(json!({
+        "id": hex_id(frame),
+        "rtr": frame.is_remote(),
+        "dlc": frame.dlc(),
+        "node": decoded.node,
+        "message": decoded.message,
+        "request": decoded.request,
+        "fields": decoded.fields,
+    }))
+}

@@ -1,7 +1,15 @@
 //! Command-line interface (design.md §7): global options and one subcommand per file.
 
+mod compare;
 mod decode;
 mod encode;
+mod experiment;
+mod identify;
+mod monitor;
+mod sine;
+mod status;
+mod step;
+mod tune;
 
 use std::path::PathBuf;
 
@@ -57,7 +65,38 @@ pub enum Command {
     Decode(decode::DecodeArgs),
     /// Print the cansend frame text of one message.
     Encode(encode::EncodeArgs),
+    /// Velocity step from rest, with or without friction compensation.
+    Step(step::StepArgs),
+    /// Position sinusoid tracking.
+    Sine(sine::SineArgs),
+    /// Choose K_μ by the paper's rule from a ladder of velocity steps.
+    Tune(tune::TuneArgs),
+    /// Identify Coulomb + viscous friction from velocity plateaus.
+    Identify(identify::IdentifyArgs),
+    /// The paper's comparison table (or the 2-DOF study with --model planar2).
+    Compare(compare::CompareArgs),
+    /// One look at the drive: state, errors, bus voltage, temperature, firmware.
+    Status(status::StatusArgs),
+    /// Live decoded feedback, as text or JSON lines.
+    Monitor(monitor::MonitorArgs),
 }
+
+/// A failure with its own exit code (a fault that stopped a run: 2, bus 3, Ctrl-C 130).
+#[derive(Debug)]
+pub struct ExitError {
+    /// Process exit code.
+    pub code: i32,
+    /// One-line reason.
+    pub message: String,
+}
+
+impl std::fmt::Display for ExitError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.message)
+    }
+}
+
+impl std::error::Error for ExitError {}
 
 /// Runs the chosen command.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
@@ -65,5 +104,12 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match &cli.command {
         Command::Decode(args) => decode::run(&cli, args),
         Command::Encode(args) => encode::run(&cli, args),
+        Command::Step(args) => step::run(&cli, args),
+        Command::Sine(args) => sine::run(&cli, args),
+        Command::Tune(args) => tune::run(&cli, args),
+        Command::Identify(args) => identify::run(&cli, args),
+        Command::Compare(args) => compare::run(&cli, args),
+        Command::Status(args) => status::run(&cli, args),
+        Command::Monitor(args) => monitor::run(&cli, args),
     }
 }

@@ -29,7 +29,11 @@ pub struct LoopConfig {
 
 impl Default for LoopConfig {
     fn default() -> Self {
-        LoopConfig { rate_hz: 1000.0, max_missed_cycles: 20, bitrate_bit_s: 1e6 }
+        LoopConfig {
+            rate_hz: 1000.0,
+            max_missed_cycles: 20,
+            bitrate_bit_s: 1e6,
+        }
     }
 }
 
@@ -53,19 +57,29 @@ pub struct LoopOutcome {
     pub elapsed_s: f64,
 }
 
-/// Bring the drive up, run cycles, stop safely. `cycle` gets each fresh feedback.
+/// Bring the drive up, run cycles, stop safely. `cycle` gets each fresh feedback and the bus
+/// (read-only, e.g. for the simulated plant's ground truth).
 pub fn run_session(
     bus: &mut dyn Bus,
     session: &mut dyn DriveSession,
     config: &LoopConfig,
     interrupted: &AtomicBool,
-    cycle: &mut dyn FnMut(&JointFeedback) -> Result<CycleCommand, Fault>,
+    cycle: &mut dyn FnMut(&JointFeedback, &dyn Bus) -> Result<CycleCommand, Fault>,
 ) -> LoopOutcome {
     let period_s = 1.0 / config.rate_hz;
     let mut timing = TimingRecorder::new(config.rate_hz, 1 << 14);
     let start_s = bus.now_s();
     let fault = startup(bus, session).err().or_else(|| {
-        run_cycles(bus, session, config, period_s, interrupted, &mut timing, cycle).err()
+        run_cycles(
+            bus,
+            session,
+            config,
+            period_s,
+            interrupted,
+            &mut timing,
+            cycle,
+        )
+        .err()
     });
     if let Some(f) = &fault {
         tracing::error!("stopping: {f}");
@@ -80,7 +94,11 @@ pub fn run_session(
         ClockKind::Wall => "wall",
     };
     let timing = timing.report(clock, elapsed_s, config.bitrate_bit_s);
-    LoopOutcome { timing, fault: fault.or(stop_error), elapsed_s }
+    LoopOutcome {
+        timing,
+        fault: fault.or(stop_error),
+        elapsed_s,
+    }
 }
 
 fn run_cycles(
@@ -90,7 +108,7 @@ fn run_cycles(
     period_s: f64,
     interrupted: &AtomicBool,
     timing: &mut TimingRecorder,
-    cycle: &mut dyn FnMut(&JointFeedback) -> Result<CycleCommand, Fault>,
+    cycle: &mut dyn FnMut(&JointFeedback, &dyn Bus) -> Result<CycleCommand, Fault>,
 ) -> Result<(), Fault> {
     let mut poll = Vec::new();
     let mut next_cycle_s = bus.now_s();
@@ -115,16 +133,21 @@ fn run_cycles(
         match bus.recv_until(late_s)? {
             Some(frame) => {
                 timing.frame_on_bus(frame.frame.dlc());
-                let Some(feedback) = session.on_frame(&frame)? else { continue };
+                let Some(feedback) = session.on_frame(&frame)? else {
+                    continue;
+                };
                 if feedback.t_s < next_cycle_s - 0.5 * period_s {
                     continue; // the drive streams faster than the loop: keep the cycle's rate
                 }
                 check_finite(&feedback)?;
-                match cycle(&feedback)? {
+                match cycle(&feedback, &*bus)? {
                     CycleCommand::Done => return Ok(()),
                     CycleCommand::Drive(command) => {
                         if !command.is_finite() {
-                            return Err(Fault::NonFinite { what: "drive command", value: f64::NAN });
+                            return Err(Fault::NonFinite {
+                                what: "drive command",
+                                value: f64::NAN,
+                            });
                         }
                         let frame = session.command_frame(&command)?;
                         bus.send(&frame)?;

@@ -12,7 +12,10 @@ pub enum RtError {
     #[error(
         "--rt: SCHED_FIFO priority {priority} not permitted ({source}); run as root, grant CAP_SYS_NICE or set an rtprio limit, or run without --rt"
     )]
-    Scheduler { priority: i32, source: std::io::Error },
+    Scheduler {
+        priority: i32,
+        source: std::io::Error,
+    },
 }
 
 /// Lock all current and future pages and give the calling thread SCHED_FIFO at `priority` (1–99).
@@ -21,10 +24,15 @@ pub fn make_current_thread_realtime(priority: i32) -> Result<(), RtError> {
     if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
         return Err(RtError::MemoryLock(std::io::Error::last_os_error()));
     }
-    let param = libc::sched_param { sched_priority: priority.clamp(1, 99) };
+    let param = libc::sched_param {
+        sched_priority: priority.clamp(1, 99),
+    };
     // SAFETY: `param` is a valid sched_param that outlives the call; pid 0 is the calling thread.
     if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } != 0 {
-        return Err(RtError::Scheduler { priority, source: std::io::Error::last_os_error() });
+        return Err(RtError::Scheduler {
+            priority,
+            source: std::io::Error::last_os_error(),
+        });
     }
     Ok(())
 }

@@ -24,8 +24,14 @@ impl Percentiles {
         }
         let mut sorted: Vec<f64> = samples_s.iter().map(|s| s * 1e6).collect();
         sorted.sort_by(f64::total_cmp);
-        let rank = |p: f64| sorted[((p * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len()) - 1];
-        Percentiles { p50_us: rank(0.50), p99_us: rank(0.99), max_us: sorted[sorted.len() - 1], samples: sorted.len() }
+        let rank =
+            |p: f64| sorted[((p * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len()) - 1];
+        Percentiles {
+            p50_us: rank(0.50),
+            p99_us: rank(0.99),
+            max_us: sorted[sorted.len() - 1],
+            samples: sorted.len(),
+        }
     }
 }
 
@@ -92,7 +98,8 @@ impl TimingRecorder {
         self.cycles += 1;
         self.latency_s.push((send_s - feedback_s).max(0.0));
         if let Some(last) = self.last_send_s {
-            self.jitter_s.push((send_s - last - 1.0 / self.rate_hz).abs());
+            self.jitter_s
+                .push((send_s - last - 1.0 / self.rate_hz).abs());
         }
         self.last_send_s = Some(send_s);
     }
@@ -133,7 +140,11 @@ mod tests {
     fn percentiles_nearest_rank() {
         let s: Vec<f64> = (1..=100).map(|i| f64::from(i) * 1e-6).collect();
         let p = Percentiles::from_seconds(&s);
-        assert!((p.p50_us - 50.0).abs() < 1e-9 && (p.p99_us - 99.0).abs() < 1e-9 && (p.max_us - 100.0).abs() < 1e-9);
+        assert!(
+            (p.p50_us - 50.0).abs() < 1e-9
+                && (p.p99_us - 99.0).abs() < 1e-9
+                && (p.max_us - 100.0).abs() < 1e-9
+        );
     }
 
     #[test]
@@ -153,7 +164,11 @@ mod tests {
             r.command_sent(t, t + 5e-6);
         }
         let rep = r.report("virtual", 1.0, 1e6);
-        assert!((35.0..45.0).contains(&rep.bus_load_pct), "{}", rep.bus_load_pct);
+        assert!(
+            (35.0..45.0).contains(&rep.bus_load_pct),
+            "{}",
+            rep.bus_load_pct
+        );
         assert!((rep.feedback_to_command_latency.p99_us - 5.0).abs() < 1e-6);
         assert!(rep.period_jitter.max_us < 1e-6);
     }

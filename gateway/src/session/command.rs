@@ -28,9 +28,11 @@ impl DriveCommand {
     pub fn is_finite(&self) -> bool {
         match *self {
             DriveCommand::Torque { torque_nm } => torque_nm.is_finite(),
-            DriveCommand::Position { q_rad, qd_rad_s, torque_ff_nm } => {
-                q_rad.is_finite() && qd_rad_s.is_finite() && torque_ff_nm.is_finite()
-            }
+            DriveCommand::Position {
+                q_rad,
+                qd_rad_s,
+                torque_ff_nm,
+            } => q_rad.is_finite() && qd_rad_s.is_finite() && torque_ff_nm.is_finite(),
         }
     }
 }

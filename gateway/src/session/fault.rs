@@ -7,10 +7,19 @@ use crate::bus::BusError;
 pub enum Fault {
     /// Nothing (or no feedback) heard from the node for too long.
     #[error("node {node_id} silent: no {what} for {silent_for_ms:.0} ms (limit {limit_ms:.0} ms)")]
-    NodeSilent { node_id: u8, what: &'static str, silent_for_ms: f64, limit_ms: f64 },
+    NodeSilent {
+        node_id: u8,
+        what: &'static str,
+        silent_for_ms: f64,
+        limit_ms: f64,
+    },
     /// The drive reports an error.
     #[error("node {node_id} reports drive errors: {errors} (axis state {state})")]
-    DriveError { node_id: u8, errors: String, state: String },
+    DriveError {
+        node_id: u8,
+        errors: String,
+        state: String,
+    },
     /// The drive left closed-loop control on its own.
     #[error("node {node_id} left closed-loop control: axis state is now {state}")]
     LeftClosedLoop { node_id: u8, state: String },
@@ -22,13 +31,24 @@ pub enum Fault {
     NonFinite { what: &'static str, value: f64 },
     /// A measured value is outside its configured limit.
     #[error("{what} = {value:.3} exceeds the limit {limit:.3}")]
-    Limit { what: &'static str, value: f64, limit: f64 },
+    Limit {
+        what: &'static str,
+        value: f64,
+        limit: f64,
+    },
     /// The start-up sequence did not complete.
     #[error("node {node_id} start-up failed at `{step}`: {reason}")]
-    StartupFailed { node_id: u8, step: &'static str, reason: String },
+    StartupFailed {
+        node_id: u8,
+        step: &'static str,
+        reason: String,
+    },
     /// The protocol cannot carry a command (e.g. a feed-forward outside its wire range).
     #[error("command rejected by the protocol codec: {reason}")]
     CommandRejected { reason: String },
+    /// The controller refused the cycle's inputs (e.g. a non-finite measurement).
+    #[error("controller: {reason}")]
+    Control { reason: String },
     /// Stopped by Ctrl-C or SIGTERM.
     #[error("interrupted (Ctrl-C / SIGTERM)")]
     Interrupted,

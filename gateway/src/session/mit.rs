@@ -37,13 +37,23 @@ pub struct MitSession {
     last_reply_s: Option<f64>,
 }
 
-const ZERO_COMMAND: MitCommand = MitCommand { pos_rad: 0.0, vel_rad_s: 0.0, kp: 0.0, kd: 0.0, torque_ff_nm: 0.0 };
+const ZERO_COMMAND: MitCommand = MitCommand {
+    pos_rad: 0.0,
+    vel_rad_s: 0.0,
+    kp: 0.0,
+    kd: 0.0,
+    torque_ff_nm: 0.0,
+};
 
 impl MitSession {
     /// A session that has heard nothing yet; fails for an id that is not a standard CAN id.
     pub fn new(config: MitSessionConfig) -> Result<Self, ProtocolError> {
         mit::enter(config.motor_id)?;
-        Ok(MitSession { config, last_command: ZERO_COMMAND, last_reply_s: None })
+        Ok(MitSession {
+            config,
+            last_command: ZERO_COMMAND,
+            last_reply_s: None,
+        })
     }
 
     fn encode(&self, command: &MitCommand) -> Result<Frame, ProtocolError> {
@@ -75,7 +85,7 @@ impl DriveSession for MitSession {
     }
 
     fn on_frame(&mut self, frame: &TimedFrame) -> Result<Option<JointFeedback>, Fault> {
-        if frame.frame.payload().first() != Some(&self.config.motor_id) || frame.frame.dlc() < 6 {
+        if !mit::is_reply_from(&frame.frame, self.config.motor_id) {
             return Ok(None);
         }
         let Ok(reply) = mit::decode_reply(&frame.frame, &self.config.ranges) else {
@@ -123,8 +133,15 @@ impl DriveSession for MitSession {
     fn command_frame(&mut self, command: &DriveCommand) -> Result<Frame, Fault> {
         let (kp, kd) = self.config.position_gains;
         let next = match *command {
-            DriveCommand::Torque { torque_nm } => MitCommand { torque_ff_nm: torque_nm as f32, ..ZERO_COMMAND },
-            DriveCommand::Position { q_rad, qd_rad_s, torque_ff_nm } => MitCommand {
+            DriveCommand::Torque { torque_nm } => MitCommand {
+                torque_ff_nm: torque_nm as f32,
+                ..ZERO_COMMAND
+            },
+            DriveCommand::Position {
+                q_rad,
+                qd_rad_s,
+                torque_ff_nm,
+            } => MitCommand {
                 pos_rad: q_rad as f32,
                 vel_rad_s: qd_rad_s as f32,
                 kp,
@@ -132,7 +149,9 @@ impl DriveSession for MitSession {
                 torque_ff_nm: torque_ff_nm as f32,
             },
         };
-        let frame = self.encode(&next).map_err(|e| Fault::CommandRejected { reason: e.to_string() })?;
+        let frame = self.encode(&next).map_err(|e| Fault::CommandRejected {
+            reason: e.to_string(),
+        })?;
         self.last_command = next;
         Ok(frame)
     }
@@ -140,7 +159,10 @@ impl DriveSession for MitSession {
     fn stop_frames(&self) -> Vec<Frame> {
         let id = self.config.motor_id;
         let checked = "the motor id was checked in new()";
-        vec![self.encode(&ZERO_COMMAND).expect(checked), mit::exit(id).expect(checked)]
+        vec![
+            self.encode(&ZERO_COMMAND).expect(checked),
+            mit::exit(id).expect(checked),
+        ]
     }
 
     fn is_ready(&self) -> bool {
@@ -152,6 +174,6 @@ impl DriveSession for MitSession {
     }
 
     fn accepts(&self, frame: &Frame) -> bool {
-        frame.payload().first() == Some(&self.config.motor_id) && frame.dlc() >= 6
+        mit::is_reply_from(frame, self.config.motor_id)
     }
 }

@@ -10,12 +10,14 @@ mod fault;
 mod mit;
 mod odrive;
 mod sequence;
+mod status;
 
 pub use command::DriveCommand;
 pub use fault::Fault;
 pub use mit::{MitSession, MitSessionConfig};
 pub use odrive::{FeedbackMode, OdriveSession, OdriveSessionConfig};
 pub use sequence::{Step, Wait, safe_stop, startup};
+pub use status::{OdriveStatus, StatusReport, mit_status, mit_status_frames};
 
 use canjoint_protocol::Frame;
 

@@ -7,10 +7,11 @@
 //! cycle's feedback is complete when both arrived since the last one. Any frame we send
 //! feeds the drive's watchdog.
 
-use canjoint_protocol::{Frame, ProtocolError};
 use canjoint_protocol::odrive::{
-    self, AxisState, Body, CmdId, ControlMode, Heartbeat, InputMode, Message, Profile, axis_error_names,
+    self, AxisState, Body, CmdId, ControlMode, Heartbeat, InputMode, Message, Profile,
+    axis_error_names,
 };
+use canjoint_protocol::{Frame, ProtocolError};
 
 use super::sequence::{Step, Wait};
 use super::{DriveCommand, DriveSession, Fault, JointFeedback};
@@ -90,7 +91,11 @@ impl OdriveSession {
 
     fn error_names(&self, raw: u32) -> String {
         let names = axis_error_names(self.config.profile, raw);
-        if names.is_empty() { format!("0x{raw:08X}") } else { names.join(", ") }
+        if names.is_empty() {
+            format!("0x{raw:08X}")
+        } else {
+            names.join(", ")
+        }
     }
 
     fn on_heartbeat(&mut self, t_s: f64, hb: Heartbeat) -> Result<(), Fault> {
@@ -106,7 +111,10 @@ impl OdriveSession {
         if hb.axis_state == AxisState::ClosedLoopControl {
             self.running = true;
         } else if self.running {
-            return Err(Fault::LeftClosedLoop { node_id, state: hb.axis_state.to_string() });
+            return Err(Fault::LeftClosedLoop {
+                node_id,
+                state: hb.axis_state.to_string(),
+            });
         }
         Ok(())
     }
@@ -138,28 +146,45 @@ impl DriveSession for OdriveSession {
 
     fn startup_plan(&self) -> Vec<Step> {
         let c = &self.config;
-        let control_mode = if c.position_mode { ControlMode::PositionControl } else { ControlMode::TorqueControl };
-        let mut mode_frames =
-            vec![self.encode(&Message::SetControllerMode { control_mode, input_mode: InputMode::Passthrough })];
+        let control_mode = if c.position_mode {
+            ControlMode::PositionControl
+        } else {
+            ControlMode::TorqueControl
+        };
+        let mut mode_frames = vec![self.encode(&Message::SetControllerMode {
+            control_mode,
+            input_mode: InputMode::Passthrough,
+        })];
         if let Some((pos_gain, vel_gain, vel_integrator_gain)) = c.position_gains {
-            mode_frames.push(self.encode(&Message::SetPosGain { pos_gain_turn_s_per_turn: pos_gain }));
+            mode_frames.push(self.encode(&Message::SetPosGain {
+                pos_gain_turn_s_per_turn: pos_gain,
+            }));
             mode_frames.push(self.encode(&Message::SetVelGains {
                 vel_gain_nm_s_per_turn: vel_gain,
                 vel_integrator_gain_nm_per_turn: vel_integrator_gain,
             }));
         }
         vec![
-            Step { name: "wait for the heartbeat", frames: vec![], wait: Wait::Alive { timeout_s: 1.0 } },
+            Step {
+                name: "wait for the heartbeat",
+                frames: vec![],
+                wait: Wait::Alive { timeout_s: 1.0 },
+            },
             Step {
                 name: "clear errors",
                 frames: vec![self.encode(&Message::ClearErrors { identify: false })],
                 wait: Wait::Pause { duration_s: 0.05 },
             },
-            Step { name: "set controller mode", frames: mode_frames, wait: Wait::Nothing },
+            Step {
+                name: "set controller mode",
+                frames: mode_frames,
+                wait: Wait::Nothing,
+            },
             Step {
                 name: "apply limits",
                 frames: vec![self.encode(&Message::SetLimits {
-                    vel_limit_turn_s: c.units.link_rad_s_to_motor_turns_per_s(c.vel_limit_rad_s) as f32,
+                    vel_limit_turn_s: c.units.link_rad_s_to_motor_turns_per_s(c.vel_limit_rad_s)
+                        as f32,
                     current_limit_a: c.current_limit_a as f32,
                 })],
                 wait: Wait::Nothing,
@@ -180,8 +205,13 @@ impl DriveSession for OdriveSession {
             return Ok(None);
         }
         match decoded.body {
-            Body::Message(Message::Heartbeat(hb)) => self.on_heartbeat(frame.t_s, hb).map(|()| None),
-            Body::Message(Message::EncoderEstimates { pos_turn, vel_turn_s }) => {
+            Body::Message(Message::Heartbeat(hb)) => {
+                self.on_heartbeat(frame.t_s, hb).map(|()| None)
+            }
+            Body::Message(Message::EncoderEstimates {
+                pos_turn,
+                vel_turn_s,
+            }) => {
                 self.encoder = Some((frame.t_s, pos_turn, vel_turn_s));
                 Ok(self.complete_feedback())
             }
@@ -226,17 +256,24 @@ impl DriveSession for OdriveSession {
     fn command_frame(&mut self, command: &DriveCommand) -> Result<Frame, Fault> {
         let units = &self.config.units;
         let msg = match *command {
-            DriveCommand::Torque { torque_nm } => {
-                Message::SetInputTorque { torque_nm: units.link_torque_to_motor_torque_nm(torque_nm) as f32 }
-            }
-            DriveCommand::Position { q_rad, qd_rad_s, torque_ff_nm } => Message::SetInputPos {
+            DriveCommand::Torque { torque_nm } => Message::SetInputTorque {
+                torque_nm: units.link_torque_to_motor_torque_nm(torque_nm) as f32,
+            },
+            DriveCommand::Position {
+                q_rad,
+                qd_rad_s,
+                torque_ff_nm,
+            } => Message::SetInputPos {
                 pos_turn: units.link_rad_to_motor_turns(q_rad) as f32,
                 vel_ff_turn_s: units.link_rad_s_to_motor_turns_per_s(qd_rad_s) as f32,
                 torque_ff_nm: units.link_torque_to_motor_torque_nm(torque_ff_nm) as f32,
             },
         };
-        odrive::encode(self.config.profile, self.config.node_id, &msg)
-            .map_err(|e| Fault::CommandRejected { reason: e.to_string() })
+        odrive::encode(self.config.profile, self.config.node_id, &msg).map_err(|e| {
+            Fault::CommandRejected {
+                reason: e.to_string(),
+            }
+        })
     }
 
     fn stop_frames(&self) -> Vec<Frame> {
@@ -247,7 +284,9 @@ impl DriveSession for OdriveSession {
     }
 
     fn is_ready(&self) -> bool {
-        self.heartbeat.is_some_and(|(_, hb)| hb.axis_state == AxisState::ClosedLoopControl && hb.axis_error == 0)
+        self.heartbeat.is_some_and(|(_, hb)| {
+            hb.axis_state == AxisState::ClosedLoopControl && hb.axis_error == 0
+        })
     }
 
     fn not_ready_reason(&self) -> String {
@@ -258,7 +297,10 @@ impl DriveSession for OdriveSession {
                 hb.axis_state,
                 self.error_names(hb.axis_error)
             ),
-            Some((_, hb)) => format!("the heartbeat still shows {} instead of CLOSED_LOOP_CONTROL", hb.axis_state),
+            Some((_, hb)) => format!(
+                "the heartbeat still shows {} instead of CLOSED_LOOP_CONTROL",
+                hb.axis_state
+            ),
         }
     }
 

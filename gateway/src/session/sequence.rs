@@ -5,6 +5,9 @@ use canjoint_protocol::Frame;
 use super::{DriveSession, Fault};
 use crate::bus::Bus;
 
+/// While waiting for readiness, the step's frames are sent again this often, s.
+const RESEND_S: f64 = 0.25;
+
 /// What to wait for after sending a start-up step's frames.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Wait {
@@ -43,12 +46,21 @@ pub fn startup(bus: &mut dyn Bus, session: &mut dyn DriveSession) -> Result<(), 
             Wait::Pause { duration_s } => (duration_s, None),
         };
         let deadline_s = bus.now_s() + wait_s;
+        let mut resend_s = bus.now_s() + RESEND_S;
         let mut heard = false;
         loop {
             if want == Some(true) && session.is_ready() || want == Some(false) && heard {
                 break;
             }
-            match bus.recv_until(deadline_s)? {
+            if want == Some(true) && bus.now_s() >= resend_s {
+                // A lost frame must not fail the start-up: the step's commands are idempotent.
+                for frame in &step.frames {
+                    bus.send(frame)?;
+                }
+                resend_s += RESEND_S;
+            }
+            let wake_s = if want == Some(true) { deadline_s.min(resend_s) } else { deadline_s };
+            match bus.recv_until(wake_s)? {
                 Some(frame) => {
                     heard |= session.accepts(&frame.frame);
                     match session.on_frame(&frame) {
@@ -58,6 +70,7 @@ pub fn startup(bus: &mut dyn Bus, session: &mut dyn DriveSession) -> Result<(), 
                         Err(fault) => return Err(fault),
                     }
                 }
+                None if bus.now_s() < deadline_s - 1e-9 => {}
                 None if want.is_none() => break,
                 None => {
                     return Err(Fault::StartupFailed {

@@ -13,7 +13,7 @@ mod reply;
 pub use command::{MitCommand, MitFrame, decode_host_frame, encode_command, enter, exit, zero};
 pub use quantize::{float_to_uint, uint_to_float};
 pub use ranges::MitRanges;
-pub use reply::{MitReply, ReplyVariant, decode_reply, encode_reply};
+pub use reply::{MitReply, ReplyVariant, decode_reply, encode_reply, is_reply_from};
 
 use crate::frame::CanId;
 

@@ -85,6 +85,12 @@ pub fn encode_reply(
     Frame::data(standard_id(reply.motor_id), &data[..len])
 }
 
+/// Whether `frame` has the shape of a state reply from `motor_id`: a 6–8 byte data frame whose
+/// byte 0 is the motor id (the CAN id is not used: firmwares differ in the id they reply under).
+pub fn is_reply_from(frame: &Frame, motor_id: u8) -> bool {
+    !frame.is_remote() && frame.dlc() >= 6 && frame.payload().first() == Some(&motor_id)
+}
+
 /// Decodes a 6-, 7- or 8-byte reply. Never panics.
 pub fn decode_reply(frame: &Frame, ranges: &MitRanges) -> Result<MitReply, ProtocolError> {
     if let CanId::Extended(id) = frame.id() {

@@ -1,0 +1,81 @@
+//! `gateway compare [--model single|planar2]`: the paper's comparison table on the joint
+//! (none vs Coulomb + viscous model vs observer vs the drive's own position controller), or the
+//! paper's 2-DOF simulation study of estimate accuracy against K_μ.
+
+use anyhow::bail;
+use canjoint_gateway::experiment::{PAYLOAD_KG, PLANAR2_LADDER_PER_S, compare, default_cases, planar2_study};
+use canjoint_sim::plant::Planar2Config;
+use clap::{Args, ValueEnum};
+use serde_json::json;
+
+use super::Cli;
+use super::experiment::{ExperimentArgs, bench, ensure_friction_model, on_control_thread, parameters_json};
+use canjoint_gateway::controller::Compensation;
+
+/// Which model `compare` runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum CompareModel {
+    /// The single joint on `--bus` (the embedded sim by default).
+    Single,
+    /// The 2-DOF planar arm, in-process.
+    Planar2,
+}
+
+/// Arguments of `compare`.
+#[derive(Debug, Clone, Args)]
+pub struct CompareArgs {
+    /// The joint model.
+    #[arg(long, value_enum, default_value_t = CompareModel::Single)]
+    pub model: CompareModel,
+    /// Skip the payload cases (required off the embedded sim, where the payload cannot be set).
+    #[arg(long)]
+    pub no_payload: bool,
+    /// Length of each 2-DOF run, s.
+    #[arg(long, default_value_t = 6.0)]
+    pub planar2_duration: f64,
+    #[command(flatten)]
+    pub exp: ExperimentArgs,
+}
+
+/// Run the comparison and print the table.
+pub fn run(cli: &Cli, args: &CompareArgs) -> anyhow::Result<()> {
+    let mut bench = bench(cli, &args.exp, true)?;
+    if args.model == CompareModel::Planar2 {
+        if !bench.is_sim() {
+            bail!("--model planar2 runs the in-process 2-DOF arm; it needs --bus sim");
+        }
+        if !(args.planar2_duration.is_finite() && args.planar2_duration > 1.0) {
+            bail!("--planar2-duration {}: must be longer than 1 s", args.planar2_duration);
+        }
+        let c = bench.options.config.control;
+        let (seed, duration) = (bench.options.config.sim.seed, args.planar2_duration);
+        let report = on_control_thread(args.exp.rt, move || {
+            Ok(planar2_study(&Planar2Config::default(), &PLANAR2_LADDER_PER_S, c.bandwidth_hz, c.rate_hz, duration, seed)?)
+        })?;
+        if args.exp.json {
+            println!("{}", json!({ "command": "compare", "model": "planar2", "result": report }));
+        } else {
+            print!("{}", report.to_text());
+        }
+        return Ok(());
+    }
+    if !bench.is_sim() && !args.no_payload {
+        bail!("compare on {}: the payload cases need the embedded sim; pass --no-payload", bench.options.bus);
+    }
+    ensure_friction_model(&mut bench, Compensation::Model)?;
+    let friction_model = bench.options.config.friction_model.expect("ensured above");
+    let payloads: &[f64] = if args.no_payload { &[0.0] } else { &[0.0, PAYLOAD_KG] };
+    let cases = default_cases(payloads);
+    let k_mu_per_s = bench.options.config.control.k_mu_per_s;
+    let runner = bench.clone();
+    let report = on_control_thread(args.exp.rt, move || Ok(compare(&runner, &cases, k_mu_per_s, friction_model)?))?;
+    if args.exp.json {
+        println!(
+            "{}",
+            json!({ "command": "compare", "model": "single", "parameters": parameters_json(cli, &bench, &args.exp), "result": report })
+        );
+    } else {
+        print!("{}", report.to_text());
+    }
+    Ok(())
+}

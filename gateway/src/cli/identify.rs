@@ -1,0 +1,63 @@
+//! `gateway identify [--output FILE]`: Coulomb + viscous friction from velocity plateaus,
+//! written as a `[friction_model]` config section that `--compensation model` reads.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, bail};
+use canjoint_gateway::experiment::{DEFAULT_DWELL_S, DEFAULT_PLATEAUS_RAD_S, identify};
+use clap::Args;
+use serde_json::json;
+
+use super::Cli;
+use super::experiment::{ExperimentArgs, bench, on_control_thread, parameters_json};
+
+/// Arguments of `identify`.
+#[derive(Debug, Clone, Args)]
+pub struct IdentifyArgs {
+    /// Plateau velocities in rad/s (each run in both directions), comma separated.
+    #[arg(long, value_delimiter = ',', default_values_t = DEFAULT_PLATEAUS_RAD_S.to_vec())]
+    pub plateaus: Vec<f64>,
+    /// Dwell on each plateau, s (the second half is averaged).
+    #[arg(long, default_value_t = DEFAULT_DWELL_S)]
+    pub dwell: f64,
+    /// Write the `[friction_model]` section to this TOML file (use it with `--config`).
+    #[arg(long)]
+    pub output: Option<PathBuf>,
+    #[command(flatten)]
+    pub exp: ExperimentArgs,
+}
+
+/// Identify and report.
+pub fn run(cli: &Cli, args: &IdentifyArgs) -> anyhow::Result<()> {
+    if let Some(bad) = args.plateaus.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
+        bail!("--plateaus: {bad} must be a speed in rad/s > 0");
+    }
+    if !(args.dwell.is_finite() && args.dwell > 0.2) {
+        bail!("--dwell {}: must be longer than 0.2 s", args.dwell);
+    }
+    let bench = bench(cli, &args.exp, false)?;
+    let (runner, plateaus, dwell) = (bench.clone(), args.plateaus.clone(), args.dwell);
+    let report = on_control_thread(args.exp.rt, move || Ok(identify(&runner, &plateaus, dwell)?))?;
+    let toml = report.to_toml()?;
+    if let Some(path) = &args.output {
+        std::fs::write(path, &toml).with_context(|| format!("--output {}", path.display()))?;
+    }
+    if args.exp.json {
+        let out = json!({ "command": "identify", "parameters": parameters_json(cli, &bench, &args.exp), "result": report });
+        println!("{out}");
+    } else {
+        println!("{:>12} {:>12} {:>12}", "v_cmd rad/s", "v rad/s", "τ_m N·m");
+        for s in &report.samples {
+            println!("{:>12.3} {:>12.4} {:>12.4}", s.vel_cmd_rad_s, s.vel_rad_s, s.torque_nm);
+        }
+        println!(
+            "Coulomb + viscous: F_c = {:.4} N·m, F_v = {:.4} N·m·s/rad (residual RMS {:.4} N·m)",
+            report.model.coulomb_nm, report.model.viscous_nm_s_per_rad, report.residual_rms_nm
+        );
+        match &args.output {
+            Some(path) => println!("written to {} — use it with --config {}", path.display(), path.display()),
+            None => print!("{toml}"),
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,109 @@
+//! `gateway sine --amplitude RAD --frequency HZ [--duration S]`: position sinusoid tracking,
+//! q_d = A·sin 2πft (velocity amplitude 2πfA). Metrics skip the first second.
+
+use anyhow::bail;
+use canjoint_gateway::experiment::{LoopOwner, RunSpec, tracking_metrics};
+use canjoint_gateway::trajectory::Trajectory;
+use clap::Args;
+use serde_json::json;
+
+use super::Cli;
+use super::experiment::{
+    ExperimentArgs, bench, ensure_friction_model, finish, on_control_thread, parameters_json, timing_line, write_outputs,
+};
+
+/// Start of the run the metrics skip, s (design.md §4).
+const SKIP_S: f64 = 1.0;
+
+/// Arguments of `sine`.
+#[derive(Debug, Clone, Args)]
+pub struct SineArgs {
+    /// Position amplitude at the link, rad.
+    #[arg(long)]
+    pub amplitude: f64,
+    /// Frequency, Hz.
+    #[arg(long)]
+    pub frequency: f64,
+    /// Run length, s.
+    #[arg(long, default_value_t = 6.0)]
+    pub duration: f64,
+    #[command(flatten)]
+    pub exp: ExperimentArgs,
+}
+
+/// Run the sinusoid and report.
+pub fn run(cli: &Cli, args: &SineArgs) -> anyhow::Result<()> {
+    if !(args.amplitude.is_finite() && args.amplitude > 0.0) {
+        bail!("--amplitude {}: must be an angle in rad > 0", args.amplitude);
+    }
+    if !(args.frequency.is_finite() && args.frequency > 0.0) {
+        bail!("--frequency {}: must be a frequency in Hz > 0", args.frequency);
+    }
+    if !(args.duration.is_finite() && args.duration > SKIP_S) {
+        bail!("--duration {}: must be longer than the {SKIP_S} s the metrics skip", args.duration);
+    }
+    let mut bench = bench(cli, &args.exp, false)?;
+    ensure_friction_model(&mut bench, args.exp.compensation)?;
+    let k_mu_per_s = bench.options.config.control.k_mu_per_s;
+    let spec = RunSpec {
+        label: format!("sine {} rad at {} Hz", args.amplitude, args.frequency),
+        owner: LoopOwner::Gateway(args.exp.compensation),
+        k_mu_per_s,
+        payload_kg: bench.options.config.sim.plant.joint.payload_kg,
+        trajectory: Trajectory::Sine { amplitude_rad: args.amplitude, frequency_hz: args.frequency },
+        duration_s: args.duration,
+    };
+    let runner = bench.clone();
+    let result = on_control_thread(args.exp.rt, move || Ok(runner.run(&spec)?))?;
+    let metrics = tracking_metrics(&result.rows, SKIP_S, k_mu_per_s);
+    let title = format!(
+        "sinusoid {} rad at {} Hz, compensation {}",
+        args.amplitude,
+        args.frequency,
+        args.exp.compensation.as_str()
+    );
+    write_outputs(&args.exp, &title, &result.rows)?;
+    if args.exp.json {
+        let mut params = parameters_json(cli, &bench, &args.exp);
+        params["amplitude_rad"] = json!(args.amplitude);
+        params["frequency_hz"] = json!(args.frequency);
+        params["peak_velocity_rad_s"] = json!(2.0 * std::f64::consts::PI * args.frequency * args.amplitude);
+        params["duration_s"] = json!(args.duration);
+        let out = json!({
+            "command": "sine",
+            "parameters": params,
+            "metrics": metrics,
+            "timing": result.timing,
+            "fault": result.fault.as_ref().map(|f| f.to_string()),
+        });
+        println!("{out}");
+    } else if let Some(metrics) = metrics {
+        println!(
+            "sine {} rad at {} Hz (peak {:.3} rad/s) for {} s on {} ({}, node {}), compensation {}, K_μ {} 1/s",
+            args.amplitude,
+            args.frequency,
+            2.0 * std::f64::consts::PI * args.frequency * args.amplitude,
+            args.duration,
+            bench.options.bus,
+            bench.options.protocol,
+            cli.node,
+            args.exp.compensation.as_str(),
+            k_mu_per_s
+        );
+        println!(
+            "  after {SKIP_S} s: RMS velocity error {:.5} rad/s   RMS position error {:.6} rad   max |position error| {:.6} rad",
+            metrics.motion.rms_vel_error_rad_s, metrics.motion.rms_pos_error_rad, metrics.motion.max_abs_pos_error_rad
+        );
+        if let (Some(f), Some(c)) = (metrics.observer_friction, metrics.compensation_friction) {
+            println!(
+                "  friction estimate vs plant truth: RMSE {:.3} N·m ({:.1} % of RMS τ_f), {:.3} N·m within ±50 ms of reversals; applied compensation RMSE {:.3} N·m",
+                f.rmse_nm,
+                100.0 * f.normalised,
+                f.rmse_near_reversals_nm,
+                c.rmse_nm
+            );
+        }
+        println!("  {}", timing_line(&result));
+    }
+    finish(&result)
+}

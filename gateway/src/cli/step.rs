@@ -1,0 +1,105 @@
+//! `gateway step --velocity RAD_S [--duration S] [--ramp S]`: a velocity step from rest,
+//! tracked as the position ramp q_d = ∫v_d dt with the inverse-dynamics law.
+
+use anyhow::bail;
+use canjoint_gateway::experiment::{LoopOwner, RunSpec, step_metrics};
+use canjoint_gateway::trajectory::Trajectory;
+use clap::Args;
+use serde_json::json;
+
+use super::Cli;
+use super::experiment::{
+    ExperimentArgs, bench, ensure_friction_model, finish, on_control_thread, parameters_json, timing_line, write_outputs,
+};
+
+/// Arguments of `step`.
+#[derive(Debug, Clone, Args)]
+pub struct StepArgs {
+    /// Target velocity at the link, rad/s.
+    #[arg(long, allow_negative_numbers = true)]
+    pub velocity: f64,
+    /// Run length, s.
+    #[arg(long, default_value_t = 3.0)]
+    pub duration: f64,
+    /// Ramp the velocity reference over this many seconds (0 = ideal step).
+    #[arg(long, default_value_t = 0.0)]
+    pub ramp: f64,
+    #[command(flatten)]
+    pub exp: ExperimentArgs,
+}
+
+/// Run the step and report.
+pub fn run(cli: &Cli, args: &StepArgs) -> anyhow::Result<()> {
+    if !args.velocity.is_finite() || args.velocity == 0.0 {
+        bail!("--velocity {}: must be a non-zero velocity in rad/s", args.velocity);
+    }
+    if !(args.duration.is_finite() && args.duration > 0.0) {
+        bail!("--duration {}: must be a time in s > 0", args.duration);
+    }
+    if !(args.ramp.is_finite() && args.ramp >= 0.0 && args.ramp < args.duration) {
+        bail!("--ramp {}: must be a time in s >= 0 and shorter than --duration", args.ramp);
+    }
+    let mut bench = bench(cli, &args.exp, false)?;
+    ensure_friction_model(&mut bench, args.exp.compensation)?;
+    let k_mu_per_s = bench.options.config.control.k_mu_per_s;
+    let spec = RunSpec {
+        label: format!("step {} rad/s", args.velocity),
+        owner: LoopOwner::Gateway(args.exp.compensation),
+        k_mu_per_s,
+        payload_kg: bench.options.config.sim.plant.joint.payload_kg,
+        trajectory: Trajectory::VelocityStep { vel_rad_s: args.velocity, ramp_s: args.ramp, start_s: 0.0 },
+        duration_s: args.duration,
+    };
+    let runner = bench.clone();
+    let result = on_control_thread(args.exp.rt, move || Ok(runner.run(&spec)?))?;
+    let metrics = step_metrics(&result.rows, args.velocity, k_mu_per_s);
+    let title = format!("velocity step {} rad/s, compensation {}", args.velocity, args.exp.compensation.as_str());
+    write_outputs(&args.exp, &title, &result.rows)?;
+    if args.exp.json {
+        let mut params = parameters_json(cli, &bench, &args.exp);
+        params["velocity_rad_s"] = json!(args.velocity);
+        params["duration_s"] = json!(args.duration);
+        params["ramp_s"] = json!(args.ramp);
+        let out = json!({
+            "command": "step",
+            "parameters": params,
+            "metrics": metrics,
+            "timing": result.timing,
+            "fault": result.fault.as_ref().map(|f| f.to_string()),
+        });
+        println!("{out}");
+    } else if let Some(metrics) = metrics {
+        let ms = |v: Option<f64>| v.map_or("not reached".to_owned(), |s| format!("{:.1} ms", s * 1e3));
+        println!(
+            "step {} rad/s for {} s on {} ({}, node {}), compensation {}, K_μ {} 1/s",
+            args.velocity,
+            args.duration,
+            bench.options.bus,
+            bench.options.protocol,
+            cli.node,
+            args.exp.compensation.as_str(),
+            k_mu_per_s
+        );
+        let m = &metrics.motion;
+        println!(
+            "  rise time 10–90 %: {}   t90: {}   settling 2 %: {}   overshoot: {:.1} %",
+            ms(m.rise_time_s),
+            ms(m.t90_s),
+            ms(m.settling_time_s),
+            m.overshoot_pct
+        );
+        println!(
+            "  RMS velocity error: {:.5} rad/s (steady state {:.5})   RMS position error: {:.6} rad",
+            m.rms_vel_error_rad_s, m.steady_rms_vel_error_rad_s, m.rms_pos_error_rad
+        );
+        if let Some(f) = metrics.observer_friction {
+            println!(
+                "  friction estimate vs plant truth: RMSE {:.3} N·m ({:.1} % of RMS τ_f)",
+                f.rmse_nm,
+                100.0 * f.normalised
+            );
+        }
+        println!("  {}", timing_line(&result));
+    }
+    finish(&result)
+}

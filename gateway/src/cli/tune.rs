@@ -1,0 +1,64 @@
+//! `gateway tune [--velocity RAD_S] [--ladder K,K,…]`: the paper's K_μ rule.
+
+use anyhow::bail;
+use canjoint_gateway::experiment::{DEFAULT_LADDER_PER_S, tune};
+use clap::Args;
+use serde_json::json;
+
+use super::Cli;
+use super::experiment::{ExperimentArgs, bench, on_control_thread, parameters_json};
+
+/// Arguments of `tune`.
+#[derive(Debug, Clone, Args)]
+pub struct TuneArgs {
+    /// Velocity of the test step, rad/s.
+    #[arg(long, default_value_t = 0.1, allow_negative_numbers = true)]
+    pub velocity: f64,
+    /// Length of each step run, s.
+    #[arg(long, default_value_t = 2.0)]
+    pub duration: f64,
+    /// The K_μ ladder in 1/s, ascending, comma separated.
+    #[arg(long, value_delimiter = ',', default_values_t = DEFAULT_LADDER_PER_S.to_vec())]
+    pub ladder: Vec<f64>,
+    #[command(flatten)]
+    pub exp: ExperimentArgs,
+}
+
+/// Run the ladder and report the choice.
+pub fn run(cli: &Cli, args: &TuneArgs) -> anyhow::Result<()> {
+    if !args.velocity.is_finite() || args.velocity == 0.0 {
+        bail!("--velocity {}: must be a non-zero velocity in rad/s", args.velocity);
+    }
+    if !(args.duration.is_finite() && args.duration > 0.2) {
+        bail!("--duration {}: must be longer than 0.2 s", args.duration);
+    }
+    if let Some(bad) = args.ladder.iter().find(|k| !(k.is_finite() && **k > 0.0)) {
+        bail!("--ladder: K_μ = {bad} must be a finite number > 0");
+    }
+    if args.ladder.windows(2).any(|w| w[1] <= w[0]) {
+        bail!("--ladder {:?}: must be strictly ascending", args.ladder);
+    }
+    let bench = bench(cli, &args.exp, true)?;
+    let (runner, ladder, velocity, duration) = (bench.clone(), args.ladder.clone(), args.velocity, args.duration);
+    let report = on_control_thread(args.exp.rt, move || Ok(tune(&runner, &ladder, velocity, duration)?))?;
+    if args.exp.json {
+        let out = json!({ "command": "tune", "parameters": parameters_json(cli, &bench, &args.exp), "result": report });
+        println!("{out}");
+    } else {
+        println!("K_μ ladder, velocity step {} rad/s, observer compensation:", report.step_velocity_rad_s);
+        println!("{:>8} {:>7} {:>10} {:>12} {:>12} {:>11}", "K_μ 1/s", "K_μ·T", "rise ms", "noise N·m", "level N·m", "admissible");
+        for r in &report.ladder {
+            println!(
+                "{:>8} {:>7.3} {:>10} {:>12.4} {:>12.3} {:>11}",
+                r.k_mu_per_s,
+                r.k_mu_t,
+                r.rise_time_s.map_or("-".to_owned(), |s| format!("{:.1}", s * 1e3)),
+                r.estimate_noise_nm,
+                r.friction_level_nm,
+                if r.admissible { "yes" } else { "no" }
+            );
+        }
+        println!("chosen K_μ = {} 1/s: {}", report.chosen_k_mu_per_s, report.reason);
+    }
+    Ok(())
+}

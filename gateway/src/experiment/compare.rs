@@ -1,0 +1,238 @@
+//! `compare`: the paper's table. Low- and high-velocity steps and sinusoids, with and without
+//! payload, each run with no compensation, the Coulomb + viscous model, the observer, and the
+//! drive's own cascaded position controller (what an ODrive user would do instead). The
+//! settings are design.md §4's reference settings: the improvement figures mean something only
+//! against a controller a careful user would pick without compensation.
+
+use std::fmt::Write as _;
+
+use serde::Serialize;
+
+use crate::controller::Compensation;
+use crate::friction_model::CoulombViscous;
+use crate::metrics;
+use crate::trajectory::Trajectory;
+
+use super::bench::{Bench, RunSpec};
+use super::evaluate::{step_metrics, tracking_metrics};
+use super::joint_loop::LoopOwner;
+use super::rig::RigError;
+
+/// Payload of the paper's payload runs, kg (at the plant's payload arm, 0.3 m by default).
+pub const PAYLOAD_KG: f64 = 2.0;
+/// Length of a step run, s.
+pub const STEP_DURATION_S: f64 = 2.0;
+/// Length of a sinusoid run, s.
+pub const SINE_DURATION_S: f64 = 6.0;
+/// Start of a sinusoid skipped by the metrics, s.
+pub const SINE_SKIP_S: f64 = 1.0;
+
+/// One motion of the table.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Motion {
+    /// Velocity step from rest (tracked as a position ramp).
+    Step { vel_rad_s: f64 },
+    /// Position sinusoid `A·sin(2πft)`.
+    Sine { amplitude_rad: f64, frequency_hz: f64 },
+}
+
+/// One case: a motion and a payload.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CompareCase {
+    /// E.g. `sine-low-payload`.
+    pub label: String,
+    /// `low` or `high` velocity.
+    pub band: &'static str,
+    /// The motion.
+    pub motion: Motion,
+    /// Payload, kg.
+    pub payload_kg: f64,
+}
+
+/// The modes compared, in table order.
+pub const MODES: [(&str, LoopOwner); 4] = [
+    ("none", LoopOwner::Gateway(Compensation::None)),
+    ("model", LoopOwner::Gateway(Compensation::Model)),
+    ("observer", LoopOwner::Gateway(Compensation::Observer)),
+    ("drive", LoopOwner::Drive),
+];
+
+/// One (case, mode) result.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CompareRow {
+    /// Case label.
+    pub case: String,
+    /// `low` / `high`.
+    pub band: &'static str,
+    /// Payload, kg.
+    pub payload_kg: f64,
+    /// `none`, `model`, `observer` or `drive`.
+    pub mode: &'static str,
+    /// Velocity-step 10–90 % rise time, s (steps only).
+    pub rise_time_s: Option<f64>,
+    /// Rise time saved against `none`, ms (steps only; positive = faster).
+    pub rise_time_gain_ms: Option<f64>,
+    /// RMS velocity error, rad/s.
+    pub rms_vel_error_rad_s: f64,
+    /// RMS position error, rad.
+    pub rms_pos_error_rad: f64,
+    /// 100·(RMS_none − RMS_mode)/RMS_none of the velocity error, %.
+    pub vel_improvement_pct: f64,
+    /// The same for the position error, %.
+    pub pos_improvement_pct: f64,
+    /// RMSE of the applied friction compensation vs the true friction, N·m (model / observer).
+    pub compensation_rmse_nm: Option<f64>,
+    /// RMSE of the observer's estimate vs the true friction, N·m.
+    pub observer_rmse_nm: Option<f64>,
+    /// The fault, if the run stopped early.
+    pub fault: Option<String>,
+}
+
+/// The whole table.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CompareReport {
+    /// K_μ of the observer runs, 1/s.
+    pub k_mu_per_s: f64,
+    /// The Coulomb + viscous model used by `model`.
+    pub friction_model: CoulombViscous,
+    /// Every row.
+    pub rows: Vec<CompareRow>,
+}
+
+/// The paper's cases; `payloads` chooses which payloads are run.
+pub fn default_cases(payloads: &[f64]) -> Vec<CompareCase> {
+    let motions = [
+        ("step-0.05", "low", Motion::Step { vel_rad_s: 0.05 }),
+        ("step-0.1", "low", Motion::Step { vel_rad_s: 0.1 }),
+        ("step-0.5", "high", Motion::Step { vel_rad_s: 0.5 }),
+        ("step-1.0", "high", Motion::Step { vel_rad_s: 1.0 }),
+        ("sine-low", "low", Motion::Sine { amplitude_rad: 0.1, frequency_hz: 0.5 }),
+        ("sine-high", "high", Motion::Sine { amplitude_rad: 0.5, frequency_hz: 1.0 }),
+    ];
+    payloads
+        .iter()
+        .flat_map(|&payload_kg| {
+            motions.iter().map(move |&(name, band, motion)| CompareCase {
+                label: if payload_kg > 0.0 { format!("{name}-payload") } else { name.to_owned() },
+                band,
+                motion,
+                payload_kg,
+            })
+        })
+        .collect()
+}
+
+/// Run every case in every mode on fresh rigs. `friction_model` feeds the `model` mode.
+pub fn compare(
+    bench: &Bench,
+    cases: &[CompareCase],
+    k_mu_per_s: f64,
+    friction_model: CoulombViscous,
+) -> Result<CompareReport, RigError> {
+    let mut bench = bench.clone();
+    bench.options.config.friction_model = Some(friction_model);
+    let total = cases.len() * MODES.len();
+    let mut rows = Vec::with_capacity(total);
+    for (i, case) in cases.iter().enumerate() {
+        let mut baseline: Option<(f64, f64, Option<f64>)> = None;
+        for (j, &(mode, owner)) in MODES.iter().enumerate() {
+            if bench.show_progress {
+                eprintln!("compare {}/{total}: {} {mode}", i * MODES.len() + j + 1, case.label);
+            }
+            let (trajectory, duration_s) = match case.motion {
+                Motion::Step { vel_rad_s } => {
+                    (Trajectory::VelocityStep { vel_rad_s, ramp_s: 0.0, start_s: 0.0 }, STEP_DURATION_S)
+                }
+                Motion::Sine { amplitude_rad, frequency_hz } => {
+                    (Trajectory::Sine { amplitude_rad, frequency_hz }, SINE_DURATION_S)
+                }
+            };
+            let spec = RunSpec {
+                label: format!("{}-{mode}", case.label),
+                owner,
+                k_mu_per_s,
+                payload_kg: case.payload_kg,
+                trajectory,
+                duration_s,
+            };
+            let result = bench.run(&spec)?;
+            let (rise_time_s, rms_vel, rms_pos, observer, applied) = match case.motion {
+                Motion::Step { vel_rad_s } => match step_metrics(&result.rows, vel_rad_s, k_mu_per_s) {
+                    Some(m) => (
+                        m.motion.rise_time_s,
+                        m.motion.rms_vel_error_rad_s,
+                        m.motion.rms_pos_error_rad,
+                        m.observer_friction,
+                        m.compensation_friction,
+                    ),
+                    None => (None, f64::NAN, f64::NAN, None, None),
+                },
+                Motion::Sine { .. } => match tracking_metrics(&result.rows, SINE_SKIP_S, k_mu_per_s) {
+                    Some(m) => (
+                        None,
+                        m.motion.rms_vel_error_rad_s,
+                        m.motion.rms_pos_error_rad,
+                        m.observer_friction,
+                        m.compensation_friction,
+                    ),
+                    None => (None, f64::NAN, f64::NAN, None, None),
+                },
+            };
+            let (base_vel, base_pos, base_rise) = *baseline.get_or_insert((rms_vel, rms_pos, rise_time_s));
+            let compensates = matches!(owner, LoopOwner::Gateway(Compensation::Model | Compensation::Observer));
+            rows.push(CompareRow {
+                case: case.label.clone(),
+                band: case.band,
+                payload_kg: case.payload_kg,
+                mode,
+                rise_time_s,
+                rise_time_gain_ms: base_rise.zip(rise_time_s).map(|(b, r)| (b - r) * 1e3),
+                rms_vel_error_rad_s: rms_vel,
+                rms_pos_error_rad: rms_pos,
+                vel_improvement_pct: metrics::improvement_pct(base_vel, rms_vel),
+                pos_improvement_pct: metrics::improvement_pct(base_pos, rms_pos),
+                compensation_rmse_nm: applied.filter(|_| compensates).map(|f| f.rmse_nm),
+                observer_rmse_nm: observer.map(|f| f.rmse_nm),
+                fault: result.fault.map(|f| f.to_string()),
+            });
+        }
+    }
+    Ok(CompareReport { k_mu_per_s, friction_model, rows })
+}
+
+impl CompareReport {
+    /// The table as text.
+    pub fn to_text(&self) -> String {
+        let mut out = String::new();
+        let _ = writeln!(
+            out,
+            "K_μ = {} 1/s; model: F_c = {:.3} N·m, F_v = {:.3} N·m·s/rad",
+            self.k_mu_per_s, self.friction_model.coulomb_nm, self.friction_model.viscous_nm_s_per_rad
+        );
+        let _ = writeln!(
+            out,
+            "{:<20} {:<9} {:>9} {:>9} {:>12} {:>8} {:>11} {:>8} {:>10} {:>10}",
+            "case", "mode", "rise ms", "gain ms", "rms vel", "vel %", "rms pos", "pos %", "comp rmse", "obs rmse"
+        );
+        let opt = |v: Option<f64>, scale: f64, prec: usize| v.map_or("-".to_owned(), |x| format!("{:.*}", prec, x * scale));
+        for r in &self.rows {
+            let _ = writeln!(
+                out,
+                "{:<20} {:<9} {:>9} {:>9} {:>12.5} {:>8.1} {:>11.6} {:>8.1} {:>10} {:>10}{}",
+                r.case,
+                r.mode,
+                opt(r.rise_time_s, 1e3, 1),
+                opt(r.rise_time_gain_ms, 1.0, 1),
+                r.rms_vel_error_rad_s,
+                r.vel_improvement_pct,
+                r.rms_pos_error_rad,
+                r.pos_improvement_pct,
+                opt(r.compensation_rmse_nm, 1.0, 3),
+                opt(r.observer_rmse_nm, 1.0, 3),
+                r.fault.as_deref().map_or(String::new(), |f| format!("  STOPPED: {f}"))
+            );
+        }
+        out
+    }
+}

@@ -1,0 +1,121 @@
+//! `identify`: Coulomb + viscous friction by least squares from constant-velocity plateaus
+//! (the paper's baseline model). At a settled plateau the motor torque balances friction, so
+//! each plateau gives one (velocity, torque) sample; the fit is `τ = F_c·sgn(v) + F_v·v`.
+
+use serde::Serialize;
+
+use crate::controller::Compensation;
+use crate::friction_model::{CoulombViscous, fit_coulomb_viscous};
+use crate::trajectory::Trajectory;
+
+use super::bench::{Bench, RunSpec};
+use super::joint_loop::LoopOwner;
+use super::rig::RigError;
+use super::run::RunResult;
+
+/// Plateau velocities used by default, rad/s (each visited in both directions).
+pub const DEFAULT_PLATEAUS_RAD_S: [f64; 6] = [0.1, 0.2, 0.5, 1.0, 2.0, 3.0];
+/// Dwell on each plateau, s; the second half is averaged.
+pub const DEFAULT_DWELL_S: f64 = 1.5;
+/// Transition between plateaus, s.
+const RAMP_S: f64 = 0.3;
+
+/// One plateau's averaged sample.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct PlateauSample {
+    /// Commanded plateau velocity, rad/s.
+    pub vel_cmd_rad_s: f64,
+    /// Mean measured velocity over the settled window, rad/s.
+    pub vel_rad_s: f64,
+    /// Mean motor torque over the settled window, N·m.
+    pub torque_nm: f64,
+}
+
+/// What `identify` found.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct IdentifyReport {
+    /// The fitted model.
+    pub model: CoulombViscous,
+    /// The plateau samples behind it.
+    pub samples: Vec<PlateauSample>,
+    /// RMS of the fit residuals, N·m.
+    pub residual_rms_nm: f64,
+}
+
+/// Why identification failed.
+#[derive(Debug, thiserror::Error)]
+pub enum IdentifyError {
+    /// The run could not start.
+    #[error(transparent)]
+    Rig(#[from] RigError),
+    /// The run stopped early.
+    #[error("identification run stopped: {0}")]
+    Stopped(String),
+    /// Too few usable plateaus.
+    #[error("identification: {0}")]
+    Fit(String),
+}
+
+/// Run the plateau trajectory (`+v, −v` for each speed) with the plain controller (no
+/// compensation) and fit the model.
+pub fn identify(bench: &Bench, plateaus_rad_s: &[f64], dwell_s: f64) -> Result<IdentifyReport, IdentifyError> {
+    let trajectory = Trajectory::identification(plateaus_rad_s, dwell_s, RAMP_S, 0.5 * dwell_s);
+    trajectory.validate().map_err(|e| IdentifyError::Fit(e.to_string()))?;
+    let duration_s = trajectory.duration_hint_s();
+    let windows = trajectory.plateau_windows();
+    let spec = RunSpec {
+        label: "identify".to_owned(),
+        owner: LoopOwner::Gateway(Compensation::None),
+        k_mu_per_s: bench.options.config.control.k_mu_per_s,
+        payload_kg: bench.options.config.sim.plant.joint.payload_kg,
+        trajectory,
+        duration_s,
+    };
+    let RunResult { rows, fault, .. } = bench.run(&spec)?;
+    if let Some(fault) = fault {
+        return Err(IdentifyError::Stopped(fault.to_string()));
+    }
+    let samples: Vec<PlateauSample> = windows
+        .iter()
+        .filter_map(|&(t0, t1, vel_cmd_rad_s)| {
+            let in_window: Vec<_> = rows.iter().filter(|r| r.t_s >= t0 && r.t_s < t1).collect();
+            if in_window.is_empty() {
+                return None;
+            }
+            let n = in_window.len() as f64;
+            Some(PlateauSample {
+                vel_cmd_rad_s,
+                vel_rad_s: in_window.iter().map(|r| r.qd_rad_s).sum::<f64>() / n,
+                torque_nm: in_window.iter().map(|r| r.tau_m_nm).sum::<f64>() / n,
+            })
+        })
+        .collect();
+    let pairs: Vec<(f64, f64)> = samples.iter().map(|s| (s.vel_rad_s, s.torque_nm)).collect();
+    let model = fit_coulomb_viscous(&pairs).map_err(|e| IdentifyError::Fit(e.to_string()))?;
+    let residual_rms_nm = (pairs
+        .iter()
+        .map(|&(v, tau)| {
+            let fit = model.coulomb_nm * v.signum() + model.viscous_nm_s_per_rad * v;
+            (tau - fit).powi(2)
+        })
+        .sum::<f64>()
+        / pairs.len().max(1) as f64)
+        .sqrt();
+    Ok(IdentifyReport { model, samples, residual_rms_nm })
+}
+
+impl IdentifyReport {
+    /// The `[friction_model]` section for a gateway config file.
+    pub fn to_toml(&self) -> Result<String, toml::ser::Error> {
+        #[derive(Serialize)]
+        struct File<'a> {
+            friction_model: &'a CoulombViscous,
+        }
+        Ok(format!(
+            "# Written by `gateway identify`: Coulomb + viscous fit over {} plateaus, residual RMS {:.4} N·m.\n{}",
+            self.samples.len(),
+            self.residual_rms_nm,
+            toml::to_string(&File { friction_model: &self.model })?
+        ))
+    }
+}
