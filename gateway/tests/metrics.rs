@@ -43,7 +43,10 @@ fn first_order_rise_time_is_2_197_tau() {
         );
         assert!((rise - 2.197 * tau_s).abs() < DT_S, "τ {tau_s}: {rise}");
         let t90 = time_to_fraction_s(&t, &y, target, 0.9).unwrap();
-        assert!((t90 - 2.3026 * tau_s).abs() < DT_S, "τ {tau_s}: t90 {t90}");
+        assert!(
+            (t90 - std::f64::consts::LN_10 * tau_s).abs() < DT_S,
+            "τ {tau_s}: t90 {t90}"
+        );
     }
 }
 
@@ -69,7 +72,7 @@ fn times_are_measured_from_the_first_sample() {
     let t: Vec<f64> = times(1000).iter().map(|t| t + 12.5).collect();
     let y = first_order(&times(1000), 0.02, 1.0);
     let t90 = time_to_fraction_s(&t, &y, 1.0, 0.9).unwrap();
-    assert!((t90 - 2.3026 * 0.02).abs() < DT_S);
+    assert!((t90 - std::f64::consts::LN_10 * 0.02).abs() < DT_S);
 }
 
 #[test]
@@ -206,7 +209,7 @@ fn step_metrics_of_a_first_order_velocity_response() {
     let series = TrackingSeries::new(&t, &q, &q_ref, &qd, &qd_ref).unwrap();
     let m = StepMetrics::compute(&series, step_s, vel);
     assert!((m.rise_time_s.unwrap() - 2.197 * tau_s).abs() < DT_S);
-    assert!((m.t90_s.unwrap() - 2.3026 * tau_s).abs() < DT_S);
+    assert!((m.t90_s.unwrap() - std::f64::consts::LN_10 * tau_s).abs() < DT_S);
     assert!((m.settling_time_s.unwrap() - 3.912 * tau_s).abs() < DT_S);
     assert_eq!(m.overshoot_pct, 0.0);
     // The position lags by v·τ once settled.

@@ -1,0 +1,118 @@
+//! Per-cycle compute of the control core: one observer update, the friction-compensation
+//! pick and one controller update, for the 1-DOF bench joint and the 2-DOF planar arm.
+
+use std::hint::black_box;
+
+use canjoint_gateway::controller::{Compensation, Gains, InverseDynamicsController, Reference};
+use canjoint_gateway::dynamics::{Planar2, RigidBodyModel, SingleJoint};
+use canjoint_gateway::observer::{MomentumObserver, ObserverInput};
+use canjoint_gateway::units::DriveUnits;
+use criterion::{Criterion, criterion_group, criterion_main};
+use nalgebra::SVector;
+
+const PERIOD_S: f64 = 1e-3;
+
+/// Observer and controller of `N` joints with the reference settings of design.md §4.
+struct Cycle<const N: usize> {
+    observer: MomentumObserver<N>,
+    controller: InverseDynamicsController<N>,
+    units: DriveUnits,
+}
+
+impl<const N: usize> Cycle<N> {
+    fn new() -> Self {
+        Cycle {
+            observer: MomentumObserver::new(SVector::repeat(100.0), PERIOD_S).unwrap(),
+            controller: InverseDynamicsController::new(
+                [Gains::critically_damped(10.0); N],
+                [DriveUnits::default(); N],
+                SVector::repeat(20.0),
+                Compensation::Observer,
+                None,
+            )
+            .unwrap(),
+            units: DriveUnits::default(),
+        }
+    }
+
+    /// One 1 kHz cycle: measured `q`, `q̇`, `i_q` in, current command out.
+    fn run<M: RigidBodyModel<N>>(
+        &mut self,
+        model: &M,
+        reference: &Reference<N>,
+        q_rad: &SVector<f64, N>,
+        qd_rad_s: &SVector<f64, N>,
+        iq_a: &SVector<f64, N>,
+    ) -> SVector<f64, N> {
+        let input = ObserverInput {
+            q_rad: *q_rad,
+            qd_rad_s: *qd_rad_s,
+            theta_dot_rad_s: None,
+            tau_m_nm: iq_a.map(|i| self.units.link_torque_from_current_nm(i)),
+        };
+        let estimate_nm = self.observer.update(model, &input);
+        let friction_nm = self
+            .controller
+            .friction_compensation_nm(&estimate_nm, reference);
+        self.controller
+            .update(model, reference, q_rad, qd_rad_s, &friction_nm, PERIOD_S)
+            .map(|out| out.current_cmd_a)
+            .unwrap_or_else(|_| SVector::zeros())
+    }
+}
+
+fn bench_cycles(c: &mut Criterion) {
+    let joint = SingleJoint {
+        link_inertia_kg_m2: 0.05,
+        rotor_inertia_kg_m2: 0.25,
+        link_mass_kg: 1.0,
+        link_com_m: 0.15,
+        payload_kg: 2.0,
+        payload_arm_m: 0.3,
+        gravity_m_s2: 9.81,
+    };
+    let mut cycle1 = Cycle::<1>::new();
+    let reference1 = Reference {
+        q_rad: SVector::from([0.3]),
+        qd_rad_s: SVector::from([0.5]),
+        qdd_rad_s2: SVector::from([0.0]),
+    };
+    let mut k = 0u32;
+    c.bench_function("cycle/single_joint", |b| {
+        b.iter(|| {
+            k = k.wrapping_add(1);
+            let q = SVector::from([0.3 + 1e-4 * f64::from(k % 100)]);
+            cycle1.run(
+                &joint,
+                black_box(&reference1),
+                black_box(&q),
+                black_box(&SVector::from([0.49])),
+                black_box(&SVector::from([1.2])),
+            )
+        })
+    });
+
+    let arm = Planar2::default();
+    let mut cycle2 = Cycle::<2>::new();
+    let reference2 = Reference {
+        q_rad: SVector::from([0.3, 1.0]),
+        qd_rad_s: SVector::from([0.5, -0.2]),
+        qdd_rad_s2: SVector::from([0.1, 0.0]),
+    };
+    c.bench_function("cycle/planar2", |b| {
+        b.iter(|| {
+            k = k.wrapping_add(1);
+            let q = SVector::from([0.3 + 1e-4 * f64::from(k % 100), 1.0]);
+            cycle2.run(
+                &arm,
+                black_box(&reference2),
+                black_box(&q),
+                black_box(&SVector::from([0.49, -0.21])),
+                black_box(&SVector::from([1.2, 0.4])),
+            )
+        })
+    });
+}
+
+criterion_group!(benches, bench_cycles);
+criterion_main!(benches);
