@@ -23,10 +23,11 @@ use super::{Bus, BusError, BusStats, ClockKind, TimedFrame};
 
 /// A SocketCAN interface such as `can0` or `vcan0`.
 pub struct SocketCanBus {
-    clock: WallClock,
     /// Shared with the receive task. Writes go straight to the non-blocking socket from the
     /// control thread (`try_write_frame`): one syscall, no hop through the runtime thread.
+    /// Declared before `clock` so that this handle goes while the runtime still runs.
     socket: Arc<CanSocket>,
+    clock: WallClock,
 }
 
 impl SocketCanBus {
@@ -43,7 +44,7 @@ impl SocketCanBus {
                 })?;
             Ok((socket.clone(), receive(socket, sink)))
         })?;
-        Ok(SocketCanBus { clock, socket })
+        Ok(SocketCanBus { socket, clock })
     }
 }
 

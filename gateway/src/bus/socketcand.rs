@@ -75,9 +75,10 @@ impl Bus for SocketcandBus {
     fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
         if frame.is_remote() {
             return Err(BusError::Invalid(format!(
-                "{}: socketcand raw mode has no remote (RTR) frames, so {frame:?} cannot be sent; request data with cyclic \
-                 feedback or, on fw 0.5 drives, a zero-length data frame",
-                self.clock.describe()
+                "{}: socketcand raw mode has no remote (RTR) frames, so the request for id 0x{:03X} cannot be \
+                 sent; use the drive's cyclic feedback or, on fw 0.5 drives, a zero-length data frame",
+                self.clock.describe(),
+                frame.id().raw()
             )));
         }
         let id_fits = match frame.id() {
