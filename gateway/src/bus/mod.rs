@@ -114,9 +114,15 @@ pub trait Bus: Send {
 /// simulated joint needs its setup and is built with [`SimBus`] instead.
 pub fn open(spec: &BusSpec) -> Result<Box<dyn Bus>, BusError> {
     match spec {
-        BusSpec::Sim => Err(BusError::Invalid("`--bus sim` is the in-process simulated joint, built with SimBus".into())),
+        BusSpec::Sim => Err(BusError::Invalid(
+            "`--bus sim` is the in-process simulated joint, built with SimBus".into(),
+        )),
         BusSpec::SocketCan { interface } => Ok(Box::new(SocketCanBus::open(interface)?)),
-        BusSpec::Socketcand { host, port, channel } => Ok(Box::new(SocketcandBus::connect(host, *port, channel)?)),
+        BusSpec::Socketcand {
+            host,
+            port,
+            channel,
+        } => Ok(Box::new(SocketcandBus::connect(host, *port, channel)?)),
     }
 }
 
