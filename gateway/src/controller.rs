@@ -9,6 +9,65 @@
 //! `M̂ = M + B` is the total inertia (link plus reflected rotor). The friction term `τ̂_f` comes
 //! from [`InverseDynamicsController::friction_compensation_nm`]: zero, the observer's estimate
 //! of the previous cycle, or the identified Coulomb + viscous model.
+//!
+//! # One control cycle
+//!
+//! Read `q`, `q̇`, `i_q` of the same instant; the observer turns them into the friction the
+//! joint saw while the previous command was held; the controller adds it to this cycle's
+//! command:
+//!
+//! ```
+//! use canjoint_gateway::controller::{Compensation, Gains, InverseDynamicsController, Reference};
+//! use canjoint_gateway::dynamics::SingleJoint;
+//! use canjoint_gateway::observer::{MomentumObserver, ObserverInput};
+//! use canjoint_gateway::units::DriveUnits;
+//! use nalgebra::Vector1;
+//!
+//! let joint = SingleJoint {
+//!     link_inertia_kg_m2: 0.05,
+//!     rotor_inertia_kg_m2: 0.25,
+//!     link_mass_kg: 1.0,
+//!     link_com_m: 0.15,
+//!     payload_kg: 0.0,
+//!     payload_arm_m: 0.3,
+//!     gravity_m_s2: 0.0,
+//! };
+//! let units = DriveUnits::default();
+//! let period_s = 1e-3;
+//! let mut observer = MomentumObserver::new(Vector1::new(100.0), period_s).unwrap();
+//! let mut controller = InverseDynamicsController::new(
+//!     [Gains::critically_damped(10.0)],
+//!     [units],
+//!     Vector1::new(20.0),
+//!     Compensation::Observer,
+//!     None,
+//! )
+//! .unwrap();
+//!
+//! // Measurements of this cycle (link side) and the reference.
+//! let (q_rad, qd_rad_s, iq_a) = (Vector1::new(0.1), Vector1::new(0.5), Vector1::new(0.6));
+//! let reference = Reference {
+//!     q_rad: Vector1::new(0.1),
+//!     qd_rad_s: Vector1::new(0.5),
+//!     qdd_rad_s2: Vector1::new(0.0),
+//! };
+//! let estimate_nm = observer.update(
+//!     &joint,
+//!     &ObserverInput {
+//!         q_rad,
+//!         qd_rad_s,
+//!         theta_dot_rad_s: None,
+//!         tau_m_nm: iq_a.map(|i| units.link_torque_from_current_nm(i)),
+//!     },
+//! );
+//! let friction_nm = controller.friction_compensation_nm(&estimate_nm, &reference);
+//! let current_cmd_a = controller
+//!     .update(&joint, &reference, &q_rad, &qd_rad_s, &friction_nm, period_s)
+//!     .map(|out| out.current_cmd_a)
+//!     // A non-finite measurement: command zero current (and fault the axis).
+//!     .unwrap_or_else(|_| Vector1::zeros());
+//! assert!(current_cmd_a[0].abs() <= 20.0);
+//! ```
 
 use std::f64::consts::TAU;
 use std::fmt;

@@ -23,12 +23,14 @@
 //! that period, `u − ṗ`, is taken as its period mean `ū_k − Δp/T`. The drive holds its current
 //! over the period, so the torque measured at `k` already is the period mean of `τ_m`; the
 //! model terms `w` vary continuously and are averaged by the trapezoid rule, which removes the
-//! `≈ T/2·ẇ` error of using `w_k` alone (tens of mN·m on a fast-swinging arm in gravity). The
-//! filter is stable for every `K_μ·T > 0`
-//! (`0 < γ < 1`), and — unlike backward Euler, whose pole `1/(1+K_μT)` stretches the time
-//! constant to `T/ln(1+K_μT)` (14 % slower at `K_μT = 0.3`) — its step response has exactly the
-//! time constant `1/K_μ` at the sample instants, so the `tune` ladder compares true bandwidths.
-//! For `K_μT ≫ 1` it tends to the raw inverse-dynamics friction `u_k − Δp/T`.
+//! `≈ T/2·ẇ` error of using `w_k` alone (tens of mN·m on a fast-swinging arm in gravity).
+//!
+//! Why this form: it is stable for every `K_μ·T > 0` (`0 < γ < 1`, each estimate is a convex
+//! combination of the last one and the new sample), and — unlike backward Euler, whose pole
+//! `1/(1+K_μT)` stretches the time constant to `T/ln(1+K_μT)` (14 % slower at `K_μT = 0.3`) —
+//! its step response has exactly the time constant `1/K_μ` at the sample instants, so the
+//! `tune` ladder compares true bandwidths. For `K_μT ≫ 1` it tends to the raw inverse-dynamics
+//! friction `ū_k − Δp/T`.
 //!
 //! Take `q`, `q̇` and `i_q` of the same cycle: a skew `d` between them adds about `d·τ̇_m` of
 //! error.
