@@ -54,8 +54,9 @@ impl FromStr for NodeProtocol {
     }
 }
 
-/// Any emulated node.
+/// Any emulated node. (A few of them live in one `Vec`; the size difference does not matter.)
 #[derive(Debug)]
+#[allow(clippy::large_enum_variant)]
 pub enum Node {
     Odrive(OdriveNode),
     Mit(MitNode),
