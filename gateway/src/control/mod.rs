@@ -156,9 +156,11 @@ fn run_cycles(
                     }
                 }
                 missed_in_row = 0;
-                next_cycle_s += period_s;
-                if next_cycle_s < feedback.t_s {
-                    next_cycle_s = feedback.t_s + period_s; // fell behind: resynchronise to the drive
+                // The drive's feedback paces the loop: the next cycle is due one period after
+                // this feedback, whatever the phase between the two clocks.
+                next_cycle_s = next_cycle_s.max(feedback.t_s) + period_s;
+                if session.needs_polling() {
+                    next_cycle_s = polled_for + period_s;
                 }
             }
             None => {
