@@ -4,7 +4,8 @@
 //!
 //! ```toml
 //! [drive]            # gear_ratio, kt_nm_per_a, efficiency, current_limit_a, vel_limit_rad_s, ...
-//! [control]          # rate_hz, bandwidth_hz, k_mu_per_s, ki_per_s3, max_missed_cycles, bitrate_bit_s
+//! [control]          # rate_hz, bandwidth_hz, k_mu_per_s, k_mu_reversal_per_s, reversal_window_s,
+//!                    # ki_per_s3, max_missed_cycles, bitrate_bit_s
 //! [model]            # the controller's rigid-body model (SingleJoint fields)
 //! [friction_model]   # coulomb_nm, viscous_nm_s_per_rad (written by `gateway identify`)
 //! [mit]              # preset, torque_limit_nm, zero_on_start
@@ -81,6 +82,11 @@ pub struct ControlConfig {
     pub ki_per_s3: f64,
     /// Observer gain K_μ, 1/s.
     pub k_mu_per_s: f64,
+    /// K_μ scheduling (off when absent, the paper's plain observer): this gain within
+    /// `reversal_window_s` of a reversal or start of the reference velocity, 1/s.
+    pub k_mu_reversal_per_s: Option<f64>,
+    /// Half width of the K_μ scheduling window, s.
+    pub reversal_window_s: f64,
     /// Consecutive cycles without feedback before the node counts as silent.
     pub max_missed_cycles: u32,
     /// Bus bitrate for the load figure, bit/s.
@@ -94,6 +100,8 @@ impl Default for ControlConfig {
             bandwidth_hz: 10.0,
             ki_per_s3: 0.0,
             k_mu_per_s: 100.0,
+            k_mu_reversal_per_s: None,
+            reversal_window_s: 0.05,
             max_missed_cycles: 20,
             bitrate_bit_s: 1e6,
         }
@@ -213,6 +221,10 @@ impl GatewayConfig {
         positive("control.bandwidth_hz", self.control.bandwidth_hz)?;
         non_negative("control.ki_per_s3", self.control.ki_per_s3)?;
         positive("control.k_mu_per_s", self.control.k_mu_per_s)?;
+        if let Some(k) = self.control.k_mu_reversal_per_s {
+            positive("control.k_mu_reversal_per_s", k)?;
+        }
+        positive("control.reversal_window_s", self.control.reversal_window_s)?;
         positive("control.bitrate_bit_s", self.control.bitrate_bit_s)?;
         let m = &self.model;
         for (key, value) in [

@@ -34,6 +34,7 @@ fn run(bench: &Bench, compensation: Compensation, trajectory: Trajectory, durati
         label: "test".into(),
         owner: LoopOwner::Gateway(compensation),
         k_mu_per_s: 100.0,
+        reversal_k_mu_per_s: None,
         payload_kg,
         trajectory,
         duration_s,
@@ -78,7 +79,9 @@ fn runs_are_reproducible_from_the_seed() {
     let b = bench(ProtocolChoice::Odrive(Profile::Odrive));
     let a = run(&b, Compensation::Observer, LOW_SINE, 1.5, 0.0);
     let c = run(&b, Compensation::Observer, LOW_SINE, 1.5, 0.0);
-    assert_eq!(a.rows, c.rows);
+    // Debug text compares NaN columns (no ground truth / no model) as equal, bit for bit otherwise.
+    assert_eq!(format!("{:?}", a.rows), format!("{:?}", c.rows));
+    assert!(a.rows.len() > 1000);
 }
 
 #[test]
@@ -100,6 +103,7 @@ fn a_silent_node_stops_the_run_safely_within_a_bounded_time() {
         label: "silent".into(),
         owner: LoopOwner::Gateway(Compensation::Observer),
         k_mu_per_s: 100.0,
+        reversal_k_mu_per_s: None,
         payload_kg: 0.0,
         trajectory: LOW_SINE,
         duration_s: 3.0,
@@ -119,6 +123,7 @@ fn faulted_run(fault: &str) -> RunResult {
         label: "fault".into(),
         owner: LoopOwner::Gateway(Compensation::Observer),
         k_mu_per_s: 100.0,
+        reversal_k_mu_per_s: None,
         payload_kg: 0.0,
         trajectory: LOW_SINE,
         duration_s: 3.0,

@@ -31,10 +31,19 @@ impl<B: Bus> RecordingBus<B> {
         let epoch_offset_s = match inner.clock() {
             ClockKind::Virtual => 0.0,
             ClockKind::Wall => {
-                SystemTime::now().duration_since(UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64()) - inner.now_s()
+                SystemTime::now()
+                    .duration_since(UNIX_EPOCH)
+                    .map_or(0.0, |d| d.as_secs_f64())
+                    - inner.now_s()
             }
         };
-        Ok(RecordingBus { inner, out, interface: interface.to_owned(), epoch_offset_s, write_error: None })
+        Ok(RecordingBus {
+            inner,
+            out,
+            interface: interface.to_owned(),
+            epoch_offset_s,
+            write_error: None,
+        })
     }
 
     fn log(&mut self, t_s: f64, frame: &Frame) {

@@ -50,7 +50,9 @@ impl SimBus {
         let mut bus = VirtualBus::new(setup.seed);
         for &id in &setup.node_ids {
             let added = match setup.driver {
-                SimDriver::Odrive(profile) => bus.add_odrive(id, profile, setup.plant.clone(), setup.node.clone()),
+                SimDriver::Odrive(profile) => {
+                    bus.add_odrive(id, profile, setup.plant.clone(), setup.node.clone())
+                }
                 SimDriver::Mit => bus.add_mit(id, setup.plant.clone(), setup.node.clone()),
             };
             added.map_err(|e| BusError::Invalid(format!("embedded sim node {id}: {e}")))?;
@@ -58,7 +60,10 @@ impl SimBus {
         for fault in &setup.faults {
             bus.inject(*fault);
         }
-        Ok(SimBus { bus, stats: BusStats::default() })
+        Ok(SimBus {
+            bus,
+            stats: BusStats::default(),
+        })
     }
 
     /// The virtual bus, e.g. to change the payload or add an external torque mid-run.
@@ -70,7 +75,9 @@ impl SimBus {
 impl Bus for SimBus {
     fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
         if self.bus.bus_off() {
-            return Err(BusError::BusOff { bus: "sim".to_owned() });
+            return Err(BusError::BusOff {
+                bus: "sim".to_owned(),
+            });
         }
         self.bus.send(*frame);
         self.stats.tx_frames += 1;
@@ -81,10 +88,15 @@ impl Bus for SimBus {
         loop {
             if let Some(timed) = self.bus.recv() {
                 self.stats.rx_frames += 1;
-                return Ok(Some(TimedFrame { t_s: timed.t_s, frame: timed.frame }));
+                return Ok(Some(TimedFrame {
+                    t_s: timed.t_s,
+                    frame: timed.frame,
+                }));
             }
             if self.bus.bus_off() {
-                return Err(BusError::BusOff { bus: "sim".to_owned() });
+                return Err(BusError::BusOff {
+                    bus: "sim".to_owned(),
+                });
             }
             let left_s = deadline_s - self.bus.now_s();
             if left_s <= 1e-12 {

@@ -13,7 +13,11 @@ pub enum BusSpec {
     /// A SocketCAN interface such as `can0` or `vcan0`.
     SocketCan { interface: String },
     /// A socketcand server in raw mode: `socketcand://HOST:PORT/CHANNEL`.
-    Socketcand { host: String, port: u16, channel: String },
+    Socketcand {
+        host: String,
+        port: u16,
+        channel: String,
+    },
 }
 
 /// Linux interface names are at most 15 bytes (IFNAMSIZ − 1).
@@ -22,7 +26,9 @@ const IFNAME_MAX: usize = 15;
 fn valid_ifname(name: &str) -> bool {
     !name.is_empty()
         && name.len() <= IFNAME_MAX
-        && name.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-' || b == b'.')
+        && name
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-' || b == b'.')
 }
 
 impl FromStr for BusSpec {
@@ -40,7 +46,9 @@ impl FromStr for BusSpec {
             };
             let (addr, channel) = rest.split_once('/').ok_or_else(|| bad("no /CHANNEL"))?;
             let (host, port) = addr.rsplit_once(':').ok_or_else(|| bad("no :PORT"))?;
-            let port: u16 = port.parse().map_err(|_| bad(&format!("port `{port}` is not a number in 1..=65535")))?;
+            let port: u16 = port
+                .parse()
+                .map_err(|_| bad(&format!("port `{port}` is not a number in 1..=65535")))?;
             if port == 0 {
                 return Err(bad("port 0"));
             }
@@ -48,12 +56,20 @@ impl FromStr for BusSpec {
                 return Err(bad("empty host"));
             }
             if !valid_ifname(channel) {
-                return Err(bad(&format!("channel `{channel}` is not an interface name")));
+                return Err(bad(&format!(
+                    "channel `{channel}` is not an interface name"
+                )));
             }
-            return Ok(BusSpec::Socketcand { host: host.to_owned(), port, channel: channel.to_owned() });
+            return Ok(BusSpec::Socketcand {
+                host: host.to_owned(),
+                port,
+                channel: channel.to_owned(),
+            });
         }
         if valid_ifname(s) {
-            return Ok(BusSpec::SocketCan { interface: s.to_owned() });
+            return Ok(BusSpec::SocketCan {
+                interface: s.to_owned(),
+            });
         }
         Err(BusError::Invalid(format!(
             "--bus `{s}` is neither `sim`, a SocketCAN interface name (can0, vcan0) nor socketcand://HOST:PORT/CHANNEL"
@@ -66,7 +82,11 @@ impl fmt::Display for BusSpec {
         match self {
             BusSpec::Sim => f.write_str("sim"),
             BusSpec::SocketCan { interface } => f.write_str(interface),
-            BusSpec::Socketcand { host, port, channel } => write!(f, "socketcand://{host}:{port}/{channel}"),
+            BusSpec::Socketcand {
+                host,
+                port,
+                channel,
+            } => write!(f, "socketcand://{host}:{port}/{channel}"),
         }
     }
 }
@@ -78,16 +98,33 @@ mod tests {
     #[test]
     fn parses_each_form() {
         assert_eq!("sim".parse::<BusSpec>().unwrap(), BusSpec::Sim);
-        assert_eq!("vcan0".parse::<BusSpec>().unwrap(), BusSpec::SocketCan { interface: "vcan0".into() });
         assert_eq!(
-            "socketcand://127.0.0.1:29536/vcan0".parse::<BusSpec>().unwrap(),
-            BusSpec::Socketcand { host: "127.0.0.1".into(), port: 29536, channel: "vcan0".into() }
+            "vcan0".parse::<BusSpec>().unwrap(),
+            BusSpec::SocketCan {
+                interface: "vcan0".into()
+            }
+        );
+        assert_eq!(
+            "socketcand://127.0.0.1:29536/vcan0"
+                .parse::<BusSpec>()
+                .unwrap(),
+            BusSpec::Socketcand {
+                host: "127.0.0.1".into(),
+                port: 29536,
+                channel: "vcan0".into()
+            }
         );
     }
 
     #[test]
     fn rejects_bad_values_naming_them() {
-        for bad in ["socketcand://127.0.0.1/vcan0", "socketcand://127.0.0.1:99999/vcan0", "socketcand://h:1/", "a b", ""] {
+        for bad in [
+            "socketcand://127.0.0.1/vcan0",
+            "socketcand://127.0.0.1:99999/vcan0",
+            "socketcand://h:1/",
+            "a b",
+            "",
+        ] {
             let err = bad.parse::<BusSpec>().unwrap_err().to_string();
             assert!(err.contains(bad) || bad.is_empty(), "{bad}: {err}");
         }

@@ -3,7 +3,7 @@
 //! paper's 2-DOF simulation study of estimate accuracy against K_μ.
 
 use anyhow::bail;
-use canjoint_gateway::experiment::{PAYLOAD_KG, PLANAR2_LADDER_PER_S, compare, default_cases, planar2_study};
+use canjoint_gateway::experiment::{DEFAULT_REVERSAL_K_MU_PER_S, PAYLOAD_KG, PLANAR2_LADDER_PER_S, compare, default_cases, planar2_study};
 use canjoint_sim::plant::Planar2Config;
 use clap::{Args, ValueEnum};
 use serde_json::json;
@@ -67,8 +67,11 @@ pub fn run(cli: &Cli, args: &CompareArgs) -> anyhow::Result<()> {
     let payloads: &[f64] = if args.no_payload { &[0.0] } else { &[0.0, PAYLOAD_KG] };
     let cases = default_cases(payloads);
     let k_mu_per_s = bench.options.config.control.k_mu_per_s;
+    let reversal_k_mu_per_s = bench.options.config.control.k_mu_reversal_per_s.unwrap_or(DEFAULT_REVERSAL_K_MU_PER_S);
     let runner = bench.clone();
-    let report = on_control_thread(args.exp.rt, move || Ok(compare(&runner, &cases, k_mu_per_s, friction_model)?))?;
+    let report = on_control_thread(args.exp.rt, move || {
+        Ok(compare(&runner, &cases, k_mu_per_s, reversal_k_mu_per_s, friction_model)?)
+    })?;
     if args.exp.json {
         println!(
             "{}",

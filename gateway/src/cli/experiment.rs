@@ -29,6 +29,10 @@ pub struct ExperimentArgs {
     /// Observer gain K_μ in 1/s (default: `[control] k_mu_per_s`, 100).
     #[arg(long = "k-mu")]
     pub k_mu: Option<f64>,
+    /// K_μ scheduling: use this larger gain, 1/s, near reversals and starts of the reference
+    /// velocity (default: `[control] k_mu_reversal_per_s`, off: the paper's plain observer).
+    #[arg(long = "k-mu-reversal")]
+    pub k_mu_reversal: Option<f64>,
     /// Payload of the embedded simulated joint, kg (sim only).
     #[arg(long)]
     pub payload: Option<f64>,
@@ -98,13 +102,16 @@ pub fn bench(cli: &Cli, args: &ExperimentArgs, candump_per_run: bool) -> anyhow:
     if let Some(k_mu) = args.k_mu {
         config.control.k_mu_per_s = k_mu;
     }
+    if let Some(k_mu) = args.k_mu_reversal {
+        config.control.k_mu_reversal_per_s = Some(k_mu);
+    }
     if let Some(rate_hz) = args.rate {
         config.control.rate_hz = rate_hz;
     }
     if let Some(seed) = args.seed {
         config.sim.seed = seed;
     }
-    config.validate("command line (--k-mu, --rate)")?;
+    config.validate("command line (--k-mu, --k-mu-reversal, --rate)")?;
     options.faults = args.fault.clone();
     options.candump = args.candump.clone();
     options.candump_per_run = candump_per_run;
@@ -157,6 +164,8 @@ pub fn parameters_json(cli: &Cli, bench: &Bench, args: &ExperimentArgs) -> serde
         "node": cli.node,
         "compensation": args.compensation.as_str(),
         "k_mu_per_s": c.control.k_mu_per_s,
+        "k_mu_reversal_per_s": c.control.k_mu_reversal_per_s,
+        "reversal_window_s": c.control.reversal_window_s,
         "rate_hz": c.control.rate_hz,
         "bandwidth_hz": c.control.bandwidth_hz,
         "kp_per_s2": gains.kp_per_s2,

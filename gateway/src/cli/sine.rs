@@ -49,6 +49,7 @@ pub fn run(cli: &Cli, args: &SineArgs) -> anyhow::Result<()> {
         label: format!("sine {} rad at {} Hz", args.amplitude, args.frequency),
         owner: LoopOwner::Gateway(args.exp.compensation),
         k_mu_per_s,
+        reversal_k_mu_per_s: bench.options.config.control.k_mu_reversal_per_s,
         payload_kg: bench.options.config.sim.plant.joint.payload_kg,
         trajectory: Trajectory::Sine { amplitude_rad: args.amplitude, frequency_hz: args.frequency },
         duration_s: args.duration,

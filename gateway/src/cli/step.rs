@@ -46,6 +46,7 @@ pub fn run(cli: &Cli, args: &StepArgs) -> anyhow::Result<()> {
         label: format!("step {} rad/s", args.velocity),
         owner: LoopOwner::Gateway(args.exp.compensation),
         k_mu_per_s,
+        reversal_k_mu_per_s: bench.options.config.control.k_mu_reversal_per_s,
         payload_kg: bench.options.config.sim.plant.joint.payload_kg,
         trajectory: Trajectory::VelocityStep { vel_rad_s: args.velocity, ramp_s: args.ramp, start_s: 0.0 },
         duration_s: args.duration,

@@ -22,6 +22,8 @@ pub struct RunSpec {
     pub owner: LoopOwner,
     /// Observer gain, 1/s.
     pub k_mu_per_s: f64,
+    /// Scheduled observer gain near reference reversals, 1/s (None: plain observer).
+    pub reversal_k_mu_per_s: Option<f64>,
     /// Payload of the embedded sim's plant, kg (ignored on a real joint).
     pub payload_kg: f64,
     /// What to follow.
@@ -61,6 +63,8 @@ impl Bench {
             gains: Gains { ki_per_s3: config.control.ki_per_s3, ..Gains::critically_damped(config.control.bandwidth_hz) },
             current_limit_a: config.drive.current_limit_a,
             k_mu_per_s: spec.k_mu_per_s,
+            reversal_k_mu_per_s: spec.reversal_k_mu_per_s,
+            reversal_window_s: config.control.reversal_window_s,
             period_s: 1.0 / config.control.rate_hz,
             friction_model: config.friction_model,
         };

@@ -50,12 +50,17 @@ pub struct CompareCase {
     pub payload_kg: f64,
 }
 
-/// The modes compared, in table order.
-pub const MODES: [(&str, LoopOwner); 4] = [
-    ("none", LoopOwner::Gateway(Compensation::None)),
-    ("model", LoopOwner::Gateway(Compensation::Model)),
-    ("observer", LoopOwner::Gateway(Compensation::Observer)),
-    ("drive", LoopOwner::Drive),
+/// Scheduled observer gain near reversals used by the `observer+` mode, 1/s.
+pub const DEFAULT_REVERSAL_K_MU_PER_S: f64 = 500.0;
+
+/// The modes compared, in table order: name, who closes the loop, whether K_μ is scheduled.
+/// `observer` is the paper's plain method; `observer+` adds K_μ scheduling near reversals.
+pub const MODES: [(&str, LoopOwner, bool); 5] = [
+    ("none", LoopOwner::Gateway(Compensation::None), false),
+    ("model", LoopOwner::Gateway(Compensation::Model), false),
+    ("observer", LoopOwner::Gateway(Compensation::Observer), false),
+    ("observer+", LoopOwner::Gateway(Compensation::Observer), true),
+    ("drive", LoopOwner::Drive, false),
 ];
 
 /// One (case, mode) result.
@@ -85,6 +90,8 @@ pub struct CompareRow {
     pub compensation_rmse_nm: Option<f64>,
     /// RMSE of the observer's estimate vs the true friction, N·m.
     pub observer_rmse_nm: Option<f64>,
+    /// RMSE of the Coulomb + viscous model at the measured velocity on the same motion, N·m.
+    pub model_estimate_rmse_nm: Option<f64>,
     /// The fault, if the run stopped early.
     pub fault: Option<String>,
 }
@@ -94,6 +101,8 @@ pub struct CompareRow {
 pub struct CompareReport {
     /// K_μ of the observer runs, 1/s.
     pub k_mu_per_s: f64,
+    /// K_μ near reversals in the `observer+` runs, 1/s.
+    pub reversal_k_mu_per_s: f64,
     /// The Coulomb + viscous model used by `model`.
     pub friction_model: CoulombViscous,
     /// Every row.
@@ -128,6 +137,7 @@ pub fn compare(
     bench: &Bench,
     cases: &[CompareCase],
     k_mu_per_s: f64,
+    reversal_k_mu_per_s: f64,
     friction_model: CoulombViscous,
 ) -> Result<CompareReport, RigError> {
     let mut bench = bench.clone();
@@ -136,7 +146,7 @@ pub fn compare(
     let mut rows = Vec::with_capacity(total);
     for (i, case) in cases.iter().enumerate() {
         let mut baseline: Option<(f64, f64, Option<f64>)> = None;
-        for (j, &(mode, owner)) in MODES.iter().enumerate() {
+        for (j, &(mode, owner, scheduled)) in MODES.iter().enumerate() {
             if bench.show_progress {
                 eprintln!("compare {}/{total}: {} {mode}", i * MODES.len() + j + 1, case.label);
             }
@@ -152,12 +162,13 @@ pub fn compare(
                 label: format!("{}-{mode}", case.label),
                 owner,
                 k_mu_per_s,
+                reversal_k_mu_per_s: scheduled.then_some(reversal_k_mu_per_s),
                 payload_kg: case.payload_kg,
                 trajectory,
                 duration_s,
             };
             let result = bench.run(&spec)?;
-            let (rise_time_s, rms_vel, rms_pos, observer, applied) = match case.motion {
+            let (rise_time_s, rms_vel, rms_pos, observer, applied, model_est) = match case.motion {
                 Motion::Step { vel_rad_s } => match step_metrics(&result.rows, vel_rad_s, k_mu_per_s) {
                     Some(m) => (
                         m.motion.rise_time_s,
@@ -165,8 +176,9 @@ pub fn compare(
                         m.motion.rms_pos_error_rad,
                         m.observer_friction,
                         m.compensation_friction,
+                        m.model_friction,
                     ),
-                    None => (None, f64::NAN, f64::NAN, None, None),
+                    None => (None, f64::NAN, f64::NAN, None, None, None),
                 },
                 Motion::Sine { .. } => match tracking_metrics(&result.rows, SINE_SKIP_S, k_mu_per_s) {
                     Some(m) => (
@@ -175,8 +187,9 @@ pub fn compare(
                         m.motion.rms_pos_error_rad,
                         m.observer_friction,
                         m.compensation_friction,
+                        m.model_friction,
                     ),
-                    None => (None, f64::NAN, f64::NAN, None, None),
+                    None => (None, f64::NAN, f64::NAN, None, None, None),
                 },
             };
             let (base_vel, base_pos, base_rise) = *baseline.get_or_insert((rms_vel, rms_pos, rise_time_s));
@@ -194,11 +207,12 @@ pub fn compare(
                 pos_improvement_pct: metrics::improvement_pct(base_pos, rms_pos),
                 compensation_rmse_nm: applied.filter(|_| compensates).map(|f| f.rmse_nm),
                 observer_rmse_nm: observer.map(|f| f.rmse_nm),
+                model_estimate_rmse_nm: model_est.map(|f| f.rmse_nm),
                 fault: result.fault.map(|f| f.to_string()),
             });
         }
     }
-    Ok(CompareReport { k_mu_per_s, friction_model, rows })
+    Ok(CompareReport { k_mu_per_s, reversal_k_mu_per_s, friction_model, rows })
 }
 
 impl CompareReport {
@@ -207,19 +221,19 @@ impl CompareReport {
         let mut out = String::new();
         let _ = writeln!(
             out,
-            "K_μ = {} 1/s; model: F_c = {:.3} N·m, F_v = {:.3} N·m·s/rad",
-            self.k_mu_per_s, self.friction_model.coulomb_nm, self.friction_model.viscous_nm_s_per_rad
+            "K_μ = {} 1/s (observer+: {} 1/s near reversals); model: F_c = {:.3} N·m, F_v = {:.3} N·m·s/rad",
+            self.k_mu_per_s, self.reversal_k_mu_per_s, self.friction_model.coulomb_nm, self.friction_model.viscous_nm_s_per_rad
         );
         let _ = writeln!(
             out,
-            "{:<20} {:<9} {:>9} {:>9} {:>12} {:>8} {:>11} {:>8} {:>10} {:>10}",
-            "case", "mode", "rise ms", "gain ms", "rms vel", "vel %", "rms pos", "pos %", "comp rmse", "obs rmse"
+            "{:<20} {:<9} {:>9} {:>9} {:>12} {:>8} {:>11} {:>8} {:>10} {:>10} {:>10}",
+            "case", "mode", "rise ms", "gain ms", "rms vel", "vel %", "rms pos", "pos %", "comp rmse", "obs rmse", "model est"
         );
         let opt = |v: Option<f64>, scale: f64, prec: usize| v.map_or("-".to_owned(), |x| format!("{:.*}", prec, x * scale));
         for r in &self.rows {
             let _ = writeln!(
                 out,
-                "{:<20} {:<9} {:>9} {:>9} {:>12.5} {:>8.1} {:>11.6} {:>8.1} {:>10} {:>10}{}",
+                "{:<20} {:<9} {:>9} {:>9} {:>12.5} {:>8.1} {:>11.6} {:>8.1} {:>10} {:>10} {:>10}{}",
                 r.case,
                 r.mode,
                 opt(r.rise_time_s, 1e3, 1),
@@ -230,6 +244,7 @@ impl CompareReport {
                 r.pos_improvement_pct,
                 opt(r.compensation_rmse_nm, 1.0, 3),
                 opt(r.observer_rmse_nm, 1.0, 3),
+                opt(r.model_estimate_rmse_nm, 1.0, 3),
                 r.fault.as_deref().map_or(String::new(), |f| format!("  STOPPED: {f}"))
             );
         }

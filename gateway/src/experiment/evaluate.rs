@@ -20,6 +20,9 @@ pub struct RunMetrics<M> {
     pub observer_friction: Option<FrictionScore>,
     /// The applied compensation (model or observer) against the true total friction.
     pub compensation_friction: Option<FrictionScore>,
+    /// The Coulomb + viscous model at the measured velocity, on the same motion (when a model
+    /// is configured): the baseline estimator the observer is compared with.
+    pub model_friction: Option<FrictionScore>,
 }
 
 struct Columns {
@@ -28,7 +31,7 @@ struct Columns {
     q_ref_rad: Vec<f64>,
     qd_rad_s: Vec<f64>,
     qd_ref_rad_s: Vec<f64>,
-    truth: Option<(Vec<f64>, Vec<f64>, Vec<f64>)>,
+    truth: Option<[Vec<f64>; 4]>,
 }
 
 impl Columns {
@@ -41,7 +44,9 @@ impl Columns {
             q_ref_rad: col(|r| r.q_ref_rad),
             qd_rad_s: if has_truth { col(|r| r.qd_true_rad_s) } else { col(|r| r.qd_rad_s) },
             qd_ref_rad_s: col(|r| r.qd_ref_rad_s),
-            truth: has_truth.then(|| (col(|r| r.friction_true_nm), col(|r| r.friction_est_nm), col(|r| r.friction_comp_nm))),
+            truth: has_truth.then(|| {
+                [col(|r| r.friction_true_nm), col(|r| r.friction_est_nm), col(|r| r.friction_comp_nm), col(|r| r.friction_model_nm)]
+            }),
         }
     }
 
@@ -49,10 +54,12 @@ impl Columns {
         TrackingSeries::new(&self.t_s, &self.q_rad, &self.q_ref_rad, &self.qd_rad_s, &self.qd_ref_rad_s).ok()
     }
 
-    fn friction(&self, skip_s: f64) -> (Option<FrictionScore>, Option<FrictionScore>) {
-        let Some((truth, est, comp)) = &self.truth else { return (None, None) };
+    /// Scores of the observer, the applied compensation and the model estimate.
+    fn friction(&self, skip_s: f64) -> [Option<FrictionScore>; 3] {
+        let Some([truth, est, comp, model]) = &self.truth else { return [None; 3] };
         let score = |x: &[f64]| friction_score(&self.t_s, x, truth, &self.qd_rad_s, skip_s);
-        (Some(score(est)), Some(score(comp)))
+        let has_model = model.iter().all(|v| v.is_finite());
+        [Some(score(est)), Some(score(comp)), has_model.then(|| score(model))]
     }
 }
 
@@ -61,8 +68,8 @@ impl Columns {
 pub fn step_metrics(rows: &[CycleRow], target_rad_s: f64, k_mu_per_s: f64) -> Option<RunMetrics<StepMetrics>> {
     let c = Columns::new(rows);
     let motion = StepMetrics::compute(&c.series()?, 0.0, target_rad_s);
-    let (observer_friction, compensation_friction) = c.friction(5.0 / k_mu_per_s);
-    Some(RunMetrics { motion, observer_friction, compensation_friction })
+    let [observer_friction, compensation_friction, model_friction] = c.friction(5.0 / k_mu_per_s);
+    Some(RunMetrics { motion, observer_friction, compensation_friction, model_friction })
 }
 
 /// Score a tracking run after its first `skip_s` seconds (and at least `5/K_μ` for the
@@ -70,6 +77,6 @@ pub fn step_metrics(rows: &[CycleRow], target_rad_s: f64, k_mu_per_s: f64) -> Op
 pub fn tracking_metrics(rows: &[CycleRow], skip_s: f64, k_mu_per_s: f64) -> Option<RunMetrics<TrackingMetrics>> {
     let c = Columns::new(rows);
     let motion = TrackingMetrics::compute(&c.series()?, skip_s);
-    let (observer_friction, compensation_friction) = c.friction(skip_s.max(5.0 / k_mu_per_s));
-    Some(RunMetrics { motion, observer_friction, compensation_friction })
+    let [observer_friction, compensation_friction, model_friction] = c.friction(skip_s.max(5.0 / k_mu_per_s));
+    Some(RunMetrics { motion, observer_friction, compensation_friction, model_friction })
 }

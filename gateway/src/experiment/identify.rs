@@ -67,6 +67,7 @@ pub fn identify(bench: &Bench, plateaus_rad_s: &[f64], dwell_s: f64) -> Result<I
         label: "identify".to_owned(),
         owner: LoopOwner::Gateway(Compensation::None),
         k_mu_per_s: bench.options.config.control.k_mu_per_s,
+        reversal_k_mu_per_s: None,
         payload_kg: bench.options.config.sim.plant.joint.payload_kg,
         trajectory,
         duration_s,

@@ -15,6 +15,9 @@ use crate::units::DriveUnits;
 
 use super::record::CycleRow;
 
+/// Reference speeds below this count as rest for K_μ scheduling, rad/s.
+const VEL_ZERO_RAD_S: f64 = 1e-9;
+
 /// Who closes the position loop.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LoopOwner {
@@ -40,6 +43,11 @@ pub struct JointLoopConfig {
     pub current_limit_a: f64,
     /// Observer gain K_μ, 1/s.
     pub k_mu_per_s: f64,
+    /// K_μ scheduling: this larger gain within `reversal_window_s` of a reversal or start of
+    /// the reference velocity, where friction jumps and a low-pass estimate lags most.
+    pub reversal_k_mu_per_s: Option<f64>,
+    /// Half width of the scheduling window, s.
+    pub reversal_window_s: f64,
     /// Loop period, s.
     pub period_s: f64,
     /// Coulomb + viscous parameters (needed for `model` compensation).
@@ -107,9 +115,22 @@ impl JointLoop {
         self.duration_s
     }
 
+    /// The gain for this cycle when scheduling is on: the reversal gain if the reference
+    /// velocity has a different sign (or is zero on one side) `reversal_window_s` before and
+    /// after `t_rel_s`, the base gain otherwise.
+    fn scheduled_k_mu(&self, t_rel_s: f64) -> Option<f64> {
+        let k_reversal = self.config.reversal_k_mu_per_s?;
+        let w = self.config.reversal_window_s;
+        let sign = |t: f64| {
+            let v = self.trajectory.reference(t).qd_rad_s[0];
+            if v > VEL_ZERO_RAD_S { 1 } else if v < -VEL_ZERO_RAD_S { -1 } else { 0 }
+        };
+        Some(if sign(t_rel_s - w) != sign(t_rel_s + w) { k_reversal } else { self.config.k_mu_per_s })
+    }
+
     /// One cycle: the command to send and the row to record. The trajectory is taken
     /// relative to the first cycle's position, so the joint never jumps to an absolute zero.
-    pub fn cycle(&mut self, feedback: &JointFeedback) -> Result<(DriveCommand, CycleRow), ControllerError> {
+    pub fn cycle(&mut self, feedback: &JointFeedback) -> Result<(DriveCommand, CycleRow), JointLoopError> {
         let (t0_s, q0_rad) = *self.start.get_or_insert((feedback.t_s, feedback.q_rad));
         let t_rel_s = feedback.t_s - t0_s;
         let mut reference: Reference<1> = self.trajectory.reference(t_rel_s);
@@ -117,6 +138,9 @@ impl JointLoop {
 
         let q = Vector1::new(feedback.q_rad);
         let qd = Vector1::new(feedback.qd_rad_s);
+        if let Some(k_mu_per_s) = self.scheduled_k_mu(t_rel_s) {
+            self.observer.set_k_mu(Vector1::new(k_mu_per_s))?;
+        }
         let estimate = self.observer.update(
             &self.config.model,
             &ObserverInput { q_rad: q, qd_rad_s: qd, theta_dot_rad_s: None, tau_m_nm: Vector1::new(feedback.tau_m_nm) },
@@ -146,6 +170,7 @@ impl JointLoop {
             saturated: out.saturated[0],
             friction_est_nm: estimate[0],
             friction_comp_nm: compensation[0],
+            friction_model_nm: self.config.friction_model.map_or(f64::NAN, |m| m.torque_nm(feedback.qd_rad_s)),
             friction_true_nm: f64::NAN,
             qd_true_rad_s: f64::NAN,
         };

@@ -16,7 +16,8 @@ mod run;
 mod tune;
 
 pub use bench::{Bench, RunSpec};
-pub use compare::{CompareCase, CompareReport, CompareRow, MODES, Motion, PAYLOAD_KG, compare, default_cases};
+pub use compare::{
+    CompareCase, CompareReport, CompareRow, DEFAULT_REVERSAL_K_MU_PER_S, MODES, Motion, PAYLOAD_KG, compare, default_cases};
 pub use evaluate::{RunMetrics, step_metrics, tracking_metrics};
 pub use identify::{DEFAULT_DWELL_S, DEFAULT_PLATEAUS_RAD_S, IdentifyError, IdentifyReport, PlateauSample, identify};
 pub use joint_loop::{JointLoop, JointLoopConfig, JointLoopError, LoopOwner};

@@ -33,6 +33,9 @@ pub struct CycleRow {
     pub friction_est_nm: f64,
     /// The friction compensation added to the command, N·m.
     pub friction_comp_nm: f64,
+    /// The Coulomb + viscous model's friction at the measured velocity (when a model is
+    /// configured): the baseline estimator, scored on the same motion as the observer, N·m.
+    pub friction_model_nm: f64,
     /// The plant's true total friction (embedded sim only), N·m.
     pub friction_true_nm: f64,
     /// The plant's true velocity (embedded sim only), rad/s.
@@ -71,6 +74,7 @@ mod tests {
             saturated: false,
             friction_est_nm: 2.0,
             friction_comp_nm: 2.0,
+            friction_model_nm: 2.05,
             friction_true_nm: 2.1,
             qd_true_rad_s: 0.05,
         };
@@ -79,7 +83,7 @@ mod tests {
         let mut lines = text.lines();
         assert_eq!(
             lines.next().unwrap(),
-            "t_s,q_ref_rad,qd_ref_rad_s,q_rad,qd_rad_s,iq_measured_a,tau_m_nm,tau_cmd_nm,current_cmd_a,saturated,friction_est_nm,friction_comp_nm,friction_true_nm,qd_true_rad_s"
+            "t_s,q_ref_rad,qd_ref_rad_s,q_rad,qd_rad_s,iq_measured_a,tau_m_nm,tau_cmd_nm,current_cmd_a,saturated,friction_est_nm,friction_comp_nm,friction_model_nm,friction_true_nm,qd_true_rad_s"
         );
         assert_eq!(lines.count(), 2);
         std::fs::remove_dir_all(&dir).unwrap();

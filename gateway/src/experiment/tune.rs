@@ -62,6 +62,7 @@ pub fn tune(bench: &Bench, ladder_per_s: &[f64], step_velocity_rad_s: f64, durat
             label: format!("tune-k{k_mu_per_s}"),
             owner: LoopOwner::Gateway(Compensation::Observer),
             k_mu_per_s,
+            reversal_k_mu_per_s: None,
             payload_kg: bench.options.config.sim.plant.joint.payload_kg,
             trajectory: Trajectory::VelocityStep { vel_rad_s: step_velocity_rad_s, ramp_s: 0.0, start_s: 0.0 },
             duration_s,
