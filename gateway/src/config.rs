@@ -38,7 +38,12 @@ pub enum ConfigError {
     Parse { path: String, message: String },
     /// A value is out of range.
     #[error("config {path}: `{key}` = {value}: {reason}")]
-    Invalid { path: String, key: String, value: String, reason: String },
+    Invalid {
+        path: String,
+        key: String,
+        value: String,
+        reason: String,
+    },
 }
 
 /// `[drive]`: the joint's drive.
@@ -123,7 +128,11 @@ pub struct MitHostConfig {
 impl Default for MitHostConfig {
     fn default() -> Self {
         let node = NodeConfig::default().mit;
-        MitHostConfig { preset: node.preset, torque_limit_nm: node.torque_limit_nm, zero_on_start: false }
+        MitHostConfig {
+            preset: node.preset,
+            torque_limit_nm: node.torque_limit_nm,
+            zero_on_start: false,
+        }
     }
 }
 
@@ -141,7 +150,11 @@ pub struct SimSection {
 
 impl Default for SimSection {
     fn default() -> Self {
-        SimSection { plant: PlantConfig::default(), node: NodeConfig::default(), seed: 1 }
+        SimSection {
+            plant: PlantConfig::default(),
+            node: NodeConfig::default(),
+            seed: 1,
+        }
     }
 }
 
@@ -177,15 +190,19 @@ impl GatewayConfig {
     /// Read and check `path`.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let shown = path.display().to_string();
-        let text =
-            std::fs::read_to_string(path).map_err(|source| ConfigError::Io { path: shown.clone(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+            path: shown.clone(),
+            source,
+        })?;
         Self::from_toml_str(&text, &shown)
     }
 
     /// Parse and check TOML text; `origin` names it in errors.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ConfigError> {
-        let config: GatewayConfig =
-            toml::from_str(text).map_err(|e| ConfigError::Parse { path: origin.to_owned(), message: e.to_string() })?;
+        let config: GatewayConfig = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: origin.to_owned(),
+            message: e.to_string(),
+        })?;
         config.validate(origin)?;
         Ok(config)
     }
@@ -199,7 +216,11 @@ impl GatewayConfig {
             reason: reason.to_owned(),
         };
         let positive = |key: &str, value: f64| {
-            if value.is_finite() && value > 0.0 { Ok(()) } else { Err(invalid(key, value, "must be a finite number > 0")) }
+            if value.is_finite() && value > 0.0 {
+                Ok(())
+            } else {
+                Err(invalid(key, value, "must be a finite number > 0"))
+            }
         };
         let non_negative = |key: &str, value: f64| {
             if value.is_finite() && value >= 0.0 {
@@ -208,12 +229,15 @@ impl GatewayConfig {
                 Err(invalid(key, value, "must be a finite number >= 0"))
             }
         };
-        self.drive.units.validate().map_err(|e| ConfigError::Invalid {
-            path: origin.to_owned(),
-            key: "drive".to_owned(),
-            value: String::new(),
-            reason: e.to_string(),
-        })?;
+        self.drive
+            .units
+            .validate()
+            .map_err(|e| ConfigError::Invalid {
+                path: origin.to_owned(),
+                key: "drive".to_owned(),
+                value: String::new(),
+                reason: e.to_string(),
+            })?;
         positive("drive.current_limit_a", self.drive.current_limit_a)?;
         positive("drive.vel_limit_rad_s", self.drive.vel_limit_rad_s)?;
         positive("drive.heartbeat_timeout_s", self.drive.heartbeat_timeout_s)?;
@@ -238,7 +262,10 @@ impl GatewayConfig {
         ] {
             non_negative(key, value)?;
         }
-        positive("model.link_inertia_kg_m2 + model.rotor_inertia_kg_m2", m.link_inertia_kg_m2 + m.rotor_inertia_kg_m2)?;
+        positive(
+            "model.link_inertia_kg_m2 + model.rotor_inertia_kg_m2",
+            m.link_inertia_kg_m2 + m.rotor_inertia_kg_m2,
+        )?;
         if let Some(fm) = &self.friction_model {
             fm.validate().map_err(|e| ConfigError::Invalid {
                 path: origin.to_owned(),
@@ -273,9 +300,16 @@ mod tests {
 
     #[test]
     fn bad_values_name_their_key() {
-        let e = GatewayConfig::from_toml_str("[control]\nrate_hz = -5\n", "f.toml").unwrap_err().to_string();
-        assert!(e.contains("control.rate_hz") && e.contains("-5") && e.contains("f.toml"), "{e}");
-        let e = GatewayConfig::from_toml_str("[control]\nrate = 5\n", "f.toml").unwrap_err().to_string();
+        let e = GatewayConfig::from_toml_str("[control]\nrate_hz = -5\n", "f.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("control.rate_hz") && e.contains("-5") && e.contains("f.toml"),
+            "{e}"
+        );
+        let e = GatewayConfig::from_toml_str("[control]\nrate = 5\n", "f.toml")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("rate"), "{e}");
         let e = GatewayConfig::from_toml_str("[model]\nlink_inertia_kg_m2 = nan\nrotor_inertia_kg_m2 = 0.25\nlink_mass_kg = 1\nlink_com_m = 0.1\npayload_kg = 0\npayload_arm_m = 0.3\ngravity_m_s2 = 0\n", "f.toml").unwrap_err().to_string();
         assert!(e.contains("model.link_inertia_kg_m2"), "{e}");
@@ -283,7 +317,11 @@ mod tests {
 
     #[test]
     fn friction_model_section_reads_back() {
-        let c = GatewayConfig::from_toml_str("[friction_model]\ncoulomb_nm = 2.5\nviscous_nm_s_per_rad = 1.0\n", "f").unwrap();
+        let c = GatewayConfig::from_toml_str(
+            "[friction_model]\ncoulomb_nm = 2.5\nviscous_nm_s_per_rad = 1.0\n",
+            "f",
+        )
+        .unwrap();
         let fm = c.friction_model.unwrap();
         assert_eq!((fm.coulomb_nm, fm.viscous_nm_s_per_rad), (2.5, 1.0));
     }

@@ -8,7 +8,8 @@ use canjoint_gateway::bus::BusSpec;
 use canjoint_gateway::config::GatewayConfig;
 use canjoint_gateway::controller::Compensation;
 use canjoint_gateway::experiment::{
-    Bench, LoopOwner, ProtocolChoice, RigOptions, RunResult, RunSpec, step_metrics, tracking_metrics,
+    Bench, LoopOwner, ProtocolChoice, RigOptions, RunResult, RunSpec, step_metrics,
+    tracking_metrics,
 };
 use canjoint_gateway::trajectory::Trajectory;
 use canjoint_protocol::odrive::Profile;
@@ -29,7 +30,13 @@ fn bench(protocol: ProtocolChoice) -> Bench {
     }
 }
 
-fn run(bench: &Bench, compensation: Compensation, trajectory: Trajectory, duration_s: f64, payload_kg: f64) -> RunResult {
+fn run(
+    bench: &Bench,
+    compensation: Compensation,
+    trajectory: Trajectory,
+    duration_s: f64,
+    payload_kg: f64,
+) -> RunResult {
     let spec = RunSpec {
         label: "test".into(),
         owner: LoopOwner::Gateway(compensation),
@@ -44,7 +51,10 @@ fn run(bench: &Bench, compensation: Compensation, trajectory: Trajectory, durati
     result
 }
 
-const LOW_SINE: Trajectory = Trajectory::Sine { amplitude_rad: 0.1, frequency_hz: 0.5 };
+const LOW_SINE: Trajectory = Trajectory::Sine {
+    amplitude_rad: 0.1,
+    frequency_hz: 0.5,
+};
 
 #[test]
 fn observer_estimate_tracks_the_true_total_friction() {
@@ -52,26 +62,70 @@ fn observer_estimate_tracks_the_true_total_friction() {
     let r = run(&b, Compensation::Observer, LOW_SINE, 4.0, 0.0);
     let m = tracking_metrics(&r.rows, 1.0, 100.0).unwrap();
     let f = m.observer_friction.expect("the sim provides ground truth");
-    assert!(f.normalised < 0.35, "observer RMSE {} of RMS friction", f.normalised);
+    assert!(
+        f.normalised < 0.35,
+        "observer RMSE {} of RMS friction",
+        f.normalised
+    );
 }
 
 #[test]
 fn observer_compensation_improves_low_velocity_tracking() {
     let b = bench(ProtocolChoice::Odrive(Profile::Odrive));
-    let none = tracking_metrics(&run(&b, Compensation::None, LOW_SINE, 4.0, 0.0).rows, 1.0, 100.0).unwrap().motion;
-    let obs = tracking_metrics(&run(&b, Compensation::Observer, LOW_SINE, 4.0, 0.0).rows, 1.0, 100.0).unwrap().motion;
-    let improvement = 100.0 * (none.rms_vel_error_rad_s - obs.rms_vel_error_rad_s) / none.rms_vel_error_rad_s;
-    assert!(improvement >= 30.0, "velocity tracking improvement {improvement:.1} % (none {}, observer {})", none.rms_vel_error_rad_s, obs.rms_vel_error_rad_s);
+    let none = tracking_metrics(
+        &run(&b, Compensation::None, LOW_SINE, 4.0, 0.0).rows,
+        1.0,
+        100.0,
+    )
+    .unwrap()
+    .motion;
+    let obs = tracking_metrics(
+        &run(&b, Compensation::Observer, LOW_SINE, 4.0, 0.0).rows,
+        1.0,
+        100.0,
+    )
+    .unwrap()
+    .motion;
+    let improvement =
+        100.0 * (none.rms_vel_error_rad_s - obs.rms_vel_error_rad_s) / none.rms_vel_error_rad_s;
+    assert!(
+        improvement >= 30.0,
+        "velocity tracking improvement {improvement:.1} % (none {}, observer {})",
+        none.rms_vel_error_rad_s,
+        obs.rms_vel_error_rad_s
+    );
 }
 
 #[test]
 fn compensation_speeds_up_a_low_velocity_step() {
     let b = bench(ProtocolChoice::Odrive(Profile::Odrive));
-    let step = Trajectory::VelocityStep { vel_rad_s: 0.1, ramp_s: 0.0, start_s: 0.0 };
-    let none = step_metrics(&run(&b, Compensation::None, step.clone(), 1.5, 0.0).rows, 0.1, 100.0).unwrap().motion;
-    let obs = step_metrics(&run(&b, Compensation::Observer, step, 1.5, 0.0).rows, 0.1, 100.0).unwrap().motion;
-    let (t_none, t_obs) = (none.rise_time_s.expect("none rises"), obs.rise_time_s.expect("observer rises"));
-    assert!(t_none - t_obs >= 6e-3, "rise time none {t_none} s, observer {t_obs} s");
+    let step = Trajectory::VelocityStep {
+        vel_rad_s: 0.1,
+        ramp_s: 0.0,
+        start_s: 0.0,
+    };
+    let none = step_metrics(
+        &run(&b, Compensation::None, step.clone(), 1.5, 0.0).rows,
+        0.1,
+        100.0,
+    )
+    .unwrap()
+    .motion;
+    let obs = step_metrics(
+        &run(&b, Compensation::Observer, step, 1.5, 0.0).rows,
+        0.1,
+        100.0,
+    )
+    .unwrap()
+    .motion;
+    let (t_none, t_obs) = (
+        none.rise_time_s.expect("none rises"),
+        obs.rise_time_s.expect("observer rises"),
+    );
+    assert!(
+        t_none - t_obs >= 6e-3,
+        "rise time none {t_none} s, observer {t_obs} s"
+    );
 }
 
 #[test]
@@ -86,12 +140,33 @@ fn runs_are_reproducible_from_the_seed() {
 
 #[test]
 fn every_protocol_closes_the_loop() {
-    for protocol in [ProtocolChoice::Odrive(Profile::Odrive), ProtocolChoice::Odrive(Profile::OdriveV3), ProtocolChoice::Mit] {
+    for protocol in [
+        ProtocolChoice::Odrive(Profile::Odrive),
+        ProtocolChoice::Odrive(Profile::OdriveV3),
+        ProtocolChoice::Mit,
+    ] {
         let b = bench(protocol);
-        let r = run(&b, Compensation::Observer, Trajectory::Sine { amplitude_rad: 0.5, frequency_hz: 1.0 }, 2.0, 0.0);
+        let r = run(
+            &b,
+            Compensation::Observer,
+            Trajectory::Sine {
+                amplitude_rad: 0.5,
+                frequency_hz: 1.0,
+            },
+            2.0,
+            0.0,
+        );
         let m = tracking_metrics(&r.rows, 1.0, 100.0).unwrap().motion;
-        assert!(m.rms_pos_error_rad < 0.01, "{protocol}: RMS position error {}", m.rms_pos_error_rad);
-        assert!(r.timing.cycles > 1900, "{protocol}: {} cycles", r.timing.cycles);
+        assert!(
+            m.rms_pos_error_rad < 0.01,
+            "{protocol}: RMS position error {}",
+            m.rms_pos_error_rad
+        );
+        assert!(
+            r.timing.cycles > 1900,
+            "{protocol}: {} cycles",
+            r.timing.cycles
+        );
     }
 }
 
@@ -113,7 +188,11 @@ fn a_silent_node_stops_the_run_safely_within_a_bounded_time() {
     assert!(fault.contains("silent"), "{fault}");
     let last_s = r.rows.last().unwrap().t_s;
     assert!((0.7..1.0).contains(&last_s), "last cycle at {last_s} s");
-    assert!(r.timing.missed_deadlines <= 21, "{} missed", r.timing.missed_deadlines);
+    assert!(
+        r.timing.missed_deadlines <= 21,
+        "{} missed",
+        r.timing.missed_deadlines
+    );
 }
 
 fn faulted_run(fault: &str) -> RunResult {
@@ -151,5 +230,8 @@ fn bus_off_stops_the_run() {
 fn dropped_frames_are_survived_without_a_stop() {
     let r = faulted_run("drop=0.05");
     assert!(r.fault.is_none(), "{:?}", r.fault);
-    assert!(r.timing.missed_deadlines > 0, "5 % drops must cost some cycles");
+    assert!(
+        r.timing.missed_deadlines > 0,
+        "5 % drops must cost some cycles"
+    );
 }

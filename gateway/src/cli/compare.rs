@@ -3,13 +3,18 @@
 //! paper's 2-DOF simulation study of estimate accuracy against K_μ.
 
 use anyhow::bail;
-use canjoint_gateway::experiment::{DEFAULT_REVERSAL_K_MU_PER_S, PAYLOAD_KG, PLANAR2_LADDER_PER_S, compare, default_cases, planar2_study};
+use canjoint_gateway::experiment::{
+    DEFAULT_REVERSAL_K_MU_PER_S, PAYLOAD_KG, PLANAR2_LADDER_PER_S, compare, default_cases,
+    planar2_study,
+};
 use canjoint_sim::plant::Planar2Config;
 use clap::{Args, ValueEnum};
 use serde_json::json;
 
 use super::Cli;
-use super::experiment::{ExperimentArgs, bench, ensure_friction_model, on_control_thread, parameters_json};
+use super::experiment::{
+    ExperimentArgs, bench, ensure_friction_model, on_control_thread, parameters_json,
+};
 use canjoint_gateway::controller::Compensation;
 
 /// Which model `compare` runs.
@@ -45,32 +50,63 @@ pub fn run(cli: &Cli, args: &CompareArgs) -> anyhow::Result<()> {
             bail!("--model planar2 runs the in-process 2-DOF arm; it needs --bus sim");
         }
         if !(args.planar2_duration.is_finite() && args.planar2_duration > 1.0) {
-            bail!("--planar2-duration {}: must be longer than 1 s", args.planar2_duration);
+            bail!(
+                "--planar2-duration {}: must be longer than 1 s",
+                args.planar2_duration
+            );
         }
         let c = bench.options.config.control;
         let (seed, duration) = (bench.options.config.sim.seed, args.planar2_duration);
         let report = on_control_thread(args.exp.rt, move || {
-            Ok(planar2_study(&Planar2Config::default(), &PLANAR2_LADDER_PER_S, c.bandwidth_hz, c.rate_hz, duration, seed)?)
+            Ok(planar2_study(
+                &Planar2Config::default(),
+                &PLANAR2_LADDER_PER_S,
+                c.bandwidth_hz,
+                c.rate_hz,
+                duration,
+                seed,
+            )?)
         })?;
         if args.exp.json {
-            println!("{}", json!({ "command": "compare", "model": "planar2", "result": report }));
+            println!(
+                "{}",
+                json!({ "command": "compare", "model": "planar2", "result": report })
+            );
         } else {
             print!("{}", report.to_text());
         }
         return Ok(());
     }
     if !bench.is_sim() && !args.no_payload {
-        bail!("compare on {}: the payload cases need the embedded sim; pass --no-payload", bench.options.bus);
+        bail!(
+            "compare on {}: the payload cases need the embedded sim; pass --no-payload",
+            bench.options.bus
+        );
     }
     ensure_friction_model(&mut bench, Compensation::Model)?;
     let friction_model = bench.options.config.friction_model.expect("ensured above");
-    let payloads: &[f64] = if args.no_payload { &[0.0] } else { &[0.0, PAYLOAD_KG] };
+    let payloads: &[f64] = if args.no_payload {
+        &[0.0]
+    } else {
+        &[0.0, PAYLOAD_KG]
+    };
     let cases = default_cases(payloads);
     let k_mu_per_s = bench.options.config.control.k_mu_per_s;
-    let reversal_k_mu_per_s = bench.options.config.control.k_mu_reversal_per_s.unwrap_or(DEFAULT_REVERSAL_K_MU_PER_S);
+    let reversal_k_mu_per_s = bench
+        .options
+        .config
+        .control
+        .k_mu_reversal_per_s
+        .unwrap_or(DEFAULT_REVERSAL_K_MU_PER_S);
     let runner = bench.clone();
     let report = on_control_thread(args.exp.rt, move || {
-        Ok(compare(&runner, &cases, k_mu_per_s, reversal_k_mu_per_s, friction_model)?)
+        Ok(compare(
+            &runner,
+            &cases,
+            k_mu_per_s,
+            reversal_k_mu_per_s,
+            friction_model,
+        )?)
     })?;
     if args.exp.json {
         println!(

@@ -11,8 +11,8 @@ use canjoint_gateway::config::GatewayConfig;
 use canjoint_gateway::control::rt::make_current_thread_realtime;
 use canjoint_gateway::controller::{Compensation, Gains};
 use canjoint_gateway::experiment::{
-    Bench, CycleRow, DEFAULT_DWELL_S, DEFAULT_PLATEAUS_RAD_S, ProtocolChoice, RigOptions, RunResult, identify, write_csv,
-    write_svg,
+    Bench, CycleRow, DEFAULT_DWELL_S, DEFAULT_PLATEAUS_RAD_S, ProtocolChoice, RigOptions,
+    RunResult, identify, write_csv, write_svg,
 };
 use canjoint_sim::faults::FaultSpec;
 use clap::Args;
@@ -92,7 +92,9 @@ pub fn bench(cli: &Cli, args: &ExperimentArgs, candump_per_run: bool) -> anyhow:
     let (bus, config) = (options.bus.clone(), &mut options.config);
     if let Some(payload_kg) = args.payload {
         if bus != BusSpec::Sim {
-            bail!("--payload {payload_kg} sets the embedded simulated joint's payload; it needs --bus sim (give it to sim-node for other buses)");
+            bail!(
+                "--payload {payload_kg} sets the embedded simulated joint's payload; it needs --bus sim (give it to sim-node for other buses)"
+            );
         }
         if !(payload_kg.is_finite() && payload_kg >= 0.0) {
             bail!("--payload {payload_kg}: must be a mass in kg >= 0");
@@ -117,7 +119,8 @@ pub fn bench(cli: &Cli, args: &ExperimentArgs, candump_per_run: bool) -> anyhow:
     options.candump_per_run = candump_per_run;
     let interrupted = Arc::new(AtomicBool::new(false));
     let flag = interrupted.clone();
-    ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed)).context("installing the Ctrl-C handler")?;
+    ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
+        .context("installing the Ctrl-C handler")?;
     Ok(Bench {
         options,
         interrupted,
@@ -179,7 +182,11 @@ pub fn parameters_json(cli: &Cli, bench: &Bench, args: &ExperimentArgs) -> serde
 pub fn finish(result: &RunResult) -> anyhow::Result<()> {
     match &result.fault {
         None => Ok(()),
-        Some(fault) => Err(ExitError { code: fault.exit_code(), message: fault.to_string() }.into()),
+        Some(fault) => Err(ExitError {
+            code: fault.exit_code(),
+            message: fault.to_string(),
+        }
+        .into()),
     }
 }
 

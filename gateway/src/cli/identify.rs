@@ -37,7 +37,9 @@ pub fn run(cli: &Cli, args: &IdentifyArgs) -> anyhow::Result<()> {
     }
     let bench = bench(cli, &args.exp, false)?;
     let (runner, plateaus, dwell) = (bench.clone(), args.plateaus.clone(), args.dwell);
-    let report = on_control_thread(args.exp.rt, move || Ok(identify(&runner, &plateaus, dwell)?))?;
+    let report = on_control_thread(args.exp.rt, move || {
+        Ok(identify(&runner, &plateaus, dwell)?)
+    })?;
     let toml = report.to_toml()?;
     if let Some(path) = &args.output {
         std::fs::write(path, &toml).with_context(|| format!("--output {}", path.display()))?;
@@ -48,14 +50,21 @@ pub fn run(cli: &Cli, args: &IdentifyArgs) -> anyhow::Result<()> {
     } else {
         println!("{:>12} {:>12} {:>12}", "v_cmd rad/s", "v rad/s", "τ_m N·m");
         for s in &report.samples {
-            println!("{:>12.3} {:>12.4} {:>12.4}", s.vel_cmd_rad_s, s.vel_rad_s, s.torque_nm);
+            println!(
+                "{:>12.3} {:>12.4} {:>12.4}",
+                s.vel_cmd_rad_s, s.vel_rad_s, s.torque_nm
+            );
         }
         println!(
             "Coulomb + viscous: F_c = {:.4} N·m, F_v = {:.4} N·m·s/rad (residual RMS {:.4} N·m)",
             report.model.coulomb_nm, report.model.viscous_nm_s_per_rad, report.residual_rms_nm
         );
         match &args.output {
-            Some(path) => println!("written to {} — use it with --config {}", path.display(), path.display()),
+            Some(path) => println!(
+                "written to {} — use it with --config {}",
+                path.display(),
+                path.display()
+            ),
             None => print!("{toml}"),
         }
     }

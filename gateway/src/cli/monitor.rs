@@ -34,7 +34,9 @@ pub struct MonitorArgs {
 pub fn run(cli: &Cli, args: &MonitorArgs) -> anyhow::Result<()> {
     let options = rig_options(cli)?;
     let duration_s = match (args.duration, &options.bus) {
-        (Some(d), _) if !(d.is_finite() && d > 0.0) => bail!("--duration {d}: must be a time in s > 0"),
+        (Some(d), _) if !(d.is_finite() && d > 0.0) => {
+            bail!("--duration {d}: must be a time in s > 0")
+        }
         (Some(d), _) => d,
         (None, BusSpec::Sim) => 1.0,
         (None, _) => f64::INFINITY,
@@ -45,19 +47,25 @@ pub fn run(cli: &Cli, args: &MonitorArgs) -> anyhow::Result<()> {
     };
     let interrupted = Arc::new(AtomicBool::new(false));
     let flag = interrupted.clone();
-    ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed)).context("installing the Ctrl-C handler")?;
+    ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
+        .context("installing the Ctrl-C handler")?;
     let mut bus = options.open_bus()?;
     let end_s = bus.now_s() + duration_s;
     let mut out = std::io::stdout().lock();
     while !interrupted.load(Ordering::Relaxed) && bus.now_s() < end_s {
         let slice_end_s = (bus.now_s() + 0.1).min(end_s);
-        let Some(timed) = bus.recv_until(slice_end_s)? else { continue };
+        let Some(timed) = bus.recv_until(slice_end_s)? else {
+            continue;
+        };
         let fields = match frame_json(&decoder, &timed.frame) {
             Ok(Value::Object(fields)) => fields,
             Ok(_) => serde_json::Map::new(),
             Err(e) => {
                 let mut m = serde_json::Map::new();
-                m.insert("error".into(), json!(format!("{}: {e}", frame_text(&timed.frame))));
+                m.insert(
+                    "error".into(),
+                    json!(format!("{}: {e}", frame_text(&timed.frame))),
+                );
                 m
             }
         };
@@ -74,7 +82,12 @@ pub fn run(cli: &Cli, args: &MonitorArgs) -> anyhow::Result<()> {
             let message = fields.get("message").and_then(Value::as_str).unwrap_or("?");
             let body = fields.get("fields").map_or(String::new(), Value::to_string);
             let error = fields.get("error").and_then(Value::as_str).unwrap_or("");
-            writeln!(out, "{:>10.4} s  node {}  {message} {body}{error}", timed.t_s, node.map_or("-".to_owned(), |n| n.to_string()))?;
+            writeln!(
+                out,
+                "{:>10.4} s  node {}  {message} {body}{error}",
+                timed.t_s,
+                node.map_or("-".to_owned(), |n| n.to_string())
+            )?;
         }
     }
     out.flush()?;

@@ -9,7 +9,8 @@ use serde_json::json;
 
 use super::Cli;
 use super::experiment::{
-    ExperimentArgs, bench, ensure_friction_model, finish, on_control_thread, parameters_json, timing_line, write_outputs,
+    ExperimentArgs, bench, ensure_friction_model, finish, on_control_thread, parameters_json,
+    timing_line, write_outputs,
 };
 
 /// Start of the run the metrics skip, s (design.md §4).
@@ -34,13 +35,22 @@ pub struct SineArgs {
 /// Run the sinusoid and report.
 pub fn run(cli: &Cli, args: &SineArgs) -> anyhow::Result<()> {
     if !(args.amplitude.is_finite() && args.amplitude > 0.0) {
-        bail!("--amplitude {}: must be an angle in rad > 0", args.amplitude);
+        bail!(
+            "--amplitude {}: must be an angle in rad > 0",
+            args.amplitude
+        );
     }
     if !(args.frequency.is_finite() && args.frequency > 0.0) {
-        bail!("--frequency {}: must be a frequency in Hz > 0", args.frequency);
+        bail!(
+            "--frequency {}: must be a frequency in Hz > 0",
+            args.frequency
+        );
     }
     if !(args.duration.is_finite() && args.duration > SKIP_S) {
-        bail!("--duration {}: must be longer than the {SKIP_S} s the metrics skip", args.duration);
+        bail!(
+            "--duration {}: must be longer than the {SKIP_S} s the metrics skip",
+            args.duration
+        );
     }
     let mut bench = bench(cli, &args.exp, false)?;
     ensure_friction_model(&mut bench, args.exp.compensation)?;
@@ -51,7 +61,10 @@ pub fn run(cli: &Cli, args: &SineArgs) -> anyhow::Result<()> {
         k_mu_per_s,
         reversal_k_mu_per_s: bench.options.config.control.k_mu_reversal_per_s,
         payload_kg: bench.options.config.sim.plant.joint.payload_kg,
-        trajectory: Trajectory::Sine { amplitude_rad: args.amplitude, frequency_hz: args.frequency },
+        trajectory: Trajectory::Sine {
+            amplitude_rad: args.amplitude,
+            frequency_hz: args.frequency,
+        },
         duration_s: args.duration,
     };
     let runner = bench.clone();
@@ -68,7 +81,8 @@ pub fn run(cli: &Cli, args: &SineArgs) -> anyhow::Result<()> {
         let mut params = parameters_json(cli, &bench, &args.exp);
         params["amplitude_rad"] = json!(args.amplitude);
         params["frequency_hz"] = json!(args.frequency);
-        params["peak_velocity_rad_s"] = json!(2.0 * std::f64::consts::PI * args.frequency * args.amplitude);
+        params["peak_velocity_rad_s"] =
+            json!(2.0 * std::f64::consts::PI * args.frequency * args.amplitude);
         params["duration_s"] = json!(args.duration);
         let out = json!({
             "command": "sine",
@@ -93,7 +107,9 @@ pub fn run(cli: &Cli, args: &SineArgs) -> anyhow::Result<()> {
         );
         println!(
             "  after {SKIP_S} s: RMS velocity error {:.5} rad/s   RMS position error {:.6} rad   max |position error| {:.6} rad",
-            metrics.motion.rms_vel_error_rad_s, metrics.motion.rms_pos_error_rad, metrics.motion.max_abs_pos_error_rad
+            metrics.motion.rms_vel_error_rad_s,
+            metrics.motion.rms_pos_error_rad,
+            metrics.motion.max_abs_pos_error_rad
         );
         if let (Some(f), Some(c)) = (metrics.observer_friction, metrics.compensation_friction) {
             println!(

@@ -30,7 +30,10 @@ pub fn run(cli: &Cli, args: &StatusArgs) -> anyhow::Result<()> {
     let deadline_s = bus.now_s() + args.timeout;
     let silent = || ExitError {
         code: 2,
-        message: format!("node {} silent on {}: nothing heard within {} s", cli.node, options.bus, args.timeout),
+        message: format!(
+            "node {} silent on {}: nothing heard within {} s",
+            cli.node, options.bus, args.timeout
+        ),
     };
     let report: StatusReport = match options.protocol {
         ProtocolChoice::Odrive(profile) => {
@@ -79,7 +82,14 @@ fn print_text(r: &StatusReport) {
     if let Some(state) = &r.axis_state {
         println!("  state: {state}");
     }
-    println!("  errors: {}", if r.errors.is_empty() { "none".to_owned() } else { r.errors.join(", ") });
+    println!(
+        "  errors: {}",
+        if r.errors.is_empty() {
+            "none".to_owned()
+        } else {
+            r.errors.join(", ")
+        }
+    );
     if !r.disarm_reason.is_empty() {
         println!("  disarm reason: {}", r.disarm_reason.join(", "));
     }
@@ -87,14 +97,26 @@ fn print_text(r: &StatusReport) {
         println!("  procedure result: {p}");
     }
     if let Some(v) = &r.firmware_version {
-        println!("  firmware {v}, hardware {}", r.hardware_version.as_deref().unwrap_or("-"));
+        println!(
+            "  firmware {v}, hardware {}",
+            r.hardware_version.as_deref().unwrap_or("-")
+        );
     }
-    println!("  bus: {} / {}", show(r.bus_voltage_v, "V"), show(r.bus_current_a, "A"));
-    println!("  temperature: FET {} / motor {}", show(r.fet_temperature_c, "°C"), show(r.motor_temperature_c, "°C"));
+    println!(
+        "  bus: {} / {}",
+        show(r.bus_voltage_v, "V"),
+        show(r.bus_current_a, "A")
+    );
+    println!(
+        "  temperature: FET {} / motor {}",
+        show(r.fet_temperature_c, "°C"),
+        show(r.motor_temperature_c, "°C")
+    );
     println!(
         "  position {}   velocity {}{}",
         show(r.position, r.position_unit.unwrap_or("")),
         show(r.velocity, r.velocity_unit.unwrap_or("")),
-        r.torque_nm.map_or(String::new(), |t| format!("   torque {t:.3} N·m"))
+        r.torque_nm
+            .map_or(String::new(), |t| format!("   torque {t:.3} N·m"))
     );
 }

@@ -9,7 +9,8 @@ use serde_json::json;
 
 use super::Cli;
 use super::experiment::{
-    ExperimentArgs, bench, ensure_friction_model, finish, on_control_thread, parameters_json, timing_line, write_outputs,
+    ExperimentArgs, bench, ensure_friction_model, finish, on_control_thread, parameters_json,
+    timing_line, write_outputs,
 };
 
 /// Arguments of `step`.
@@ -31,13 +32,19 @@ pub struct StepArgs {
 /// Run the step and report.
 pub fn run(cli: &Cli, args: &StepArgs) -> anyhow::Result<()> {
     if !args.velocity.is_finite() || args.velocity == 0.0 {
-        bail!("--velocity {}: must be a non-zero velocity in rad/s", args.velocity);
+        bail!(
+            "--velocity {}: must be a non-zero velocity in rad/s",
+            args.velocity
+        );
     }
     if !(args.duration.is_finite() && args.duration > 0.0) {
         bail!("--duration {}: must be a time in s > 0", args.duration);
     }
     if !(args.ramp.is_finite() && args.ramp >= 0.0 && args.ramp < args.duration) {
-        bail!("--ramp {}: must be a time in s >= 0 and shorter than --duration", args.ramp);
+        bail!(
+            "--ramp {}: must be a time in s >= 0 and shorter than --duration",
+            args.ramp
+        );
     }
     let mut bench = bench(cli, &args.exp, false)?;
     ensure_friction_model(&mut bench, args.exp.compensation)?;
@@ -48,13 +55,21 @@ pub fn run(cli: &Cli, args: &StepArgs) -> anyhow::Result<()> {
         k_mu_per_s,
         reversal_k_mu_per_s: bench.options.config.control.k_mu_reversal_per_s,
         payload_kg: bench.options.config.sim.plant.joint.payload_kg,
-        trajectory: Trajectory::VelocityStep { vel_rad_s: args.velocity, ramp_s: args.ramp, start_s: 0.0 },
+        trajectory: Trajectory::VelocityStep {
+            vel_rad_s: args.velocity,
+            ramp_s: args.ramp,
+            start_s: 0.0,
+        },
         duration_s: args.duration,
     };
     let runner = bench.clone();
     let result = on_control_thread(args.exp.rt, move || Ok(runner.run(&spec)?))?;
     let metrics = step_metrics(&result.rows, args.velocity, k_mu_per_s);
-    let title = format!("velocity step {} rad/s, compensation {}", args.velocity, args.exp.compensation.as_str());
+    let title = format!(
+        "velocity step {} rad/s, compensation {}",
+        args.velocity,
+        args.exp.compensation.as_str()
+    );
     write_outputs(&args.exp, &title, &result.rows)?;
     if args.exp.json {
         let mut params = parameters_json(cli, &bench, &args.exp);
@@ -70,7 +85,8 @@ pub fn run(cli: &Cli, args: &StepArgs) -> anyhow::Result<()> {
         });
         println!("{out}");
     } else if let Some(metrics) = metrics {
-        let ms = |v: Option<f64>| v.map_or("not reached".to_owned(), |s| format!("{:.1} ms", s * 1e3));
+        let ms =
+            |v: Option<f64>| v.map_or("not reached".to_owned(), |s| format!("{:.1} ms", s * 1e3));
         println!(
             "step {} rad/s for {} s on {} ({}, node {}), compensation {}, K_μ {} 1/s",
             args.velocity,

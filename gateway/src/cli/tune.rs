@@ -27,7 +27,10 @@ pub struct TuneArgs {
 /// Run the ladder and report the choice.
 pub fn run(cli: &Cli, args: &TuneArgs) -> anyhow::Result<()> {
     if !args.velocity.is_finite() || args.velocity == 0.0 {
-        bail!("--velocity {}: must be a non-zero velocity in rad/s", args.velocity);
+        bail!(
+            "--velocity {}: must be a non-zero velocity in rad/s",
+            args.velocity
+        );
     }
     if !(args.duration.is_finite() && args.duration > 0.2) {
         bail!("--duration {}: must be longer than 0.2 s", args.duration);
@@ -39,26 +42,43 @@ pub fn run(cli: &Cli, args: &TuneArgs) -> anyhow::Result<()> {
         bail!("--ladder {:?}: must be strictly ascending", args.ladder);
     }
     let bench = bench(cli, &args.exp, true)?;
-    let (runner, ladder, velocity, duration) = (bench.clone(), args.ladder.clone(), args.velocity, args.duration);
-    let report = on_control_thread(args.exp.rt, move || Ok(tune(&runner, &ladder, velocity, duration)?))?;
+    let (runner, ladder, velocity, duration) = (
+        bench.clone(),
+        args.ladder.clone(),
+        args.velocity,
+        args.duration,
+    );
+    let report = on_control_thread(args.exp.rt, move || {
+        Ok(tune(&runner, &ladder, velocity, duration)?)
+    })?;
     if args.exp.json {
         let out = json!({ "command": "tune", "parameters": parameters_json(cli, &bench, &args.exp), "result": report });
         println!("{out}");
     } else {
-        println!("K_μ ladder, velocity step {} rad/s, observer compensation:", report.step_velocity_rad_s);
-        println!("{:>8} {:>7} {:>10} {:>12} {:>12} {:>11}", "K_μ 1/s", "K_μ·T", "rise ms", "noise N·m", "level N·m", "admissible");
+        println!(
+            "K_μ ladder, velocity step {} rad/s, observer compensation:",
+            report.step_velocity_rad_s
+        );
+        println!(
+            "{:>8} {:>7} {:>10} {:>12} {:>12} {:>11}",
+            "K_μ 1/s", "K_μ·T", "rise ms", "noise N·m", "level N·m", "admissible"
+        );
         for r in &report.ladder {
             println!(
                 "{:>8} {:>7.3} {:>10} {:>12.4} {:>12.3} {:>11}",
                 r.k_mu_per_s,
                 r.k_mu_t,
-                r.rise_time_s.map_or("-".to_owned(), |s| format!("{:.1}", s * 1e3)),
+                r.rise_time_s
+                    .map_or("-".to_owned(), |s| format!("{:.1}", s * 1e3)),
                 r.estimate_noise_nm,
                 r.friction_level_nm,
                 if r.admissible { "yes" } else { "no" }
             );
         }
-        println!("chosen K_μ = {} 1/s: {}", report.chosen_k_mu_per_s, report.reason);
+        println!(
+            "chosen K_μ = {} 1/s: {}",
+            report.chosen_k_mu_per_s, report.reason
+        );
     }
     Ok(())
 }

@@ -54,13 +54,20 @@ impl Bench {
         let mut options = self.options.clone();
         options.config.sim.plant.joint.payload_kg = spec.payload_kg;
         let config = &options.config;
-        let rig_label = if self.multi_file_label() { spec.label.as_str() } else { "" };
+        let rig_label = if self.multi_file_label() {
+            spec.label.as_str()
+        } else {
+            ""
+        };
         let mut rig = options.open(spec.owner == LoopOwner::Drive, rig_label)?;
         let joint_config = JointLoopConfig {
             owner: spec.owner,
             model: config.model,
             units: config.drive.units,
-            gains: Gains { ki_per_s3: config.control.ki_per_s3, ..Gains::critically_damped(config.control.bandwidth_hz) },
+            gains: Gains {
+                ki_per_s3: config.control.ki_per_s3,
+                ..Gains::critically_damped(config.control.bandwidth_hz)
+            },
             current_limit_a: config.drive.current_limit_a,
             k_mu_per_s: spec.k_mu_per_s,
             reversal_k_mu_per_s: spec.reversal_k_mu_per_s,
@@ -76,7 +83,13 @@ impl Bench {
             bitrate_bit_s: config.control.bitrate_bit_s,
         };
         let mut progress = Progress::new(spec.label.clone(), spec.duration_s, self.show_progress);
-        Ok(run_trajectory(&mut rig, joint, &loop_config, &self.interrupted, &mut progress))
+        Ok(run_trajectory(
+            &mut rig,
+            joint,
+            &loop_config,
+            &self.interrupted,
+            &mut progress,
+        ))
     }
 
     fn multi_file_label(&self) -> bool {

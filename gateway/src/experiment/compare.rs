@@ -34,7 +34,10 @@ pub enum Motion {
     /// Velocity step from rest (tracked as a position ramp).
     Step { vel_rad_s: f64 },
     /// Position sinusoid `A·sin(2πft)`.
-    Sine { amplitude_rad: f64, frequency_hz: f64 },
+    Sine {
+        amplitude_rad: f64,
+        frequency_hz: f64,
+    },
 }
 
 /// One case: a motion and a payload.
@@ -58,8 +61,16 @@ pub const DEFAULT_REVERSAL_K_MU_PER_S: f64 = 500.0;
 pub const MODES: [(&str, LoopOwner, bool); 5] = [
     ("none", LoopOwner::Gateway(Compensation::None), false),
     ("model", LoopOwner::Gateway(Compensation::Model), false),
-    ("observer", LoopOwner::Gateway(Compensation::Observer), false),
-    ("observer+", LoopOwner::Gateway(Compensation::Observer), true),
+    (
+        "observer",
+        LoopOwner::Gateway(Compensation::Observer),
+        false,
+    ),
+    (
+        "observer+",
+        LoopOwner::Gateway(Compensation::Observer),
+        true,
+    ),
     ("drive", LoopOwner::Drive, false),
 ];
 
@@ -116,18 +127,38 @@ pub fn default_cases(payloads: &[f64]) -> Vec<CompareCase> {
         ("step-0.1", "low", Motion::Step { vel_rad_s: 0.1 }),
         ("step-0.5", "high", Motion::Step { vel_rad_s: 0.5 }),
         ("step-1.0", "high", Motion::Step { vel_rad_s: 1.0 }),
-        ("sine-low", "low", Motion::Sine { amplitude_rad: 0.1, frequency_hz: 0.5 }),
-        ("sine-high", "high", Motion::Sine { amplitude_rad: 0.5, frequency_hz: 1.0 }),
+        (
+            "sine-low",
+            "low",
+            Motion::Sine {
+                amplitude_rad: 0.1,
+                frequency_hz: 0.5,
+            },
+        ),
+        (
+            "sine-high",
+            "high",
+            Motion::Sine {
+                amplitude_rad: 0.5,
+                frequency_hz: 1.0,
+            },
+        ),
     ];
     payloads
         .iter()
         .flat_map(|&payload_kg| {
-            motions.iter().map(move |&(name, band, motion)| CompareCase {
-                label: if payload_kg > 0.0 { format!("{name}-payload") } else { name.to_owned() },
-                band,
-                motion,
-                payload_kg,
-            })
+            motions
+                .iter()
+                .map(move |&(name, band, motion)| CompareCase {
+                    label: if payload_kg > 0.0 {
+                        format!("{name}-payload")
+                    } else {
+                        name.to_owned()
+                    },
+                    band,
+                    motion,
+                    payload_kg,
+                })
         })
         .collect()
 }
@@ -148,15 +179,31 @@ pub fn compare(
         let mut baseline: Option<(f64, f64, Option<f64>)> = None;
         for (j, &(mode, owner, scheduled)) in MODES.iter().enumerate() {
             if bench.show_progress {
-                eprintln!("compare {}/{total}: {} {mode}", i * MODES.len() + j + 1, case.label);
+                eprintln!(
+                    "compare {}/{total}: {} {mode}",
+                    i * MODES.len() + j + 1,
+                    case.label
+                );
             }
             let (trajectory, duration_s) = match case.motion {
-                Motion::Step { vel_rad_s } => {
-                    (Trajectory::VelocityStep { vel_rad_s, ramp_s: 0.0, start_s: 0.0 }, STEP_DURATION_S)
-                }
-                Motion::Sine { amplitude_rad, frequency_hz } => {
-                    (Trajectory::Sine { amplitude_rad, frequency_hz }, SINE_DURATION_S)
-                }
+                Motion::Step { vel_rad_s } => (
+                    Trajectory::VelocityStep {
+                        vel_rad_s,
+                        ramp_s: 0.0,
+                        start_s: 0.0,
+                    },
+                    STEP_DURATION_S,
+                ),
+                Motion::Sine {
+                    amplitude_rad,
+                    frequency_hz,
+                } => (
+                    Trajectory::Sine {
+                        amplitude_rad,
+                        frequency_hz,
+                    },
+                    SINE_DURATION_S,
+                ),
             };
             let spec = RunSpec {
                 label: format!("{}-{mode}", case.label),
@@ -169,31 +216,39 @@ pub fn compare(
             };
             let result = bench.run(&spec)?;
             let (rise_time_s, rms_vel, rms_pos, observer, applied, model_est) = match case.motion {
-                Motion::Step { vel_rad_s } => match step_metrics(&result.rows, vel_rad_s, k_mu_per_s) {
-                    Some(m) => (
-                        m.motion.rise_time_s,
-                        m.motion.rms_vel_error_rad_s,
-                        m.motion.rms_pos_error_rad,
-                        m.observer_friction,
-                        m.compensation_friction,
-                        m.model_friction,
-                    ),
-                    None => (None, f64::NAN, f64::NAN, None, None, None),
-                },
-                Motion::Sine { .. } => match tracking_metrics(&result.rows, SINE_SKIP_S, k_mu_per_s) {
-                    Some(m) => (
-                        None,
-                        m.motion.rms_vel_error_rad_s,
-                        m.motion.rms_pos_error_rad,
-                        m.observer_friction,
-                        m.compensation_friction,
-                        m.model_friction,
-                    ),
-                    None => (None, f64::NAN, f64::NAN, None, None, None),
-                },
+                Motion::Step { vel_rad_s } => {
+                    match step_metrics(&result.rows, vel_rad_s, k_mu_per_s) {
+                        Some(m) => (
+                            m.motion.rise_time_s,
+                            m.motion.rms_vel_error_rad_s,
+                            m.motion.rms_pos_error_rad,
+                            m.observer_friction,
+                            m.compensation_friction,
+                            m.model_friction,
+                        ),
+                        None => (None, f64::NAN, f64::NAN, None, None, None),
+                    }
+                }
+                Motion::Sine { .. } => {
+                    match tracking_metrics(&result.rows, SINE_SKIP_S, k_mu_per_s) {
+                        Some(m) => (
+                            None,
+                            m.motion.rms_vel_error_rad_s,
+                            m.motion.rms_pos_error_rad,
+                            m.observer_friction,
+                            m.compensation_friction,
+                            m.model_friction,
+                        ),
+                        None => (None, f64::NAN, f64::NAN, None, None, None),
+                    }
+                }
             };
-            let (base_vel, base_pos, base_rise) = *baseline.get_or_insert((rms_vel, rms_pos, rise_time_s));
-            let compensates = matches!(owner, LoopOwner::Gateway(Compensation::Model | Compensation::Observer));
+            let (base_vel, base_pos, base_rise) =
+                *baseline.get_or_insert((rms_vel, rms_pos, rise_time_s));
+            let compensates = matches!(
+                owner,
+                LoopOwner::Gateway(Compensation::Model | Compensation::Observer)
+            );
             rows.push(CompareRow {
                 case: case.label.clone(),
                 band: case.band,
@@ -212,7 +267,12 @@ pub fn compare(
             });
         }
     }
-    Ok(CompareReport { k_mu_per_s, reversal_k_mu_per_s, friction_model, rows })
+    Ok(CompareReport {
+        k_mu_per_s,
+        reversal_k_mu_per_s,
+        friction_model,
+        rows,
+    })
 }
 
 impl CompareReport {
@@ -222,14 +282,29 @@ impl CompareReport {
         let _ = writeln!(
             out,
             "K_μ = {} 1/s (observer+: {} 1/s near reversals); model: F_c = {:.3} N·m, F_v = {:.3} N·m·s/rad",
-            self.k_mu_per_s, self.reversal_k_mu_per_s, self.friction_model.coulomb_nm, self.friction_model.viscous_nm_s_per_rad
+            self.k_mu_per_s,
+            self.reversal_k_mu_per_s,
+            self.friction_model.coulomb_nm,
+            self.friction_model.viscous_nm_s_per_rad
         );
         let _ = writeln!(
             out,
             "{:<20} {:<9} {:>9} {:>9} {:>12} {:>8} {:>11} {:>8} {:>10} {:>10} {:>10}",
-            "case", "mode", "rise ms", "gain ms", "rms vel", "vel %", "rms pos", "pos %", "comp rmse", "obs rmse", "model est"
+            "case",
+            "mode",
+            "rise ms",
+            "gain ms",
+            "rms vel",
+            "vel %",
+            "rms pos",
+            "pos %",
+            "comp rmse",
+            "obs rmse",
+            "model est"
         );
-        let opt = |v: Option<f64>, scale: f64, prec: usize| v.map_or("-".to_owned(), |x| format!("{:.*}", prec, x * scale));
+        let opt = |v: Option<f64>, scale: f64, prec: usize| {
+            v.map_or("-".to_owned(), |x| format!("{:.*}", prec, x * scale))
+        };
         for r in &self.rows {
             let _ = writeln!(
                 out,
@@ -245,7 +320,9 @@ impl CompareReport {
                 opt(r.compensation_rmse_nm, 1.0, 3),
                 opt(r.observer_rmse_nm, 1.0, 3),
                 opt(r.model_estimate_rmse_nm, 1.0, 3),
-                r.fault.as_deref().map_or(String::new(), |f| format!("  STOPPED: {f}"))
+                r.fault
+                    .as_deref()
+                    .map_or(String::new(), |f| format!("  STOPPED: {f}"))
             );
         }
         out

@@ -42,41 +42,82 @@ impl Columns {
             t_s: col(|r| r.t_s),
             q_rad: col(|r| r.q_rad),
             q_ref_rad: col(|r| r.q_ref_rad),
-            qd_rad_s: if has_truth { col(|r| r.qd_true_rad_s) } else { col(|r| r.qd_rad_s) },
+            qd_rad_s: if has_truth {
+                col(|r| r.qd_true_rad_s)
+            } else {
+                col(|r| r.qd_rad_s)
+            },
             qd_ref_rad_s: col(|r| r.qd_ref_rad_s),
             truth: has_truth.then(|| {
-                [col(|r| r.friction_true_nm), col(|r| r.friction_est_nm), col(|r| r.friction_comp_nm), col(|r| r.friction_model_nm)]
+                [
+                    col(|r| r.friction_true_nm),
+                    col(|r| r.friction_est_nm),
+                    col(|r| r.friction_comp_nm),
+                    col(|r| r.friction_model_nm),
+                ]
             }),
         }
     }
 
     fn series(&self) -> Option<TrackingSeries<'_>> {
-        TrackingSeries::new(&self.t_s, &self.q_rad, &self.q_ref_rad, &self.qd_rad_s, &self.qd_ref_rad_s).ok()
+        TrackingSeries::new(
+            &self.t_s,
+            &self.q_rad,
+            &self.q_ref_rad,
+            &self.qd_rad_s,
+            &self.qd_ref_rad_s,
+        )
+        .ok()
     }
 
     /// Scores of the observer, the applied compensation and the model estimate.
     fn friction(&self, skip_s: f64) -> [Option<FrictionScore>; 3] {
-        let Some([truth, est, comp, model]) = &self.truth else { return [None; 3] };
+        let Some([truth, est, comp, model]) = &self.truth else {
+            return [None; 3];
+        };
         let score = |x: &[f64]| friction_score(&self.t_s, x, truth, &self.qd_rad_s, skip_s);
         let has_model = model.iter().all(|v| v.is_finite());
-        [Some(score(est)), Some(score(comp)), has_model.then(|| score(model))]
+        [
+            Some(score(est)),
+            Some(score(comp)),
+            has_model.then(|| score(model)),
+        ]
     }
 }
 
 /// Score a velocity step to `target_rad_s`; the friction score skips the first `5/K_μ` s.
 /// `None` for an empty record.
-pub fn step_metrics(rows: &[CycleRow], target_rad_s: f64, k_mu_per_s: f64) -> Option<RunMetrics<StepMetrics>> {
+pub fn step_metrics(
+    rows: &[CycleRow],
+    target_rad_s: f64,
+    k_mu_per_s: f64,
+) -> Option<RunMetrics<StepMetrics>> {
     let c = Columns::new(rows);
     let motion = StepMetrics::compute(&c.series()?, 0.0, target_rad_s);
     let [observer_friction, compensation_friction, model_friction] = c.friction(5.0 / k_mu_per_s);
-    Some(RunMetrics { motion, observer_friction, compensation_friction, model_friction })
+    Some(RunMetrics {
+        motion,
+        observer_friction,
+        compensation_friction,
+        model_friction,
+    })
 }
 
 /// Score a tracking run after its first `skip_s` seconds (and at least `5/K_μ` for the
 /// friction score). `None` for an empty record.
-pub fn tracking_metrics(rows: &[CycleRow], skip_s: f64, k_mu_per_s: f64) -> Option<RunMetrics<TrackingMetrics>> {
+pub fn tracking_metrics(
+    rows: &[CycleRow],
+    skip_s: f64,
+    k_mu_per_s: f64,
+) -> Option<RunMetrics<TrackingMetrics>> {
     let c = Columns::new(rows);
     let motion = TrackingMetrics::compute(&c.series()?, skip_s);
-    let [observer_friction, compensation_friction, model_friction] = c.friction(skip_s.max(5.0 / k_mu_per_s));
-    Some(RunMetrics { motion, observer_friction, compensation_friction, model_friction })
+    let [observer_friction, compensation_friction, model_friction] =
+        c.friction(skip_s.max(5.0 / k_mu_per_s));
+    Some(RunMetrics {
+        motion,
+        observer_friction,
+        compensation_friction,
+        model_friction,
+    })
 }

@@ -58,9 +58,15 @@ pub enum IdentifyError {
 
 /// Run the plateau trajectory (`+v, −v` for each speed) with the plain controller (no
 /// compensation) and fit the model.
-pub fn identify(bench: &Bench, plateaus_rad_s: &[f64], dwell_s: f64) -> Result<IdentifyReport, IdentifyError> {
+pub fn identify(
+    bench: &Bench,
+    plateaus_rad_s: &[f64],
+    dwell_s: f64,
+) -> Result<IdentifyReport, IdentifyError> {
     let trajectory = Trajectory::identification(plateaus_rad_s, dwell_s, RAMP_S, 0.5 * dwell_s);
-    trajectory.validate().map_err(|e| IdentifyError::Fit(e.to_string()))?;
+    trajectory
+        .validate()
+        .map_err(|e| IdentifyError::Fit(e.to_string()))?;
     let duration_s = trajectory.duration_hint_s();
     let windows = trajectory.plateau_windows();
     let spec = RunSpec {
@@ -102,7 +108,11 @@ pub fn identify(bench: &Bench, plateaus_rad_s: &[f64], dwell_s: f64) -> Result<I
         .sum::<f64>()
         / pairs.len().max(1) as f64)
         .sqrt();
-    Ok(IdentifyReport { model, samples, residual_rms_nm })
+    Ok(IdentifyReport {
+        model,
+        samples,
+        residual_rms_nm,
+    })
 }
 
 impl IdentifyReport {
@@ -116,7 +126,9 @@ impl IdentifyReport {
             "# Written by `gateway identify`: Coulomb + viscous fit over {} plateaus, residual RMS {:.4} N·m.\n{}",
             self.samples.len(),
             self.residual_rms_nm,
-            toml::to_string(&File { friction_model: &self.model })?
+            toml::to_string(&File {
+                friction_model: &self.model
+            })?
         ))
     }
 }

@@ -6,7 +6,9 @@ use nalgebra::Vector1;
 
 use canjoint_sim::dynamics::SingleJoint;
 
-use crate::controller::{Compensation, ControllerError, Gains, InverseDynamicsController, Reference};
+use crate::controller::{
+    Compensation, ControllerError, Gains, InverseDynamicsController, Reference,
+};
 use crate::friction_model::CoulombViscous;
 use crate::observer::{MomentumObserver, ObserverError, ObserverInput};
 use crate::session::{DriveCommand, JointFeedback};
@@ -79,7 +81,11 @@ pub struct JointLoop {
 impl JointLoop {
     /// A loop that follows `trajectory` for `duration_s`, starting at the first feedback's
     /// time and position.
-    pub fn new(config: JointLoopConfig, trajectory: Trajectory, duration_s: f64) -> Result<Self, JointLoopError> {
+    pub fn new(
+        config: JointLoopConfig,
+        trajectory: Trajectory,
+        duration_s: f64,
+    ) -> Result<Self, JointLoopError> {
         let compensation = match config.owner {
             LoopOwner::Gateway(c) => c,
             LoopOwner::Drive => Compensation::None,
@@ -123,14 +129,27 @@ impl JointLoop {
         let w = self.config.reversal_window_s;
         let sign = |t: f64| {
             let v = self.trajectory.reference(t).qd_rad_s[0];
-            if v > VEL_ZERO_RAD_S { 1 } else if v < -VEL_ZERO_RAD_S { -1 } else { 0 }
+            if v > VEL_ZERO_RAD_S {
+                1
+            } else if v < -VEL_ZERO_RAD_S {
+                -1
+            } else {
+                0
+            }
         };
-        Some(if sign(t_rel_s - w) != sign(t_rel_s + w) { k_reversal } else { self.config.k_mu_per_s })
+        Some(if sign(t_rel_s - w) != sign(t_rel_s + w) {
+            k_reversal
+        } else {
+            self.config.k_mu_per_s
+        })
     }
 
     /// One cycle: the command to send and the row to record. The trajectory is taken
     /// relative to the first cycle's position, so the joint never jumps to an absolute zero.
-    pub fn cycle(&mut self, feedback: &JointFeedback) -> Result<(DriveCommand, CycleRow), JointLoopError> {
+    pub fn cycle(
+        &mut self,
+        feedback: &JointFeedback,
+    ) -> Result<(DriveCommand, CycleRow), JointLoopError> {
         let (t0_s, q0_rad) = *self.start.get_or_insert((feedback.t_s, feedback.q_rad));
         let t_rel_s = feedback.t_s - t0_s;
         let mut reference: Reference<1> = self.trajectory.reference(t_rel_s);
@@ -143,10 +162,24 @@ impl JointLoop {
         }
         let estimate = self.observer.update(
             &self.config.model,
-            &ObserverInput { q_rad: q, qd_rad_s: qd, theta_dot_rad_s: None, tau_m_nm: Vector1::new(feedback.tau_m_nm) },
+            &ObserverInput {
+                q_rad: q,
+                qd_rad_s: qd,
+                theta_dot_rad_s: None,
+                tau_m_nm: Vector1::new(feedback.tau_m_nm),
+            },
         );
-        let compensation = self.controller.friction_compensation_nm(&estimate, &reference);
-        let out = self.controller.update(&self.config.model, &reference, &q, &qd, &compensation, self.config.period_s)?;
+        let compensation = self
+            .controller
+            .friction_compensation_nm(&estimate, &reference);
+        let out = self.controller.update(
+            &self.config.model,
+            &reference,
+            &q,
+            &qd,
+            &compensation,
+            self.config.period_s,
+        )?;
         let units = &self.config.units;
         let torque_nm = units.link_torque_from_current_nm(out.current_cmd_a[0]);
         let command = match self.config.owner {
@@ -170,7 +203,10 @@ impl JointLoop {
             saturated: out.saturated[0],
             friction_est_nm: estimate[0],
             friction_comp_nm: compensation[0],
-            friction_model_nm: self.config.friction_model.map_or(f64::NAN, |m| m.torque_nm(feedback.qd_rad_s)),
+            friction_model_nm: self
+                .config
+                .friction_model
+                .map_or(f64::NAN, |m| m.torque_nm(feedback.qd_rad_s)),
             friction_true_nm: f64::NAN,
             qd_true_rad_s: f64::NAN,
         };

@@ -17,9 +17,13 @@ mod tune;
 
 pub use bench::{Bench, RunSpec};
 pub use compare::{
-    CompareCase, CompareReport, CompareRow, DEFAULT_REVERSAL_K_MU_PER_S, MODES, Motion, PAYLOAD_KG, compare, default_cases};
+    CompareCase, CompareReport, CompareRow, DEFAULT_REVERSAL_K_MU_PER_S, MODES, Motion, PAYLOAD_KG,
+    compare, default_cases,
+};
 pub use evaluate::{RunMetrics, step_metrics, tracking_metrics};
-pub use identify::{DEFAULT_DWELL_S, DEFAULT_PLATEAUS_RAD_S, IdentifyError, IdentifyReport, PlateauSample, identify};
+pub use identify::{
+    DEFAULT_DWELL_S, DEFAULT_PLATEAUS_RAD_S, IdentifyError, IdentifyReport, PlateauSample, identify,
+};
 pub use joint_loop::{JointLoop, JointLoopConfig, JointLoopError, LoopOwner};
 pub use planar2::{PLANAR2_LADDER_PER_S, Planar2Error, Planar2Report, Planar2Rung, planar2_study};
 pub use plot::{PlotError, write_svg};

@@ -68,13 +68,19 @@ pub fn planar2_study(
 ) -> Result<Planar2Report, Planar2Error> {
     let amplitude_rad = [0.5, 0.4];
     let frequency_hz = [0.5, 0.8];
-    let trajectories = [0, 1].map(|j| Trajectory::Sine { amplitude_rad: amplitude_rad[j], frequency_hz: frequency_hz[j] });
+    let trajectories = [0, 1].map(|j| Trajectory::Sine {
+        amplitude_rad: amplitude_rad[j],
+        frequency_hz: frequency_hz[j],
+    });
     let units = config.joints.clone().map(|j| DriveUnits {
         gear_ratio: j.gear_ratio,
         kt_nm_per_a: j.kt_nm_per_a,
         efficiency: j.efficiency,
     });
-    let current_limit_a = Vector2::new(config.joints[0].current_max_a, config.joints[1].current_max_a);
+    let current_limit_a = Vector2::new(
+        config.joints[0].current_max_a,
+        config.joints[1].current_max_a,
+    );
     let period_s = 1.0 / rate_hz;
     let skip_s = 1.0;
     let control = |e: &dyn std::fmt::Display| Planar2Error::Control(e.to_string());
@@ -82,7 +88,8 @@ pub fn planar2_study(
     for &k_mu_per_s in ladder_per_s {
         let mut plant = Planar2Plant::new(config.clone(), seed)?;
         let model = *plant.model();
-        let mut observer = MomentumObserver::new(Vector2::repeat(k_mu_per_s), period_s).map_err(|e| control(&e))?;
+        let mut observer = MomentumObserver::new(Vector2::repeat(k_mu_per_s), period_s)
+            .map_err(|e| control(&e))?;
         let mut controller = InverseDynamicsController::new(
             [Gains::critically_damped(bandwidth_hz); 2],
             units,
@@ -92,8 +99,13 @@ pub fn planar2_study(
         )
         .map_err(|e| control(&e))?;
         let cycles = (duration_s * rate_hz).round() as usize;
-        let (mut est, mut truth, mut vel, mut t, mut pos_err) =
-            ([Vec::new(), Vec::new()], [Vec::new(), Vec::new()], [Vec::new(), Vec::new()], Vec::new(), [Vec::new(), Vec::new()]);
+        let (mut est, mut truth, mut vel, mut t, mut pos_err) = (
+            [Vec::new(), Vec::new()],
+            [Vec::new(), Vec::new()],
+            [Vec::new(), Vec::new()],
+            Vec::new(),
+            [Vec::new(), Vec::new()],
+        );
         for k in 0..cycles {
             let t_s = k as f64 * period_s;
             let s = plant.sensors();
@@ -103,7 +115,15 @@ pub fn planar2_study(
                 units[0].link_torque_from_current_nm(s.iq_measured_a[0]),
                 units[1].link_torque_from_current_nm(s.iq_measured_a[1]),
             );
-            let r = observer.update(&model, &ObserverInput { q_rad: q, qd_rad_s: qd, theta_dot_rad_s: None, tau_m_nm: tau_m });
+            let r = observer.update(
+                &model,
+                &ObserverInput {
+                    q_rad: q,
+                    qd_rad_s: qd,
+                    theta_dot_rad_s: None,
+                    tau_m_nm: tau_m,
+                },
+            );
             let refs = trajectories.each_ref().map(|tr| tr.reference(t_s));
             let reference = Reference {
                 q_rad: Vector2::new(refs[0].q_rad[0], refs[1].q_rad[0]),
@@ -111,7 +131,9 @@ pub fn planar2_study(
                 qdd_rad_s2: Vector2::new(refs[0].qdd_rad_s2[0], refs[1].qdd_rad_s2[0]),
             };
             let comp = controller.friction_compensation_nm(&r, &reference);
-            let out = controller.update(&model, &reference, &q, &qd, &comp, period_s).map_err(|e| control(&e))?;
+            let out = controller
+                .update(&model, &reference, &q, &qd, &comp, period_s)
+                .map_err(|e| control(&e))?;
             let truth_now = plant.truth();
             if t_s >= skip_s {
                 t.push(t_s);
@@ -133,7 +155,12 @@ pub fn planar2_study(
             rms_pos_error_rad: [metrics::rms(&pos_err[0]), metrics::rms(&pos_err[1])],
         });
     }
-    Ok(Planar2Report { amplitude_rad, frequency_hz, duration_s, ladder })
+    Ok(Planar2Report {
+        amplitude_rad,
+        frequency_hz,
+        duration_s,
+        ladder,
+    })
 }
 
 impl Planar2Report {
@@ -141,12 +168,27 @@ impl Planar2Report {
     pub fn to_text(&self) -> String {
         let mut out = format!(
             "2-DOF planar arm, sinusoids A = {:?} rad at f = {:?} Hz, {} s per K_μ (first 1 s skipped)\n{:>8} {:>14} {:>14} {:>10} {:>10} {:>14} {:>14}\n",
-            self.amplitude_rad, self.frequency_hz, self.duration_s, "K_μ 1/s", "rmse1 N·m", "rmse2 N·m", "norm1", "norm2", "rms pos1 rad", "rms pos2 rad"
+            self.amplitude_rad,
+            self.frequency_hz,
+            self.duration_s,
+            "K_μ 1/s",
+            "rmse1 N·m",
+            "rmse2 N·m",
+            "norm1",
+            "norm2",
+            "rms pos1 rad",
+            "rms pos2 rad"
         );
         for r in &self.ladder {
             out += &format!(
                 "{:>8} {:>14.4} {:>14.4} {:>10.3} {:>10.3} {:>14.6} {:>14.6}\n",
-                r.k_mu_per_s, r.rmse_nm[0], r.rmse_nm[1], r.rmse_normalised[0], r.rmse_normalised[1], r.rms_pos_error_rad[0], r.rms_pos_error_rad[1]
+                r.k_mu_per_s,
+                r.rmse_nm[0],
+                r.rmse_nm[1],
+                r.rmse_normalised[0],
+                r.rmse_normalised[1],
+                r.rms_pos_error_rad[0],
+                r.rms_pos_error_rad[1]
             );
         }
         out

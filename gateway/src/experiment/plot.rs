@@ -18,10 +18,15 @@ type Series<'a> = (&'a str, RGBColor, Box<dyn Fn(&CycleRow) -> f64 + 'a>);
 
 /// Draw three stacked panels (position, velocity, friction) of `rows` into an SVG at `path`.
 pub fn write_svg(path: &Path, title: &str, rows: &[CycleRow]) -> Result<(), PlotError> {
-    let err = |reason: String| PlotError { path: path.display().to_string(), reason };
+    let err = |reason: String| PlotError {
+        path: path.display().to_string(),
+        reason,
+    };
     let root = SVGBackend::new(path, (1000, 900)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
-    let root = root.titled(title, ("sans-serif", 22)).map_err(|e| err(e.to_string()))?;
+    let root = root
+        .titled(title, ("sans-serif", 22))
+        .map_err(|e| err(e.to_string()))?;
     let panels = root.split_evenly((3, 1));
     let t_end_s = rows.last().map_or(1.0, |r| r.t_s.max(1e-3));
     let specs: [(&str, Vec<Series>); 3] = [
@@ -42,9 +47,21 @@ pub fn write_svg(path: &Path, title: &str, rows: &[CycleRow]) -> Result<(), Plot
         (
             "friction [N·m]",
             vec![
-                ("true total friction", BLACK, Box::new(|r: &CycleRow| r.friction_true_nm)),
-                ("observer estimate r", RED, Box::new(|r: &CycleRow| r.friction_est_nm)),
-                ("compensation", GREEN, Box::new(|r: &CycleRow| r.friction_comp_nm)),
+                (
+                    "true total friction",
+                    BLACK,
+                    Box::new(|r: &CycleRow| r.friction_true_nm),
+                ),
+                (
+                    "observer estimate r",
+                    RED,
+                    Box::new(|r: &CycleRow| r.friction_est_nm),
+                ),
+                (
+                    "compensation",
+                    GREEN,
+                    Box::new(|r: &CycleRow| r.friction_comp_nm),
+                ),
             ],
         ),
     ];
@@ -53,8 +70,14 @@ pub fn write_svg(path: &Path, title: &str, rows: &[CycleRow]) -> Result<(), Plot
             .iter()
             .flat_map(|(_, _, f)| rows.iter().map(f))
             .filter(|v| v.is_finite())
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)));
-        let (lo, hi) = if lo.is_finite() { (lo, hi) } else { (-1.0, 1.0) };
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                (lo.min(v), hi.max(v))
+            });
+        let (lo, hi) = if lo.is_finite() {
+            (lo, hi)
+        } else {
+            (-1.0, 1.0)
+        };
         let pad = ((hi - lo) * 0.05).max(1e-6);
         let mut chart = ChartBuilder::on(area)
             .margin(8)
@@ -62,10 +85,18 @@ pub fn write_svg(path: &Path, title: &str, rows: &[CycleRow]) -> Result<(), Plot
             .y_label_area_size(60)
             .build_cartesian_2d(0.0..t_end_s, (lo - pad)..(hi + pad))
             .map_err(|e| err(e.to_string()))?;
-        chart.configure_mesh().x_desc("t [s]").y_desc(y_label).draw().map_err(|e| err(e.to_string()))?;
+        chart
+            .configure_mesh()
+            .x_desc("t [s]")
+            .y_desc(y_label)
+            .draw()
+            .map_err(|e| err(e.to_string()))?;
         for (name, color, f) in &series {
-            let points: Vec<(f64, f64)> =
-                rows.iter().map(|r| (r.t_s, f(r))).filter(|(_, v)| v.is_finite()).collect();
+            let points: Vec<(f64, f64)> = rows
+                .iter()
+                .map(|r| (r.t_s, f(r)))
+                .filter(|(_, v)| v.is_finite())
+                .collect();
             if points.is_empty() {
                 continue;
             }

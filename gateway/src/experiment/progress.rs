@@ -14,7 +14,12 @@ pub struct Progress {
 impl Progress {
     /// Progress of a run of `total_s` experiment seconds; silent for runs of a second or less.
     pub fn new(label: impl Into<String>, total_s: f64, enabled: bool) -> Self {
-        Progress { label: label.into(), total_s, last_print: None, enabled: enabled && total_s > 1.0 }
+        Progress {
+            label: label.into(),
+            total_s,
+            last_print: None,
+            enabled: enabled && total_s > 1.0,
+        }
     }
 
     /// Report that `done_s` seconds are done.
@@ -23,11 +28,19 @@ impl Progress {
             return;
         }
         let now = Instant::now();
-        if self.last_print.is_some_and(|t| now - t < Duration::from_millis(500)) {
+        if self
+            .last_print
+            .is_some_and(|t| now - t < Duration::from_millis(500))
+        {
             return;
         }
         self.last_print = Some(now);
-        eprintln!("{}: {:.1}/{:.1} s", self.label, done_s.min(self.total_s), self.total_s);
+        eprintln!(
+            "{}: {:.1}/{:.1} s",
+            self.label,
+            done_s.min(self.total_s),
+            self.total_s
+        );
     }
 
     /// The closing line.

@@ -10,7 +10,9 @@ use canjoint_protocol::mit::MitRanges;
 use canjoint_protocol::odrive::Profile;
 use canjoint_sim::faults::FaultSpec;
 
-use crate::bus::{Bus, BusError, BusSpec, RecordingBus, SimBus, SimDriver, SimSetup, SocketCanBus, SocketcandBus};
+use crate::bus::{
+    Bus, BusError, BusSpec, RecordingBus, SimBus, SimDriver, SimSetup, SocketCanBus, SocketcandBus,
+};
 use crate::config::GatewayConfig;
 use crate::controller::Gains;
 use crate::session::{
@@ -137,14 +139,19 @@ impl RigOptions {
         Ok(match &self.bus {
             BusSpec::Sim => Box::new(SimBus::new(&self.sim_setup())?),
             BusSpec::SocketCan { interface } => Box::new(SocketCanBus::open(interface)?),
-            BusSpec::Socketcand { host, port, channel } => Box::new(SocketcandBus::connect(host, *port, channel)?),
+            BusSpec::Socketcand {
+                host,
+                port,
+                channel,
+            } => Box::new(SocketcandBus::connect(host, *port, channel)?),
         })
     }
 
     /// The MIT ranges from `[mit]`.
     pub fn mit_ranges(&self) -> Result<MitRanges, RigError> {
         let mit = &self.config.mit;
-        let preset = MitRanges::preset(&mit.preset).map_err(|e| RigError::Invalid(format!("[mit] preset: {e}")))?;
+        let preset = MitRanges::preset(&mit.preset)
+            .map_err(|e| RigError::Invalid(format!("[mit] preset: {e}")))?;
         match mit.torque_limit_nm {
             None => Ok(preset),
             Some(t_nm) => preset
@@ -165,8 +172,12 @@ impl RigOptions {
                 BusSpec::Socketcand { channel, .. } => channel.clone(),
             };
             bus = Box::new(
-                RecordingBus::create(bus, &path, &interface)
-                    .map_err(|source| RigError::Candump { path: path.display().to_string(), source })?,
+                RecordingBus::create(bus, &path, &interface).map_err(|source| {
+                    RigError::Candump {
+                        path: path.display().to_string(),
+                        source,
+                    }
+                })?,
             );
         }
         let c = &self.config;
@@ -194,7 +205,10 @@ impl RigOptions {
                     position_mode: drive_closes_loop,
                     position_gains: drive_closes_loop.then(|| drive_position_gains(c)),
                 };
-                Box::new(OdriveSession::new(config).map_err(|e| RigError::Invalid(format!("--node: {e}")))?)
+                Box::new(
+                    OdriveSession::new(config)
+                        .map_err(|e| RigError::Invalid(format!("--node: {e}")))?,
+                )
             }
             ProtocolChoice::Mit => {
                 let gains = Gains::critically_damped(c.control.bandwidth_hz);
@@ -202,11 +216,17 @@ impl RigOptions {
                 let config = MitSessionConfig {
                     motor_id: self.node_id,
                     ranges: self.mit_ranges()?,
-                    position_gains: ((inertia * gains.kp_per_s2) as f32, (inertia * gains.kd_per_s) as f32),
+                    position_gains: (
+                        (inertia * gains.kp_per_s2) as f32,
+                        (inertia * gains.kd_per_s) as f32,
+                    ),
                     zero_on_start: c.mit.zero_on_start,
                     reply_timeout_s: c.drive.heartbeat_timeout_s,
                 };
-                Box::new(MitSession::new(config).map_err(|e| RigError::Invalid(format!("--node: {e}")))?)
+                Box::new(
+                    MitSession::new(config)
+                        .map_err(|e| RigError::Invalid(format!("--node: {e}")))?,
+                )
             }
         };
         Ok(Rig { bus, session })
@@ -218,7 +238,10 @@ fn labelled_path(path: &std::path::Path, label: &str) -> PathBuf {
     if label.is_empty() {
         return path.to_owned();
     }
-    let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let name = match path.extension() {
         Some(ext) => format!("{stem}-{label}.{}", ext.to_string_lossy()),
         None => format!("{stem}-{label}"),

@@ -37,7 +37,9 @@ pub fn run_trajectory(
         if joint.is_done(feedback.t_s) {
             return Ok(CycleCommand::Done);
         }
-        let (command, mut row) = joint.cycle(feedback).map_err(|e| Fault::Control { reason: e.to_string() })?;
+        let (command, mut row) = joint.cycle(feedback).map_err(|e| Fault::Control {
+            reason: e.to_string(),
+        })?;
         if let Some(truth) = bus.truth(node_id) {
             row.friction_true_nm = truth.tau_f_total_nm;
             row.qd_true_rad_s = truth.qd_rad_s;
@@ -46,10 +48,20 @@ pub fn run_trajectory(
         rows.push(row);
         Ok(CycleCommand::Drive(command))
     };
-    let outcome = run_session(rig.bus.as_mut(), rig.session.as_mut(), loop_config, interrupted, &mut cycle);
+    let outcome = run_session(
+        rig.bus.as_mut(),
+        rig.session.as_mut(),
+        loop_config,
+        interrupted,
+        &mut cycle,
+    );
     progress.finish(match &outcome.fault {
         None => "done",
         Some(_) => "stopped",
     });
-    RunResult { rows, timing: outcome.timing, fault: outcome.fault }
+    RunResult {
+        rows,
+        timing: outcome.timing,
+        fault: outcome.fault,
+    }
 }

@@ -54,7 +54,12 @@ pub struct TuneReport {
 }
 
 /// Run the ladder on fresh rigs and choose.
-pub fn tune(bench: &Bench, ladder_per_s: &[f64], step_velocity_rad_s: f64, duration_s: f64) -> Result<TuneReport, RigError> {
+pub fn tune(
+    bench: &Bench,
+    ladder_per_s: &[f64],
+    step_velocity_rad_s: f64,
+    duration_s: f64,
+) -> Result<TuneReport, RigError> {
     let period_s = 1.0 / bench.options.config.control.rate_hz;
     let mut rungs = Vec::with_capacity(ladder_per_s.len());
     for &k_mu_per_s in ladder_per_s {
@@ -64,16 +69,27 @@ pub fn tune(bench: &Bench, ladder_per_s: &[f64], step_velocity_rad_s: f64, durat
             k_mu_per_s,
             reversal_k_mu_per_s: None,
             payload_kg: bench.options.config.sim.plant.joint.payload_kg,
-            trajectory: Trajectory::VelocityStep { vel_rad_s: step_velocity_rad_s, ramp_s: 0.0, start_s: 0.0 },
+            trajectory: Trajectory::VelocityStep {
+                vel_rad_s: step_velocity_rad_s,
+                ramp_s: 0.0,
+                start_s: 0.0,
+            },
             duration_s,
         };
         let result = bench.run(&spec)?;
         if let Some(fault) = result.fault {
-            return Err(RigError::Invalid(format!("tune run K_μ = {k_mu_per_s}: {fault}")));
+            return Err(RigError::Invalid(format!(
+                "tune run K_μ = {k_mu_per_s}: {fault}"
+            )));
         }
-        let rise_time_s = step_metrics(&result.rows, step_velocity_rad_s, k_mu_per_s).and_then(|m| m.motion.rise_time_s);
-        let tail: Vec<f64> =
-            result.rows.iter().filter(|r| r.t_s >= 0.5 * duration_s).map(|r| r.friction_est_nm).collect();
+        let rise_time_s = step_metrics(&result.rows, step_velocity_rad_s, k_mu_per_s)
+            .and_then(|m| m.motion.rise_time_s);
+        let tail: Vec<f64> = result
+            .rows
+            .iter()
+            .filter(|r| r.t_s >= 0.5 * duration_s)
+            .map(|r| r.friction_est_nm)
+            .collect();
         let n = tail.len().max(1) as f64;
         let mean = tail.iter().sum::<f64>() / n;
         let noise = (tail.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / n).sqrt();
@@ -88,7 +104,12 @@ pub fn tune(bench: &Bench, ladder_per_s: &[f64], step_velocity_rad_s: f64, durat
         });
     }
     let (chosen_k_mu_per_s, reason) = choose(&rungs);
-    Ok(TuneReport { step_velocity_rad_s, ladder: rungs, chosen_k_mu_per_s, reason })
+    Ok(TuneReport {
+        step_velocity_rad_s,
+        ladder: rungs,
+        chosen_k_mu_per_s,
+        reason,
+    })
 }
 
 /// The rule itself, on measured rungs (ascending K_μ).
@@ -96,7 +117,13 @@ pub fn choose(rungs: &[TuneRung]) -> (f64, String) {
     let admissible: Vec<&TuneRung> = rungs.iter().filter(|r| r.admissible).collect();
     let Some(last) = admissible.last() else {
         let first = rungs.first().map_or(f64::NAN, |r| r.k_mu_per_s);
-        return (first, format!("no rung met K_μ·T ≤ {MAX_K_MU_T} and noise ≤ {:.0} % of the friction level; kept the smallest K_μ", MAX_NOISE_FRACTION * 100.0));
+        return (
+            first,
+            format!(
+                "no rung met K_μ·T ≤ {MAX_K_MU_T} and noise ≤ {:.0} % of the friction level; kept the smallest K_μ",
+                MAX_NOISE_FRACTION * 100.0
+            ),
+        );
     };
     for pair in admissible.windows(2) {
         if let (Some(a), Some(b)) = (pair[0].rise_time_s, pair[1].rise_time_s) {
@@ -142,13 +169,22 @@ mod tests {
 
     #[test]
     fn picks_the_knee_of_the_rise_time_curve() {
-        let rungs = [rung(10.0, 60.0, 0.01), rung(50.0, 30.0, 0.02), rung(100.0, 25.0, 0.03), rung(200.0, 24.5, 0.05)];
+        let rungs = [
+            rung(10.0, 60.0, 0.01),
+            rung(50.0, 30.0, 0.02),
+            rung(100.0, 25.0, 0.03),
+            rung(200.0, 24.5, 0.05),
+        ];
         assert_eq!(choose(&rungs).0, 100.0);
     }
 
     #[test]
     fn noise_bound_excludes_rungs() {
-        let rungs = [rung(10.0, 60.0, 0.01), rung(50.0, 30.0, 0.02), rung(100.0, 20.0, 0.5)];
+        let rungs = [
+            rung(10.0, 60.0, 0.01),
+            rung(50.0, 30.0, 0.02),
+            rung(100.0, 20.0, 0.5),
+        ];
         let (k, reason) = choose(&rungs);
         assert_eq!(k, 50.0);
         assert!(reason.contains("largest admissible"), "{reason}");

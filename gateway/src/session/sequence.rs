@@ -59,7 +59,11 @@ pub fn startup(bus: &mut dyn Bus, session: &mut dyn DriveSession) -> Result<(), 
                 }
                 resend_s += RESEND_S;
             }
-            let wake_s = if want == Some(true) { deadline_s.min(resend_s) } else { deadline_s };
+            let wake_s = if want == Some(true) {
+                deadline_s.min(resend_s)
+            } else {
+                deadline_s
+            };
             match bus.recv_until(wake_s)? {
                 Some(frame) => {
                     heard |= session.accepts(&frame.frame);

@@ -57,14 +57,26 @@ pub struct OdriveStatus {
 impl OdriveStatus {
     /// A collector for `node_id`.
     pub fn new(profile: Profile, node_id: u8) -> Self {
-        OdriveStatus { profile, report: StatusReport { node: node_id, ..StatusReport::default() }, heard: false }
+        OdriveStatus {
+            profile,
+            report: StatusReport {
+                node: node_id,
+                ..StatusReport::default()
+            },
+            heard: false,
+        }
     }
 
     /// The requests to send: RTR where the bus carries them, zero-length data frames on fw 0.5
     /// otherwise, nothing on fw 0.6 without RTR (its cyclic messages carry the answers).
     pub fn requests(&self, bus_carries_rtr: bool) -> Result<Vec<Frame>, ProtocolError> {
         let cmds: &[CmdId] = match self.profile {
-            Profile::Odrive => &[CmdId::GetVersion, CmdId::GetError, CmdId::GetBusVoltageCurrent, CmdId::GetTemperature],
+            Profile::Odrive => &[
+                CmdId::GetVersion,
+                CmdId::GetError,
+                CmdId::GetBusVoltageCurrent,
+                CmdId::GetTemperature,
+            ],
             Profile::OdriveV3 => &[CmdId::GetError, CmdId::GetBusVoltageCurrent],
         };
         let node = self.report.node;
@@ -79,13 +91,22 @@ impl OdriveStatus {
 
     /// Take one frame.
     pub fn on_frame(&mut self, frame: &Frame) {
-        let Ok(decoded) = odrive::decode(self.profile, frame) else { return };
+        let Ok(decoded) = odrive::decode(self.profile, frame) else {
+            return;
+        };
         if decoded.node_id != self.report.node {
             return;
         }
-        let Body::Message(message) = decoded.body else { return };
+        let Body::Message(message) = decoded.body else {
+            return;
+        };
         self.heard = true;
-        let names = |raw: u32| axis_error_names(self.profile, raw).into_iter().map(str::to_owned).collect::<Vec<_>>();
+        let names = |raw: u32| {
+            axis_error_names(self.profile, raw)
+                .into_iter()
+                .map(str::to_owned)
+                .collect::<Vec<_>>()
+        };
         let r = &mut self.report;
         match message {
             Message::Heartbeat(hb) => {
@@ -95,17 +116,27 @@ impl OdriveStatus {
                     r.procedure_result = Some(hb.procedure_result.to_string());
                 }
             }
-            Message::Error { active_errors, disarm_reason } => {
+            Message::Error {
+                active_errors,
+                disarm_reason,
+            } => {
                 r.errors = names(active_errors.bits());
                 r.disarm_reason = names(disarm_reason.bits());
             }
             Message::Version(v) => {
-                r.firmware_version =
-                    Some(format!("{}.{}.{}", v.fw_version_major, v.fw_version_minor, v.fw_version_revision));
-                r.hardware_version =
-                    Some(format!("{}.{}.{}", v.hw_version_major, v.hw_version_minor, v.hw_version_variant));
+                r.firmware_version = Some(format!(
+                    "{}.{}.{}",
+                    v.fw_version_major, v.fw_version_minor, v.fw_version_revision
+                ));
+                r.hardware_version = Some(format!(
+                    "{}.{}.{}",
+                    v.hw_version_major, v.hw_version_minor, v.hw_version_variant
+                ));
             }
-            Message::BusVoltageCurrent { voltage_v, current_a } => {
+            Message::BusVoltageCurrent {
+                voltage_v,
+                current_a,
+            } => {
                 r.bus_voltage_v = Some(f64::from(voltage_v));
                 r.bus_current_a = Some(f64::from(current_a));
             }
@@ -113,7 +144,10 @@ impl OdriveStatus {
                 r.fet_temperature_c = Some(f64::from(fet_c));
                 r.motor_temperature_c = Some(f64::from(motor_c));
             }
-            Message::EncoderEstimates { pos_turn, vel_turn_s } => {
+            Message::EncoderEstimates {
+                pos_turn,
+                vel_turn_s,
+            } => {
                 r.position = Some(f64::from(pos_turn));
                 r.position_unit = Some("turn");
                 r.velocity = Some(f64::from(vel_turn_s));
@@ -128,7 +162,9 @@ impl OdriveStatus {
         let r = &self.report;
         let base = r.axis_state.is_some() && r.bus_voltage_v.is_some() && r.position.is_some();
         match self.profile {
-            Profile::Odrive => base && r.motor_temperature_c.is_some() && r.firmware_version.is_some(),
+            Profile::Odrive => {
+                base && r.motor_temperature_c.is_some() && r.firmware_version.is_some()
+            }
             Profile::OdriveV3 => base,
         }
     }
@@ -146,8 +182,18 @@ impl OdriveStatus {
 
 /// The MIT status exchange: enter, one zero command, exit.
 pub fn mit_status_frames(motor_id: u8, ranges: &MitRanges) -> Result<[Frame; 3], ProtocolError> {
-    let zero = MitCommand { pos_rad: 0.0, vel_rad_s: 0.0, kp: 0.0, kd: 0.0, torque_ff_nm: 0.0 };
-    Ok([mit::enter(motor_id)?, mit::encode_command(motor_id, &zero, ranges)?, mit::exit(motor_id)?])
+    let zero = MitCommand {
+        pos_rad: 0.0,
+        vel_rad_s: 0.0,
+        kp: 0.0,
+        kd: 0.0,
+        torque_ff_nm: 0.0,
+    };
+    Ok([
+        mit::enter(motor_id)?,
+        mit::encode_command(motor_id, &zero, ranges)?,
+        mit::exit(motor_id)?,
+    ])
 }
 
 /// Read a MIT reply into a report, if `frame` is one from `motor_id`.
@@ -158,7 +204,11 @@ pub fn mit_status(frame: &Frame, motor_id: u8, ranges: &MitRanges) -> Option<Sta
     let reply = mit::decode_reply(frame, ranges).ok()?;
     Some(StatusReport {
         node: motor_id,
-        errors: reply.error.filter(|&e| e != 0).map(|e| vec![format!("MIT error code {e}")]).unwrap_or_default(),
+        errors: reply
+            .error
+            .filter(|&e| e != 0)
+            .map(|e| vec![format!("MIT error code {e}")])
+            .unwrap_or_default(),
         motor_temperature_c: reply.temperature_c.map(f64::from),
         position: Some(f64::from(reply.pos_rad)),
         position_unit: Some("rad"),
