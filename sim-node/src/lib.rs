@@ -1,8 +1,42 @@
-//! canjoint-sim: the emulated joint driver and its physical plant.
+//! canjoint-sim: the simulated joint hardware — a physical plant (motor, gear, link, payload,
+//! motor-side LuGre and link-side Stribeck friction, current loop, encoders, noise) behind an
+//! emulated motor driver (ODrive CANSimple fw 0.6 / 0.5, or MIT mode) that speaks the same
+//! frames as the real thing.
+//!
+//! Module map:
+//! - [`plant`]: sans-IO physics stepped with explicit `dt`; [`plant::PlantConfig`] (TOML, validated)
+//! - [`dynamics`]: the rigid-body models (`M(q)`, `C`, `g`, `B`) shared with the gateway
+//! - [`node`]: the emulated drivers; [`node_config`]: their settings
+//! - [`virtual_bus`]: several nodes and a host on one in-process bus in lockstep virtual time
+//!   (the gateway's `--bus sim` and the tests)
+//! - [`faults`]: fault injection (`--fault` specs)
+//! - [`attach`]: wall-clock runners for the binary — socketcand raw-mode TCP server, SocketCAN
+//!
+//! # Example
+//!
+//! Drive an emulated ODrive with a constant torque in virtual time and watch the plant move:
+//!
+//! ```
+//! use canjoint_protocol::odrive::{self, AxisState, ControlMode, InputMode, Message, Profile};
+//! use canjoint_sim::node_config::NodeConfig;
+//! use canjoint_sim::plant::PlantConfig;
+//! use canjoint_sim::virtual_bus::VirtualBus;
+//!
+//! let mut bus = VirtualBus::new(7);
+//! bus.add_odrive(1, Profile::Odrive, PlantConfig::default(), NodeConfig::default()).unwrap();
+//! let send = |bus: &mut VirtualBus, msg: Message| bus.send(odrive::encode(Profile::Odrive, 1, &msg).unwrap());
+//! send(&mut bus, Message::SetControllerMode { control_mode: ControlMode::TorqueControl, input_mode: InputMode::Passthrough });
+//! send(&mut bus, Message::SetAxisState(AxisState::ClosedLoopControl));
+//! // 0.1 N·m at the motor is 0.1·η·N = 4.5 N·m at the link, above the 3.5 N·m stiction.
+//! send(&mut bus, Message::SetInputTorque { torque_nm: 0.1 });
+//! bus.step(0.5);
+//! let truth = bus.truth(1).unwrap();
+//! assert!(truth.qd_rad_s > 0.5, "the joint slides: {} rad/s", truth.qd_rad_s);
+//! ```
+pub mod attach;
 pub mod dynamics;
-pub mod plant;
 pub mod faults;
 pub mod node;
 pub mod node_config;
+pub mod plant;
 pub mod virtual_bus;
-pub mod attach;
