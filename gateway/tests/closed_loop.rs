@@ -30,6 +30,27 @@ fn bench(protocol: ProtocolChoice) -> Bench {
     }
 }
 
+fn run_scheduled(
+    bench: &Bench,
+    reversal_k_mu_per_s: Option<f64>,
+    trajectory: Trajectory,
+    duration_s: f64,
+    payload_kg: f64,
+) -> RunResult {
+    let spec = RunSpec {
+        label: "test".into(),
+        owner: LoopOwner::Gateway(Compensation::Observer),
+        k_mu_per_s: 100.0,
+        reversal_k_mu_per_s,
+        payload_kg,
+        trajectory,
+        duration_s,
+    };
+    let result = bench.run(&spec).expect("rig opens");
+    assert!(result.fault.is_none(), "run stopped: {:?}", result.fault);
+    result
+}
+
 fn run(
     bench: &Bench,
     compensation: Compensation,
@@ -172,18 +193,7 @@ fn every_protocol_closes_the_loop() {
 
 #[test]
 fn a_silent_node_stops_the_run_safely_within_a_bounded_time() {
-    let mut b = bench(ProtocolChoice::Odrive(Profile::Odrive));
-    b.options.faults = vec!["silent-after=1s".parse().unwrap()];
-    let spec = RunSpec {
-        label: "silent".into(),
-        owner: LoopOwner::Gateway(Compensation::Observer),
-        k_mu_per_s: 100.0,
-        reversal_k_mu_per_s: None,
-        payload_kg: 0.0,
-        trajectory: LOW_SINE,
-        duration_s: 3.0,
-    };
-    let r = b.run(&spec).unwrap();
+    let r = faulted_run("silent-after=1s");
     let fault = r.fault.expect("the run must stop").to_string();
     assert!(fault.contains("silent"), "{fault}");
     let last_s = r.rows.last().unwrap().t_s;
@@ -233,5 +243,39 @@ fn dropped_frames_are_survived_without_a_stop() {
     assert!(
         r.timing.missed_deadlines > 0,
         "5 % drops must cost some cycles"
+    );
+}
+
+#[test]
+fn k_mu_scheduling_sharpens_the_estimate_at_low_velocity_reversals() {
+    let b = bench(ProtocolChoice::Odrive(Profile::Odrive));
+    let score = |k: Option<f64>| {
+        let r = run_scheduled(&b, k, LOW_SINE, 4.0, 0.0);
+        tracking_metrics(&r.rows, 1.0, 100.0)
+            .unwrap()
+            .observer_friction
+            .unwrap()
+            .rmse_nm
+    };
+    let (plain, scheduled) = (score(None), score(Some(500.0)));
+    assert!(
+        scheduled < 0.7 * plain,
+        "RMSE plain {plain} N·m, scheduled {scheduled} N·m"
+    );
+}
+
+#[test]
+fn compensation_still_helps_with_a_payload_the_model_does_not_know() {
+    let b = bench(ProtocolChoice::Odrive(Profile::Odrive));
+    let rms = |c| {
+        tracking_metrics(&run(&b, c, LOW_SINE, 4.0, 2.0).rows, 1.0, 100.0)
+            .unwrap()
+            .motion
+            .rms_vel_error_rad_s
+    };
+    let (none, obs) = (rms(Compensation::None), rms(Compensation::Observer));
+    assert!(
+        obs < 0.75 * none,
+        "payload 2 kg: none {none}, observer {obs}"
     );
 }

@@ -178,6 +178,23 @@ pub fn parameters_json(cli: &Cli, bench: &Bench, args: &ExperimentArgs) -> serde
     })
 }
 
+/// Print the one JSON object of a single-run experiment.
+pub fn print_run_json(
+    command: &str,
+    parameters: serde_json::Value,
+    metrics: &impl serde::Serialize,
+    result: &RunResult,
+) {
+    let out = json!({
+        "command": command,
+        "parameters": parameters,
+        "metrics": metrics,
+        "timing": result.timing,
+        "fault": result.fault.as_ref().map(|f| f.to_string()),
+    });
+    println!("{out}");
+}
+
 /// Turn a run's fault into the command's error (after its outputs were written).
 pub fn finish(result: &RunResult) -> anyhow::Result<()> {
     match &result.fault {

@@ -10,7 +10,7 @@ use serde_json::json;
 use super::Cli;
 use super::experiment::{
     ExperimentArgs, bench, ensure_friction_model, finish, on_control_thread, parameters_json,
-    timing_line, write_outputs,
+    print_run_json, timing_line, write_outputs,
 };
 
 /// Start of the run the metrics skip, s (design.md §4).
@@ -84,14 +84,7 @@ pub fn run(cli: &Cli, args: &SineArgs) -> anyhow::Result<()> {
         params["peak_velocity_rad_s"] =
             json!(2.0 * std::f64::consts::PI * args.frequency * args.amplitude);
         params["duration_s"] = json!(args.duration);
-        let out = json!({
-            "command": "sine",
-            "parameters": params,
-            "metrics": metrics,
-            "timing": result.timing,
-            "fault": result.fault.as_ref().map(|f| f.to_string()),
-        });
-        println!("{out}");
+        print_run_json("sine", params, &metrics, &result);
     } else if let Some(metrics) = metrics {
         println!(
             "sine {} rad at {} Hz (peak {:.3} rad/s) for {} s on {} ({}, node {}), compensation {}, K_μ {} 1/s",

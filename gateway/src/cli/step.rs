@@ -10,7 +10,7 @@ use serde_json::json;
 use super::Cli;
 use super::experiment::{
     ExperimentArgs, bench, ensure_friction_model, finish, on_control_thread, parameters_json,
-    timing_line, write_outputs,
+    print_run_json, timing_line, write_outputs,
 };
 
 /// Arguments of `step`.
@@ -76,14 +76,7 @@ pub fn run(cli: &Cli, args: &StepArgs) -> anyhow::Result<()> {
         params["velocity_rad_s"] = json!(args.velocity);
         params["duration_s"] = json!(args.duration);
         params["ramp_s"] = json!(args.ramp);
-        let out = json!({
-            "command": "step",
-            "parameters": params,
-            "metrics": metrics,
-            "timing": result.timing,
-            "fault": result.fault.as_ref().map(|f| f.to_string()),
-        });
-        println!("{out}");
+        print_run_json("step", params, &metrics, &result);
     } else if let Some(metrics) = metrics {
         let ms =
             |v: Option<f64>| v.map_or("not reached".to_owned(), |s| format!("{:.1} ms", s * 1e3));

@@ -14,9 +14,10 @@ use crate::metrics;
 use crate::trajectory::Trajectory;
 
 use super::bench::{Bench, RunSpec};
-use super::evaluate::{step_metrics, tracking_metrics};
+use super::evaluate::{RunMetrics, step_metrics, tracking_metrics};
 use super::joint_loop::LoopOwner;
 use super::rig::RigError;
+use crate::metrics::FrictionScore;
 
 /// Payload of the paper's payload runs, kg (at the plant's payload arm, 0.3 m by default).
 pub const PAYLOAD_KG: f64 = 2.0;
@@ -120,6 +121,46 @@ pub struct CompareReport {
     pub rows: Vec<CompareRow>,
 }
 
+/// The figures of one run that the table shows.
+struct Summary {
+    rise_time_s: Option<f64>,
+    rms_vel: f64,
+    rms_pos: f64,
+    observer: Option<FrictionScore>,
+    applied: Option<FrictionScore>,
+    model: Option<FrictionScore>,
+}
+
+impl Summary {
+    /// From a run's metrics; `motion` picks (rise time, RMS velocity, RMS position error).
+    fn of<M>(
+        metrics: Option<RunMetrics<M>>,
+        motion: impl Fn(&M) -> (Option<f64>, f64, f64),
+    ) -> Self {
+        match metrics {
+            Some(m) => {
+                let (rise_time_s, rms_vel, rms_pos) = motion(&m.motion);
+                Summary {
+                    rise_time_s,
+                    rms_vel,
+                    rms_pos,
+                    observer: m.observer_friction,
+                    applied: m.compensation_friction,
+                    model: m.model_friction,
+                }
+            }
+            None => Summary {
+                rise_time_s: None,
+                rms_vel: f64::NAN,
+                rms_pos: f64::NAN,
+                observer: None,
+                applied: None,
+                model: None,
+            },
+        }
+    }
+}
+
 /// The paper's cases; `payloads` chooses which payloads are run.
 pub fn default_cases(payloads: &[f64]) -> Vec<CompareCase> {
     let motions = [
@@ -215,34 +256,18 @@ pub fn compare(
                 duration_s,
             };
             let result = bench.run(&spec)?;
-            let (rise_time_s, rms_vel, rms_pos, observer, applied, model_est) = match case.motion {
+            let s = match case.motion {
                 Motion::Step { vel_rad_s } => {
-                    match step_metrics(&result.rows, vel_rad_s, k_mu_per_s) {
-                        Some(m) => (
-                            m.motion.rise_time_s,
-                            m.motion.rms_vel_error_rad_s,
-                            m.motion.rms_pos_error_rad,
-                            m.observer_friction,
-                            m.compensation_friction,
-                            m.model_friction,
-                        ),
-                        None => (None, f64::NAN, f64::NAN, None, None, None),
-                    }
+                    Summary::of(step_metrics(&result.rows, vel_rad_s, k_mu_per_s), |m| {
+                        (m.rise_time_s, m.rms_vel_error_rad_s, m.rms_pos_error_rad)
+                    })
                 }
-                Motion::Sine { .. } => {
-                    match tracking_metrics(&result.rows, SINE_SKIP_S, k_mu_per_s) {
-                        Some(m) => (
-                            None,
-                            m.motion.rms_vel_error_rad_s,
-                            m.motion.rms_pos_error_rad,
-                            m.observer_friction,
-                            m.compensation_friction,
-                            m.model_friction,
-                        ),
-                        None => (None, f64::NAN, f64::NAN, None, None, None),
-                    }
-                }
+                Motion::Sine { .. } => Summary::of(
+                    tracking_metrics(&result.rows, SINE_SKIP_S, k_mu_per_s),
+                    |m| (None, m.rms_vel_error_rad_s, m.rms_pos_error_rad),
+                ),
             };
+            let (rise_time_s, rms_vel, rms_pos) = (s.rise_time_s, s.rms_vel, s.rms_pos);
             let (base_vel, base_pos, base_rise) =
                 *baseline.get_or_insert((rms_vel, rms_pos, rise_time_s));
             let compensates = matches!(
@@ -260,9 +285,9 @@ pub fn compare(
                 rms_pos_error_rad: rms_pos,
                 vel_improvement_pct: metrics::improvement_pct(base_vel, rms_vel),
                 pos_improvement_pct: metrics::improvement_pct(base_pos, rms_pos),
-                compensation_rmse_nm: applied.filter(|_| compensates).map(|f| f.rmse_nm),
-                observer_rmse_nm: observer.map(|f| f.rmse_nm),
-                model_estimate_rmse_nm: model_est.map(|f| f.rmse_nm),
+                compensation_rmse_nm: s.applied.filter(|_| compensates).map(|f| f.rmse_nm),
+                observer_rmse_nm: s.observer.map(|f| f.rmse_nm),
+                model_estimate_rmse_nm: s.model.map(|f| f.rmse_nm),
                 fault: result.fault.map(|f| f.to_string()),
             });
         }

@@ -37,21 +37,13 @@ pub struct MitSession {
     last_reply_s: Option<f64>,
 }
 
-const ZERO_COMMAND: MitCommand = MitCommand {
-    pos_rad: 0.0,
-    vel_rad_s: 0.0,
-    kp: 0.0,
-    kd: 0.0,
-    torque_ff_nm: 0.0,
-};
-
 impl MitSession {
     /// A session that has heard nothing yet; fails for an id that is not a standard CAN id.
     pub fn new(config: MitSessionConfig) -> Result<Self, ProtocolError> {
         mit::enter(config.motor_id)?;
         Ok(MitSession {
             config,
-            last_command: ZERO_COMMAND,
+            last_command: MitCommand::ZERO,
             last_reply_s: None,
         })
     }
@@ -135,7 +127,7 @@ impl DriveSession for MitSession {
         let next = match *command {
             DriveCommand::Torque { torque_nm } => MitCommand {
                 torque_ff_nm: torque_nm as f32,
-                ..ZERO_COMMAND
+                ..MitCommand::ZERO
             },
             DriveCommand::Position {
                 q_rad,
@@ -160,7 +152,7 @@ impl DriveSession for MitSession {
         let id = self.config.motor_id;
         let checked = "the motor id was checked in new()";
         vec![
-            self.encode(&ZERO_COMMAND).expect(checked),
+            self.encode(&MitCommand::ZERO).expect(checked),
             mit::exit(id).expect(checked),
         ]
     }

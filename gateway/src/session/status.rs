@@ -182,16 +182,9 @@ impl OdriveStatus {
 
 /// The MIT status exchange: enter, one zero command, exit.
 pub fn mit_status_frames(motor_id: u8, ranges: &MitRanges) -> Result<[Frame; 3], ProtocolError> {
-    let zero = MitCommand {
-        pos_rad: 0.0,
-        vel_rad_s: 0.0,
-        kp: 0.0,
-        kd: 0.0,
-        torque_ff_nm: 0.0,
-    };
     Ok([
         mit::enter(motor_id)?,
-        mit::encode_command(motor_id, &zero, ranges)?,
+        mit::encode_command(motor_id, &MitCommand::ZERO, ranges)?,
         mit::exit(motor_id)?,
     ])
 }

@@ -22,6 +22,17 @@ pub struct MitCommand {
     pub torque_ff_nm: f32,
 }
 
+impl MitCommand {
+    /// All zero: no torque, no stiffness, no damping (the safe command).
+    pub const ZERO: MitCommand = MitCommand {
+        pos_rad: 0.0,
+        vel_rad_s: 0.0,
+        kp: 0.0,
+        kd: 0.0,
+        torque_ff_nm: 0.0,
+    };
+}
+
 /// What a motor can receive.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize))]

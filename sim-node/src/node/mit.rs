@@ -52,14 +52,6 @@ pub struct MitNode {
     bad_frames: u64,
 }
 
-const ZERO_COMMAND: MitCommand = MitCommand {
-    pos_rad: 0.0,
-    vel_rad_s: 0.0,
-    kp: 0.0,
-    kd: 0.0,
-    torque_ff_nm: 0.0,
-};
-
 impl MitNode {
     /// A motor with CAN id `motor_id`, out of motor mode.
     pub fn new(
@@ -82,7 +74,7 @@ impl MitNode {
             command_timeout_s: config.mit.command_timeout_s,
             reboot_delay_s: config.reboot_delay_s,
             motor_mode: false,
-            command: ZERO_COMMAND,
+            command: MitCommand::ZERO,
             pos_offset_rad: 0.0,
             error: None,
             rebooting_until_s: None,
@@ -225,7 +217,7 @@ impl MitNode {
     /// Reboots: out of motor mode, gains zero, silent for the reboot delay.
     pub fn reboot(&mut self) {
         self.motor_mode = false;
-        self.command = ZERO_COMMAND;
+        self.command = MitCommand::ZERO;
         self.error = None;
         self.plant.set_current_command_a(0.0);
         self.rebooting_until_s = Some(self.plant.time_s() + self.reboot_delay_s);
