@@ -92,6 +92,10 @@ pub struct ControlConfig {
     pub k_mu_reversal_per_s: Option<f64>,
     /// Half width of the K_μ scheduling window, s.
     pub reversal_window_s: f64,
+    /// Total momentum from two encoders, `p = M·q̇ + B·θ̇` (link encoder for q, the drive's
+    /// motor encoder for θ), where the bus has a link encoder (the embedded sim); otherwise the
+    /// joint is taken as rigid, `p = (M + B)·θ̇`.
+    pub dual_encoder: bool,
     /// Consecutive cycles without feedback before the node counts as silent.
     pub max_missed_cycles: u32,
     /// Bus bitrate for the load figure, bit/s.
@@ -107,6 +111,7 @@ impl Default for ControlConfig {
             k_mu_per_s: 100.0,
             k_mu_reversal_per_s: None,
             reversal_window_s: 0.05,
+            dual_encoder: false,
             max_missed_cycles: 20,
             bitrate_bit_s: 1e6,
         }

@@ -279,3 +279,31 @@ fn compensation_still_helps_with_a_payload_the_model_does_not_know() {
         "payload 2 kg: none {none}, observer {obs}"
     );
 }
+
+#[test]
+fn dual_encoder_momentum_beats_the_rigid_assumption_on_an_elastic_joint() {
+    let score = |dual_encoder: bool| {
+        let mut b = bench(ProtocolChoice::Odrive(Profile::Odrive));
+        let config = &mut b.options.config;
+        config.control.dual_encoder = dual_encoder;
+        config.sim.plant = canjoint_sim::plant::PlantConfig::from_toml_str(
+            "[elastic]\nstiffness_nm_per_rad = 500.0\ndamping_nm_s_per_rad = 1.0\nlink_encoder_bits = 19\n",
+        )
+        .unwrap();
+        let high = Trajectory::Sine {
+            amplitude_rad: 0.5,
+            frequency_hz: 1.0,
+        };
+        let r = run(&b, Compensation::Observer, high, 3.0, 0.0);
+        tracking_metrics(&r.rows, 1.0, 100.0)
+            .unwrap()
+            .observer_friction
+            .unwrap()
+            .rmse_nm
+    };
+    let (rigid, dual) = (score(false), score(true));
+    assert!(
+        dual < 0.92 * rigid,
+        "friction RMSE rigid {rigid} N·m, dual encoder {dual} N·m"
+    );
+}

@@ -108,6 +108,12 @@ pub trait Bus: Send {
     fn truth(&self, _node_id: u8) -> Option<Truth> {
         None
     }
+
+    /// A second, link-side encoder's `(position rad, velocity rad/s)` for `node_id`, where the
+    /// bus can read one (the embedded sim always can; CANSimple has no message for it).
+    fn link_encoder(&self, _node_id: u8) -> Option<(f64, f64)> {
+        None
+    }
 }
 
 /// Opens the wall-clock transport that `spec` names (SocketCAN or socketcand). The embedded
@@ -150,5 +156,8 @@ impl<B: Bus + ?Sized> Bus for Box<B> {
     }
     fn truth(&self, node_id: u8) -> Option<Truth> {
         (**self).truth(node_id)
+    }
+    fn link_encoder(&self, node_id: u8) -> Option<(f64, f64)> {
+        (**self).link_encoder(node_id)
     }
 }

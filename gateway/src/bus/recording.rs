@@ -119,4 +119,8 @@ impl<B: Bus> Bus for RecordingBus<B> {
     fn truth(&self, node_id: u8) -> Option<Truth> {
         self.inner.truth(node_id)
     }
+
+    fn link_encoder(&self, node_id: u8) -> Option<(f64, f64)> {
+        self.inner.link_encoder(node_id)
+    }
 }

@@ -125,4 +125,9 @@ impl Bus for SimBus {
     fn truth(&self, node_id: u8) -> Option<Truth> {
         self.bus.truth(node_id)
     }
+
+    fn link_encoder(&self, node_id: u8) -> Option<(f64, f64)> {
+        let sensors = self.bus.node(node_id)?.plant().sensors();
+        Some((sensors.link_pos_rad, sensors.link_vel_rad_s))
+    }
 }

@@ -72,6 +72,7 @@ impl Bench {
             k_mu_per_s: spec.k_mu_per_s,
             reversal_k_mu_per_s: spec.reversal_k_mu_per_s,
             reversal_window_s: config.control.reversal_window_s,
+            dual_encoder: config.control.dual_encoder,
             period_s: 1.0 / config.control.rate_hz,
             friction_model: config.friction_model,
         };

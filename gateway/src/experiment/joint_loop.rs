@@ -50,6 +50,8 @@ pub struct JointLoopConfig {
     pub reversal_k_mu_per_s: Option<f64>,
     /// Half width of the scheduling window, s.
     pub reversal_window_s: f64,
+    /// Use the link encoder, where given, for the dual-encoder total momentum.
+    pub dual_encoder: bool,
     /// Loop period, s.
     pub period_s: f64,
     /// Coulomb + viscous parameters (needed for `model` compensation).
@@ -146,9 +148,11 @@ impl JointLoop {
 
     /// One cycle: the command to send and the row to record. The trajectory is taken
     /// relative to the first cycle's position, so the joint never jumps to an absolute zero.
+    /// `link_encoder` is a second encoder's (q rad, q̇ rad/s) at the link, if the bus has one.
     pub fn cycle(
         &mut self,
         feedback: &JointFeedback,
+        link_encoder: Option<(f64, f64)>,
     ) -> Result<(DriveCommand, CycleRow), JointLoopError> {
         let (t0_s, q0_rad) = *self.start.get_or_insert((feedback.t_s, feedback.q_rad));
         let t_rel_s = feedback.t_s - t0_s;
@@ -160,15 +164,22 @@ impl JointLoop {
         if let Some(k_mu_per_s) = self.scheduled_k_mu(t_rel_s) {
             self.observer.set_k_mu(Vector1::new(k_mu_per_s))?;
         }
-        let estimate = self.observer.update(
-            &self.config.model,
-            &ObserverInput {
+        let tau_m_nm = Vector1::new(feedback.tau_m_nm);
+        let observer_input = match link_encoder.filter(|_| self.config.dual_encoder) {
+            Some((q_link_rad, qd_link_rad_s)) => ObserverInput {
+                q_rad: Vector1::new(q_link_rad),
+                qd_rad_s: Vector1::new(qd_link_rad_s),
+                theta_dot_rad_s: Some(qd),
+                tau_m_nm,
+            },
+            None => ObserverInput {
                 q_rad: q,
                 qd_rad_s: qd,
                 theta_dot_rad_s: None,
-                tau_m_nm: Vector1::new(feedback.tau_m_nm),
+                tau_m_nm,
             },
-        );
+        };
+        let estimate = self.observer.update(&self.config.model, &observer_input);
         let compensation = self
             .controller
             .friction_compensation_nm(&estimate, &reference);

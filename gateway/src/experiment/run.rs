@@ -37,9 +37,11 @@ pub fn run_trajectory(
         if joint.is_done(feedback.t_s) {
             return Ok(CycleCommand::Done);
         }
-        let (command, mut row) = joint.cycle(feedback).map_err(|e| Fault::Control {
-            reason: e.to_string(),
-        })?;
+        let (command, mut row) = joint
+            .cycle(feedback, bus.link_encoder(node_id))
+            .map_err(|e| Fault::Control {
+                reason: e.to_string(),
+            })?;
         if let Some(truth) = bus.truth(node_id) {
             row.friction_true_nm = truth.tau_f_total_nm;
             row.qd_true_rad_s = truth.qd_rad_s;
