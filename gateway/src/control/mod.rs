@@ -16,6 +16,11 @@ use crate::bus::{Bus, ClockKind};
 use crate::session::{DriveCommand, DriveSession, Fault, JointFeedback, safe_stop, startup};
 pub use timing::{Percentiles, TimingRecorder, TimingReport};
 
+/// Fraction of a feedback's early/late error that moves the expected arrival of the next one.
+/// Small, so that one late delivery hardly moves the schedule; non-zero, so that the schedule
+/// follows the drive's clock drift (50 ppm is 50 ns a cycle: a steady error of under 1 µs).
+const PHASE_GAIN: f64 = 1.0 / 16.0;
+
 /// How the loop runs.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LoopConfig {
@@ -114,6 +119,7 @@ fn run_cycles(
     let mut next_cycle_s = bus.now_s();
     let mut missed_in_row = 0u32;
     let mut polled_for = f64::NEG_INFINITY;
+    let mut locked = false;
     loop {
         if interrupted.load(Ordering::Relaxed) {
             return Err(Fault::Interrupted);
@@ -136,7 +142,8 @@ fn run_cycles(
                 let Some(feedback) = session.on_frame(&frame)? else {
                     continue;
                 };
-                if feedback.t_s < next_cycle_s - 0.5 * period_s {
+                let early_late_s = feedback.t_s - next_cycle_s;
+                if early_late_s < -0.5 * period_s {
                     continue; // the drive streams faster than the loop: keep the cycle's rate
                 }
                 check_finite(&feedback)?;
@@ -156,9 +163,13 @@ fn run_cycles(
                     }
                 }
                 missed_in_row = 0;
-                // The drive's feedback paces the loop: the next cycle is due one period after
-                // this feedback, whatever the phase between the two clocks.
-                next_cycle_s = next_cycle_s.max(feedback.t_s) + period_s;
+                // The drive's feedback paces the loop: the next cycle is due one period on, at
+                // the stream's phase. The first feedback sets that phase; later ones only nudge
+                // it, so that a late delivery (scheduling delay, a stalled batch) does not drag
+                // the schedule behind the stream and make the next on-time feedback look early.
+                let gain = if locked { PHASE_GAIN } else { 1.0 };
+                locked = true;
+                next_cycle_s += period_s + gain * early_late_s;
                 if session.needs_polling() {
                     next_cycle_s = polled_for + period_s;
                 }
