@@ -67,11 +67,11 @@ pub enum BusError {
     #[error("bus {bus} closed: {reason}")]
     Closed { bus: String, reason: String },
     /// Any other I/O failure.
-    #[error("bus {bus}: {source}")]
+    #[error("bus {bus}: {error}")]
     Io {
         bus: String,
-        #[source]
-        source: std::io::Error,
+        /// Shown in the message, so deliberately not the error's `source` (no repeat in chains).
+        error: std::io::Error,
     },
     /// A malformed `--bus` value or transport message.
     #[error("{0}")]

@@ -40,7 +40,7 @@ impl SocketCanBus {
                 .set_error_filter_accept_all()
                 .map_err(|source| BusError::Io {
                     bus: name.clone(),
-                    source,
+                    error: source,
                 })?;
             Ok((socket.clone(), receive(socket, sink)))
         })?;
@@ -67,7 +67,7 @@ impl Bus for SocketCanBus {
                 };
                 BusError::Io {
                     bus: self.clock.describe(),
-                    source,
+                    error: source,
                 }
             })
     }
@@ -121,7 +121,7 @@ async fn receive(socket: Arc<CanSocket>, sink: RxSink) {
             Err(source) => {
                 sink.fatal(BusError::Io {
                     bus: sink.bus(),
-                    source,
+                    error: source,
                 });
                 return;
             }
@@ -148,7 +148,7 @@ fn open_error(interface: &str, error: io::Error) -> BusError {
     }
     BusError::Io {
         bus: interface.to_owned(),
-        source: io::Error::new(
+        error: io::Error::new(
             error.kind(),
             format!("cannot open the SocketCAN interface: {error}"),
         ),

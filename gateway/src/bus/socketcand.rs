@@ -50,7 +50,7 @@ impl SocketcandBus {
             let (stream, splitter) = handshake(&host, port, &channel, &sink).await?;
             let io_error = |source| BusError::Io {
                 bus: sink.bus(),
-                source,
+                error: source,
             };
             let writer =
                 std::net::TcpStream::from(stream.as_fd().try_clone_to_owned().map_err(io_error)?);
@@ -110,12 +110,12 @@ impl Bus for SocketcandBus {
             io::ErrorKind::BrokenPipe | io::ErrorKind::ConnectionReset | io::ErrorKind::ConnectionAborted => self.closed(),
             io::ErrorKind::WouldBlock => BusError::Io {
                 bus: self.clock.describe(),
-                source: io::Error::new(
+                error: io::Error::new(
                     e.kind(),
                     format!("send buffer still full after {MAX_TX_RETRIES} retries: the server is not reading"),
                 ),
             },
-            _ => BusError::Io { bus: self.clock.describe(), source: e },
+            _ => BusError::Io { bus: self.clock.describe(), error: e },
         })
     }
 
@@ -154,7 +154,7 @@ async fn handshake(
 ) -> Result<(TcpStream, Splitter), BusError> {
     let connect_error = |detail: String| BusError::Io {
         bus: sink.bus(),
-        source: io::Error::new(
+        error: io::Error::new(
             io::ErrorKind::ConnectionRefused,
             format!("cannot connect to a socketcand server at {host}:{port}: {detail}"),
         ),
@@ -171,7 +171,7 @@ async fn handshake(
     };
     stream.set_nodelay(true).map_err(|source| BusError::Io {
         bus: sink.bus(),
-        source,
+        error: source,
     })?;
     let mut dialogue = Dialogue {
         stream,
@@ -204,7 +204,7 @@ impl Dialogue {
             .await
             .map_err(|source| BusError::Io {
                 bus: self.bus.clone(),
-                source,
+                error: source,
             })
     }
 
@@ -230,7 +230,7 @@ impl Dialogue {
                 Ok(Err(source)) => {
                     return Err(BusError::Io {
                         bus: self.bus.clone(),
-                        source,
+                        error: source,
                     });
                 }
                 Err(_) => {
@@ -294,7 +294,7 @@ async fn receive(mut stream: TcpStream, mut splitter: Splitter, sink: RxSink) {
             Err(source) => {
                 sink.fatal(BusError::Io {
                     bus: sink.bus(),
-                    source,
+                    error: source,
                 });
                 return;
             }

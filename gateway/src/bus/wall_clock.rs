@@ -151,7 +151,7 @@ impl WallClock {
                     Err(source) => {
                         let _ = opened_tx.send(Err(BusError::Io {
                             bus: thread_bus,
-                            source,
+                            error: source,
                         }));
                         return;
                     }
@@ -177,7 +177,7 @@ impl WallClock {
             })
             .map_err(|source| BusError::Io {
                 bus: name.to_string(),
-                source,
+                error: source,
             })?;
         let opened = opened.recv();
         // On failure, dropping `clock` joins the I/O thread.
