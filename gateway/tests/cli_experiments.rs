@@ -1,0 +1,287 @@
+//! The experiment, status and monitor commands through the real `gateway` binary on the
+//! embedded simulated joint: outputs, records, exit codes and error messages.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+fn gateway(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_gateway"))
+        .args(args)
+        .output()
+        .expect("gateway runs")
+}
+
+fn json_of(output: &Output) -> Value {
+    assert!(
+        output.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    serde_json::from_slice(&output.stdout).expect("one JSON object on stdout")
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("canjoint-cli-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+#[test]
+fn step_writes_json_record_plot_and_a_complete_candump_log() {
+    let dir = temp_dir("step");
+    let (csv, svg, log) = (dir.join("r.csv"), dir.join("p.svg"), dir.join("c.log"));
+    let out = gateway(&[
+        "--node",
+        "1",
+        "step",
+        "--velocity",
+        "0.1",
+        "--duration",
+        "1",
+        "--json",
+        "--quiet",
+        "--record",
+        csv.to_str().unwrap(),
+        "--plot",
+        svg.to_str().unwrap(),
+        "--candump",
+        log.to_str().unwrap(),
+    ]);
+    let j = json_of(&out);
+    assert_eq!(j["command"], "step");
+    let rise = j["metrics"]["rise_time_s"].as_f64().unwrap();
+    assert!(rise > 0.002 && rise < 0.03, "rise time {rise}");
+    let cycles = j["timing"]["cycles"].as_u64().unwrap();
+    assert!((950..=1010).contains(&cycles), "{cycles} cycles");
+    assert!(j["timing"]["bus_load_pct"].as_f64().unwrap() > 20.0);
+
+    let csv = std::fs::read_to_string(&csv).unwrap();
+    assert!(csv.starts_with("t_s,q_ref_rad,"));
+    assert_eq!(
+        csv.lines().count() as u64,
+        cycles + 1,
+        "one row per cycle plus the header"
+    );
+    let svg = std::fs::read_to_string(&svg).unwrap();
+    assert!(
+        svg.contains("<svg") && svg.contains("polyline"),
+        "an SVG with lines"
+    );
+
+    let decoded = Command::new(env!("CARGO_BIN_EXE_gateway"))
+        .args(["decode", log.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let messages: Vec<Value> = String::from_utf8(decoded.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let names: Vec<&str> = messages
+        .iter()
+        .filter_map(|m| m["message"].as_str())
+        .collect();
+    let first = |name: &str| {
+        names
+            .iter()
+            .position(|n| *n == name)
+            .unwrap_or_else(|| panic!("{name} in the log"))
+    };
+    assert!(first("Clear_Errors") < first("Set_Controller_Mode"));
+    assert!(first("Set_Limits") < first("Set_Axis_State"));
+    assert!(first("Set_Axis_State") < first("Set_Input_Torque"));
+    let torques = names.iter().filter(|n| **n == "Set_Input_Torque").count();
+    assert!(
+        torques as u64 >= cycles,
+        "{torques} torque commands for {cycles} cycles"
+    );
+    let last_two: Vec<&Value> = messages.iter().rev().take(4).collect();
+    assert!(
+        last_two
+            .iter()
+            .any(|m| m["message"] == "Set_Axis_State" && m["fields"]["axis_state"] == "IDLE"),
+        "ends with IDLE"
+    );
+    assert!(
+        last_two
+            .iter()
+            .any(|m| m["message"] == "Set_Input_Torque" && m["fields"]["torque_nm"] == 0.0),
+        "ends with zero torque"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn sine_reports_tracking_and_friction_scores() {
+    let j = json_of(&gateway(&[
+        "sine",
+        "--amplitude",
+        "0.1",
+        "--frequency",
+        "0.5",
+        "--duration",
+        "3",
+        "--json",
+        "--quiet",
+    ]));
+    let m = &j["metrics"];
+    assert!(m["rms_vel_error_rad_s"].as_f64().unwrap() < 0.012);
+    assert!(m["observer_friction"]["rmse_nm"].as_f64().unwrap() < 0.5);
+    assert!((j["parameters"]["peak_velocity_rad_s"].as_f64().unwrap() - 0.314).abs() < 1e-3);
+}
+
+#[test]
+fn a_silent_node_ends_the_run_with_exit_code_2_and_a_reason() {
+    let out = gateway(&[
+        "step",
+        "--velocity",
+        "0.1",
+        "--duration",
+        "3",
+        "--fault",
+        "silent-after=0.5s",
+        "--quiet",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("silent"), "{stderr}");
+}
+
+#[test]
+fn status_and_monitor_read_the_drive() {
+    let j = json_of(&gateway(&["status", "--json"]));
+    assert_eq!(j["axis_state"], "IDLE");
+    assert_eq!(j["firmware_version"], "0.6.10");
+    assert!(j["bus_voltage_v"].as_f64().unwrap() > 10.0);
+    let out = gateway(&["monitor", "--json", "--duration", "0.0105"]);
+    assert!(out.status.success());
+    let lines: Vec<Value> = String::from_utf8(out.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let encoders = lines
+        .iter()
+        .filter(|l| l["message"] == "Get_Encoder_Estimates")
+        .count();
+    assert_eq!(encoders, 10, "1 kHz encoder stream over 10 ms");
+    assert!(lines.iter().any(|l| l["message"] == "Heartbeat"));
+}
+
+#[test]
+fn identify_writes_a_model_that_model_compensation_reads() {
+    let dir = temp_dir("identify");
+    let file = dir.join("friction.toml");
+    let out = gateway(&[
+        "identify",
+        "--plateaus",
+        "0.2,1.0,2.0",
+        "--dwell",
+        "0.8",
+        "--quiet",
+        "--output",
+        file.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&file).unwrap();
+    let value: toml::Value = toml::from_str(&text).unwrap();
+    let coulomb = value["friction_model"]["coulomb_nm"].as_float().unwrap();
+    let viscous = value["friction_model"]["viscous_nm_s_per_rad"]
+        .as_float()
+        .unwrap();
+    // The plant's totals: Coulomb 2.5 N·m, viscous 1.0 N·m·s/rad.
+    assert!(
+        (coulomb - 2.5).abs() < 0.15 && (viscous - 1.0).abs() < 0.1,
+        "F_c {coulomb}, F_v {viscous}"
+    );
+    let out = gateway(&[
+        "--config",
+        file.to_str().unwrap(),
+        "step",
+        "--velocity",
+        "0.1",
+        "--duration",
+        "1",
+        "--compensation",
+        "model",
+        "--json",
+        "--quiet",
+    ]);
+    assert!(
+        !String::from_utf8_lossy(&out.stderr).contains("identified"),
+        "the model came from the file"
+    );
+    json_of(&out);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn tune_names_a_k_mu_from_its_ladder_and_why() {
+    let j = json_of(&gateway(&[
+        "tune",
+        "--ladder",
+        "20,100",
+        "--duration",
+        "1",
+        "--json",
+        "--quiet",
+    ]));
+    let r = &j["result"];
+    let chosen = r["chosen_k_mu_per_s"].as_f64().unwrap();
+    assert!(chosen == 20.0 || chosen == 100.0);
+    assert!(!r["reason"].as_str().unwrap().is_empty());
+    let rise = |i: usize| r["ladder"][i]["rise_time_s"].as_f64().unwrap();
+    assert!(rise(1) < rise(0), "a larger K_μ responds faster");
+}
+
+#[test]
+fn the_planar2_study_gets_more_accurate_with_k_mu() {
+    let j = json_of(&gateway(&[
+        "compare",
+        "--model",
+        "planar2",
+        "--planar2-duration",
+        "2",
+        "--json",
+        "--quiet",
+    ]));
+    let ladder = j["result"]["ladder"].as_array().unwrap();
+    let rmse = |i: usize| ladder[i]["rmse_nm"][0].as_f64().unwrap();
+    assert!(
+        rmse(ladder.len() - 1) < 0.5 * rmse(0),
+        "K_μ ladder RMSE {} → {}",
+        rmse(0),
+        rmse(ladder.len() - 1)
+    );
+}
+
+#[test]
+fn bad_input_is_named_in_one_line() {
+    let cases: [(&[&str], &str); 4] = [
+        (&["step", "--velocity", "0"], "--velocity 0"),
+        (
+            &["--bus", "socketcand://127.0.0.1/vcan0", "status"],
+            "socketcand://127.0.0.1/vcan0",
+        ),
+        (
+            &["step", "--velocity", "0.1", "--k-mu=-3"],
+            "control.k_mu_per_s",
+        ),
+        (
+            &["step", "--velocity", "0.1", "--fault", "explode"],
+            "explode",
+        ),
+    ];
+    for (args, needle) in cases {
+        let out = gateway(args);
+        assert!(!out.status.success(), "{args:?} must fail");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(needle), "{args:?}: {stderr}");
+    }
+}
