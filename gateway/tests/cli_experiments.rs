@@ -58,7 +58,7 @@ fn step_writes_json_record_plot_and_a_complete_candump_log() {
     assert!(j["timing"]["bus_load_pct"].as_f64().unwrap() > 20.0);
 
     let csv = std::fs::read_to_string(&csv).unwrap();
-    assert!(csv.starts_with("t_s,q_ref_rad,"));
+    assert!(csv.starts_with("node,t_s,q_ref_rad,"));
     assert_eq!(
         csv.lines().count() as u64,
         cycles + 1,

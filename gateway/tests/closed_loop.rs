@@ -19,7 +19,7 @@ fn bench(protocol: ProtocolChoice) -> Bench {
         options: RigOptions {
             bus: BusSpec::Sim,
             protocol,
-            node_id: 1,
+            node_ids: vec![1],
             config: GatewayConfig::default(),
             faults: Vec::new(),
             candump: None,
@@ -305,5 +305,27 @@ fn dual_encoder_momentum_beats_the_rigid_assumption_on_an_elastic_joint() {
     assert!(
         dual < 0.92 * rigid,
         "friction RMSE rigid {rigid} N·m, dual encoder {dual} N·m"
+    );
+}
+
+#[test]
+fn two_joints_on_one_bus_each_close_their_loop() {
+    let mut b = bench(ProtocolChoice::Odrive(Profile::Odrive));
+    b.options.node_ids = vec![1, 2];
+    let r = run(&b, Compensation::Observer, LOW_SINE, 2.0, 0.0);
+    for node in [1, 2] {
+        let rows = r.rows_of(node);
+        assert!(rows.len() > 1900, "node {node}: {} rows", rows.len());
+        let m = tracking_metrics(&rows, 1.0, 100.0).unwrap();
+        assert!(
+            m.motion.rms_vel_error_rad_s < 0.012,
+            "node {node}: {}",
+            m.motion.rms_vel_error_rad_s
+        );
+    }
+    assert!(
+        r.timing.bus_frames_per_s > 7000.0,
+        "two joints' traffic: {}",
+        r.timing.bus_frames_per_s
     );
 }

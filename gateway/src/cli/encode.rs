@@ -34,8 +34,8 @@ pub struct EncodeArgs {
 pub fn run(cli: &Cli, args: &EncodeArgs) -> anyhow::Result<()> {
     let (name, rest) = args.words.split_first().context("no message given")?;
     let frame = match cli.protocol.odrive_profile() {
-        Some(profile) => encode_odrive(profile, cli.node, args.rtr, name, rest)?,
-        None => encode_mit(cli.node, &args.ranges, name, rest)?,
+        Some(profile) => encode_odrive(profile, cli.first_node(), args.rtr, name, rest)?,
+        None => encode_mit(cli.first_node(), &args.ranges, name, rest)?,
     };
     println!("{}", frame_text(&frame));
     Ok(())

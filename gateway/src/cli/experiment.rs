@@ -78,7 +78,7 @@ pub fn rig_options(cli: &Cli) -> anyhow::Result<RigOptions> {
     Ok(RigOptions {
         bus: cli.bus.parse()?,
         protocol,
-        node_id: cli.node,
+        node_ids: cli.node.clone(),
         config,
         faults: Vec::new(),
         candump: None,
@@ -164,7 +164,7 @@ pub fn parameters_json(cli: &Cli, bench: &Bench, args: &ExperimentArgs) -> serde
     json!({
         "bus": bench.options.bus.to_string(),
         "protocol": bench.options.protocol.to_string(),
-        "node": cli.node,
+        "nodes": cli.node,
         "compensation": args.compensation.as_str(),
         "k_mu_per_s": c.control.k_mu_per_s,
         "k_mu_reversal_per_s": c.control.k_mu_reversal_per_s,
@@ -178,17 +178,37 @@ pub fn parameters_json(cli: &Cli, bench: &Bench, args: &ExperimentArgs) -> serde
     })
 }
 
-/// Print the one JSON object of a single-run experiment.
-pub fn print_run_json(
+/// Each node's metrics of a run, in `--node` order.
+pub fn per_node<M>(
+    bench: &Bench,
+    result: &RunResult,
+    score: impl Fn(&[CycleRow]) -> M,
+) -> Vec<(u8, M)> {
+    bench
+        .options
+        .node_ids
+        .iter()
+        .map(|&node| (node, score(&result.rows_of(node))))
+        .collect()
+}
+
+/// Print the one JSON object of a single-run experiment: `metrics` of the first joint and, per
+/// joint, `joints`.
+pub fn print_run_json<M: serde::Serialize>(
     command: &str,
     parameters: serde_json::Value,
-    metrics: &impl serde::Serialize,
+    metrics: &[(u8, M)],
     result: &RunResult,
 ) {
+    let joints: Vec<_> = metrics
+        .iter()
+        .map(|(node, m)| json!({ "node": node, "metrics": m }))
+        .collect();
     let out = json!({
         "command": command,
         "parameters": parameters,
-        "metrics": metrics,
+        "metrics": metrics.first().map(|(_, m)| m),
+        "joints": joints,
         "timing": result.timing,
         "fault": result.fault.as_ref().map(|f| f.to_string()),
     });
@@ -205,6 +225,18 @@ pub fn finish(result: &RunResult) -> anyhow::Result<()> {
         }
         .into()),
     }
+}
+
+/// Commands that compare runs of one joint refuse several `--node`s.
+pub fn one_node(cli: &Cli, command: &str) -> anyhow::Result<()> {
+    if cli.node.len() != 1 {
+        bail!(
+            "{command} runs one joint; --node {:?} names {}",
+            cli.node,
+            cli.node.len()
+        );
+    }
+    Ok(())
 }
 
 /// `model` compensation needs Coulomb + viscous parameters: take them from the config, or on

@@ -26,14 +26,22 @@ pub struct Cli {
     /// Drive protocol.
     #[arg(long, global = true, value_enum, default_value_t = Protocol::Odrive)]
     pub protocol: Protocol,
-    /// Node id (ODrive axis node id, or MIT motor id).
-    #[arg(long, global = true, default_value_t = 0)]
-    pub node: u8,
+    /// Node id (ODrive axis node id, or MIT motor id); experiments, `status` and `monitor`
+    /// take several, comma separated, for several joints on one bus.
+    #[arg(long, global = true, value_delimiter = ',', default_value = "0")]
+    pub node: Vec<u8>,
     /// Configuration file (TOML).
     #[arg(long, global = true)]
     pub config: Option<PathBuf>,
     #[command(subcommand)]
     pub command: Command,
+}
+
+impl Cli {
+    /// The first (or only) `--node`.
+    pub fn first_node(&self) -> u8 {
+        self.node.first().copied().unwrap_or(0)
+    }
 }
 
 /// The drive protocol chosen with `--protocol`.
@@ -100,7 +108,7 @@ impl std::error::Error for ExitError {}
 
 /// Runs the chosen command.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
-    tracing::debug!(bus = %cli.bus, protocol = ?cli.protocol, node = cli.node, config = ?cli.config, "gateway");
+    tracing::debug!(bus = %cli.bus, protocol = ?cli.protocol, node = ?cli.node, config = ?cli.config, "gateway");
     match &cli.command {
         Command::Decode(args) => decode::run(&cli, args),
         Command::Encode(args) => encode::run(&cli, args),

@@ -25,7 +25,7 @@ pub struct MonitorArgs {
     /// Print JSON lines (the `decode` objects plus `t_s`) instead of text.
     #[arg(long)]
     pub json: bool,
-    /// Show frames of every node, not only `--node`.
+    /// Show frames of every node, not only those of `--node`.
     #[arg(long)]
     pub all_nodes: bool,
 }
@@ -71,7 +71,9 @@ pub fn run(cli: &Cli, args: &MonitorArgs) -> anyhow::Result<()> {
             }
         };
         let node = fields.get("node").and_then(Value::as_u64);
-        if !args.all_nodes && node.is_some_and(|n| n != u64::from(cli.node)) {
+        if !args.all_nodes
+            && node.is_some_and(|n| !cli.node.iter().any(|&mine| u64::from(mine) == n))
+        {
             continue;
         }
         if args.json {

@@ -10,7 +10,7 @@ use serde_json::json;
 use super::Cli;
 use super::experiment::{
     ExperimentArgs, bench, ensure_friction_model, finish, on_control_thread, parameters_json,
-    print_run_json, timing_line, write_outputs,
+    per_node, print_run_json, timing_line, write_outputs,
 };
 
 /// Start of the run the metrics skip, s (design.md §4).
@@ -69,7 +69,9 @@ pub fn run(cli: &Cli, args: &SineArgs) -> anyhow::Result<()> {
     };
     let runner = bench.clone();
     let result = on_control_thread(args.exp.rt, move || Ok(runner.run(&spec)?))?;
-    let metrics = tracking_metrics(&result.rows, SKIP_S, k_mu_per_s);
+    let metrics = per_node(&bench, &result, |rows| {
+        tracking_metrics(rows, SKIP_S, k_mu_per_s)
+    });
     let title = format!(
         "sinusoid {} rad at {} Hz, compensation {}",
         args.amplitude,
@@ -85,9 +87,9 @@ pub fn run(cli: &Cli, args: &SineArgs) -> anyhow::Result<()> {
             json!(2.0 * std::f64::consts::PI * args.frequency * args.amplitude);
         params["duration_s"] = json!(args.duration);
         print_run_json("sine", params, &metrics, &result);
-    } else if let Some(metrics) = metrics {
+    } else {
         println!(
-            "sine {} rad at {} Hz (peak {:.3} rad/s) for {} s on {} ({}, node {}), compensation {}, K_μ {} 1/s",
+            "sine {} rad at {} Hz (peak {:.3} rad/s) for {} s on {} ({}, node {:?}), compensation {}, K_μ {} 1/s",
             args.amplitude,
             args.frequency,
             2.0 * std::f64::consts::PI * args.frequency * args.amplitude,
@@ -98,20 +100,26 @@ pub fn run(cli: &Cli, args: &SineArgs) -> anyhow::Result<()> {
             args.exp.compensation.as_str(),
             k_mu_per_s
         );
-        println!(
-            "  after {SKIP_S} s: RMS velocity error {:.5} rad/s   RMS position error {:.6} rad   max |position error| {:.6} rad",
-            metrics.motion.rms_vel_error_rad_s,
-            metrics.motion.rms_pos_error_rad,
-            metrics.motion.max_abs_pos_error_rad
-        );
-        if let (Some(f), Some(c)) = (metrics.observer_friction, metrics.compensation_friction) {
+        for (node, metrics) in &metrics {
+            let Some(metrics) = metrics else { continue };
+            if cli.node.len() > 1 {
+                println!("  node {node}:");
+            }
             println!(
-                "  friction estimate vs plant truth: RMSE {:.3} N·m ({:.1} % of RMS τ_f), {:.3} N·m within ±50 ms of reversals; applied compensation RMSE {:.3} N·m",
-                f.rmse_nm,
-                100.0 * f.normalised,
-                f.rmse_near_reversals_nm,
-                c.rmse_nm
+                "  after {SKIP_S} s: RMS velocity error {:.5} rad/s   RMS position error {:.6} rad   max |position error| {:.6} rad",
+                metrics.motion.rms_vel_error_rad_s,
+                metrics.motion.rms_pos_error_rad,
+                metrics.motion.max_abs_pos_error_rad
             );
+            if let (Some(f), Some(c)) = (metrics.observer_friction, metrics.compensation_friction) {
+                println!(
+                    "  friction estimate vs plant truth: RMSE {:.3} N·m ({:.1} % of RMS τ_f), {:.3} N·m within ±50 ms of reversals; applied compensation RMSE {:.3} N·m",
+                    f.rmse_nm,
+                    100.0 * f.normalised,
+                    f.rmse_near_reversals_nm,
+                    c.rmse_nm
+                );
+            }
         }
         println!("  {}", timing_line(&result));
     }

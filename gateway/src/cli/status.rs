@@ -2,7 +2,8 @@
 //! firmware version where the profile has one. Sends no torque.
 
 use anyhow::bail;
-use canjoint_gateway::experiment::ProtocolChoice;
+use canjoint_gateway::bus::Bus;
+use canjoint_gateway::experiment::{ProtocolChoice, RigOptions};
 use canjoint_gateway::session::{OdriveStatus, StatusReport, mit_status, mit_status_frames};
 use clap::Args;
 
@@ -27,17 +28,35 @@ pub fn run(cli: &Cli, args: &StatusArgs) -> anyhow::Result<()> {
     }
     let options = rig_options(cli)?;
     let mut bus = options.open_bus()?;
-    let deadline_s = bus.now_s() + args.timeout;
+    for &node in &cli.node {
+        let report = status_of(&options, bus.as_mut(), node, args.timeout)?;
+        if args.json {
+            println!("{}", serde_json::to_string(&report)?);
+        } else {
+            print_text(&report);
+        }
+    }
+    Ok(())
+}
+
+/// Ask one node and collect its report.
+fn status_of(
+    options: &RigOptions,
+    bus: &mut dyn Bus,
+    node: u8,
+    timeout_s: f64,
+) -> anyhow::Result<StatusReport> {
+    let deadline_s = bus.now_s() + timeout_s;
     let silent = || ExitError {
         code: 2,
         message: format!(
-            "node {} silent on {}: nothing heard within {} s",
-            cli.node, options.bus, args.timeout
+            "node {node} silent on {}: nothing heard within {timeout_s} s",
+            options.bus
         ),
     };
-    let report: StatusReport = match options.protocol {
+    Ok(match options.protocol {
         ProtocolChoice::Odrive(profile) => {
-            let mut status = OdriveStatus::new(profile, cli.node);
+            let mut status = OdriveStatus::new(profile, node);
             for frame in status.requests(bus.carries_remote_frames())? {
                 bus.send(&frame)?;
             }
@@ -54,26 +73,20 @@ pub fn run(cli: &Cli, args: &StatusArgs) -> anyhow::Result<()> {
         }
         ProtocolChoice::Mit => {
             let ranges = options.mit_ranges()?;
-            let [enter, zero, exit] = mit_status_frames(cli.node, &ranges)?;
+            let [enter, zero, exit] = mit_status_frames(node, &ranges)?;
             bus.send(&enter)?;
             bus.send(&zero)?;
             let mut report = None;
             while report.is_none() {
                 match bus.recv_until(deadline_s)? {
-                    Some(timed) => report = mit_status(&timed.frame, cli.node, &ranges),
+                    Some(timed) => report = mit_status(&timed.frame, node, &ranges),
                     None => break,
                 }
             }
             bus.send(&exit)?;
             report.ok_or_else(silent)?
         }
-    };
-    if args.json {
-        println!("{}", serde_json::to_string(&report)?);
-    } else {
-        print_text(&report);
-    }
-    Ok(())
+    })
 }
 
 fn print_text(r: &StatusReport) {

@@ -10,7 +10,7 @@ use serde_json::json;
 use super::Cli;
 use super::experiment::{
     ExperimentArgs, bench, ensure_friction_model, finish, on_control_thread, parameters_json,
-    print_run_json, timing_line, write_outputs,
+    per_node, print_run_json, timing_line, write_outputs,
 };
 
 /// Arguments of `step`.
@@ -64,7 +64,9 @@ pub fn run(cli: &Cli, args: &StepArgs) -> anyhow::Result<()> {
     };
     let runner = bench.clone();
     let result = on_control_thread(args.exp.rt, move || Ok(runner.run(&spec)?))?;
-    let metrics = step_metrics(&result.rows, args.velocity, k_mu_per_s);
+    let metrics = per_node(&bench, &result, |rows| {
+        step_metrics(rows, args.velocity, k_mu_per_s)
+    });
     let title = format!(
         "velocity step {} rad/s, compensation {}",
         args.velocity,
@@ -77,11 +79,11 @@ pub fn run(cli: &Cli, args: &StepArgs) -> anyhow::Result<()> {
         params["duration_s"] = json!(args.duration);
         params["ramp_s"] = json!(args.ramp);
         print_run_json("step", params, &metrics, &result);
-    } else if let Some(metrics) = metrics {
+    } else {
         let ms =
             |v: Option<f64>| v.map_or("not reached".to_owned(), |s| format!("{:.1} ms", s * 1e3));
         println!(
-            "step {} rad/s for {} s on {} ({}, node {}), compensation {}, K_μ {} 1/s",
+            "step {} rad/s for {} s on {} ({}, node {:?}), compensation {}, K_μ {} 1/s",
             args.velocity,
             args.duration,
             bench.options.bus,
@@ -90,24 +92,30 @@ pub fn run(cli: &Cli, args: &StepArgs) -> anyhow::Result<()> {
             args.exp.compensation.as_str(),
             k_mu_per_s
         );
-        let m = &metrics.motion;
-        println!(
-            "  rise time 10–90 %: {}   t90: {}   settling 2 %: {}   overshoot: {:.1} %",
-            ms(m.rise_time_s),
-            ms(m.t90_s),
-            ms(m.settling_time_s),
-            m.overshoot_pct
-        );
-        println!(
-            "  RMS velocity error: {:.5} rad/s (steady state {:.5})   RMS position error: {:.6} rad",
-            m.rms_vel_error_rad_s, m.steady_rms_vel_error_rad_s, m.rms_pos_error_rad
-        );
-        if let Some(f) = metrics.observer_friction {
+        for (node, metrics) in &metrics {
+            let Some(metrics) = metrics else { continue };
+            if cli.node.len() > 1 {
+                println!("  node {node}:");
+            }
+            let m = &metrics.motion;
             println!(
-                "  friction estimate vs plant truth: RMSE {:.3} N·m ({:.1} % of RMS τ_f)",
-                f.rmse_nm,
-                100.0 * f.normalised
+                "  rise time 10–90 %: {}   t90: {}   settling 2 %: {}   overshoot: {:.1} %",
+                ms(m.rise_time_s),
+                ms(m.t90_s),
+                ms(m.settling_time_s),
+                m.overshoot_pct
             );
+            println!(
+                "  RMS velocity error: {:.5} rad/s (steady state {:.5})   RMS position error: {:.6} rad",
+                m.rms_vel_error_rad_s, m.steady_rms_vel_error_rad_s, m.rms_pos_error_rad
+            );
+            if let Some(f) = metrics.observer_friction {
+                println!(
+                    "  friction estimate vs plant truth: RMSE {:.3} N·m ({:.1} % of RMS τ_f)",
+                    f.rmse_nm,
+                    100.0 * f.normalised
+                );
+            }
         }
         println!("  {}", timing_line(&result));
     }

@@ -6,7 +6,7 @@ use clap::Args;
 use serde_json::json;
 
 use super::Cli;
-use super::experiment::{ExperimentArgs, bench, on_control_thread, parameters_json};
+use super::experiment::{ExperimentArgs, bench, on_control_thread, one_node, parameters_json};
 
 /// Arguments of `tune`.
 #[derive(Debug, Clone, Args)]
@@ -26,6 +26,7 @@ pub struct TuneArgs {
 
 /// Run the ladder and report the choice.
 pub fn run(cli: &Cli, args: &TuneArgs) -> anyhow::Result<()> {
+    one_node(cli, "tune")?;
     if !args.velocity.is_finite() || args.velocity == 0.0 {
         bail!(
             "--velocity {}: must be a non-zero velocity in rad/s",

@@ -1,9 +1,10 @@
 //! The control loop: one dedicated thread, deadline-driven, the same code on every bus.
 //!
-//! [`run_session`] brings the drive up, runs cycles until the experiment says it is done or a
-//! fault happens, and always ends with the safe stop (zero torque, then IDLE / motor-mode exit).
-//! Each cycle waits for the drive's feedback (streamed, or polled at the cycle's deadline),
-//! hands it to the experiment's cycle function, and sends the torque it returns at once.
+//! [`run_session`] brings the drives up, runs cycles until the experiment says it is done or a
+//! fault happens, and always ends with the safe stop of every drive (zero torque, then IDLE /
+//! motor-mode exit). Each cycle waits until every joint's feedback of the cycle is in (streamed,
+//! or polled at the cycle's deadline), hands them to the experiment's cycle function, and sends
+//! the commands it returns at once. Several joints (node ids) share one bus.
 
 pub mod rt;
 pub mod timing;
@@ -43,13 +44,18 @@ impl Default for LoopConfig {
 }
 
 /// What a cycle function asks for.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum CycleCommand {
-    /// Send this command and go on.
-    Drive(DriveCommand),
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CycleStatus {
+    /// Send the commands written and go on.
+    Continue,
     /// The experiment is complete: stop safely.
     Done,
 }
+
+/// The experiment's per-cycle function: every joint's feedback (in session order), the bus
+/// (read-only, e.g. for the simulated plant's ground truth), and one command slot per joint.
+pub type CycleFn<'a> =
+    dyn FnMut(&[JointFeedback], &dyn Bus, &mut [DriveCommand]) -> Result<CycleStatus, Fault> + 'a;
 
 /// How a run ended.
 #[derive(Debug)]
@@ -62,36 +68,44 @@ pub struct LoopOutcome {
     pub elapsed_s: f64,
 }
 
-/// Bring the drive up, run cycles, stop safely. `cycle` gets each fresh feedback and the bus
-/// (read-only, e.g. for the simulated plant's ground truth).
+/// Bring every drive up, run cycles, stop every drive safely.
 pub fn run_session(
     bus: &mut dyn Bus,
-    session: &mut dyn DriveSession,
+    sessions: &mut [Box<dyn DriveSession>],
     config: &LoopConfig,
     interrupted: &AtomicBool,
-    cycle: &mut dyn FnMut(&JointFeedback, &dyn Bus) -> Result<CycleCommand, Fault>,
+    cycle: &mut CycleFn<'_>,
 ) -> LoopOutcome {
     let period_s = 1.0 / config.rate_hz;
     let mut timing = TimingRecorder::new(config.rate_hz, 1 << 14);
     let start_s = bus.now_s();
-    let fault = startup(bus, session).err().or_else(|| {
-        run_cycles(
-            bus,
-            session,
-            config,
-            period_s,
-            interrupted,
-            &mut timing,
-            cycle,
-        )
-        .err()
-    });
+    let fault = sessions
+        .iter_mut()
+        .find_map(|session| startup(bus, session.as_mut()).err())
+        .or_else(|| {
+            run_cycles(
+                bus,
+                sessions,
+                config,
+                period_s,
+                interrupted,
+                &mut timing,
+                cycle,
+            )
+            .err()
+        });
     if let Some(f) = &fault {
         tracing::error!("stopping: {f}");
     }
-    let stop_error = safe_stop(bus, session).err();
-    if let Some(e) = &stop_error {
-        tracing::error!("safe stop could not be sent completely: {e}");
+    let mut stop_error = None;
+    for session in sessions.iter() {
+        if let Err(e) = safe_stop(bus, session.as_ref()) {
+            tracing::error!(
+                "safe stop of node {} could not be sent completely: {e}",
+                session.node_id()
+            );
+            stop_error.get_or_insert(e);
+        }
     }
     let elapsed_s = bus.now_s() - start_s;
     let clock = match bus.clock() {
@@ -108,14 +122,18 @@ pub fn run_session(
 
 fn run_cycles(
     bus: &mut dyn Bus,
-    session: &mut dyn DriveSession,
+    sessions: &mut [Box<dyn DriveSession>],
     config: &LoopConfig,
     period_s: f64,
     interrupted: &AtomicBool,
     timing: &mut TimingRecorder,
-    cycle: &mut dyn FnMut(&JointFeedback, &dyn Bus) -> Result<CycleCommand, Fault>,
+    cycle: &mut CycleFn<'_>,
 ) -> Result<(), Fault> {
+    let polling = sessions.iter().any(|s| s.needs_polling());
     let mut poll = Vec::new();
+    let mut pending: Vec<Option<JointFeedback>> = vec![None; sessions.len()];
+    let mut feedback = vec![JointFeedback::default(); sessions.len()];
+    let mut commands = vec![DriveCommand::ZERO_TORQUE; sessions.len()];
     let mut next_cycle_s = bus.now_s();
     let mut missed_in_row = 0u32;
     let mut polled_for = f64::NEG_INFINITY;
@@ -124,53 +142,69 @@ fn run_cycles(
         if interrupted.load(Ordering::Relaxed) {
             return Err(Fault::Interrupted);
         }
-        if session.needs_polling() && polled_for < next_cycle_s {
+        if polling && polled_for < next_cycle_s {
             // Wait for the deadline, taking whatever arrives meanwhile, then request feedback.
             while let Some(frame) = bus.recv_until(next_cycle_s)? {
                 timing.frame_on_bus(frame.frame.dlc());
-                session.on_frame(&frame)?;
+                for session in sessions.iter_mut() {
+                    session.on_frame(&frame)?;
+                }
             }
             poll.clear();
-            session.poll_frames(&mut poll);
+            sessions.iter().for_each(|s| s.poll_frames(&mut poll));
             send_all(bus, &poll, timing)?;
             polled_for = next_cycle_s;
+            pending.iter_mut().for_each(|p| *p = None);
         }
         let late_s = next_cycle_s + 0.5 * period_s;
         match bus.recv_until(late_s)? {
             Some(frame) => {
                 timing.frame_on_bus(frame.frame.dlc());
-                let Some(feedback) = session.on_frame(&frame)? else {
-                    continue;
-                };
-                let early_late_s = feedback.t_s - next_cycle_s;
-                if early_late_s < -0.5 * period_s {
-                    continue; // the drive streams faster than the loop: keep the cycle's rate
-                }
-                check_finite(&feedback)?;
-                match cycle(&feedback, &*bus)? {
-                    CycleCommand::Done => return Ok(()),
-                    CycleCommand::Drive(command) => {
-                        if !command.is_finite() {
-                            return Err(Fault::NonFinite {
-                                what: "drive command",
-                                value: f64::NAN,
-                            });
+                for (session, slot) in sessions.iter_mut().zip(pending.iter_mut()) {
+                    if let Some(fresh) = session.on_frame(&frame)? {
+                        // A feedback more than half a period early belongs to a drive that
+                        // streams faster than the loop: keep the loop's rate.
+                        if fresh.t_s - next_cycle_s >= -0.5 * period_s {
+                            check_finite(&fresh)?;
+                            *slot = Some(fresh);
                         }
-                        let frame = session.command_frame(&command)?;
-                        bus.send(&frame)?;
-                        timing.frame_on_bus(frame.dlc());
-                        timing.command_sent(feedback.t_s, bus.now_s());
                     }
                 }
+                if pending.iter().any(Option::is_none) {
+                    continue;
+                }
+                for (out, slot) in feedback.iter_mut().zip(pending.iter_mut()) {
+                    *out = slot.take().expect("all slots are filled");
+                }
+                let last_s = feedback
+                    .iter()
+                    .map(|f| f.t_s)
+                    .fold(f64::NEG_INFINITY, f64::max);
+                let early_late_s = last_s - next_cycle_s;
+                if cycle(&feedback, &*bus, &mut commands)? == CycleStatus::Done {
+                    return Ok(());
+                }
+                for (session, command) in sessions.iter_mut().zip(&commands) {
+                    if !command.is_finite() {
+                        return Err(Fault::NonFinite {
+                            what: "drive command",
+                            value: f64::NAN,
+                        });
+                    }
+                    let frame = session.command_frame(command)?;
+                    bus.send(&frame)?;
+                    timing.frame_on_bus(frame.dlc());
+                }
+                timing.command_sent(last_s, bus.now_s());
                 missed_in_row = 0;
-                // The drive's feedback paces the loop: the next cycle is due one period on, at
+                // The drives' feedback paces the loop: the next cycle is due one period on, at
                 // the stream's phase. The first feedback sets that phase; later ones only nudge
                 // it, so that a late delivery (scheduling delay, a stalled batch) does not drag
                 // the schedule behind the stream and make the next on-time feedback look early.
                 let gain = if locked { PHASE_GAIN } else { 1.0 };
                 locked = true;
                 next_cycle_s += period_s + gain * early_late_s;
-                if session.needs_polling() {
+                if polling {
                     next_cycle_s = polled_for + period_s;
                 }
             }
@@ -179,16 +213,26 @@ fn run_cycles(
                 missed_in_row += 1;
                 next_cycle_s += period_s;
                 if missed_in_row > config.max_missed_cycles {
+                    let silent = sessions
+                        .iter()
+                        .zip(&pending)
+                        .find(|(_, p)| p.is_none())
+                        .map_or(sessions[0].node_id(), |(s, _)| s.node_id());
                     return Err(Fault::NodeSilent {
-                        node_id: session.node_id(),
+                        node_id: silent,
                         what: "feedback",
                         silent_for_ms: f64::from(missed_in_row) * period_s * 1e3,
                         limit_ms: f64::from(config.max_missed_cycles) * period_s * 1e3,
                     });
                 }
+                // Feedback of one cycle is never mixed with another's.
+                pending.iter_mut().for_each(|p| *p = None);
             }
         }
-        session.check(bus.now_s())?;
+        let now_s = bus.now_s();
+        for session in sessions.iter() {
+            session.check(now_s)?;
+        }
     }
 }
 

@@ -49,7 +49,12 @@ impl Bench {
         self.options.bus == BusSpec::Sim
     }
 
-    /// Open a fresh rig and run `spec` on it.
+    /// The node id of the first (or only) joint.
+    pub fn first_node(&self) -> u8 {
+        self.options.node_ids[0]
+    }
+
+    /// Open a fresh rig and run `spec` on it, on every joint of `--node`.
     pub fn run(&self, spec: &RunSpec) -> Result<RunResult, RigError> {
         let mut options = self.options.clone();
         options.config.sim.plant.joint.payload_kg = spec.payload_kg;
@@ -76,7 +81,11 @@ impl Bench {
             period_s: 1.0 / config.control.rate_hz,
             friction_model: config.friction_model,
         };
-        let joint = JointLoop::new(joint_config, spec.trajectory.clone(), spec.duration_s)
+        let joints = rig
+            .sessions
+            .iter()
+            .map(|_| JointLoop::new(joint_config, spec.trajectory.clone(), spec.duration_s))
+            .collect::<Result<Vec<_>, _>>()
             .map_err(|e| RigError::Invalid(e.to_string()))?;
         let loop_config = LoopConfig {
             rate_hz: config.control.rate_hz,
@@ -86,7 +95,7 @@ impl Bench {
         let mut progress = Progress::new(spec.label.clone(), spec.duration_s, self.show_progress);
         Ok(run_trajectory(
             &mut rig,
-            joint,
+            joints,
             &loop_config,
             &self.interrupted,
             &mut progress,

@@ -202,6 +202,7 @@ impl JointLoop {
             },
         };
         let row = CycleRow {
+            node: 0,
             t_s: t_rel_s,
             q_ref_rad: reference.q_rad[0] - q0_rad,
             qd_ref_rad_s: reference.qd_rad_s[0],

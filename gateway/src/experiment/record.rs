@@ -9,6 +9,8 @@ use serde::Serialize;
 /// (ground truth off the embedded sim, measured current in MIT mode).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct CycleRow {
+    /// Node (motor) id of the joint.
+    pub node: u8,
     /// Time since the trajectory started, s.
     pub t_s: f64,
     /// Desired position relative to the start, rad.
@@ -62,6 +64,7 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("r.csv");
         let row = CycleRow {
+            node: 1,
             t_s: 0.001,
             q_ref_rad: 0.0,
             qd_ref_rad_s: 0.1,
@@ -83,7 +86,7 @@ mod tests {
         let mut lines = text.lines();
         assert_eq!(
             lines.next().unwrap(),
-            "t_s,q_ref_rad,qd_ref_rad_s,q_rad,qd_rad_s,iq_measured_a,tau_m_nm,tau_cmd_nm,current_cmd_a,saturated,friction_est_nm,friction_comp_nm,friction_model_nm,friction_true_nm,qd_true_rad_s"
+            "node,t_s,q_ref_rad,qd_ref_rad_s,q_rad,qd_rad_s,iq_measured_a,tau_m_nm,tau_cmd_nm,current_cmd_a,saturated,friction_est_nm,friction_comp_nm,friction_model_nm,friction_true_nm,qd_true_rad_s"
         );
         assert_eq!(lines.count(), 2);
         std::fs::remove_dir_all(&dir).unwrap();

@@ -76,8 +76,8 @@ pub struct RigOptions {
     pub bus: BusSpec,
     /// `--protocol`.
     pub protocol: ProtocolChoice,
-    /// `--node`.
-    pub node_id: u8,
+    /// `--node`: one or several joints on the bus.
+    pub node_ids: Vec<u8>,
     /// The configuration file's contents (or the defaults).
     pub config: GatewayConfig,
     /// Faults for the embedded sim (`--fault`).
@@ -92,8 +92,8 @@ pub struct RigOptions {
 pub struct Rig {
     /// The bus (wrapped in the candump recorder when asked).
     pub bus: Box<dyn Bus>,
-    /// The drive session.
-    pub session: Box<dyn DriveSession>,
+    /// One drive session per node, in `--node` order.
+    pub sessions: Vec<Box<dyn DriveSession>>,
 }
 
 /// ODrive POSITION-mode gains equivalent to the gateway's PD at the same bandwidth, in the
@@ -120,7 +120,7 @@ impl RigOptions {
                 ProtocolChoice::Odrive(p) => SimDriver::Odrive(p),
                 ProtocolChoice::Mit => SimDriver::Mit,
             },
-            node_ids: vec![self.node_id],
+            node_ids: self.node_ids.clone(),
             plant: self.config.sim.plant.clone(),
             node: self.config.sim.node.clone(),
             seed: self.config.sim.seed,
@@ -180,8 +180,22 @@ impl RigOptions {
                 })?,
             );
         }
+        let sessions = self
+            .node_ids
+            .iter()
+            .map(|&node_id| self.session(node_id, bus.as_ref(), drive_closes_loop))
+            .collect::<Result<_, _>>()?;
+        Ok(Rig { bus, sessions })
+    }
+
+    fn session(
+        &self,
+        node_id: u8,
+        bus: &dyn Bus,
+        drive_closes_loop: bool,
+    ) -> Result<Box<dyn DriveSession>, RigError> {
         let c = &self.config;
-        let session: Box<dyn DriveSession> = match self.protocol {
+        Ok(match self.protocol {
             ProtocolChoice::Odrive(profile) => {
                 let feedback = match (c.drive.poll_feedback, bus.carries_remote_frames(), profile) {
                     (false, _, _) => FeedbackMode::Cyclic,
@@ -196,7 +210,7 @@ impl RigOptions {
                 };
                 let config = OdriveSessionConfig {
                     profile,
-                    node_id: self.node_id,
+                    node_id,
                     units: c.drive.units,
                     current_limit_a: c.drive.current_limit_a,
                     vel_limit_rad_s: c.drive.vel_limit_rad_s,
@@ -214,7 +228,7 @@ impl RigOptions {
                 let gains = Gains::critically_damped(c.control.bandwidth_hz);
                 let inertia = c.model.total_inertia_kg_m2();
                 let config = MitSessionConfig {
-                    motor_id: self.node_id,
+                    motor_id: node_id,
                     ranges: self.mit_ranges()?,
                     position_gains: (
                         (inertia * gains.kp_per_s2) as f32,
@@ -228,8 +242,7 @@ impl RigOptions {
                         .map_err(|e| RigError::Invalid(format!("--node: {e}")))?,
                 )
             }
-        };
-        Ok(Rig { bus, session })
+        })
     }
 }
 

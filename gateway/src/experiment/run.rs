@@ -4,8 +4,8 @@
 use std::sync::atomic::AtomicBool;
 
 use crate::bus::Bus;
-use crate::control::{CycleCommand, LoopConfig, TimingReport, run_session};
-use crate::session::{Fault, JointFeedback};
+use crate::control::{CycleStatus, LoopConfig, TimingReport, run_session};
+use crate::session::{DriveCommand, Fault, JointFeedback};
 
 use super::joint_loop::JointLoop;
 use super::progress::Progress;
@@ -15,7 +15,7 @@ use super::rig::Rig;
 /// The outcome of one run.
 #[derive(Debug)]
 pub struct RunResult {
-    /// One row per control cycle.
+    /// One row per control cycle and joint.
     pub rows: Vec<CycleRow>,
     /// Loop timing.
     pub timing: TimingReport,
@@ -23,36 +23,53 @@ pub struct RunResult {
     pub fault: Option<Fault>,
 }
 
-/// Run `joint` on `rig` until its trajectory ends or a fault stops it (always with the safe stop).
+/// Run one joint loop per session of `rig` (same order) until the trajectories end or a fault
+/// stops them (always with the safe stop). Rows of all joints, each with its node id.
 pub fn run_trajectory(
     rig: &mut Rig,
-    mut joint: JointLoop,
+    mut joints: Vec<JointLoop>,
     loop_config: &LoopConfig,
     interrupted: &AtomicBool,
     progress: &mut Progress,
 ) -> RunResult {
-    let node_id = rig.session.node_id();
-    let mut rows = Vec::with_capacity((joint.duration_s() * loop_config.rate_hz) as usize + 16);
-    let mut cycle = |feedback: &JointFeedback, bus: &dyn Bus| {
-        if joint.is_done(feedback.t_s) {
-            return Ok(CycleCommand::Done);
+    let nodes: Vec<u8> = rig.sessions.iter().map(|s| s.node_id()).collect();
+    let duration_s = joints.iter().map(JointLoop::duration_s).fold(0.0, f64::max);
+    let mut rows =
+        Vec::with_capacity(nodes.len() * ((duration_s * loop_config.rate_hz) as usize + 16));
+    let mut cycle = |feedback: &[JointFeedback], bus: &dyn Bus, commands: &mut [DriveCommand]| {
+        if joints
+            .iter()
+            .zip(feedback)
+            .all(|(joint, f)| joint.is_done(f.t_s))
+        {
+            return Ok(CycleStatus::Done);
         }
-        let (command, mut row) = joint
-            .cycle(feedback, bus.link_encoder(node_id))
-            .map_err(|e| Fault::Control {
-                reason: e.to_string(),
-            })?;
-        if let Some(truth) = bus.truth(node_id) {
-            row.friction_true_nm = truth.tau_f_total_nm;
-            row.qd_true_rad_s = truth.qd_rad_s;
+        for (((joint, f), command), &node) in joints
+            .iter_mut()
+            .zip(feedback)
+            .zip(commands.iter_mut())
+            .zip(&nodes)
+        {
+            let (next, mut row) =
+                joint
+                    .cycle(f, bus.link_encoder(node))
+                    .map_err(|e| Fault::Control {
+                        reason: format!("node {node}: {e}"),
+                    })?;
+            row.node = node;
+            if let Some(truth) = bus.truth(node) {
+                row.friction_true_nm = truth.tau_f_total_nm;
+                row.qd_true_rad_s = truth.qd_rad_s;
+            }
+            progress.update(row.t_s);
+            rows.push(row);
+            *command = next;
         }
-        progress.update(row.t_s);
-        rows.push(row);
-        Ok(CycleCommand::Drive(command))
+        Ok(CycleStatus::Continue)
     };
     let outcome = run_session(
         rig.bus.as_mut(),
-        rig.session.as_mut(),
+        &mut rig.sessions,
         loop_config,
         interrupted,
         &mut cycle,
@@ -65,5 +82,16 @@ pub fn run_trajectory(
         rows,
         timing: outcome.timing,
         fault: outcome.fault,
+    }
+}
+
+impl RunResult {
+    /// The rows of one node.
+    pub fn rows_of(&self, node: u8) -> Vec<CycleRow> {
+        self.rows
+            .iter()
+            .filter(|r| r.node == node)
+            .copied()
+            .collect()
     }
 }
