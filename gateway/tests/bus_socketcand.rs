@@ -322,9 +322,11 @@ fn an_unreachable_server_gives_a_connect_error_naming_it() {
         .unwrap()
         .port();
     let url = format!("socketcand://127.0.0.1:{port}/vcan0");
-    let err = bus::open(&url.parse::<BusSpec>().unwrap())
-        .err()
-        .expect("connected to a closed port");
+    let err = bus::open(&url.parse::<BusSpec>().unwrap(), || {
+        panic!("a socketcand bus needs no simulated joint")
+    })
+    .err()
+    .expect("connected to a closed port");
     let message = err.to_string();
     assert!(message.contains(&url), "{message}");
     assert!(

@@ -116,20 +116,18 @@ pub trait Bus: Send {
     }
 }
 
-/// Opens the wall-clock transport that `spec` names (SocketCAN or socketcand). The embedded
-/// simulated joint needs its setup and is built with [`SimBus`] instead.
-pub fn open(spec: &BusSpec) -> Result<Box<dyn Bus>, BusError> {
-    match spec {
-        BusSpec::Sim => Err(BusError::Invalid(
-            "`--bus sim` is the in-process simulated joint, built with SimBus".into(),
-        )),
-        BusSpec::SocketCan { interface } => Ok(Box::new(SocketCanBus::open(interface)?)),
+/// Open the bus `spec` names; `sim` builds the embedded simulated joint's setup when the spec
+/// is `sim` (and is not called otherwise).
+pub fn open(spec: &BusSpec, sim: impl FnOnce() -> SimSetup) -> Result<Box<dyn Bus>, BusError> {
+    Ok(match spec {
+        BusSpec::Sim => Box::new(SimBus::new(&sim())?),
+        BusSpec::SocketCan { interface } => Box::new(SocketCanBus::open(interface)?),
         BusSpec::Socketcand {
             host,
             port,
             channel,
-        } => Ok(Box::new(SocketcandBus::connect(host, *port, channel)?)),
-    }
+        } => Box::new(SocketcandBus::connect(host, *port, channel)?),
+    })
 }
 
 impl<B: Bus + ?Sized> Bus for Box<B> {

@@ -10,9 +10,7 @@ use canjoint_protocol::mit::MitRanges;
 use canjoint_protocol::odrive::Profile;
 use canjoint_sim::faults::FaultSpec;
 
-use crate::bus::{
-    Bus, BusError, BusSpec, RecordingBus, SimBus, SimDriver, SimSetup, SocketCanBus, SocketcandBus,
-};
+use crate::bus::{self, Bus, BusError, BusSpec, RecordingBus, SimDriver, SimSetup};
 use crate::config::GatewayConfig;
 use crate::controller::Gains;
 use crate::session::{
@@ -136,15 +134,7 @@ impl RigOptions {
                 self.bus
             )));
         }
-        Ok(match &self.bus {
-            BusSpec::Sim => Box::new(SimBus::new(&self.sim_setup())?),
-            BusSpec::SocketCan { interface } => Box::new(SocketCanBus::open(interface)?),
-            BusSpec::Socketcand {
-                host,
-                port,
-                channel,
-            } => Box::new(SocketcandBus::connect(host, *port, channel)?),
-        })
+        Ok(bus::open(&self.bus, || self.sim_setup())?)
     }
 
     /// The MIT ranges from `[mit]`.
