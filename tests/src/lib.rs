@@ -3,6 +3,27 @@
 //! Helpers: [`binary`] builds a workspace binary once per test process and returns its path
 //! (a test of this crate cannot use `CARGO_BIN_EXE_` of other packages), and [`Child`] kills
 //! the process it started, by PID, when dropped.
+//!
+//! For the multi-process runs of the real `gateway` against the real `sim-node`:
+//! [`process`] (bounded waits, signals, exclusive wall-clock slot, scratch directories),
+//! [`sim_node`] (a sim-node on a transport: socketcand on 127.0.0.1 or SocketCAN),
+//! [`gateway`] (one gateway run and its JSON, exit code and stderr), [`records`] (the
+//! `--candump` and `--record` files read back and checked) and [`scenarios`] (the checks
+//! themselves, shared by the socketcand tests and the `vcan_tests` variants).
+//!
+//! ```
+//! use canjoint_system_tests::records::parse_candump;
+//!
+//! let log = "(0.001000) vcan0 00E#0000803F\n";
+//! let frames = parse_candump(log).unwrap();
+//! assert_eq!((frames.len(), frames[0].frame.id().raw()), (1, 0x00E));
+//! ```
+
+pub mod gateway;
+pub mod process;
+pub mod records;
+pub mod scenarios;
+pub mod sim_node;
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -34,6 +55,35 @@ pub fn binary(package: &str, bin: &str) -> PathBuf {
     assert!(path.exists(), "{} not found after building", path.display());
     built.push((bin.to_owned(), path.clone()));
     path
+}
+
+/// Builds (or finds) the `gateway` and `sim-node` binaries. Call it before starting a
+/// sim-node whose faults are timed from its start, so that no build runs on that clock.
+pub fn build_binaries() {
+    binary("canjoint-gateway", "gateway");
+    binary("canjoint-sim", "sim-node");
+}
+
+/// The drive protocol, as both binaries spell it on their command line (`--protocol`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Protocol {
+    /// ODrive CANSimple, firmware 0.6.
+    Odrive,
+    /// ODrive CANSimple, firmware 0.5.
+    OdriveV3,
+    /// MIT mode.
+    Mit,
+}
+
+impl Protocol {
+    /// The `--protocol` value.
+    pub fn cli_name(self) -> &'static str {
+        match self {
+            Protocol::Odrive => "odrive",
+            Protocol::OdriveV3 => "odrive-v3",
+            Protocol::Mit => "mit",
+        }
+    }
 }
 
 /// A child process that is killed (by its PID) and reaped when dropped.

@@ -1,0 +1,194 @@
+//! One run of the real `gateway` binary: its command line, its exit code, its JSON report and
+//! its stderr, with every wait bounded.
+
+use std::ffi::OsString;
+use std::fs::File;
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+use crate::process::{Scratch, exit_code, interrupt, wait_bounded};
+use crate::{Child, Protocol, binary};
+
+/// Exit code of a run stopped by a fault (lost node, drive error).
+pub const EXIT_FAULT: i32 = 2;
+/// Exit code of a run stopped by a bus error (e.g. the socketcand server went away).
+pub const EXIT_BUS: i32 = 3;
+/// Exit code of a run stopped by Ctrl-C.
+pub const EXIT_INTERRUPTED: i32 = 130;
+
+/// Consecutive cycles without feedback before the gateway calls the node silent, in these
+/// tests. The gateway's default (20, i.e. 20 ms at 1 kHz) is right for a real joint, but a
+/// loaded 2-core CI machine delays the sim-node's or the gateway's threads by up to ≈ 20 ms
+/// (measured while other builds ran), which would stop healthy runs now and then.
+pub const TEST_MAX_MISSED_CYCLES: u32 = 100;
+
+/// A gateway command line against one bus; `--candump` and `--record` go to the scratch
+/// directory, stdout and stderr to files there (never a pipe that could fill up).
+#[derive(Debug)]
+pub struct Gateway {
+    args: Vec<OsString>,
+    candump: PathBuf,
+    record: PathBuf,
+    stdout: PathBuf,
+    stderr: PathBuf,
+}
+
+impl Gateway {
+    /// `gateway --config … --bus BUS --protocol P --node N` followed by `experiment`, e.g.
+    /// `["step", "--velocity", "0.5", "--duration", "2"]`; `--json`, `--candump` and
+    /// `--record` are added. Files are named after `label` in `scratch`.
+    pub fn new(
+        bus: &str,
+        protocol: Protocol,
+        node: u8,
+        experiment: &[&str],
+        scratch: &Scratch,
+        label: &str,
+    ) -> Self {
+        let config = scratch.path(&format!("{label}-gateway.toml"));
+        std::fs::write(
+            &config,
+            format!("[control]\nmax_missed_cycles = {TEST_MAX_MISSED_CYCLES}\n"),
+        )
+        .expect("gateway config");
+        let candump = scratch.path(&format!("{label}.log"));
+        let record = scratch.path(&format!("{label}.csv"));
+        let mut args: Vec<OsString> = vec!["--config".into(), config.into()];
+        for arg in [
+            "--bus",
+            bus,
+            "--protocol",
+            protocol.cli_name(),
+            "--node",
+            &node.to_string(),
+        ] {
+            args.push(arg.into());
+        }
+        args.extend(experiment.iter().map(OsString::from));
+        args.extend(["--json".into(), "--candump".into(), candump.clone().into()]);
+        args.extend(["--record".into(), record.clone().into()]);
+        Gateway {
+            args,
+            candump,
+            record,
+            stdout: scratch.path(&format!("{label}.stdout")),
+            stderr: scratch.path(&format!("{label}.stderr")),
+        }
+    }
+
+    /// Starts the run.
+    pub fn spawn(self) -> Running {
+        let child = Child(
+            Command::new(binary("canjoint-gateway", "gateway"))
+                .args(&self.args)
+                .env("RUST_LOG", "warn")
+                .stdin(Stdio::null())
+                .stdout(File::create(&self.stdout).expect("stdout file"))
+                .stderr(File::create(&self.stderr).expect("stderr file"))
+                .spawn()
+                .expect("start gateway"),
+        );
+        Running {
+            child,
+            started: Instant::now(),
+            gateway: self,
+        }
+    }
+
+    /// Runs to the end, at most `limit`.
+    pub fn run(self, limit: Duration) -> Finished {
+        self.spawn().wait(limit)
+    }
+}
+
+/// A gateway run in progress.
+#[derive(Debug)]
+pub struct Running {
+    child: Child,
+    started: Instant,
+    gateway: Gateway,
+}
+
+impl Running {
+    /// Sends SIGINT, as Ctrl-C does.
+    pub fn interrupt(&self) {
+        interrupt(&self.child);
+    }
+
+    /// Waits for the end, at most `limit`.
+    pub fn wait(mut self, limit: Duration) -> Finished {
+        let (status, waited) = wait_bounded(&mut self.child, limit, "gateway");
+        let read = |path: &PathBuf| std::fs::read_to_string(path).unwrap_or_default();
+        Finished {
+            code: exit_code(status),
+            stdout: read(&self.gateway.stdout),
+            stderr: read(&self.gateway.stderr),
+            waited,
+            run_time: self.started.elapsed(),
+            candump: self.gateway.candump.clone(),
+            record: self.gateway.record.clone(),
+        }
+    }
+}
+
+/// A finished gateway run.
+#[derive(Debug)]
+pub struct Finished {
+    /// Exit code (128 + signal if killed).
+    pub code: i32,
+    /// Everything printed on stdout (the JSON report).
+    pub stdout: String,
+    /// Everything printed on stderr.
+    pub stderr: String,
+    /// How long [`Running::wait`] waited.
+    pub waited: Duration,
+    /// From spawn to exit.
+    pub run_time: Duration,
+    /// The `--candump` file.
+    pub candump: PathBuf,
+    /// The `--record` CSV file.
+    pub record: PathBuf,
+}
+
+impl Finished {
+    /// The JSON report (panics with the run's output when there is none).
+    pub fn json(&self) -> Value {
+        serde_json::from_str(&self.stdout).unwrap_or_else(|e| {
+            panic!(
+                "gateway JSON ({e}), exit {}; stdout {:?}; stderr {:?}",
+                self.code, self.stdout, self.stderr
+            )
+        })
+    }
+
+    /// `metrics.KEY` as a number.
+    pub fn metric(&self, key: &str) -> f64 {
+        self.json()["metrics"][key]
+            .as_f64()
+            .unwrap_or_else(|| panic!("metrics.{key} missing in {}", self.stdout))
+    }
+
+    /// `timing.KEY` as a number (e.g. `cycles`, `missed_deadlines`).
+    pub fn timing(&self, key: &str) -> f64 {
+        self.json()["timing"][key]
+            .as_f64()
+            .unwrap_or_else(|| panic!("timing.{key} missing in {}", self.stdout))
+    }
+
+    /// The last line on stderr: the gateway's one-line reason on failure.
+    pub fn reason(&self) -> &str {
+        self.stderr.lines().last().unwrap_or("")
+    }
+
+    /// Panics with the run's output unless the exit code is `code`.
+    pub fn assert_exit(&self, code: i32) {
+        assert_eq!(
+            self.code, code,
+            "exit code; stderr: {}\nstdout: {}",
+            self.stderr, self.stdout
+        );
+    }
+}

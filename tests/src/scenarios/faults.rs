@@ -1,0 +1,219 @@
+//! Fault runs of an ODrive (fw 0.6) session over a bus: the sim-node killed mid-run, dropped
+//! frames, a heartbeat carrying a drive error, a node that falls silent, Ctrl-C. Each checks
+//! how fast the gateway stops, what it says, its exit code, the safe stop in the candump log
+//! and that its records are complete.
+//!
+//! Bounds (the loop runs at 1 kHz; a cycle is 1 ms):
+//! - killed sim-node: the gateway exits within [`STOP_WITHIN`] of the kill. Over socketcand
+//!   the closed connection ends the run at once (≈ 10 ms measured); over SocketCAN the node
+//!   goes silent and the silence limit applies.
+//! - error heartbeat: no non-zero torque command follows it in the log, i.e. the stop comes in
+//!   the cycle that receives it (N = 1), and the IDLE request follows within
+//!   [`REACTION_WALL_S`] of its receive time (≈ 50 µs on an idle machine).
+//! - silent node: the stop follows the last feedback after the silence limit,
+//!   `TEST_MAX_MISSED_CYCLES` cycles (N = 100, 100 ms), and within [`REACTION_WALL_S`] more.
+//! - Ctrl-C: exit 130 within [`STOP_WITHIN`] of SIGINT, with zero torque and IDLE logged.
+//!
+//! [`REACTION_WALL_S`] is wide because a loaded 2-core machine delays a thread's wake-up by
+//! tens of ms (up to 21 ms measured while other builds ran); cycle counts are exact.
+
+use std::time::Duration;
+
+use crate::gateway::{
+    EXIT_BUS, EXIT_FAULT, EXIT_INTERRUPTED, Finished, Gateway, Running, TEST_MAX_MISSED_CYCLES,
+};
+use crate::process::{Scratch, exclusive};
+use crate::sim_node::{SimNode, Transport};
+use crate::{Protocol, build_binaries};
+
+use super::session_log::{Step, assert_safe_stop};
+use super::{NODE, RATE_HZ, Records, assert_records_complete, run_limit};
+
+/// The protocol of the fault runs.
+const PROTOCOL: Protocol = Protocol::Odrive;
+/// Nominal length of a fault run, s (faults come earlier).
+const DURATION_S: f64 = 3.0;
+/// How long a run streams before the test kills or interrupts something.
+const STREAM_BEFORE_FAULT: Duration = Duration::from_millis(1200);
+/// Fewest CSV rows once it has streamed for [`STREAM_BEFORE_FAULT`] (start-up takes ≈ 0.2 s).
+const MIN_ROWS_BEFORE_FAULT: usize = 300;
+/// Bound on the gateway's exit after a kill or SIGINT.
+pub const STOP_WITHIN: Duration = Duration::from_secs(1);
+/// Bound on the wall time from the cause (error heartbeat, end of the silence limit) to the
+/// logged safe stop, s.
+pub const REACTION_WALL_S: f64 = 0.1;
+
+fn step_args() -> Vec<String> {
+    ["step", "--velocity", "0.1", "--duration"]
+        .iter()
+        .map(|s| s.to_string())
+        .chain([DURATION_S.to_string()])
+        .collect()
+}
+
+fn gateway(node: &SimNode, scratch: &Scratch, label: &str) -> Gateway {
+    let args = step_args();
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    Gateway::new(node.bus(), PROTOCOL, NODE, &args, scratch, label)
+}
+
+fn run_with_fault(transport: &Transport, fault: &str, label: &str) -> (Finished, Scratch) {
+    build_binaries();
+    let scratch = Scratch::new(label);
+    let node = SimNode::start(transport, PROTOCOL, NODE, &[fault], &scratch);
+    let run = gateway(&node, &scratch, label).run(run_limit(DURATION_S));
+    (run, scratch)
+}
+
+fn assert_reason(run: &Finished, words: &[&str]) {
+    let reason = run.reason();
+    assert!(
+        reason.starts_with("gateway: ") && words.iter().all(|w| reason.contains(w)),
+        "the last stderr line should name {words:?}: {reason:?}"
+    );
+}
+
+/// Lets the run stream for [`STREAM_BEFORE_FAULT`], does `act` and waits for the end.
+fn streamed_then(running: Running, act: impl FnOnce(&Running)) -> Finished {
+    std::thread::sleep(STREAM_BEFORE_FAULT);
+    act(&running);
+    running.wait(STOP_WITHIN + Duration::from_secs(5))
+}
+
+fn assert_streamed_before(records: &Records) {
+    assert!(
+        records.csv.rows.len() >= MIN_ROWS_BEFORE_FAULT,
+        "only {} CSV rows before the fault",
+        records.csv.rows.len()
+    );
+}
+
+/// The sim-node is killed (SIGKILL by PID) mid-run.
+pub fn node_killed(transport: &Transport) {
+    let _slot = exclusive();
+    build_binaries();
+    let scratch = Scratch::new("killed");
+    let mut node = SimNode::start(transport, PROTOCOL, NODE, &[], &scratch);
+    let running = gateway(&node, &scratch, "killed").spawn();
+    let run = streamed_then(running, |_| node.kill());
+    assert!(
+        run.waited < STOP_WITHIN,
+        "the gateway took {:?} to stop after the kill",
+        run.waited
+    );
+    let records = assert_records_complete(&run, PROTOCOL);
+    assert_streamed_before(&records);
+    match transport {
+        Transport::Socketcand => {
+            run.assert_exit(EXIT_BUS);
+            // A FIN reads as "closed the connection", an RST (the server died with our
+            // commands unread) as "Connection reset by peer".
+            let reason = run.reason();
+            assert!(
+                reason.contains("socketcand://")
+                    && (reason.contains("closed the connection") || reason.contains("reset")),
+                "the last stderr line should name the lost socketcand server: {reason:?}"
+            );
+        }
+        Transport::SocketCan(_) => {
+            run.assert_exit(EXIT_FAULT);
+            assert_reason(&run, &[&format!("node {NODE}"), "silent"]);
+            assert_safe_stop(&records.events);
+        }
+    }
+}
+
+/// The sim-node drops 5 % of the frames both ways: the run completes, or stops safely.
+pub fn frames_dropped(transport: &Transport) {
+    let _slot = exclusive();
+    let (run, _scratch) = run_with_fault(transport, "drop=0.05", "dropped");
+    let records = assert_records_complete(&run, PROTOCOL);
+    assert_safe_stop(&records.events);
+    match run.code {
+        0 => {
+            assert!(
+                run.timing("missed_deadlines") > 0.0,
+                "5 % drops must cost some cycles"
+            );
+            assert!(
+                run.timing("cycles") > 0.7 * RATE_HZ * DURATION_S,
+                "{} cycles",
+                run.timing("cycles")
+            );
+        }
+        EXIT_FAULT => assert_reason(&run, &[&format!("node {NODE}")]),
+        _ => run.assert_exit(0),
+    }
+}
+
+/// The node's heartbeat reports MOTOR_OVER_TEMP (1 s into the sim-node's life, i.e. mid-run).
+pub fn error_heartbeat(transport: &Transport) {
+    let _slot = exclusive();
+    let (run, _scratch) =
+        run_with_fault(transport, "drive-error=motor-over-temp@1s", "drive-error");
+    run.assert_exit(EXIT_FAULT);
+    assert_reason(&run, &[&format!("node {NODE}"), "MOTOR_OVER_TEMP"]);
+    let records = assert_records_complete(&run, PROTOCOL);
+    let events = &records.events;
+    let error = events
+        .iter()
+        .position(|e| matches!(e.step, Step::ErrorHeartbeat(_)))
+        .expect("no heartbeat with an error in the log");
+    let stop = assert_safe_stop(events);
+    assert!(
+        stop.last_torque.0 < error && stop.zero.0 > error,
+        "a non-zero torque command after the error heartbeat (log positions: error {error}, \
+         last torque {}, zero torque {})",
+        stop.last_torque.0,
+        stop.zero.0
+    );
+    let reaction_s = stop.release.1 - events[error].t_s;
+    assert!(
+        (0.0..REACTION_WALL_S).contains(&reaction_s),
+        "IDLE requested {reaction_s} s after the error heartbeat"
+    );
+}
+
+/// The node stops sending (and hearing) anything 1 s into its life.
+pub fn node_falls_silent(transport: &Transport) {
+    let _slot = exclusive();
+    let (run, _scratch) = run_with_fault(transport, "silent-after=1s", "silent");
+    run.assert_exit(EXIT_FAULT);
+    assert_reason(&run, &[&format!("node {NODE}"), "silent"]);
+    let records = assert_records_complete(&run, PROTOCOL);
+    let events = &records.events;
+    let stop = assert_safe_stop(events);
+    let last_feedback_s = events[..stop.zero.0]
+        .iter()
+        .rev()
+        .find(|e| e.step == Step::Feedback)
+        .expect("no feedback before the stop")
+        .t_s;
+    let limit_s = f64::from(TEST_MAX_MISSED_CYCLES) / RATE_HZ;
+    let silence_s = stop.zero.1 - last_feedback_s;
+    assert!(
+        (limit_s..limit_s + REACTION_WALL_S).contains(&silence_s),
+        "zero torque {silence_s} s after the last feedback (silence limit {limit_s} s)"
+    );
+}
+
+/// SIGINT (Ctrl-C) to the gateway mid-run.
+pub fn interrupted(transport: &Transport) {
+    let _slot = exclusive();
+    build_binaries();
+    let scratch = Scratch::new("interrupted");
+    let node = SimNode::start(transport, PROTOCOL, NODE, &[], &scratch);
+    let running = gateway(&node, &scratch, "interrupted").spawn();
+    let run = streamed_then(running, Running::interrupt);
+    drop(node);
+    assert!(
+        run.waited < STOP_WITHIN,
+        "the gateway took {:?} to stop after SIGINT",
+        run.waited
+    );
+    run.assert_exit(EXIT_INTERRUPTED);
+    assert_reason(&run, &["interrupted"]);
+    let records = assert_records_complete(&run, PROTOCOL);
+    assert_streamed_before(&records);
+    assert_safe_stop(&records.events);
+}

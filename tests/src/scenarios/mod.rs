@@ -1,0 +1,71 @@
+//! The multi-process checks: the real `gateway` against the real `sim-node`, each check
+//! written once for any [`Transport`](crate::sim_node::Transport) so that the socketcand
+//! tests and the `vcan_tests` variants run the same code.
+//!
+//! [`quality`]: step and sine over the bus match the in-process run; the run's candump log
+//! shows the start-up, the 1 kHz streams and the safe stop ([`session_log`]).
+//! [`faults`]: killed node, dropped frames, error heartbeat, silent node, Ctrl-C.
+
+pub mod faults;
+pub mod quality;
+pub mod session_log;
+
+use std::time::Duration;
+
+use crate::Protocol;
+use crate::gateway::Finished;
+use crate::records::{Csv, Logged, read_candump, read_csv};
+use session_log::{Event, Step};
+
+/// The node id used throughout (not the default 0, and valid for ODrive and MIT alike).
+pub const NODE: u8 = 3;
+
+/// Control rate of every run, Hz (the gateway's default).
+pub const RATE_HZ: f64 = 1000.0;
+
+/// Time a run may take beyond its nominal length before it counts as hung: start-up
+/// (≈ 0.2 s: a heartbeat period or two) plus a wide margin for a loaded machine.
+pub fn run_limit(duration_s: f64) -> Duration {
+    Duration::from_secs_f64(duration_s + 15.0)
+}
+
+/// Largest gap allowed between the last CSV row and the last torque command of the candump
+/// log (both are written every cycle, so a complete pair agrees to a cycle or two).
+const RECORDS_AGREE_S: f64 = 0.02;
+
+/// A run's records, read back and checked by [`assert_records_complete`].
+#[derive(Debug)]
+pub struct Records {
+    pub csv: Csv,
+    pub log: Vec<Logged>,
+    /// The log as session events of [`NODE`].
+    pub events: Vec<Event>,
+}
+
+/// Checks that the run's records are complete: the CSV parses to its last line and has one row
+/// per control cycle of the JSON report, the candump log parses to its last line, and the two
+/// end together (the CSV's last row is as far into the run as the log's last torque command).
+pub fn assert_records_complete(run: &Finished, protocol: Protocol) -> Records {
+    let csv = read_csv(&run.record);
+    let log = read_candump(&run.candump);
+    let events = session_log::events(protocol, NODE, &log);
+    assert_eq!(
+        csv.rows.len() as f64,
+        run.timing("cycles"),
+        "CSV rows vs control cycles in the JSON"
+    );
+    let csv_end_s = csv.column("t_s").last().copied().unwrap_or(0.0);
+    let torque_times: Vec<f64> = events
+        .iter()
+        .filter(|e| e.step == Step::Torque { zero: false })
+        .map(|e| e.t_s)
+        .collect();
+    if let (Some(first), Some(last)) = (torque_times.first(), torque_times.last()) {
+        let log_end_s = last - first;
+        assert!(
+            (csv_end_s - log_end_s).abs() < RECORDS_AGREE_S,
+            "the CSV ends at {csv_end_s:.4} s, the candump log's torque stream at {log_end_s:.4} s"
+        );
+    }
+    Records { csv, log, events }
+}

@@ -1,0 +1,31 @@
+//! Fault runs of the real `gateway` against the real `sim-node` over socketcand on 127.0.0.1:
+//! the node killed mid-run, dropped frames, a drive error in the heartbeat, a silent node and
+//! Ctrl-C. Bounds and their reasons: `canjoint_system_tests::scenarios::faults`.
+
+use canjoint_system_tests::scenarios::faults;
+use canjoint_system_tests::sim_node::Transport;
+
+#[test]
+fn killing_the_sim_node_stops_the_gateway_with_complete_records() {
+    faults::node_killed(&Transport::Socketcand);
+}
+
+#[test]
+fn dropped_frames_complete_or_stop_safely() {
+    faults::frames_dropped(&Transport::Socketcand);
+}
+
+#[test]
+fn an_error_heartbeat_stops_the_run_in_the_cycle_that_receives_it() {
+    faults::error_heartbeat(&Transport::Socketcand);
+}
+
+#[test]
+fn a_silent_node_stops_the_run_after_the_silence_limit() {
+    faults::node_falls_silent(&Transport::Socketcand);
+}
+
+#[test]
+fn ctrl_c_stops_safely_with_exit_130() {
+    faults::interrupted(&Transport::Socketcand);
+}

@@ -1,0 +1,53 @@
+//! The key multi-process tests over SocketCAN: `sim-node --bus vcan0` and
+//! `gateway --bus vcan0`. Behind the `vcan_tests` feature, for machines with a vcan0
+//! interface (see scripts/vcan-up.sh); the same checks as over socketcand.
+
+#![cfg(feature = "vcan_tests")]
+
+use canjoint_system_tests::Protocol;
+use canjoint_system_tests::scenarios::faults;
+use canjoint_system_tests::scenarios::quality::{Experiment, matches_in_process};
+use canjoint_system_tests::sim_node::Transport;
+
+fn vcan0() -> Transport {
+    Transport::SocketCan("vcan0".into())
+}
+
+#[test]
+fn odrive_step_over_vcan_matches_in_process() {
+    let step = Experiment::Step {
+        velocity_rad_s: 0.1,
+        duration_s: 1.5,
+    };
+    matches_in_process(&vcan0(), Protocol::Odrive, step);
+}
+
+#[test]
+fn mit_sine_over_vcan_matches_in_process() {
+    let sine = Experiment::Sine {
+        amplitude_rad: 0.5,
+        frequency_hz: 1.0,
+        duration_s: 2.0,
+    };
+    matches_in_process(&vcan0(), Protocol::Mit, sine);
+}
+
+#[test]
+fn killing_the_sim_node_stops_the_gateway_over_vcan() {
+    faults::node_killed(&vcan0());
+}
+
+#[test]
+fn an_error_heartbeat_stops_the_run_over_vcan() {
+    faults::error_heartbeat(&vcan0());
+}
+
+#[test]
+fn a_silent_node_stops_the_run_over_vcan() {
+    faults::node_falls_silent(&vcan0());
+}
+
+#[test]
+fn ctrl_c_stops_safely_over_vcan() {
+    faults::interrupted(&vcan0());
+}
