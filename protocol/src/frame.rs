@@ -117,3 +117,12 @@ impl Frame {
         }
     }
 }
+
+/// A frame with the time it was received, in seconds on the receiver's bus clock.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TimedFrame {
+    /// Receive time in s.
+    pub t_s: f64,
+    /// The frame.
+    pub frame: Frame,
+}

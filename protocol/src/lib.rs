@@ -34,4 +34,4 @@ pub mod odrive;
 pub mod socketcand;
 
 pub use error::ProtocolError;
-pub use frame::{CanId, Frame};
+pub use frame::{CanId, Frame, TimedFrame};

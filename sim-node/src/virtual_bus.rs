@@ -47,12 +47,8 @@ use crate::plant::{ConfigError, Plant, PlantConfig, Truth};
 /// Default sub-step of [`VirtualBus::step`], s (the plant's 20 kHz).
 pub const SUB_STEP_S: f64 = 50e-6;
 
-/// A frame with the bus time at which it reached the host, s.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TimedFrame {
-    pub t_s: f64,
-    pub frame: Frame,
-}
+/// Frames reach the host with the bus time at which they arrived.
+pub use canjoint_protocol::TimedFrame;
 
 /// Why a node cannot be added.
 #[derive(Debug, thiserror::Error)]

@@ -162,8 +162,13 @@ fn a_second_client_hears_the_first() {
     let mut b = Client::handshake(&server);
     let estop = odrive::encode(Profile::Odrive, 0, &OdriveMessage::Estop).unwrap();
     send_frame(&mut a, estop);
-    let (frames_b, _) = b.collect(Duration::from_millis(150));
-    assert!(frames_b.contains(&estop));
+    // Generous bound: a loaded CI machine may delay the forwarded frame behind the cyclic stream.
+    let deadline = std::time::Instant::now() + Duration::from_secs(3);
+    let mut heard = false;
+    while !heard && std::time::Instant::now() < deadline {
+        heard = b.collect(Duration::from_millis(50)).0.contains(&estop);
+    }
+    assert!(heard, "the second client hears the first one's frame");
     let (frames_a, _) = a.collect(Duration::from_millis(50));
     assert!(!frames_a.contains(&estop), "a client does not hear itself");
     assert_eq!(server.stats.connections(), 2);

@@ -21,14 +21,8 @@ pub use spec::BusSpec;
 use canjoint_protocol::Frame;
 use canjoint_sim::plant::Truth;
 
-/// A frame with its receive time on the bus clock (seconds since the bus was opened).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TimedFrame {
-    /// Receive time in seconds on the bus clock.
-    pub t_s: f64,
-    /// The frame.
-    pub frame: Frame,
-}
+/// Received frames carry their time on the bus clock (seconds since the bus was opened).
+pub use canjoint_protocol::TimedFrame;
 
 /// Whether the bus clock is simulated or the wall clock.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -88,10 +88,7 @@ impl Bus for SimBus {
         loop {
             if let Some(timed) = self.bus.recv() {
                 self.stats.rx_frames += 1;
-                return Ok(Some(TimedFrame {
-                    t_s: timed.t_s,
-                    frame: timed.frame,
-                }));
+                return Ok(Some(timed));
             }
             if self.bus.bus_off() {
                 return Err(BusError::BusOff {
