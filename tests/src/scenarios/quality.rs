@@ -14,8 +14,9 @@
 //!   cycles); at most 1100 torque commands per s for ODrive and 2200 for MIT, which re-sends
 //!   its last command as the poll for each cycle's reply.
 //!
-//! The RMS velocity error is not compared: it doubles or triples over a loaded loopback
-//! (each missed cycle holds the torque for 2 ms), while the position error stays close.
+//! The RMS velocity error is not compared: over the bus it is 2.1–2.5 times the in-process
+//! one even with under 1 % missed cycles (up to 3.4 times under heavy load), while the
+//! position error stays within a few per cent.
 
 use crate::gateway::Gateway;
 use crate::process::{Scratch, exclusive};
