@@ -129,6 +129,20 @@ ensure_tools() {
     done
 }
 
+# --- gateway unit tests -----------------------------------------------------------------
+# Sets unit_tests: the gateway's library test binary built with its vcan_tests feature, so
+# that its SocketCAN tests (vcan0 loopback) run in the VM on a real vcan0.
+build_unit_tests() {
+    step "cargo test -p canjoint-gateway --features vcan_tests --lib --no-run"
+    unit_tests=$(cargo test -p canjoint-gateway --features vcan_tests --lib --no-run --message-format=json |
+        python3 -c 'import json, sys
+for line in sys.stdin:
+    m = json.loads(line)
+    if m.get("reason") == "compiler-artifact" and m.get("executable") and m["target"]["kind"] == ["lib"]:
+        print(m["executable"])') || die "cannot build the gateway unit tests with --features vcan_tests"
+    [ -x "$unit_tests" ] || die "no gateway unit test binary came out of cargo test --no-run"
+}
+
 # --- kernel ----------------------------------------------------------------------------
 # Sets kernel_dir: vmlinuz and modules/*.ko of the Debian kernel behind linux-image-amd64.
 fetch_kernel() {
@@ -232,6 +246,7 @@ assemble_initramfs() {
     install_binary "$(command -v cansend)" bin/cansend
     install_binary "$root/target/release/gateway" bin/gateway strip
     install_binary "$root/target/release/sim-node" bin/sim-node strip
+    install_binary "$unit_tests" bin/gateway-unit-tests strip
     cp "$root/scripts/vcan-up.sh" "$initramfs/scripts/vcan-up.sh"
     cp "$root/scripts/vm/init.sh" "$initramfs/init"
     chmod 755 "$initramfs/init" "$initramfs/scripts/vcan-up.sh"
@@ -345,6 +360,12 @@ decode_logs() {
 
 main() {
     local started=$SECONDS
+    mkdir -p "$root/target"
+    exec 9>"$root/target/vm.lock"
+    if ! flock -n 9; then
+        step "waiting for another vm-vcan-test.sh (lock target/vm.lock)"
+        flock 9
+    fi
     ensure_tools
     if [ "$build" = 1 ]; then
         step "cargo build --release -p canjoint-gateway -p canjoint-sim"
@@ -354,6 +375,7 @@ main() {
     for binary in gateway sim-node; do
         [ -x "target/release/$binary" ] || die "target/release/$binary is missing (run without --no-build)"
     done
+    build_unit_tests
     mkdir -p "$work"
     fetch_kernel
     check_module_order

@@ -103,7 +103,7 @@ def check_statuses(results, profiles, modules, checks):
     except (OSError, ValueError) as error:
         checks.check("read status.txt", False, str(error))
         return
-    expected = [f"insmod.{m}" for m in modules]
+    expected = [f"insmod.{m}" for m in modules] + ["vcan-up", "unit-socketcan"]
     for p in profiles:
         expected += [
             f"{p}.{s}"
@@ -123,6 +123,20 @@ def check_statuses(results, profiles, modules, checks):
             f"VM step {name} exit 0",
             code == 0,
             "never ran" if code is None else ("" if code == 0 else f"exit {code}"),
+        )
+
+
+def check_unit_tests(results, checks):
+    """The gateway's SocketCAN unit tests ran in the VM, the vcan0 loopback among them."""
+    try:
+        text = (results / "unit-socketcan.txt").read_text()
+    except OSError as error:
+        checks.check("read unit-socketcan.txt", False, str(error))
+        return
+    for test in ("vcan0_loopback", "vcan0_opens_or_explains_why_not"):
+        checks.check(
+            f"gateway unit test bus::socketcan::tests::{test} passed on vcan0",
+            f"bus::socketcan::tests::{test} ... ok" in text,
         )
 
 
@@ -371,6 +385,7 @@ def main():
     summary = {}
     print("VM steps:")
     check_statuses(args.results, args.profiles, args.modules, checks)
+    check_unit_tests(args.results, checks)
     for profile in args.profiles:
         for experiment in ("step", "sine"):
             print(f"{profile} {experiment}: metrics, VM over vcan0 vs in-process:")

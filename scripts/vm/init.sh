@@ -69,6 +69,16 @@ for module in $MODULES; do
     run "insmod.${module%.ko}" insmod "/lib/modules/$module"
 done
 
+# The gateway's SocketCAN unit tests (built with its vcan_tests feature) on a real vcan0.
+unit_tests() {
+    gateway-unit-tests bus::socketcan >/tmp/unit-socketcan.txt 2>&1
+}
+echo "== vm: gateway SocketCAN unit tests (feature vcan_tests) on vcan0"
+run vcan-up bash /scripts/vcan-up.sh vcan0
+run unit-socketcan unit_tests
+cat /tmp/unit-socketcan.txt
+send /tmp/unit-socketcan.txt
+
 for item in $PROFILES; do
     profile=${item%%:*}
     frame=${item#*:}
@@ -90,7 +100,6 @@ for item in $PROFILES; do
         if [ "$experiment" = step ]; then args=$STEP_ARGS; else args=$SINE_ARGS; fi
         echo "== vm: gateway --bus vcan0 --protocol $profile --node $NODE $experiment $args --rate $RATE_HZ --json"
         record "$out-$experiment.log" run "$profile.$experiment" gateway_run
-        cat "$out-$experiment.json"
         send "$out-$experiment.json"
         send "$out-$experiment.stderr.txt"
         send "$out-$experiment.log"
