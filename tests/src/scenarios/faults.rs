@@ -96,6 +96,10 @@ pub fn node_killed(transport: &Transport) {
     let mut node = SimNode::start(transport, PROTOCOL, NODE, &[], &scratch);
     let running = gateway(&node, &scratch, "killed").spawn();
     let run = streamed_then(running, |_| node.kill());
+    eprintln!(
+        "killed node over {transport:?}: exit {} after {:?}",
+        run.code, run.waited
+    );
     assert!(
         run.waited < STOP_WITHIN,
         "the gateway took {:?} to stop after the kill",
@@ -129,6 +133,12 @@ pub fn frames_dropped(transport: &Transport) {
     let (run, _scratch) = run_with_fault(transport, "drop=0.05", "dropped");
     let records = assert_records_complete(&run, PROTOCOL);
     assert_safe_stop(&records.events);
+    eprintln!(
+        "5 % drops over {transport:?}: exit {}, {} cycles, {} missed",
+        run.code,
+        run.timing("cycles"),
+        run.timing("missed_deadlines")
+    );
     match run.code {
         0 => {
             assert!(
@@ -168,6 +178,7 @@ pub fn error_heartbeat(transport: &Transport) {
         stop.zero.0
     );
     let reaction_s = stop.release.1 - events[error].t_s;
+    eprintln!("error heartbeat over {transport:?}: IDLE requested {reaction_s:.6} s after it");
     assert!(
         (0.0..REACTION_WALL_S).contains(&reaction_s),
         "IDLE requested {reaction_s} s after the error heartbeat"
@@ -191,6 +202,9 @@ pub fn node_falls_silent(transport: &Transport) {
         .t_s;
     let limit_s = f64::from(TEST_MAX_MISSED_CYCLES) / RATE_HZ;
     let silence_s = stop.zero.1 - last_feedback_s;
+    eprintln!(
+        "silent node over {transport:?}: zero torque {silence_s:.6} s after the last feedback"
+    );
     assert!(
         (limit_s..limit_s + REACTION_WALL_S).contains(&silence_s),
         "zero torque {silence_s} s after the last feedback (silence limit {limit_s} s)"
@@ -205,6 +219,10 @@ pub fn interrupted(transport: &Transport) {
     let node = SimNode::start(transport, PROTOCOL, NODE, &[], &scratch);
     let running = gateway(&node, &scratch, "interrupted").spawn();
     let run = streamed_then(running, Running::interrupt);
+    eprintln!(
+        "SIGINT over {transport:?}: exit {} after {:?}",
+        run.code, run.waited
+    );
     drop(node);
     assert!(
         run.waited < STOP_WITHIN,
