@@ -35,7 +35,7 @@ struct Args {
     /// Protocol: odrive (fw 0.6), odrive-v3 (fw 0.5) or mit.
     #[arg(long, default_value = "odrive")]
     protocol: NodeProtocol,
-    /// Node (MIT: motor) id; repeat or give a comma list for several nodes [default: 0, MIT 1].
+    /// Node (MIT: motor) id; repeat or give a comma list for several nodes [default: 0].
     #[arg(long, value_name = "N", value_delimiter = ',')]
     node: Vec<u8>,
     /// TOML file with [plant] and [node] sections.
@@ -71,10 +71,11 @@ fn build_bus(args: &Args) -> anyhow::Result<VirtualBus> {
             .validate()
             .with_context(|| format!("--payload {payload_kg}"))?;
     }
-    let ids = match (args.node.is_empty(), args.protocol) {
-        (false, _) => args.node.clone(),
-        (true, NodeProtocol::Mit) => vec![1],
-        (true, NodeProtocol::Odrive(_)) => vec![0],
+    // Node 0 by default for every protocol, matching the gateway's default `--node`.
+    let ids = if args.node.is_empty() {
+        vec![0]
+    } else {
+        args.node.clone()
     };
     let mut bus = VirtualBus::new(args.seed);
     for id in ids {
