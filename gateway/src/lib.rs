@@ -14,6 +14,15 @@
 //! - [`trajectory`]: 1-DOF references: velocity steps, sinusoids, identification plateaus.
 //! - [`metrics`]: the one definition of every experiment metric.
 //!
+//! At the edges, thin adapters:
+//! - [`bus`]: one [`bus::Bus`] trait for the embedded sim (virtual time), SocketCAN and
+//!   socketcand, chosen at run time from `--bus`; a candump recorder wraps any of them.
+//! - [`session`]: ODrive and MIT drive sessions (sans-IO state machines), start-up, safe stop,
+//!   faults, status.
+//! - [`control`]: the deadline-driven control loop and its timing statistics.
+//! - [`experiment`]: step, sine, tune, identify and compare on any bus; records, plots.
+//! - [`config`]: the TOML configuration.
+//!
 //! # Example
 //!
 //! Estimating a constant 2 N·m friction on a 1-DOF joint that turns at a constant speed,
