@@ -3,7 +3,7 @@
 //!
 //! The protocol state machines ([`OdriveSession`], [`MitSession`]) are sans-IO: they consume
 //! received frames and produce frames to send. Only [`startup`] and [`safe_stop`] touch a
-//! [`Bus`], through the same trait on every transport.
+//! [`Bus`](crate::bus::Bus), through the same trait on every transport.
 
 mod command;
 mod fault;
