@@ -69,6 +69,7 @@ while [ $# -gt 0 ]; do
     esac
 done
 case $timeout_s in '' | *[!0-9]*) die "--timeout '$timeout_s' is not a whole number of seconds" ;; esac
+[ -n "${profiles// /}" ] || die "--profiles is empty"
 for profile in $profiles; do
     case $profile in odrive | odrive-v3 | mit) ;; *) die "unknown profile '$profile' (odrive, odrive-v3, mit)" ;; esac
 done
@@ -162,6 +163,8 @@ fetch_kernel() {
     local deb
     deb=$(find "$cache" -maxdepth 1 -name "${package}_*.deb" | head -n 1)
     if [ -z "$deb" ]; then
+        # A newer kernel ABI replaces the cached one.
+        find "$cache" -maxdepth 1 -name 'linux-image-*' ! -name "${package}_*" -exec rm -rf {} +
         step "apt-get download $package"
         (cd "$cache" && apt-get download "$package" 2>&1 | grep -v 'unsandboxed as root') ||
             die "apt-get download $package failed"
@@ -388,7 +391,7 @@ main() {
     # shellcheck disable=SC2086 # the lists are meant to split
     python3 "$root/scripts/vm/check_results.py" --results "$work/results" \
         --reference "$work/reference" --profiles $profiles --modules $modules \
-        --rate-hz "$rate_hz" --feedback-period-s "$feedback_period_s" \
+        --node "$node" --rate-hz "$rate_hz" --feedback-period-s "$feedback_period_s" \
         --summary "$work/summary.json" ||
         die "the vcan end-to-end checks failed (details above; files in ${work#"$root"/})"
     echo "vm-vcan-test: PASS (${profiles// /, } over vcan0 with can-utils; VM ${vm_seconds} s, total $((SECONDS - started)) s)"

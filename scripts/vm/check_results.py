@@ -35,6 +35,8 @@ MIN_CYCLE_SHARE = 0.95
 MAX_MISSED_SHARE = 0.02
 # Streaming must carry this share of the expected commands and feedback messages.
 MIN_STREAM_SHARE = 0.9
+# The node under test (--node).
+NODE = 1
 
 STEP_METRICS = [
     ("rise_time_s", "ratio", RATIO_TIGHT),
@@ -90,6 +92,12 @@ def load_records(path, checks):
         f"{path.name}: {len(records)} frames decode",
         bool(records) and not errors,
         f"first error {errors[0]}" if errors else "",
+    )
+    strangers = [r for r in records if r.get("node") != NODE]
+    checks.check(
+        f"{path.name}: every frame is to or from node {NODE}",
+        not strangers,
+        f"{len(strangers)} others, first {strangers[0]}" if strangers else "",
     )
     return records
 
@@ -194,8 +202,10 @@ def first(records, start, predicate):
 
 
 def named(message, **fields):
+    """A data frame (not a request) of `message` to or from NODE whose fields include `fields`."""
+
     def predicate(record):
-        if record.get("message") != message or record.get("request"):
+        if record.get("message") != message or record.get("request") or record.get("node") != NODE:
             return False
         return all((record.get("fields") or {}).get(k) == v for k, v in fields.items())
 
@@ -304,14 +314,14 @@ def check_mit_log(label, records, raw_lines, cycles_expected, checks):
         return
     window = records[enter:exit_]
     commands = [r for r in window if named("Command")(r)]
-    replies = [r for r in window if named("Reply")(r) and r["fields"].get("motor_id") == 1]
+    replies = [r for r in window if named("Reply")(r) and r["fields"].get("motor_id") == NODE]
     checks.check(
         f"{label}: {len(commands)} Command frames in motor mode",
         len(commands) >= MIN_STREAM_SHARE * cycles_expected,
         f"at least {MIN_STREAM_SHARE * cycles_expected:.0f} expected",
     )
     checks.check(
-        f"{label}: {len(replies)} Reply feedback frames from motor 1",
+        f"{label}: {len(replies)} Reply feedback frames from motor {NODE}",
         len(replies) >= MIN_STREAM_SHARE * len(commands) and len(replies) > 0,
         f"expected one per command ({len(commands)})",
     )
@@ -344,12 +354,14 @@ def check_cansend(profile, records, checks):
     if profile == "mit":
         request = first(records, 0, named("Enter_Motor_Mode"))
         answer = None if request is None else first(
-            records, request + 1, lambda r: named("Reply")(r) and r["fields"].get("motor_id") == 1
+            records, request + 1, lambda r: named("Reply")(r) and r["fields"].get("motor_id") == NODE
         )
-        what = "Enter_Motor_Mode", "Reply from motor 1"
+        what = "Enter_Motor_Mode", f"Reply from motor {NODE}"
     else:
         request = first(
-            records, 0, lambda r: r.get("message") == "Get_Bus_Voltage_Current" and r.get("rtr")
+            records,
+            0,
+            lambda r: r.get("message") == "Get_Bus_Voltage_Current" and r.get("rtr") and r.get("node") == NODE,
         )
         answer = None if request is None else first(
             records,
@@ -376,10 +388,13 @@ def main():
     parser.add_argument("--reference", type=pathlib.Path, required=True)
     parser.add_argument("--profiles", nargs="+", required=True)
     parser.add_argument("--modules", nargs="+", required=True)
+    parser.add_argument("--node", type=int, required=True)
     parser.add_argument("--rate-hz", type=float, required=True)
     parser.add_argument("--feedback-period-s", type=float, required=True)
     parser.add_argument("--summary", type=pathlib.Path, required=True)
     args = parser.parse_args()
+    global NODE
+    NODE = args.node
 
     checks = Checks()
     summary = {}
@@ -412,7 +427,8 @@ def main():
     passed = checks.count - len(checks.failed)
     print(f"vcan: {passed} passed, {len(checks.failed)} failed")
     if checks.failed:
-        print("failed: " + "; ".join(checks.failed), file=sys.stderr)
+        shown = "; ".join(checks.failed[:8]) + ("; …" if len(checks.failed) > 8 else "")
+        print(f"failed: {shown}", file=sys.stderr)
         return 1
     return 0
 
