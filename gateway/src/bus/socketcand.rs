@@ -291,6 +291,14 @@ async fn receive(mut stream: TcpStream, mut splitter: Splitter, sink: RxSink) {
                 t_s = sink.now_s();
                 splitter.push(&buf[..n]);
             }
+            // A reset is the server going away, like a clean close: say it the same way.
+            Err(source) if source.kind() == std::io::ErrorKind::ConnectionReset => {
+                sink.fatal(BusError::Closed {
+                    bus: sink.bus(),
+                    reason: format!("the socketcand server closed the connection ({source})"),
+                });
+                return;
+            }
             Err(source) => {
                 sink.fatal(BusError::Io {
                     bus: sink.bus(),
