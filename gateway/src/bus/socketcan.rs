@@ -330,10 +330,21 @@ mod tests {
         assert_eq!(lost, "lost arbitration at bit 5");
     }
 
+    /// The tests that use vcan0 take turns: every socket on it sees every frame sent on it,
+    /// so two loopbacks at once would receive each other's frames.
+    static VCAN0: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+    fn vcan0_turn() -> std::sync::MutexGuard<'static, ()> {
+        VCAN0
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
     /// Without kernel CAN support (this project's CI) the open must say so in plain words;
     /// where vcan0 exists, two sockets on it must see each other's frames.
     #[test]
     fn vcan0_opens_or_explains_why_not() {
+        let _turn = vcan0_turn();
         match SocketCanBus::open("vcan0") {
             Err(BusError::NoSocketCan { interface }) => {
                 assert_eq!(interface, "vcan0");
@@ -368,6 +379,7 @@ mod tests {
     #[cfg(feature = "vcan_tests")]
     #[test]
     fn vcan0_loopback() {
+        let _turn = vcan0_turn();
         let mut a = SocketCanBus::open("vcan0").expect("vcan_tests needs vcan0 (see scripts)");
         let mut b = SocketCanBus::open("vcan0").unwrap();
         loopback(&mut a, &mut b);
