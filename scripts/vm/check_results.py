@@ -7,18 +7,23 @@ reference runs (reference/<profile>-<experiment>.json), prints one line per chec
 non-zero if any check fails. A missing file or field is a failure, never a skip.
 
 Tolerances (VM over real SocketCAN vs in-process at the same 250 Hz rate, the same 4 ms
-cyclic feedback and the same plant). The VM runs under qemu -icount, so its timing is
-repeatable, but not the in-process one: frames cross vcan and two processes (the feedback of
-a cycle arrives 20-30 us after the command instead of at once or 50 us later), the sim-node's
-plant steps by wall-clock deadlines (250 us) instead of in lock step with the loop, and its
-noise is seeded per process. Measured (VM / in-process, three runs): ODrive rise time 1.04-1.07,
-RMS errors 0.95-1.10, overshoot 44 % vs 46 %; MIT (request/response, each command's reply is
-the next cycle's feedback) rise time 0.84, RMS velocity errors 1.5-1.6, overshoot 30 % vs 60 %.
+cyclic feedback and the same plant). The VM runs under qemu -icount, so its timing does not
+depend on the host, but it is not the in-process run: frames cross vcan and two processes (a
+cycle's feedback arrives 20-30 us after its command instead of at once or 50 us later), the
+sim-node's plant steps on wall-clock deadlines (250 us) instead of in lock step with the loop,
+and its noise is seeded per process. Measured, VM / in-process, over four runs:
+  ODrive (both profiles): rise time 1.03-1.07, t90 1.12-1.14, RMS and peak errors 0.82-1.14,
+    overshoot 40-46 % vs 46 %;
+  MIT: rise time 0.83-0.84, t90 1.28, RMS velocity errors 1.47-1.60, position errors
+    0.78-1.05, overshoot 30 % or 67 % vs 60 %: the MIT reply's 12-bit velocity moves in codes
+    of 0.037 rad/s (ak80-6-v2 preset, ±76 rad/s), 37 % of the 0.1 rad/s step, so the peak
+    that sets the overshoot jumps by 37 points with sub-code timing differences.
 So:
-- rise time and t90: within 30 % (ratio 0.7-1.3), twice the largest deviation seen;
-- RMS and max errors: within a factor of 2 either way (ratio 0.5-2), above MIT's 1.6; a loop
-  that misses deadlines or loses feedback is off by a factor of 10-100 (seen in plain TCG);
-- overshoot: within 40 percentage points (MIT differs by 30);
+- rise time within 30 % (ratio 0.7-1.3): over twice the largest deviation seen (16 %);
+- t90, RMS and peak errors within a factor of 2 either way (ratio 0.5-2), above MIT's 1.6;
+  a loop that misses deadlines or loses feedback is off by a factor of 10-100 (seen in plain
+  TCG, where 40-80 % of the deadlines were missed);
+- overshoot within 25 points for ODrive (6 seen), 80 for MIT (two velocity codes and a margin);
 - loop timing: at least 95 % of the cycles, at most 2 % missed deadlines, no fault.
 """
 
@@ -30,7 +35,8 @@ import sys
 
 RATIO_TIGHT = (0.7, 1.3)
 RATIO_LOOSE = (0.5, 2.0)
-OVERSHOOT_PP = 40.0
+# Overshoot tolerance in percentage points, per profile (see above).
+OVERSHOOT_PP = {"odrive": 25.0, "odrive-v3": 25.0, "mit": 80.0}
 MIN_CYCLE_SHARE = 0.95
 MAX_MISSED_SHARE = 0.02
 # Streaming must carry this share of the expected commands and feedback messages.
@@ -41,7 +47,7 @@ NODE = 1
 STEP_METRICS = [
     ("rise_time_s", "ratio", RATIO_TIGHT),
     ("t90_s", "ratio", RATIO_LOOSE),
-    ("overshoot_pct", "diff", OVERSHOOT_PP),
+    ("overshoot_pct", "diff", OVERSHOOT_PP),  # per profile
     ("rms_vel_error_rad_s", "ratio", RATIO_LOOSE),
     ("steady_rms_vel_error_rad_s", "ratio", RATIO_LOOSE),
     ("rms_pos_error_rad", "ratio", RATIO_LOOSE),
@@ -182,6 +188,7 @@ def compare_metrics(profile, experiment, vm, ref, rate_hz, checks, summary):
             ok = bound[0] <= ratio <= bound[1]
             detail = f"VM {a:.4g} vs in-process {b:.4g}: ratio {ratio:.2f}, allowed {bound[0]}-{bound[1]}"
         else:
+            bound = bound[profile]
             ok = abs(a - b) <= bound
             detail = f"VM {a:.4g} vs in-process {b:.4g}: differ by {abs(a - b):.1f}, allowed {bound}"
         checks.check(f"{label}: {key}", ok, detail)
