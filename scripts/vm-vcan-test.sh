@@ -296,7 +296,7 @@ boot_vm() {
         -nographic -serial stdio -monitor none -nic none -no-reboot \
         -kernel "$kernel_dir/vmlinuz" -initrd "$work/initrd.gz" \
         -append "console=ttyS0 panic=-1 quiet" </dev/null |
-        tr -d '\r' | tee "$work/serial.log" |
+        tr -d '\r' | tee "$work/serial.log" | sed -u 's/\x1b\[[0-9;?]*[A-Za-z]//g; s/\x1bc//g' |
         awk '/^@@CANJOINT BEGIN/ { hide = 1; next } /^@@CANJOINT END/ { hide = 0; next } !hide { print "   vm| " $0; fflush() }'
     rc=${PIPESTATUS[0]}
     set -e
