@@ -329,3 +329,14 @@ fn two_joints_on_one_bus_each_close_their_loop() {
         r.timing.bus_frames_per_s
     );
 }
+
+#[test]
+fn a_loop_that_misses_half_its_deadlines_stops_safely() {
+    // 70 % of frames lost: rarely 20 misses in a row, but most cycles miss their deadline.
+    let r = faulted_run("drop=0.7");
+    let fault = r.fault.expect("the run must stop").to_string();
+    assert!(
+        fault.contains("overrun") || fault.contains("start-up"),
+        "{fault}"
+    );
+}

@@ -42,6 +42,10 @@ pub struct SimSetup {
 pub struct SimBus {
     bus: VirtualBus,
     stats: BusStats,
+    /// The latest deadline `recv_until` waited out. The virtual bus steps in floating-point
+    /// sub-steps and may stop a rounding error short of it; the bus clock never reads earlier
+    /// than a deadline already reached, so callers can compare times exactly.
+    reached_s: f64,
 }
 
 impl SimBus {
@@ -63,6 +67,7 @@ impl SimBus {
         Ok(SimBus {
             bus,
             stats: BusStats::default(),
+            reached_s: 0.0,
         })
     }
 
@@ -97,6 +102,7 @@ impl Bus for SimBus {
             }
             let left_s = deadline_s - self.bus.now_s();
             if left_s <= 1e-12 {
+                self.reached_s = self.reached_s.max(deadline_s);
                 return Ok(None);
             }
             self.bus.step(left_s.min(SUB_STEP_S));
@@ -104,7 +110,7 @@ impl Bus for SimBus {
     }
 
     fn now_s(&self) -> f64 {
-        self.bus.now_s()
+        self.bus.now_s().max(self.reached_s)
     }
 
     fn clock(&self) -> ClockKind {

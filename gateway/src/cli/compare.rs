@@ -13,7 +13,8 @@ use serde_json::json;
 
 use super::Cli;
 use super::experiment::{
-    ExperimentArgs, bench, ensure_friction_model, on_control_thread, one_node, parameters_json,
+    ExperimentArgs, bench, ensure_friction_model, multi_run_checks, on_control_thread,
+    parameters_json,
 };
 use canjoint_gateway::controller::Compensation;
 
@@ -44,7 +45,7 @@ pub struct CompareArgs {
 
 /// Run the comparison and print the table.
 pub fn run(cli: &Cli, args: &CompareArgs) -> anyhow::Result<()> {
-    one_node(cli, "compare")?;
+    multi_run_checks(cli, &args.exp, "compare")?;
     let mut bench = bench(cli, &args.exp, true)?;
     if args.model == CompareModel::Planar2 {
         if !bench.is_sim() {

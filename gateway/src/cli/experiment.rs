@@ -227,8 +227,19 @@ pub fn finish(result: &RunResult) -> anyhow::Result<()> {
     }
 }
 
-/// Commands that compare runs of one joint refuse several `--node`s.
-pub fn one_node(cli: &Cli, command: &str) -> anyhow::Result<()> {
+/// Multi-run commands (`tune`, `identify`, `compare`) take one joint and write no per-cycle
+/// record or plot (run `step` or `sine` for those); their `--candump` gets one file per run.
+pub fn multi_run_checks(cli: &Cli, args: &ExperimentArgs, command: &str) -> anyhow::Result<()> {
+    for (flag, given) in [
+        ("--record", args.record.is_some()),
+        ("--plot", args.plot.is_some()),
+    ] {
+        if given {
+            bail!(
+                "{command} runs many experiments and writes no {flag}; use `step` or `sine` with the K_μ or model it reports"
+            );
+        }
+    }
     if cli.node.len() != 1 {
         bail!(
             "{command} runs one joint; --node {:?} names {}",

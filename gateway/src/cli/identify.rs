@@ -9,7 +9,9 @@ use clap::Args;
 use serde_json::json;
 
 use super::Cli;
-use super::experiment::{ExperimentArgs, bench, on_control_thread, one_node, parameters_json};
+use super::experiment::{
+    ExperimentArgs, bench, multi_run_checks, on_control_thread, parameters_json,
+};
 
 /// Arguments of `identify`.
 #[derive(Debug, Clone, Args)]
@@ -29,7 +31,7 @@ pub struct IdentifyArgs {
 
 /// Identify and report.
 pub fn run(cli: &Cli, args: &IdentifyArgs) -> anyhow::Result<()> {
-    one_node(cli, "identify")?;
+    multi_run_checks(cli, &args.exp, "identify")?;
     if let Some(bad) = args.plateaus.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
         bail!("--plateaus: {bad} must be a speed in rad/s > 0");
     }

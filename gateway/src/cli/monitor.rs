@@ -52,8 +52,7 @@ pub fn run(cli: &Cli, args: &MonitorArgs) -> anyhow::Result<()> {
     let mut bus = options.open_bus()?;
     let end_s = bus.now_s() + duration_s;
     let mut out = std::io::stdout().lock();
-    // A virtual clock can stop a rounding error short of the end: 1 µs tolerance.
-    while !interrupted.load(Ordering::Relaxed) && bus.now_s() < end_s - 1e-6 {
+    while !interrupted.load(Ordering::Relaxed) && bus.now_s() < end_s {
         let slice_end_s = (bus.now_s() + 0.1).min(end_s);
         let Some(timed) = bus.recv_until(slice_end_s)? else {
             continue;

@@ -6,7 +6,9 @@ use clap::Args;
 use serde_json::json;
 
 use super::Cli;
-use super::experiment::{ExperimentArgs, bench, on_control_thread, one_node, parameters_json};
+use super::experiment::{
+    ExperimentArgs, bench, multi_run_checks, on_control_thread, parameters_json,
+};
 
 /// Arguments of `tune`.
 #[derive(Debug, Clone, Args)]
@@ -26,7 +28,7 @@ pub struct TuneArgs {
 
 /// Run the ladder and report the choice.
 pub fn run(cli: &Cli, args: &TuneArgs) -> anyhow::Result<()> {
-    one_node(cli, "tune")?;
+    multi_run_checks(cli, &args.exp, "tune")?;
     if !args.velocity.is_finite() || args.velocity == 0.0 {
         bail!(
             "--velocity {}: must be a non-zero velocity in rad/s",

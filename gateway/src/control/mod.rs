@@ -22,6 +22,12 @@ pub use timing::{Percentiles, TimingRecorder, TimingReport};
 /// follows the drive's clock drift (50 ppm is 50 ns a cycle: a steady error of under 1 µs).
 const PHASE_GAIN: f64 = 1.0 / 16.0;
 
+/// Cycles over which the share of missed deadlines is judged (the bits of a `u64`).
+const MISS_WINDOW: u32 = u64::BITS;
+/// More missed deadlines than this within [`MISS_WINDOW`] cycles stop the run: the loop is not
+/// keeping up (an overloaded host, a bus near saturation), even if no single gap is long.
+const MAX_MISSED_IN_WINDOW: u32 = MISS_WINDOW / 2;
+
 /// How the loop runs.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LoopConfig {
@@ -136,6 +142,8 @@ fn run_cycles(
     let mut commands = vec![DriveCommand::ZERO_TORQUE; sessions.len()];
     let mut next_cycle_s = bus.now_s();
     let mut missed_in_row = 0u32;
+    // Bit i set = the i-th most recent cycle missed its deadline.
+    let mut miss_history = 0u64;
     let mut polled_for = f64::NEG_INFINITY;
     let mut locked = false;
     loop {
@@ -197,6 +205,7 @@ fn run_cycles(
                 }
                 timing.command_sent(last_s, bus.now_s());
                 missed_in_row = 0;
+                miss_history <<= 1;
                 // The drives' feedback paces the loop: the next cycle is due one period on, at
                 // the stream's phase. The first feedback sets that phase; later ones only nudge
                 // it, so that a late delivery (scheduling delay, a stalled batch) does not drag
@@ -211,6 +220,14 @@ fn run_cycles(
             None => {
                 timing.deadline_missed();
                 missed_in_row += 1;
+                miss_history = miss_history << 1 | 1;
+                let recent = miss_history.count_ones();
+                if recent > MAX_MISSED_IN_WINDOW {
+                    return Err(Fault::LoopOverrun {
+                        missed: recent,
+                        window: MISS_WINDOW,
+                    });
+                }
                 next_cycle_s += period_s;
                 if missed_in_row > config.max_missed_cycles {
                     let silent = sessions

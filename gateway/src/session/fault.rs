@@ -13,6 +13,9 @@ pub enum Fault {
         silent_for_ms: f64,
         limit_ms: f64,
     },
+    /// Too many cycles missed their deadline recently: the loop cannot keep up.
+    #[error("control loop overrun: {missed} of the last {window} cycles missed their deadline")]
+    LoopOverrun { missed: u32, window: u32 },
     /// The drive reports an error.
     #[error("node {node_id} reports drive errors: {errors} (axis state {state})")]
     DriveError {
