@@ -222,7 +222,8 @@ fn run_cycles(
                 missed_in_row += 1;
                 miss_history = miss_history << 1 | 1;
                 let recent = miss_history.count_ones();
-                if recent > MAX_MISSED_IN_WINDOW {
+                // Misses all in a row are a silent node, judged by `max_missed_cycles` below.
+                if recent > MAX_MISSED_IN_WINDOW && missed_in_row < recent {
                     return Err(Fault::LoopOverrun {
                         missed: recent,
                         window: MISS_WINDOW,
