@@ -72,6 +72,20 @@ fn run(
     result
 }
 
+/// Tracking metrics of a 4 s low-velocity sinusoid without payload (first second skipped).
+fn low_sine_motion(
+    bench: &Bench,
+    compensation: Compensation,
+) -> canjoint_gateway::metrics::TrackingMetrics {
+    tracking_metrics(
+        &run(bench, compensation, LOW_SINE, 4.0, 0.0).rows,
+        1.0,
+        100.0,
+    )
+    .unwrap()
+    .motion
+}
+
 const LOW_SINE: Trajectory = Trajectory::Sine {
     amplitude_rad: 0.1,
     frequency_hz: 0.5,
@@ -93,20 +107,8 @@ fn observer_estimate_tracks_the_true_total_friction() {
 #[test]
 fn observer_compensation_improves_low_velocity_tracking() {
     let b = bench(ProtocolChoice::Odrive(Profile::Odrive));
-    let none = tracking_metrics(
-        &run(&b, Compensation::None, LOW_SINE, 4.0, 0.0).rows,
-        1.0,
-        100.0,
-    )
-    .unwrap()
-    .motion;
-    let obs = tracking_metrics(
-        &run(&b, Compensation::Observer, LOW_SINE, 4.0, 0.0).rows,
-        1.0,
-        100.0,
-    )
-    .unwrap()
-    .motion;
+    let none = low_sine_motion(&b, Compensation::None);
+    let obs = low_sine_motion(&b, Compensation::Observer);
     let improvement =
         100.0 * (none.rms_vel_error_rad_s - obs.rms_vel_error_rad_s) / none.rms_vel_error_rad_s;
     assert!(
@@ -125,20 +127,15 @@ fn compensation_speeds_up_a_low_velocity_step() {
         ramp_s: 0.0,
         start_s: 0.0,
     };
-    let none = step_metrics(
-        &run(&b, Compensation::None, step.clone(), 1.5, 0.0).rows,
-        0.1,
-        100.0,
-    )
-    .unwrap()
-    .motion;
-    let obs = step_metrics(
-        &run(&b, Compensation::Observer, step, 1.5, 0.0).rows,
-        0.1,
-        100.0,
-    )
-    .unwrap()
-    .motion;
+    let step_motion = |c| {
+        step_metrics(&run(&b, c, step.clone(), 1.5, 0.0).rows, 0.1, 100.0)
+            .unwrap()
+            .motion
+    };
+    let (none, obs) = (
+        step_motion(Compensation::None),
+        step_motion(Compensation::Observer),
+    );
     let (t_none, t_obs) = (
         none.rise_time_s.expect("none rises"),
         obs.rise_time_s.expect("observer rises"),
