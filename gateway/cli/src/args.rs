@@ -9,7 +9,7 @@ use canjoint_protocol::DriveProtocol;
 use canjoint_protocol::odrive::UNADDRESSED_NODE;
 use clap::{Parser, Subcommand};
 
-use crate::{compare, decode, encode, identify, monitor, serve, sine, status, step, tune};
+use crate::{compare, decode, encode, identify, monitor, remote, serve, sine, status, step, tune};
 
 /// Drive a robot joint over CAN: ODrive (fw 0.6 / 0.5) or MIT-mode actuators.
 #[derive(Debug, Parser)]
@@ -55,6 +55,8 @@ pub enum Command {
     Status(status::StatusArgs),
     /// Live decoded feedback, as text or JSON lines.
     Monitor(monitor::MonitorArgs),
+    /// Step, sine, hold, status or monitor through a running `serve --zenoh`.
+    Remote(remote::RemoteArgs),
 }
 
 impl Cli {
@@ -105,5 +107,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Serve(args) => serve::run(&cli, args),
         Command::Status(args) => status::run(&cli, args),
         Command::Monitor(args) => monitor::run(&cli, args),
+        Command::Remote(args) => remote::run(args),
     }
 }

@@ -68,6 +68,10 @@ pub struct ServeArgs {
     /// Payload of the embedded simulated joint, kg (sim only).
     #[arg(long)]
     pub payload: Option<f64>,
+    /// Serve over Zenoh as well as stdin: state, status and timing published, commands as
+    /// queries, ROS 2 JointState (see the README's "On the network").
+    #[command(flatten)]
+    pub net: crate::net::NetArgs,
 }
 
 /// One line for stdout.
@@ -113,9 +117,22 @@ pub fn run(cli: &Cli, args: &ServeArgs) -> anyhow::Result<()> {
         builder.subscribe(Subscription::decimated(every))
     });
     let server = opened.start(builder, args.rt, &bench.interrupt)?;
+    let net = match args.net.start(&server, &bench, rate_hz) {
+        Ok(net) => net,
+        Err(e) => {
+            // The drives are up: the safe stop before the error.
+            let _ = server.shutdown();
+            return Err(e);
+        }
+    };
     eprintln!(
-        "gateway: serving node {:?} on {} ({}); commands as JSON lines on stdin",
-        bench.node_ids, bench.bus, bench.protocol
+        "gateway: serving node {:?} on {} ({}); commands as JSON lines on stdin{}",
+        bench.node_ids,
+        bench.bus,
+        bench.protocol,
+        net.as_ref()
+            .map(|(_, at)| format!(" and over Zenoh at {at}"))
+            .unwrap_or_default()
     );
 
     let (out, queue) = mpsc::sync_channel::<Out>(OUT_QUEUE);
@@ -155,6 +172,9 @@ pub fn run(cli: &Cli, args: &ServeArgs) -> anyhow::Result<()> {
         .context("starting the input thread")?;
 
     let outcome = server.join();
+    if let Some((net, _)) = net {
+        net.close();
+    }
     // The server is gone, so the state thread has its last snapshot: print everything before
     // exiting, within FLUSH_WAIT in case stdout is blocked.
     let give_up = Instant::now() + FLUSH_WAIT;

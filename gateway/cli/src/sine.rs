@@ -2,7 +2,8 @@
 //! q_d = A·sin 2πft (velocity amplitude 2πfA). Metrics skip the first second.
 
 use anyhow::bail;
-use canjoint_gateway::experiment::tracking_metrics;
+use canjoint_gateway::experiment::{RunMetrics, tracking_metrics};
+use canjoint_gateway::metrics::TrackingMetrics;
 use canjoint_gateway::trajectory::Trajectory;
 use clap::Args;
 use serde_json::json;
@@ -14,7 +15,7 @@ use crate::experiment::{
 };
 
 /// Start of the run the metrics skip, s (the paper's sinusoid experiments).
-const SKIP_S: f64 = 1.0;
+pub const SKIP_S: f64 = 1.0;
 
 /// Arguments of `sine`.
 #[derive(Debug, Clone, Args)]
@@ -95,24 +96,27 @@ pub fn run(cli: &Cli, args: &SineArgs) -> anyhow::Result<()> {
             args.duration,
             heading_tail(&bench, cli, &args.exp, k_mu_per_s)
         );
-        print_per_node(&metrics, |metrics| {
-            println!(
-                "  after {SKIP_S} s: RMS velocity error {:.5} rad/s   RMS position error {:.6} rad   max |position error| {:.6} rad",
-                metrics.motion.rms_vel_error_rad_s,
-                metrics.motion.rms_pos_error_rad,
-                metrics.motion.max_abs_pos_error_rad
-            );
-            if let (Some(f), Some(c)) = (metrics.observer_friction, metrics.compensation_friction) {
-                println!(
-                    "  friction estimate vs plant truth: RMSE {:.3} N·m ({:.1} % of RMS τ_f), {:.3} N·m within ±50 ms of reversals; applied compensation RMSE {:.3} N·m",
-                    f.rmse_nm,
-                    100.0 * f.normalised,
-                    f.rmse_near_reversals_nm,
-                    c.rmse_nm
-                );
-            }
-        });
+        print_per_node(&metrics, print_tracking_metrics);
         println!("  {}", timing_line(&result));
     }
     finish(&result)
+}
+
+/// The text lines of a sinusoid's metrics (one joint).
+pub fn print_tracking_metrics(metrics: &RunMetrics<TrackingMetrics>) {
+    println!(
+        "  after {SKIP_S} s: RMS velocity error {:.5} rad/s   RMS position error {:.6} rad   max |position error| {:.6} rad",
+        metrics.motion.rms_vel_error_rad_s,
+        metrics.motion.rms_pos_error_rad,
+        metrics.motion.max_abs_pos_error_rad
+    );
+    if let (Some(f), Some(c)) = (metrics.observer_friction, metrics.compensation_friction) {
+        println!(
+            "  friction estimate vs plant truth: RMSE {:.3} N·m ({:.1} % of RMS τ_f), {:.3} N·m within ±50 ms of reversals; applied compensation RMSE {:.3} N·m",
+            f.rmse_nm,
+            100.0 * f.normalised,
+            f.rmse_near_reversals_nm,
+            c.rmse_nm
+        );
+    }
 }

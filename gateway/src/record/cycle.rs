@@ -2,7 +2,7 @@
 //! cycle's timing once.
 
 use schemars::JsonSchema;
-use serde::Serialize;
+use serde::{Deserialize, Deserializer, Serialize};
 
 use crate::server::{CycleTiming, JointState};
 
@@ -17,47 +17,62 @@ pub enum CycleRecord {
 
 /// One control cycle, link side. NaN marks a value the bus or protocol does not provide
 /// (ground truth off the embedded sim, measured current in MIT mode); JSON writes it as
-/// `null`, so the schema allows `null` for those fields.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, JsonSchema)]
+/// `null`, so the schema allows `null` for those fields, and reading JSON takes `null` back
+/// as NaN.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct CycleRow {
     /// Node (motor) id of the joint.
     pub node: u8,
     /// Time since the trajectory started, s.
+    #[serde(deserialize_with = "null_is_nan")]
     pub t_s: f64,
     /// Desired position relative to the start, rad.
     #[schemars(with = "Option<f64>")]
+    #[serde(deserialize_with = "null_is_nan")]
     pub q_ref_rad: f64,
     /// Desired velocity, rad/s.
     #[schemars(with = "Option<f64>")]
+    #[serde(deserialize_with = "null_is_nan")]
     pub qd_ref_rad_s: f64,
     /// Measured position relative to the start, rad.
+    #[serde(deserialize_with = "null_is_nan")]
     pub q_rad: f64,
     /// Measured velocity (the drive's estimate), rad/s.
+    #[serde(deserialize_with = "null_is_nan")]
     pub qd_rad_s: f64,
     /// Measured q-axis current, A.
     #[schemars(with = "Option<f64>")]
+    #[serde(deserialize_with = "null_is_nan")]
     pub iq_measured_a: f64,
     /// Motor torque from the measured current, N·m.
+    #[serde(deserialize_with = "null_is_nan")]
     pub tau_m_nm: f64,
     /// Commanded torque before the clamp, N·m.
+    #[serde(deserialize_with = "null_is_nan")]
     pub tau_cmd_nm: f64,
     /// Torque sent to the drive, after the clamp, N·m.
+    #[serde(deserialize_with = "null_is_nan")]
     pub torque_out_nm: f64,
     /// Whether the torque command was clamped.
     pub saturated: bool,
     /// The observer's friction estimate r, N·m.
+    #[serde(deserialize_with = "null_is_nan")]
     pub friction_est_nm: f64,
     /// The friction compensation added to the command, N·m.
+    #[serde(deserialize_with = "null_is_nan")]
     pub friction_comp_nm: f64,
     /// The Coulomb + viscous model's friction at the measured velocity (when a model is
     /// configured): the baseline estimator, scored on the same motion as the observer, N·m.
     #[schemars(with = "Option<f64>")]
+    #[serde(deserialize_with = "null_is_nan")]
     pub friction_model_nm: f64,
     /// The plant's true total friction (embedded sim only), N·m.
     #[schemars(with = "Option<f64>")]
+    #[serde(deserialize_with = "null_is_nan")]
     pub friction_true_nm: f64,
     /// The plant's true velocity (embedded sim only), rad/s.
     #[schemars(with = "Option<f64>")]
+    #[serde(deserialize_with = "null_is_nan")]
     pub qd_true_rad_s: f64,
 }
 
@@ -88,6 +103,11 @@ impl CycleRow {
             qd_true_rad_s: j.probe.vel_rad_s.unwrap_or(f64::NAN),
         }
     }
+}
+
+/// A number that JSON may carry as `null` (NaN when it was written).
+fn null_is_nan<'de, D: Deserializer<'de>>(deserializer: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(deserializer)?.unwrap_or(f64::NAN))
 }
 
 /// How one control cycle of a run went, at the time of its rows.

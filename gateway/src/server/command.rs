@@ -187,8 +187,12 @@ pub enum Command {
         #[serde(default)]
         k_mu_per_s: Option<f64>,
     },
-    /// End every motion: the joints go to the idle behaviour.
-    Stop,
+    /// End the motion: the joint (or every joint) goes to the idle behaviour.
+    Stop {
+        /// The joint (node id), or all.
+        #[serde(default)]
+        joint: Option<u8>,
+    },
     /// The safe stop of every joint; the server ends.
     Shutdown,
 }
@@ -207,7 +211,7 @@ impl Command {
             Command::Run { .. } => "run",
             Command::Points { .. } => "points",
             Command::Compensation { .. } => "compensation",
-            Command::Stop => "stop",
+            Command::Stop { .. } => "stop",
             Command::Shutdown => "shutdown",
         }
     }
@@ -224,8 +228,9 @@ impl Command {
             | Command::Sine { joint, .. }
             | Command::Run { joint, .. }
             | Command::Points { joint, .. }
-            | Command::Compensation { joint, .. } => *joint,
-            Command::Stop | Command::Shutdown => None,
+            | Command::Compensation { joint, .. }
+            | Command::Stop { joint } => *joint,
+            Command::Shutdown => None,
         }
     }
 }

@@ -399,7 +399,7 @@ impl JointController {
                 }
                 return Ok(None);
             }
-            Command::Stop | Command::Shutdown => return Ok(None),
+            Command::Stop { .. } | Command::Shutdown => return Ok(None),
         }))
     }
 

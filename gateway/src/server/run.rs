@@ -434,8 +434,10 @@ impl Loop {
                 self.shutdown = true;
                 return Reply::ok(name, None);
             }
-            Command::Stop => {
-                self.joints.iter_mut().for_each(JointController::enter_idle);
+            Command::Stop { .. } => {
+                for &j in &targets {
+                    self.joints[j].enter_idle();
+                }
                 return Reply::ok(name, None);
             }
             _ => {}
@@ -675,6 +677,9 @@ impl Loop {
             late,
             late_cycles,
             lost_cycles,
+            bus_load_pct: self
+                .timing
+                .bus_load_pct(send_s - self.start_s, self.config.bitrate_bit_s),
         };
         let snapshot = self.snapshot(timing, None, true);
         self.publisher.publish(snapshot, false);

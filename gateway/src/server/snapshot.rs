@@ -15,7 +15,7 @@ use serde::Serialize;
 use super::joint::JointState;
 
 /// Where the server is in its life.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 #[non_exhaustive]
 pub enum Phase {
@@ -44,6 +44,8 @@ pub struct CycleTiming {
     pub late_cycles: u64,
     /// Lost cycles so far.
     pub lost_cycles: u64,
+    /// The bus load since the loop started, % of the bitrate (with worst-case bit stuffing).
+    pub bus_load_pct: f64,
 }
 
 /// The server's state after one cycle (or a change of phase).

@@ -1,0 +1,233 @@
+//! [`Remote`]: a client of a gateway served over Zenoh, on any machine that reaches it. It
+//! announces itself with a liveliness token (the server's watchdog stops the joints it moves
+//! when the token goes), sends commands as queries carrying its id, and reads the state.
+
+use std::time::{Duration, Instant};
+
+use canjoint_gateway::record::CycleRow;
+use serde_json::Value;
+use zenoh::Wait;
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::liveliness::LivelinessToken;
+use zenoh::pubsub::Subscriber;
+use zenoh::sample::Sample;
+
+use crate::keys::{Keys, joint_name};
+use crate::message::{StateMessage, StatusMessage};
+use crate::server::NetError;
+
+/// How long a query waits for the server's reply.
+pub const QUERY_TIMEOUT: Duration = Duration::from_secs(5);
+
+/// States buffered for a reader (a second of them at 1 kHz is 1000).
+const STATE_BUFFER: usize = 1 << 16;
+
+/// A connection to one gateway.
+pub struct Remote {
+    session: zenoh::Session,
+    keys: Keys,
+    id: String,
+    _token: LivelinessToken,
+}
+
+/// A joint's state stream.
+pub struct StateStream {
+    subscriber: Subscriber<FifoChannelHandler<Sample>>,
+}
+
+impl StateStream {
+    /// The next state, waiting up to `timeout`; `Ok(None)` when none came. A payload that is
+    /// not a state message is an error naming it.
+    pub fn next(&self, timeout: Duration) -> Result<Option<StateMessage>, NetError> {
+        let Some(sample) = self
+            .subscriber
+            .recv_timeout(timeout)
+            .map_err(|e| NetError::Zenoh(e.to_string()))?
+        else {
+            return Ok(None);
+        };
+        let bytes = sample.payload().to_bytes();
+        serde_json::from_slice(&bytes)
+            .map(Some)
+            .map_err(|e| NetError::Invalid(format!("state on {}: {e}", sample.key_expr())))
+    }
+}
+
+/// A motion run through a server.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MotionRun {
+    /// The server's reply to the command.
+    pub reply: Value,
+    /// The rows of the motion, as the server published them.
+    pub rows: Vec<CycleRow>,
+    /// The server's fault, if it stopped during the motion.
+    pub fault: Option<String>,
+    /// Cycles between the first and last row that the stream did not carry (the state rate's
+    /// decimation, or states dropped on the way).
+    pub missing_cycles: u64,
+}
+
+impl Remote {
+    /// Opens a session with `config` to the gateway named `gateway`, and announces it.
+    pub fn connect(config: zenoh::Config, gateway: &str) -> Result<Self, NetError> {
+        let keys = Keys::new(gateway).map_err(NetError::Invalid)?;
+        let session = zenoh::open(config)
+            .wait()
+            .map_err(|e| NetError::Zenoh(format!("connecting: {e}")))?;
+        let id = session.zid().to_string();
+        let token = session
+            .liveliness()
+            .declare_token(keys.client(&id))
+            .wait()
+            .map_err(|e| NetError::Zenoh(e.to_string()))?;
+        Ok(Remote {
+            session,
+            keys,
+            id,
+            _token: token,
+        })
+    }
+
+    /// This client's id (its liveliness token's last chunk).
+    pub fn id(&self) -> &str {
+        &self.id
+    }
+
+    /// The gateway's keys.
+    pub fn keys(&self) -> &Keys {
+        &self.keys
+    }
+
+    /// A query on `key` with `payload`: the first reply, as JSON.
+    pub fn query(&self, key: &str, payload: Option<String>) -> Result<Value, NetError> {
+        let mut get = self
+            .session
+            .get(key)
+            .attachment(self.id.clone())
+            .timeout(QUERY_TIMEOUT);
+        if let Some(payload) = payload {
+            get = get.payload(payload);
+        }
+        let replies = get.wait().map_err(|e| NetError::Zenoh(e.to_string()))?;
+        match replies.recv() {
+            Ok(reply) => match reply.result() {
+                Ok(sample) => serde_json::from_slice(&sample.payload().to_bytes())
+                    .map_err(|e| NetError::Invalid(format!("reply on {key}: {e}"))),
+                Err(e) => Err(NetError::Zenoh(format!(
+                    "{key}: {}",
+                    e.payload().try_to_string().unwrap_or_default()
+                ))),
+            },
+            Err(_) => Err(NetError::Zenoh(format!(
+                "no reply on {key} within {} s: is `gateway serve --zenoh` running as gateway `{}` on the endpoint, and does its access control allow this client?",
+                QUERY_TIMEOUT.as_secs(),
+                self.keys.base().rsplit('/').next().unwrap_or_default()
+            ))),
+        }
+    }
+
+    /// Sends `command` (a JSON object such as `{"cmd":"hold"}`) to joint `node`, or to every
+    /// joint; the server's reply.
+    pub fn command(&self, node: Option<u8>, command: &Value) -> Result<Value, NetError> {
+        let key = match node {
+            Some(node) => self.keys.cmd(node),
+            None => self.keys.gateway_cmd(),
+        };
+        self.query(&key, Some(command.to_string()))
+    }
+
+    /// Joint `node`'s status.
+    pub fn status(&self, node: u8) -> Result<StatusMessage, NetError> {
+        let value = self.query(&self.keys.status(node), None)?;
+        if value.get("ok") == Some(&Value::Bool(false)) {
+            return Err(NetError::Invalid(
+                value["error"].as_str().unwrap_or_default().to_owned(),
+            ));
+        }
+        serde_json::from_value(value)
+            .map_err(|e| NetError::Invalid(format!("status of {}: {e}", joint_name(node))))
+    }
+
+    /// The server's effective configuration.
+    pub fn config(&self) -> Result<Value, NetError> {
+        self.query(&self.keys.config(), None)
+    }
+
+    /// Subscribes to joint `node`'s state.
+    pub fn states(&self, node: u8) -> Result<StateStream, NetError> {
+        let subscriber = self
+            .session
+            .declare_subscriber(self.keys.state(node))
+            .with(zenoh::handlers::FifoChannel::new(STATE_BUFFER))
+            .wait()
+            .map_err(|e| NetError::Zenoh(e.to_string()))?;
+        Ok(StateStream { subscriber })
+    }
+
+    /// Runs `command`, a motion that ends by itself, on joint `node`, and collects its rows
+    /// until the joint's state shows another motion, the server stops, or `timeout_s` passes;
+    /// `progress` sees the motion's elapsed time.
+    pub fn run_motion(
+        &self,
+        node: u8,
+        command: &Value,
+        timeout_s: f64,
+        mut progress: impl FnMut(f64),
+    ) -> Result<MotionRun, NetError> {
+        let states = self.states(node)?;
+        let reply = self.command(Some(node), command)?;
+        let Some(motion) = reply.get("motion").and_then(Value::as_u64) else {
+            return Ok(MotionRun {
+                reply,
+                rows: Vec::new(),
+                fault: None,
+                missing_cycles: 0,
+            });
+        };
+        let give_up = Instant::now() + Duration::from_secs_f64(timeout_s);
+        let mut rows = Vec::new();
+        let mut fault = None;
+        let (mut first_seq, mut last_seq) = (None, 0);
+        while Instant::now() < give_up {
+            let Some(state) = states.next(Duration::from_millis(100))? else {
+                continue;
+            };
+            if state.motion_id == motion {
+                first_seq.get_or_insert(state.seq);
+                last_seq = state.seq;
+                progress(state.row.t_s);
+                rows.push(state.row);
+            } else if !rows.is_empty() {
+                break;
+            }
+            if state.phase == canjoint_gateway::server::Phase::Stopped {
+                fault = Some(
+                    self.status(node)
+                        .ok()
+                        .and_then(|s| s.fault)
+                        .unwrap_or_else(|| "the server stopped during the motion".to_owned()),
+                );
+                break;
+            }
+        }
+        if rows.is_empty() && fault.is_none() {
+            return Err(NetError::Zenoh(format!(
+                "no state of motion {motion} on {} within {timeout_s} s",
+                self.keys.state(node)
+            )));
+        }
+        let span = first_seq.map_or(0, |first| last_seq - first + 1);
+        Ok(MotionRun {
+            reply,
+            missing_cycles: span.saturating_sub(rows.len() as u64),
+            rows,
+            fault,
+        })
+    }
+
+    /// Closes the session: the liveliness token ends, as it would if the process died.
+    pub fn close(self) {
+        drop(self._token);
+        let _ = self.session.close().wait();
+    }
+}

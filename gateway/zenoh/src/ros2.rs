@@ -1,0 +1,321 @@
+//! ROS 2 without ROS: the messages and conventions that make a Zenoh publication look like a
+//! ROS 2 topic to nodes on `rmw_zenoh_cpp`.
+//!
+//! - **Keys.** A topic is the key `<domain>/<topic without its leading slash>/<DDS type
+//!   name>/<type hash>`; a ROS subscriber listens on exactly that key, so the type name and
+//!   its RIHS01 hash (ROS 2's hash of the type description) must match byte for byte.
+//! - **Payload.** CDR, little-endian: the encapsulation header `00 01 00 00`, then the fields,
+//!   each aligned to its size from the end of the header (the `cdr-encoding` crate).
+//! - **Attachment.** Each sample carries the publisher's sequence number (from 1), the source
+//!   time in ns since the UNIX epoch and a 16-byte publisher id, in Zenoh's own serialisation
+//!   (33 bytes); a ROS subscriber drops a sample without one.
+//! - **Graph.** Liveliness tokens under `@ros2_lv/…` make the node and its endpoints show in
+//!   `ros2 node list` and `ros2 topic info`; data flows without them.
+//!
+//! ```
+//! use canjoint_zenoh::ros2::{JointStateMsg, cdr_encode, cdr_decode};
+//!
+//! let msg = JointStateMsg::new(1, 2, vec!["j1".into()], vec![1.0], vec![], vec![]);
+//! let bytes = cdr_encode(&msg).unwrap();
+//! assert_eq!(&bytes[..4], &[0, 1, 0, 0]);
+//! assert_eq!(bytes.len(), 52);
+//! assert_eq!(cdr_decode::<JointStateMsg>(&bytes).unwrap(), msg);
+//! ```
+
+use serde::{Deserialize, Serialize, de::DeserializeOwned};
+
+/// `sensor_msgs/msg/JointState` in DDS naming.
+pub const JOINT_STATE_TYPE: &str = "sensor_msgs::msg::dds_::JointState_";
+/// RIHS01 hash of `sensor_msgs/msg/JointState` (the same in every ROS 2 release since Iron).
+pub const JOINT_STATE_HASH: &str =
+    "RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e";
+/// `std_msgs/msg/Float64MultiArray` in DDS naming.
+pub const FLOAT64_MULTI_ARRAY_TYPE: &str = "std_msgs::msg::dds_::Float64MultiArray_";
+/// RIHS01 hash of `std_msgs/msg/Float64MultiArray`.
+pub const FLOAT64_MULTI_ARRAY_HASH: &str =
+    "RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f";
+
+/// The QoS of our endpoints in a liveliness token: reliable, volatile, keep last 10.
+const QOS: &str = "1:2:1,10:,:,:,,";
+
+/// CDR encapsulation: little-endian plain CDR, no options.
+const ENCAPSULATION: [u8; 4] = [0, 1, 0, 0];
+
+/// Why a CDR payload could not be read or written.
+#[derive(Debug, thiserror::Error)]
+#[error("CDR: {0}")]
+pub struct CdrError(String);
+
+/// `builtin_interfaces/msg/Time`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct Time {
+    /// Seconds.
+    pub sec: i32,
+    /// Nanoseconds within the second.
+    pub nanosec: u32,
+}
+
+/// `std_msgs/msg/Header`.
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct Header {
+    /// When.
+    pub stamp: Time,
+    /// The frame.
+    pub frame_id: String,
+}
+
+/// `sensor_msgs/msg/JointState`: names, positions (rad), velocities (rad/s), efforts (N·m).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct JointStateMsg {
+    /// Stamp and frame.
+    pub header: Header,
+    /// Joint names.
+    pub name: Vec<String>,
+    /// Positions, rad.
+    pub position: Vec<f64>,
+    /// Velocities, rad/s.
+    pub velocity: Vec<f64>,
+    /// Efforts, N·m.
+    pub effort: Vec<f64>,
+}
+
+impl JointStateMsg {
+    /// A message stamped `sec`.`nanosec` with no frame.
+    pub fn new(
+        sec: i32,
+        nanosec: u32,
+        name: Vec<String>,
+        position: Vec<f64>,
+        velocity: Vec<f64>,
+        effort: Vec<f64>,
+    ) -> Self {
+        JointStateMsg {
+            header: Header {
+                stamp: Time { sec, nanosec },
+                frame_id: String::new(),
+            },
+            name,
+            position,
+            velocity,
+            effort,
+        }
+    }
+}
+
+/// `std_msgs/msg/MultiArrayDimension`.
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct MultiArrayDimension {
+    /// Label.
+    pub label: String,
+    /// Size.
+    pub size: u32,
+    /// Stride.
+    pub stride: u32,
+}
+
+/// `std_msgs/msg/MultiArrayLayout`.
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct MultiArrayLayout {
+    /// Dimensions.
+    pub dim: Vec<MultiArrayDimension>,
+    /// Offset of the first element.
+    pub data_offset: u32,
+}
+
+/// `std_msgs/msg/Float64MultiArray`: the command topics carry one value per joint.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Float64MultiArray {
+    /// Layout (ignored by the gateway past `data_offset`).
+    pub layout: MultiArrayLayout,
+    /// Values.
+    pub data: Vec<f64>,
+}
+
+/// A message as a CDR payload, with its encapsulation header.
+pub fn cdr_encode<T: Serialize>(message: &T) -> Result<Vec<u8>, CdrError> {
+    let body = cdr_encoding::to_vec::<T, byteorder::LittleEndian>(message)
+        .map_err(|e| CdrError(e.to_string()))?;
+    let mut bytes = Vec::with_capacity(ENCAPSULATION.len() + body.len());
+    bytes.extend_from_slice(&ENCAPSULATION);
+    bytes.extend_from_slice(&body);
+    Ok(bytes)
+}
+
+/// A CDR payload (little-endian plain CDR only) as a message.
+pub fn cdr_decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, CdrError> {
+    match bytes {
+        [0, 1, _, _, body @ ..] => cdr_encoding::from_bytes::<T, byteorder::LittleEndian>(body)
+            .map(|(message, _)| message)
+            .map_err(|e| CdrError(e.to_string())),
+        [a, b, ..] => Err(CdrError(format!(
+            "encapsulation {a:02x} {b:02x}: only little-endian plain CDR (00 01) is read"
+        ))),
+        _ => Err(CdrError(format!(
+            "{} bytes: shorter than the encapsulation header",
+            bytes.len()
+        ))),
+    }
+}
+
+/// A ROS 2 topic over Zenoh: its data key and its liveliness token.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Topic {
+    /// The data key.
+    pub key: String,
+    topic: String,
+    type_name: &'static str,
+    type_hash: &'static str,
+}
+
+impl Topic {
+    /// The topic `name` (absolute, e.g. `/canjoint/joint_states`) of a type on `domain`.
+    pub fn new(
+        domain: u32,
+        name: &str,
+        type_name: &'static str,
+        type_hash: &'static str,
+    ) -> Result<Self, String> {
+        let stripped = name.trim_matches('/');
+        if !name.starts_with('/')
+            || stripped.is_empty()
+            || stripped
+                .split('/')
+                .any(|c| c.is_empty() || !c.chars().all(|c| c.is_ascii_alphanumeric() || c == '_'))
+        {
+            return Err(format!(
+                "ROS 2 topic `{name}`: expected an absolute name of letters, digits and `_` between `/`"
+            ));
+        }
+        Ok(Topic {
+            key: format!("{domain}/{stripped}/{type_name}/{type_hash}"),
+            topic: name.to_owned(),
+            type_name,
+            type_hash,
+        })
+    }
+
+    /// The liveliness token of an endpoint (`MP` publisher or `MS` subscription) of the node
+    /// `node_name` (namespace `/`) with ids `node_id` and `entity_id`, in the session `zid`.
+    pub fn endpoint_token(
+        &self,
+        domain: u32,
+        zid: &str,
+        node_name: &str,
+        node_id: u32,
+        entity_id: u32,
+        kind: &str,
+    ) -> String {
+        format!(
+            "{}/{entity_id}/{kind}/%/%/{node_name}/{}/{}/{}/{QOS}",
+            graph_prefix(domain, zid, node_id),
+            mangle(&self.topic),
+            mangle(self.type_name),
+            self.type_hash,
+        )
+    }
+}
+
+/// The liveliness token of the node `node_name` (namespace `/`) with id `node_id`.
+pub fn node_token(domain: u32, zid: &str, node_name: &str, node_id: u32) -> String {
+    format!(
+        "{}/{node_id}/NN/%/%/{node_name}",
+        graph_prefix(domain, zid, node_id)
+    )
+}
+
+fn graph_prefix(domain: u32, zid: &str, node_id: u32) -> String {
+    format!("@ros2_lv/{domain}/{zid}/{node_id}")
+}
+
+/// Names in graph tokens have every `/` replaced by `%`.
+fn mangle(name: &str) -> String {
+    name.replace('/', "%")
+}
+
+/// The attachment of a sample: sequence number, source time (ns since the UNIX epoch) and
+/// the publisher's 16-byte id, in Zenoh's serialisation.
+pub fn attachment(sequence: i64, source_time_ns: i64, gid: [u8; 16]) -> Vec<u8> {
+    zenoh_ext::z_serialize(&(sequence, source_time_ns, gid))
+        .to_bytes()
+        .into_owned()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_joint_state_is_the_golden_cdr() {
+        // JointState{stamp 1 s 2 ns, frame "", name ["j1"], position [1.0]}, as rosbags writes it.
+        let golden: [u8; 52] = [
+            0, 1, 0, 0, 1, 0, 0, 0, 2, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 3, 0, 0, 0,
+            0x6a, 0x31, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0xf0, 0x3f, 0, 0, 0, 0, 0, 0, 0, 0,
+        ];
+        let msg = JointStateMsg::new(1, 2, vec!["j1".into()], vec![1.0], vec![], vec![]);
+        assert_eq!(cdr_encode(&msg).unwrap(), golden);
+    }
+
+    #[test]
+    fn the_command_array_is_the_golden_cdr() {
+        let golden: [u8; 36] = [
+            0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 2, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0xf8,
+            0x3f, 0, 0, 0, 0, 0, 0, 0, 0xc0,
+        ];
+        let msg: Float64MultiArray = cdr_decode(&golden).unwrap();
+        assert_eq!(msg.data, [1.5, -2.0]);
+        assert_eq!(cdr_encode(&msg).unwrap(), golden);
+    }
+
+    #[test]
+    fn other_encapsulations_are_refused_by_name() {
+        let e = cdr_decode::<Float64MultiArray>(&[0, 0, 0, 0, 1]).unwrap_err();
+        assert!(e.to_string().contains("00 00"), "{e}");
+        assert!(cdr_decode::<Float64MultiArray>(&[0]).is_err());
+        assert!(
+            cdr_decode::<Float64MultiArray>(&[0, 1, 0, 0, 5]).is_err(),
+            "truncated"
+        );
+    }
+
+    #[test]
+    fn the_attachment_is_the_golden_33_bytes() {
+        let gid: [u8; 16] = std::array::from_fn(|i| i as u8);
+        let bytes = attachment(1, 1_700_000_000_123_456_789, gid);
+        let mut golden = vec![
+            1, 0, 0, 0, 0, 0, 0, 0, 0x15, 0xcd, 0x85, 0x3d, 0xfe, 0x9c, 0x97, 0x17, 0x10,
+        ];
+        golden.extend(0..16u8);
+        assert_eq!(bytes, golden);
+    }
+
+    #[test]
+    fn keys_and_tokens_follow_rmw_zenoh() {
+        let topic = Topic::new(
+            0,
+            "/canjoint/joint_states",
+            JOINT_STATE_TYPE,
+            JOINT_STATE_HASH,
+        )
+        .unwrap();
+        assert_eq!(
+            topic.key,
+            "0/canjoint/joint_states/sensor_msgs::msg::dds_::JointState_/RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e"
+        );
+        assert_eq!(
+            topic.endpoint_token(0, "ab12", "canjoint_gateway", 0, 1, "MP"),
+            format!(
+                "@ros2_lv/0/ab12/0/1/MP/%/%/canjoint_gateway/%canjoint%joint_states/sensor_msgs::msg::dds_::JointState_/{JOINT_STATE_HASH}/1:2:1,10:,:,:,,"
+            )
+        );
+        assert_eq!(
+            node_token(0, "ab12", "canjoint_gateway", 0),
+            "@ros2_lv/0/ab12/0/0/NN/%/%/canjoint_gateway"
+        );
+        for bad in ["canjoint/x", "/", "/a//b", "/a b", "/a*"] {
+            assert!(
+                Topic::new(0, bad, JOINT_STATE_TYPE, JOINT_STATE_HASH).is_err(),
+                "{bad}"
+            );
+        }
+    }
+}

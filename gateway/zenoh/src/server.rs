@@ -1,0 +1,273 @@
+//! [`NetServer`]: a running joint server's Zenoh side. It declares the joints' publications,
+//! queryables and liveliness tokens, and runs two threads beside the control loop: the
+//! publisher ([`crate::publish`]) and the command thread ([`crate::commands`]).
+
+use std::sync::mpsc::{self, Sender};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+
+use canjoint_gateway::server::{JointServer, Subscription};
+use serde_json::Value;
+use zenoh::Wait;
+use zenoh::liveliness::LivelinessToken;
+use zenoh::sample::SampleKind;
+
+use crate::commands::{Commands, Event, RosCommand};
+use crate::keys::Keys;
+use crate::publish::{RosStates, Shared, StatePublisher};
+use crate::ros2::{
+    FLOAT64_MULTI_ARRAY_HASH, FLOAT64_MULTI_ARRAY_TYPE, Float64MultiArray, JOINT_STATE_HASH,
+    JOINT_STATE_TYPE, Topic, cdr_decode, node_token,
+};
+use crate::watchdog::Watchdog;
+
+/// The ROS 2 node name the gateway shows in the ROS graph.
+pub const ROS_NODE_NAME: &str = "canjoint_gateway";
+
+/// The ROS 2 side: topics on one domain.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Ros2Options {
+    /// `ROS_DOMAIN_ID`.
+    pub domain: u32,
+    /// Where `sensor_msgs/msg/JointState` is published.
+    pub joint_states: String,
+    /// `std_msgs/msg/Float64MultiArray` link torques, N·m, one per joint.
+    pub effort_command: String,
+    /// `std_msgs/msg/Float64MultiArray` positions, rad, one per joint.
+    pub position_command: String,
+}
+
+impl Default for Ros2Options {
+    fn default() -> Self {
+        Ros2Options {
+            domain: 0,
+            joint_states: "/canjoint/joint_states".into(),
+            effort_command: "/canjoint/effort_command".into(),
+            position_command: "/canjoint/position_command".into(),
+        }
+    }
+}
+
+/// What the network side serves.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NetOptions {
+    /// The gateway's name in keys.
+    pub gateway: String,
+    /// State publication rate, Hz (at most the loop rate).
+    pub state_rate_hz: f64,
+    /// The loop rate, Hz.
+    pub loop_rate_hz: f64,
+    /// How long a streamed setpoint lasts without renewal, s.
+    pub watchdog_s: f64,
+    /// The ROS 2 topics, if any.
+    pub ros2: Option<Ros2Options>,
+}
+
+/// Why the network side could not start.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum NetError {
+    /// A setting is out of range; the message names it.
+    #[error("{0}")]
+    Invalid(String),
+    /// Zenoh refused (a port in use, a bad configuration).
+    #[error("zenoh: {0}")]
+    Zenoh(String),
+    /// A thread could not start.
+    #[error("starting a thread: {0}")]
+    Thread(#[from] std::io::Error),
+}
+
+fn zenoh_error(e: impl std::fmt::Display) -> NetError {
+    NetError::Zenoh(e.to_string())
+}
+
+/// The Zenoh side of a running joint server.
+pub struct NetServer {
+    session: zenoh::Session,
+    events: Sender<Event>,
+    publisher: Option<JoinHandle<()>>,
+    commands: Option<JoinHandle<()>>,
+    _tokens: Vec<LivelinessToken>,
+    _declared: Vec<Box<dyn std::any::Any + Send>>,
+}
+
+impl NetServer {
+    /// Serves `server`'s joints `nodes` on `session`; `config` answers `config` queries.
+    pub fn start(
+        session: zenoh::Session,
+        server: &JointServer,
+        nodes: &[u8],
+        config: Value,
+        options: &NetOptions,
+    ) -> Result<Self, NetError> {
+        let keys = Keys::new(&options.gateway).map_err(NetError::Invalid)?;
+        if !(options.state_rate_hz > 0.0 && options.state_rate_hz <= options.loop_rate_hz) {
+            return Err(NetError::Invalid(format!(
+                "state rate {} Hz: must be in (0, {}] Hz (the loop rate)",
+                options.state_rate_hz, options.loop_rate_hz
+            )));
+        }
+        if !(options.watchdog_s.is_finite() && options.watchdog_s > 0.0) {
+            return Err(NetError::Invalid(format!(
+                "watchdog {} s: must be a time in s > 0",
+                options.watchdog_s
+            )));
+        }
+        let shared = Arc::new(Mutex::new(Shared::default()));
+        let (events, rx) = mpsc::channel::<Event>();
+        let mut declared: Vec<Box<dyn std::any::Any + Send>> = Vec::new();
+        let mut tokens = Vec::new();
+        let zid = session.zid().to_string();
+
+        let ros = match &options.ros2 {
+            Some(ros2) => {
+                let topic = |name: &str, t, h| {
+                    Topic::new(ros2.domain, name, t, h).map_err(NetError::Invalid)
+                };
+                let states = topic(&ros2.joint_states, JOINT_STATE_TYPE, JOINT_STATE_HASH)?;
+                let effort = topic(
+                    &ros2.effort_command,
+                    FLOAT64_MULTI_ARRAY_TYPE,
+                    FLOAT64_MULTI_ARRAY_HASH,
+                )?;
+                let position = topic(
+                    &ros2.position_command,
+                    FLOAT64_MULTI_ARRAY_TYPE,
+                    FLOAT64_MULTI_ARRAY_HASH,
+                )?;
+                let graph = [
+                    node_token(ros2.domain, &zid, ROS_NODE_NAME, 0),
+                    states.endpoint_token(ros2.domain, &zid, ROS_NODE_NAME, 0, 1, "MP"),
+                    effort.endpoint_token(ros2.domain, &zid, ROS_NODE_NAME, 0, 2, "MS"),
+                    position.endpoint_token(ros2.domain, &zid, ROS_NODE_NAME, 0, 3, "MS"),
+                ];
+                for token in graph {
+                    tokens.push(
+                        session
+                            .liveliness()
+                            .declare_token(token)
+                            .wait()
+                            .map_err(zenoh_error)?,
+                    );
+                }
+                for (topic, kind) in [
+                    (effort, RosCommand::Effort),
+                    (position, RosCommand::Position),
+                ] {
+                    let events = events.clone();
+                    let subscriber = session
+                        .declare_subscriber(topic.key.clone())
+                        .callback(move |sample| {
+                            match cdr_decode::<Float64MultiArray>(&sample.payload().to_bytes()) {
+                                Ok(array) => {
+                                    let offset = array.layout.data_offset as usize;
+                                    let values = array.data.get(offset..).unwrap_or_default();
+                                    let _ = events.send(Event::Ros(kind, values.to_vec()));
+                                }
+                                Err(e) => tracing::warn!("ROS 2 {kind:?} command: {e}"),
+                            }
+                        })
+                        .wait()
+                        .map_err(zenoh_error)?;
+                    declared.push(Box::new(subscriber));
+                }
+                let gid = session.zid().to_le_bytes();
+                Some(RosStates::declare(&session, &states, gid).map_err(zenoh_error)?)
+            }
+            None => None,
+        };
+
+        let publisher = StatePublisher::declare(
+            &session,
+            &keys,
+            nodes,
+            1.0 / options.loop_rate_hz,
+            ros,
+            shared.clone(),
+        )
+        .map_err(zenoh_error)?;
+        let every = (options.loop_rate_hz / options.state_rate_hz)
+            .round()
+            .max(1.0) as u64;
+        let snapshots = server.subscribe(Subscription::decimated(every));
+        let publisher = std::thread::Builder::new()
+            .name("zenoh-publish".into())
+            .spawn(move || publisher.run(snapshots))?;
+
+        let queries = {
+            let events = events.clone();
+            session
+                .declare_queryable(keys.queries())
+                .callback(move |query| {
+                    let _ = events.send(Event::Query(query));
+                })
+                .wait()
+                .map_err(zenoh_error)?
+        };
+        declared.push(Box::new(queries));
+        let clients = {
+            let events = events.clone();
+            let keys = keys.clone();
+            session
+                .liveliness()
+                .declare_subscriber(keys.clients())
+                .callback(move |sample| {
+                    if sample.kind() == SampleKind::Delete
+                        && let Some(id) = keys.client_id(sample.key_expr().as_str())
+                    {
+                        let _ = events.send(Event::ClientGone(id.to_owned()));
+                    }
+                })
+                .wait()
+                .map_err(zenoh_error)?
+        };
+        declared.push(Box::new(clients));
+        for &node in nodes {
+            tokens.push(
+                session
+                    .liveliness()
+                    .declare_token(keys.joint(node))
+                    .wait()
+                    .map_err(zenoh_error)?,
+            );
+        }
+
+        let commands = Commands {
+            client: server.client(),
+            keys,
+            nodes: nodes.to_vec(),
+            config,
+            shared,
+            watchdog: Watchdog::new(options.watchdog_s),
+        };
+        let commands = std::thread::Builder::new()
+            .name("zenoh-commands".into())
+            .spawn(move || commands.run(rx))?;
+        Ok(NetServer {
+            session,
+            events,
+            publisher: Some(publisher),
+            commands: Some(commands),
+            _tokens: tokens,
+            _declared: declared,
+        })
+    }
+
+    /// After the joint server has ended: publishes what is left, stops the threads, withdraws
+    /// the tokens and closes the session.
+    pub fn close(mut self) {
+        if let Some(publisher) = self.publisher.take() {
+            let _ = publisher.join();
+        }
+        let _ = self.events.send(Event::Close);
+        if let Some(commands) = self.commands.take() {
+            let _ = commands.join();
+        }
+        self._declared.clear();
+        self._tokens.clear();
+        if let Err(e) = self.session.close().wait() {
+            tracing::debug!("closing the zenoh session: {e}");
+        }
+    }
+}
