@@ -26,7 +26,7 @@ import time
 
 import zenoh
 
-PREFIX = "canjoint/@v1"
+PREFIX = "canjoint"
 QUERY_TIMEOUT_S = 5.0
 # How long after the motion's planned end the client waits for its last state.
 END_MARGIN_S = 10.0

@@ -19,7 +19,7 @@ pub struct NetArgs {
     /// Serve over Zenoh (a router listening on tcp/127.0.0.1:7447 unless configured).
     #[arg(long)]
     pub zenoh: bool,
-    /// The gateway's name in keys: canjoint/@v1/NAME/…
+    /// The gateway's name in keys: canjoint/NAME/…
     #[arg(long, default_value = DEFAULT_GATEWAY, requires = "zenoh")]
     pub name: String,
     /// Listen on this Zenoh endpoint (repeatable; default tcp/127.0.0.1:7447 when no

@@ -1,29 +1,29 @@
-//! The key expressions of one gateway. Every key starts with `canjoint/@v1/<gateway>`; the
-//! `@v1` chunk is verbatim (it only matches itself), so a later, incompatible layout can live
-//! beside this one. A joint is named `node<N>` after its node id.
+//! The key expressions of one gateway. Every key starts with `canjoint/<gateway>`, so
+//! `canjoint/**` selects every gateway and `canjoint/*/node1/state` one joint's state on
+//! each. A joint is named `node<N>` after its node id.
 //!
 //! | key | kind | payload |
 //! |---|---|---|
-//! | `canjoint/@v1/<gw>/<joint>/state` | publication | [`crate::StateMessage`] |
-//! | `canjoint/@v1/<gw>/<joint>/status` | publication on change, and queryable | [`crate::StatusMessage`] |
-//! | `canjoint/@v1/<gw>/<joint>/timing` | publication | [`crate::TimingMessage`] |
-//! | `canjoint/@v1/<gw>/<joint>/cmd` | queryable | a command; the reply accepts or refuses it |
-//! | `canjoint/@v1/<gw>/cmd` | queryable | a command for every joint (`stop`, `shutdown`, …) |
-//! | `canjoint/@v1/<gw>/config` | queryable | the effective configuration |
-//! | `canjoint/@v1/<gw>/<joint>` | liveliness token | the joint is served |
-//! | `canjoint/@v1/<gw>/client/<id>` | liveliness token (clients) | the client is alive |
+//! | `canjoint/<gw>/<joint>/state` | publication | [`crate::StateMessage`] |
+//! | `canjoint/<gw>/<joint>/status` | publication on change, and queryable | [`crate::StatusMessage`] |
+//! | `canjoint/<gw>/<joint>/timing` | publication | [`crate::TimingMessage`] |
+//! | `canjoint/<gw>/<joint>/cmd` | queryable | a command; the reply accepts or refuses it |
+//! | `canjoint/<gw>/cmd` | queryable | a command for every joint (`stop`, `shutdown`, …) |
+//! | `canjoint/<gw>/config` | queryable | the effective configuration |
+//! | `canjoint/<gw>/<joint>` | liveliness token | the joint is served |
+//! | `canjoint/<gw>/client/<id>` | liveliness token (clients) | the client is alive |
 //!
 //! ```
 //! use canjoint_zenoh::keys::Keys;
 //!
 //! let keys = Keys::new("arm").unwrap();
-//! assert_eq!(keys.state(3), "canjoint/@v1/arm/node3/state");
-//! assert_eq!(keys.route("canjoint/@v1/arm/node3/cmd"), Some(canjoint_zenoh::keys::Route::JointCmd(3)));
+//! assert_eq!(keys.state(3), "canjoint/arm/node3/state");
+//! assert_eq!(keys.route("canjoint/arm/node3/cmd"), Some(canjoint_zenoh::keys::Route::JointCmd(3)));
 //! assert!(Keys::new("a/b").unwrap_err().contains("`a/b`"));
 //! ```
 
 /// The first chunks of every key.
-pub const PREFIX: &str = "canjoint/@v1";
+pub const PREFIX: &str = "canjoint";
 
 /// Keys of the gateway named `gateway`.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -74,7 +74,7 @@ impl Keys {
         })
     }
 
-    /// `canjoint/@v1/<gw>`.
+    /// `canjoint/<gw>`.
     pub fn base(&self) -> &str {
         &self.base
     }
@@ -168,9 +168,9 @@ mod tests {
             None,
             "state is published, not queried"
         );
-        assert_eq!(keys.route("canjoint/@v1/other/node1/cmd"), None);
-        assert_eq!(keys.route("canjoint/@v1/gw_1/node256/cmd"), None);
-        assert_eq!(keys.route("canjoint/@v1/gw_1/joint1/cmd"), None);
+        assert_eq!(keys.route("canjoint/other/node1/cmd"), None);
+        assert_eq!(keys.route("canjoint/gw_1/node256/cmd"), None);
+        assert_eq!(keys.route("canjoint/gw_1/joint1/cmd"), None);
         assert_eq!(keys.client_id(&keys.client("ab12")), Some("ab12"));
     }
 

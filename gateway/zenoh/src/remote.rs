@@ -99,7 +99,7 @@ impl Remote {
     }
 
     /// A query on `key` with `payload`: the first reply, as JSON.
-    pub fn query(&self, key: &str, payload: Option<String>) -> Result<Value, NetError> {
+    pub fn query(&self, key: &str, payload: Option<Vec<u8>>) -> Result<Value, NetError> {
         let mut get = self
             .session
             .get(key)
@@ -133,7 +133,7 @@ impl Remote {
             Some(node) => self.keys.cmd(node),
             None => self.keys.gateway_cmd(),
         };
-        self.query(&key, Some(command.to_string()))
+        self.query(&key, Some(command.to_string().into_bytes()))
     }
 
     /// Joint `node`'s status.

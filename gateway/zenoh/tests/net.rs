@@ -77,7 +77,7 @@ fn status_and_config_queries_answer() {
 
 /// Payloads that must each be refused, with a word the reason must contain.
 fn bad_commands() -> Vec<(&'static str, Option<Vec<u8>>, &'static str)> {
-    let cmd = "canjoint/@v1/test/node1/cmd";
+    let cmd = "canjoint/test/node1/cmd";
     let s = |text: &str| Some(text.as_bytes().to_vec());
     vec![
         (cmd, None, "no payload"),
@@ -98,7 +98,7 @@ fn bad_commands() -> Vec<(&'static str, Option<Vec<u8>>, &'static str)> {
         (
             cmd,
             s(r#"{"cmd":"step","vel_rad_s":"fast","duration_s":1}"#),
-            "vel_rad_s",
+            "\"fast\"",
         ),
         (
             cmd,
@@ -132,17 +132,17 @@ fn bad_commands() -> Vec<(&'static str, Option<Vec<u8>>, &'static str)> {
             "node 1",
         ),
         (
-            "canjoint/@v1/test/node9/cmd",
+            "canjoint/test/node9/cmd",
             s(r#"{"cmd":"hold"}"#),
             "no joint node9",
         ),
         (
-            "canjoint/@v1/test/cmd",
+            "canjoint/test/cmd",
             s(r#"{"cmd":"hold","joint":9}"#),
             "no joint node9",
         ),
         (
-            "canjoint/@v1/test/node1/bogus",
+            "canjoint/test/node1/bogus",
             s(r#"{"cmd":"hold"}"#),
             "not a key",
         ),
@@ -158,10 +158,7 @@ fn bad_commands_are_refused_with_the_reason_and_move_nothing() {
     assert!(cases.len() >= 20);
     for (key, payload, word) in cases {
         let reply = remote
-            .query(
-                key,
-                payload.map(|p| String::from_utf8_lossy(&p).into_owned()),
-            )
+            .query(key, payload)
             .unwrap_or_else(|e| panic!("{key}: {e}"));
         let error = reply["error"].as_str().unwrap_or_default();
         assert_eq!(reply["ok"], false, "{key} {word}: {reply}");
@@ -268,7 +265,7 @@ fn ros2_position_commands_move_the_joint() {
         canjoint_zenoh::config::Mode::Client,
         None,
         &[],
-        &[served.endpoint.clone()],
+        std::slice::from_ref(&served.endpoint),
     )
     .unwrap();
     let session = zenoh::Wait::wait(zenoh::open(config)).unwrap();

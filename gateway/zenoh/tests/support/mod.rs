@@ -65,8 +65,13 @@ impl Served {
             )
             .expect("server");
         let endpoint = free_endpoint();
-        let session_config =
-            session_config(Mode::Router, zenoh_config, &[endpoint.clone()], &[]).expect("config");
+        let session_config = session_config(
+            Mode::Router,
+            zenoh_config,
+            std::slice::from_ref(&endpoint),
+            &[],
+        )
+        .expect("config");
         let session = zenoh::open(session_config).wait().expect("zenoh session");
         let options = NetOptions {
             gateway: GATEWAY.into(),
@@ -92,8 +97,13 @@ impl Served {
 
     /// A client; `zenoh_config` adds a JSON5 file (credentials).
     pub fn client_with(&self, zenoh_config: Option<&Path>) -> Remote {
-        let config = session_config(Mode::Client, zenoh_config, &[], &[self.endpoint.clone()])
-            .expect("client config");
+        let config = session_config(
+            Mode::Client,
+            zenoh_config,
+            &[],
+            std::slice::from_ref(&self.endpoint),
+        )
+        .expect("client config");
         Remote::connect(config, GATEWAY).expect("connect")
     }
 
