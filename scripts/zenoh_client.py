@@ -53,7 +53,9 @@ def query(s, key, payload, client_id):
 
 
 def run_motion(s, base, joint, command, duration_s, client_id):
-    """Sends `command`; the rows of the motion it started, as dicts."""
+    """Sends `command`; the rows of the motion it started, as dicts: those of its first
+    `duration_s` (the cycle that ends it already follows what comes next), as
+    `gateway step --record` writes them."""
     states = []
     lock = threading.Lock()
 
@@ -69,7 +71,7 @@ def run_motion(s, base, joint, command, duration_s, client_id):
         raise SystemExit(f"refused: {reply.get('error')}")
     motion = reply["motion"]
     give_up = time.monotonic() + duration_s + END_MARGIN_S
-    rows, seen = [], 0
+    rows = []
     done = False
     while not done and time.monotonic() < give_up:
         time.sleep(0.05)
@@ -77,8 +79,8 @@ def run_motion(s, base, joint, command, duration_s, client_id):
             fresh, states[:] = states[:], []
         for state in fresh:
             if state["motion_id"] == motion:
-                rows.append(state)
-                seen += 1
+                if state["t_s"] < duration_s:
+                    rows.append(state)
             elif rows:
                 done = True
             if state["phase"] == "stopped":

@@ -30,11 +30,13 @@ use tracing_subscriber::EnvFilter;
 
 fn main() -> ExitCode {
     // Logs go through a bounded queue to a writer thread: the control thread never waits on
-    // stderr. Warnings and errors show by default.
+    // stderr. Warnings and errors show by default; Zenoh's own warnings (a refused connection
+    // retried, …) only with RUST_LOG, since what matters reaches us as an error.
     let (writer, _flush_on_exit) = tracing_appender::non_blocking(std::io::stderr());
     tracing_subscriber::fmt()
         .with_env_filter(
-            EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("warn")),
+            EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| EnvFilter::new("warn,zenoh=error")),
         )
         .with_writer(writer)
         .init();

@@ -226,7 +226,7 @@ fn motion(
         duration_s,
         !args.quiet && !args.json,
     );
-    let run = remote.run_motion(node, command, duration_s + 10.0, |t_s| progress.update(t_s))?;
+    let run = remote.run_motion(node, command, duration_s, |t_s| progress.update(t_s))?;
     refused(&run.reply)?;
     progress.finish(if run.fault.is_some() {
         "stopped"

@@ -5,8 +5,10 @@
 //! reply line on standard output: `{"ok":true,"cmd":"step","motion":2}` or
 //! `{"ok":false,"cmd":"step","error":"…"}`; a line that is not a command gets an error reply
 //! and causes no motion. With `--state-rate HZ`, state lines `{"state":{…}}` (the server's
-//! snapshots) follow at that rate. End of input shuts the server down (the safe stop, exit 0);
-//! SIGINT, SIGTERM, SIGHUP or SIGQUIT give the safe stop and exit 130.
+//! snapshots) follow at that rate. End of input shuts the server down (the safe stop, exit 0),
+//! except with `--zenoh`: a network server runs until `{"cmd":"shutdown"}` (on stdin or on
+//! the gateway's Zenoh `cmd` key) or a signal, so it can run with stdin closed. SIGINT,
+//! SIGTERM, SIGHUP or SIGQUIT give the safe stop and exit 130.
 //!
 //! ```text
 //! {"cmd":"step","vel_rad_s":0.2,"duration_s":2}
@@ -166,9 +168,10 @@ pub fn run(cli: &Cli, args: &ServeArgs) -> anyhow::Result<()> {
     };
     let client = server.client();
     let replies = out.clone();
+    let networked = net.is_some();
     std::thread::Builder::new()
         .name("serve-stdin".into())
-        .spawn(move || read_commands(&client, &replies))
+        .spawn(move || read_commands(&client, &replies, !networked))
         .context("starting the input thread")?;
 
     let outcome = server.join();
@@ -226,8 +229,12 @@ fn send_before(out: &SyncSender<Out>, mut item: Out, give_up: Instant) -> bool {
     }
 }
 
-/// Reads command lines until end of input, which shuts the server down.
-fn read_commands(client: &canjoint_gateway::server::Client, out: &SyncSender<Out>) {
+/// Reads command lines until end of input, which shuts the server down if `shutdown_at_end`.
+fn read_commands(
+    client: &canjoint_gateway::server::Client,
+    out: &SyncSender<Out>,
+    shutdown_at_end: bool,
+) {
     let stdin = std::io::stdin();
     let mut input = stdin.lock();
     let mut raw = Vec::new();
@@ -276,5 +283,7 @@ fn read_commands(client: &canjoint_gateway::server::Client, out: &SyncSender<Out
             return;
         }
     }
-    let _ = client.send(Command::Shutdown);
+    if shutdown_at_end {
+        let _ = client.send(Command::Shutdown);
+    }
 }

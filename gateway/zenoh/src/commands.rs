@@ -79,7 +79,18 @@ impl Commands {
     pub fn run(mut self, events: Receiver<Event>) {
         let start = Instant::now();
         loop {
-            match events.recv_timeout(TICK) {
+            let event = events.recv_timeout(TICK);
+            // What the joints do now, before the event: a client that leaves right after its
+            // step ended must not see the step's end missed and fall back.
+            let motions: Vec<(u8, u64)> = lock(&self.shared)
+                .status
+                .iter()
+                .map(|(&node, s)| (node, s.motion_id))
+                .collect();
+            for (node, motion) in motions {
+                self.watchdog.motion_is(node, motion);
+            }
+            match event {
                 Ok(Event::Close) | Err(RecvTimeoutError::Disconnected) => return,
                 Ok(Event::Query(query)) => self.answer(&query, start.elapsed().as_secs_f64()),
                 Ok(Event::ClientGone(client)) => {
@@ -90,14 +101,6 @@ impl Commands {
                     self.ros(kind, &values, start.elapsed().as_secs_f64())
                 }
                 Err(RecvTimeoutError::Timeout) => {}
-            }
-            let motions: Vec<(u8, u64)> = lock(&self.shared)
-                .status
-                .iter()
-                .map(|(&node, s)| (node, s.motion_id))
-                .collect();
-            for (node, motion) in motions {
-                self.watchdog.motion_is(node, motion);
             }
             let fallen = self.watchdog.expired(start.elapsed().as_secs_f64());
             self.fall_back(fallen);

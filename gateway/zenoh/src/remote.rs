@@ -21,6 +21,8 @@ pub const QUERY_TIMEOUT: Duration = Duration::from_secs(5);
 
 /// States buffered for a reader (a second of them at 1 kHz is 1000).
 const STATE_BUFFER: usize = 1 << 16;
+/// How long after a motion's planned end [`Remote::run_motion`] waits for its last state, s.
+pub const MOTION_END_MARGIN_S: f64 = 10.0;
 
 /// A connection to one gateway.
 pub struct Remote {
@@ -164,16 +166,19 @@ impl Remote {
         Ok(StateStream { subscriber })
     }
 
-    /// Runs `command`, a motion that ends by itself, on joint `node`, and collects its rows
-    /// until the joint's state shows another motion, the server stops, or `timeout_s` passes;
-    /// `progress` sees the motion's elapsed time.
+    /// Runs `command`, a motion of `duration_s` that ends by itself, on joint `node`, and
+    /// collects its rows until the joint's state shows another motion, the server stops, or
+    /// [`MOTION_END_MARGIN_S`] passes after the planned end; `progress` sees the motion's
+    /// elapsed time. The rows are those of the motion's first `duration_s` (the cycle that
+    /// ends it already follows what comes next), as an in-process experiment records them.
     pub fn run_motion(
         &self,
         node: u8,
         command: &Value,
-        timeout_s: f64,
+        duration_s: f64,
         mut progress: impl FnMut(f64),
     ) -> Result<MotionRun, NetError> {
+        let timeout_s = duration_s + MOTION_END_MARGIN_S;
         let states = self.states(node)?;
         let reply = self.command(Some(node), command)?;
         let Some(motion) = reply.get("motion").and_then(Value::as_u64) else {
@@ -193,10 +198,12 @@ impl Remote {
                 continue;
             };
             if state.motion_id == motion {
-                first_seq.get_or_insert(state.seq);
-                last_seq = state.seq;
                 progress(state.row.t_s);
-                rows.push(state.row);
+                if state.row.t_s < duration_s {
+                    first_seq.get_or_insert(state.seq);
+                    last_seq = state.seq;
+                    rows.push(state.row);
+                }
             } else if !rows.is_empty() {
                 break;
             }

@@ -30,7 +30,7 @@ fn a_step_through_zenoh_is_published_every_cycle_and_scored_like_the_in_process_
         .run_motion(
             NODE,
             &json!({"cmd": "step", "vel_rad_s": 0.2, "duration_s": 1.0}),
-            20.0,
+            1.0,
             |_| {},
         )
         .unwrap();
@@ -38,6 +38,13 @@ fn a_step_through_zenoh_is_published_every_cycle_and_scored_like_the_in_process_
     assert!(run.fault.is_none(), "{:?}", run.fault);
     // At the loop rate every cycle is published; on loopback next to nothing is lost.
     assert!(run.rows.len() >= 950, "{} rows", run.rows.len());
+    assert!(
+        run.rows
+            .iter()
+            .skip(1)
+            .all(|r| r.t_s < 1.0 && r.qd_ref_rad_s == 0.2),
+        "only the step's own cycles, each with the step's reference"
+    );
     assert!(
         run.missing_cycles <= 20,
         "{} cycles missing",
@@ -50,7 +57,7 @@ fn a_step_through_zenoh_is_published_every_cycle_and_scored_like_the_in_process_
         .expect("the step reaches its velocity");
     assert!(rise_s < 0.05, "rise time {rise_s} s");
     assert!(
-        metrics.motion.steady_rms_vel_error_rad_s < 0.02,
+        metrics.motion.steady_rms_vel_error_rad_s < 0.005,
         "{metrics:?}"
     );
     // The sim's truth comes along, so the friction estimate is scored too.
