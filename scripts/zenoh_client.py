@@ -14,7 +14,8 @@ The client announces itself with a liveliness token, so the server stops the mot
 started if this process dies. Each command gets the server's reply (printed as JSON on
 stdout); a refusal exits 1 with the reason. The CSV has one row per published state of the
 motion, with the columns of `gateway step --record` (times and positions relative to the
-motion's start) plus the server's cycle number and clock.
+motion's start) followed by the server's cycle number and clock, the motion id, the absolute
+position and the gain K_mu.
 """
 
 import argparse
@@ -30,7 +31,10 @@ PREFIX = "canjoint"
 QUERY_TIMEOUT_S = 5.0
 # How long after the motion's planned end the client waits for its last state.
 END_MARGIN_S = 10.0
-EXTRA_COLUMNS = ["seq", "server_t_s", "motion_id"]
+# Fields of a state message beside its cycle row: numbers go after the row's columns, text is
+# the same for every row of a motion and is left out (the reply and the status say it).
+EXTRA_COLUMNS = ["seq", "server_t_s", "motion_id", "position_rad", "k_mu_per_s"]
+TEXT_FIELDS = ["phase", "motion", "compensation"]
 
 
 def session(connect):
@@ -94,13 +98,22 @@ def run_motion(s, base, joint, command, duration_s, client_id):
     return rows
 
 
+def cell(value):
+    """A value as `gateway --record` writes it: NaN for a missing number, true/false."""
+    if value is None:
+        return "NaN"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return value
+
+
 def write_csv(path, rows):
-    columns = [k for k in rows[0] if k not in EXTRA_COLUMNS] + EXTRA_COLUMNS
+    columns = [k for k in rows[0] if k not in EXTRA_COLUMNS + TEXT_FIELDS] + EXTRA_COLUMNS
     with open(path, "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
         writer.writeheader()
         for row in rows:
-            writer.writerow({k: ("NaN" if v is None else v) for k, v in row.items()})
+            writer.writerow({k: cell(v) for k, v in row.items()})
 
 
 def main():

@@ -6,6 +6,7 @@
 //!
 //! For the multi-process runs of the real `gateway` against the real `sim-node`:
 //! [`process`] (bounded waits, signals, exclusive wall-clock slot, scratch directories),
+//! [`lines`] (a child's stdout read line by line, without blocking it),
 //! [`sim_node`] (a sim-node on a transport: socketcand on 127.0.0.1 or SocketCAN),
 //! [`gateway`] (one gateway run and its JSON, exit code and stderr), [`records`] (the
 //! `--candump` and `--record` files read back and checked) and [`scenarios`] (the checks
@@ -23,6 +24,7 @@
 
 pub mod cli;
 pub mod gateway;
+pub mod lines;
 pub mod observer;
 pub mod process;
 pub mod records;

@@ -7,18 +7,18 @@
 //! The python side is tests/python/socketcand_survives.py, run with `$CANJOINT_PYTHON` (a
 //! venv with python-can, made by scripts/test.sh). Without it the test says it is skipped.
 
-use std::io::{BufRead, BufReader, Read, Write};
+use std::io::{Read, Write};
 use std::net::TcpStream;
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
-use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use canjoint_protocol::socketcand::{Message as Sc, Splitter};
+use canjoint_system_tests::lines::LineChild;
 use canjoint_system_tests::process::{Scratch, exclusive, wait_bounded};
 use canjoint_system_tests::scenarios::NODE;
 use canjoint_system_tests::sim_node::{SimNode, Transport};
-use canjoint_system_tests::{Child, ODRIVE, build_binaries};
+use canjoint_system_tests::{ODRIVE, build_binaries};
 
 /// The good frame sent after the malformed ones (a node id no sim-node node has).
 const MARKER_ID: u32 = 0x7E5;
@@ -100,36 +100,14 @@ fn python_can_survives_malformed_input_through_the_sim_node() {
     let scratch = Scratch::new("python-can");
     let node = SimNode::start(&Transport::Socketcand, ODRIVE, NODE, &[], &scratch);
     let (host, port) = node.address().split_once(':').expect("HOST:PORT");
-    let stderr = std::fs::File::create(scratch.path("python.stderr")).unwrap();
-    let mut child = Child(
-        Command::new(&python)
-            .arg(script())
-            .args([host, port, &NODE.to_string(), &format!("{MARKER_ID:X}")])
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .stderr(stderr)
-            .spawn()
-            .unwrap_or_else(|e| panic!("cannot run {}: {e}", python.to_string_lossy())),
-    );
-    let stdout = child.0.stdout.take().unwrap();
-    let (tx, rx) = mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stdout).lines() {
-            let Ok(line) = line else { return };
-            if tx.send(line).is_err() {
-                return;
-            }
-        }
-    });
-    let python_stderr =
-        || std::fs::read_to_string(scratch.path("python.stderr")).unwrap_or_default();
-    let ready = rx.recv_timeout(Duration::from_secs(20));
-    assert_eq!(
-        ready.as_deref(),
-        Ok("ready"),
-        "the python client did not get ready: {}",
-        python_stderr()
-    );
+    let mut command = Command::new(&python);
+    command
+        .arg(script())
+        .args([host, port, &NODE.to_string(), &format!("{MARKER_ID:X}")])
+        .stdin(Stdio::piped());
+    let mut child = LineChild::spawn(command, "the python client", &scratch.path("python.stderr"));
+    let ready = child.expect_line(Duration::from_secs(20));
+    assert_eq!(ready, "ready", "the python client did not get ready");
 
     let (mut raw, mut splitter) = raw_client(node.address());
     for message in MALFORMED {
@@ -144,15 +122,15 @@ fn python_can_survives_malformed_input_through_the_sim_node() {
         "our raw client lost the node's heartbeat after the malformed input"
     );
 
-    let mut stdin = child.0.stdin.take().unwrap();
+    let mut stdin = child.child.0.stdin.take().unwrap();
     stdin.write_all(b"go\n").unwrap();
     drop(stdin);
     let python_sent = sees(&mut raw, &mut splitter, PYTHON_ID, Duration::from_secs(5));
-    let (status, _) = wait_bounded(&mut child, Duration::from_secs(20), "python client");
-    let summary = rx.recv_timeout(Duration::from_secs(5)).unwrap_or_default();
+    let (status, _) = wait_bounded(&mut child.child, Duration::from_secs(20), "python client");
+    let summary = child.expect_line(Duration::from_secs(5));
     drop(node);
     eprintln!("python client: {status}; {summary}");
-    assert!(status.success(), "python-can failed: {}", python_stderr());
+    assert!(status.success(), "python-can failed: {}", child.stderr());
     let summary: serde_json::Value = serde_json::from_str(&summary)
         .unwrap_or_else(|e| panic!("python summary {summary:?}: {e}"));
     assert!(

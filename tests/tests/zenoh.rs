@@ -1,0 +1,384 @@
+//! The gateway on the network, across processes on 127.0.0.1: a sim-node over socketcand,
+//! `gateway serve --zenoh` on it, and clients that share nothing with the gateway but the
+//! wire: the Python client of `scripts/` (eclipse-zenoh from PyPI), `gateway remote monitor`,
+//! and a ROS 2 reference script that reads and writes CDR with the pure-Python `rosbags`.
+//!
+//! - The Python client runs a step and a sine; scored by the gateway's own scoring code, they
+//!   agree with the in-process `gateway step` / `gateway sine` against the same sim-node
+//!   within the tolerances below (the network run is a joint-server motion, the in-process
+//!   one an experiment loop: same controller, a different session and a different moment of
+//!   the simulated joint's noise).
+//! - `gateway remote monitor` sees the state at the configured `--zenoh-rate`, counted on the
+//!   server's clock (a loaded machine may delay the stream, not thin it).
+//! - Killing the Python client (SIGKILL) mid-motion makes the server fall back to its idle
+//!   behaviour within the watchdog timeout, and say so on status.
+//! - `rosbags` decodes the JointState (type name and RIHS01 hash in the key match its own),
+//!   and a position command it encodes moves the joint.
+//!
+//! Python comes from `$CANJOINT_PYTHON` (the venv scripts/test.sh makes, with
+//! scripts/requirements-zenoh.txt and rosbags); without it the test says it is skipped.
+
+use std::ffi::OsString;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use canjoint_gateway::experiment::{step_metrics, tracking_metrics};
+use canjoint_gateway::record::CycleRow;
+use canjoint_system_tests::gateway::{Gateway, TEST_MAX_FEEDBACK_AGE_S};
+use canjoint_system_tests::lines::LineChild;
+use canjoint_system_tests::process::{Scratch, Signal, signal, wait_bounded};
+use canjoint_system_tests::serve::{ServeCommand, SimNodes, exclusive, test_config};
+use canjoint_system_tests::{ODRIVE, binary, build_binaries};
+use serde_json::Value;
+
+const NODE: u8 = 1;
+/// `--zenoh-rate`: half the 1 kHz loop rate, so the decimation shows.
+const STATE_RATE_HZ: f64 = 500.0;
+/// `--watchdog`, s.
+const WATCHDOG_S: f64 = 0.5;
+const GATEWAY: &str = "systest";
+const STEP: (f64, f64) = (0.5, 2.0);
+const SINE: (f64, f64, f64) = (0.2, 1.0, 4.0);
+/// The sine is scored after its first second, as `gateway sine` does.
+const SINE_SKIP_S: f64 = 1.0;
+const K_MU_PER_S: f64 = 100.0;
+const RUN_LIMIT: Duration = Duration::from_secs(60);
+
+/// Relative and absolute tolerance of each metric compared: a value agrees when
+/// |network − in-process| ≤ abs + rel · |in-process|. Times get 3 ms for the 2 ms between
+/// published states; the rest allow for the simulated joint's sensor noise and two sessions.
+const TOLERANCES: &[(&str, f64, f64)] = &[
+    ("rise_time_s", 0.2, 0.003),
+    ("t90_s", 0.2, 0.003),
+    ("overshoot_pct", 0.3, 3.0),
+    ("rms_vel_error_rad_s", 0.25, 0.005),
+    ("rms_pos_error_rad", 0.3, 0.0002),
+    ("steady_rms_vel_error_rad_s", 0.5, 0.002),
+    ("max_abs_pos_error_rad", 0.3, 0.0002),
+];
+
+fn python() -> Option<OsString> {
+    let python = std::env::var_os("CANJOINT_PYTHON");
+    if python.is_none() {
+        eprintln!("skipped: CANJOINT_PYTHON not set (scripts/test.sh sets it)");
+    }
+    python
+}
+
+fn repo(path: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(path)
+}
+
+fn free_endpoint() -> String {
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
+    format!("tcp/127.0.0.1:{}", listener.local_addr().unwrap().port())
+}
+
+/// The rows of a CSV with the `--record` columns (extra columns are ignored).
+fn rows(path: &Path) -> Vec<CycleRow> {
+    csv::Reader::from_path(path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        .deserialize()
+        .collect::<Result<_, _>>()
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// Asserts that every metric of `network` named in [`TOLERANCES`] agrees with `local`.
+fn assert_agree(what: &str, network: &Value, local: &Value) {
+    let mut compared = 0;
+    for &(key, rel, abs) in TOLERANCES {
+        let (Some(n), Some(l)) = (network[key].as_f64(), local[key].as_f64()) else {
+            continue;
+        };
+        compared += 1;
+        eprintln!("{what} {key}: network {n:.6}, in-process {l:.6}");
+        assert!(
+            (n - l).abs() <= abs + rel * l.abs(),
+            "{what}: {key} {n} over the network, {l} in-process (tolerance {abs} + {rel}·|in-process|)"
+        );
+    }
+    for friction in ["observer_friction", "compensation_friction"] {
+        let (n, l) = (
+            network[friction]["rmse_nm"].as_f64(),
+            local[friction]["rmse_nm"].as_f64(),
+        );
+        if let (Some(n), Some(l)) = (n, l) {
+            compared += 1;
+            eprintln!("{what} {friction}.rmse_nm: network {n:.5}, in-process {l:.5}");
+            assert!(
+                (n - l).abs() <= 0.02 + 0.3 * l,
+                "{what}: {friction} RMSE {n} N·m over the network, {l} in-process"
+            );
+        }
+    }
+    assert!(compared >= 3, "{what}: only {compared} metrics compared");
+}
+
+/// The in-process experiment's metrics against the sim-node at `bus`.
+fn in_process(bus: &str, args: &[&str], scratch: &Scratch, label: &str) -> Value {
+    let run = Gateway::new(bus, ODRIVE, NODE, args, scratch, label).run(RUN_LIMIT);
+    run.assert_exit(0);
+    run.json()["metrics"].clone()
+}
+
+/// Runs the Python client to the end; the CSV it wrote.
+fn python_motion(python: &OsString, endpoint: &str, scratch: &Scratch, args: &[&str]) -> PathBuf {
+    let csv = scratch.path(&format!("python-{}.csv", args[0]));
+    let mut command = Command::new(python);
+    command
+        .arg(repo("scripts/zenoh_client.py"))
+        .args(["--connect", endpoint, "--name", GATEWAY, "--csv"])
+        .arg(&csv)
+        .args(args)
+        .stdin(Stdio::null());
+    let stderr = scratch.path(&format!("python-{}.stderr", args[0]));
+    let mut client = LineChild::spawn(command, "the python client", &stderr);
+    let (status, _) = wait_bounded(&mut client.child, RUN_LIMIT, "python client");
+    assert!(status.success(), "python client: {}", client.stderr());
+    csv
+}
+
+/// Which states a `gateway remote monitor --json` saw: (read at, state).
+fn monitor(endpoint: &str, scratch: &Scratch, duration_s: f64) -> LineChild {
+    let mut command = Command::new(binary("canjoint-gateway-cli", "gateway"));
+    command
+        .args(["remote", "--connect", endpoint, "--name", GATEWAY, "--json"])
+        .args(["monitor", "--duration", &duration_s.to_string()])
+        .stdin(Stdio::null());
+    LineChild::spawn(
+        command,
+        "gateway remote monitor",
+        &scratch.path("monitor.stderr"),
+    )
+}
+
+fn state(line: &str) -> Value {
+    serde_json::from_str(line).unwrap_or_else(|e| panic!("monitor line {line:?}: {e}"))
+}
+
+#[test]
+fn a_python_client_steps_and_sines_a_joint_served_over_zenoh_like_the_in_process_gateway() {
+    let Some(python) = python() else { return };
+    let _slot = exclusive();
+    build_binaries();
+    let scratch = Scratch::new("zenoh");
+    let sim = SimNodes::start(ODRIVE, &[NODE], None, &scratch);
+    let bus = sim.bus().to_owned();
+
+    let (velocity, duration) = (STEP.0.to_string(), STEP.1.to_string());
+    let local_step = in_process(
+        &bus,
+        &["step", "--velocity", &velocity, "--duration", &duration],
+        &scratch,
+        "step",
+    );
+    let (amplitude, frequency, sine_s) =
+        (SINE.0.to_string(), SINE.1.to_string(), SINE.2.to_string());
+    let local_sine = in_process(
+        &bus,
+        &[
+            "sine",
+            "--amplitude",
+            &amplitude,
+            "--frequency",
+            &frequency,
+            "--duration",
+            &sine_s,
+        ],
+        &scratch,
+        "sine",
+    );
+
+    let endpoint = free_endpoint();
+    let limits = format!("[limits]\nmax_feedback_age_s = {TEST_MAX_FEEDBACK_AGE_S}");
+    let mut serve = ServeCommand::new(
+        &bus,
+        ODRIVE,
+        &[NODE],
+        &test_config("", &limits),
+        10.0,
+        &scratch,
+        "serve",
+    )
+    .arg("--zenoh")
+    .arg("--listen")
+    .arg(&endpoint)
+    .arg("--name")
+    .arg(GATEWAY)
+    .arg("--zenoh-rate")
+    .arg(&STATE_RATE_HZ.to_string())
+    .arg("--watchdog")
+    .arg(&WATCHDOG_S.to_string())
+    .spawn();
+    serve.until_running(&[NODE]);
+
+    // A step and a sine from Python, scored like the in-process runs.
+    let step_rows = rows(&python_motion(
+        &python,
+        &endpoint,
+        &scratch,
+        &["step", "--velocity", &velocity, "--duration", &duration],
+    ));
+    let expected_rows = STEP.1 * STATE_RATE_HZ;
+    assert!(
+        (step_rows.len() as f64) > 0.95 * expected_rows
+            && (step_rows.len() as f64) <= expected_rows + 1.0,
+        "{} step rows at {STATE_RATE_HZ} Hz for {} s",
+        step_rows.len(),
+        STEP.1
+    );
+    let network_step = serde_json::to_value(step_metrics(&step_rows, STEP.0, K_MU_PER_S)).unwrap();
+    assert_agree("step", &network_step, &local_step);
+    let sine_rows = rows(&python_motion(
+        &python,
+        &endpoint,
+        &scratch,
+        &[
+            "sine",
+            "--amplitude",
+            &amplitude,
+            "--frequency",
+            &frequency,
+            "--duration",
+            &sine_s,
+        ],
+    ));
+    let network_sine =
+        serde_json::to_value(tracking_metrics(&sine_rows, SINE_SKIP_S, K_MU_PER_S)).unwrap();
+    assert_agree("sine", &network_sine, &local_sine);
+
+    // A second client sees the configured rate, and the fall-back when the first one dies.
+    let watcher = monitor(&endpoint, &scratch, 30.0);
+    let mut command = Command::new(&python);
+    command
+        .arg(repo("scripts/zenoh_client.py"))
+        .args(["--connect", &endpoint, "--name", GATEWAY, "--csv"])
+        .arg(scratch.path("killed.csv"))
+        .args(["sine", "--amplitude", "0.1", "--frequency", "0.5"])
+        .args(["--duration", "20"])
+        .stdin(Stdio::null());
+    let client = LineChild::spawn(command, "the python client", &scratch.path("killed.stderr"));
+    let reply = state(&client.expect_line(Duration::from_secs(20)));
+    assert_eq!(reply["ok"], true, "{reply}");
+    let motion = reply["motion"].as_u64().expect("motion id");
+    let mut during: Vec<Value> = Vec::new();
+    let give_up = Instant::now() + Duration::from_secs(20);
+    // Two seconds of the sine, on the server's clock.
+    loop {
+        assert!(
+            Instant::now() < give_up,
+            "the monitor saw no 2 s of the sine"
+        );
+        let Some((_, line)) = watcher.next(Duration::from_secs(1)) else {
+            continue;
+        };
+        let s = state(&line);
+        if s["motion_id"] == motion {
+            during.push(s);
+            let span_s = during.last().unwrap()["server_t_s"].as_f64().unwrap()
+                - during[0]["server_t_s"].as_f64().unwrap();
+            if span_s >= 2.0 {
+                break;
+            }
+        }
+    }
+    let span_s = during.last().unwrap()["server_t_s"].as_f64().unwrap()
+        - during[0]["server_t_s"].as_f64().unwrap();
+    let rate_hz = (during.len() - 1) as f64 / span_s;
+    eprintln!(
+        "monitor: {} states over {span_s:.3} s of server time: {rate_hz:.1} Hz",
+        during.len()
+    );
+    assert!(
+        (rate_hz - STATE_RATE_HZ).abs() <= 0.02 * STATE_RATE_HZ,
+        "the second client saw {rate_hz:.1} Hz, configured {STATE_RATE_HZ}"
+    );
+    let strides: Vec<u64> = during
+        .windows(2)
+        .map(|w| w[1]["seq"].as_u64().unwrap() - w[0]["seq"].as_u64().unwrap())
+        .collect();
+    assert!(
+        strides.iter().filter(|&&d| d == 2).count() as f64 >= 0.98 * strides.len() as f64,
+        "every second cycle is published: strides {strides:?}"
+    );
+
+    signal(&client.child, Signal::Kill);
+    let mut last_of_motion = during.last().unwrap()["server_t_s"].as_f64().unwrap();
+    let killed_at_s = last_of_motion;
+    let fallen = loop {
+        let (_, line) = watcher
+            .next(Duration::from_secs(5))
+            .expect("the monitor's stream stopped after the kill");
+        let s = state(&line);
+        if s["motion_id"] == motion {
+            last_of_motion = s["server_t_s"].as_f64().unwrap();
+        } else {
+            break s;
+        }
+    };
+    let fallen_s = fallen["server_t_s"].as_f64().unwrap();
+    eprintln!(
+        "SIGKILL of the client: the sine ran {:.1} ms more (server clock, from the last state \
+         the monitor had seen), then `{}`",
+        1e3 * (last_of_motion - killed_at_s),
+        fallen["motion"]
+    );
+    assert!(
+        fallen_s - killed_at_s <= WATCHDOG_S,
+        "the fall-back came {:.3} s after the kill, watchdog {WATCHDOG_S} s",
+        fallen_s - killed_at_s
+    );
+    assert_eq!(fallen["motion"], "hold", "the idle behaviour: {fallen}");
+    let status = Command::new(binary("canjoint-gateway-cli", "gateway"))
+        .args([
+            "remote",
+            "--connect",
+            &endpoint,
+            "--name",
+            GATEWAY,
+            "--json",
+        ])
+        .arg("status")
+        .output()
+        .expect("gateway remote status");
+    let status: Value = serde_json::from_slice(&status.stdout)
+        .unwrap_or_else(|e| panic!("status {e}: {}", String::from_utf8_lossy(&status.stderr)));
+    let event = status["event"].as_str().unwrap_or_default();
+    assert!(
+        event.contains("is gone") && event.contains("fell back"),
+        "status says why: {status}"
+    );
+
+    // ROS 2: rosbags reads the JointState and writes a position command.
+    let mut command = Command::new(&python);
+    command
+        .arg(repo("tests/python/ros2_joint_state.py"))
+        .args([&endpoint, "0", "canjoint"])
+        .stdin(Stdio::null());
+    let mut ros = LineChild::spawn(command, "the ROS 2 reference", &scratch.path("ros.stderr"));
+    let report = state(&ros.expect_line(RUN_LIMIT));
+    let _ = wait_bounded(&mut ros.child, Duration::from_secs(10), "ROS 2 reference");
+    eprintln!("rosbags: {report}");
+    assert_eq!(report["samples"], 50, "{report}");
+    assert_eq!(report["key_type"], report["rosbags_type"], "{report}");
+    assert_eq!(report["key_hash"], report["rosbags_hash"], "{report}");
+    assert_eq!(report["names"], serde_json::json!([format!("node{NODE}")]));
+    assert_eq!(report["lengths"], serde_json::json!([1, 1, 1]));
+    assert_eq!(report["all_finite"], true, "{report}");
+    assert_eq!(report["attachment_lengths"], serde_json::json!([33]));
+    assert_eq!(report["sequences_increase"], true, "{report}");
+    assert_eq!(report["stamps_increase"], true, "{report}");
+    let target = report["target_rad"].as_f64().unwrap();
+    let reached = report["reached_rad"].as_f64().unwrap();
+    assert!(
+        (reached - target).abs() < 2e-3,
+        "the rosbags-encoded position command: target {target} rad, reached {reached} rad"
+    );
+
+    serve.write_line(r#"{"cmd":"shutdown"}"#);
+    let ended = serve.finish(Duration::from_secs(15));
+    assert_eq!(ended.code, 0, "serve: {}", ended.stderr);
+    drop(watcher);
+    drop(sim);
+}
