@@ -280,7 +280,7 @@ impl Loop {
                 }
                 continue;
             }
-            self.cycle()?;
+            self.cycle(requests)?;
             if self.config.idle == IdleBehaviour::Idle
                 && !self.shutdown
                 && self.joints.iter().all(JointController::is_idle)
@@ -580,13 +580,16 @@ impl Loop {
         Ok(())
     }
 
-    fn cycle(&mut self) -> Result<(), Fault> {
+    fn cycle(&mut self, requests: &Receiver<Request>) -> Result<(), Fault> {
         if self.pacer.polling() {
             self.poll()?;
         }
         if !self.wait_for_samples()? {
             return Ok(());
         }
+        // What came while the cycle waited for its samples acts on this cycle's command, not
+        // the next one: a command waits for at most one period.
+        self.handle_requests(requests);
         // A trajectory that ends here with a shutdown: no new command, the stop follows.
         let ends = self
             .joints

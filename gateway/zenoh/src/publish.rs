@@ -14,7 +14,7 @@ use zenoh::Wait;
 use zenoh::pubsub::Publisher;
 use zenoh::qos::CongestionControl;
 
-use crate::keys::{Keys, joint_name};
+use crate::keys::Keys;
 use crate::message::{StateMessage, StatusMessage, TimingMessage};
 use crate::ros2::{JointStateMsg, Topic, attachment, cdr_encode};
 
@@ -65,15 +65,7 @@ impl RosStates {
         let now = SystemTime::now()
             .duration_since(UNIX_EPOCH)
             .unwrap_or_default();
-        let joints = &snapshot.joints;
-        let msg = JointStateMsg::new(
-            i32::try_from(now.as_secs()).unwrap_or(i32::MAX),
-            now.subsec_nanos(),
-            joints.iter().map(|j| joint_name(j.node)).collect(),
-            joints.iter().map(|j| j.q_rad).collect(),
-            joints.iter().map(|j| j.qd_rad_s).collect(),
-            joints.iter().map(|j| j.tau_m_nm).collect(),
-        );
+        let msg = JointStateMsg::of(snapshot, now);
         let Ok(payload) = cdr_encode(&msg) else {
             return;
         };

@@ -232,6 +232,11 @@ impl Remote {
         })
     }
 
+    /// The Zenoh session, for what this API does not wrap.
+    pub fn session(&self) -> &zenoh::Session {
+        &self.session
+    }
+
     /// Closes the session: the liveliness token ends, as it would if the process died.
     pub fn close(self) {
         drop(self._token);

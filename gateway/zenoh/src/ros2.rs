@@ -22,7 +22,12 @@
 //! assert_eq!(cdr_decode::<JointStateMsg>(&bytes).unwrap(), msg);
 //! ```
 
+use std::time::Duration;
+
+use canjoint_gateway::server::Snapshot;
 use serde::{Deserialize, Serialize, de::DeserializeOwned};
+
+use crate::keys::joint_name;
 
 /// `sensor_msgs/msg/JointState` in DDS naming.
 pub const JOINT_STATE_TYPE: &str = "sensor_msgs::msg::dds_::JointState_";
@@ -80,6 +85,20 @@ pub struct JointStateMsg {
 }
 
 impl JointStateMsg {
+    /// Every joint of `snapshot` (named `node<N>`, motor torque as effort), stamped `unix`
+    /// (time since the Unix epoch).
+    pub fn of(snapshot: &Snapshot, unix: Duration) -> Self {
+        let joints = &snapshot.joints;
+        JointStateMsg::new(
+            i32::try_from(unix.as_secs()).unwrap_or(i32::MAX),
+            unix.subsec_nanos(),
+            joints.iter().map(|j| joint_name(j.node)).collect(),
+            joints.iter().map(|j| j.q_rad).collect(),
+            joints.iter().map(|j| j.qd_rad_s).collect(),
+            joints.iter().map(|j| j.tau_m_nm).collect(),
+        )
+    }
+
     /// A message stamped `sec`.`nanosec` with no frame.
     pub fn new(
         sec: i32,
