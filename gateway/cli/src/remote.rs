@@ -3,6 +3,7 @@
 //! or a sine is scored from the state the server publishes, with the same metrics as the
 //! in-process commands (at the server's full state rate the rows are the same rows).
 
+use std::io::Write;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -319,14 +320,15 @@ fn monitor(
     let interrupt = crate::signals::install()?;
     let states = remote.states(node)?;
     let until = duration_s.map(|s| Instant::now() + Duration::from_secs_f64(s));
+    let mut out = std::io::stdout().lock();
     while until.is_none_or(|t| Instant::now() < t) && interrupt.raised().is_none() {
         let Some(state) = states.next(Duration::from_millis(100))? else {
             continue;
         };
-        if args.json {
-            println!("{}", serde_json::to_string(&state)?);
+        let line = if args.json {
+            serde_json::to_string(&state)?
         } else {
-            println!(
+            format!(
                 "t {:.3} s  q {:+.5} rad  q̇ {:+.4} rad/s  τ_m {:+.4} N·m  friction est {:+.4} N·m  comp {:+.4} N·m  {} ({})",
                 state.server_t_s,
                 state.position_rad,
@@ -336,7 +338,11 @@ fn monitor(
                 state.row.friction_comp_nm,
                 state.motion,
                 state.motion_id
-            );
+            )
+        };
+        // A reader that went away (`| head`) ends the monitor, quietly.
+        if writeln!(out, "{line}").and_then(|()| out.flush()).is_err() {
+            break;
         }
     }
     Ok(())

@@ -51,8 +51,8 @@ const TORQUE_FRAME_ID: u32 = ((NODE as u32) << 5) | 0x0E;
 const COMMANDS: usize = 400;
 /// Below the joint's static friction: the joint stays where it is.
 const TORQUE_NM: f64 = 0.05;
-const WINDOWS: usize = 8;
-const WINDOW: Duration = Duration::from_secs(3);
+const WINDOWS: usize = 16;
+const WINDOW: Duration = Duration::from_millis(1500);
 /// Left out at the start of each window (the subscriber's declaration settling).
 const SETTLE: Duration = Duration::from_millis(200);
 const PERIOD_S: f64 = 1e-3;
@@ -310,6 +310,8 @@ struct Loop {
     work: Distribution,
     cycles: u64,
     late: u64,
+    /// Each window's period jitter p99, µs: how much windows of the same kind differ.
+    window_jitter_p99_us: Vec<f64>,
 }
 
 /// Alternating windows without and with a 1 kHz state subscriber.
@@ -354,11 +356,15 @@ fn subscriber_cost(bench: &Bench) -> (Loop, Loop, f64) {
             .map(|&(at, _)| at)
             .filter(|&at| at > start + SETTLE)
             .collect();
+        let mut window_jitter = Distribution::default();
         for pair in sends.windows(2) {
-            stats
-                .jitter
-                .record_s(((pair[1] - pair[0]).as_secs_f64() - PERIOD_S).abs());
+            let jitter_s = ((pair[1] - pair[0]).as_secs_f64() - PERIOD_S).abs();
+            stats.jitter.record_s(jitter_s);
+            window_jitter.record_s(jitter_s);
         }
+        stats
+            .window_jitter_p99_us
+            .push(window_jitter.percentiles().p99_us);
         if let Some(subscriber) = subscriber {
             subscribed_s += WINDOW.as_secs_f64();
             subscriber.undeclare().wait().expect("undeclare");
@@ -392,16 +398,22 @@ fn main() {
         r.p50_us, r.p99_us, r.max_us
     );
     println!(
-        "\n| loop | cycles | late | period jitter p50 / p99 / max | own work per cycle p50 / p99 / max |"
+        "\n| loop | cycles | late | period jitter p50 / p99 / max | p99 of each window | own work per cycle p50 / p99 / max |"
     );
-    println!("|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|");
     for (name, l) in [
         ("no subscriber", &without),
         ("1 kHz state subscriber", &with),
     ] {
         let (j, w) = (l.jitter.percentiles(), l.work.percentiles());
+        let (lo, hi) = l
+            .window_jitter_p99_us
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(lo, hi), &v| {
+                (lo.min(v), hi.max(v))
+            });
         println!(
-            "| {name} | {} | {} | {:.1} / {:.1} / {:.1} µs | {:.1} / {:.1} / {:.1} µs |",
+            "| {name} | {} | {} | {:.1} / {:.1} / {:.1} µs | {lo:.0}–{hi:.0} µs | {:.1} / {:.1} / {:.1} µs |",
             l.cycles, l.late, j.p50_us, j.p99_us, j.max_us, w.p50_us, w.p99_us, w.max_us
         );
     }
@@ -418,9 +430,11 @@ fn main() {
         "command_to_first_frame": f,
         "command_round_trip": r,
         "without_subscriber": {"cycles": without.cycles, "late": without.late,
-            "period_jitter": without.jitter.percentiles(), "work": without.work.percentiles()},
+            "period_jitter": without.jitter.percentiles(), "work": without.work.percentiles(),
+            "window_period_jitter_p99_us": without.window_jitter_p99_us},
         "with_subscriber": {"cycles": with.cycles, "late": with.late,
-            "period_jitter": with.jitter.percentiles(), "work": with.work.percentiles()},
+            "period_jitter": with.jitter.percentiles(), "work": with.work.percentiles(),
+            "window_period_jitter_p99_us": with.window_jitter_p99_us},
         "subscriber_rate_hz": rate_hz,
         "subscriber_cost_p99_us": {"period_jitter": jitter_cost_us, "work": work_cost_us},
     });
