@@ -103,6 +103,7 @@ fn the_mcap_record_holds_the_csv_rows_on_a_channel_per_joint() {
         "late",
         "late_cycles",
         "lost_cycles",
+        "bus_load_pct",
     ];
     assert_eq!(
         timing_properties

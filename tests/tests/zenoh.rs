@@ -9,7 +9,8 @@
 //!   one an experiment loop: same controller, a different session and a different moment of
 //!   the simulated joint's noise).
 //! - `gateway remote monitor` sees the state at the configured `--zenoh-rate`, counted on the
-//!   server's clock (a loaded machine may delay the stream, not thin it).
+//!   server's clock (a loaded machine may delay the stream, not thin it), also while another
+//!   subscriber process is frozen (SIGSTOP).
 //! - Killing the Python client (SIGKILL) mid-motion makes the server fall back to its idle
 //!   behaviour within the watchdog timeout, and say so on status.
 //! - `rosbags` decodes the JointState (type name and RIHS01 hash in the key match its own),
@@ -139,22 +140,81 @@ fn python_motion(python: &OsString, endpoint: &str, scratch: &Scratch, args: &[&
     csv
 }
 
-/// Which states a `gateway remote monitor --json` saw: (read at, state).
-fn monitor(endpoint: &str, scratch: &Scratch, duration_s: f64) -> LineChild {
+/// A `gateway remote monitor --json`, its stderr in `<label>.stderr`.
+fn monitor(endpoint: &str, scratch: &Scratch, duration_s: f64, label: &str) -> LineChild {
     let mut command = Command::new(binary("canjoint-gateway-cli", "gateway"));
     command
         .args(["remote", "--connect", endpoint, "--name", GATEWAY, "--json"])
         .args(["monitor", "--duration", &duration_s.to_string()])
         .stdin(Stdio::null());
-    LineChild::spawn(
-        command,
-        "gateway remote monitor",
-        &scratch.path("monitor.stderr"),
-    )
+    let stderr = scratch.path(&format!("{label}.stderr"));
+    LineChild::spawn(command, "gateway remote monitor", &stderr)
 }
 
 fn state(line: &str) -> Value {
     serde_json::from_str(line).unwrap_or_else(|e| panic!("monitor line {line:?}: {e}"))
+}
+
+/// How long a subscriber is frozen: beyond the 2 s lease `gateway remote` announces, so the
+/// server gives up on it meanwhile.
+const FREEZE: Duration = Duration::from_secs(6);
+
+/// A subscriber process frozen with SIGSTOP (its sockets open, reading nothing, answering
+/// nothing) costs the others and the loop nothing: `watcher` goes on seeing every published
+/// state on time, and the frozen one finds, once it thaws, that what was published meanwhile
+/// was not kept for it.
+fn stalled_subscriber(endpoint: &str, scratch: &Scratch, watcher: &LineChild) {
+    let frozen = monitor(endpoint, scratch, 120.0, "frozen");
+    let _ = state(&frozen.expect_line(Duration::from_secs(20)));
+    signal(&frozen.child, Signal::Stop);
+    let since = Instant::now();
+    let mut seen: Vec<(f64, u64)> = Vec::new();
+    while since.elapsed() < FREEZE {
+        if let Some((_, line)) = watcher.next(Duration::from_secs(1)) {
+            let s = state(&line);
+            seen.push((
+                s["server_t_s"].as_f64().unwrap(),
+                s["seq"].as_u64().unwrap(),
+            ));
+        }
+    }
+    signal(&frozen.child, Signal::Cont);
+    let late = &seen[seen.len() / 2..];
+    let span_s = late.last().unwrap().0 - late[0].0;
+    let rate_hz = (late.len() - 1) as f64 / span_s;
+    let worst_gap_s = late.windows(2).map(|w| w[1].0 - w[0].0).fold(0.0, f64::max);
+    eprintln!(
+        "a subscriber frozen for {FREEZE:?}: the other one saw {rate_hz:.1} Hz in its second \
+         half, the longest gap {:.1} ms of server time",
+        1e3 * worst_gap_s
+    );
+    assert!(
+        (rate_hz - STATE_RATE_HZ).abs() <= 0.02 * STATE_RATE_HZ && worst_gap_s < 0.1,
+        "a frozen subscriber slowed the others: {rate_hz:.1} Hz, a gap of {worst_gap_s:.3} s"
+    );
+    // Thawed, it reads what was queued for it, then a jump: what it was not sent.
+    let mut last_seq = None;
+    let mut widest_jump = 0;
+    let give_up = Instant::now() + Duration::from_secs(20);
+    while Instant::now() < give_up {
+        let Some((_, line)) = frozen.next(Duration::from_secs(1)) else {
+            continue;
+        };
+        let seq = state(&line)["seq"].as_u64().unwrap();
+        if let Some(last) = last_seq {
+            widest_jump = widest_jump.max(seq.saturating_sub(last));
+        }
+        last_seq = Some(seq);
+        if seq >= seen.last().unwrap().1 {
+            break;
+        }
+    }
+    eprintln!("the thawed subscriber's widest jump: {widest_jump} cycles");
+    assert!(
+        widest_jump > 1000,
+        "the frozen subscriber missed nothing (widest jump {widest_jump} cycles): something \
+         kept {FREEZE:?} of states for it"
+    );
 }
 
 #[test]
@@ -249,7 +309,8 @@ fn a_python_client_steps_and_sines_a_joint_served_over_zenoh_like_the_in_process
     assert_agree("sine", &network_sine, &local_sine);
 
     // A second client sees the configured rate, and the fall-back when the first one dies.
-    let watcher = monitor(&endpoint, &scratch, 30.0);
+    let watcher = monitor(&endpoint, &scratch, 120.0, "watcher");
+    stalled_subscriber(&endpoint, &scratch, &watcher);
     let mut command = Command::new(&python);
     command
         .arg(repo("scripts/zenoh_client.py"))

@@ -73,9 +73,14 @@ impl Remote {
     /// Opens a session with `config` to the gateway named `gateway`, and announces it.
     pub fn connect(config: zenoh::Config, gateway: &str) -> Result<Self, NetError> {
         let keys = Keys::new(gateway).map_err(NetError::Invalid)?;
-        let session = zenoh::open(config)
-            .wait()
-            .map_err(|e| NetError::Zenoh(format!("connecting: {e}")))?;
+        let session = zenoh::open(config).wait().map_err(|e| {
+            // Zenoh's message ends with where in its source it was raised: not for users.
+            let text = e.to_string();
+            let what = text.split(" at /").next().unwrap_or(&text).trim_end();
+            NetError::Zenoh(format!(
+                "connecting: {what} (is `gateway serve --zenoh` running there?)"
+            ))
+        })?;
         let id = session.zid().to_string();
         let token = session
             .liveliness()
