@@ -4,7 +4,12 @@
 //! inertia reflected through the gear, `B = N²·J_m`, added to `M` for the total momentum
 //! `p = (M(q) + B)·q̇` of a rigid joint (or `M(q)·q̇ + B·θ̇` with a second encoder).
 //!
-//! This crate is the closed-form math and nothing else. Two users hold their own parameters:
+//! Two kinds of model: the closed-form [`SingleJoint`] and [`Planar2`], fixed in size
+//! ([`RigidBodyModel`]), and arms sized at run time ([`ArmModel`]): those two, several
+//! independent ones side by side ([`BlockDiagonal`]), or any tree of revolute joints read from
+//! URDF ([`UrdfArm`], with the composite-rigid-body and recursive Newton–Euler algorithms).
+//!
+//! This crate is the rigid-body math and nothing else. Two users hold their own parameters:
 //! the gateway's controller and observer hold a *model* of the joint (what the user believes
 //! about it, from `[model]` in the gateway's configuration), and the simulator's plant holds
 //! the *truth* it integrates (from its `[plant]`). Tests run the two with different
@@ -68,8 +73,13 @@ pub trait RigidBodyModel<const N: usize> {
     }
 }
 
+mod arm;
 mod planar2;
 mod single_joint;
+mod tree;
+mod urdf;
 
+pub use arm::{ArmModel, ArmTerms, BlockDiagonal};
 pub use planar2::Planar2;
 pub use single_joint::SingleJoint;
+pub use urdf::{UrdfArm, UrdfError};
