@@ -593,6 +593,7 @@ impl GatewayConfig {
             bitrate_bit_s: self.control.bitrate_bit_s,
             stop_timeout_s: self.control.stop_timeout_s,
             joints: node_ids.iter().map(|&n| joint(n)).collect(),
+            arm: None,
         }
     }
 }

@@ -190,6 +190,15 @@ impl<const N: usize> Reference<N> {
     }
 }
 
+/// The commanded acceleration of one cycle, from [`InverseDynamicsController::demand`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Demand<const N: usize> {
+    /// `q̈_d + K_D·ė + K_P·e + K_I·∫e`, rad/s².
+    pub accel_rad_s2: SVector<f64, N>,
+    err_rad: SVector<f64, N>,
+    integral_candidate: SVector<f64, N>,
+}
+
 /// One cycle's command.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ControllerOutput<const N: usize> {
@@ -333,6 +342,23 @@ impl<const N: usize> InverseDynamicsController<N> {
         friction_estimate_nm: &SVector<f64, N>,
         dt_s: f64,
     ) -> Result<ControllerOutput<N>, ControllerError> {
+        let demand = self.demand(reference, q_rad, qd_rad_s, dt_s)?;
+        let model_torque_nm = model.total_inertia(q_rad) * demand.accel_rad_s2
+            + model.coriolis_matrix(q_rad, qd_rad_s) * qd_rad_s
+            + model.gravity_nm(q_rad);
+        self.apply(&demand, &model_torque_nm, friction_estimate_nm)
+    }
+
+    /// The first half of [`update`](Self::update): the commanded acceleration
+    /// `q̈_d + K_D·ė + K_P·e + K_I·∫e` (no state changes). A coupled arm takes every joint's
+    /// before it computes the model torque `M̂·q̈_cmd + Ĉ·q̇ + ĝ` for all of them.
+    pub fn demand(
+        &self,
+        reference: &Reference<N>,
+        q_rad: &SVector<f64, N>,
+        qd_rad_s: &SVector<f64, N>,
+        dt_s: f64,
+    ) -> Result<Demand<N>, ControllerError> {
         if !(dt_s.is_finite() && dt_s > 0.0) {
             return Err(ControllerError::InvalidPeriod { value: dt_s });
         }
@@ -342,7 +368,6 @@ impl<const N: usize> InverseDynamicsController<N> {
             ("reference.qdd_rad_s2", &reference.qdd_rad_s2),
             ("q_rad", q_rad),
             ("qd_rad_s", qd_rad_s),
-            ("friction_estimate_nm", friction_estimate_nm),
         ] {
             check_finite(what, v)?;
         }
@@ -355,17 +380,30 @@ impl<const N: usize> InverseDynamicsController<N> {
                 0.0
             }
         });
-        let accel_cmd = SVector::<f64, N>::from_fn(|j, _| {
+        let accel_rad_s2 = SVector::<f64, N>::from_fn(|j, _| {
             let g = &self.gains[j];
             reference.qdd_rad_s2[j]
                 + g.kd_per_s * err_rad_s[j]
                 + g.kp_per_s2 * err_rad[j]
                 + g.ki_per_s3 * integral_candidate[j]
         });
-        let tau_cmd_nm = model.total_inertia(q_rad) * accel_cmd
-            + model.coriolis_matrix(q_rad, qd_rad_s) * qd_rad_s
-            + model.gravity_nm(q_rad)
-            + friction_estimate_nm;
+        Ok(Demand {
+            accel_rad_s2,
+            err_rad,
+            integral_candidate,
+        })
+    }
+
+    /// The second half of [`update`](Self::update): adds the friction term to the model
+    /// torque for `demand`, clamps, and keeps the integral unless that winds it up.
+    pub fn apply(
+        &mut self,
+        demand: &Demand<N>,
+        model_torque_nm: &SVector<f64, N>,
+        friction_estimate_nm: &SVector<f64, N>,
+    ) -> Result<ControllerOutput<N>, ControllerError> {
+        check_finite("friction_estimate_nm", friction_estimate_nm)?;
+        let tau_cmd_nm = model_torque_nm + friction_estimate_nm;
         check_finite("tau_cmd_nm", &tau_cmd_nm)?;
 
         let mut saturated = [false; N];
@@ -374,9 +412,9 @@ impl<const N: usize> InverseDynamicsController<N> {
             let limit_nm = self.torque_limit_nm[j];
             saturated[j] = tau_cmd_nm[j].abs() > limit_nm;
             torque_nm[j] = tau_cmd_nm[j].clamp(-limit_nm, limit_nm);
-            let winding_up = saturated[j] && tau_cmd_nm[j] * err_rad[j] > 0.0;
+            let winding_up = saturated[j] && tau_cmd_nm[j] * demand.err_rad[j] > 0.0;
             if !winding_up {
-                self.integral_rad_s[j] = integral_candidate[j];
+                self.integral_rad_s[j] = demand.integral_candidate[j];
             }
         }
         Ok(ControllerOutput {

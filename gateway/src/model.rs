@@ -1,7 +1,9 @@
 //! The rigid-body models the controller and the observer use (from `canjoint-dynamics`), and
 //! the gateway's default: the reference bench joint.
 
-pub use canjoint_dynamics::{Planar2, RigidBodyModel, SingleJoint};
+pub use canjoint_dynamics::{
+    ArmModel, ArmTerms, BlockDiagonal, Planar2, RigidBodyModel, SingleJoint, UrdfArm, UrdfError,
+};
 
 /// The reference bench joint the defaults describe: a 1 kg link (0.05 kg·m² about the axis,
 /// centre of mass at 0.15 m) behind a 50:1 gear whose 1e-4 kg·m² rotor reflects

@@ -129,14 +129,35 @@ impl<const N: usize> MomentumObserver<N> {
             self.prev = None;
             return self.residual_nm;
         }
+        let momentum = Self::momentum(model, input);
+        let model_torque_nm = model.coriolis_transpose_qd_nm(&input.q_rad, &input.qd_rad_s)
+            - model.gravity_nm(&input.q_rad);
+        self.update_terms(&momentum, &model_torque_nm, &input.tau_m_nm, dt_s)
+    }
+
+    /// The same step as [`update`](Self::update) with the momentum `p` (N·m·s) and the model
+    /// torque `w = Cᵀq̇ − g` (N·m) computed by the caller: a coupled arm computes them for all
+    /// its joints at once and steps one observer per joint with its own entries. Non-finite
+    /// values or `dt_s` are handled as in [`update`](Self::update).
+    pub fn update_terms(
+        &mut self,
+        momentum: &SVector<f64, N>,
+        model_torque_nm: &SVector<f64, N>,
+        tau_m_nm: &SVector<f64, N>,
+        dt_s: f64,
+    ) -> SVector<f64, N> {
+        let finite = |v: &SVector<f64, N>| v.iter().all(|x| x.is_finite());
+        if !(finite(momentum) && finite(model_torque_nm) && finite(tau_m_nm)) {
+            self.prev = None;
+            return self.residual_nm;
+        }
         let now = Previous {
-            momentum: Self::momentum(model, input),
-            model_torque_nm: model.coriolis_transpose_qd_nm(&input.q_rad, &input.qd_rad_s)
-                - model.gravity_nm(&input.q_rad),
+            momentum: *momentum,
+            model_torque_nm: *model_torque_nm,
         };
         match self.prev {
             Some(prev) if dt_s.is_finite() && dt_s > 0.0 => {
-                let mean_u_nm = input.tau_m_nm + 0.5 * (now.model_torque_nm + prev.model_torque_nm);
+                let mean_u_nm = tau_m_nm + 0.5 * (now.model_torque_nm + prev.model_torque_nm);
                 let seen_nm = mean_u_nm - (now.momentum - prev.momentum) / dt_s;
                 for j in 0..N {
                     let g = (-self.k_mu_per_s[j] * dt_s).exp();

@@ -7,15 +7,17 @@ use nalgebra::Vector1;
 use serde::{Deserialize, Serialize};
 
 use crate::controller::{
-    Compensation, ControllerError, Gains, InverseDynamicsController, Reference,
+    Compensation, ControllerError, Demand as Acceleration, Gains, InverseDynamicsController,
+    Reference,
 };
 use crate::friction_model::CoulombViscous;
 use crate::model::SingleJoint;
-use crate::observer::{MomentumObserver, ObserverError, ObserverInput};
+use crate::observer::{MomentumObserver, ObserverError};
 use crate::probe::ProbeSample;
 use crate::session::{DriveCommand, Fault, JointFeedback};
 use crate::trajectory::Trajectory;
 
+use super::arm::{ArmInput, JointTerms};
 use super::command::{Command, IdleBehaviour};
 use super::motion::{Active, Demand, Ended, Motion, check_points};
 use super::supervisor::{Freshness, Limits, MotionRefused, Supervisor};
@@ -464,13 +466,31 @@ impl JointController {
         }
     }
 
-    /// One cycle with a new sample `fb`, used at `now_s`.
-    pub(crate) fn cycle(
+    /// The joint's part of this cycle's model evaluation when it has no new sample: its last
+    /// sample, at rest in the command (the drive holds the last one).
+    pub(crate) fn present_input(&self) -> ArmInput {
+        let (q_rad, qd_rad_s) = self
+            .last_sample
+            .map_or((0.0, 0.0), |s| (s.q_rad, s.qd_rad_s));
+        ArmInput {
+            q_rad,
+            qd_rad_s,
+            q_observed_rad: q_rad,
+            qd_observed_rad_s: qd_rad_s,
+            theta_dot_rad_s: None,
+            accel_rad_s2: 0.0,
+        }
+    }
+
+    /// The first half of a cycle with a new sample `fb`, used at `now_s`: the supervisor's
+    /// checks, the motion's reference and the commanded acceleration. `None`: the sample is
+    /// too old to act on. [`finish`](Self::finish) completes it with the model's terms.
+    pub(crate) fn prepare(
         &mut self,
         fb: &JointFeedback,
         probe: ProbeSample,
         now_s: f64,
-    ) -> Result<Option<CycleOut>, Fault> {
+    ) -> Result<Option<Prepared>, Fault> {
         if self.supervisor.check_age(fb, now_s)? == Freshness::Stale {
             return Ok(None);
         }
@@ -510,31 +530,75 @@ impl JointController {
                 })?;
             self.k_mu_per_s = k_mu_per_s;
         }
-        let q = Vector1::new(fb.q_rad);
-        let qd = Vector1::new(fb.qd_rad_s);
-        let tau_m_nm = Vector1::new(fb.tau_m_nm);
-        let observer_input = match probe.link_encoder.filter(|_| self.config.dual_encoder) {
-            Some((q_link_rad, qd_link_rad_s)) => ObserverInput {
-                q_rad: Vector1::new(q_link_rad),
-                qd_rad_s: Vector1::new(qd_link_rad_s),
-                theta_dot_rad_s: Some(qd),
-                tau_m_nm,
-            },
-            None => ObserverInput {
-                q_rad: q,
-                qd_rad_s: qd,
-                theta_dot_rad_s: None,
-                tau_m_nm,
-            },
+        let (observed_rad, observed_rad_s, theta_dot_rad_s) =
+            match probe.link_encoder.filter(|_| self.config.dual_encoder) {
+                Some((q_link_rad, qd_link_rad_s)) => (q_link_rad, qd_link_rad_s, Some(fb.qd_rad_s)),
+                None => (fb.q_rad, fb.qd_rad_s, None),
+            };
+        let (control, accel_rad_s2) = match demand {
+            Demand::Torque(_) => (None, 0.0),
+            Demand::Track(reference) => {
+                let jump = self.last_ref.map_or(reference.qd_rad_s[0].abs(), |r| {
+                    (reference.qd_rad_s[0] - r.qd_rad_s[0]).abs()
+                });
+                if first_cycle || jump > 0.5 * self.config.limits.following_error_rad_s.min(1.0) {
+                    self.supervisor.reference_jumped(fb.t_s);
+                }
+                self.supervisor
+                    .check_following(fb, reference.q_rad[0], reference.qd_rad_s[0])?;
+                if self.config.drive_closes_loop {
+                    // The drive's own loop gives the feedback; the model gives the feed-forward.
+                    (None, reference.qdd_rad_s2[0])
+                } else {
+                    let control = self
+                        .controller
+                        .demand(
+                            &reference,
+                            &Vector1::new(fb.q_rad),
+                            &Vector1::new(fb.qd_rad_s),
+                            dt_s,
+                        )
+                        .map_err(|e| self.control_error(e))?;
+                    (Some(control), control.accel_rad_s2[0])
+                }
+            }
         };
-        let estimate = self
-            .observer
-            .update(&self.config.model, &observer_input, dt_s);
+        Ok(Some(Prepared {
+            fb: *fb,
+            probe,
+            dt_s,
+            demand,
+            ended,
+            elapsed_s,
+            control,
+            input: ArmInput {
+                q_rad: fb.q_rad,
+                qd_rad_s: fb.qd_rad_s,
+                q_observed_rad: observed_rad,
+                qd_observed_rad_s: observed_rad_s,
+                theta_dot_rad_s,
+                accel_rad_s2,
+            },
+        }))
+    }
 
-        let control_error = |e: ControllerError| Fault::Control {
+    fn control_error(&self, e: ControllerError) -> Fault {
+        Fault::Control {
             reason: format!("node {}: {e}", self.config.node_id),
-        };
-        let (command, reference, tau_cmd_nm, torque_out_nm, saturated, comp_nm) = match demand {
+        }
+    }
+
+    /// The second half of the cycle: the observer steps with the joint's momentum and model
+    /// torque, and the command adds the friction term to the model torque.
+    pub(crate) fn finish(&mut self, p: Prepared, terms: &JointTerms) -> Result<CycleOut, Fault> {
+        let fb = p.fb;
+        let estimate = self.observer.update_terms(
+            &Vector1::new(terms.momentum_nm_s),
+            &Vector1::new(terms.model_torque_nm),
+            &Vector1::new(fb.tau_m_nm),
+            p.dt_s,
+        );
+        let (command, reference, tau_cmd_nm, torque_out_nm, saturated, comp_nm) = match p.demand {
             Demand::Torque(torque_nm) => {
                 self.last_ref = None;
                 (
@@ -547,47 +611,43 @@ impl JointController {
                 )
             }
             Demand::Track(reference) => {
-                let jump = self.last_ref.map_or(reference.qd_rad_s[0].abs(), |r| {
-                    (reference.qd_rad_s[0] - r.qd_rad_s[0]).abs()
-                });
-                if first_cycle || jump > 0.5 * self.config.limits.following_error_rad_s.min(1.0) {
-                    self.supervisor.reference_jumped(fb.t_s);
-                }
-                self.supervisor
-                    .check_following(fb, reference.q_rad[0], reference.qd_rad_s[0])?;
-                let compensation = self
-                    .controller
-                    .friction_compensation_nm(&estimate, &reference);
-                let out = self
-                    .controller
-                    .update(&self.config.model, &reference, &q, &qd, &compensation, dt_s)
-                    .map_err(control_error)?;
                 self.last_ref = Some(reference);
-                if self.config.drive_closes_loop {
-                    (
+                match p.control {
+                    None => (
                         DriveCommand::Position {
                             q_rad: reference.q_rad[0],
                             qd_rad_s: reference.qd_rad_s[0],
-                            torque_ff_nm: self.config.model.total_inertia_kg_m2()
-                                * reference.qdd_rad_s2[0],
+                            torque_ff_nm: terms.command_torque_nm,
                         },
                         Some(reference),
                         f64::NAN,
                         f64::NAN,
                         false,
                         0.0,
-                    )
-                } else {
-                    (
-                        DriveCommand::Torque {
-                            torque_nm: out.torque_nm[0],
-                        },
-                        Some(reference),
-                        out.tau_cmd_nm[0],
-                        out.torque_nm[0],
-                        out.saturated[0],
-                        compensation[0],
-                    )
+                    ),
+                    Some(control) => {
+                        let compensation = self
+                            .controller
+                            .friction_compensation_nm(&estimate, &reference);
+                        let out = self
+                            .controller
+                            .apply(
+                                &control,
+                                &Vector1::new(terms.command_torque_nm),
+                                &compensation,
+                            )
+                            .map_err(|e| self.control_error(e))?;
+                        (
+                            DriveCommand::Torque {
+                                torque_nm: out.torque_nm[0],
+                            },
+                            Some(reference),
+                            out.tau_cmd_nm[0],
+                            out.torque_nm[0],
+                            out.saturated[0],
+                            compensation[0],
+                        )
+                    }
                 }
             }
         };
@@ -597,7 +657,7 @@ impl JointController {
                 value: f64::NAN,
             });
         }
-        self.last_sample = Some(*fb);
+        self.last_sample = Some(fb);
         match command {
             DriveCommand::Torque { torque_nm } => {
                 self.sent_torque_nm.rotate_right(1);
@@ -629,16 +689,43 @@ impl JointController {
             motion: MotionState {
                 id: self.active.id,
                 kind: self.active.motion.kind(),
-                elapsed_s,
+                elapsed_s: p.elapsed_s,
                 origin_rad: self.active.origin_rad(),
             },
-            probe,
+            probe: p.probe,
         };
-        Ok(Some(CycleOut {
+        Ok(CycleOut {
             command,
             state,
-            ended,
-        }))
+            ended: p.ended,
+        })
+    }
+}
+
+/// A joint's cycle between [`JointController::prepare`] and [`JointController::finish`].
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Prepared {
+    fb: JointFeedback,
+    probe: ProbeSample,
+    dt_s: f64,
+    demand: Demand,
+    ended: Option<Ended>,
+    elapsed_s: f64,
+    /// The gateway's own law's acceleration (`None`: a torque motion, or the drive closes the loop).
+    control: Option<Acceleration<1>>,
+    /// What the joint brings to the model evaluation.
+    pub input: ArmInput,
+}
+
+impl Prepared {
+    /// The sample's bus time, s.
+    pub(crate) fn input_t_s(&self) -> f64 {
+        self.fb.t_s
+    }
+
+    /// When the sample was received, s.
+    pub(crate) fn input_rx_s(&self) -> f64 {
+        self.fb.rx_s
     }
 }
 

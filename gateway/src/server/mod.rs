@@ -34,6 +34,7 @@
 //! # }
 //! ```
 
+mod arm;
 mod bringup;
 mod bus_load;
 mod command;
@@ -46,6 +47,7 @@ mod snapshot;
 pub mod supervisor;
 mod timing;
 
+pub use arm::SharedArm;
 pub use command::{Command, IdleBehaviour, Point, Reply, Then};
 pub use joint::{JointConfig, JointError, JointState, MotionState, ReferenceState};
 pub use motion::MAX_STREAM_POINTS;
@@ -107,6 +109,9 @@ pub struct ServerConfig {
     pub stop_timeout_s: f64,
     /// One entry per joint, in the order of the sessions.
     pub joints: Vec<JointConfig>,
+    /// The joints' coupled rigid-body model, in their order; `None`: each joint's own `model`,
+    /// side by side (joints that do not act on each other).
+    pub arm: Option<SharedArm>,
 }
 
 /// Why a server cannot start.

@@ -6,6 +6,7 @@ use std::sync::mpsc::{Receiver, TryRecvError};
 
 use canjoint_protocol::{Frame, TimedFrame};
 
+use super::arm::Arm;
 use super::bringup::{self, CLOSE_TIMEOUT_S};
 use super::bus_load;
 use super::command::{Command, IdleBehaviour, Reply, Then};
@@ -42,6 +43,7 @@ pub(crate) struct Loop {
     probe: Option<Box<dyn Probe>>,
     sessions: Vec<Box<dyn DriveSession>>,
     joints: Vec<JointController>,
+    arm: Arm,
     node_ids: Vec<u8>,
     records: Vec<Health>,
     interrupt: Interrupt,
@@ -150,6 +152,7 @@ impl Loop {
                 })
             })
             .collect::<Result<Vec<_>, _>>()?;
+        let arm = Arm::new(config.arm.as_ref(), &config.joints).map_err(ServerError::Invalid)?;
         let polling = sessions.iter().any(|s| s.needs_polling());
         let now_s = bus.now_s();
         let n = joints.len();
@@ -177,6 +180,7 @@ impl Loop {
             probe,
             sessions,
             joints,
+            arm,
             node_ids,
             records,
             interrupt,
@@ -601,17 +605,15 @@ impl Loop {
             return Ok(());
         }
         let now_s = self.bus.now_s();
-        let mut samples = vec![None; self.joints.len()];
+        let n = self.joints.len();
+        let mut samples = vec![None; n];
         let (mut sample_s, mut rx_s) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
         let mut ended = Vec::new();
         let mut dt_s = 0.0;
-        // `j` indexes the joints' parallel state: samples, states, ids, joints, sessions.
-        #[allow(clippy::needless_range_loop)]
-        for j in 0..self.joints.len() {
+        let mut prepared = Vec::with_capacity(n);
+        for j in 0..n {
             let Some(fb) = self.pending[j].take() else {
-                if let Some(state) = &mut self.states[j] {
-                    state.fresh = false;
-                }
+                prepared.push(None);
                 continue;
             };
             let node_id = self.node_ids[j];
@@ -623,20 +625,39 @@ impl Loop {
             if let Some(prev) = &self.states[j] {
                 dt_s = fb.t_s - prev.t_s;
             }
-            let Some(out) = self.joints[j].cycle(&fb, probe, now_s)? else {
+            let ready = self.joints[j].prepare(&fb, probe, now_s)?;
+            if ready.is_none() {
                 // Too old to act on: no command this cycle (the drive holds the last one).
                 self.timing.stale();
+            }
+            prepared.push(ready);
+        }
+        // One evaluation of the model for every joint, each at its newest sample.
+        let inputs: Vec<_> = prepared
+            .iter()
+            .zip(&self.joints)
+            .map(|(p, joint)| {
+                p.as_ref()
+                    .map_or_else(|| joint.present_input(), |p| p.input)
+            })
+            .collect();
+        let terms = self.arm.terms(&inputs);
+        for (j, ready) in prepared.into_iter().enumerate() {
+            let Some(ready) = ready else {
                 if let Some(state) = &mut self.states[j] {
                     state.fresh = false;
                 }
                 continue;
             };
+            let fb_t_s = ready.input_t_s();
+            let fb_rx_s = ready.input_rx_s();
+            let out = self.joints[j].finish(ready, &terms[j])?;
             let frame = self.sessions[j].command_frame(&out.command)?;
             self.send(j, &frame)?;
             self.states[j] = Some(out.state);
-            samples[j] = Some(fb.t_s);
-            sample_s = sample_s.max(fb.t_s);
-            rx_s = rx_s.max(fb.rx_s);
+            samples[j] = Some(fb_t_s);
+            sample_s = sample_s.max(fb_t_s);
+            rx_s = rx_s.max(fb_rx_s);
             ended.extend(out.ended);
         }
         let send_s = self.bus.now_s();
