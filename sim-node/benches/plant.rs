@@ -2,7 +2,7 @@
 
 use std::hint::black_box;
 
-use canjoint_sim::plant::{Planar2Config, Planar2Plant, Plant, PlantConfig};
+use canjoint_sim::plant::{Planar2Config, Plant, PlantConfig};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 
 /// A plant sliding at ≈ 1.5 rad/s (4 N·m) or held below stiction (2 N·m).
@@ -33,14 +33,16 @@ fn single_joint(c: &mut Criterion) {
 }
 
 fn planar_arm(c: &mut Criterion) {
-    let mut plant =
-        Planar2Plant::new(Planar2Config::default(), 1).expect("default config is valid");
-    plant.set_current_command_a([4.0, 1.0]);
+    let mut plant = Planar2Config::default()
+        .plant(1)
+        .expect("default config is valid");
+    plant.set_current_command_a(0, 4.0);
+    plant.set_current_command_a(1, 1.0);
     plant.step(0.5);
     c.bench_function("planar2/period_1ms", |b| {
         b.iter(|| {
             plant.step(black_box(1e-3));
-            black_box(plant.truth())
+            black_box(plant.truth(1))
         })
     });
 }

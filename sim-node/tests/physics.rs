@@ -5,7 +5,7 @@ use std::f64::consts::TAU;
 use canjoint_dynamics::RigidBodyModel;
 use canjoint_sim::plant::{
     ConfigError, ElasticConfig, FrictionConfig, LinkFrictionConfig, LuGreConfig, Planar2Config,
-    Planar2Plant, Plant, PlantConfig, STANDARD_GRAVITY_M_S2, Truth,
+    Plant, PlantConfig, STANDARD_GRAVITY_M_S2, Truth,
 };
 use nalgebra::Vector2;
 
@@ -219,15 +219,16 @@ fn planar_arm_conserves_total_energy_without_friction() {
         let (q, qd) = (Vector2::from(q), Vector2::from(qd));
         0.5 * (qd.transpose() * arm.total_inertia(&q) * qd)[0] + arm.potential_energy_j(&q)
     };
-    let mut plant = Planar2Plant::new(config, 6).unwrap();
-    plant.set_state([-0.3, 0.8], [2.0, -3.0]).unwrap();
+    let mut plant = config.plant(6).unwrap();
+    plant.set_state(&[-0.3, 0.8], &[2.0, -3.0]).unwrap();
     let energy0_j = energy([-0.3, 0.8], [2.0, -3.0]);
     let kinetic0_j = energy0_j - arm.potential_energy_j(&Vector2::new(-0.3, 0.8));
     let mut worst = 0.0_f64;
     for _ in 0..10_000 {
         plant.step(DT_S);
-        let t = plant.truth();
-        worst = worst.max((energy(t.q_rad, t.qd_rad_s) - energy0_j).abs() / kinetic0_j);
+        let (t0, t1) = (plant.truth(0), plant.truth(1));
+        let (q, qd) = ([t0.q_rad, t1.q_rad], [t0.qd_rad_s, t1.qd_rad_s]);
+        worst = worst.max((energy(q, qd) - energy0_j).abs() / kinetic0_j);
     }
     assert!(
         worst < 2e-3,
@@ -241,20 +242,20 @@ fn planar_arm_friction_balances_torque_at_steady_velocity() {
     let mut config = Planar2Config::default();
     config.arm.gravity_m_s2 = 0.0;
     let k = 0.9 * 50.0 * 0.1;
-    let mut plant = Planar2Plant::new(config, 7).unwrap();
-    plant.set_current_command_a([5.0 / k, 0.0]);
+    let mut plant = config.plant(7).unwrap();
+    plant.set_current_command_a(0, 5.0 / k);
     for _ in 0..8000 {
         plant.step(DT_S);
     }
-    let t = plant.truth();
+    let (shoulder, elbow) = (plant.truth(0), plant.truth(1));
     // The elbow feels the shoulder's centrifugal and Coriolis torques but they stay below its stiction.
-    assert!(t.qd_rad_s[1].abs() < 1e-3, "elbow {}", t.qd_rad_s[1]);
+    assert!(elbow.qd_rad_s.abs() < 1e-3, "elbow {}", elbow.qd_rad_s);
     assert!(
-        (t.qd_rad_s[0] - 2.5).abs() < 1e-3,
+        (shoulder.qd_rad_s - 2.5).abs() < 1e-3,
         "shoulder {}",
-        t.qd_rad_s[0]
+        shoulder.qd_rad_s
     );
-    assert!((t.tau_f_total_nm[0] - 5.0).abs() < 1e-3);
+    assert!((shoulder.tau_f_total_nm - 5.0).abs() < 1e-3);
 }
 
 #[test]
@@ -607,7 +608,7 @@ fn planar_config_errors_name_the_joint() {
     let mut config = Planar2Config::default();
     config.joints[1].friction.link.coulomb_nm = -1.0;
     assert!(
-        matches!(Planar2Plant::new(config, 0), Err(ConfigError::Invalid { key, .. }) if key == "joints[1].friction.link.coulomb_nm")
+        matches!(config.plant(0), Err(ConfigError::Invalid { key, .. }) if key == "joints[1].friction.link.coulomb_nm")
     );
     let mut config = Planar2Config::default();
     config.arm.m2_kg = f64::NAN;

@@ -9,7 +9,7 @@
 use nalgebra::Vector2;
 use serde::Serialize;
 
-use canjoint_sim::plant::{ConfigError, Planar2Config, Planar2Plant};
+use canjoint_sim::plant::{ConfigError, Planar2Config};
 
 use crate::controller::{Compensation, Gains, InverseDynamicsController, Reference};
 use crate::metrics;
@@ -86,8 +86,8 @@ pub fn planar2_study(
     let control = |e: &dyn std::fmt::Display| Planar2Error::Control(e.to_string());
     let mut ladder = Vec::with_capacity(ladder_per_s.len());
     for &k_mu_per_s in ladder_per_s {
-        let mut plant = Planar2Plant::new(config.clone(), seed)?;
-        let model = *plant.model();
+        let mut plant = config.plant(seed)?;
+        let model = config.arm;
         let mut observer =
             MomentumObserver::new(Vector2::repeat(k_mu_per_s)).map_err(|e| control(&e))?;
         let mut controller = InverseDynamicsController::new(
@@ -107,12 +107,12 @@ pub fn planar2_study(
         );
         for k in 0..cycles {
             let t_s = k as f64 * period_s;
-            let s = plant.sensors();
-            let q = Vector2::from(s.link_pos_rad);
-            let qd = Vector2::from(s.link_vel_rad_s);
+            let s = [plant.sensors(0), plant.sensors(1)];
+            let q = Vector2::new(s[0].link_pos_rad, s[1].link_pos_rad);
+            let qd = Vector2::new(s[0].link_vel_rad_s, s[1].link_vel_rad_s);
             let tau_m = Vector2::new(
-                units[0].link_torque_from_current_nm(s.iq_measured_a[0]),
-                units[1].link_torque_from_current_nm(s.iq_measured_a[1]),
+                units[0].link_torque_from_current_nm(s[0].iq_measured_a),
+                units[1].link_torque_from_current_nm(s[1].iq_measured_a),
             );
             let r = observer.update(
                 &model,
@@ -134,20 +134,20 @@ pub fn planar2_study(
             let out = controller
                 .update(&model, &reference, &q, &qd, &comp, period_s)
                 .map_err(|e| control(&e))?;
-            let truth_now = plant.truth();
             if t_s >= skip_s {
                 t.push(t_s);
                 for j in 0..2 {
+                    let truth_now = plant.truth(j);
                     est[j].push(r[j]);
-                    truth[j].push(truth_now.tau_f_total_nm[j]);
-                    vel[j].push(truth_now.qd_rad_s[j]);
-                    pos_err[j].push(reference.q_rad[j] - truth_now.q_rad[j]);
+                    truth[j].push(truth_now.tau_f_total_nm);
+                    vel[j].push(truth_now.qd_rad_s);
+                    pos_err[j].push(reference.q_rad[j] - truth_now.q_rad);
                 }
             }
-            plant.set_current_command_a([
-                units[0].current_for_link_torque_a(out.torque_nm[0]),
-                units[1].current_for_link_torque_a(out.torque_nm[1]),
-            ]);
+            for j in 0..2 {
+                plant
+                    .set_current_command_a(j, units[j].current_for_link_torque_a(out.torque_nm[j]));
+            }
             plant.step(period_s);
         }
         let scores = [0, 1].map(|j| metrics::friction_score(&t, &est[j], &truth[j], &vel[j], 0.0));

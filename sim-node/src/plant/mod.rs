@@ -3,7 +3,8 @@
 //! temperatures. Sans-IO: the caller steps it with explicit time.
 //!
 //! [`Plant`] is the single joint the sim-node serves (rigid, or elastic with a second encoder);
-//! [`Planar2Plant`] is the 2-DOF arm of the paper's simulation section, in-process only.
+//! [`ArmPlant`] is an arm of several joints on any rigid-body model (the paper's 2-DOF planar
+//! arm, [`Planar2Config`], or an arm from URDF); each of its joints is driven by its own drive.
 //! Parameters are described on [`PlantConfig`] and in `sim-node/plant.example.toml`.
 //!
 //! ```
@@ -20,6 +21,7 @@
 //! assert!(truth.tau_f_total_nm > 2.0);
 //! ```
 
+mod arm;
 mod clock;
 mod config;
 mod drive;
@@ -30,10 +32,11 @@ mod planar2;
 mod signals;
 mod thermal;
 
+pub use arm::{ArmJointConfig, ArmPlant};
 pub use config::{
     ConfigError, ElasticConfig, FrictionConfig, IntegrationConfig, JointConfig, LinkFrictionConfig,
     LuGreConfig, MotorConfig, PlantConfig, STANDARD_GRAVITY_M_S2, SensorsConfig, ThermalConfig,
 };
 pub use joint::Plant;
-pub use planar2::{Planar2Config, Planar2JointConfig, Planar2Plant, Planar2Sensors, Planar2Truth};
+pub use planar2::Planar2Config;
 pub use signals::{Sensors, Truth};
