@@ -144,9 +144,8 @@ pub fn planar2_study(
                     pos_err[j].push(reference.q_rad[j] - truth_now.q_rad);
                 }
             }
-            for j in 0..2 {
-                plant
-                    .set_current_command_a(j, units[j].current_for_link_torque_a(out.torque_nm[j]));
+            for (j, units) in units.iter().enumerate() {
+                plant.set_current_command_a(j, units.current_for_link_torque_a(out.torque_nm[j]));
             }
             plant.step(period_s);
         }
