@@ -49,7 +49,7 @@ use canjoint_protocol::{DriveProtocol, Frame};
 use crate::faults::{FaultSpec, LinkFaults};
 use crate::node::{MitNode, Node, OdriveNode, mit::MitNodeError};
 use crate::node_config::{NodeConfig, SimConfigError};
-use crate::plant::{ConfigError, Plant, PlantConfig, Truth};
+use crate::plant::{ConfigError, DrivenJoint, Plant, PlantConfig, SharedArmPlant, Truth, lock_arm};
 
 /// Default sub-step of [`VirtualBus::step`], s (the plant's 20 kHz).
 pub const SUB_STEP_S: f64 = 50e-6;
@@ -126,6 +126,7 @@ pub struct VirtualBus {
     now_s: f64,
     rng: ChaCha8Rng,
     nodes: Vec<Node>,
+    arms: Vec<SharedArmPlant>,
     link: LinkFaults,
     wire: Option<Wire>,
     scheduled: Vec<Scheduled>,
@@ -146,6 +147,7 @@ impl VirtualBus {
             now_s: 0.0,
             rng: ChaCha8Rng::seed_from_u64(seed),
             nodes: Vec::new(),
+            arms: Vec::new(),
             link: LinkFaults::default(),
             wire: Some(Wire {
                 bitrate_bit_s: DEFAULT_BITRATE_BIT_S,
@@ -189,12 +191,42 @@ impl VirtualBus {
         config: NodeConfig,
     ) -> Result<(), VirtualBusError> {
         let seed = self.check_new_id(id)?;
+        self.push_drive(protocol, id, DrivenJoint::single(plant, seed)?, config)
+    }
+
+    /// Adds a node speaking `protocol` with id `id` that drives joint `joint` of `arm`. The
+    /// arm moves when its owner steps it: this bus, after [`add_arm`](Self::add_arm), or the
+    /// runner of several buses that share it.
+    pub fn add_arm_node(
+        &mut self,
+        protocol: DriveProtocol,
+        id: u8,
+        arm: SharedArmPlant,
+        joint: usize,
+        config: NodeConfig,
+    ) -> Result<(), VirtualBusError> {
+        self.check_new_id(id)?;
+        self.push_drive(protocol, id, DrivenJoint::arm(arm, joint)?, config)
+    }
+
+    /// Makes this bus step `arm` every sub-step, before its nodes act.
+    pub fn add_arm(&mut self, arm: SharedArmPlant) {
+        self.arms.push(arm);
+    }
+
+    fn push_drive(
+        &mut self,
+        protocol: DriveProtocol,
+        id: u8,
+        plant: DrivenJoint,
+        config: NodeConfig,
+    ) -> Result<(), VirtualBusError> {
         config.validate()?;
         let node = match protocol {
             DriveProtocol::Odrive(profile) => {
-                Node::Odrive(OdriveNode::new(id, profile, plant, config, seed)?)
+                Node::Odrive(OdriveNode::new(id, profile, plant, config)?)
             }
-            DriveProtocol::Mit => Node::Mit(MitNode::new(id, plant, &config, seed)?),
+            DriveProtocol::Mit => Node::Mit(MitNode::new(id, plant, &config)?),
             other => return Err(VirtualBusError::Unsupported(other)),
         };
         self.push_node(node);
@@ -266,12 +298,13 @@ impl VirtualBus {
         self.node(id).map(|n| n.plant().truth())
     }
 
-    /// A node's plant, to set payload or external torque.
+    /// A node's own single-joint plant, to set payload or external torque (`None` for an
+    /// arm's joint: set those on the arm).
     pub fn plant_mut(&mut self, id: u8) -> Option<&mut Plant> {
         self.nodes
             .iter_mut()
             .find(|n| n.id() == id)
-            .map(Node::plant_mut)
+            .and_then(|n| n.plant_mut().single_mut())
     }
 
     fn silent(&self) -> bool {
@@ -295,13 +328,17 @@ impl VirtualBus {
         self.received.pop_front()
     }
 
-    /// Advances every node and its plant by `dt_s` in sub-steps of at most [`SUB_STEP_S`].
+    /// Advances every node, its plant and the arms this bus steps by `dt_s` in sub-steps of at
+    /// most [`SUB_STEP_S`] (each arm first, then the drives act on what it did).
     pub fn step(&mut self, dt_s: f64) {
         let end_s = self.now_s + dt_s.max(0.0);
         while self.now_s < end_s - 1e-12 {
             let h_s = SUB_STEP_S.min(end_s - self.now_s);
             self.fire_scheduled();
             self.deliver_to_nodes();
+            for arm in &self.arms {
+                lock_arm(arm).step(h_s);
+            }
             let mut out = std::mem::take(&mut self.scratch);
             for node in &mut self.nodes {
                 node.advance(h_s, &mut out);

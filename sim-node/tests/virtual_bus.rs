@@ -178,3 +178,61 @@ fn plant_access_and_truth() {
         .is_err()
     );
 }
+
+#[test]
+fn two_drives_on_one_arm_move_the_same_coupled_plant() {
+    use canjoint_protocol::odrive::decode;
+    use canjoint_sim::plant::{Planar2Config, lock_arm};
+    use std::sync::{Arc, Mutex};
+
+    // A vertical planar arm with idle drives: it falls under gravity, both joints at once.
+    let mut config = Planar2Config::default();
+    for j in &mut config.joints {
+        j.friction.motor.coulomb_nm = 0.1;
+        j.friction.motor.stiction_nm = 0.1;
+        j.friction.link.coulomb_nm = 0.1;
+        j.friction.link.stiction_nm = 0.1;
+    }
+    let arm = Arc::new(Mutex::new(config.plant(3).unwrap()));
+    let mut bus = VirtualBus::new(3);
+    bus.add_arm(Arc::clone(&arm));
+    let odrive = canjoint_protocol::DriveProtocol::Odrive(Profile::Odrive);
+    for (id, joint) in [(4, 0), (5, 1)] {
+        bus.add_arm_node(odrive, id, Arc::clone(&arm), joint, NodeConfig::default())
+            .unwrap();
+    }
+    assert!(matches!(
+        bus.add_arm_node(odrive, 6, Arc::clone(&arm), 2, NodeConfig::default()),
+        Err(_)
+    ));
+    bus.step(0.3);
+    let (shoulder, elbow) = (bus.truth(4).unwrap(), bus.truth(5).unwrap());
+    assert!(
+        shoulder.q_rad < -0.05,
+        "the shoulder falls: {}",
+        shoulder.q_rad
+    );
+    assert!(
+        elbow.q_rad.abs() > 1e-3,
+        "the elbow swings: {}",
+        elbow.q_rad
+    );
+    assert_eq!(shoulder.t_s, lock_arm(&arm).time_s());
+    assert!((bus.now_s() - 0.3).abs() < 1e-9 && (shoulder.t_s - 0.3).abs() < 1e-9);
+    // Each drive reports its own joint (motor turns = N·q / 2π).
+    let mut seen = [None, None];
+    for f in drain(&mut bus) {
+        if let Ok(d) = decode(Profile::Odrive, &f.frame) {
+            if let Body::Message(Message::EncoderEstimates { pos_turn, .. }) = d.body {
+                seen[usize::from(d.node_id - 4)] = Some(f64::from(pos_turn));
+            }
+        }
+    }
+    let turns = |q: f64| 50.0 * q / std::f64::consts::TAU;
+    assert!((seen[0].unwrap() - turns(shoulder.q_rad)).abs() < 0.05);
+    assert!((seen[1].unwrap() - turns(elbow.q_rad)).abs() < 0.05);
+    assert!(
+        bus.plant_mut(4).is_none(),
+        "an arm joint has no plant of its own"
+    );
+}

@@ -19,7 +19,7 @@ use canjoint_protocol::mit::{self, MitCommand, MitFrame, MitRanges, MitReply, Re
 
 use crate::faults::DriveErrorKind;
 use crate::node_config::{NodeConfig, SimConfigError};
-use crate::plant::{Plant, PlantConfig, Sensors};
+use crate::plant::{DrivenJoint, Sensors};
 
 /// Longest plant step between two drive-law updates, s.
 const CONTROL_STEP_S: f64 = 1.0 / 8000.0;
@@ -40,7 +40,7 @@ pub enum MitNodeError {
 #[derive(Debug)]
 pub struct MitNode {
     motor_id: u8,
-    plant: Plant,
+    plant: DrivenJoint,
     ranges: MitRanges,
     variant: ReplyVariant,
     link_nm_per_a: f64,
@@ -59,14 +59,12 @@ impl MitNode {
     /// A motor with CAN id `motor_id`, out of motor mode.
     pub fn new(
         motor_id: u8,
-        plant_config: PlantConfig,
+        plant: DrivenJoint,
         config: &NodeConfig,
-        seed: u64,
     ) -> Result<Self, MitNodeError> {
         let ranges = config.mit.ranges()?;
         let variant = config.mit.reply_variant()?;
-        let link_nm_per_a = plant_config.torque_per_amp_nm_per_a();
-        let plant = Plant::new(plant_config, seed)?;
+        let link_nm_per_a = plant.params().torque_per_amp_nm_per_a;
         Ok(MitNode {
             motor_id,
             last_command_s: plant.time_s(),
@@ -106,12 +104,12 @@ impl MitNode {
     }
 
     /// The plant.
-    pub fn plant(&self) -> &Plant {
+    pub fn plant(&self) -> &DrivenJoint {
         &self.plant
     }
 
     /// The plant, to set payload or external torque.
-    pub fn plant_mut(&mut self) -> &mut Plant {
+    pub fn plant_mut(&mut self) -> &mut DrivenJoint {
         &mut self.plant
     }
 

@@ -1,5 +1,5 @@
 //! The emulated drive nodes: an ODrive axis ([`odrive::OdriveNode`]) or an MIT motor
-//! ([`mit::MitNode`]), each owning its plant. Sans-IO: they take frames and time, and put
+//! ([`mit::MitNode`]), each driving its joint (its own plant, or a joint of a shared arm). Sans-IO: they take frames and time, and put
 //! frames into the caller's vector; buses and runners ([`crate::virtual_bus`],
 //! [`crate::attach`]) move the frames.
 
@@ -9,7 +9,7 @@ pub mod odrive;
 use canjoint_protocol::Frame;
 
 use crate::faults::DriveErrorKind;
-use crate::plant::Plant;
+use crate::plant::DrivenJoint;
 pub use mit::MitNode;
 pub use odrive::OdriveNode;
 
@@ -49,7 +49,7 @@ impl Node {
     }
 
     /// The plant.
-    pub fn plant(&self) -> &Plant {
+    pub fn plant(&self) -> &DrivenJoint {
         match self {
             Node::Odrive(n) => n.plant(),
             Node::Mit(n) => n.plant(),
@@ -57,7 +57,7 @@ impl Node {
     }
 
     /// The plant, mutable.
-    pub fn plant_mut(&mut self) -> &mut Plant {
+    pub fn plant_mut(&mut self) -> &mut DrivenJoint {
         match self {
             Node::Odrive(n) => n.plant_mut(),
             Node::Mit(n) => n.plant_mut(),

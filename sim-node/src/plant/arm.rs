@@ -151,6 +151,7 @@ impl JointState {
 pub struct ArmPlant {
     model: Box<dyn ArmModel>,
     clock: SubStepClock,
+    configs: Vec<ArmJointConfig>,
     joints: Vec<JointState>,
     q_rad: DVector<f64>,
     qd_rad_s: DVector<f64>,
@@ -194,6 +195,7 @@ impl ArmPlant {
         let h_s = clock.h_s();
         let mut plant = ArmPlant {
             joints: joints.iter().map(|j| JointState::new(j, h_s)).collect(),
+            configs: joints.to_vec(),
             model,
             clock,
             q_rad: DVector::zeros(n),
@@ -202,6 +204,17 @@ impl ArmPlant {
         };
         plant.place(&vec![0.0; n], &vec![0.0; n]);
         Ok(plant)
+    }
+
+    /// Joint `joint`'s motor and sensors, for its drive.
+    pub fn drive_params(&self, joint: usize) -> super::driven::DriveParams {
+        let j = &self.configs[joint];
+        super::driven::DriveParams {
+            kt_nm_per_a: j.kt_nm_per_a,
+            torque_per_amp_nm_per_a: j.torque_per_amp_nm_per_a(),
+            current_max_a: j.current_max_a,
+            encoder_bits: j.sensors.encoder_bits,
+        }
     }
 
     /// Number of joints.

@@ -25,6 +25,7 @@ mod arm;
 mod clock;
 mod config;
 mod drive;
+mod driven;
 mod friction;
 mod implicit;
 mod joint;
@@ -37,6 +38,7 @@ pub use config::{
     ConfigError, ElasticConfig, FrictionConfig, IntegrationConfig, JointConfig, LinkFrictionConfig,
     LuGreConfig, MotorConfig, PlantConfig, STANDARD_GRAVITY_M_S2, SensorsConfig, ThermalConfig,
 };
+pub use driven::{DriveParams, DrivenJoint, SharedArmPlant, lock as lock_arm};
 pub use joint::Plant;
 pub use planar2::Planar2Config;
 pub use signals::{Sensors, Truth};

@@ -46,7 +46,7 @@ use canjoint_protocol::odrive::{
 
 use crate::faults::DriveErrorKind;
 use crate::node_config::NodeConfig;
-use crate::plant::{ConfigError, Plant, PlantConfig, Sensors};
+use crate::plant::{ConfigError, DrivenJoint, Sensors};
 use controller::{Controller, Inputs, Tuning};
 use cyclic::Cyclic;
 pub use errors::{AxisFault, FaultSet};
@@ -67,7 +67,7 @@ pub struct OdriveNode {
     node_id: u8,
     profile: Profile,
     config: NodeConfig,
-    plant: Plant,
+    plant: DrivenJoint,
     kt_nm_per_a: f64,
     encoder_cpr: f64,
     state: AxisState,
@@ -91,13 +91,13 @@ pub struct OdriveNode {
 }
 
 impl OdriveNode {
-    /// An axis with node id `node_id` (0..=0x3F) in IDLE, POSITION/PASSTHROUGH like the firmware.
+    /// An axis with node id `node_id` (0..=0x3F) in IDLE, POSITION/PASSTHROUGH like the
+    /// firmware, driving `plant`.
     pub fn new(
         node_id: u8,
         profile: Profile,
-        plant_config: PlantConfig,
+        plant: DrivenJoint,
         config: NodeConfig,
-        seed: u64,
     ) -> Result<Self, ConfigError> {
         if node_id > odrive::UNADDRESSED_NODE {
             return Err(ConfigError::Invalid {
@@ -106,11 +106,11 @@ impl OdriveNode {
                 reason: "an ODrive node id is 0..=63".into(),
             });
         }
-        let kt_nm_per_a = plant_config.motor.kt_nm_per_a;
-        let encoder_cpr = 2f64.powi(plant_config.sensors.encoder_bits as i32);
-        let plant = Plant::new(plant_config, seed)?;
+        let drive = plant.params();
+        let kt_nm_per_a = drive.kt_nm_per_a;
+        let encoder_cpr = 2f64.powi(drive.encoder_bits as i32);
         let start_s = plant.time_s();
-        let current_max_a = plant.config().motor.current_max_a;
+        let current_max_a = drive.current_max_a;
         Ok(OdriveNode {
             node_id,
             profile,
@@ -165,12 +165,12 @@ impl OdriveNode {
     }
 
     /// The plant.
-    pub fn plant(&self) -> &Plant {
+    pub fn plant(&self) -> &DrivenJoint {
         &self.plant
     }
 
     /// The plant, to set payload or external torque.
-    pub fn plant_mut(&mut self) -> &mut Plant {
+    pub fn plant_mut(&mut self) -> &mut DrivenJoint {
         &mut self.plant
     }
 
@@ -405,10 +405,8 @@ impl OdriveNode {
         self.control_mode = ControlMode::PositionControl;
         self.input_mode = InputMode::Passthrough;
         self.inputs = Inputs::default();
-        self.tuning = Tuning::from_config(
-            &self.config.controller,
-            self.plant.config().motor.current_max_a,
-        );
+        self.tuning =
+            Tuning::from_config(&self.config.controller, self.plant.params().current_max_a);
         self.controller = Controller::new(&self.config.controller);
         self.watchdog = watchdog_from(&self.config);
         self.torque_target_nm = 0.0;

@@ -1,0 +1,132 @@
+//! The plant behind one emulated drive: a joint of its own, or one joint of an arm that
+//! several drives share (each on its own node id, on one bus or several).
+
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
+
+use super::{ArmPlant, ConfigError, Plant, PlantConfig, Sensors, Truth};
+
+/// An arm plant shared by the drives of its joints; its owner steps it, once per sub-step,
+/// before the drives act.
+pub type SharedArmPlant = Arc<Mutex<ArmPlant>>;
+
+/// What a drive needs to know of its motor and sensors.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DriveParams {
+    /// Motor torque constant, N·m/A (motor side).
+    pub kt_nm_per_a: f64,
+    /// Link torque per ampere `η·N·K_t`, N·m/A.
+    pub torque_per_amp_nm_per_a: f64,
+    /// Current limit, A.
+    pub current_max_a: f64,
+    /// Encoder resolution, bits per motor turn.
+    pub encoder_bits: u32,
+}
+
+/// One drive's joint.
+#[derive(Debug)]
+pub enum DrivenJoint {
+    /// The drive's own single-joint plant, stepped by the drive.
+    Single(Box<Plant>),
+    /// Joint `joint` of a shared arm.
+    Arm {
+        /// The arm.
+        arm: SharedArmPlant,
+        /// Which of its joints.
+        joint: usize,
+        /// The joint's drive.
+        params: DriveParams,
+    },
+}
+
+impl DrivenJoint {
+    /// A single joint built from `config`, its noise drawn from `seed`.
+    pub fn single(config: PlantConfig, seed: u64) -> Result<Self, ConfigError> {
+        Ok(DrivenJoint::Single(Box::new(Plant::new(config, seed)?)))
+    }
+
+    /// Joint `joint` of `arm`, whose drive is `params`.
+    pub fn arm(arm: SharedArmPlant, joint: usize) -> Result<Self, ConfigError> {
+        let params = {
+            let plant = lock(&arm);
+            if joint >= plant.dof() {
+                return Err(super::config::invalid(
+                    "joint",
+                    joint,
+                    &format!("the arm has {} joints", plant.dof()),
+                ));
+            }
+            plant.drive_params(joint)
+        };
+        Ok(DrivenJoint::Arm { arm, joint, params })
+    }
+
+    /// The motor and sensors.
+    pub fn params(&self) -> DriveParams {
+        match self {
+            DrivenJoint::Single(p) => {
+                let c = p.config();
+                DriveParams {
+                    kt_nm_per_a: c.motor.kt_nm_per_a,
+                    torque_per_amp_nm_per_a: c.torque_per_amp_nm_per_a(),
+                    current_max_a: c.motor.current_max_a,
+                    encoder_bits: c.sensors.encoder_bits,
+                }
+            }
+            DrivenJoint::Arm { params, .. } => *params,
+        }
+    }
+
+    /// Plant time, s.
+    pub fn time_s(&self) -> f64 {
+        match self {
+            DrivenJoint::Single(p) => p.time_s(),
+            DrivenJoint::Arm { arm, .. } => lock(arm).time_s(),
+        }
+    }
+
+    /// What the drive measures now.
+    pub fn sensors(&self) -> Sensors {
+        match self {
+            DrivenJoint::Single(p) => p.sensors(),
+            DrivenJoint::Arm { arm, joint, .. } => lock(arm).sensors(*joint),
+        }
+    }
+
+    /// Ground truth now.
+    pub fn truth(&self) -> Truth {
+        match self {
+            DrivenJoint::Single(p) => p.truth(),
+            DrivenJoint::Arm { arm, joint, .. } => lock(arm).truth(*joint),
+        }
+    }
+
+    /// The q-axis current setpoint, A.
+    pub fn set_current_command_a(&mut self, current_a: f64) {
+        match self {
+            DrivenJoint::Single(p) => p.set_current_command_a(current_a),
+            DrivenJoint::Arm { arm, joint, .. } => {
+                lock(arm).set_current_command_a(*joint, current_a)
+            }
+        }
+    }
+
+    /// Advances a drive's own joint by `dt_s`; an arm's joint moves when its owner steps the arm.
+    pub fn step(&mut self, dt_s: f64) {
+        if let DrivenJoint::Single(p) = self {
+            p.step(dt_s);
+        }
+    }
+
+    /// The single-joint plant, to set its payload or external torque.
+    pub fn single_mut(&mut self) -> Option<&mut Plant> {
+        match self {
+            DrivenJoint::Single(p) => Some(p),
+            DrivenJoint::Arm { .. } => None,
+        }
+    }
+}
+
+/// The arm, also after a panic in another thread that held it (its state is still a state).
+pub fn lock(arm: &SharedArmPlant) -> MutexGuard<'_, ArmPlant> {
+    arm.lock().unwrap_or_else(PoisonError::into_inner)
+}
