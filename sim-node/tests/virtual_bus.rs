@@ -201,10 +201,8 @@ fn two_drives_on_one_arm_move_the_same_coupled_plant() {
         bus.add_arm_node(odrive, id, Arc::clone(&arm), joint, NodeConfig::default())
             .unwrap();
     }
-    assert!(matches!(
-        bus.add_arm_node(odrive, 6, Arc::clone(&arm), 2, NodeConfig::default()),
-        Err(_)
-    ));
+    let no_third_joint = bus.add_arm_node(odrive, 6, Arc::clone(&arm), 2, NodeConfig::default());
+    assert!(no_third_joint.is_err());
     bus.step(0.3);
     let (shoulder, elbow) = (bus.truth(4).unwrap(), bus.truth(5).unwrap());
     assert!(

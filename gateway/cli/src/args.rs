@@ -22,12 +22,18 @@ pub struct Cli {
     #[arg(long, global = true, default_value = "odrive")]
     pub protocol: DriveProtocol,
     /// Node id (ODrive axis node id, or MIT motor id); experiments, `serve`, `status` and
-    /// `monitor` take several, comma separated, for several joints on one bus.
-    #[arg(long, global = true, value_delimiter = ',', default_value = "0")]
+    /// `monitor` take several, comma separated, for several joints on one bus [default: 0, or
+    /// the arm's joints].
+    #[arg(long, global = true, value_delimiter = ',')]
     pub node: Vec<u8>,
     /// Configuration file (TOML).
     #[arg(long, global = true)]
     pub config: Option<PathBuf>,
+    /// Arm file (TOML with an `[arm]`: its model, URDF or planar, and a drive per joint);
+    /// replaces the configuration's `[arm]`. The joints then act on each other: one coupled
+    /// observer and inverse-dynamics law for all of them.
+    #[arg(long, global = true, value_name = "FILE")]
+    pub arm: Option<PathBuf>,
     #[command(subcommand)]
     pub command: Command,
 }
@@ -62,14 +68,33 @@ pub enum Command {
 impl Cli {
     /// The configuration file's contents, or the defaults.
     pub fn config(&self) -> anyhow::Result<GatewayConfig> {
-        Ok(match &self.config {
+        let mut config = match &self.config {
             Some(path) => GatewayConfig::load(path)?,
             None => GatewayConfig::default(),
-        })
+        };
+        if let Some(path) = &self.arm {
+            config.set_arm_file(path)?;
+        }
+        Ok(config)
     }
 
     /// `--node`, checked: no id twice (one drive, one master), and in range for the protocol.
+    /// Without it: node 0, or an arm's joints; with an arm, it must name the arm's joints.
     pub fn nodes(&self) -> anyhow::Result<Vec<u8>> {
+        if let Some(arm) = self.config()?.arm {
+            let arm_nodes = arm.node_ids();
+            if !self.node.is_empty() && self.node != arm_nodes {
+                bail!(
+                    "--node {}: the arm's joints are nodes {} (in this order); leave --node out",
+                    join(&self.node),
+                    join(&arm_nodes)
+                );
+            }
+            return Ok(arm_nodes);
+        }
+        if self.node.is_empty() {
+            return Ok(vec![0]);
+        }
         for (i, &node) in self.node.iter().enumerate() {
             if self.node[..i].contains(&node) {
                 bail!(
@@ -95,7 +120,7 @@ fn join(nodes: &[u8]) -> String {
 
 /// Runs the chosen command.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
-    tracing::debug!(bus = %cli.bus, protocol = %cli.protocol, node = ?cli.node, config = ?cli.config, "gateway");
+    tracing::debug!(bus = %cli.bus, protocol = %cli.protocol, node = ?cli.node, config = ?cli.config, arm = ?cli.arm, "gateway");
     match &cli.command {
         Command::Decode(args) => decode::run(&cli, args),
         Command::Encode(args) => encode::run(&cli, args),

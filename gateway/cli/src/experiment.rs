@@ -218,12 +218,12 @@ pub fn warn_unarmed_watchdog(
 }
 
 /// How a run's text heading ends: where it ran and with which compensation.
-pub fn heading_tail(bench: &Bench, cli: &Cli, exp: &ExperimentArgs, k_mu_per_s: f64) -> String {
+pub fn heading_tail(bench: &Bench, exp: &ExperimentArgs, k_mu_per_s: f64) -> String {
     format!(
         "on {} ({}, node {:?}), compensation {}, K_μ {} 1/s",
         bench.bus,
         bench.protocol,
-        cli.node,
+        bench.node_ids,
         exp.compensation.as_str(),
         k_mu_per_s
     )
@@ -396,11 +396,12 @@ pub fn multi_run_checks(cli: &Cli, args: &ExperimentArgs, command: &str) -> anyh
             );
         }
     }
-    if cli.node.len() != 1 {
+    let nodes = cli.nodes()?;
+    if nodes.len() != 1 {
         bail!(
             "{command} runs one joint; --node {:?} names {}",
-            cli.node,
-            cli.node.len()
+            nodes,
+            nodes.len()
         );
     }
     Ok(())

@@ -94,7 +94,7 @@ pub fn run(cli: &Cli, args: &SineArgs) -> anyhow::Result<()> {
             args.frequency,
             2.0 * std::f64::consts::PI * args.frequency * args.amplitude,
             args.duration,
-            heading_tail(&bench, cli, &args.exp, k_mu_per_s)
+            heading_tail(&bench, &args.exp, k_mu_per_s)
         );
         print_per_node(&metrics, print_tracking_metrics);
         println!("  {}", timing_line(&result));

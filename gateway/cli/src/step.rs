@@ -81,7 +81,7 @@ pub fn run(cli: &Cli, args: &StepArgs) -> anyhow::Result<()> {
             "step {} rad/s for {} s {}",
             args.velocity,
             args.duration,
-            heading_tail(&bench, cli, &args.exp, k_mu_per_s)
+            heading_tail(&bench, &args.exp, k_mu_per_s)
         );
         print_per_node(&metrics, print_step_metrics);
         println!("  {}", timing_line(&result));

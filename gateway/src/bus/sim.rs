@@ -31,11 +31,12 @@ use std::time::{Duration, Instant};
 use canjoint_protocol::{DriveProtocol, Frame, TimedFrame};
 use canjoint_sim::faults::FaultSpec;
 use canjoint_sim::node_config::NodeConfig;
-use canjoint_sim::plant::PlantConfig;
+use canjoint_sim::plant::{ArmJointConfig, ArmPlant, PlantConfig};
 use canjoint_sim::virtual_bus::{SUB_STEP_S, VirtualBus};
 use serde::{Deserialize, Serialize};
 
 use super::{Bus, BusError, BusStats, ClockKind};
+use crate::model::ArmModel;
 use crate::probe::{Probe, ProbeSample};
 
 /// How the simulated clock relates to the wall clock.
@@ -82,6 +83,18 @@ impl SimSection {
     }
 }
 
+/// An arm for the embedded sim: its true model and, per joint, the drive's node id and the
+/// joint's drive and friction, and the pose it starts in.
+#[derive(Debug)]
+pub struct SimArm {
+    /// The true rigid-body model (with the payload the plant carries).
+    pub model: Arc<dyn ArmModel>,
+    /// Per joint, in the model's order: node id, drive and friction.
+    pub joints: Vec<(u8, ArmJointConfig)>,
+    /// Joint angles at the start, rad.
+    pub start_rad: Vec<f64>,
+}
+
 /// How far the simulation may run ahead of the wall clock at real-time pace before it
 /// sleeps, s: frames still carry their exact simulated times.
 const PACE_SLACK_S: f64 = 0.5e-3;
@@ -123,16 +136,58 @@ impl SimBus {
         bitrate_bit_s: f64,
     ) -> Result<(Self, SimProbe), BusError> {
         let mut bus = VirtualBus::new(section.seed);
-        bus.set_bitrate(Some(bitrate_bit_s));
         for &id in node_ids {
             bus.add_node(protocol, id, section.plant.clone(), section.node.clone())
                 .map_err(|e| BusError::Invalid(format!("embedded sim node {id}: {e}")))?;
         }
+        Ok(Self::finish(bus, faults, pace, bitrate_bit_s))
+    }
+
+    /// The virtual bus with an arm: one node speaking `protocol` per joint of `arm`.
+    pub fn with_arm(
+        section: &SimSection,
+        protocol: DriveProtocol,
+        arm: SimArm,
+        faults: &[FaultSpec],
+        pace: Pace,
+        bitrate_bit_s: f64,
+    ) -> Result<(Self, SimProbe), BusError> {
+        let invalid =
+            |e: &dyn std::fmt::Display| BusError::Invalid(format!("embedded sim arm: {e}"));
+        let joints: Vec<_> = arm.joints.iter().map(|(_, j)| j.clone()).collect();
+        let mut plant = ArmPlant::new(arm.model, &joints, &section.plant.integration, section.seed)
+            .map_err(|e| invalid(&e))?;
+        plant
+            .set_state(&arm.start_rad, &vec![0.0; joints.len()])
+            .map_err(|e| invalid(&e))?;
+        let plant = Arc::new(Mutex::new(plant));
+        let mut bus = VirtualBus::new(section.seed);
+        bus.add_arm(Arc::clone(&plant));
+        for (joint, (id, _)) in arm.joints.iter().enumerate() {
+            bus.add_arm_node(
+                protocol,
+                *id,
+                Arc::clone(&plant),
+                joint,
+                section.node.clone(),
+            )
+            .map_err(|e| BusError::Invalid(format!("embedded sim node {id}: {e}")))?;
+        }
+        Ok(Self::finish(bus, faults, pace, bitrate_bit_s))
+    }
+
+    fn finish(
+        mut bus: VirtualBus,
+        faults: &[FaultSpec],
+        pace: Pace,
+        bitrate_bit_s: f64,
+    ) -> (Self, SimProbe) {
+        bus.set_bitrate(Some(bitrate_bit_s));
         for fault in faults {
             bus.inject(*fault);
         }
         let bus = Arc::new(Mutex::new(bus));
-        Ok((
+        (
             SimBus {
                 bus: bus.clone(),
                 stats: BusStats::default(),
@@ -141,7 +196,7 @@ impl SimBus {
                 reached_s: 0.0,
             },
             SimProbe { bus },
-        ))
+        )
     }
 
     /// Holds the caller until the wall clock is at most [`PACE_SLACK_S`] behind bus time

@@ -249,15 +249,65 @@ impl Bench {
         } else {
             Pace::Fast
         };
-        let (bus, probe) = SimBus::new(
-            &section,
-            self.protocol,
-            &self.node_ids,
-            &self.sim.faults,
-            pace,
-            self.config.control.bitrate_bit_s,
-        )?;
+        let bitrate_bit_s = self.config.control.bitrate_bit_s;
+        let (bus, probe) = match &self.config.arm {
+            None => SimBus::new(
+                &section,
+                self.protocol,
+                &self.node_ids,
+                &self.sim.faults,
+                pace,
+                bitrate_bit_s,
+            )?,
+            Some(arm) => SimBus::with_arm(
+                &section,
+                self.protocol,
+                self.sim_arm(arm, payload_kg.or(self.sim.payload_kg))?,
+                &self.sim.faults,
+                pace,
+                bitrate_bit_s,
+            )?,
+        };
         Ok((Box::new(bus), Some(Box::new(probe))))
+    }
+
+    /// The embedded sim's arm: the configured model with `payload_kg` more at the end
+    /// effector than the model assumes, each joint with the default friction and sensors.
+    #[cfg(feature = "sim")]
+    fn sim_arm(
+        &self,
+        arm: &crate::config::ArmSection,
+        payload_kg: Option<f64>,
+    ) -> Result<crate::bus::sim::SimArm, RigError> {
+        use canjoint_sim::plant::ArmJointConfig;
+        let mut truth = arm.clone();
+        truth.payload_kg += payload_kg.unwrap_or(0.0);
+        let model = truth
+            .model()
+            .map_err(|e| RigError::Refused(format!("the arm: {e}")))?;
+        let joints = arm
+            .joints
+            .iter()
+            .map(|j| {
+                let drive = self.config.drive_of(j.node);
+                let joint = ArmJointConfig {
+                    gear_ratio: drive.units.gear_ratio,
+                    kt_nm_per_a: drive.units.kt_nm_per_a,
+                    efficiency: drive.units.efficiency,
+                    current_max_a: drive.current_limit_a,
+                    ..ArmJointConfig::default()
+                };
+                (j.node, joint)
+            })
+            .collect();
+        Ok(crate::bus::sim::SimArm {
+            model,
+            joints,
+            start_rad: arm
+                .sim_start_rad
+                .clone()
+                .unwrap_or_else(|| vec![0.0; arm.joints.len()]),
+        })
     }
 
     #[cfg(not(feature = "sim"))]
@@ -338,11 +388,10 @@ impl Bench {
             duration_s: spec.duration_s,
             then: Then::Shutdown,
         };
-        let torque_limit_nm = self.config.torque_limit_nm(self.protocol)?;
         for joint in &config.joints {
             check_command(
                 joint,
-                torque_limit_nm,
+                self.config.torque_limit_nm(self.protocol, joint.node_id)?,
                 config.rate_hz,
                 config.bandwidth_hz,
                 &command,

@@ -184,7 +184,6 @@ impl JointController {
             },
             config.friction_model.map(|m| [m]),
         )?;
-        let inertia_kg_m2 = config.model.total_inertia_kg_m2();
         Ok(JointController {
             observer: MomentumObserver::new(Vector1::new(config.k_mu_per_s))?,
             controller,
@@ -194,7 +193,7 @@ impl JointController {
                 rate_hz,
                 bandwidth_hz,
                 torque_limit_nm,
-                inertia_kg_m2,
+                &config.model,
             ),
             active: Active::new(idle_motion(idle), 0),
             idle,

@@ -35,6 +35,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::model::SingleJoint;
 use crate::session::{Fault, JointFeedback};
 use crate::trajectory::Peaks;
 
@@ -124,6 +125,7 @@ pub struct Supervisor {
     max_accel_rad_s2: f64,
     torque_limit_nm: f64,
     inertia_kg_m2: f64,
+    gravity_nm: f64,
     grace_s: f64,
     prev: Option<JointFeedback>,
     grace_until_s: f64,
@@ -141,15 +143,17 @@ pub enum Freshness {
 
 impl Supervisor {
     /// Bounds for joint `node_id` with `limits`, a loop at `rate_hz` and `bandwidth_hz`, a
-    /// drive torque limit and the model's total inertia.
+    /// drive torque limit and the joint's model (its total inertia, and its gravity moment as
+    /// the most that gravity can add to the drive's torque).
     pub fn new(
         node_id: u8,
         limits: Limits,
         rate_hz: f64,
         bandwidth_hz: f64,
         torque_limit_nm: f64,
-        inertia_kg_m2: f64,
+        model: &SingleJoint,
     ) -> Self {
+        let inertia_kg_m2 = model.total_inertia_kg_m2();
         let max_age_s = limits.max_feedback_age_s.unwrap_or_else(|| {
             (delay_budget_s(bandwidth_hz) - 0.5 / rate_hz - CURRENT_LOOP_DELAY_S).max(0.0)
         });
@@ -163,6 +167,7 @@ impl Supervisor {
             max_accel_rad_s2,
             torque_limit_nm,
             inertia_kg_m2,
+            gravity_nm: model.gravity_moment_nm().abs(),
             grace_s: GRACE_OMEGA_TIMES / (std::f64::consts::TAU * bandwidth_hz),
             prev: None,
             grace_until_s: f64::NEG_INFINITY,
@@ -210,8 +215,10 @@ impl Supervisor {
         prev: &JointFeedback,
         friction_est_nm: f64,
     ) -> f64 {
-        let torque_nm =
-            fb.tau_m_nm.abs().max(prev.tau_m_nm.abs()) + friction_est_nm.abs() + FRICTION_CHANGE_NM;
+        let torque_nm = fb.tau_m_nm.abs().max(prev.tau_m_nm.abs())
+            + friction_est_nm.abs()
+            + FRICTION_CHANGE_NM
+            + self.gravity_nm;
         let model_rad_s2 = torque_nm / (INERTIA_SHARE * self.inertia_kg_m2);
         self.max_accel_rad_s2.min(model_rad_s2)
     }
@@ -402,10 +409,10 @@ impl Supervisor {
                 peaks.vel_rad_s, l.velocity_rad_s
             )));
         }
-        let torque_nm = self.inertia_kg_m2 * peaks.accel_rad_s2 + friction_nm;
+        let torque_nm = self.inertia_kg_m2 * peaks.accel_rad_s2 + friction_nm + self.gravity_nm;
         if !(torque_nm.is_finite() && torque_nm <= self.torque_limit_nm) {
             return Err(MotionRefused(format!(
-                "the motion needs a peak torque of {torque_nm:.2} N·m (inertia × peak acceleration {:.1} rad/s² + friction), more than the drive's torque limit {:.2} N·m",
+                "the motion needs a peak torque of {torque_nm:.2} N·m (inertia × peak acceleration {:.1} rad/s² + friction + gravity), more than the drive's torque limit {:.2} N·m",
                 peaks.accel_rad_s2, self.torque_limit_nm
             )));
         }
@@ -467,7 +474,14 @@ mod tests {
     use super::*;
 
     fn supervisor() -> Supervisor {
-        Supervisor::new(3, Limits::default(), 1000.0, 10.0, 90.0, 0.3)
+        Supervisor::new(
+            3,
+            Limits::default(),
+            1000.0,
+            10.0,
+            90.0,
+            &crate::model::bench_joint(),
+        )
     }
 
     fn sample(t_s: f64, q_rad: f64, qd_rad_s: f64) -> JointFeedback {

@@ -2,6 +2,8 @@
 //! planar arm, an arm from URDF) with, per joint, motor-side LuGre and link-side Stribeck
 //! friction, a first-order current loop, an encoder with PLL and current noise.
 
+use std::sync::Arc;
+
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -149,7 +151,7 @@ impl JointState {
 /// `q⁺ = q + h·q̇⁺`.
 #[derive(Debug)]
 pub struct ArmPlant {
-    model: Box<dyn ArmModel>,
+    model: Arc<dyn ArmModel>,
     clock: SubStepClock,
     configs: Vec<ArmJointConfig>,
     joints: Vec<JointState>,
@@ -161,7 +163,7 @@ pub struct ArmPlant {
 impl ArmPlant {
     /// Validates the joints (one per model joint) and builds the arm at rest at `q = 0`.
     pub fn new(
-        model: Box<dyn ArmModel>,
+        model: Arc<dyn ArmModel>,
         joints: &[ArmJointConfig],
         integration: &IntegrationConfig,
         seed: u64,

@@ -55,6 +55,11 @@ impl Planar2Config {
     /// The arm's plant (validated first), its noise drawn from `seed`.
     pub fn plant(&self, seed: u64) -> Result<ArmPlant, ConfigError> {
         self.validate()?;
-        ArmPlant::new(Box::new(self.arm), &self.joints, &self.integration, seed)
+        ArmPlant::new(
+            std::sync::Arc::new(self.arm),
+            &self.joints,
+            &self.integration,
+            seed,
+        )
     }
 }

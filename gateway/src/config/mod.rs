@@ -15,6 +15,7 @@
 //! [limits]           # position_rad, velocity_rad_s, following_error_rad, following_error_rad_s,
 //!                    # max_feedback_age_s, max_accel_rad_s2, velocity_noise_rad_s
 //! [server]           # idle = "hold" | "zero-torque" | "idle"
+//! [arm]              # coupled joints with one model (URDF or planar2), see [`arm`]
 //! [sim]              # the embedded simulated joint (builds with the `sim` feature)
 //! ```
 //!
@@ -38,12 +39,16 @@ use crate::bus::Bus;
 use crate::controller::{Compensation, Gains};
 use crate::friction_model::CoulombViscous;
 use crate::model::{SingleJoint, bench_joint};
-use crate::server::{IdleBehaviour, JointConfig, Limits, PacingConfig, ServerConfig};
+use crate::server::{IdleBehaviour, JointConfig, Limits, PacingConfig, ServerConfig, SharedArm};
 use crate::session::{
     DriveSession, DriveUnits, Endpoints, FeedbackMode, MitSession, MitSessionConfig, OdriveSession,
     OdriveSessionConfig, PositionGains,
 };
 use crate::small_file::read_small_file;
+
+pub mod arm;
+
+pub use arm::{ArmFile, ArmJoint, ArmSection};
 
 /// Largest configuration file read, bytes.
 /// ODrive encoder and Iq frames further apart than this many loop periods are of different
@@ -224,6 +229,8 @@ pub struct GatewayConfig {
     pub limits: Limits,
     /// `[server]`.
     pub server: ServerSection,
+    /// `[arm]`: joints that act on each other, with one model.
+    pub arm: Option<ArmSection>,
     /// `[sim]`: the embedded simulated joint's settings, read by the simulator's bus.
     pub sim: Option<toml::Table>,
 }
@@ -238,6 +245,7 @@ impl Default for GatewayConfig {
             mit: MitHostConfig::default(),
             limits: Limits::default(),
             server: ServerSection::default(),
+            arm: None,
             sim: None,
         }
     }
@@ -301,17 +309,44 @@ impl GatewayConfig {
             path: shown.clone(),
             reason,
         })?;
-        Self::from_toml_str(&text, &shown)
+        Self::parse(&text, &shown, path.parent().unwrap_or(Path::new(".")))
     }
 
-    /// Parses and checks TOML text; `origin` names it in errors.
+    /// Parses and checks TOML text; `origin` names it in errors, and relative paths in it are
+    /// relative to the working directory.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ConfigError> {
-        let config: GatewayConfig = toml::from_str(text).map_err(|e| ConfigError::Parse {
+        Self::parse(text, origin, Path::new(""))
+    }
+
+    fn parse(text: &str, origin: &str, dir: &Path) -> Result<Self, ConfigError> {
+        let mut config: GatewayConfig = toml::from_str(text).map_err(|e| ConfigError::Parse {
             path: origin.to_owned(),
             message: e.message().to_owned(),
         })?;
+        if let Some(arm) = &mut config.arm {
+            arm.resolve_paths(dir);
+        }
         config.validate(origin)?;
         Ok(config)
+    }
+
+    /// Replaces `[arm]` with the one in the arm file `path` (`--arm FILE`), checked.
+    pub fn set_arm_file(&mut self, path: &Path) -> Result<(), ConfigError> {
+        let shown = path.display().to_string();
+        let text = read_small_file(path, MAX_FILE_BYTES).map_err(|reason| ConfigError::Io {
+            path: shown.clone(),
+            reason,
+        })?;
+        let mut file: ArmFile = toml::from_str(&text).map_err(|e| ConfigError::Parse {
+            path: shown.clone(),
+            message: e.message().to_owned(),
+        })?;
+        file.arm
+            .resolve_paths(path.parent().unwrap_or(Path::new(".")));
+        file.arm
+            .validate(&shown, &self.drive.units, self.drive.current_limit_a)?;
+        self.arm = Some(file.arm);
+        Ok(())
     }
 
     /// Checks every value against its range; the error names the first bad key.
@@ -413,6 +448,9 @@ impl GatewayConfig {
             c.positive("limits.max_accel_rad_s2", a, 1e9)?;
         }
         c.positive("limits.velocity_noise_rad_s", l.velocity_noise_rad_s, 1e3)?;
+        if let Some(arm) = &self.arm {
+            arm.validate(origin, &self.drive.units, self.drive.current_limit_a)?;
+        }
         if let Some(table) = &self.sim {
             check_sim_section(table).map_err(|reason| c.invalid("sim", "", reason))?;
         }
@@ -437,16 +475,54 @@ impl GatewayConfig {
         }
     }
 
-    /// The largest link torque the drives are set up for, N·m: the ODrive current limit
-    /// through the gear, or the MIT torque range.
-    pub fn torque_limit_nm(&self, protocol: DriveProtocol) -> Result<f64, ConfigError> {
+    /// The largest link torque node `node_id`'s drive is set up for, N·m: the ODrive current
+    /// limit through the gear, or the MIT torque range.
+    pub fn torque_limit_nm(
+        &self,
+        protocol: DriveProtocol,
+        node_id: u8,
+    ) -> Result<f64, ConfigError> {
+        let drive = self.drive_of(node_id);
         Ok(match protocol {
             DriveProtocol::Mit => f64::from(self.mit_ranges()?.t_max_nm),
-            _ => self
-                .drive
+            _ => drive
                 .units
-                .link_torque_from_current_nm(self.drive.current_limit_a),
+                .link_torque_from_current_nm(drive.current_limit_a),
         })
+    }
+
+    /// Node `node_id`'s drive: `[drive]`, with what its `[[arm.joints]]` entry says instead.
+    pub fn drive_of(&self, node_id: u8) -> DriveConfig {
+        let mut drive = self.drive.clone();
+        if let Some(arm) = &self.arm {
+            if let Some(i) = arm.joints.iter().position(|j| j.node == node_id) {
+                drive.units = arm.units(i, &self.drive.units);
+                drive.current_limit_a = arm.joints[i]
+                    .current_limit_a
+                    .unwrap_or(drive.current_limit_a);
+            }
+        }
+        drive
+    }
+
+    /// Each node's single-joint model: `[model]`, or, in an arm, the joint seen alone (its own
+    /// inertia at the zero pose and its rotor, with its largest gravity torque), which the
+    /// supervisor's bounds and the drives' own position gains use.
+    fn joint_models(&self, node_ids: &[u8]) -> Vec<SingleJoint> {
+        let arm_models = self.arm.as_ref().and_then(|arm| {
+            arm.model()
+                .ok()
+                .map(|m| (arm.node_ids(), ArmSection::joint_equivalents(m.as_ref())))
+        });
+        node_ids
+            .iter()
+            .map(|node| {
+                arm_models
+                    .as_ref()
+                    .and_then(|(ids, models)| ids.iter().position(|n| n == node).map(|i| models[i]))
+                    .unwrap_or(self.model)
+            })
+            .collect()
     }
 
     /// Why the watchdog of node `node_id` will not be armed for a run, with how to arm it;
@@ -481,7 +557,7 @@ impl GatewayConfig {
             reason,
         };
         let gains = self.gains();
-        let inertia_kg_m2 = self.model.total_inertia_kg_m2();
+        let models = self.joint_models(node_ids);
         let watchdog = match (&self.drive.endpoints_file, protocol) {
             (Some(path), DriveProtocol::Odrive(Profile::Odrive)) => {
                 let endpoints = Endpoints::load(path).map_err(|e| {
@@ -504,7 +580,10 @@ impl GatewayConfig {
         };
         node_ids
             .iter()
-            .map(|&node_id| -> Result<Box<dyn DriveSession>, ConfigError> {
+            .zip(&models)
+            .map(|(&node_id, model)| -> Result<Box<dyn DriveSession>, ConfigError> {
+                let inertia_kg_m2 = model.total_inertia_kg_m2();
+                let drive = self.drive_of(node_id);
                 match protocol {
                     DriveProtocol::Odrive(profile) => {
                         let feedback = match (self.drive.poll_feedback, bus.carries_remote_frames(), profile) {
@@ -522,8 +601,8 @@ impl GatewayConfig {
                         let config = OdriveSessionConfig {
                             profile,
                             node_id,
-                            units: self.drive.units,
-                            current_limit_a: self.drive.current_limit_a,
+                            units: drive.units,
+                            current_limit_a: drive.current_limit_a,
                             vel_limit_rad_s: self.drive.vel_limit_rad_s,
                             heartbeat_timeout_s: self.drive.heartbeat_timeout_s,
                             feedback,
@@ -568,9 +647,15 @@ impl GatewayConfig {
     /// The joint server's configuration for `node_ids`, with the compensation and K_μ of
     /// `[control]` (observer compensation by default).
     pub fn server(&self, node_ids: &[u8], drive_closes_loop: bool) -> ServerConfig {
-        let joint = |node_id| JointConfig {
+        let arm_limits = |node_id: u8| {
+            self.arm
+                .as_ref()
+                .and_then(|arm| arm.joints.iter().find(|j| j.node == node_id))
+                .and_then(|j| j.limits)
+        };
+        let joint = |(node_id, model): (u8, SingleJoint)| JointConfig {
             node_id,
-            model: self.model,
+            model,
             gains: self.gains(),
             compensation: Compensation::Observer,
             k_mu_per_s: self.control.k_mu_per_s,
@@ -579,8 +664,9 @@ impl GatewayConfig {
             friction_model: self.friction_model,
             dual_encoder: self.control.dual_encoder,
             drive_closes_loop,
-            limits: self.limits,
+            limits: arm_limits(node_id).unwrap_or(self.limits),
         };
+        let models = self.joint_models(node_ids);
         ServerConfig {
             rate_hz: self.control.rate_hz,
             bandwidth_hz: self.control.bandwidth_hz,
@@ -592,8 +678,13 @@ impl GatewayConfig {
             },
             bitrate_bit_s: self.control.bitrate_bit_s,
             stop_timeout_s: self.control.stop_timeout_s,
-            joints: node_ids.iter().map(|&n| joint(n)).collect(),
-            arm: None,
+            joints: node_ids.iter().copied().zip(models).map(joint).collect(),
+            arm: self
+                .arm
+                .as_ref()
+                .filter(|arm| arm.node_ids() == node_ids)
+                .and_then(|arm| arm.model().ok())
+                .map(SharedArm),
         }
     }
 }

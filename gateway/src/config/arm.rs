@@ -1,0 +1,255 @@
+//! `[arm]`: several joints that act on each other, with one rigid-body model for all of them
+//! (from URDF, or the closed-form planar arm) and, per joint, its drive. With it the server
+//! runs the coupled observer and inverse dynamics; without it every joint is its own
+//! `[model]`, side by side.
+//!
+//! ```toml
+//! [arm]
+//! urdf = "arm3.urdf"             # relative to this file; or a [arm.planar2] table
+//! gravity_m_s2 = [0, 0, -9.81]   # in the URDF's root frame
+//! payload_kg = 0.0               # what the model assumes the last link carries,
+//! payload_at_m = [0.27, 0, 0]    # and where, in that link's frame
+//! sim_start_rad = [0, -1.57, 0]  # where the embedded simulator starts it
+//!
+//! [[arm.joints]]
+//! name = "shoulder"              # the URDF joint
+//! node = 2                       # ODrive node id / MIT motor id
+//! gear_ratio = 50                # and kt_nm_per_a, efficiency, current_limit_a: the drive
+//! rotor_inertia_kg_m2 = 0.25     # N²·J_m, link side
+//! limits = { position_rad = [-1.6, 1.6] }   # else [limits]
+//! ```
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use nalgebra::DVector;
+use serde::{Deserialize, Serialize};
+
+use super::ConfigError;
+use crate::model::{ArmModel, Planar2, SingleJoint, UrdfArm};
+use crate::server::Limits;
+use crate::session::DriveUnits;
+
+/// The arm.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArmSection {
+    /// The URDF file of the arm (relative paths are relative to the file that names it).
+    #[serde(default)]
+    pub urdf: Option<PathBuf>,
+    /// Or the closed-form 2-DOF planar arm (its rotor inertias come from the joints).
+    #[serde(default)]
+    pub planar2: Option<Planar2>,
+    /// Gravity in the URDF's root frame, m/s² (the planar arm's is `planar2.gravity_m_s2`).
+    #[serde(default = "down")]
+    pub gravity_m_s2: [f64; 3],
+    /// The payload the model assumes at the end effector, kg.
+    #[serde(default)]
+    pub payload_kg: f64,
+    /// Where the payload sits, in the frame of the last joint's link, m.
+    #[serde(default)]
+    pub payload_at_m: [f64; 3],
+    /// Where the embedded simulator starts the arm, rad per joint (default: all zero); a
+    /// real arm is wherever it is.
+    #[serde(default)]
+    pub sim_start_rad: Option<Vec<f64>>,
+    /// The joints, in the server's order.
+    pub joints: Vec<ArmJoint>,
+}
+
+fn down() -> [f64; 3] {
+    [0.0, 0.0, -9.81]
+}
+
+/// One joint of the arm and its drive.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArmJoint {
+    /// The joint's name in the URDF (for the planar arm: any name, in shoulder, elbow order).
+    pub name: String,
+    /// The drive's node id (ODrive) or motor id (MIT).
+    pub node: u8,
+    /// Gear ratio, motor turns per link turn (default `[drive]`'s).
+    #[serde(default)]
+    pub gear_ratio: Option<f64>,
+    /// Motor torque constant, N·m/A (default `[drive]`'s).
+    #[serde(default)]
+    pub kt_nm_per_a: Option<f64>,
+    /// Gear efficiency (default `[drive]`'s).
+    #[serde(default)]
+    pub efficiency: Option<f64>,
+    /// The drive's current limit, A (default `[drive]`'s).
+    #[serde(default)]
+    pub current_limit_a: Option<f64>,
+    /// Reflected rotor inertia `N²·J_m`, link side, kg·m².
+    pub rotor_inertia_kg_m2: f64,
+    /// The supervisor's bounds for this joint (default `[limits]`).
+    #[serde(default)]
+    pub limits: Option<Limits>,
+}
+
+/// A file that holds an `[arm]` only (`--arm FILE`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArmFile {
+    /// The arm.
+    pub arm: ArmSection,
+}
+
+impl ArmSection {
+    /// Makes a relative `urdf` path relative to `dir` (the directory of the file that names it).
+    pub fn resolve_paths(&mut self, dir: &Path) {
+        if let Some(urdf) = &self.urdf {
+            if urdf.is_relative() {
+                self.urdf = Some(dir.join(urdf));
+            }
+        }
+    }
+
+    /// The node ids, in joint order.
+    pub fn node_ids(&self) -> Vec<u8> {
+        self.joints.iter().map(|j| j.node).collect()
+    }
+
+    /// A joint's drive units, `[drive]`'s where the joint does not say.
+    pub fn units(&self, joint: usize, drive: &DriveUnits) -> DriveUnits {
+        let j = &self.joints[joint];
+        DriveUnits {
+            gear_ratio: j.gear_ratio.unwrap_or(drive.gear_ratio),
+            kt_nm_per_a: j.kt_nm_per_a.unwrap_or(drive.kt_nm_per_a),
+            efficiency: j.efficiency.unwrap_or(drive.efficiency),
+        }
+    }
+
+    /// Checks the section; `origin` names the file in errors.
+    pub(super) fn validate(
+        &self,
+        origin: &str,
+        drive: &DriveUnits,
+        current_limit_a: f64,
+    ) -> Result<(), ConfigError> {
+        let invalid = |key: String, value: String, reason: &str| ConfigError::Invalid {
+            path: origin.to_owned(),
+            key,
+            value,
+            reason: reason.to_owned(),
+        };
+        if self.joints.is_empty() {
+            return Err(invalid(
+                "arm.joints".into(),
+                "[]".into(),
+                "an arm needs at least one joint",
+            ));
+        }
+        for (i, j) in self.joints.iter().enumerate() {
+            if self.joints[..i].iter().any(|k| k.node == j.node) {
+                return Err(invalid(
+                    format!("arm.joints[{i}].node"),
+                    j.node.to_string(),
+                    "two joints on one node: one drive can have one master only",
+                ));
+            }
+            let units = self.units(i, drive);
+            units
+                .validate()
+                .map_err(|e| invalid(format!("arm.joints[{i}]"), j.name.clone(), &e.to_string()))?;
+            let current = j.current_limit_a.unwrap_or(current_limit_a);
+            if !(current.is_finite() && current > 0.0 && current <= 1000.0) {
+                return Err(invalid(
+                    format!("arm.joints[{i}].current_limit_a"),
+                    current.to_string(),
+                    "must be a number in (0, 1000] A",
+                ));
+            }
+            if !(j.rotor_inertia_kg_m2.is_finite() && j.rotor_inertia_kg_m2 >= 0.0) {
+                return Err(invalid(
+                    format!("arm.joints[{i}].rotor_inertia_kg_m2"),
+                    j.rotor_inertia_kg_m2.to_string(),
+                    "must be a number >= 0 kg·m²",
+                ));
+            }
+        }
+        if let Some(start) = &self.sim_start_rad {
+            if start.len() != self.joints.len() || start.iter().any(|q| !q.is_finite()) {
+                return Err(invalid(
+                    "arm.sim_start_rad".into(),
+                    format!("{start:?}"),
+                    "needs one finite angle per joint, rad",
+                ));
+            }
+        }
+        match (&self.urdf, &self.planar2) {
+            (Some(_), Some(_)) | (None, None) => Err(invalid(
+                "arm".into(),
+                String::new(),
+                "give the model as `urdf = \"FILE\"` or as an [arm.planar2] table, one of the two",
+            )),
+            (None, Some(_)) if self.joints.len() != 2 => Err(invalid(
+                "arm.joints".into(),
+                self.joints.len().to_string(),
+                "the planar arm has 2 joints (shoulder, elbow)",
+            )),
+            _ => self
+                .model()
+                .map(|_| ())
+                .map_err(|e| invalid("arm".into(), String::new(), &e)),
+        }
+    }
+
+    /// The rigid-body model of the whole arm, in joint order.
+    pub fn model(&self) -> Result<Arc<dyn ArmModel>, String> {
+        let rotors: Vec<f64> = self.joints.iter().map(|j| j.rotor_inertia_kg_m2).collect();
+        if let Some(planar) = &self.planar2 {
+            return Ok(Arc::new(Planar2 {
+                rotor_inertia_kg_m2: [rotors[0], rotors[1]],
+                m2_kg: planar.m2_kg + self.payload_kg,
+                ..*planar
+            }));
+        }
+        let path = self.urdf.as_deref().ok_or("no model")?;
+        let names: Vec<&str> = self.joints.iter().map(|j| j.name.as_str()).collect();
+        let mut arm = UrdfArm::from_urdf_file(path, &names, &rotors, self.gravity_m_s2)
+            .map_err(|e| e.to_string())?;
+        if self.payload_kg > 0.0 {
+            let last = names[names.len() - 1];
+            arm.add_point_mass(last, self.payload_kg, self.payload_at_m)
+                .map_err(|e| e.to_string())?;
+        }
+        Ok(Arc::new(arm))
+    }
+
+    /// Per joint, the single-joint equivalent the supervisor and the drive's own position
+    /// gains use: the joint's own inertia `M_ii` at the zero pose and its rotor, and the largest
+    /// gravity torque it meets over a sample of poses (its bound on what gravity can do).
+    pub fn joint_equivalents(model: &dyn ArmModel) -> Vec<SingleJoint> {
+        let n = model.dof();
+        let zero = DVector::zeros(n);
+        let inertia = model.mass_matrix(&zero);
+        let rotor = model.rotor_inertia();
+        let mut gravity_max = vec![0.0f64; n];
+        // A fixed, dense sample of poses: every joint over a full turn, in a golden-ratio
+        // sequence so that no two joints move in step.
+        for k in 0..512 {
+            let q = DVector::from_fn(n, |i, _| {
+                let phase = (k as f64 * (0.618_033_988_75 + i as f64 * 0.414_213_562_37)).fract();
+                std::f64::consts::TAU * phase
+            });
+            let g = model.gravity_nm(&q);
+            for i in 0..n {
+                gravity_max[i] = gravity_max[i].max(g[i].abs());
+            }
+        }
+        (0..n)
+            .map(|i| SingleJoint {
+                link_inertia_kg_m2: inertia[(i, i)],
+                rotor_inertia_kg_m2: rotor[i],
+                // The gravity bound as a unit mass at the bound's arm, in standard gravity.
+                link_mass_kg: 1.0,
+                link_com_m: gravity_max[i] / 9.81,
+                payload_kg: 0.0,
+                payload_arm_m: 0.0,
+                gravity_m_s2: 9.81,
+            })
+            .collect()
+    }
+}
