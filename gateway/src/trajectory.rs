@@ -43,6 +43,15 @@ pub enum Trajectory {
         /// Frequency `f` in Hz.
         frequency_hz: f64,
     },
+    /// The sinusoid that starts at rest, `q_d = A·(1 − cos 2πft)`: it swings between 0 and `2A`
+    /// with the velocity amplitude `2πfA`, and its velocity does not jump at `t = 0` (an arm's
+    /// joints then start together without a jolt through the coupling).
+    SineFromRest {
+        /// Amplitude `A` in rad.
+        amplitude_rad: f64,
+        /// Frequency `f` in Hz.
+        frequency_hz: f64,
+    },
     /// Constant-velocity plateaus for friction identification: from rest, each velocity in
     /// turn is reached by a raised-cosine velocity blend of `ramp_s` (continuous `q̈_d`) and held
     /// for `dwell_s`; a final blend returns to rest. The first `settle_s` of each dwell are left
@@ -125,6 +134,10 @@ impl Trajectory {
             Trajectory::Sine {
                 amplitude_rad,
                 frequency_hz,
+            }
+            | Trajectory::SineFromRest {
+                amplitude_rad,
+                frequency_hz,
             } => {
                 check("amplitude_rad", *amplitude_rad, "finite", f64::is_finite)?;
                 check("frequency_hz", *frequency_hz, "finite and > 0", positive)
@@ -184,6 +197,17 @@ impl Trajectory {
                     vel_jump_rad_s: amplitude_rad.abs() * w,
                 }
             }
+            Trajectory::SineFromRest {
+                amplitude_rad,
+                frequency_hz,
+            } => {
+                let w = TAU * frequency_hz;
+                Peaks {
+                    vel_rad_s: amplitude_rad.abs() * w,
+                    accel_rad_s2: amplitude_rad.abs() * w * w,
+                    vel_jump_rad_s: 0.0,
+                }
+            }
             Trajectory::Plateaus {
                 velocities_rad_s,
                 ramp_s,
@@ -241,6 +265,18 @@ impl Trajectory {
                         -amplitude_rad * w * w * s,
                     )
                 }
+                Trajectory::SineFromRest {
+                    amplitude_rad,
+                    frequency_hz,
+                } => {
+                    let w = TAU * frequency_hz;
+                    let (s, c) = (w * t_s).sin_cos();
+                    (
+                        amplitude_rad * (1.0 - c),
+                        amplitude_rad * w * s,
+                        amplitude_rad * w * w * c,
+                    )
+                }
                 Trajectory::Plateaus {
                     velocities_rad_s,
                     dwell_s,
@@ -269,7 +305,8 @@ impl Trajectory {
             Trajectory::VelocityStep {
                 ramp_s, start_s, ..
             } => start_s + ramp_s + STEP_RECORD_S,
-            Trajectory::Sine { frequency_hz, .. } => {
+            Trajectory::Sine { frequency_hz, .. }
+            | Trajectory::SineFromRest { frequency_hz, .. } => {
                 SINE_SKIP_S + SINE_RECORD_PERIODS / frequency_hz
             }
             Trajectory::Plateaus {

@@ -43,6 +43,7 @@ fn spec(
         reversal_k_mu_per_s: None,
         payload_kg: None,
         trajectory,
+        per_joint: Vec::new(),
         duration_s,
     }
 }

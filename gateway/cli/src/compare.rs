@@ -1,11 +1,14 @@
-//! `gateway compare [--model single|planar2]`: the paper's comparison table on the joint
-//! (none vs Coulomb + viscous model vs observer vs the drive's own position controller), or the
-//! paper's 2-DOF simulation study of estimate accuracy against K_μ.
+//! `gateway compare [--model single|planar2] [--arm FILE]`: the paper's comparison table on the
+//! joint (none vs Coulomb + viscous model vs observer vs the drive's own position controller),
+//! the paper's 2-DOF study of estimate accuracy against K_μ, or an arm's joint-space sine
+//! without and with the coupled observer's compensation.
 
 use anyhow::bail;
+use canjoint_gateway::config::ArmSection;
 use canjoint_gateway::controller::Compensation;
 use canjoint_gateway::experiment::{
-    DEFAULT_REVERSAL_K_MU_PER_S, PAYLOAD_KG, compare, default_cases,
+    ARM_SKIP_S, ArmMotion, Bench, DEFAULT_REVERSAL_K_MU_PER_S, PAYLOAD_KG, PLANAR2_AMPLITUDE_RAD,
+    PLANAR2_FREQUENCY_HZ, PLANAR2_LADDER_PER_S, compare, compare_arm, default_cases, k_mu_ladder,
 };
 use clap::{Args, ValueEnum};
 use serde_json::json;
@@ -19,9 +22,9 @@ use crate::experiment::{
 /// Which model `compare` runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum CompareModel {
-    /// The single joint on `--bus` (the embedded sim by default).
+    /// The single joint on `--bus` (the embedded sim by default), or the arm of `--arm`.
     Single,
-    /// The 2-DOF planar arm, in-process.
+    /// The paper's 2-DOF planar arm (nodes 1 and 2 on `--bus`): the K_μ ladder.
     Planar2,
 }
 
@@ -34,9 +37,16 @@ pub struct CompareArgs {
     /// Skip the payload cases (required off the embedded sim, where the payload cannot be set).
     #[arg(long)]
     pub no_payload: bool,
-    /// Length of each 2-DOF run, s.
-    #[arg(long, default_value_t = 6.0)]
-    pub planar2_duration: f64,
+    /// Length of each arm run (`--arm`, `--model planar2`), s.
+    #[arg(long, alias = "planar2-duration", default_value_t = 6.0)]
+    pub arm_duration: f64,
+    /// The arm's sinusoid amplitudes, rad, one per joint [default: 0.3 each; planar2: 0.5,0.4].
+    #[arg(long, value_delimiter = ',')]
+    pub arm_amplitude: Vec<f64>,
+    /// The arm's sinusoid frequencies, Hz, one per joint [default: 0.3, 0.5, 0.7, …; planar2:
+    /// 0.5,0.8].
+    #[arg(long, value_delimiter = ',')]
+    pub arm_frequency: Vec<f64>,
     #[command(flatten)]
     pub exp: ExperimentArgs,
 }
@@ -46,7 +56,10 @@ pub fn run(cli: &Cli, args: &CompareArgs) -> anyhow::Result<()> {
     multi_run_checks(cli, &args.exp, "compare")?;
     let mut bench = bench(cli, &args.exp, true)?;
     if args.model == CompareModel::Planar2 {
-        return planar2(&bench, args);
+        return planar2(&mut bench, args);
+    }
+    if bench.config.arm.is_some() {
+        return arm(&bench, args);
     }
     if !bench.is_sim() && !args.no_payload {
         bail!(
@@ -110,35 +123,62 @@ pub fn run(cli: &Cli, args: &CompareArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The 2-DOF planar arm study, in-process on the simulator's plant.
-#[cfg(feature = "sim")]
-fn planar2(bench: &canjoint_gateway::experiment::Bench, args: &CompareArgs) -> anyhow::Result<()> {
-    use crate::experiment::check_duration;
-    use canjoint_gateway::experiment::{PLANAR2_LADDER_PER_S, planar2_study};
-    use canjoint_sim::plant::Planar2Config;
-    if !bench.is_sim() {
-        bail!("--model planar2 runs the in-process 2-DOF arm; it needs --bus sim");
-    }
-    check_duration("--planar2-duration", args.planar2_duration, 600.0)?;
-    if args.planar2_duration <= 1.0 {
+/// The arm's motion from the options: the defaults for the arm's joints, or the lists given.
+fn arm_motion(n: usize, args: &CompareArgs) -> anyhow::Result<ArmMotion> {
+    crate::experiment::check_duration("--arm-duration", args.arm_duration, 600.0)?;
+    if args.arm_duration <= ARM_SKIP_S {
         bail!(
-            "--planar2-duration {}: must be longer than 1 s",
-            args.planar2_duration
+            "--arm-duration {}: must be longer than the {ARM_SKIP_S} s that are not scored",
+            args.arm_duration
         );
     }
-    let c = bench.config.control;
-    let report = planar2_study(
-        &Planar2Config::default(),
-        &PLANAR2_LADDER_PER_S,
-        c.bandwidth_hz,
-        c.rate_hz,
-        args.planar2_duration,
-        args.exp.seed.unwrap_or(1),
+    let mut motion = ArmMotion::default_for(n);
+    motion.duration_s = args.arm_duration;
+    for (option, given, field) in [
+        (
+            "--arm-amplitude",
+            &args.arm_amplitude,
+            &mut motion.amplitude_rad,
+        ),
+        (
+            "--arm-frequency",
+            &args.arm_frequency,
+            &mut motion.frequency_hz,
+        ),
+    ] {
+        if given.is_empty() {
+            continue;
+        }
+        if given.len() != n {
+            bail!("{option}: the arm has {n} joints, give {n} values (comma separated)");
+        }
+        if let Some(v) = given
+            .iter()
+            .find(|v| !(v.is_finite() && **v > 0.0 && **v <= 10.0))
+        {
+            bail!("{option} {v}: must be a number in (0, 10]");
+        }
+        *field = given.clone();
+    }
+    Ok(motion)
+}
+
+/// `compare --arm FILE`: the joint-space sine without and with compensation, and the coupled
+/// observer against per-joint ones.
+fn arm(bench: &Bench, args: &CompareArgs) -> anyhow::Result<()> {
+    let motion = arm_motion(bench.node_ids.len(), args)?;
+    let k_mu_per_s = bench.config.control.k_mu_per_s;
+    let quiet = args.exp.quiet;
+    let report = compare_arm(
+        bench,
+        &motion,
+        k_mu_per_s,
+        &mut progress(quiet, motion.duration_s),
     )?;
     if args.exp.json {
         println!(
             "{}",
-            json!({ "command": "compare", "model": "planar2", "result": report })
+            json!({ "command": "compare", "model": "arm", "parameters": parameters_json(bench, &args.exp), "result": report })
         );
     } else {
         print!("{}", report.to_text());
@@ -146,12 +186,51 @@ fn planar2(bench: &canjoint_gateway::experiment::Bench, args: &CompareArgs) -> a
     Ok(())
 }
 
-#[cfg(not(feature = "sim"))]
-fn planar2(
-    _bench: &canjoint_gateway::experiment::Bench,
-    _args: &CompareArgs,
-) -> anyhow::Result<()> {
-    bail!(
-        "--model planar2 runs the embedded simulator's 2-DOF arm, and this gateway was built without it (the `sim` feature)"
-    )
+/// `compare --model planar2`: the paper's 2-DOF study, the K_μ ladder on the planar arm.
+fn planar2(bench: &mut Bench, args: &CompareArgs) -> anyhow::Result<()> {
+    bench.config.arm = Some(ArmSection::planar2());
+    bench.node_ids = bench
+        .config
+        .arm
+        .as_ref()
+        .map(ArmSection::node_ids)
+        .unwrap_or_default();
+    let mut motion = arm_motion(2, args)?;
+    if args.arm_amplitude.is_empty() {
+        motion.amplitude_rad = PLANAR2_AMPLITUDE_RAD.to_vec();
+    }
+    if args.arm_frequency.is_empty() {
+        motion.frequency_hz = PLANAR2_FREQUENCY_HZ.to_vec();
+    }
+    let quiet = args.exp.quiet;
+    let report = k_mu_ladder(
+        bench,
+        &motion,
+        &PLANAR2_LADDER_PER_S,
+        &mut progress(quiet, motion.duration_s),
+    )?;
+    if args.exp.json {
+        println!(
+            "{}",
+            json!({ "command": "compare", "model": "planar2", "parameters": parameters_json(bench, &args.exp), "result": report })
+        );
+    } else {
+        print!("{}", report.to_text());
+    }
+    Ok(())
+}
+
+/// A progress line per second of each run, unless `quiet`.
+fn progress(quiet: bool, duration_s: f64) -> impl FnMut(&str, f64) {
+    let mut shown = (String::new(), -1.0f64);
+    move |label: &str, t_s: f64| {
+        if quiet {
+            return;
+        }
+        let second = t_s.floor();
+        if label != shown.0 || second > shown.1 {
+            eprintln!("compare {label}: {second:.0}/{duration_s} s");
+            shown = (label.to_owned(), second);
+        }
+    }
 }

@@ -279,6 +279,7 @@ pub fn run_single(
         payload_kg: None,
         trajectory,
         duration_s,
+        per_joint: Vec::new(),
     };
     let outputs = Outputs::open(args, bench.is_sim())?;
     let mut progress = Progress::new(spec.label.clone(), spec.duration_s, !args.quiet);
@@ -397,7 +398,7 @@ pub fn multi_run_checks(cli: &Cli, args: &ExperimentArgs, command: &str) -> anyh
         }
     }
     let nodes = cli.nodes()?;
-    if nodes.len() != 1 {
+    if nodes.len() != 1 && cli.config()?.arm.is_none() {
         bail!(
             "{command} runs one joint; --node {:?} names {}",
             nodes,

@@ -272,7 +272,7 @@ fn the_planar2_study_gets_more_accurate_with_k_mu() {
         "--quiet",
     ]));
     let ladder = j["result"]["ladder"].as_array().unwrap();
-    let rmse = |i: usize| ladder[i]["rmse_nm"][0].as_f64().unwrap();
+    let rmse = |i: usize| ladder[i]["friction"][0]["rmse_nm"].as_f64().unwrap();
     assert!(
         rmse(ladder.len() - 1) < 0.5 * rmse(0),
         "K_μ ladder RMSE {} → {}",

@@ -3,6 +3,7 @@
 //! block-diagonal composition of independent models.
 
 use std::fmt::Debug;
+use std::sync::Arc;
 
 use nalgebra::{DMatrix, DVector, SVector};
 
@@ -177,5 +178,41 @@ impl ArmModel for BlockDiagonal {
     fn rotor_inertia(&self) -> DVector<f64> {
         let zeros = DVector::zeros(self.dof());
         self.stack(&zeros, &zeros, |b, _, _| b.rotor_inertia())
+    }
+}
+
+/// An arm seen as independent joints, what per-joint controllers and observers assume: each
+/// joint keeps its own inertia `M_ii(q)` and gravity `g_i(q)`, and knows nothing of the
+/// others (no off-diagonal inertia, no Coriolis or centrifugal torque).
+#[derive(Debug)]
+pub struct Decoupled(pub Arc<dyn ArmModel>);
+
+impl ArmModel for Decoupled {
+    fn dof(&self) -> usize {
+        self.0.dof()
+    }
+
+    fn mass_matrix(&self, q_rad: &DVector<f64>) -> DMatrix<f64> {
+        DMatrix::from_diagonal(&self.0.mass_matrix(q_rad).diagonal())
+    }
+
+    fn coriolis_qd_nm(&self, q_rad: &DVector<f64>, _qd_rad_s: &DVector<f64>) -> DVector<f64> {
+        DVector::zeros(q_rad.len())
+    }
+
+    fn coriolis_transpose_qd_nm(
+        &self,
+        q_rad: &DVector<f64>,
+        _qd_rad_s: &DVector<f64>,
+    ) -> DVector<f64> {
+        DVector::zeros(q_rad.len())
+    }
+
+    fn gravity_nm(&self, q_rad: &DVector<f64>) -> DVector<f64> {
+        self.0.gravity_nm(q_rad)
+    }
+
+    fn rotor_inertia(&self) -> DVector<f64> {
+        self.0.rotor_inertia()
     }
 }

@@ -79,7 +79,7 @@ mod single_joint;
 mod tree;
 mod urdf;
 
-pub use arm::{ArmModel, ArmTerms, BlockDiagonal};
+pub use arm::{ArmModel, ArmTerms, BlockDiagonal, Decoupled};
 pub use planar2::Planar2;
 pub use single_joint::SingleJoint;
 pub use urdf::{UrdfArm, UrdfError};

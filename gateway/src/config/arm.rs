@@ -97,6 +97,13 @@ pub struct ArmFile {
 }
 
 impl ArmSection {
+    /// The paper's 2-DOF planar arm (`gateway/arms/planar2.toml`), nodes 1 and 2.
+    pub fn planar2() -> ArmSection {
+        let file: ArmFile = toml::from_str(include_str!("../../arms/planar2.toml"))
+            .expect("the shipped planar arm file parses");
+        file.arm
+    }
+
     /// Makes a relative `urdf` path relative to `dir` (the directory of the file that names it).
     pub fn resolve_paths(&mut self, dir: &Path) {
         if let Some(urdf) = &self.urdf {
@@ -219,36 +226,43 @@ impl ArmSection {
     }
 
     /// Per joint, the single-joint equivalent the supervisor and the drive's own position
-    /// gains use: the joint's own inertia `M_ii` at the zero pose and its rotor, and the largest
-    /// gravity torque it meets over a sample of poses (its bound on what gravity can do).
+    /// gains use, over a fixed, dense sample of poses: the smallest inertia the joint shows
+    /// when every joint's drive pushes as hard as its own, `1/max Σ_j |(M+B)⁻¹_ij|` (the others'
+    /// torques move it too), and the largest gravity torque it meets (its bound on what gravity
+    /// can do), as a pendulum of that moment.
     pub fn joint_equivalents(model: &dyn ArmModel) -> Vec<SingleJoint> {
         let n = model.dof();
-        let zero = DVector::zeros(n);
-        let inertia = model.mass_matrix(&zero);
         let rotor = model.rotor_inertia();
         let mut gravity_max = vec![0.0f64; n];
-        // A fixed, dense sample of poses: every joint over a full turn, in a golden-ratio
-        // sequence so that no two joints move in step.
+        let mut mobility_max = vec![0.0f64; n];
+        // Every joint over a full turn, in a golden-ratio sequence so that no two move in step.
         for k in 0..512 {
             let q = DVector::from_fn(n, |i, _| {
                 let phase = (k as f64 * (0.618_033_988_75 + i as f64 * 0.414_213_562_37)).fract();
                 std::f64::consts::TAU * phase
             });
             let g = model.gravity_nm(&q);
+            let total = model.mass_matrix(&q) + nalgebra::DMatrix::from_diagonal(&rotor);
+            let mobility = total.try_inverse();
             for i in 0..n {
                 gravity_max[i] = gravity_max[i].max(g[i].abs());
+                if let Some(m) = &mobility {
+                    mobility_max[i] = mobility_max[i].max(m.row(i).abs().sum());
+                }
             }
         }
         (0..n)
-            .map(|i| SingleJoint {
-                link_inertia_kg_m2: inertia[(i, i)],
-                rotor_inertia_kg_m2: rotor[i],
-                // The gravity bound as a unit mass at the bound's arm, in standard gravity.
-                link_mass_kg: 1.0,
-                link_com_m: gravity_max[i] / 9.81,
-                payload_kg: 0.0,
-                payload_arm_m: 0.0,
-                gravity_m_s2: 9.81,
+            .map(|i| {
+                let total_kg_m2 = 1.0 / mobility_max[i].max(f64::MIN_POSITIVE);
+                SingleJoint {
+                    link_inertia_kg_m2: (total_kg_m2 - rotor[i]).max(0.0),
+                    rotor_inertia_kg_m2: total_kg_m2.min(rotor[i]),
+                    link_mass_kg: 1.0,
+                    link_com_m: gravity_max[i] / 9.81,
+                    payload_kg: 0.0,
+                    payload_arm_m: 0.0,
+                    gravity_m_s2: 9.81,
+                }
             })
             .collect()
     }

@@ -151,8 +151,11 @@ pub struct RunSpec {
     pub reversal_k_mu_per_s: Option<f64>,
     /// Payload of the embedded sim's plant, kg (ignored on a real joint).
     pub payload_kg: Option<f64>,
-    /// What to follow.
+    /// What every joint follows.
     pub trajectory: Trajectory,
+    /// What each joint follows instead, in node order (a joint-space trajectory of an arm);
+    /// empty: `trajectory` for every joint.
+    pub per_joint: Vec<Trajectory>,
     /// How long, s.
     pub duration_s: f64,
 }
@@ -162,6 +165,8 @@ pub struct RunSpec {
 pub struct RunResult {
     /// One row per control cycle and joint of the trajectory.
     pub rows: Vec<CycleRow>,
+    /// Each joint's position at the trajectory's start (the rows' zero), rad, by node.
+    pub origins_rad: Vec<(u8, f64)>,
     /// Loop timing.
     pub timing: TimingReport,
     /// `None` when the trajectory completed and the drives confirmed the stop.
@@ -382,24 +387,50 @@ impl Bench {
             joint.k_mu_per_s = spec.k_mu_per_s;
             joint.reversal_k_mu_per_s = spec.reversal_k_mu_per_s;
         }
-        let command = Command::Run {
-            joint: None,
-            trajectory: spec.trajectory.clone(),
+        let run = |joint, trajectory: &Trajectory| Command::Run {
+            joint,
+            trajectory: trajectory.clone(),
             duration_s: spec.duration_s,
             then: Then::Shutdown,
         };
+        let commands: Vec<Command> = if spec.per_joint.is_empty() {
+            vec![run(None, &spec.trajectory)]
+        } else if spec.per_joint.len() == self.node_ids.len() {
+            self.node_ids
+                .iter()
+                .zip(&spec.per_joint)
+                .map(|(&node, trajectory)| run(Some(node), trajectory))
+                .collect()
+        } else {
+            return Err(RigError::Refused(format!(
+                "{}: {} trajectories for {} joints",
+                spec.label,
+                spec.per_joint.len(),
+                self.node_ids.len()
+            )));
+        };
         for joint in &config.joints {
+            let command = commands
+                .iter()
+                .find(|c| c.joint().is_none_or(|n| n == joint.node_id))
+                .expect("a command for every joint");
             check_command(
                 joint,
                 self.config.torque_limit_nm(self.protocol, joint.node_id)?,
                 config.rate_hz,
                 config.bandwidth_hz,
-                &command,
+                command,
             )
             .map_err(|e| RigError::Refused(format!("{}: {e}", spec.label)))?;
         }
         let opened = self.open(drive_closes_loop, &spec.label, spec.payload_kg)?;
-        let mut builder = JointServer::builder(config).queue(command);
+        // Queued before the first cycle: every joint's motion starts on the same cycle, with
+        // the ids 1, 2, … in order.
+        let motion_ids = 1..=commands.len() as u64;
+        let mut builder = JointServer::builder(config);
+        for command in commands {
+            builder = builder.queue(command);
+        }
         if let Some(writer) = csv {
             builder = builder.watch(writer.health());
         }
@@ -407,15 +438,17 @@ impl Bench {
         let candump = opened.candump.clone();
         let server = opened.start(builder, self.realtime, &self.interrupt)?;
         let mut rows = Vec::new();
+        let mut origins_rad: Vec<(u8, f64)> = Vec::new();
         for snapshot in snapshots.iter() {
             let mut cycle_t_s = None;
             // The trajectory's cycles: its last cycle, at its end, already holds.
-            for joint in snapshot
-                .joints
-                .iter()
-                .filter(|j| j.fresh && j.motion.id == 1 && j.motion.elapsed_s < spec.duration_s)
-            {
+            for joint in snapshot.joints.iter().filter(|j| {
+                j.fresh && motion_ids.contains(&j.motion.id) && j.motion.elapsed_s < spec.duration_s
+            }) {
                 let row = CycleRow::from_state(joint);
+                if !origins_rad.iter().any(|(n, _)| *n == joint.node) {
+                    origins_rad.push((joint.node, joint.motion.origin_rad));
+                }
                 if let Some(writer) = csv {
                     writer.push(CycleRecord::Joint(row));
                 }
@@ -439,6 +472,7 @@ impl Bench {
             .map(|e| e.to_string());
         Ok(RunResult {
             rows,
+            origins_rad,
             timing: outcome.timing,
             fault: outcome.fault,
             record_error,

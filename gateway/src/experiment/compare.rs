@@ -259,6 +259,7 @@ pub fn compare(
                 payload_kg: Some(case.payload_kg),
                 trajectory,
                 duration_s,
+                per_joint: Vec::new(),
             };
             let result = bench.run(&spec, None, &mut |_| {})?;
             let s = match case.motion {

@@ -75,6 +75,7 @@ pub fn identify(
         payload_kg: None,
         trajectory,
         duration_s,
+        per_joint: Vec::new(),
     };
     let RunResult { rows, fault, .. } = bench.run(&spec, None, &mut |_| {})?;
     if let Some(fault) = fault {

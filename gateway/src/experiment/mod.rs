@@ -1,17 +1,21 @@
 //! The experiments of the paper, as clients of the joint server, on any bus: velocity steps,
-//! position sinusoids, K_μ tuning, Coulomb + viscous identification, and the comparison table.
+//! position sinusoids, K_μ tuning, Coulomb + viscous identification, the comparison table, and
+//! an arm's joint-space experiments.
 //! On the embedded sim they run in virtual time (fast, deterministic, scored against the
 //! plant's ground truth through the simulator's probe).
 
+mod arm;
 mod bench;
 mod compare;
 mod evaluate;
 mod identify;
 mod limits;
-#[cfg(feature = "sim")]
-mod planar2;
 mod tune;
 
+pub use arm::{
+    ARM_SKIP_S, ArmJointResult, ArmMotion, ArmReport, LadderReport, LadderRung,
+    PLANAR2_AMPLITUDE_RAD, PLANAR2_FREQUENCY_HZ, PLANAR2_LADDER_PER_S, compare_arm, k_mu_ladder,
+};
 #[cfg(feature = "sim")]
 pub use bench::SimOptions;
 pub use bench::{
@@ -26,6 +30,4 @@ pub use identify::{
     DEFAULT_DWELL_S, DEFAULT_PLATEAUS_RAD_S, IdentifyError, IdentifyReport, PlateauSample, identify,
 };
 pub use limits::MAX_EXPERIMENT_S;
-#[cfg(feature = "sim")]
-pub use planar2::{PLANAR2_LADDER_PER_S, Planar2Error, Planar2Report, Planar2Rung, planar2_study};
 pub use tune::{DEFAULT_LADDER_PER_S, TuneReport, TuneRung, choose, tune};

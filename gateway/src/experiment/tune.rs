@@ -75,6 +75,7 @@ pub fn tune(
                 start_s: 0.0,
             },
             duration_s,
+            per_joint: Vec::new(),
         };
         on_run(i + 1, ladder_per_s.len(), &spec.label);
         let result = bench.run(&spec, None, &mut |_| {})?;
