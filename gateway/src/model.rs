@@ -2,8 +2,8 @@
 //! the gateway's default: the reference bench joint.
 
 pub use canjoint_dynamics::{
-    ArmModel, ArmTerms, BlockDiagonal, Decoupled, Planar2, RigidBodyModel, SingleJoint, UrdfArm,
-    UrdfError,
+    ArmModel, ArmSource, ArmTerms, BlockDiagonal, Decoupled, Planar2, RigidBodyModel, SingleJoint,
+    UrdfArm, UrdfError,
 };
 
 /// The reference bench joint the defaults describe: a 1 kg link (0.05 kg·m² about the axis,

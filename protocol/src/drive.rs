@@ -33,6 +33,17 @@ impl DriveProtocol {
         }
     }
 
+    /// The drive a frame the host sends is addressed to: the node id of an ODrive frame
+    /// (identifier bits 10..5), the motor id of an MIT command (its identifier). `None` for an
+    /// extended identifier, or one outside the protocol's node range.
+    pub fn addressee(self, frame: &crate::Frame) -> Option<u8> {
+        let id = frame.id().as_standard()?;
+        match self {
+            DriveProtocol::Odrive(_) => u8::try_from(id >> 5).ok(),
+            DriveProtocol::Mit => u8::try_from(id).ok(),
+        }
+    }
+
     /// The ODrive profile, `None` for MIT mode.
     pub const fn odrive_profile(self) -> Option<Profile> {
         match self {
@@ -80,6 +91,16 @@ impl serde::Serialize for DriveProtocol {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn frames_are_addressed_to_their_drive() {
+        let odrive = DriveProtocol::Odrive(Profile::Odrive);
+        let set_torque = crate::odrive::frame_id(5, crate::odrive::CmdId::SetInputTorque).unwrap();
+        let frame = crate::Frame::data(set_torque, &[0; 4]).unwrap();
+        assert_eq!(odrive.addressee(&frame), Some(5));
+        let mit = crate::Frame::data(crate::CanId::standard(0x03).unwrap(), &[0; 8]).unwrap();
+        assert_eq!(DriveProtocol::Mit.addressee(&mit), Some(3));
+    }
 
     #[test]
     fn names_round_trip_and_unknown_names_are_named() {

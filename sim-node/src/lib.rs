@@ -41,9 +41,11 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod arm_file;
 pub mod attach;
 pub mod faults;
 pub mod node;
 pub mod node_config;
 pub mod plant;
+pub mod rig;
 pub mod virtual_bus;

@@ -16,10 +16,12 @@ use std::time::Duration;
 
 use anyhow::{Context, bail};
 use canjoint_protocol::DriveProtocol;
+use canjoint_sim::arm_file::ArmFile;
 use canjoint_sim::attach::realtime::{Runner, RunnerOptions, TruthSink};
 use canjoint_sim::attach::{BusEvent, BusLink, Quirk, socketcan, socketcand};
 use canjoint_sim::faults::FaultSpec;
 use canjoint_sim::node_config::SimConfig;
+use canjoint_sim::rig::Rig;
 use canjoint_sim::virtual_bus::VirtualBus;
 use clap::Parser;
 use tracing_subscriber::EnvFilter;
@@ -45,9 +47,15 @@ struct Args {
     #[allow(rustdoc::broken_intra_doc_links)]
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
-    /// Payload mass, kg (overrides plant.joint.payload_kg).
+    /// Payload mass, kg (overrides plant.joint.payload_kg; with --arm: at the end effector,
+    /// beyond what the arm file's model assumes).
     #[arg(long, value_name = "KG")]
     payload: Option<f64>,
+    /// Serve an arm: the gateway's arm file (its model, URDF or planar, and a drive per joint),
+    /// the arm moving as one plant; each joint's drive on the socketcand channel its `bus`
+    /// names (the last part: `socketcand://HOST:PORT/can1` → `can1`; default `can0`).
+    #[arg(long, value_name = "FILE", conflicts_with = "node")]
+    arm: Option<PathBuf>,
     /// Seed of the plants' noise and of fault injection.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -85,36 +93,64 @@ fn parse_duration_s(text: &str) -> Result<f64, String> {
     }
 }
 
-fn build_bus(args: &Args) -> anyhow::Result<VirtualBus> {
+/// The buses to serve and their channel names (none: one bus under any name).
+fn build_rig(args: &Args) -> anyhow::Result<(Rig, Vec<String>)> {
     let mut config = match &args.config {
         Some(path) => SimConfig::load(path)?,
         None => SimConfig::default(),
     };
-    if let Some(payload_kg) = args.payload {
-        config.plant.joint.payload_kg = payload_kg;
-        config
-            .plant
-            .validate()
-            .with_context(|| format!("--payload {payload_kg}"))?;
-    }
-    // Node 0 by default for every protocol, matching the gateway's default `--node`.
-    let ids = if args.node.is_empty() {
-        vec![0]
-    } else {
-        args.node.clone()
+    let mut rig = match &args.arm {
+        Some(path) => {
+            let file = ArmFile::load(path).map_err(|e| anyhow::anyhow!(e))?;
+            let payload_kg = args.payload.unwrap_or(0.0);
+            if !(payload_kg.is_finite() && payload_kg >= 0.0) {
+                bail!("--payload {payload_kg}: must be a mass >= 0 kg");
+            }
+            let channels = file.channels();
+            if args.bus.is_some() && channels.len() > 1 {
+                bail!(
+                    "--arm {}: its joints are on {} channels ({}); a SocketCAN interface is one bus, serve them over socketcand",
+                    path.display(),
+                    channels.len(),
+                    channels.join(", ")
+                );
+            }
+            let rig = file
+                .rig(args.protocol, &config.node, payload_kg, args.seed)
+                .map_err(|e| anyhow::anyhow!("--arm {}: {e}", path.display()))?;
+            (rig, channels)
+        }
+        None => {
+            if let Some(payload_kg) = args.payload {
+                config.plant.joint.payload_kg = payload_kg;
+                config
+                    .plant
+                    .validate()
+                    .with_context(|| format!("--payload {payload_kg}"))?;
+            }
+            // Node 0 by default for every protocol, matching the gateway's default `--node`.
+            let ids = if args.node.is_empty() {
+                vec![0]
+            } else {
+                args.node.clone()
+            };
+            let mut bus = VirtualBus::new(args.seed);
+            for id in ids {
+                bus.add_node(args.protocol, id, config.plant.clone(), config.node.clone())
+                    .with_context(|| format!("--node {id}"))?;
+            }
+            (Rig::single(bus), Vec::new())
+        }
     };
-    let mut bus = VirtualBus::new(args.seed);
-    for id in ids {
-        bus.add_node(args.protocol, id, config.plant.clone(), config.node.clone())
-            .with_context(|| format!("--node {id}"))?;
-    }
     for spec in &args.fault {
         if matches!(spec, FaultSpec::BusOff { .. }) {
             bail!("--fault bus-off: bus-off is only available on the in-process bus");
         }
-        bus.inject(*spec);
+        for bus in rig.0.buses_mut() {
+            bus.inject(*spec);
+        }
     }
-    Ok(bus)
+    Ok(rig)
 }
 
 async fn wait_for_stop(duration: Option<f64>) -> anyhow::Result<()> {
@@ -141,7 +177,7 @@ enum Transport {
 }
 
 async fn run(args: Args) -> anyhow::Result<()> {
-    let bus = build_bus(&args)?;
+    let (rig, channels) = build_rig(&args)?;
     let truth: Option<TruthSink> = match &args.truth {
         Some(path) => {
             let file = File::create(path).with_context(|| format!("--truth {}", path.display()))?;
@@ -149,7 +185,7 @@ async fn run(args: Args) -> anyhow::Result<()> {
         }
         None => None,
     };
-    let (link, mut hub) = BusLink::new();
+    let (link, mut hub) = BusLink::with_channels(channels);
     // Bind first and start the runner next, so that `listening` is printed only once both
     // have worked.
     let transport = match &args.bus {
@@ -169,7 +205,8 @@ async fn run(args: Args) -> anyhow::Result<()> {
         realtime: args.rt,
         quirk: args.quirk,
     };
-    let runner = Runner::start(bus, hub, options).context("cannot start the realtime thread")?;
+    let runner =
+        Runner::start_rig(rig, hub, options).context("cannot start the realtime thread")?;
     let transport = match transport {
         Transport::Socketcan(interface, tap) => tokio::spawn(async move {
             socketcan::serve(&interface, link, tap)

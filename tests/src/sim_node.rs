@@ -46,6 +46,8 @@ pub struct Options {
     pub args: Vec<String>,
     /// Name of the files in the scratch directory (default `sim-node`).
     pub label: Option<String>,
+    /// Text of an `--arm` file: the sim serves that arm (its joints' nodes, no `--node`).
+    pub arm: Option<String>,
 }
 
 impl SimNode {
@@ -91,14 +93,18 @@ impl SimNode {
             Transport::Socketcand => command.args(["--listen", "127.0.0.1:0"]),
             Transport::SocketCan(interface) => command.args(["--bus", interface]),
         };
-        command
-            .args([
-                "--protocol",
-                protocol.cli_name(),
-                "--node",
-                &node_list(nodes),
-            ])
-            .args(["--duration", BACKSTOP_S]);
+        command.args(["--protocol", protocol.cli_name()]);
+        match &options.arm {
+            Some(text) => {
+                let path = scratch.path(&format!("{label}-arm.toml"));
+                std::fs::write(&path, text).expect("sim-node arm file");
+                command.arg("--arm").arg(path);
+            }
+            None => {
+                command.args(["--node", &node_list(nodes)]);
+            }
+        }
+        command.args(["--duration", BACKSTOP_S]);
         for fault in &options.faults {
             command.args(["--fault", fault]);
         }

@@ -181,6 +181,12 @@ fn arm(bench: &Bench, args: &CompareArgs) -> anyhow::Result<()> {
             json!({ "command": "compare", "model": "arm", "parameters": parameters_json(bench, &args.exp), "result": report })
         );
     } else {
+        println!(
+            "arm on {} ({}, nodes {:?})",
+            bench.bus_names(),
+            bench.protocol,
+            bench.node_ids
+        );
         print!("{}", report.to_text());
     }
     Ok(())

@@ -221,7 +221,7 @@ pub fn warn_unarmed_watchdog(
 pub fn heading_tail(bench: &Bench, exp: &ExperimentArgs, k_mu_per_s: f64) -> String {
     format!(
         "on {} ({}, node {:?}), compensation {}, K_μ {} 1/s",
-        bench.bus,
+        bench.bus_names(),
         bench.protocol,
         bench.node_ids,
         exp.compensation.as_str(),
@@ -315,7 +315,7 @@ pub fn parameters_json(bench: &Bench, args: &ExperimentArgs) -> serde_json::Valu
     let c = &bench.config;
     let gains = Gains::critically_damped(c.control.bandwidth_hz);
     json!({
-        "bus": bench.bus.to_string(),
+        "bus": bench.bus_names(),
         "protocol": bench.protocol.to_string(),
         "nodes": bench.node_ids,
         "compensation": args.compensation.as_str(),
@@ -433,7 +433,20 @@ pub fn ensure_friction_model(bench: &mut Bench, compensation: Compensation) -> a
 /// The loop-timing summary line of a run.
 pub fn timing_line(result: &RunResult) -> String {
     let t = &result.timing;
-    format!(
+    let buses = if t.buses.len() > 1 {
+        let each: Vec<String> = t
+            .buses
+            .iter()
+            .map(|b| format!("{} nodes {:?} {:.0} %", b.bus, b.nodes, b.planned_load_pct))
+            .collect();
+        format!(
+            "; the loop's frames per bus (worst-case stuffing): {}",
+            each.join(", ")
+        )
+    } else {
+        String::new()
+    };
+    let line = format!(
         "loop: {} cycles at {} Hz ({} clock), feedback→command p50/p99/max {:.1}/{:.1}/{:.1} µs, period jitter p99 {:.1} µs, {} late and {} lost cycles, bus {:.0} frames/s ({:.1} % of {:.0} kbit/s)",
         t.cycles,
         t.rate_hz,
@@ -447,5 +460,6 @@ pub fn timing_line(result: &RunResult) -> String {
         t.bus_frames_per_s,
         t.bus_load_pct,
         t.bitrate_bit_s / 1e3
-    )
+    );
+    line + &buses
 }

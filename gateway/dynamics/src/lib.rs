@@ -76,10 +76,12 @@ pub trait RigidBodyModel<const N: usize> {
 mod arm;
 mod planar2;
 mod single_joint;
+mod source;
 mod tree;
 mod urdf;
 
 pub use arm::{ArmModel, ArmTerms, BlockDiagonal, Decoupled};
 pub use planar2::Planar2;
 pub use single_joint::SingleJoint;
+pub use source::ArmSource;
 pub use urdf::{UrdfArm, UrdfError};

@@ -8,12 +8,15 @@
 //! The wall-clock transports do their I/O on the caller's thread (the control thread): it
 //! sleeps in `ppoll` on the socket until a frame arrives or the deadline passes, reads, and
 //! writes its command on the same thread. One wake-up per cycle, no hand-over between
-//! threads: under load every hand-over is a scheduling delay of its own.
+//! threads: under load every hand-over is a scheduling delay of its own. Several buses
+//! ([`MultiBus`], an arm on `can0` and `can1`) keep that: one `ppoll` waits on all their
+//! sockets.
 //!
 //! What only a simulator knows (its plant's true friction, a link-side encoder) is not part
 //! of this trait; it reaches the experiments through [`crate::probe::Probe`].
 
 mod clock;
+mod multi;
 
 #[cfg(feature = "sim")]
 pub mod sim;
@@ -22,10 +25,13 @@ mod socketcand;
 mod spec;
 mod wait;
 
+pub use multi::{Member, MultiBus};
 pub use socketcan::SocketCanBus;
 pub use socketcand::SocketcandBus;
 pub use spec::BusSpec;
 pub use wait::set_fine_timer_slack;
+
+use std::os::fd::BorrowedFd;
 
 use canjoint_protocol::{Frame, TimedFrame};
 
@@ -55,6 +61,19 @@ pub struct BusStats {
     pub stream_errors: u64,
     /// Sends that had to be retried (ENOBUFS on a full TX queue).
     pub tx_retries: u64,
+}
+
+impl BusStats {
+    /// Both counts added (several buses).
+    pub fn sum(&self, other: &BusStats) -> BusStats {
+        BusStats {
+            tx_frames: self.tx_frames + other.tx_frames,
+            rx_frames: self.rx_frames + other.rx_frames,
+            error_events: self.error_events + other.error_events,
+            stream_errors: self.stream_errors + other.stream_errors,
+            tx_retries: self.tx_retries + other.tx_retries,
+        }
+    }
 }
 
 /// Fatal bus conditions. Each ends the run with a safe stop (as far as the bus still works).
@@ -145,6 +164,17 @@ pub trait Bus: Send {
     /// Counters so far.
     fn stats(&self) -> BusStats;
 
+    /// The socket that becomes readable when a frame arrives, for a wait across several buses
+    /// (`None`: this bus cannot be joined with others).
+    fn wait_fd(&self) -> Option<BorrowedFd<'_>> {
+        None
+    }
+
+    /// The name of the bus that carries node `node_id` (one bus: this one).
+    fn bus_of(&self, _node_id: u8) -> String {
+        self.describe()
+    }
+
     /// Ends the connection so that everything sent has reached the bus before it closes,
     /// waiting at most `timeout_s` (socketcand: shut down the write side, read until the
     /// server closes, then close). After this, the bus sends nothing.
@@ -177,6 +207,12 @@ impl<B: Bus + ?Sized> Bus for Box<B> {
     }
     fn stats(&self) -> BusStats {
         (**self).stats()
+    }
+    fn wait_fd(&self) -> Option<BorrowedFd<'_>> {
+        (**self).wait_fd()
+    }
+    fn bus_of(&self, node_id: u8) -> String {
+        (**self).bus_of(node_id)
     }
     fn close(&mut self, timeout_s: f64) -> Result<(), BusError> {
         (**self).close(timeout_s)

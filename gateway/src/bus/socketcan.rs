@@ -177,6 +177,10 @@ impl Bus for SocketCanBus {
     fn stats(&self) -> BusStats {
         self.stats
     }
+
+    fn wait_fd(&self) -> Option<BorrowedFd<'_>> {
+        Some(self.fd())
+    }
 }
 
 impl AsFd for SocketCanBus {

@@ -482,6 +482,10 @@ impl Bus for SocketcandBus {
         self.stats
     }
 
+    fn wait_fd(&self) -> Option<std::os::fd::BorrowedFd<'_>> {
+        Some(self.stream.as_fd())
+    }
+
     fn close(&mut self, timeout_s: f64) -> Result<(), BusError> {
         if self.closed.is_some() {
             return Ok(());

@@ -14,6 +14,7 @@
 //! [[arm.joints]]
 //! name = "shoulder"              # the URDF joint
 //! node = 2                       # ODrive node id / MIT motor id
+//! bus = "can1"                   # its bus, if not --bus's
 //! gear_ratio = 50                # and kt_nm_per_a, efficiency, current_limit_a: the drive
 //! rotor_inertia_kg_m2 = 0.25     # N²·J_m, link side
 //! limits = { position_rad = [-1.6, 1.6] }   # else [limits]
@@ -26,7 +27,7 @@ use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
 
 use super::ConfigError;
-use crate::model::{ArmModel, Planar2, SingleJoint, UrdfArm};
+use crate::model::{ArmModel, ArmSource, Planar2, SingleJoint};
 use crate::server::Limits;
 use crate::session::DriveUnits;
 
@@ -67,8 +68,11 @@ fn down() -> [f64; 3] {
 pub struct ArmJoint {
     /// The joint's name in the URDF (for the planar arm: any name, in shoulder, elbow order).
     pub name: String,
-    /// The drive's node id (ODrive) or motor id (MIT).
+    /// The drive's node id (ODrive) or motor id (MIT); unique over all the arm's buses.
     pub node: u8,
+    /// The bus the drive is on (`can1`, `socketcand://HOST:PORT/CHANNEL`); default `--bus`.
+    #[serde(default)]
+    pub bus: Option<String>,
     /// Gear ratio, motor turns per link turn (default `[drive]`'s).
     #[serde(default)]
     pub gear_ratio: Option<f64>,
@@ -111,6 +115,24 @@ impl ArmSection {
                 self.urdf = Some(dir.join(urdf));
             }
         }
+    }
+
+    /// The joints' buses, each with its nodes in joint order: a joint without a bus of its
+    /// own is on `default`.
+    pub fn buses(&self, default: &crate::bus::BusSpec) -> Vec<(crate::bus::BusSpec, Vec<u8>)> {
+        let mut buses: Vec<(crate::bus::BusSpec, Vec<u8>)> = Vec::new();
+        for j in &self.joints {
+            let spec = j
+                .bus
+                .as_ref()
+                .and_then(|b| b.parse().ok())
+                .unwrap_or_else(|| default.clone());
+            match buses.iter_mut().find(|(s, _)| *s == spec) {
+                Some((_, nodes)) => nodes.push(j.node),
+                None => buses.push((spec, vec![j.node])),
+            }
+        }
+        buses
     }
 
     /// The node ids, in joint order.
@@ -156,6 +178,11 @@ impl ArmSection {
                     "two joints on one node: one drive can have one master only",
                 ));
             }
+            if let Some(bus) = &j.bus {
+                bus.parse::<crate::bus::BusSpec>().map_err(|e| {
+                    invalid(format!("arm.joints[{i}].bus"), bus.clone(), &e.to_string())
+                })?;
+            }
             let units = self.units(i, drive);
             units
                 .validate()
@@ -185,44 +212,23 @@ impl ArmSection {
                 ));
             }
         }
-        match (&self.urdf, &self.planar2) {
-            (Some(_), Some(_)) | (None, None) => Err(invalid(
-                "arm".into(),
-                String::new(),
-                "give the model as `urdf = \"FILE\"` or as an [arm.planar2] table, one of the two",
-            )),
-            (None, Some(_)) if self.joints.len() != 2 => Err(invalid(
-                "arm.joints".into(),
-                self.joints.len().to_string(),
-                "the planar arm has 2 joints (shoulder, elbow)",
-            )),
-            _ => self
-                .model()
-                .map(|_| ())
-                .map_err(|e| invalid("arm".into(), String::new(), &e)),
-        }
+        self.model()
+            .map(|_| ())
+            .map_err(|e| invalid("arm".into(), String::new(), &e))
     }
 
     /// The rigid-body model of the whole arm, in joint order.
     pub fn model(&self) -> Result<Arc<dyn ArmModel>, String> {
-        let rotors: Vec<f64> = self.joints.iter().map(|j| j.rotor_inertia_kg_m2).collect();
-        if let Some(planar) = &self.planar2 {
-            return Ok(Arc::new(Planar2 {
-                rotor_inertia_kg_m2: [rotors[0], rotors[1]],
-                m2_kg: planar.m2_kg + self.payload_kg,
-                ..*planar
-            }));
+        ArmSource {
+            urdf: self.urdf.clone(),
+            planar2: self.planar2,
+            gravity_m_s2: self.gravity_m_s2,
+            payload_kg: self.payload_kg,
+            payload_at_m: self.payload_at_m,
+            joints: self.joints.iter().map(|j| j.name.clone()).collect(),
+            rotor_inertia_kg_m2: self.joints.iter().map(|j| j.rotor_inertia_kg_m2).collect(),
         }
-        let path = self.urdf.as_deref().ok_or("no model")?;
-        let names: Vec<&str> = self.joints.iter().map(|j| j.name.as_str()).collect();
-        let mut arm = UrdfArm::from_urdf_file(path, &names, &rotors, self.gravity_m_s2)
-            .map_err(|e| e.to_string())?;
-        if self.payload_kg > 0.0 {
-            let last = names[names.len() - 1];
-            arm.add_point_mass(last, self.payload_kg, self.payload_at_m)
-                .map_err(|e| e.to_string())?;
-        }
-        Ok(Arc::new(arm))
+        .build()
     }
 
     /// Per joint, the single-joint equivalent the supervisor and the drive's own position

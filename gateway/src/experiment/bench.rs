@@ -213,7 +213,26 @@ pub fn create_output(option: &str, path: &Path) -> Result<File, RigError> {
 impl Bench {
     /// Whether the bus is the embedded sim (ground truth available, payload settable).
     pub fn is_sim(&self) -> bool {
-        self.bus == BusSpec::Sim
+        match &self.config.arm {
+            Some(arm) => arm
+                .buses(&self.bus)
+                .iter()
+                .all(|(spec, _)| *spec == BusSpec::Sim),
+            None => self.bus == BusSpec::Sim,
+        }
+    }
+
+    /// Where the joints are: `--bus`, or an arm's buses joined with ` + `.
+    pub fn bus_names(&self) -> String {
+        match &self.config.arm {
+            Some(arm) => arm
+                .buses(&self.bus)
+                .iter()
+                .map(|(spec, _)| spec.to_string())
+                .collect::<Vec<_>>()
+                .join(" + "),
+            None => self.bus.to_string(),
+        }
     }
 
     /// The node id of the first (or only) joint.
@@ -223,9 +242,30 @@ impl Bench {
 
     /// Opens the bus (and, on the sim, a fresh simulated joint with `payload_kg` if given).
     pub fn open_bus(&self, payload_kg: Option<f64>) -> Result<BusAndProbe, RigError> {
-        match &self.bus {
-            BusSpec::Sim => self.open_sim(payload_kg),
-            spec => Ok((bus::open_wall_clock(spec, &self.interrupt)?, None)),
+        let buses = match &self.config.arm {
+            Some(arm) => arm.buses(&self.bus),
+            None => vec![(self.bus.clone(), self.node_ids.clone())],
+        };
+        match buses.as_slice() {
+            [(BusSpec::Sim, _)] => self.open_sim(payload_kg),
+            [(spec, _)] => Ok((bus::open_wall_clock(spec, &self.interrupt)?, None)),
+            _ => {
+                if buses.iter().any(|(spec, _)| *spec == BusSpec::Sim) {
+                    return Err(RigError::Bus(BusError::Invalid(
+                        "the embedded sim (`sim`) cannot share an arm with other buses: put every joint on it, or none".into(),
+                    )));
+                }
+                let members = buses
+                    .iter()
+                    .map(|(spec, nodes)| {
+                        Ok(bus::Member {
+                            bus: bus::open_wall_clock(spec, &self.interrupt)?,
+                            nodes: nodes.clone(),
+                        })
+                    })
+                    .collect::<Result<Vec<_>, BusError>>()?;
+                Ok((Box::new(bus::MultiBus::new(members, self.protocol)?), None))
+            }
         }
     }
 

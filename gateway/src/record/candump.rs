@@ -107,6 +107,14 @@ impl<B: Bus> Bus for RecordingBus<B> {
         self.inner.stats()
     }
 
+    fn wait_fd(&self) -> Option<std::os::fd::BorrowedFd<'_>> {
+        self.inner.wait_fd()
+    }
+
+    fn bus_of(&self, node_id: u8) -> String {
+        self.inner.bus_of(node_id)
+    }
+
     fn close(&mut self, timeout_s: f64) -> Result<(), BusError> {
         self.inner.close(timeout_s)
     }

@@ -20,20 +20,32 @@ use canjoint_protocol::wire::{Stuffing, frame_bits};
 use super::supervisor::{CURRENT_LOOP_DELAY_S, delay_budget_s};
 use crate::session::{DriveSession, Fault};
 
+/// One bus of the server and the load its joints' cycle puts on it.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct BusLoad {
+    /// The bus, e.g. `can0` or `socketcand://127.0.0.1:29536/can1`.
+    pub bus: String,
+    /// The drives on it.
+    pub nodes: Vec<u8>,
+    /// The loop's frames per cycle at the rate, % of the bitrate at worst-case stuffing.
+    pub planned_load_pct: f64,
+}
+
 /// Bus load above which the loop warns, % (worst-case stuffing).
 pub const WARN_PCT: f64 = 90.0;
 /// How long the gateway listens to the bus before a bring-up, s.
 pub const LISTEN_S: f64 = 0.1;
 
-/// The loop's own frames: refused (with the reason) if the bus cannot carry them or their
-/// wire time leaves the loop without phase margin; a warning if they load it above
-/// [`WARN_PCT`].
+/// The loop's own frames on `bus` (the sessions of its joints): refused (with the reason) if
+/// the bus cannot carry them or their wire time leaves the loop without phase margin; a warning
+/// if they load it above [`WARN_PCT`]. The load at worst-case stuffing, %, when they fit.
 pub(crate) fn check_loop(
-    sessions: &[Box<dyn DriveSession>],
+    bus: &str,
+    sessions: &[&dyn DriveSession],
     rate_hz: f64,
     bandwidth_hz: f64,
     bitrate_bit_s: f64,
-) -> Result<(), String> {
+) -> Result<f64, String> {
     let lengths: Vec<u8> = sessions
         .iter()
         .flat_map(|s| s.cycle_frame_lengths())
@@ -58,15 +70,16 @@ pub(crate) fn check_loop(
             String::new()
         };
         return Err(format!(
-            "{joints} joints at {rate_hz} Hz need {:.0} kbit/s on the bus (typical bit stuffing), more than its {:.0} kbit/s: lower `[control] rate_hz` to at most {rate_fit:.0} Hz{and_bandwidth}, or spread the joints over more buses",
+            "{bus}: {joints} joints at {rate_hz} Hz need {:.0} kbit/s on the bus (typical bit stuffing, {:.0} % of it), more than its {:.0} kbit/s: lower `[control] rate_hz` to at most {rate_fit:.0} Hz{and_bandwidth}, or spread the joints over more buses",
             typical_bits * rate_hz / 1e3,
+            100.0 * typical_bits * rate_hz / bitrate_bit_s,
             bitrate_bit_s / 1e3,
         ));
     }
     let delay_s = delay_at(rate_hz);
     if delay_s > budget_s {
         return Err(format!(
-            "{joints} joints at {rate_hz} Hz: the cycle's frames take up to {:.2} ms on the wire, each way; with half a period of sampling the loop's delay reaches {:.2} ms, more than the {:.2} ms that {bandwidth_hz} Hz of control bandwidth tolerates: lower `[control] bandwidth_hz` to at most {:.1} Hz, raise the rate, or spread the joints over more buses",
+            "{bus}: {joints} joints at {rate_hz} Hz: the cycle's frames take up to {:.2} ms on the wire, each way; with half a period of sampling the loop's delay reaches {:.2} ms, more than the {:.2} ms that {bandwidth_hz} Hz of control bandwidth tolerates: lower `[control] bandwidth_hz` to at most {:.1} Hz, raise the rate, or spread the joints over more buses",
             wire_s * 1e3,
             delay_s * 1e3,
             budget_s * 1e3,
@@ -76,11 +89,11 @@ pub(crate) fn check_loop(
     let load_pct = 100.0 * worst_bits * rate_hz / bitrate_bit_s;
     if load_pct > WARN_PCT {
         tracing::warn!(
-            "the control loop alone loads the bus to {load_pct:.0} % of {:.0} kbit/s at worst-case bit stuffing: frames will queue and feedback arrive late",
+            "{bus}: the control loop alone loads the bus to {load_pct:.0} % of {:.0} kbit/s at worst-case bit stuffing: frames will queue and feedback arrive late",
             bitrate_bit_s / 1e3
         );
     }
-    Ok(())
+    Ok(load_pct)
 }
 
 /// The drives' own traffic, `drive_frames_per_s` as measured, plus the loop's commands.

@@ -48,6 +48,7 @@ pub mod supervisor;
 mod timing;
 
 pub use arm::SharedArm;
+pub use bus_load::BusLoad;
 pub use command::{Command, IdleBehaviour, Point, Reply, Then};
 pub use joint::{JointConfig, JointError, JointState, MotionState, ReferenceState};
 pub use motion::MAX_STREAM_POINTS;

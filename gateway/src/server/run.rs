@@ -8,7 +8,7 @@ use canjoint_protocol::{Frame, TimedFrame};
 
 use super::arm::Arm;
 use super::bringup::{self, CLOSE_TIMEOUT_S};
-use super::bus_load;
+use super::bus_load::{self, BusLoad};
 use super::command::{Command, IdleBehaviour, Reply, Then};
 use super::joint::{JointController, JointState};
 use super::pacing::Pacer;
@@ -65,6 +65,7 @@ pub(crate) struct Loop {
     health_stream_errors: u64,
     realtime: bool,
     warned_bus_load: bool,
+    bus_loads: Vec<BusLoad>,
 }
 
 impl Loop {
@@ -111,13 +112,32 @@ impl Loop {
                 config.joints.len()
             ));
         }
-        if let Err(reason) = bus_load::check_loop(
-            &sessions,
-            config.rate_hz,
-            config.bandwidth_hz,
-            config.bitrate_bit_s,
-        ) {
-            return invalid(reason);
+        // Each bus carries its own joints' frames.
+        let mut bus_loads = Vec::new();
+        for session in &sessions {
+            let name = bus.bus_of(session.node_id());
+            if bus_loads.iter().any(|b: &BusLoad| b.bus == name) {
+                continue;
+            }
+            let on_it: Vec<&dyn DriveSession> = sessions
+                .iter()
+                .filter(|s| bus.bus_of(s.node_id()) == name)
+                .map(|s| s.as_ref())
+                .collect();
+            match bus_load::check_loop(
+                &name,
+                &on_it,
+                config.rate_hz,
+                config.bandwidth_hz,
+                config.bitrate_bit_s,
+            ) {
+                Ok(load_pct) => bus_loads.push(BusLoad {
+                    nodes: on_it.iter().map(|s| s.node_id()).collect(),
+                    bus: name,
+                    planned_load_pct: load_pct,
+                }),
+                Err(reason) => return invalid(reason),
+            }
         }
         let node_ids: Vec<u8> = sessions.iter().map(|s| s.node_id()).collect();
         for (i, (session, joint)) in sessions.iter().zip(&config.joints).enumerate() {
@@ -175,6 +195,7 @@ impl Loop {
             health_stream_errors: 0,
             realtime: false,
             warned_bus_load: false,
+            bus_loads,
             config,
             bus,
             probe,
@@ -237,10 +258,11 @@ impl Loop {
         };
         let mut timing = self
             .timing
-            .report(clock, elapsed_s, self.config.bitrate_bit_s);
+            .report(clock, elapsed_s, self.total_bitrate_bit_s());
         timing.stream_errors = self.bus.stats().stream_errors;
         timing.realtime = self.realtime;
         timing.snapshots_dropped = self.publisher.dropped();
+        timing.buses = self.bus_loads.clone();
         let last = self.snapshot(
             CycleTiming::default(),
             fault.as_ref().map(|f| f.to_string()),
@@ -703,7 +725,7 @@ impl Loop {
             lost_cycles,
             bus_load_pct: self
                 .timing
-                .bus_load_pct(send_s - self.start_s, self.config.bitrate_bit_s),
+                .bus_load_pct(send_s - self.start_s, self.total_bitrate_bit_s()),
         };
         let snapshot = self.snapshot(timing, None, true);
         self.publisher.publish(snapshot, false);
@@ -735,12 +757,19 @@ impl Loop {
             return Ok(());
         }
         let drive_frames_per_s = f64::from(frames - 1) / (last_s - first_s);
+        // Counted over every bus together, against their joint capacity.
         bus_load::check_measured(
             drive_frames_per_s,
             self.sessions.len(),
             self.config.rate_hz,
-            self.config.bitrate_bit_s,
+            self.total_bitrate_bit_s(),
         )
+    }
+
+    /// The bitrate of all the server's buses together, bit/s: the measured load figures and
+    /// the flood limit are over all of them (each bus's own planned load is in `bus_loads`).
+    fn total_bitrate_bit_s(&self) -> f64 {
+        self.config.bitrate_bit_s * self.bus_loads.len().max(1) as f64
     }
 
     /// Once a health window: a flood of frames, or a stream of malformed messages, stops the
@@ -752,7 +781,7 @@ impl Loop {
         }
         let stats = self.bus.stats();
         let frames_per_s = (stats.rx_frames - self.health_rx) as f64 / span_s;
-        let limit_per_s = 1.5 * self.config.bitrate_bit_s / MIN_FRAME_BITS;
+        let limit_per_s = 1.5 * self.total_bitrate_bit_s() / MIN_FRAME_BITS;
         if frames_per_s > limit_per_s {
             return Err(Fault::Flood {
                 frames_per_s,
@@ -770,7 +799,7 @@ impl Loop {
         }
         let load_pct = self
             .timing
-            .bus_load_pct(now_s - self.start_s, self.config.bitrate_bit_s);
+            .bus_load_pct(now_s - self.start_s, self.total_bitrate_bit_s());
         if load_pct > bus_load::WARN_PCT && !self.warned_bus_load {
             self.warned_bus_load = true;
             tracing::warn!(

@@ -96,6 +96,8 @@ pub struct TimingReport {
     pub realtime: bool,
     /// Samples too old to act on, skipped (`[limits] max_feedback_age_s`).
     pub stale_samples: u64,
+    /// Each bus, its drives and the load the loop's frames put on it (planned at start-up).
+    pub buses: Vec<super::bus_load::BusLoad>,
 }
 
 /// Accumulates timing cycle by cycle in constant memory.
@@ -200,6 +202,7 @@ impl TimingRecorder {
             snapshots_dropped: 0,
             realtime: false,
             stale_samples: self.stale,
+            buses: Vec::new(),
         }
     }
 }

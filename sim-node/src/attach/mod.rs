@@ -82,23 +82,31 @@ pub(crate) enum SendError {
 /// The transports' end of the plumbing.
 #[derive(Debug, Clone)]
 pub struct BusLink {
-    to_bus: mpsc::SyncSender<(Frame, Origin)>,
+    to_bus: mpsc::SyncSender<(Frame, Origin, usize)>,
     clients: mpsc::Sender<raw::RawClient>,
     stats: Arc<ServerStats>,
+    channels: Arc<Vec<String>>,
 }
 
 /// The runner's end of the plumbing.
 #[derive(Debug)]
 pub struct Hub {
-    pub(crate) from_hosts: mpsc::Receiver<(Frame, Origin)>,
+    pub(crate) from_hosts: mpsc::Receiver<(Frame, Origin, usize)>,
     pub(crate) clients: mpsc::Receiver<raw::RawClient>,
     pub(crate) tap: Option<tokio::sync::mpsc::Sender<BusEvent>>,
     pub(crate) stats: Arc<ServerStats>,
 }
 
 impl BusLink {
-    /// A link and the hub that [`realtime::Runner::start`] takes, with fresh counters.
+    /// A link and the hub that [`realtime::Runner::start`] takes, with fresh counters, for
+    /// one bus: a client may open it under any channel name.
     pub fn new() -> (Self, Hub) {
+        Self::with_channels(Vec::new())
+    }
+
+    /// The same for several buses, one per channel name (index `k`: the runner's bus `k`); a
+    /// client must open one of them by name.
+    pub fn with_channels(channels: Vec<String>) -> (Self, Hub) {
         let (to_bus, from_hosts) = mpsc::sync_channel(HOST_QUEUE);
         let (clients_tx, clients_rx) = mpsc::channel();
         let stats = Arc::new(ServerStats::default());
@@ -106,6 +114,7 @@ impl BusLink {
             to_bus,
             clients: clients_tx,
             stats: Arc::clone(&stats),
+            channels: Arc::new(channels),
         };
         let hub = Hub {
             from_hosts,
@@ -116,10 +125,28 @@ impl BusLink {
         (link, hub)
     }
 
-    /// Puts a host frame on the bus (at the runner's next step), without waiting.
-    pub(crate) fn send(&self, frame: Frame, origin: Origin) -> Result<(), SendError> {
+    /// The bus of the channel a client opened; the error names the channels there are.
+    pub(crate) fn channel(&self, name: &str) -> Result<usize, String> {
+        if self.channels.is_empty() {
+            return Ok(0);
+        }
+        self.channels.iter().position(|c| c == name).ok_or_else(|| {
+            format!(
+                "no channel {name}: this server has {}",
+                self.channels.join(", ")
+            )
+        })
+    }
+
+    /// Puts a host frame on channel `channel`'s bus (at the runner's next step), without waiting.
+    pub(crate) fn send(
+        &self,
+        frame: Frame,
+        origin: Origin,
+        channel: usize,
+    ) -> Result<(), SendError> {
         self.to_bus
-            .try_send((frame, origin))
+            .try_send((frame, origin, channel))
             .map_err(|err| match err {
                 mpsc::TrySendError::Full(_) => SendError::Full,
                 mpsc::TrySendError::Disconnected(_) => SendError::Gone,

@@ -62,12 +62,20 @@ pub struct RawClient {
     dropped_full: u64,
     dropped_flood: u64,
     malformed: u64,
+    /// The bus of the channel it opened.
+    channel: usize,
 }
 
 impl RawClient {
     /// A client on a connected `stream` (made non-blocking here), with the input that came
     /// with its handshake still in `splitter`.
-    pub fn new(slot: Slot, stream: TcpStream, splitter: Splitter) -> io::Result<Self> {
+    /// `channel` is the runner's bus of the channel it opened.
+    pub fn new(
+        slot: Slot,
+        stream: TcpStream,
+        splitter: Splitter,
+        channel: usize,
+    ) -> io::Result<Self> {
         stream.set_nonblocking(true)?;
         set_send_buffer(&stream, SEND_BUFFER)?;
         Ok(RawClient {
@@ -80,6 +88,7 @@ impl RawClient {
             dropped_full: 0,
             dropped_flood: 0,
             malformed: 0,
+            channel,
         })
     }
 
@@ -133,7 +142,11 @@ impl RawClient {
     }
 
     /// Reads once (within the credit) and handles the complete messages.
-    fn read_once(&mut self, buf: &mut [u8], host: &mut Vec<(Frame, u64)>) -> io::Result<Input> {
+    fn read_once(
+        &mut self,
+        buf: &mut [u8],
+        host: &mut Vec<(Frame, u64, usize)>,
+    ) -> io::Result<Input> {
         self.credit.refill(Instant::now());
         let budget = self.credit.read_budget().min(buf.len());
         if budget == 0 {
@@ -152,7 +165,7 @@ impl RawClient {
     }
 
     /// Every message costs one frame of credit; without credit it is dropped and counted.
-    fn handle_input(&mut self, host: &mut Vec<(Frame, u64)>) {
+    fn handle_input(&mut self, host: &mut Vec<(Frame, u64, usize)>) {
         while let Some(next) = self.splitter.next_message() {
             if !self.credit.take() {
                 self.dropped_flood += 1;
@@ -160,7 +173,9 @@ impl RawClient {
                 continue;
             }
             match next.and_then(|text| Message::parse(&text)) {
-                Ok(Message::Send(frame)) if !frame.is_remote() => host.push((frame, self.id())),
+                Ok(Message::Send(frame)) if !frame.is_remote() => {
+                    host.push((frame, self.id(), self.channel))
+                }
                 Ok(Message::Echo) => self.queue(Message::Echo.to_string().as_bytes()),
                 Ok(other) => {
                     self.malformed += 1;
@@ -180,7 +195,7 @@ impl RawClient {
         &mut self,
         quirk: Option<Quirk>,
         buf: &mut [u8],
-        host: &mut Vec<(Frame, u64)>,
+        host: &mut Vec<(Frame, u64, usize)>,
     ) -> Result<(), String> {
         if quirk == Some(Quirk::ResetOnClose) {
             // The daemon notices a reset when it writes, before it reads what is left.
@@ -197,7 +212,7 @@ impl RawClient {
 
     /// After a failed write (outside quirk mode): what the client sent before the reset is
     /// still readable, and goes to `host` before the connection is dropped.
-    fn salvage(&mut self, buf: &mut [u8], host: &mut Vec<(Frame, u64)>) {
+    fn salvage(&mut self, buf: &mut [u8], host: &mut Vec<(Frame, u64, usize)>) {
         for _ in 0..SALVAGE_READS {
             if !matches!(self.read_once(buf, host), Ok(Input::Data)) {
                 return;
@@ -285,7 +300,7 @@ impl Clients {
     }
 
     /// Reads every client's input; its host frames go to `host` with the client's number.
-    pub fn read(&mut self, host: &mut Vec<(Frame, u64)>) {
+    pub fn read(&mut self, host: &mut Vec<(Frame, u64, usize)>) {
         let (quirk, buf) = (self.quirk, &mut self.buf);
         self.list
             .retain_mut(|client| match client.serve_input(quirk, buf, host) {
@@ -297,14 +312,15 @@ impl Clients {
             });
     }
 
-    /// Queues `message` (the `< frame … >` of `frame`) for every client but `except`.
-    /// Remote frames are never queued: raw mode has no syntax for them.
-    pub fn queue(&mut self, message: &[u8], frame: &Frame, except: Option<u64>) {
+    /// Queues `message` (the `< frame … >` of `frame`, on bus `channel`) for every client of
+    /// that channel but `except`. Remote frames are never queued: raw mode has no syntax for
+    /// them.
+    pub fn queue(&mut self, message: &[u8], frame: &Frame, except: Option<u64>, channel: usize) {
         if frame.is_remote() {
             return;
         }
         for client in &mut self.list {
-            if Some(client.id()) != except {
+            if Some(client.id()) != except && client.channel == channel {
                 client.queue(message);
             }
         }
@@ -312,7 +328,7 @@ impl Clients {
 
     /// Writes every client's backlog, one call each. A client whose write fails is dropped;
     /// outside quirk mode its last input goes to `host` first.
-    pub fn flush(&mut self, host: &mut Vec<(Frame, u64)>) {
+    pub fn flush(&mut self, host: &mut Vec<(Frame, u64, usize)>) {
         let (quirk, buf) = (self.quirk, &mut self.buf);
         self.list.retain_mut(|client| match client.flush() {
             Ok(()) => true,

@@ -1,5 +1,6 @@
-//! The realtime runner: a thread that advances a [`VirtualBus`] by elapsed monotonic time in
-//! steps of at most [`STEP`], and serves the socketcand raw-mode clients itself.
+//! The realtime runner: a thread that advances a [`VirtualBus`] (or a [`Rig`] of several, one
+//! per socketcand channel) by elapsed monotonic time in steps of at most [`STEP`], and serves
+//! the socketcand raw-mode clients itself, each on the bus of the channel it opened.
 //!
 //! Each step the thread sleeps to an absolute deadline (never spins: a spinning thread loses
 //! its scheduler priority on a loaded machine), with a timer slack of 1 µs and a short
@@ -33,6 +34,7 @@ use super::clock;
 use super::raw::Clients;
 use super::{BusEvent, Hub, Origin, Quirk, ServerStats};
 use crate::plant::Truth;
+use crate::rig::Rig;
 use crate::virtual_bus::VirtualBus;
 
 /// Longest step of the runner.
@@ -71,12 +73,17 @@ impl std::fmt::Debug for RunnerOptions {
 pub struct Runner {
     stop: Arc<AtomicBool>,
     stats: Arc<ServerStats>,
-    handle: Option<thread::JoinHandle<std::io::Result<VirtualBus>>>,
+    handle: Option<thread::JoinHandle<std::io::Result<Rig>>>,
 }
 
 impl Runner {
-    /// Starts the thread; fails if it cannot be started or made realtime as asked.
+    /// Starts the thread on one bus; fails if it cannot be started or made realtime as asked.
     pub fn start(bus: VirtualBus, hub: Hub, options: RunnerOptions) -> std::io::Result<Self> {
+        Self::start_rig(Rig::single(bus), hub, options)
+    }
+
+    /// Starts the thread on a rig of buses, bus `k` serving the link's channel `k`.
+    pub fn start_rig(rig: Rig, hub: Hub, options: RunnerOptions) -> std::io::Result<Self> {
         let stop = Arc::new(AtomicBool::new(false));
         let stats = Arc::clone(hub.stats());
         let thread_stop = Arc::clone(&stop);
@@ -88,9 +95,9 @@ impl Runner {
                 let failed = ready.is_err();
                 let _ = ready_tx.send(ready);
                 if failed {
-                    return Ok(bus);
+                    return Ok(rig);
                 }
-                run(bus, hub, options, &thread_stop)
+                run(rig, hub, options, &thread_stop)
             })?;
         let runner = Runner {
             stop,
@@ -109,8 +116,8 @@ impl Runner {
         &self.stats
     }
 
-    /// Stops the thread, flushes the truth file and gives the bus back.
-    pub fn stop(mut self) -> std::io::Result<VirtualBus> {
+    /// Stops the thread, flushes the truth file and gives the buses back.
+    pub fn stop(mut self) -> std::io::Result<Rig> {
         self.stop.store(true, Ordering::Relaxed);
         match self.handle.take().map(thread::JoinHandle::join) {
             Some(Ok(result)) => result,
@@ -159,25 +166,24 @@ fn format_frame(line: &mut String, frame: Frame, unix_s: f64) {
 }
 
 fn run(
-    mut bus: VirtualBus,
+    mut rig: Rig,
     mut hub: Hub,
     options: RunnerOptions,
     stop: &AtomicBool,
-) -> std::io::Result<VirtualBus> {
+) -> std::io::Result<Rig> {
     let RunnerOptions {
         mut truth, quirk, ..
     } = options;
     if let Some(out) = truth.as_mut() {
         writeln!(out, "node,{}", Truth::CSV_HEADER)?;
     }
-    let ids = bus.node_ids();
     let step_ns = STEP.as_nanos() as u64;
     let start_ns = clock::now_ns();
-    let bus_start_s = bus.now_s();
-    let unix_start_s = unix_now_s() - bus.now_s();
-    let mut next_truth_s = bus.now_s();
+    let bus_start_s = rig.now_s();
+    let unix_start_s = unix_now_s() - rig.now_s();
+    let mut next_truth_s = rig.now_s();
     let mut clients = Clients::new(quirk);
-    let mut host: Vec<(Frame, u64)> = Vec::new();
+    let mut host: Vec<(Frame, u64, usize)> = Vec::new();
     let mut line = String::new();
     let mut deadline_ns = start_ns;
     while !stop.load(Ordering::Relaxed) {
@@ -197,26 +203,34 @@ fn run(
         if quirk.is_none() {
             clients.read(&mut host);
         }
-        for (frame, origin) in hub.from_hosts.try_iter().take(HOST_QUEUE_PER_STEP) {
+        for (frame, origin, channel) in hub.from_hosts.try_iter().take(HOST_QUEUE_PER_STEP) {
             let id = match origin {
                 Origin::Client(id) => id,
                 Origin::Node => continue,
             };
-            host.push((frame, id));
+            host.push((frame, id, channel));
         }
-        for (frame, id) in host.drain(..) {
+        let now_s = rig.now_s();
+        for (frame, id, channel) in host.drain(..) {
+            let Some(bus) = rig.buses_mut().get_mut(channel) else {
+                continue;
+            };
             bus.send(frame);
-            format_frame(&mut line, frame, unix_start_s + bus.now_s());
-            clients.queue(line.as_bytes(), &frame, Some(id));
+            format_frame(&mut line, frame, unix_start_s + now_s);
+            clients.queue(line.as_bytes(), &frame, Some(id), channel);
         }
 
         let elapsed_s = (woke_ns - start_ns) as f64 * 1e-9;
-        bus.step(bus_start_s + elapsed_s - bus.now_s());
-        while let Some(timed) = bus.recv() {
-            let unix_s = unix_start_s + timed.t_s;
-            format_frame(&mut line, timed.frame, unix_s);
-            clients.queue(line.as_bytes(), &timed.frame, None);
-            tap(&mut hub, timed.frame, unix_s);
+        rig.step(bus_start_s + elapsed_s - rig.now_s());
+        for (channel, bus) in rig.buses_mut().iter_mut().enumerate() {
+            while let Some(timed) = bus.recv() {
+                let unix_s = unix_start_s + timed.t_s;
+                format_frame(&mut line, timed.frame, unix_s);
+                clients.queue(line.as_bytes(), &timed.frame, None, channel);
+                if channel == 0 {
+                    tap(&mut hub, timed.frame, unix_s);
+                }
+            }
         }
         clients.flush(&mut host);
         if quirk.is_some() {
@@ -224,10 +238,12 @@ fn run(
         }
 
         if let Some(out) = truth.as_mut() {
-            while next_truth_s <= bus.now_s() {
-                for id in &ids {
-                    if let Some(row) = bus.truth(*id) {
-                        write_truth(out, *id, &row)?;
+            while next_truth_s <= rig.now_s() {
+                for bus in rig.buses() {
+                    for id in bus.node_ids() {
+                        if let Some(row) = bus.truth(id) {
+                            write_truth(out, id, &row)?;
+                        }
                     }
                 }
                 next_truth_s += TRUTH_PERIOD_S;
@@ -237,7 +253,7 @@ fn run(
     if let Some(out) = truth.as_mut() {
         out.flush()?;
     }
-    Ok(bus)
+    Ok(rig)
 }
 
 /// Offers a node frame to the SocketCAN transport, if one listens.

@@ -70,7 +70,7 @@ pub async fn serve(
             read = socket.read_frame() => {
                 let frame = read.map_err(io)?;
                 match Frame::try_from(&frame) {
-                    Ok(frame) => match link.send(frame, Origin::Client(0)) {
+                    Ok(frame) => match link.send(frame, Origin::Client(0), 0) {
                         Ok(()) => {}
                         Err(SendError::Full) => link.stats().note_dropped_flood(0),
                         Err(SendError::Gone) => return Ok(()),

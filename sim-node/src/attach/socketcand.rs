@@ -4,7 +4,8 @@
 //! clients rely on it.
 //!
 //! This module runs the accept loop and each connection's handshake on tokio:
-//! - the server greets with `< hi >`; `< open CHANNEL >` (any name: the sim has one bus) is
+//! - the server greets with `< hi >`; `< open CHANNEL >` (any name when the sim has one bus;
+//!   one of its channels' names when it has several, e.g. an arm's two buses) is
 //!   answered `< ok >`; `< rawmode >` is answered `< ok >`, and ~50 ms later the connection is
 //!   handed to the runner thread, which serves it from then on ([`super::raw`]): bus frames
 //!   flow as `< frame ID SEC.USEC DATA >` (python-can reads the `< ok >` alone);
@@ -103,10 +104,10 @@ async fn connection(
     // Pinned here so that a timed-out connection is counted before it is closed.
     let handshake = std::pin::pin!(handshake(stream, id, &link));
     match tokio::time::timeout(limit, handshake).await {
-        Ok(Ok(Some((stream, splitter)))) => {
+        Ok(Ok(Some((stream, splitter, channel)))) => {
             match stream
                 .into_std()
-                .and_then(|stream| RawClient::new(slot, stream, splitter))
+                .and_then(|stream| RawClient::new(slot, stream, splitter, channel))
             {
                 Ok(client) => {
                     if !link.register(client) {
@@ -128,8 +129,9 @@ async fn connection(
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Stage {
     Greeted,
-    Open,
-    Raw,
+    /// The channel's bus is open.
+    Open(usize),
+    Raw(usize),
 }
 
 /// Text for `< error … >`: printable ASCII without angle brackets.
@@ -153,7 +155,7 @@ async fn handshake(
     mut stream: TcpStream,
     id: u64,
     link: &BusLink,
-) -> std::io::Result<Option<(TcpStream, Splitter)>> {
+) -> std::io::Result<Option<(TcpStream, Splitter, usize)>> {
     stream.set_nodelay(true)?;
     stream.write_all(Message::Hi.to_string().as_bytes()).await?;
     let mut stage = Stage::Greeted;
@@ -191,9 +193,9 @@ async fn handshake(
                     }
                 }
             }
-            if stage == Stage::Raw {
+            if let Stage::Raw(channel) = stage {
                 tokio::time::sleep(RAWMODE_SETTLE).await;
-                return Ok(Some((stream, splitter)));
+                return Ok(Some((stream, splitter, channel)));
             }
         }
     }
@@ -209,16 +211,17 @@ fn handle(
     match (message, *stage) {
         (Message::Echo, _) => Ok(Some(Message::Echo.to_string())),
         (Message::Open(channel), Stage::Greeted) => {
+            let bus = link.channel(&channel)?;
             tracing::info!(client = id, %channel, "channel opened");
-            *stage = Stage::Open;
+            *stage = Stage::Open(bus);
             Ok(Some(Message::Ok.to_string()))
         }
-        (Message::RawMode, Stage::Open) => {
-            *stage = Stage::Raw;
+        (Message::RawMode, Stage::Open(bus)) => {
+            *stage = Stage::Raw(bus);
             Ok(Some(Message::Ok.to_string()))
         }
-        (Message::Send(frame), Stage::Open | Stage::Raw) => {
-            match link.send(frame, Origin::Client(id)) {
+        (Message::Send(frame), Stage::Open(bus) | Stage::Raw(bus)) => {
+            match link.send(frame, Origin::Client(id), bus) {
                 Ok(()) => {}
                 Err(SendError::Full) => link.stats().note_dropped_flood(id),
                 Err(SendError::Gone) => tracing::debug!(client = id, "the runner has stopped"),

@@ -1,0 +1,122 @@
+//! The 2-DOF arm over socketcand on 127.0.0.1: `sim-node --arm` serves the planar arm with
+//! each joint's drive on its own channel (`can0`, `can1`), the arm moving as one plant, and
+//! `gateway compare --arm` runs the coupled observer and inverse dynamics across both
+//! channels. Its RMS tracking errors must be within 25 % of the same runs in-process (the
+//! embedded sim, one bus, virtual time).
+
+use std::path::Path;
+use std::time::Duration;
+
+use canjoint_system_tests::cli::gateway;
+use canjoint_system_tests::gateway::TEST_MAX_FEEDBACK_AGE_S;
+use canjoint_system_tests::process::{Scratch, exclusive};
+use canjoint_system_tests::serve::test_config;
+use canjoint_system_tests::sim_node::{Options, SimNode, Transport};
+use canjoint_system_tests::{ODRIVE, build_binaries};
+use serde_json::Value;
+
+/// The shipped planar arm with each joint on its own channel of `server` (`HOST:PORT`).
+fn arm_on_two_channels(server: &str) -> String {
+    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../gateway/arms/planar2.toml");
+    let text = std::fs::read_to_string(file).expect("gateway/arms/planar2.toml");
+    text.replace(
+        "name = \"shoulder\"",
+        &format!("name = \"shoulder\"\nbus = \"socketcand://{server}/can0\""),
+    )
+    .replace(
+        "name = \"elbow\"",
+        &format!("name = \"elbow\"\nbus = \"socketcand://{server}/can1\""),
+    )
+}
+
+fn joints(out: &Value) -> Vec<(String, f64, f64)> {
+    out["result"]["joints"]
+        .as_array()
+        .expect("joints")
+        .iter()
+        .map(|j| {
+            (
+                j["name"].as_str().unwrap().to_owned(),
+                j["rms_vel_none_rad_s"].as_f64().unwrap(),
+                j["rms_vel_observer_rad_s"].as_f64().unwrap(),
+            )
+        })
+        .collect()
+}
+
+fn json_of(stdout: &str) -> Value {
+    let line = stdout
+        .lines()
+        .find(|l| l.starts_with('{'))
+        .unwrap_or_else(|| panic!("no JSON in {stdout}"));
+    serde_json::from_str(line).expect("JSON")
+}
+
+#[test]
+fn two_channel_arm_over_socketcand_tracks_like_the_in_process_run() {
+    build_binaries();
+    let _guard = exclusive();
+    let scratch = Scratch::new("arm-two-channels");
+    let options = Options {
+        arm: Some(arm_on_two_channels("127.0.0.1:0")),
+        ..Options::default()
+    };
+    let sim = SimNode::start_nodes(&Transport::Socketcand, ODRIVE, &[], &options, &scratch);
+    let server = sim
+        .bus()
+        .trim_start_matches("socketcand://")
+        .trim_end_matches("/vcan0")
+        .to_owned();
+    let arm_path = scratch.path("arm.toml");
+    std::fs::write(&arm_path, arm_on_two_channels(&server)).unwrap();
+    let config_path = scratch.path("gateway.toml");
+    std::fs::write(
+        &config_path,
+        test_config(
+            "",
+            &format!("[limits]\nmax_feedback_age_s = {TEST_MAX_FEEDBACK_AGE_S}"),
+        ),
+    )
+    .unwrap();
+    let limit = Duration::from_secs(120);
+    let run = |args: &[&str]| {
+        let ended = gateway(args, &scratch, limit);
+        ended.assert_exit(0, limit);
+        json_of(&ended.stdout)
+    };
+    let network = run(&[
+        "--config",
+        config_path.to_str().unwrap(),
+        "--arm",
+        arm_path.to_str().unwrap(),
+        "compare",
+        "--json",
+        "--quiet",
+    ]);
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../gateway/arms/planar2.toml");
+    let in_process = run(&[
+        "--arm",
+        shipped.to_str().unwrap(),
+        "compare",
+        "--json",
+        "--quiet",
+    ]);
+    drop(sim);
+    for ((name, none_net, obs_net), (_, none_sim, obs_sim)) in
+        joints(&network).into_iter().zip(joints(&in_process))
+    {
+        eprintln!(
+            "{name}: RMS velocity error none {none_net:.5} / {none_sim:.5} rad/s, observer {obs_net:.5} / {obs_sim:.5} rad/s (socketcand / in-process)"
+        );
+        for (what, net, sim) in [("none", none_net, none_sim), ("observer", obs_net, obs_sim)] {
+            assert!(
+                (net - sim).abs() <= 0.25 * sim,
+                "{name}, {what}: {net} rad/s over socketcand vs {sim} in-process"
+            );
+        }
+        assert!(
+            obs_net < 0.7 * none_net,
+            "{name}: the observer helps over the network too"
+        );
+    }
+}
