@@ -74,16 +74,32 @@ fn urdf_arm_under_gravity_tracks_better_with_the_observer() {
     assert_eq!(names, ["base_yaw", "shoulder", "elbow"]);
     for j in &report.joints {
         assert!(
-            j.improvement_pct > 20.0,
+            j.improvement_pct > 30.0,
             "{}: RMS velocity error {} → {} rad/s",
             j.name,
             j.rms_vel_none_rad_s,
             j.rms_vel_observer_rad_s
         );
     }
-    // The shoulder carries the forearm: coupling matters there.
-    let shoulder = &report.joints[1];
-    assert!(shoulder.per_joint.unwrap().rmse_nm > 1.15 * shoulder.coupled.unwrap().rmse_nm);
+    let rmse = |i: usize| {
+        let j = &report.joints[i];
+        (j.coupled.unwrap().rmse_nm, j.per_joint.unwrap().rmse_nm)
+    };
+    // The turret's inertia does not change with its own angle and its axis is square to the
+    // others': nothing couples into its momentum, and both observers agree.
+    let (coupled, per_joint) = rmse(0);
+    assert!(
+        (coupled - per_joint).abs() < 1e-3 * coupled,
+        "{coupled} vs {per_joint}"
+    );
+    // The shoulder carries the forearm, the elbow swings under the shoulder: coupling helps.
+    for i in [1, 2] {
+        let (coupled, per_joint) = rmse(i);
+        assert!(
+            per_joint > 1.01 * coupled,
+            "joint {i}: {coupled} vs {per_joint}"
+        );
+    }
 }
 
 #[test]
@@ -95,7 +111,62 @@ fn a_bus_that_cannot_carry_the_arm_is_refused_before_it_moves() {
     };
     let message = e.to_string();
     assert!(
-        message.contains("3 joints at 1000 Hz") && message.contains("at most 740 Hz"),
+        message.starts_with("sim: 3 joints at 1000 Hz") && message.contains("at most 740 Hz"),
         "{message}"
     );
+}
+
+#[test]
+fn a_reversed_drive_with_a_zero_offset_is_mounted_not_mistaken() {
+    // The elbow's drive turns the joint the other way and reads 0.3 rad short: the sim emulates
+    // that mounting, the gateway undoes it, and the arm tracks as with straight drives.
+    let dir = tempdir();
+    let shipped =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("arms/planar2.toml"))
+            .unwrap();
+    let mounted = dir.join("mounted.toml");
+    std::fs::write(
+        &mounted,
+        shipped.replace(
+            "name = \"elbow\"",
+            "name = \"elbow\"\ndirection = -1\nzero_offset_rad = 0.3",
+        ),
+    )
+    .unwrap();
+    let motion = ArmMotion {
+        duration_s: 3.0,
+        ..ArmMotion::default_for(2)
+    };
+    let straight = compare_arm(
+        &arm_bench("planar2.toml", 1000.0),
+        &motion,
+        100.0,
+        &mut |_, _| {},
+    )
+    .unwrap();
+    let mut bench = arm_bench("planar2.toml", 1000.0);
+    bench.config.set_arm_file(&mounted).unwrap();
+    let reversed = compare_arm(&bench, &motion, 100.0, &mut |_, _| {}).unwrap();
+    for (s, r) in straight.joints.iter().zip(&reversed.joints) {
+        for (a, b) in [
+            (s.rms_vel_none_rad_s, r.rms_vel_none_rad_s),
+            (s.rms_vel_observer_rad_s, r.rms_vel_observer_rad_s),
+        ] {
+            assert!(
+                (a - b).abs() < 0.05 * a,
+                "{}: {a} straight vs {b} mounted",
+                s.name
+            );
+        }
+    }
+    let bad = shipped.replace("name = \"elbow\"", "name = \"elbow\"\ndirection = 2");
+    std::fs::write(&mounted, bad).unwrap();
+    let err = bench.config.set_arm_file(&mounted).unwrap_err().to_string();
+    assert!(err.contains("direction 2: must be 1 or -1"), "{err}");
+}
+
+fn tempdir() -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("canjoint-arm-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
 }

@@ -82,6 +82,12 @@ pub struct JointSpec {
     pub current_limit_a: Option<f64>,
     /// Rotor inertia `N²·J_m`, link side, kg·m².
     pub rotor_inertia_kg_m2: f64,
+    /// `-1`: the drive is mounted the other way round (default 1).
+    #[serde(default)]
+    pub direction: Option<f64>,
+    /// The joint angle at the drive's zero, rad (default 0).
+    #[serde(default)]
+    pub zero_offset_rad: Option<f64>,
     /// The gateway's bounds (not read here).
     #[serde(default)]
     pub limits: Option<toml::Table>,
@@ -151,6 +157,8 @@ impl ArmFile {
                 kt_nm_per_a: j.kt_nm_per_a.unwrap_or(defaults.kt_nm_per_a),
                 efficiency: j.efficiency.unwrap_or(defaults.efficiency),
                 current_max_a: j.current_limit_a.unwrap_or(defaults.current_max_a),
+                direction: j.direction.unwrap_or(defaults.direction),
+                zero_offset_rad: j.zero_offset_rad.unwrap_or(defaults.zero_offset_rad),
                 ..defaults.clone()
             })
             .collect();

@@ -40,10 +40,10 @@ pub struct CompareArgs {
     /// Length of each arm run (`--arm`, `--model planar2`), s.
     #[arg(long, alias = "planar2-duration", default_value_t = 6.0)]
     pub arm_duration: f64,
-    /// The arm's sinusoid amplitudes, rad, one per joint [default: 0.3 each; planar2: 0.5,0.4].
+    /// The arm's sinusoid amplitudes, rad, one per joint [default: 0.2 each; planar2: 0.5,0.4].
     #[arg(long, value_delimiter = ',')]
     pub arm_amplitude: Vec<f64>,
-    /// The arm's sinusoid frequencies, Hz, one per joint [default: 0.3, 0.5, 0.7, …; planar2:
+    /// The arm's sinusoid frequencies, Hz, one per joint [default: 0.3, 0.4, 0.5, …; planar2:
     /// 0.5,0.8].
     #[arg(long, value_delimiter = ',')]
     pub arm_frequency: Vec<f64>,

@@ -17,6 +17,8 @@
 //! bus = "can1"                   # its bus, if not --bus's
 //! gear_ratio = 50                # and kt_nm_per_a, efficiency, current_limit_a: the drive
 //! rotor_inertia_kg_m2 = 0.25     # N²·J_m, link side
+//! direction = -1                 # the drive turns the joint the other way
+//! zero_offset_rad = -1.5708      # the joint angle at the drive's zero
 //! limits = { position_rad = [-1.6, 1.6] }   # else [limits]
 //! ```
 
@@ -28,7 +30,7 @@ use serde::{Deserialize, Serialize};
 
 use super::ConfigError;
 use crate::model::{ArmModel, ArmSource, Planar2, SingleJoint};
-use crate::server::Limits;
+use crate::server::{Limits, Mounting};
 use crate::session::DriveUnits;
 
 /// The arm.
@@ -62,6 +64,10 @@ fn down() -> [f64; 3] {
     [0.0, 0.0, -9.81]
 }
 
+fn forward() -> f64 {
+    1.0
+}
+
 /// One joint of the arm and its drive.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -87,9 +93,25 @@ pub struct ArmJoint {
     pub current_limit_a: Option<f64>,
     /// Reflected rotor inertia `N²·J_m`, link side, kg·m².
     pub rotor_inertia_kg_m2: f64,
+    /// `1`, or `-1` for a drive whose positive turns move the joint the other way.
+    #[serde(default = "forward")]
+    pub direction: f64,
+    /// The joint angle (the URDF's) when the drive reads zero, rad.
+    #[serde(default)]
+    pub zero_offset_rad: f64,
     /// The supervisor's bounds for this joint (default `[limits]`).
     #[serde(default)]
     pub limits: Option<Limits>,
+}
+
+impl ArmJoint {
+    /// How the drive sits on the joint.
+    pub fn mounting(&self) -> Mounting {
+        Mounting {
+            direction: self.direction,
+            zero_offset_rad: self.zero_offset_rad,
+        }
+    }
 }
 
 /// A file that holds an `[arm]` only (`--arm FILE`).
@@ -195,6 +217,9 @@ impl ArmSection {
                     "must be a number in (0, 1000] A",
                 ));
             }
+            j.mounting()
+                .validate()
+                .map_err(|e| invalid(format!("arm.joints[{i}]"), j.name.clone(), &e))?;
             if !(j.rotor_inertia_kg_m2.is_finite() && j.rotor_inertia_kg_m2 >= 0.0) {
                 return Err(invalid(
                     format!("arm.joints[{i}].rotor_inertia_kg_m2"),

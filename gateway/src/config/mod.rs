@@ -647,11 +647,10 @@ impl GatewayConfig {
     /// The joint server's configuration for `node_ids`, with the compensation and K_μ of
     /// `[control]` (observer compensation by default).
     pub fn server(&self, node_ids: &[u8], drive_closes_loop: bool) -> ServerConfig {
-        let arm_limits = |node_id: u8| {
+        let arm_joint = |node_id: u8| {
             self.arm
                 .as_ref()
                 .and_then(|arm| arm.joints.iter().find(|j| j.node == node_id))
-                .and_then(|j| j.limits)
         };
         let joint = |(node_id, model): (u8, SingleJoint)| JointConfig {
             node_id,
@@ -664,7 +663,12 @@ impl GatewayConfig {
             friction_model: self.friction_model,
             dual_encoder: self.control.dual_encoder,
             drive_closes_loop,
-            limits: arm_limits(node_id).unwrap_or(self.limits),
+            limits: arm_joint(node_id)
+                .and_then(|j| j.limits)
+                .unwrap_or(self.limits),
+            mounting: arm_joint(node_id)
+                .map(ArmJoint::mounting)
+                .unwrap_or_default(),
         };
         let models = self.joint_models(node_ids);
         ServerConfig {

@@ -48,11 +48,12 @@ pub struct ArmMotion {
 }
 
 impl ArmMotion {
-    /// The default for `n` joints: 0.3 rad each, at 0.3, 0.5, 0.7, … Hz (no two in step), 6 s.
+    /// The default for `n` joints: 0.2 rad each, at 0.3, 0.4, 0.5, … Hz (no two in step; peak
+    /// velocities 0.38–0.63 rad/s for three joints, the paper's low-velocity range), 6 s.
     pub fn default_for(n: usize) -> Self {
         ArmMotion {
-            amplitude_rad: vec![0.3; n],
-            frequency_hz: (0..n).map(|i| 0.3 + 0.2 * i as f64).collect(),
+            amplitude_rad: vec![0.2; n],
+            frequency_hz: (0..n).map(|i| 0.3 + 0.1 * i as f64).collect(),
             duration_s: 6.0,
         }
     }

@@ -340,6 +340,8 @@ impl Bench {
                     kt_nm_per_a: drive.units.kt_nm_per_a,
                     efficiency: drive.units.efficiency,
                     current_max_a: drive.current_limit_a,
+                    direction: j.direction,
+                    zero_offset_rad: j.zero_offset_rad,
                     ..ArmJointConfig::default()
                 };
                 (j.node, joint)

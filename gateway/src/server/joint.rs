@@ -59,6 +59,9 @@ pub struct JointConfig {
     pub drive_closes_loop: bool,
     /// The supervisor's bounds.
     pub limits: Limits,
+    /// How the drive sits on the joint (direction, zero offset).
+    #[serde(default)]
+    pub mounting: super::Mounting,
 }
 
 /// Why a joint cannot be built.

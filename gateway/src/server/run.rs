@@ -513,6 +513,7 @@ impl Loop {
         self.timing.frame_on_bus(frame.frame.dlc());
         for (j, session) in self.sessions.iter_mut().enumerate() {
             if let Some(fb) = session.on_frame(frame)? {
+                let fb = self.config.joints[j].mounting.joint_side(fb);
                 self.pacer.heard(j, fb.t_s);
                 if collect && self.pacer.usable(j, fb.t_s) {
                     self.pending[j] = Some(fb);
@@ -674,7 +675,8 @@ impl Loop {
             let fb_t_s = ready.input_t_s();
             let fb_rx_s = ready.input_rx_s();
             let out = self.joints[j].finish(ready, &terms[j])?;
-            let frame = self.sessions[j].command_frame(&out.command)?;
+            let command = self.config.joints[j].mounting.drive_side(&out.command);
+            let frame = self.sessions[j].command_frame(&command)?;
             self.send(j, &frame)?;
             self.states[j] = Some(out.state);
             samples[j] = Some(fb_t_s);

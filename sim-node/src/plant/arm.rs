@@ -12,8 +12,8 @@ use serde::{Deserialize, Serialize};
 
 use super::clock::SubStepClock;
 use super::config::{
-    ConfigError, FrictionConfig, IntegrationConfig, SensorsConfig, invalid, non_negative, positive,
-    validate_link_friction, validate_lugre, validate_sensors,
+    ConfigError, FrictionConfig, IntegrationConfig, SensorsConfig, finite, invalid, non_negative,
+    positive, validate_link_friction, validate_lugre, validate_sensors,
 };
 use super::drive::{CurrentLoop, Encoder, VelocityPll};
 use super::friction::{LinkFriction, LuGre};
@@ -50,6 +50,11 @@ pub struct ArmJointConfig {
     pub friction: FrictionConfig,
     /// The joint's motor encoder, velocity PLL and current noise.
     pub sensors: SensorsConfig,
+    /// How the drive sits on the joint: `1`, or `-1` when its positive turns move the joint
+    /// the other way. Default 1.
+    pub direction: f64,
+    /// The joint angle when the drive reads zero, rad. Default 0.
+    pub zero_offset_rad: f64,
 }
 
 impl Default for ArmJointConfig {
@@ -62,6 +67,8 @@ impl Default for ArmJointConfig {
             current_loop_tau_s: 2.0e-4,
             friction: FrictionConfig::default(),
             sensors: SensorsConfig::default(),
+            direction: 1.0,
+            zero_offset_rad: 0.0,
         }
     }
 }
@@ -84,6 +91,14 @@ impl ArmJointConfig {
         non_negative(&key("current_loop_tau_s"), self.current_loop_tau_s)?;
         validate_lugre(&key("friction.motor"), &self.friction.motor)?;
         validate_link_friction(&key("friction.link"), &self.friction.link)?;
+        if self.direction != 1.0 && self.direction != -1.0 {
+            return Err(invalid(
+                &key("direction"),
+                self.direction,
+                "must be 1 or -1",
+            ));
+        }
+        finite(&key("zero_offset_rad"), self.zero_offset_rad)?;
         validate_sensors(&key("sensors"), &self.sensors)
     }
 
@@ -216,6 +231,9 @@ impl ArmPlant {
             torque_per_amp_nm_per_a: j.torque_per_amp_nm_per_a(),
             current_max_a: j.current_max_a,
             encoder_bits: j.sensors.encoder_bits,
+            gear_ratio: j.gear_ratio,
+            direction: j.direction,
+            zero_offset_rad: j.zero_offset_rad,
         }
     }
 

@@ -20,6 +20,12 @@ pub struct DriveParams {
     pub current_max_a: f64,
     /// Encoder resolution, bits per motor turn.
     pub encoder_bits: u32,
+    /// Gear ratio `N`.
+    pub gear_ratio: f64,
+    /// `1`, or `-1` for a drive mounted the other way round on its joint.
+    pub direction: f64,
+    /// The joint angle at the drive's zero, rad.
+    pub zero_offset_rad: f64,
 }
 
 /// One drive's joint.
@@ -70,6 +76,9 @@ impl DrivenJoint {
                     torque_per_amp_nm_per_a: c.torque_per_amp_nm_per_a(),
                     current_max_a: c.motor.current_max_a,
                     encoder_bits: c.sensors.encoder_bits,
+                    gear_ratio: c.joint.gear_ratio,
+                    direction: 1.0,
+                    zero_offset_rad: 0.0,
                 }
             }
             DrivenJoint::Arm { params, .. } => *params,
@@ -84,15 +93,28 @@ impl DrivenJoint {
         }
     }
 
-    /// What the drive measures now.
+    /// What the drive measures now: in its own angles, which its mounting on the joint
+    /// relates to the joint's.
     pub fn sensors(&self) -> Sensors {
         match self {
             DrivenJoint::Single(p) => p.sensors(),
-            DrivenJoint::Arm { arm, joint, .. } => lock(arm).sensors(*joint),
+            DrivenJoint::Arm { arm, joint, params } => {
+                let s = lock(arm).sensors(*joint);
+                let (d, offset_rad) = (params.direction, params.zero_offset_rad);
+                Sensors {
+                    motor_pos_rad: d * (s.motor_pos_rad - params.gear_ratio * offset_rad),
+                    motor_vel_rad_s: d * s.motor_vel_rad_s,
+                    link_pos_rad: d * (s.link_pos_rad - offset_rad),
+                    link_vel_rad_s: d * s.link_vel_rad_s,
+                    iq_measured_a: d * s.iq_measured_a,
+                    iq_setpoint_a: d * s.iq_setpoint_a,
+                    ..s
+                }
+            }
         }
     }
 
-    /// Ground truth now.
+    /// Ground truth now, in the joint's angles.
     pub fn truth(&self) -> Truth {
         match self {
             DrivenJoint::Single(p) => p.truth(),
@@ -104,8 +126,8 @@ impl DrivenJoint {
     pub fn set_current_command_a(&mut self, current_a: f64) {
         match self {
             DrivenJoint::Single(p) => p.set_current_command_a(current_a),
-            DrivenJoint::Arm { arm, joint, .. } => {
-                lock(arm).set_current_command_a(*joint, current_a)
+            DrivenJoint::Arm { arm, joint, params } => {
+                lock(arm).set_current_command_a(*joint, params.direction * current_a)
             }
         }
     }
