@@ -99,12 +99,22 @@ pub struct ArmJoint {
     /// The joint angle (the URDF's) when the drive reads zero, rad.
     #[serde(default)]
     pub zero_offset_rad: f64,
-    /// The supervisor's bounds for this joint (default `[limits]`).
+    /// The supervisor's bounds for this joint: the keys given replace `[limits]`'s.
     #[serde(default)]
-    pub limits: Option<Limits>,
+    pub limits: Option<toml::Table>,
 }
 
 impl ArmJoint {
+    /// The joint's bounds: `base` (`[limits]`) with the keys this joint gives replaced.
+    pub fn limits(&self, base: &Limits) -> Result<Limits, String> {
+        let Some(own) = &self.limits else {
+            return Ok(*base);
+        };
+        let mut table = toml::Table::try_from(base).map_err(|e| e.to_string())?;
+        table.extend(own.clone());
+        table.try_into().map_err(|e: toml::de::Error| e.message().to_owned())
+    }
+
     /// How the drive sits on the joint.
     pub fn mounting(&self) -> Mounting {
         Mounting {
@@ -217,6 +227,9 @@ impl ArmSection {
                     "must be a number in (0, 1000] A",
                 ));
             }
+            j.limits(&Limits::default()).map_err(|e| {
+                invalid(format!("arm.joints[{i}].limits"), j.name.clone(), &e)
+            })?;
             j.mounting()
                 .validate()
                 .map_err(|e| invalid(format!("arm.joints[{i}]"), j.name.clone(), &e))?;

@@ -663,8 +663,9 @@ impl GatewayConfig {
             friction_model: self.friction_model,
             dual_encoder: self.control.dual_encoder,
             drive_closes_loop,
+            // Checked on load: a joint's own keys over `[limits]` always make bounds.
             limits: arm_joint(node_id)
-                .and_then(|j| j.limits)
+                .and_then(|j| j.limits(&self.limits).ok())
                 .unwrap_or(self.limits),
             mounting: arm_joint(node_id)
                 .map(ArmJoint::mounting)
