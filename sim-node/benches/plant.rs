@@ -47,5 +47,40 @@ fn planar_arm(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, single_joint, planar_arm);
+fn urdf_arm(c: &mut Criterion) {
+    use canjoint_dynamics::UrdfArm;
+    use canjoint_sim::plant::{ArmJointConfig, ArmPlant, IntegrationConfig};
+    let urdf = include_str!("../../gateway/arms/arm3.urdf");
+    let model = UrdfArm::from_urdf_str(
+        urdf,
+        &["base_yaw", "shoulder", "elbow"],
+        &[0.25; 3],
+        [0.0, 0.0, -9.81],
+    )
+    .expect("the example arm parses");
+    let mut plant = ArmPlant::new(
+        std::sync::Arc::new(model),
+        &[
+            ArmJointConfig::default(),
+            ArmJointConfig::default(),
+            ArmJointConfig::default(),
+        ],
+        &IntegrationConfig::default(),
+        1,
+    )
+    .expect("default joints are valid");
+    plant.set_state(&[0.0, -1.5, 0.0], &[0.0; 3]).unwrap();
+    for j in 0..3 {
+        plant.set_current_command_a(j, 1.0);
+    }
+    plant.step(0.5);
+    c.bench_function("arm3_urdf/period_1ms", |b| {
+        b.iter(|| {
+            plant.step(black_box(1e-3));
+            black_box(plant.truth(2))
+        })
+    });
+}
+
+criterion_group!(benches, single_joint, planar_arm, urdf_arm);
 criterion_main!(benches);

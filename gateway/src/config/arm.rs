@@ -112,7 +112,9 @@ impl ArmJoint {
         };
         let mut table = toml::Table::try_from(base).map_err(|e| e.to_string())?;
         table.extend(own.clone());
-        table.try_into().map_err(|e: toml::de::Error| e.message().to_owned())
+        table
+            .try_into()
+            .map_err(|e: toml::de::Error| e.message().to_owned())
     }
 
     /// How the drive sits on the joint.
@@ -227,9 +229,8 @@ impl ArmSection {
                     "must be a number in (0, 1000] A",
                 ));
             }
-            j.limits(&Limits::default()).map_err(|e| {
-                invalid(format!("arm.joints[{i}].limits"), j.name.clone(), &e)
-            })?;
+            j.limits(&Limits::default())
+                .map_err(|e| invalid(format!("arm.joints[{i}].limits"), j.name.clone(), &e))?;
             j.mounting()
                 .validate()
                 .map_err(|e| invalid(format!("arm.joints[{i}]"), j.name.clone(), &e))?;

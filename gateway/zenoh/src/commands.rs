@@ -114,6 +114,12 @@ impl Commands {
                 joint_name(f.node),
                 f.reason
             );
+            // Said before the stop is sent: a client that sees the joint hold and asks why
+            // must find the reason, whichever thread runs first.
+            lock(&self.shared).events.insert(
+                f.node,
+                format!("{}; falling back to the idle behaviour", f.reason),
+            );
             let reply = self.client.send(Command::Stop {
                 joint: Some(f.node),
             });
