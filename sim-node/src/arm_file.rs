@@ -46,6 +46,9 @@ pub struct ArmSpec {
     /// Where, in the last joint's link frame, m.
     #[serde(default)]
     pub payload_at_m: [f64; 3],
+    /// The drives' protocol (default `--protocol`).
+    #[serde(default)]
+    pub protocol: Option<String>,
     /// The pose the arm starts in, rad.
     #[serde(default)]
     pub sim_start_rad: Option<Vec<f64>>,
@@ -129,7 +132,8 @@ impl ArmFile {
     }
 
     /// The rig: the arm's plant (with `extra_payload_kg` more than the file says), and one bus
-    /// per channel with a drive speaking `protocol` per joint on it.
+    /// per channel with a drive per joint on it, speaking the arm's protocol (default
+    /// `protocol`).
     pub fn rig(
         &self,
         protocol: DriveProtocol,
@@ -176,6 +180,10 @@ impl ArmFile {
             .enumerate()
             .map(|(k, _)| VirtualBus::new(seed.wrapping_add(k as u64)))
             .collect();
+        let protocol = match &a.protocol {
+            Some(p) => p.parse().map_err(|e| format!("arm.protocol: {e}"))?,
+            None => protocol,
+        };
         for (joint, spec) in a.joints.iter().enumerate() {
             let k = channels
                 .iter()

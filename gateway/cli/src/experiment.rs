@@ -182,7 +182,7 @@ pub fn bench(cli: &Cli, args: &ExperimentArgs, candump_per_run: bool) -> anyhow:
     }
     Ok(Bench {
         bus: cli.bus.clone(),
-        protocol: cli.protocol,
+        protocol: arm_protocol(&config, cli),
         node_ids,
         config,
         #[cfg(feature = "sim")]
@@ -229,14 +229,26 @@ pub fn heading_tail(bench: &Bench, exp: &ExperimentArgs, k_mu_per_s: f64) -> Str
     )
 }
 
+/// `--protocol`, or the arm's `[arm] protocol`.
+fn arm_protocol(
+    config: &canjoint_gateway::config::GatewayConfig,
+    cli: &Cli,
+) -> canjoint_protocol::DriveProtocol {
+    config
+        .arm
+        .as_ref()
+        .map_or(cli.protocol, |arm| arm.protocol(cli.protocol))
+}
+
 /// A bench for the commands that run no experiment (`status`, `monitor`, `serve`): the
 /// global options only.
 pub fn plain_bench(cli: &Cli) -> anyhow::Result<Bench> {
+    let config = cli.config()?;
     Ok(Bench {
         bus: cli.bus.clone(),
-        protocol: cli.protocol,
+        protocol: arm_protocol(&config, cli),
         node_ids: cli.nodes()?,
-        config: cli.config()?,
+        config,
         #[cfg(feature = "sim")]
         sim: canjoint_gateway::experiment::SimOptions::default(),
         candump: None,

@@ -12,18 +12,19 @@ use canjoint_protocol::{DriveProtocol, Frame, TimedFrame};
 
 use super::{Bus, BusError, BusStats, ClockKind};
 
-/// One bus and the nodes on it.
+/// One bus and the drives on it.
 pub struct Member {
     /// The bus.
     pub bus: Box<dyn Bus>,
     /// The drives it carries.
     pub nodes: Vec<u8>,
+    /// The protocol they speak (which says whom a frame is addressed to).
+    pub protocol: DriveProtocol,
 }
 
 /// Several wall-clock buses behind one [`Bus`].
 pub struct MultiBus {
     members: Vec<Member>,
-    protocol: DriveProtocol,
     /// Added to member `k`'s times to make them the first member's.
     offset_s: Vec<f64>,
     /// The member read first next time (no bus starves the others).
@@ -31,9 +32,9 @@ pub struct MultiBus {
 }
 
 impl MultiBus {
-    /// The buses, each with its nodes; frames are routed by `protocol`'s addressing. Every
-    /// member must run on the wall clock and say which socket to wait on.
-    pub fn new(members: Vec<Member>, protocol: DriveProtocol) -> Result<Self, BusError> {
+    /// The buses, each with its drives and their protocol, whose addressing routes the frames.
+    /// Every member must run on the wall clock and say which socket to wait on.
+    pub fn new(members: Vec<Member>) -> Result<Self, BusError> {
         if members.is_empty() {
             return Err(BusError::Invalid("no bus to join".into()));
         }
@@ -63,7 +64,6 @@ impl MultiBus {
             .collect();
         Ok(MultiBus {
             members,
-            protocol,
             offset_s,
             next: 0,
         })
@@ -118,9 +118,13 @@ impl MultiBus {
 impl Bus for MultiBus {
     fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
         let member = self
-            .protocol
-            .addressee(frame)
-            .and_then(|node| self.member_of(node))
+            .members
+            .iter()
+            .position(|m| {
+                m.protocol
+                    .addressee(frame)
+                    .is_some_and(|n| m.nodes.contains(&n))
+            })
             .ok_or_else(|| {
                 BusError::Invalid(format!(
                     "{frame:?} is for no drive on {}: nothing to send it on",

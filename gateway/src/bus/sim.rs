@@ -89,10 +89,21 @@ impl SimSection {
 pub struct SimArm {
     /// The true rigid-body model (with the payload the plant carries).
     pub model: Arc<dyn ArmModel>,
-    /// Per joint, in the model's order: node id, drive and friction.
-    pub joints: Vec<(u8, ArmJointConfig)>,
+    /// Per joint, in the model's order.
+    pub joints: Vec<SimArmJoint>,
     /// Joint angles at the start, rad.
     pub start_rad: Vec<f64>,
+}
+
+/// One joint of a [`SimArm`]: its drive's node id and protocol, its drive and friction.
+#[derive(Debug, Clone)]
+pub struct SimArmJoint {
+    /// Node (motor) id.
+    pub node: u8,
+    /// The protocol its drive speaks.
+    pub protocol: DriveProtocol,
+    /// Gear, motor, friction, sensors, mounting.
+    pub drive: ArmJointConfig,
 }
 
 /// How far the simulation may run ahead of the wall clock at real-time pace before it
@@ -143,10 +154,9 @@ impl SimBus {
         Ok(Self::finish(bus, faults, pace, bitrate_bit_s))
     }
 
-    /// The virtual bus with an arm: one node speaking `protocol` per joint of `arm`.
+    /// The virtual bus with an arm: one node per joint of `arm`, speaking its protocol.
     pub fn with_arm(
         section: &SimSection,
-        protocol: DriveProtocol,
         arm: SimArm,
         faults: &[FaultSpec],
         pace: Pace,
@@ -154,7 +164,7 @@ impl SimBus {
     ) -> Result<(Self, SimProbe), BusError> {
         let invalid =
             |e: &dyn std::fmt::Display| BusError::Invalid(format!("embedded sim arm: {e}"));
-        let joints: Vec<_> = arm.joints.iter().map(|(_, j)| j.clone()).collect();
+        let joints: Vec<_> = arm.joints.iter().map(|j| j.drive.clone()).collect();
         let mut plant = ArmPlant::new(arm.model, &joints, &section.plant.integration, section.seed)
             .map_err(|e| invalid(&e))?;
         plant
@@ -163,15 +173,15 @@ impl SimBus {
         let plant = Arc::new(Mutex::new(plant));
         let mut bus = VirtualBus::new(section.seed);
         bus.add_arm(Arc::clone(&plant));
-        for (joint, (id, _)) in arm.joints.iter().enumerate() {
+        for (joint, j) in arm.joints.iter().enumerate() {
             bus.add_arm_node(
-                protocol,
-                *id,
+                j.protocol,
+                j.node,
                 Arc::clone(&plant),
                 joint,
                 section.node.clone(),
             )
-            .map_err(|e| BusError::Invalid(format!("embedded sim node {id}: {e}")))?;
+            .map_err(|e| BusError::Invalid(format!("embedded sim node {}: {e}", j.node)))?;
         }
         Ok(Self::finish(bus, faults, pace, bitrate_bit_s))
     }
@@ -243,7 +253,14 @@ impl Bus for SimBus {
             }
             let h_s = left_s.min(SUB_STEP_S);
             self.keep_pace(bus.now_s() + h_s);
+            let before_s = bus.now_s();
             bus.step(h_s);
+            if bus.now_s() <= before_s {
+                // A step too short for the bus to take (a rounding error above the threshold
+                // above): the deadline is as good as reached.
+                self.reached_s = self.reached_s.max(deadline_s);
+                return Ok(None);
+            }
         }
     }
 
@@ -279,6 +296,31 @@ impl Probe for SimProbe {
             friction_nm: Some(truth.tau_f_total_nm),
             vel_rad_s: Some(truth.qd_rad_s),
             link_encoder: Some((sensors.link_pos_rad, sensors.link_vel_rad_s)),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_deadline_a_rounding_error_away_is_reached_not_spun_on() {
+        let (mut bus, _probe) = SimBus::new(
+            &SimSection::default(),
+            DriveProtocol::default(),
+            &[0],
+            &[],
+            Pace::Fast,
+            1e6,
+        )
+        .unwrap();
+        while bus.recv_until(4.0).unwrap().is_some() {}
+        // Just over the bus's own threshold: at t ≈ 4 s the step it asks for rounds away.
+        for k in 1..200 {
+            let deadline_s = bus.now_s() + 1e-12 + f64::from(k) * 1e-16;
+            while bus.recv_until(deadline_s).unwrap().is_some() {}
+            assert!(bus.now_s() >= deadline_s);
         }
     }
 }

@@ -9,6 +9,7 @@
 //! gravity_m_s2 = [0, 0, -9.81]   # in the URDF's root frame
 //! payload_kg = 0.0               # what the model assumes the last link carries,
 //! payload_at_m = [0.27, 0, 0]    # and where, in that link's frame
+//! protocol = "mit"               # the drives' protocol, if not --protocol's
 //! sim_start_rad = [0, -1.57, 0]  # where the embedded simulator starts it
 //!
 //! [[arm.joints]]
@@ -25,6 +26,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use canjoint_protocol::DriveProtocol;
 use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
 
@@ -52,6 +54,11 @@ pub struct ArmSection {
     /// Where the payload sits, in the frame of the last joint's link, m.
     #[serde(default)]
     pub payload_at_m: [f64; 3],
+    /// The drives' protocol: `odrive` (fw 0.6), `odrive-v3` (fw 0.5) or `mit`; default
+    /// `--protocol`. One for the whole arm: a session tells its drive's frames from others
+    /// by the protocol's ids, which do not keep apart drives of different protocols.
+    #[serde(default)]
+    pub protocol: Option<String>,
     /// Where the embedded simulator starts the arm, rad per joint (default: all zero); a
     /// real arm is wherever it is.
     #[serde(default)]
@@ -79,6 +86,7 @@ pub struct ArmJoint {
     /// The bus the drive is on (`can1`, `socketcand://HOST:PORT/CHANNEL`); default `--bus`.
     #[serde(default)]
     pub bus: Option<String>,
+
     /// Gear ratio, motor turns per link turn (default `[drive]`'s).
     #[serde(default)]
     pub gear_ratio: Option<f64>,
@@ -169,6 +177,14 @@ impl ArmSection {
         buses
     }
 
+    /// The drives' protocol, `default` (`--protocol`) where the arm names none.
+    pub fn protocol(&self, default: DriveProtocol) -> DriveProtocol {
+        self.protocol
+            .as_ref()
+            .and_then(|p| p.parse().ok())
+            .unwrap_or(default)
+    }
+
     /// The node ids, in joint order.
     pub fn node_ids(&self) -> Vec<u8> {
         self.joints.iter().map(|j| j.node).collect()
@@ -197,6 +213,11 @@ impl ArmSection {
             value,
             reason: reason.to_owned(),
         };
+        if let Some(protocol) = &self.protocol {
+            protocol
+                .parse::<DriveProtocol>()
+                .map_err(|e| invalid("arm.protocol".into(), protocol.clone(), &e.to_string()))?;
+        }
         if self.joints.is_empty() {
             return Err(invalid(
                 "arm.joints".into(),

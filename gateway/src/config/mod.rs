@@ -491,6 +491,15 @@ impl GatewayConfig {
         })
     }
 
+    /// Node `node_id`'s protocol: its arm's (`[arm] protocol`) when it is an arm joint, else
+    /// `default` (`--protocol`).
+    pub fn protocol_of(&self, default: DriveProtocol, node_id: u8) -> DriveProtocol {
+        self.arm
+            .as_ref()
+            .filter(|arm| arm.joints.iter().any(|j| j.node == node_id))
+            .map_or(default, |arm| arm.protocol(default))
+    }
+
     /// Node `node_id`'s drive: `[drive]`, with what its `[[arm.joints]]` entry says instead.
     pub fn drive_of(&self, node_id: u8) -> DriveConfig {
         let mut drive = self.drive.clone();
@@ -528,6 +537,7 @@ impl GatewayConfig {
     /// Why the watchdog of node `node_id` will not be armed for a run, with how to arm it;
     /// `None` where it will be.
     pub fn watchdog_note(&self, protocol: DriveProtocol, node_id: u8) -> Option<String> {
+        let protocol = self.protocol_of(protocol, node_id);
         crate::session::watchdog_unavailable(protocol, node_id, self.drive.endpoints_file.is_some())
             .map(|w| w.to_string())
     }
@@ -558,8 +568,12 @@ impl GatewayConfig {
         };
         let gains = self.gains();
         let models = self.joint_models(node_ids);
-        let watchdog = match (&self.drive.endpoints_file, protocol) {
-            (Some(path), DriveProtocol::Odrive(Profile::Odrive)) => {
+        // fw 0.6 ODrives arm their watchdog over the endpoints of this file.
+        let uses_fw06 = node_ids
+            .iter()
+            .any(|&n| self.protocol_of(protocol, n) == DriveProtocol::Odrive(Profile::Odrive));
+        let watchdog = match (&self.drive.endpoints_file, uses_fw06) {
+            (Some(path), true) => {
                 let endpoints = Endpoints::load(path).map_err(|e| {
                     invalid(
                         "drive.endpoints_file",
@@ -584,7 +598,7 @@ impl GatewayConfig {
             .map(|(&node_id, model)| -> Result<Box<dyn DriveSession>, ConfigError> {
                 let inertia_kg_m2 = model.total_inertia_kg_m2();
                 let drive = self.drive_of(node_id);
-                match protocol {
+                match self.protocol_of(protocol, node_id) {
                     DriveProtocol::Odrive(profile) => {
                         let feedback = match (self.drive.poll_feedback, bus.carries_remote_frames(), profile) {
                             (false, _, _) => FeedbackMode::Cyclic,
@@ -612,7 +626,7 @@ impl GatewayConfig {
                                 inertia_kg_m2,
                                 bandwidth_hz: self.control.bandwidth_hz,
                             }),
-                            watchdog,
+                            watchdog: watchdog.filter(|_| profile == Profile::Odrive),
                             pair_window_s: PAIR_WINDOW_PERIODS / self.control.rate_hz,
                         };
                         Ok(Box::new(OdriveSession::new(config).map_err(|e| {

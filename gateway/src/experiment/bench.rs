@@ -261,10 +261,11 @@ impl Bench {
                         Ok(bus::Member {
                             bus: bus::open_wall_clock(spec, &self.interrupt)?,
                             nodes: nodes.clone(),
+                            protocol: self.config.protocol_of(self.protocol, nodes[0]),
                         })
                     })
                     .collect::<Result<Vec<_>, BusError>>()?;
-                Ok((Box::new(bus::MultiBus::new(members, self.protocol)?), None))
+                Ok((Box::new(bus::MultiBus::new(members)?), None))
             }
         }
     }
@@ -306,7 +307,6 @@ impl Bench {
             )?,
             Some(arm) => SimBus::with_arm(
                 &section,
-                self.protocol,
                 self.sim_arm(arm, payload_kg.or(self.sim.payload_kg))?,
                 &self.sim.faults,
                 pace,
@@ -344,7 +344,11 @@ impl Bench {
                     zero_offset_rad: j.zero_offset_rad,
                     ..ArmJointConfig::default()
                 };
-                (j.node, joint)
+                crate::bus::sim::SimArmJoint {
+                    node: j.node,
+                    protocol: arm.protocol(self.protocol),
+                    drive: joint,
+                }
             })
             .collect();
         Ok(crate::bus::sim::SimArm {
