@@ -11,7 +11,9 @@
 //!   the cycle that receives it (N = 1), and the IDLE request follows within
 //!   [`REACTION_WALL_S`] of its receive time (≈ 50 µs on an idle machine).
 //! - silent node: the stop follows the last feedback after the silence limit,
-//!   `TEST_MAX_MISSED_CYCLES` cycles (N = 250, 250 ms), and within [`REACTION_WALL_S`] more.
+//!   `TEST_MAX_MISSED_CYCLES` cycles (N = 250, 250 ms), and within [`REACTION_WALL_S`] more
+//!   (measured from the frame's arrival in the record, which can be up to [`DELIVERY_S`] after
+//!   the bus stamp the gateway counts from).
 //! - Ctrl-C: exit 130 within [`STOP_WITHIN`] of SIGINT, with zero torque and IDLE logged.
 //!
 //! [`REACTION_WALL_S`] is wide because a loaded 2-core machine delays a thread's wake-up by
@@ -269,11 +271,16 @@ pub fn node_falls_silent(transport: &Transport) {
     eprintln!(
         "silent node over {transport:?}: zero torque {silence_s:.6} s after the last feedback"
     );
+    // The record has the last feedback at its arrival; the gateway counts the silence from
+    // the frame's own bus stamp, up to a delivery latency earlier (37 µs seen beside the hogs).
     assert!(
-        (limit_s..limit_s + REACTION_WALL_S).contains(&silence_s),
+        (limit_s - DELIVERY_S..limit_s + REACTION_WALL_S).contains(&silence_s),
         "zero torque {silence_s} s after the last feedback (silence limit {limit_s} s)"
     );
 }
+
+/// How much earlier than its arrival a frame can carry its bus stamp, s.
+const DELIVERY_S: f64 = 0.001;
 
 /// SIGINT (Ctrl-C) to the gateway mid-run.
 pub fn interrupted(transport: &Transport) {
