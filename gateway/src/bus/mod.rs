@@ -5,17 +5,19 @@
 //! (`sim`, feature `sim`) that clock is virtual and waiting advances the plant, so experiments
 //! are fast and deterministic; on SocketCAN and socketcand it is the monotonic wall clock.
 //!
-//! The wall-clock transports do their I/O on the caller's thread (the control thread): it
+//! A wall-clock transport does its I/O on the caller's thread (the control thread): it
 //! sleeps in `ppoll` on the socket until a frame arrives or the deadline passes, reads, and
 //! writes its command on the same thread. One wake-up per cycle, no hand-over between
 //! threads: under load every hand-over is a scheduling delay of its own. Several buses
-//! ([`MultiBus`], an arm on `can0` and `can1`) keep that: one `ppoll` waits on all their
-//! sockets.
+//! ([`MultiBus`], an arm on `can0` and `can1`) get one I/O thread each, so that one bus's
+//! stall (a full transmit queue, a slow server) delays no other bus; the control thread
+//! waits on the one channel they all report to.
 //!
 //! What only a simulator knows (its plant's true friction, a link-side encoder) is not part
 //! of this trait; it reaches the experiments through [`crate::probe::Probe`].
 
 mod clock;
+mod io_thread;
 mod multi;
 
 #[cfg(feature = "sim")]
@@ -170,6 +172,12 @@ pub trait Bus: Send {
         None
     }
 
+    /// Gives the bus's own I/O threads, if it has any, SCHED_FIFO at `priority` (the control
+    /// thread's, once it runs real-time).
+    fn make_io_realtime(&self, _priority: i32) -> std::io::Result<()> {
+        Ok(())
+    }
+
     /// The name of the bus that carries node `node_id` (one bus: this one).
     fn bus_of(&self, _node_id: u8) -> String {
         self.describe()
@@ -213,6 +221,9 @@ impl<B: Bus + ?Sized> Bus for Box<B> {
     }
     fn bus_of(&self, node_id: u8) -> String {
         (**self).bus_of(node_id)
+    }
+    fn make_io_realtime(&self, priority: i32) -> std::io::Result<()> {
+        (**self).make_io_realtime(priority)
     }
     fn close(&mut self, timeout_s: f64) -> Result<(), BusError> {
         (**self).close(timeout_s)

@@ -1,15 +1,16 @@
 //! Several buses as one (an arm whose joints sit on `can0` and `can1`, or on two socketcand
-//! channels): each frame the host sends goes to the bus of the drive it is addressed to, and
-//! the loop's wait covers every bus at once — one `ppoll` over all their sockets, on the loop's
-//! own thread, so a frame is still read by the thread that acts on it and a command reaches
-//! its socket without a hop through another thread. Times are the first bus's: the others'
-//! are shifted by the difference of their clocks' epochs.
+//! channels), each with an I/O thread of its own ([`super::io_thread`]): each frame the host
+//! sends goes to the thread of the bus of the drive it is addressed to, and every frame read
+//! on any bus reaches the control loop through one channel, in the joined clock's time. The
+//! joined clock is the first bus's; the others' times are shifted by the difference of their
+//! clocks, measured when the buses are joined.
 
-use std::os::fd::{AsRawFd, BorrowedFd};
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError, TryRecvError};
 use std::time::{Duration, Instant};
 
 use canjoint_protocol::{DriveProtocol, Frame, TimedFrame};
 
+use super::io_thread::{CLOSE_MARGIN, Event, IoThread};
 use super::{Bus, BusError, BusStats, ClockKind};
 
 /// One bus and the drives on it.
@@ -22,13 +23,21 @@ pub struct Member {
     pub protocol: DriveProtocol,
 }
 
+/// A member's routing, kept on the control thread.
+struct Route {
+    nodes: Vec<u8>,
+    protocol: DriveProtocol,
+    io: IoThread,
+}
+
 /// Several wall-clock buses behind one [`Bus`].
 pub struct MultiBus {
-    members: Vec<Member>,
-    /// Added to member `k`'s times to make them the first member's.
-    offset_s: Vec<f64>,
-    /// The member read first next time (no bus starves the others).
-    next: usize,
+    routes: Vec<Route>,
+    events: Receiver<Event>,
+    /// Bus time 0 of the joined clock.
+    epoch: Instant,
+    unix_epoch_s: f64,
+    remote_frames: bool,
 }
 
 impl MultiBus {
@@ -57,73 +66,51 @@ impl MultiBus {
                 }
             }
         }
-        let epoch0_s = members[0].bus.unix_epoch_s();
-        let offset_s = members
-            .iter()
-            .map(|m| m.bus.unix_epoch_s() - epoch0_s)
-            .collect();
+        let epoch = Instant::now() - Duration::from_secs_f64(members[0].bus.now_s());
+        let unix_epoch_s = members[0].bus.unix_epoch_s();
+        let remote_frames = members.iter().all(|m| m.bus.carries_remote_frames());
+        let (events_tx, events) = mpsc::channel();
+        let routes = members
+            .into_iter()
+            .map(|m| {
+                let offset_s = epoch.elapsed().as_secs_f64() - m.bus.now_s();
+                Ok(Route {
+                    io: IoThread::spawn(m.bus, offset_s, events_tx.clone())?,
+                    nodes: m.nodes,
+                    protocol: m.protocol,
+                })
+            })
+            .collect::<Result<Vec<_>, BusError>>()?;
         Ok(MultiBus {
-            members,
-            offset_s,
-            next: 0,
+            routes,
+            events,
+            epoch,
+            unix_epoch_s,
+            remote_frames,
         })
     }
 
-    fn member_of(&self, node_id: u8) -> Option<usize> {
-        self.members.iter().position(|m| m.nodes.contains(&node_id))
+    fn route_of(&self, node_id: u8) -> Option<&Route> {
+        self.routes.iter().find(|r| r.nodes.contains(&node_id))
     }
 
-    /// Sleeps until one member's socket is readable or `deadline` passes.
-    fn wait(&self, deadline: Instant) -> Result<(), BusError> {
-        let mut fds: Vec<libc::pollfd> = self
-            .members
-            .iter()
-            .filter_map(|m| m.bus.wait_fd())
-            .map(|fd: BorrowedFd<'_>| libc::pollfd {
-                fd: fd.as_raw_fd(),
-                events: libc::POLLIN,
-                revents: 0,
-            })
-            .collect();
-        loop {
-            let left = deadline.saturating_duration_since(Instant::now());
-            let timeout = libc::timespec {
-                tv_sec: libc::time_t::try_from(left.as_secs()).unwrap_or(libc::time_t::MAX),
-                tv_nsec: libc::c_long::from(left.subsec_nanos()),
-            };
-            // SAFETY: `fds` holds valid pollfds that outlive the call, with a valid timespec
-            // and no signal mask.
-            let rc = unsafe {
-                libc::ppoll(
-                    fds.as_mut_ptr(),
-                    fds.len() as libc::nfds_t,
-                    &timeout,
-                    std::ptr::null(),
-                )
-            };
-            if rc >= 0 {
-                return Ok(());
-            }
-            let error = std::io::Error::last_os_error();
-            if error.kind() != std::io::ErrorKind::Interrupted {
-                return Err(BusError::Io {
-                    bus: self.describe(),
-                    error,
-                });
-            }
+    fn all_closed(&self) -> BusError {
+        BusError::Closed {
+            bus: self.describe(),
+            reason: "every bus's I/O thread has ended".into(),
         }
     }
 }
 
 impl Bus for MultiBus {
     fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
-        let member = self
-            .members
+        let route = self
+            .routes
             .iter()
-            .position(|m| {
-                m.protocol
+            .find(|r| {
+                r.protocol
                     .addressee(frame)
-                    .is_some_and(|n| m.nodes.contains(&n))
+                    .is_some_and(|n| r.nodes.contains(&n))
             })
             .ok_or_else(|| {
                 BusError::Invalid(format!(
@@ -131,32 +118,29 @@ impl Bus for MultiBus {
                     self.describe()
                 ))
             })?;
-        self.members[member].bus.send(frame)
+        route.io.send(frame)
     }
 
     fn recv_until(&mut self, deadline_s: f64) -> Result<Option<TimedFrame>, BusError> {
-        let n = self.members.len();
-        loop {
-            for i in 0..n {
-                let k = (self.next + i) % n;
-                let now_k_s = self.members[k].bus.now_s();
-                if let Some(mut timed) = self.members[k].bus.recv_until(now_k_s)? {
-                    self.next = (k + 1) % n;
-                    timed.t_s += self.offset_s[k];
-                    timed.rx_s += self.offset_s[k];
-                    return Ok(Some(timed));
-                }
+        let left_s = deadline_s - self.now_s();
+        let event = if left_s > 0.0 {
+            match self.events.recv_timeout(Duration::from_secs_f64(left_s)) {
+                Ok(event) => event,
+                Err(RecvTimeoutError::Timeout) => return Ok(None),
+                Err(RecvTimeoutError::Disconnected) => return Err(self.all_closed()),
             }
-            let left_s = deadline_s - self.now_s();
-            if left_s <= 0.0 {
-                return Ok(None);
+        } else {
+            match self.events.try_recv() {
+                Ok(event) => event,
+                Err(TryRecvError::Empty) => return Ok(None),
+                Err(TryRecvError::Disconnected) => return Err(self.all_closed()),
             }
-            self.wait(Instant::now() + Duration::from_secs_f64(left_s))?;
-        }
+        };
+        event.map(Some)
     }
 
     fn now_s(&self) -> f64 {
-        self.members[0].bus.now_s()
+        self.epoch.elapsed().as_secs_f64()
     }
 
     fn clock(&self) -> ClockKind {
@@ -164,32 +148,52 @@ impl Bus for MultiBus {
     }
 
     fn unix_epoch_s(&self) -> f64 {
-        self.members[0].bus.unix_epoch_s()
+        self.unix_epoch_s
     }
 
     fn carries_remote_frames(&self) -> bool {
-        self.members.iter().all(|m| m.bus.carries_remote_frames())
+        self.remote_frames
     }
 
     fn describe(&self) -> String {
-        self.members
+        self.routes
             .iter()
-            .map(|m| m.bus.describe())
+            .map(|r| r.io.name())
             .collect::<Vec<_>>()
             .join(" + ")
     }
 
     fn stats(&self) -> BusStats {
-        self.members
+        self.routes
             .iter()
-            .map(|m| m.bus.stats())
+            .map(|r| r.io.stats())
             .fold(BusStats::default(), |a, b| a.sum(&b))
     }
 
+    /// Closes every bus at once, each on its own thread.
     fn close(&mut self, timeout_s: f64) -> Result<(), BusError> {
+        let pending: Vec<_> = self
+            .routes
+            .iter()
+            .map(|r| (r.io.name().to_owned(), r.io.start_close(timeout_s)))
+            .collect();
+        let deadline = Instant::now() + Duration::from_secs_f64(timeout_s.max(0.0)) + CLOSE_MARGIN;
         let mut first_error = None;
-        for m in &mut self.members {
-            if let Err(e) = m.bus.close(timeout_s) {
+        for (bus, result) in pending {
+            let left = deadline.saturating_duration_since(Instant::now());
+            let outcome = match result.recv_timeout(left) {
+                Ok(outcome) => outcome,
+                Err(RecvTimeoutError::Timeout) => Err(BusError::Timeout {
+                    bus,
+                    what: "closing".into(),
+                    limit_s: timeout_s,
+                }),
+                Err(RecvTimeoutError::Disconnected) => Err(BusError::Closed {
+                    bus,
+                    reason: "its I/O thread ended before closing it".into(),
+                }),
+            };
+            if let Err(e) = outcome {
                 first_error.get_or_insert(e);
             }
         }
@@ -197,7 +201,13 @@ impl Bus for MultiBus {
     }
 
     fn bus_of(&self, node_id: u8) -> String {
-        self.member_of(node_id)
-            .map_or_else(|| self.describe(), |k| self.members[k].bus.describe())
+        self.route_of(node_id)
+            .map_or_else(|| self.describe(), |r| r.io.name().to_owned())
+    }
+
+    fn make_io_realtime(&self, priority: i32) -> std::io::Result<()> {
+        self.routes
+            .iter()
+            .try_for_each(|r| r.io.make_realtime(priority))
     }
 }

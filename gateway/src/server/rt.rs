@@ -58,11 +58,19 @@ pub enum RtError {
 
 /// Sets up the calling (control) thread as `mode` asks; returns whether it runs real-time.
 /// A loop on a virtual clock never needs it.
-pub(crate) fn setup(mode: Realtime, clock: crate::bus::ClockKind) -> Result<bool, RtError> {
-    if clock == crate::bus::ClockKind::Virtual || mode == Realtime::Off {
+/// The bus's own I/O threads, if it has any, get the same priority.
+pub(crate) fn setup(mode: Realtime, bus: &dyn crate::bus::Bus) -> Result<bool, RtError> {
+    if bus.clock() == crate::bus::ClockKind::Virtual || mode == Realtime::Off {
         return Ok(false);
     }
-    match (mode, make_current_thread_realtime(PRIORITY)) {
+    let realtime = make_current_thread_realtime(PRIORITY).and_then(|()| {
+        bus.make_io_realtime(PRIORITY)
+            .map_err(|source| RtError::Scheduler {
+                priority: PRIORITY,
+                source,
+            })
+    });
+    match (mode, realtime) {
         (_, Ok(())) => Ok(true),
         (Realtime::Auto, Err(e)) => {
             tracing::warn!(

@@ -211,7 +211,7 @@ impl Loop {
     /// The thread's body: the server's whole life, always ending in the safe stop.
     pub(crate) fn run(mut self, requests: Receiver<Request>, realtime: Realtime) -> Outcome {
         set_fine_timer_slack();
-        let life = match rt::setup(realtime, self.bus.clock()) {
+        let life = match rt::setup(realtime, self.bus.as_ref()) {
             Err(e) => Err(Fault::Control {
                 reason: e.to_string(),
             }),
