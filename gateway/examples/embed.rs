@@ -73,7 +73,7 @@ fn run() -> Result<(), AnyError> {
     let nodes = [NODE_ID];
 
     let (bus, probe) = open_bus(&spec, &config, &interrupt)?;
-    if spec != BusSpec::Sim {
+    if !spec.is_sim() {
         if let Some(note) = config.watchdog_note(PROTOCOL, NODE_ID) {
             eprintln!("embed: {note}");
         }
@@ -99,9 +99,10 @@ fn open_bus(
     config: &GatewayConfig,
     interrupt: &Interrupt,
 ) -> Result<BusAndProbe, AnyError> {
-    match spec {
-        BusSpec::Sim => open_sim(config),
-        _ => Ok((bus::open_wall_clock(spec, interrupt)?, None)),
+    if spec.is_sim() {
+        open_sim(config)
+    } else {
+        Ok((bus::open_wall_clock(spec, interrupt)?, None))
     }
 }
 

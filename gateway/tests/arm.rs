@@ -165,6 +165,111 @@ fn a_reversed_drive_with_a_zero_offset_is_mounted_not_mistaken() {
     assert!(err.contains("direction 2: must be 1 or -1"), "{err}");
 }
 
+/// A shipped arm file with `edits` (text replacements) applied, as a bench at `rate_hz`.
+fn edited_arm_bench(file: &str, edits: &[(&str, &str)], rate_hz: f64) -> Bench {
+    let arms = Path::new(env!("CARGO_MANIFEST_DIR")).join("arms");
+    let mut text = std::fs::read_to_string(arms.join(file)).unwrap();
+    // The copy lives elsewhere: its URDF is the shipped one.
+    text = text.replace(
+        "urdf = \"arm3.urdf\"",
+        &format!("urdf = \"{}\"", arms.join("arm3.urdf").display()),
+    );
+    for (from, to) in edits {
+        text = text.replace(from, to);
+    }
+    let path = tempdir().join(format!("edited-{}-{file}", text.len()));
+    std::fs::write(&path, text).unwrap();
+    let mut bench = arm_bench(file, rate_hz);
+    bench.config.set_arm_file(&path).unwrap();
+    bench
+}
+
+#[test]
+fn an_arm_on_three_simulated_buses_runs_at_the_rate_one_bus_refuses() {
+    // The same 1 kHz that one bus cannot carry for three ODrive axes (the test above) fits a
+    // bus per joint; the embedded sim moves one arm under all three.
+    let bench = edited_arm_bench(
+        "arm3.toml",
+        &[
+            (
+                "name = \"base_yaw\"",
+                "name = \"base_yaw\"\nbus = \"sim/can0\"",
+            ),
+            (
+                "name = \"shoulder\"",
+                "name = \"shoulder\"\nbus = \"sim/can1\"",
+            ),
+            ("name = \"elbow\"", "name = \"elbow\"\nbus = \"sim/can2\""),
+        ],
+        1000.0,
+    );
+    assert_eq!(bench.bus_names(), "sim/can0 + sim/can1 + sim/can2");
+    let report = compare_arm(&bench, &ArmMotion::default_for(3), 100.0, &mut |_, _| {}).unwrap();
+    for j in &report.joints {
+        assert!(
+            j.improvement_pct > 30.0,
+            "{}: RMS velocity error {} → {} rad/s",
+            j.name,
+            j.rms_vel_none_rad_s,
+            j.rms_vel_observer_rad_s
+        );
+    }
+}
+
+#[test]
+fn an_odrive_and_a_mit_motor_on_two_buses_make_one_coupled_arm() {
+    // Different protocols on different buses: a MIT motor's replies and an ODrive's frames
+    // can share CAN ids, and each session hears its own bus only.
+    let bus_and = |joint: &str, bus: &str, more: &str| {
+        (
+            format!("name = \"{joint}\""),
+            format!("name = \"{joint}\"\nbus = \"{bus}\"{more}"),
+        )
+    };
+    let (shoulder, elbow) = (
+        bus_and("shoulder", "sim/can0", ""),
+        bus_and("elbow", "sim/can1", "\nprotocol = \"mit\""),
+    );
+    let edits = [
+        (shoulder.0.as_str(), shoulder.1.as_str()),
+        (elbow.0.as_str(), elbow.1.as_str()),
+    ];
+    let bench = edited_arm_bench("planar2.toml", &edits, 1000.0);
+    assert_eq!(
+        bench.drive_layout().unwrap(),
+        "sim/can0 (odrive, nodes [1]) + sim/can1 (mit, nodes [2])"
+    );
+    let motion = ArmMotion {
+        duration_s: 4.0,
+        ..ArmMotion::default_for(2)
+    };
+    let report = compare_arm(&bench, &motion, 100.0, &mut |_, _| {}).unwrap();
+    for j in &report.joints {
+        assert!(
+            j.improvement_pct > 25.0,
+            "{}: RMS velocity error {} → {} rad/s",
+            j.name,
+            j.rms_vel_none_rad_s,
+            j.rms_vel_observer_rad_s
+        );
+    }
+
+    // Both on one bus, the two protocols are refused before anything moves.
+    let mixed = edited_arm_bench(
+        "planar2.toml",
+        &[("name = \"elbow\"", "name = \"elbow\"\nprotocol = \"mit\"")],
+        1000.0,
+    );
+    let err = compare_arm(&mixed, &motion, 100.0, &mut |_, _| {})
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("nodes 1 (odrive) and 2 (mit) are both on sim")
+            && err.contains("must speak one protocol"),
+        "{err}"
+    );
+}
+
 fn tempdir() -> std::path::PathBuf {
     let dir = std::env::temp_dir().join(format!("canjoint-arm-test-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();

@@ -17,6 +17,7 @@ fn odrive_session(profile: Profile) -> OdriveSession {
     OdriveSession::new(OdriveSessionConfig {
         profile,
         node_id: NODE,
+        bus: 0,
         units: DriveUnits::default(),
         current_limit_a: 20.0,
         vel_limit_rad_s: 10.0,
@@ -234,6 +235,7 @@ fn a_command_to_our_drive_from_someone_else_is_a_second_master() {
 fn mit_session() -> MitSession {
     MitSession::new(MitSessionConfig {
         motor_id: NODE,
+        bus: 0,
         ranges: MitRanges::preset("ak80-6-v2").unwrap(),
         position_gains: (0.0, 0.0),
         zero_on_start: false,
@@ -276,6 +278,35 @@ fn mit_stop_is_a_zero_command_then_exit_confirmed_by_its_reply() {
     assert!(!s.stop_confirmed(), "a reply to the zero command only");
     s.on_frame(&at(1.002, mit_reply(0.0, 0))).unwrap();
     assert!(s.stop_confirmed());
+}
+
+#[test]
+fn a_session_hears_its_own_bus_only() {
+    // An ODrive on bus 0 and a MIT motor on bus 1 of one server: the MIT motor's reply with
+    // an error code, and even the ODrive's own heartbeat, are not the other bus's session's.
+    let mut mit = mit_session();
+    let cmd = mit
+        .command_frame(&DriveCommand::Torque { torque_nm: 1.0 })
+        .unwrap();
+    mit.sent(&cmd, 0.1);
+    let on_bus = |bus: u8, frame: Frame| TimedFrame {
+        bus,
+        ..TimedFrame::received(0.101, frame)
+    };
+    let reply = mit_reply(0.0, 2);
+    assert!(!mit.accepts(&on_bus(1, reply)));
+    assert_eq!(mit.on_frame(&on_bus(1, reply)).unwrap(), None);
+    assert!(mit.accepts(&on_bus(0, reply)));
+    assert!(
+        mit.on_frame(&on_bus(0, reply)).is_err(),
+        "its own bus: a drive error"
+    );
+
+    let mut odrive = odrive_session(Profile::Odrive);
+    let beat = heartbeat(Profile::Odrive, AxisState::ClosedLoopControl, 0x40);
+    assert!(!odrive.accepts(&on_bus(1, beat)));
+    assert_eq!(odrive.on_frame(&on_bus(1, beat)).unwrap(), None);
+    assert!(odrive.accepts(&on_bus(0, beat)));
 }
 
 #[test]

@@ -155,16 +155,20 @@ pub struct TimedFrame {
     pub t_s: f64,
     /// When this process received it.
     pub rx_s: f64,
+    /// Which of the receiver's buses it came on (0 where there is one bus): two buses may
+    /// carry drives whose frames look alike.
+    pub bus: u8,
     /// The frame.
     pub frame: Frame,
 }
 
 impl TimedFrame {
-    /// A frame whose bus time is its receive time.
+    /// A frame on bus 0 whose bus time is its receive time.
     pub fn received(t_s: f64, frame: Frame) -> Self {
         TimedFrame {
             t_s,
             rx_s: t_s,
+            bus: 0,
             frame,
         }
     }

@@ -71,6 +71,9 @@ pub struct JointSpec {
     /// Its bus; the channel is its last part.
     #[serde(default)]
     pub bus: Option<String>,
+    /// Its drive's protocol, if not the arm's.
+    #[serde(default)]
+    pub protocol: Option<String>,
     /// Gear ratio (default 50).
     #[serde(default)]
     pub gear_ratio: Option<f64>,
@@ -132,8 +135,8 @@ impl ArmFile {
     }
 
     /// The rig: the arm's plant (with `extra_payload_kg` more than the file says), and one bus
-    /// per channel with a drive per joint on it, speaking the arm's protocol (default
-    /// `protocol`).
+    /// per channel with a drive per joint on it, speaking its joint's protocol, else the
+    /// arm's, else `protocol`.
     pub fn rig(
         &self,
         protocol: DriveProtocol,
@@ -180,8 +183,11 @@ impl ArmFile {
             .enumerate()
             .map(|(k, _)| VirtualBus::new(seed.wrapping_add(k as u64)))
             .collect();
-        let protocol = match &a.protocol {
-            Some(p) => p.parse().map_err(|e| format!("arm.protocol: {e}"))?,
+        let parse = |key: String, p: &str| -> Result<DriveProtocol, String> {
+            p.parse().map_err(|e| format!("{key}: {e}"))
+        };
+        let arm_protocol = match &a.protocol {
+            Some(p) => parse("arm.protocol".into(), p)?,
             None => protocol,
         };
         for (joint, spec) in a.joints.iter().enumerate() {
@@ -189,6 +195,10 @@ impl ArmFile {
                 .iter()
                 .position(|c| c == spec.channel())
                 .expect("every joint's channel is listed");
+            let protocol = match &spec.protocol {
+                Some(p) => parse(format!("arm.joints[{joint}].protocol"), p)?,
+                None => arm_protocol,
+            };
             buses[k]
                 .add_arm_node(protocol, spec.node, Arc::clone(&plant), joint, node.clone())
                 .map_err(|e| format!("arm joint `{}` (node {}): {e}", spec.name, spec.node))?;

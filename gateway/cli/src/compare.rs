@@ -181,12 +181,7 @@ fn arm(bench: &Bench, args: &CompareArgs) -> anyhow::Result<()> {
             json!({ "command": "compare", "model": "arm", "parameters": parameters_json(bench, &args.exp), "result": report })
         );
     } else {
-        println!(
-            "arm on {} ({}, nodes {:?})",
-            bench.bus_names(),
-            bench.protocol,
-            bench.node_ids
-        );
+        println!("arm on {}", bench.drive_layout()?);
         print!("{}", report.to_text());
     }
     Ok(())

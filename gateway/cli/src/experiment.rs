@@ -141,7 +141,7 @@ pub fn check_experiment_duration(value: f64) -> anyhow::Result<()> {
 /// The bench of the global options and the experiment options, every override checked.
 pub fn bench(cli: &Cli, args: &ExperimentArgs, candump_per_run: bool) -> anyhow::Result<Bench> {
     let mut config = cli.config()?;
-    let is_sim = cli.bus == canjoint_gateway::bus::BusSpec::Sim;
+    let is_sim = cli.bus.is_sim();
     if let Some(payload_kg) = args.payload {
         if !is_sim {
             bail!(

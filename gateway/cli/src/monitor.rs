@@ -9,7 +9,6 @@ use std::io::Write;
 use std::sync::mpsc::{self, TrySendError};
 
 use anyhow::bail;
-use canjoint_gateway::bus::BusSpec;
 use canjoint_protocol::DriveProtocol;
 use canjoint_protocol::candump::frame_text;
 use clap::Args;
@@ -45,7 +44,7 @@ pub fn run(cli: &Cli, args: &MonitorArgs) -> anyhow::Result<()> {
             check_duration("--duration", d, 1e7)?;
             d
         }
-        (None, BusSpec::Sim) => 1.0,
+        (None, spec) if spec.is_sim() => 1.0,
         (None, _) => f64::INFINITY,
     };
     let decoder = match bench.protocol {

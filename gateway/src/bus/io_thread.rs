@@ -40,10 +40,11 @@ pub(super) struct IoThread {
 }
 
 impl IoThread {
-    /// Starts the thread for `bus`, whose times it shifts by `offset_s` before it reports
-    /// them on `events`.
+    /// Starts the thread for `bus`, whose frames it reports on `events` as bus `index`'s,
+    /// with their times shifted by `offset_s`.
     pub(super) fn spawn(
         bus: Box<dyn Bus>,
+        index: u8,
         offset_s: f64,
         events: Sender<Event>,
     ) -> Result<Self, BusError> {
@@ -57,6 +58,7 @@ impl IoThread {
         let (commands, queue) = mpsc::channel();
         let worker = Worker {
             bus,
+            index,
             offset_s,
             events,
             queue,
@@ -148,6 +150,7 @@ impl Drop for IoThread {
 /// The thread's side.
 struct Worker {
     bus: Box<dyn Bus>,
+    index: u8,
     offset_s: f64,
     events: Sender<Event>,
     queue: Receiver<Command>,
@@ -213,6 +216,7 @@ impl Worker {
                 Ok(Some(mut timed)) => {
                     timed.t_s += self.offset_s;
                     timed.rx_s += self.offset_s;
+                    timed.bus = self.index;
                     if self.events.send(Ok(timed)).is_err() {
                         return false;
                     }

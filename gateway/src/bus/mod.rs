@@ -178,6 +178,12 @@ pub trait Bus: Send {
         Ok(())
     }
 
+    /// The index of the bus that carries node `node_id`, as its frames'
+    /// [`TimedFrame::bus`] says (one bus: 0).
+    fn bus_index_of(&self, _node_id: u8) -> u8 {
+        0
+    }
+
     /// The name of the bus that carries node `node_id` (one bus: this one).
     fn bus_of(&self, _node_id: u8) -> String {
         self.describe()
@@ -225,6 +231,9 @@ impl<B: Bus + ?Sized> Bus for Box<B> {
     fn make_io_realtime(&self, priority: i32) -> std::io::Result<()> {
         (**self).make_io_realtime(priority)
     }
+    fn bus_index_of(&self, node_id: u8) -> u8 {
+        (**self).bus_index_of(node_id)
+    }
     fn close(&mut self, timeout_s: f64) -> Result<(), BusError> {
         (**self).close(timeout_s)
     }
@@ -235,7 +244,7 @@ impl<B: Bus + ?Sized> Bus for Box<B> {
 /// the simulator's setup.)
 pub fn open_wall_clock(spec: &BusSpec, interrupt: &Interrupt) -> Result<Box<dyn Bus>, BusError> {
     Ok(match spec {
-        BusSpec::Sim => {
+        BusSpec::Sim | BusSpec::SimChannel { .. } => {
             return Err(BusError::Invalid(
                 "`sim` is the embedded simulator, not a wall-clock bus".into(),
             ));

@@ -70,12 +70,20 @@ impl MultiBus {
         let unix_epoch_s = members[0].bus.unix_epoch_s();
         let remote_frames = members.iter().all(|m| m.bus.carries_remote_frames());
         let (events_tx, events) = mpsc::channel();
+        if members.len() > usize::from(u8::MAX) {
+            return Err(BusError::Invalid(format!(
+                "{} buses: one server joins at most {}",
+                members.len(),
+                u8::MAX
+            )));
+        }
         let routes = members
             .into_iter()
-            .map(|m| {
+            .zip(0u8..)
+            .map(|(m, index)| {
                 let offset_s = epoch.elapsed().as_secs_f64() - m.bus.now_s();
                 Ok(Route {
-                    io: IoThread::spawn(m.bus, offset_s, events_tx.clone())?,
+                    io: IoThread::spawn(m.bus, index, offset_s, events_tx.clone())?,
                     nodes: m.nodes,
                     protocol: m.protocol,
                 })
@@ -203,6 +211,14 @@ impl Bus for MultiBus {
     fn bus_of(&self, node_id: u8) -> String {
         self.route_of(node_id)
             .map_or_else(|| self.describe(), |r| r.io.name().to_owned())
+    }
+
+    fn bus_index_of(&self, node_id: u8) -> u8 {
+        self.routes
+            .iter()
+            .zip(0u8..)
+            .find_map(|(r, index)| r.nodes.contains(&node_id).then_some(index))
+            .unwrap_or(0)
     }
 
     fn make_io_realtime(&self, priority: i32) -> std::io::Result<()> {

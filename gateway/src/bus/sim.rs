@@ -31,7 +31,8 @@ use std::time::{Duration, Instant};
 use canjoint_protocol::{DriveProtocol, Frame, TimedFrame};
 use canjoint_sim::faults::FaultSpec;
 use canjoint_sim::node_config::NodeConfig;
-use canjoint_sim::plant::{ArmJointConfig, ArmPlant, PlantConfig};
+use canjoint_sim::plant::{ArmJointConfig, ArmPlant, PlantConfig, SharedArmPlant};
+use canjoint_sim::rig::Rig;
 use canjoint_sim::virtual_bus::{SUB_STEP_S, VirtualBus};
 use serde::{Deserialize, Serialize};
 
@@ -93,15 +94,19 @@ pub struct SimArm {
     pub joints: Vec<SimArmJoint>,
     /// Joint angles at the start, rad.
     pub start_rad: Vec<f64>,
+    /// The simulated buses' names (`sim`, or `sim/can0`, `sim/can1`, …), each joint on one.
+    pub buses: Vec<String>,
 }
 
-/// One joint of a [`SimArm`]: its drive's node id and protocol, its drive and friction.
+/// One joint of a [`SimArm`]: its drive's node id, protocol and bus, its drive and friction.
 #[derive(Debug, Clone)]
 pub struct SimArmJoint {
     /// Node (motor) id.
     pub node: u8,
     /// The protocol its drive speaks.
     pub protocol: DriveProtocol,
+    /// Which of [`SimArm::buses`] the drive is on.
+    pub bus: usize,
     /// Gear, motor, friction, sensors, mounting.
     pub drive: ArmJointConfig,
 }
@@ -110,16 +115,27 @@ pub struct SimArmJoint {
 /// sleeps, s: frames still carry their exact simulated times.
 const PACE_SLACK_S: f64 = 0.5e-3;
 
-type Shared = Arc<Mutex<VirtualBus>>;
+type Shared = Arc<Mutex<Rig>>;
 
-fn lock(bus: &Shared) -> MutexGuard<'_, VirtualBus> {
-    bus.lock().unwrap_or_else(PoisonError::into_inner)
+fn lock(rig: &Shared) -> MutexGuard<'_, Rig> {
+    rig.lock().unwrap_or_else(PoisonError::into_inner)
 }
 
-/// The in-process simulated bus.
+/// One simulated bus as the host sees it: its name and its drives, whose protocol says
+/// which frames are addressed to them.
+#[derive(Debug)]
+struct Channel {
+    name: String,
+    nodes: Vec<(u8, DriveProtocol)>,
+}
+
+/// The in-process simulated bus (or buses: every bus of a [`Rig`], in lockstep).
 #[derive(Debug)]
 pub struct SimBus {
-    bus: Shared,
+    rig: Shared,
+    channels: Vec<Channel>,
+    /// The bus read first next time (no bus starves the others).
+    next: usize,
     stats: BusStats,
     pace: Pace,
     started: Instant,
@@ -132,7 +148,7 @@ pub struct SimBus {
 /// The simulated plants' ground truth and link encoders, read beside the bus.
 #[derive(Debug, Clone)]
 pub struct SimProbe {
-    bus: Shared,
+    rig: Shared,
 }
 
 impl SimBus {
@@ -151,10 +167,22 @@ impl SimBus {
             bus.add_node(protocol, id, section.plant.clone(), section.node.clone())
                 .map_err(|e| BusError::Invalid(format!("embedded sim node {id}: {e}")))?;
         }
-        Ok(Self::finish(bus, faults, pace, bitrate_bit_s))
+        let channel = Channel {
+            name: "sim".to_owned(),
+            nodes: node_ids.iter().map(|&id| (id, protocol)).collect(),
+        };
+        Ok(Self::finish(
+            vec![bus],
+            Vec::new(),
+            vec![channel],
+            faults,
+            pace,
+            bitrate_bit_s,
+        ))
     }
 
-    /// The virtual bus with an arm: one node per joint of `arm`, speaking its protocol.
+    /// The virtual buses of `arm` (each at `bitrate_bit_s`, with the faults): one node per
+    /// joint on its bus, speaking its protocol, all acting on one arm.
     pub fn with_arm(
         section: &SimSection,
         arm: SimArm,
@@ -171,9 +199,24 @@ impl SimBus {
             .set_state(&arm.start_rad, &vec![0.0; joints.len()])
             .map_err(|e| invalid(&e))?;
         let plant = Arc::new(Mutex::new(plant));
-        let mut bus = VirtualBus::new(section.seed);
-        bus.add_arm(Arc::clone(&plant));
+        let mut buses: Vec<VirtualBus> = (0..arm.buses.len() as u64)
+            .map(|k| VirtualBus::new(section.seed.wrapping_add(k)))
+            .collect();
+        let mut channels: Vec<Channel> = arm
+            .buses
+            .iter()
+            .map(|name| Channel {
+                name: name.clone(),
+                nodes: Vec::new(),
+            })
+            .collect();
         for (joint, j) in arm.joints.iter().enumerate() {
+            let bus = buses.get_mut(j.bus).ok_or_else(|| {
+                invalid(&format!(
+                    "joint {joint} is on bus {}, which the arm does not have",
+                    j.bus
+                ))
+            })?;
             bus.add_arm_node(
                 j.protocol,
                 j.node,
@@ -182,31 +225,77 @@ impl SimBus {
                 section.node.clone(),
             )
             .map_err(|e| BusError::Invalid(format!("embedded sim node {}: {e}", j.node)))?;
+            channels[j.bus].nodes.push((j.node, j.protocol));
         }
-        Ok(Self::finish(bus, faults, pace, bitrate_bit_s))
+        Ok(Self::finish(
+            buses,
+            vec![plant],
+            channels,
+            faults,
+            pace,
+            bitrate_bit_s,
+        ))
     }
 
     fn finish(
-        mut bus: VirtualBus,
+        mut buses: Vec<VirtualBus>,
+        arms: Vec<SharedArmPlant>,
+        channels: Vec<Channel>,
         faults: &[FaultSpec],
         pace: Pace,
         bitrate_bit_s: f64,
     ) -> (Self, SimProbe) {
-        bus.set_bitrate(Some(bitrate_bit_s));
-        for fault in faults {
-            bus.inject(*fault);
+        for bus in &mut buses {
+            bus.set_bitrate(Some(bitrate_bit_s));
+            for fault in faults {
+                bus.inject(*fault);
+            }
         }
-        let bus = Arc::new(Mutex::new(bus));
+        let rig = Arc::new(Mutex::new(Rig::new(buses, arms)));
         (
             SimBus {
-                bus: bus.clone(),
+                rig: rig.clone(),
+                channels,
+                next: 0,
                 stats: BusStats::default(),
                 pace,
                 started: Instant::now(),
                 reached_s: 0.0,
             },
-            SimProbe { bus },
+            SimProbe { rig },
         )
+    }
+
+    /// Which bus carries the drive `frame` is addressed to (the only one, with one).
+    fn route(&self, frame: &Frame) -> Result<usize, BusError> {
+        if self.channels.len() == 1 {
+            return Ok(0);
+        }
+        self.channels
+            .iter()
+            .position(|c| {
+                c.nodes
+                    .iter()
+                    .any(|&(id, protocol)| protocol.addressee(frame) == Some(id))
+            })
+            .ok_or_else(|| {
+                BusError::Invalid(format!(
+                    "{frame:?} is for no drive on {}: nothing to send it on",
+                    self.describe()
+                ))
+            })
+    }
+
+    fn bus_off(&self, k: usize) -> BusError {
+        BusError::BusOff {
+            bus: self.channels[k].name.clone(),
+        }
+    }
+
+    fn channel_of(&self, node_id: u8) -> Option<usize> {
+        self.channels
+            .iter()
+            .position(|c| c.nodes.iter().any(|&(id, _)| id == node_id))
     }
 
     /// Holds the caller until the wall clock is at most [`PACE_SLACK_S`] behind bus time
@@ -223,11 +312,11 @@ impl SimBus {
 
 impl Bus for SimBus {
     fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
-        let mut bus = lock(&self.bus);
+        let k = self.route(frame)?;
+        let mut rig = lock(&self.rig);
+        let bus = &mut rig.buses_mut()[k];
         if bus.bus_off() {
-            return Err(BusError::BusOff {
-                bus: "sim".to_owned(),
-            });
+            return Err(self.bus_off(k));
         }
         bus.send(*frame);
         self.stats.tx_frames += 1;
@@ -235,27 +324,31 @@ impl Bus for SimBus {
     }
 
     fn recv_until(&mut self, deadline_s: f64) -> Result<Option<TimedFrame>, BusError> {
-        let mut bus = lock(&self.bus);
+        let mut rig = lock(&self.rig);
+        let n = self.channels.len();
         loop {
-            if let Some(timed) = bus.recv() {
-                self.stats.rx_frames += 1;
-                return Ok(Some(timed));
+            for i in 0..n {
+                let k = (self.next + i) % n;
+                if let Some(mut timed) = rig.buses_mut()[k].recv() {
+                    self.next = (k + 1) % n;
+                    self.stats.rx_frames += 1;
+                    timed.bus = k as u8;
+                    return Ok(Some(timed));
+                }
             }
-            if bus.bus_off() {
-                return Err(BusError::BusOff {
-                    bus: "sim".to_owned(),
-                });
+            if let Some(k) = rig.buses().iter().position(VirtualBus::bus_off) {
+                return Err(self.bus_off(k));
             }
-            let left_s = deadline_s - bus.now_s();
+            let left_s = deadline_s - rig.now_s();
             if left_s <= 1e-12 {
                 self.reached_s = self.reached_s.max(deadline_s);
                 return Ok(None);
             }
             let h_s = left_s.min(SUB_STEP_S);
-            self.keep_pace(bus.now_s() + h_s);
-            let before_s = bus.now_s();
-            bus.step(h_s);
-            if bus.now_s() <= before_s {
+            self.keep_pace(rig.now_s() + h_s);
+            let before_s = rig.now_s();
+            rig.step(h_s);
+            if rig.now_s() <= before_s {
                 // A step too short for the bus to take (a rounding error above the threshold
                 // above): the deadline is as good as reached.
                 self.reached_s = self.reached_s.max(deadline_s);
@@ -265,7 +358,7 @@ impl Bus for SimBus {
     }
 
     fn now_s(&self) -> f64 {
-        lock(&self.bus).now_s().max(self.reached_s)
+        lock(&self.rig).now_s().max(self.reached_s)
     }
 
     fn clock(&self) -> ClockKind {
@@ -276,18 +369,31 @@ impl Bus for SimBus {
     }
 
     fn describe(&self) -> String {
-        "sim".to_owned()
+        self.channels
+            .iter()
+            .map(|c| c.name.as_str())
+            .collect::<Vec<_>>()
+            .join(" + ")
     }
 
     fn stats(&self) -> BusStats {
         self.stats
     }
+
+    fn bus_index_of(&self, node_id: u8) -> u8 {
+        self.channel_of(node_id).map_or(0, |k| k as u8)
+    }
+
+    fn bus_of(&self, node_id: u8) -> String {
+        self.channel_of(node_id)
+            .map_or_else(|| self.describe(), |k| self.channels[k].name.clone())
+    }
 }
 
 impl Probe for SimProbe {
     fn sample(&mut self, node_id: u8) -> ProbeSample {
-        let bus = lock(&self.bus);
-        let Some(node) = bus.node(node_id) else {
+        let rig = lock(&self.rig);
+        let Some(node) = rig.buses().iter().find_map(|bus| bus.node(node_id)) else {
             return ProbeSample::default();
         };
         let truth = node.plant().truth();

@@ -129,6 +129,7 @@ impl Bus for SocketCanBus {
                             return Ok(Some(TimedFrame {
                                 t_s: self.clock.stamp(unix_s, rx_s),
                                 rx_s,
+                                bus: 0,
                                 frame,
                             }));
                         }

@@ -10,6 +10,12 @@ use super::BusError;
 pub enum BusSpec {
     /// The embedded simulated joint, in-process, in virtual time.
     Sim,
+    /// One bus of several of the embedded simulator, `sim/CHANNEL` (an arm whose joints'
+    /// drives sit on `sim/can0` and `sim/can1`).
+    SimChannel {
+        /// The channel's name.
+        channel: String,
+    },
     /// A SocketCAN interface such as `can0` or `vcan0`.
     SocketCan {
         /// The interface name.
@@ -37,12 +43,29 @@ fn valid_ifname(name: &str) -> bool {
             .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-' || b == b'.')
 }
 
+impl BusSpec {
+    /// Whether this is the embedded simulator (`sim` or one of its channels).
+    pub fn is_sim(&self) -> bool {
+        matches!(self, BusSpec::Sim | BusSpec::SimChannel { .. })
+    }
+}
+
 impl FromStr for BusSpec {
     type Err = BusError;
 
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         if s == "sim" {
             return Ok(BusSpec::Sim);
+        }
+        if let Some(channel) = s.strip_prefix("sim/") {
+            if !valid_ifname(channel) {
+                return Err(BusError::Invalid(format!(
+                    "--bus `{s}`: channel `{channel}` is not an interface name; expected sim/CHANNEL, e.g. sim/can1"
+                )));
+            }
+            return Ok(BusSpec::SimChannel {
+                channel: channel.to_owned(),
+            });
         }
         if let Some(rest) = s.strip_prefix("socketcand://") {
             let bad = |why: &str| {
@@ -78,7 +101,7 @@ impl FromStr for BusSpec {
             });
         }
         Err(BusError::Invalid(format!(
-            "--bus `{s}` is neither `sim`, a SocketCAN interface name (can0, vcan0) nor socketcand://HOST:PORT/CHANNEL"
+            "--bus `{s}` is neither `sim` (or `sim/CHANNEL`), a SocketCAN interface name (can0, vcan0) nor socketcand://HOST:PORT/CHANNEL"
         )))
     }
 }
@@ -87,6 +110,7 @@ impl fmt::Display for BusSpec {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             BusSpec::Sim => f.write_str("sim"),
+            BusSpec::SimChannel { channel } => write!(f, "sim/{channel}"),
             BusSpec::SocketCan { interface } => f.write_str(interface),
             BusSpec::Socketcand {
                 host,
@@ -128,6 +152,8 @@ mod tests {
             "socketcand://127.0.0.1/vcan0",
             "socketcand://127.0.0.1:99999/vcan0",
             "socketcand://h:1/",
+            "sim/",
+            "sim/a b",
             "a b",
             "",
         ] {
@@ -138,7 +164,12 @@ mod tests {
 
     #[test]
     fn display_round_trips() {
-        for s in ["sim", "can0", "socketcand://localhost:29536/can1"] {
+        for s in [
+            "sim",
+            "sim/can1",
+            "can0",
+            "socketcand://localhost:29536/can1",
+        ] {
             assert_eq!(s.parse::<BusSpec>().unwrap().to_string(), s);
         }
     }

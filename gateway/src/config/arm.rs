@@ -15,7 +15,8 @@
 //! [[arm.joints]]
 //! name = "shoulder"              # the URDF joint
 //! node = 2                       # ODrive node id / MIT motor id
-//! bus = "can1"                   # its bus, if not --bus's
+//! bus = "can1"                   # its bus, if not --bus's (sim/can1: the embedded sim's)
+//! protocol = "odrive"            # its drive's protocol, if not the arm's
 //! gear_ratio = 50                # and kt_nm_per_a, efficiency, current_limit_a: the drive
 //! rotor_inertia_kg_m2 = 0.25     # N²·J_m, link side
 //! direction = -1                 # the drive turns the joint the other way
@@ -55,8 +56,8 @@ pub struct ArmSection {
     #[serde(default)]
     pub payload_at_m: [f64; 3],
     /// The drives' protocol: `odrive` (fw 0.6), `odrive-v3` (fw 0.5) or `mit`; default
-    /// `--protocol`. One for the whole arm: a session tells its drive's frames from others
-    /// by the protocol's ids, which do not keep apart drives of different protocols.
+    /// `--protocol`. A joint may name its own; the joints on one bus share one protocol,
+    /// since drives of different protocols can use the same CAN ids.
     #[serde(default)]
     pub protocol: Option<String>,
     /// Where the embedded simulator starts the arm, rad per joint (default: all zero); a
@@ -83,9 +84,13 @@ pub struct ArmJoint {
     pub name: String,
     /// The drive's node id (ODrive) or motor id (MIT); unique over all the arm's buses.
     pub node: u8,
-    /// The bus the drive is on (`can1`, `socketcand://HOST:PORT/CHANNEL`); default `--bus`.
+    /// The bus the drive is on (`can1`, `socketcand://HOST:PORT/CHANNEL`, `sim/can1`);
+    /// default `--bus`.
     #[serde(default)]
     pub bus: Option<String>,
+    /// The drive's protocol, if not the arm's (every joint on its bus must speak the same).
+    #[serde(default)]
+    pub protocol: Option<String>,
 
     /// Gear ratio, motor turns per link turn (default `[drive]`'s).
     #[serde(default)]
@@ -177,12 +182,44 @@ impl ArmSection {
         buses
     }
 
-    /// The drives' protocol, `default` (`--protocol`) where the arm names none.
+    /// The arm's protocol (`[arm] protocol`), `default` (`--protocol`) where it names none.
     pub fn protocol(&self, default: DriveProtocol) -> DriveProtocol {
         self.protocol
             .as_ref()
             .and_then(|p| p.parse().ok())
             .unwrap_or(default)
+    }
+
+    /// The protocol of the drive of node `node_id`: its joint's, else the arm's (see
+    /// [`ArmSection::protocol`]); `None` where the node is no joint of the arm.
+    pub fn joint_protocol(&self, node_id: u8, default: DriveProtocol) -> Option<DriveProtocol> {
+        let joint = self.joints.iter().find(|j| j.node == node_id)?;
+        let own = joint.protocol.as_ref().and_then(|p| p.parse().ok());
+        Some(own.unwrap_or_else(|| self.protocol(default)))
+    }
+
+    /// Each bus with the protocol its joints share (see [`ArmSection::buses`]), or why they
+    /// share none: the first two joints on one bus that differ.
+    pub fn bus_protocols(
+        &self,
+        default_bus: &crate::bus::BusSpec,
+        default: DriveProtocol,
+    ) -> Result<Vec<(crate::bus::BusSpec, Vec<u8>, DriveProtocol)>, String> {
+        self.buses(default_bus)
+            .into_iter()
+            .map(|(spec, nodes)| {
+                let of = |n: u8| self.joint_protocol(n, default).unwrap_or(default);
+                let first = of(nodes[0]);
+                match nodes.iter().find(|&&n| of(n) != first) {
+                    Some(&other) => Err(format!(
+                        "nodes {} ({first}) and {other} ({}) are both on {spec}: the joints on one bus must speak one protocol",
+                        nodes[0],
+                        of(other)
+                    )),
+                    None => Ok((spec, nodes, first)),
+                }
+            })
+            .collect()
     }
 
     /// The node ids, in joint order.
@@ -236,6 +273,15 @@ impl ArmSection {
             if let Some(bus) = &j.bus {
                 bus.parse::<crate::bus::BusSpec>().map_err(|e| {
                     invalid(format!("arm.joints[{i}].bus"), bus.clone(), &e.to_string())
+                })?;
+            }
+            if let Some(protocol) = &j.protocol {
+                protocol.parse::<DriveProtocol>().map_err(|e| {
+                    invalid(
+                        format!("arm.joints[{i}].protocol"),
+                        protocol.clone(),
+                        &e.to_string(),
+                    )
                 })?;
             }
             let units = self.units(i, drive);

@@ -491,13 +491,14 @@ impl GatewayConfig {
         })
     }
 
-    /// Node `node_id`'s protocol: its arm's (`[arm] protocol`) when it is an arm joint, else
-    /// `default` (`--protocol`).
+    /// Node `node_id`'s protocol: for an arm joint its own (`protocol` of its
+    /// `[[arm.joints]]` entry) or else the arm's (`[arm] protocol`), else `default`
+    /// (`--protocol`).
     pub fn protocol_of(&self, default: DriveProtocol, node_id: u8) -> DriveProtocol {
         self.arm
             .as_ref()
-            .filter(|arm| arm.joints.iter().any(|j| j.node == node_id))
-            .map_or(default, |arm| arm.protocol(default))
+            .and_then(|arm| arm.joint_protocol(node_id, default))
+            .unwrap_or(default)
     }
 
     /// Node `node_id`'s drive: `[drive]`, with what its `[[arm.joints]]` entry says instead.
@@ -615,6 +616,7 @@ impl GatewayConfig {
                         let config = OdriveSessionConfig {
                             profile,
                             node_id,
+                            bus: bus.bus_index_of(node_id),
                             units: drive.units,
                             current_limit_a: drive.current_limit_a,
                             vel_limit_rad_s: self.drive.vel_limit_rad_s,
@@ -636,6 +638,7 @@ impl GatewayConfig {
                     DriveProtocol::Mit => {
                         let config = MitSessionConfig {
                             motor_id: node_id,
+                            bus: bus.bus_index_of(node_id),
                             ranges: self.mit_ranges()?,
                             position_gains: (
                                 (inertia_kg_m2 * gains.kp_per_s2) as f32,

@@ -214,11 +214,8 @@ impl Bench {
     /// Whether the bus is the embedded sim (ground truth available, payload settable).
     pub fn is_sim(&self) -> bool {
         match &self.config.arm {
-            Some(arm) => arm
-                .buses(&self.bus)
-                .iter()
-                .all(|(spec, _)| *spec == BusSpec::Sim),
-            None => self.bus == BusSpec::Sim,
+            Some(arm) => arm.buses(&self.bus).iter().all(|(spec, _)| spec.is_sim()),
+            None => self.bus.is_sim(),
         }
     }
 
@@ -235,39 +232,62 @@ impl Bench {
         }
     }
 
+    /// Each bus with its drives' protocol and nodes, e.g. `sim/can0 (odrive, nodes [1]) +
+    /// sim/can1 (mit, nodes [2])`.
+    pub fn drive_layout(&self) -> Result<String, RigError> {
+        Ok(self
+            .buses()?
+            .iter()
+            .map(|(spec, nodes, protocol)| format!("{spec} ({protocol}, nodes {nodes:?})"))
+            .collect::<Vec<_>>()
+            .join(" + "))
+    }
+
     /// The node id of the first (or only) joint.
     pub fn first_node(&self) -> u8 {
         self.node_ids[0]
     }
 
+    /// The buses, each with its nodes and the protocol they speak: `--bus` with every node
+    /// on it, or an arm's buses.
+    fn buses(&self) -> Result<Vec<(BusSpec, Vec<u8>, DriveProtocol)>, RigError> {
+        match &self.config.arm {
+            Some(arm) => arm
+                .bus_protocols(&self.bus, self.protocol)
+                .map_err(|e| RigError::Refused(format!("the arm: {e}"))),
+            None => Ok(vec![(
+                self.bus.clone(),
+                self.node_ids.clone(),
+                self.protocol,
+            )]),
+        }
+    }
+
     /// Opens the bus (and, on the sim, a fresh simulated joint with `payload_kg` if given).
     pub fn open_bus(&self, payload_kg: Option<f64>) -> Result<BusAndProbe, RigError> {
-        let buses = match &self.config.arm {
-            Some(arm) => arm.buses(&self.bus),
-            None => vec![(self.bus.clone(), self.node_ids.clone())],
-        };
-        match buses.as_slice() {
-            [(BusSpec::Sim, _)] => self.open_sim(payload_kg),
-            [(spec, _)] => Ok((bus::open_wall_clock(spec, &self.interrupt)?, None)),
-            _ => {
-                if buses.iter().any(|(spec, _)| *spec == BusSpec::Sim) {
-                    return Err(RigError::Bus(BusError::Invalid(
-                        "the embedded sim (`sim`) cannot share an arm with other buses: put every joint on it, or none".into(),
-                    )));
-                }
-                let members = buses
-                    .iter()
-                    .map(|(spec, nodes)| {
-                        Ok(bus::Member {
-                            bus: bus::open_wall_clock(spec, &self.interrupt)?,
-                            nodes: nodes.clone(),
-                            protocol: self.config.protocol_of(self.protocol, nodes[0]),
-                        })
-                    })
-                    .collect::<Result<Vec<_>, BusError>>()?;
-                Ok((Box::new(bus::MultiBus::new(members)?), None))
-            }
+        let buses = self.buses()?;
+        if buses.iter().all(|(spec, ..)| spec.is_sim()) {
+            return self.open_sim(payload_kg);
         }
+        if let [(spec, ..)] = buses.as_slice() {
+            return Ok((bus::open_wall_clock(spec, &self.interrupt)?, None));
+        }
+        if buses.iter().any(|(spec, ..)| spec.is_sim()) {
+            return Err(RigError::Bus(BusError::Invalid(
+                "the embedded sim (`sim`, `sim/CHANNEL`) cannot share an arm with other buses: put every joint on it, or none".into(),
+            )));
+        }
+        let members = buses
+            .into_iter()
+            .map(|(spec, nodes, protocol)| {
+                Ok(bus::Member {
+                    bus: bus::open_wall_clock(&spec, &self.interrupt)?,
+                    nodes,
+                    protocol,
+                })
+            })
+            .collect::<Result<Vec<_>, BusError>>()?;
+        Ok((Box::new(bus::MultiBus::new(members)?), None))
     }
 
     #[cfg(feature = "sim")]
@@ -330,6 +350,7 @@ impl Bench {
         let model = truth
             .model()
             .map_err(|e| RigError::Refused(format!("the arm: {e}")))?;
+        let buses = self.buses()?;
         let joints = arm
             .joints
             .iter()
@@ -346,7 +367,11 @@ impl Bench {
                 };
                 crate::bus::sim::SimArmJoint {
                     node: j.node,
-                    protocol: arm.protocol(self.protocol),
+                    protocol: self.config.protocol_of(self.protocol, j.node),
+                    bus: buses
+                        .iter()
+                        .position(|(_, nodes, _)| nodes.contains(&j.node))
+                        .unwrap_or(0),
                     drive: joint,
                 }
             })
@@ -358,6 +383,7 @@ impl Bench {
                 .sim_start_rad
                 .clone()
                 .unwrap_or_else(|| vec![0.0; arm.joints.len()]),
+            buses: buses.iter().map(|(spec, ..)| spec.to_string()).collect(),
         })
     }
 
@@ -384,6 +410,7 @@ impl Bench {
             let file = create_output("--candump", &path)?;
             let interface = match &self.bus {
                 BusSpec::Sim => "sim".to_owned(),
+                BusSpec::SimChannel { channel } => channel.clone(),
                 BusSpec::SocketCan { interface } => interface.clone(),
                 BusSpec::Socketcand { channel, .. } => channel.clone(),
             };

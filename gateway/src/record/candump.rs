@@ -115,6 +115,14 @@ impl<B: Bus> Bus for RecordingBus<B> {
         self.inner.bus_of(node_id)
     }
 
+    fn bus_index_of(&self, node_id: u8) -> u8 {
+        self.inner.bus_index_of(node_id)
+    }
+
+    fn make_io_realtime(&self, priority: i32) -> std::io::Result<()> {
+        self.inner.make_io_realtime(priority)
+    }
+
     fn close(&mut self, timeout_s: f64) -> Result<(), BusError> {
         self.inner.close(timeout_s)
     }

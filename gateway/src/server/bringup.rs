@@ -127,7 +127,7 @@ pub(crate) fn bring_up(
         let wake_s = wake_s.min(now_s + Interrupt::SLICE_S);
         if let Some(frame) = bus.recv_until(wake_s)? {
             for (session, p) in sessions.iter_mut().zip(progress.iter_mut()) {
-                p.heard |= session.accepts(&frame.frame);
+                p.heard |= session.accepts(&frame);
                 match session.on_frame(&frame) {
                     Ok(_) => {}
                     // Errors reported before the clear-errors step took effect are expected.

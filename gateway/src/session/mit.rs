@@ -29,6 +29,10 @@ const MAX_UNSOLICITED_REPLIES: i64 = 10;
 pub struct MitSessionConfig {
     /// Motor id (the standard CAN id of its commands).
     pub motor_id: u8,
+    /// Which of the server's buses the drive is on (its frames'
+    /// [`TimedFrame::bus`](canjoint_protocol::TimedFrame::bus)): frames from other buses are
+    /// not its, however alike they look.
+    pub bus: u8,
     /// The motor's wire ranges.
     pub ranges: MitRanges,
     /// Position and velocity gains used for [`DriveCommand::Position`] (kp N·m/rad, kd N·m·s/rad).
@@ -135,7 +139,7 @@ impl DriveSession for MitSession {
     }
 
     fn on_frame(&mut self, frame: &TimedFrame) -> Result<Option<JointFeedback>, Fault> {
-        if !mit::is_reply_from(&frame.frame, self.config.motor_id) {
+        if !self.accepts(frame) {
             return Ok(None);
         }
         let Ok(reply) = mit::decode_reply(&frame.frame, &self.config.ranges) else {
@@ -279,7 +283,7 @@ impl DriveSession for MitSession {
         vec![8, 8]
     }
 
-    fn accepts(&self, frame: &Frame) -> bool {
-        mit::is_reply_from(frame, self.config.motor_id)
+    fn accepts(&self, frame: &TimedFrame) -> bool {
+        frame.bus == self.config.bus && mit::is_reply_from(&frame.frame, self.config.motor_id)
     }
 }

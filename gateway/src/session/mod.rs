@@ -14,6 +14,7 @@
 //!
 //! let mut session = MitSession::new(MitSessionConfig {
 //!     motor_id: 1,
+//!     bus: 0,
 //!     ranges: MitRanges::preset("ak80-6-v2").unwrap(),
 //!     position_gains: (0.0, 0.0),
 //!     zero_on_start: false,
@@ -159,8 +160,8 @@ pub trait DriveSession: Send {
     /// Why the drive is not ready yet, for the start-up error message.
     fn not_ready_reason(&self) -> String;
 
-    /// Whether `frame` comes from this session's node.
-    fn accepts(&self, frame: &Frame) -> bool;
+    /// Whether `frame` comes from this session's node (on its bus).
+    fn accepts(&self, frame: &TimedFrame) -> bool;
 
     /// The data lengths of the frames one control cycle puts on the bus for this drive, both
     /// directions (for the bus-load check at start-up).

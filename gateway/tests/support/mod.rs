@@ -158,6 +158,7 @@ impl Bus for ScriptBus {
                 Ok(Some(TimedFrame {
                     t_s: a.t_s,
                     rx_s: a.rx_s,
+                    bus: 0,
                     frame: a.frame,
                 }))
             }

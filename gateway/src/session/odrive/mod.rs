@@ -63,6 +63,10 @@ pub struct OdriveSessionConfig {
     pub profile: Profile,
     /// CANSimple node id (0–0x3F).
     pub node_id: u8,
+    /// Which of the server's buses the drive is on (its frames'
+    /// [`TimedFrame::bus`](canjoint_protocol::TimedFrame::bus)): frames from other buses are
+    /// not its, however alike they look.
+    pub bus: u8,
     /// Gear ratio, torque constant, efficiency.
     pub units: DriveUnits,
     /// Current limit sent with Set_Limits, in A.
@@ -309,6 +313,9 @@ impl DriveSession for OdriveSession {
     }
 
     fn on_frame(&mut self, frame: &TimedFrame) -> Result<Option<JointFeedback>, Fault> {
+        if frame.bus != self.config.bus {
+            return Ok(None);
+        }
         let Ok(decoded) = odrive::decode(self.config.profile, &frame.frame) else {
             return Ok(None); // not CANSimple, or not for us: other traffic on a shared bus
         };
@@ -468,7 +475,9 @@ impl DriveSession for OdriveSession {
         }
     }
 
-    fn accepts(&self, frame: &Frame) -> bool {
-        odrive::decode(self.config.profile, frame).is_ok_and(|d| d.node_id == self.config.node_id)
+    fn accepts(&self, frame: &TimedFrame) -> bool {
+        frame.bus == self.config.bus
+            && odrive::decode(self.config.profile, &frame.frame)
+                .is_ok_and(|d| d.node_id == self.config.node_id)
     }
 }
