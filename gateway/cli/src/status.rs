@@ -1,10 +1,12 @@
 //! `gateway status`: one look at the drive — state, errors by name, bus voltage, temperature,
-//! firmware version where the profile has one, and whether its watchdog can be armed. Sends no
-//! torque. Every wait is bounded by `--timeout` and honours Ctrl-C.
+//! firmware version where the profile has one, whether its watchdog can be armed, and the load
+//! a control loop at the configured rate would put on its CAN bus. Sends no torque. Every
+//! wait is bounded by `--timeout` and honours Ctrl-C.
 
 use anyhow::bail;
 use canjoint_gateway::bus::Bus;
 use canjoint_gateway::experiment::Bench;
+use canjoint_gateway::server::plan_bus_loads;
 use canjoint_gateway::session::{OdriveStatus, StatusReport, mit_status, mit_status_frames};
 use canjoint_protocol::DriveProtocol;
 use clap::Args;
@@ -32,8 +34,28 @@ pub fn run(cli: &Cli, args: &StatusArgs) -> anyhow::Result<()> {
     let sessions = bench
         .config
         .sessions(bench.protocol, &bench.node_ids, bus.as_ref(), false)?;
+    let control = &bench.config.control;
+    let loads = plan_bus_loads(
+        bus.as_ref(),
+        &sessions,
+        control.rate_hz,
+        control.bandwidth_hz,
+        control.bitrate_bit_s,
+    );
     for (session, &node) in sessions.iter().zip(&bench.node_ids) {
         let mut report = status_of(&bench, bus.as_mut(), node, args.timeout)?;
+        report.can_bus = Some(bus.bus_of(node));
+        for load in &loads {
+            match load {
+                Ok(load) if load.nodes.contains(&node) => {
+                    report.can_bus_planned_load_pct = Some(load.planned_load_pct);
+                }
+                Err(reason) if reason.starts_with(&format!("{}:", bus.bus_of(node))) => {
+                    report.can_bus_refusal = Some(reason.clone());
+                }
+                _ => {}
+            }
+        }
         report.watchdog = Some(match session.watchdog_frames(true) {
             Ok(_) => format!(
                 "armed over CAN for each run ({} s timeout, from [drive] endpoints_file)",
@@ -82,14 +104,13 @@ fn status_of(
     timeout_s: f64,
 ) -> anyhow::Result<StatusReport> {
     let deadline_s = bus.now_s() + timeout_s;
+    let on_bus = bus.bus_index_of(node);
+    let bus_name = bus.bus_of(node);
     let silent = || ExitError {
         code: 2,
-        message: format!(
-            "node {node} silent on {}: nothing heard within {timeout_s} s",
-            bench.bus
-        ),
+        message: format!("node {node} silent on {bus_name}: nothing heard within {timeout_s} s"),
     };
-    Ok(match bench.protocol {
+    Ok(match bench.config.protocol_of(bench.protocol, node) {
         DriveProtocol::Odrive(profile) => {
             let mut status = OdriveStatus::new(profile, node);
             for frame in status.requests(bus.carries_remote_frames())? {
@@ -97,7 +118,8 @@ fn status_of(
             }
             while !status.is_complete() {
                 match recv(bench, bus, deadline_s)? {
-                    Some(timed) => status.on_frame(&timed.frame),
+                    Some(timed) if timed.bus == on_bus => status.on_frame(&timed.frame),
+                    Some(_) => {}
                     None => break,
                 }
             }
@@ -114,7 +136,10 @@ fn status_of(
             let mut report = None;
             while report.is_none() {
                 match recv(bench, bus, deadline_s)? {
-                    Some(timed) => report = mit_status(&timed.frame, node, &ranges),
+                    Some(timed) if timed.bus == on_bus => {
+                        report = mit_status(&timed.frame, node, &ranges);
+                    }
+                    Some(_) => {}
                     None => break,
                 }
             }
@@ -170,5 +195,16 @@ fn print_text(r: &StatusReport) {
     );
     if let Some(w) = &r.watchdog {
         println!("  watchdog: {w}");
+    }
+    if let Some(can_bus) = &r.can_bus {
+        match (r.can_bus_planned_load_pct, &r.can_bus_refusal) {
+            (Some(pct), _) => {
+                println!("  on {can_bus}: the control loop would load it to {pct:.1} %")
+            }
+            (None, Some(why)) => {
+                println!("  on {can_bus}: the control loop would be refused: {why}")
+            }
+            (None, None) => println!("  on {can_bus}"),
+        }
     }
 }

@@ -178,6 +178,88 @@ fn status_and_monitor_read_the_drive() {
 }
 
 #[test]
+fn status_names_each_drive_s_bus_its_protocol_and_the_loop_s_load_on_it() {
+    // The planar arm with an ODrive on sim/can0 and a MIT motor on sim/can1.
+    let shipped = std::fs::read_to_string(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../arms/planar2.toml"),
+    )
+    .unwrap();
+    let arm = temp_dir("status-arm").join("mixed.toml");
+    std::fs::write(
+        &arm,
+        shipped
+            .replace(
+                "name = \"shoulder\"",
+                "name = \"shoulder\"\nbus = \"sim/can0\"",
+            )
+            .replace(
+                "name = \"elbow\"",
+                "name = \"elbow\"\nbus = \"sim/can1\"\nprotocol = \"mit\"",
+            ),
+    )
+    .unwrap();
+    let out = gateway(&["--arm", arm.to_str().unwrap(), "status", "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let reports: Vec<Value> = String::from_utf8(out.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(reports.len(), 2);
+    let (odrive, mit) = (&reports[0], &reports[1]);
+    assert_eq!(
+        (odrive["node"].as_u64(), odrive["can_bus"].as_str()),
+        (Some(1), Some("sim/can0"))
+    );
+    assert_eq!(
+        odrive["axis_state"], "IDLE",
+        "an ODrive's heartbeat: {odrive}"
+    );
+    assert_eq!(
+        (mit["node"].as_u64(), mit["can_bus"].as_str()),
+        (Some(2), Some("sim/can1"))
+    );
+    assert_eq!(mit["position_unit"], "rad", "a MIT reply: {mit}");
+    // Per cycle an ODrive puts a command and two feedback frames on its bus, a MIT motor a
+    // poll and a command with their replies: 3 and 4 frames of 8 bytes at 1 kHz, 135 bits
+    // each at worst.
+    for (report, frames) in [(odrive, 3.0), (mit, 4.0)] {
+        let pct = report["can_bus_planned_load_pct"].as_f64().unwrap();
+        assert!((pct - frames * 13.5).abs() < 1e-9, "{report}");
+    }
+    // A run's JSON has each bus's planned load and what it measured (over the whole run,
+    // the bring-up's quieter traffic included).
+    let run = json_of(&gateway(&[
+        "--arm",
+        arm.to_str().unwrap(),
+        "sine",
+        "--amplitude",
+        "0.1",
+        "--frequency",
+        "0.5",
+        "--duration",
+        "3",
+        "--json",
+        "--quiet",
+    ]));
+    let buses = run["timing"]["buses"].as_array().unwrap();
+    assert_eq!(buses.len(), 2, "{buses:?}");
+    for (bus, name) in buses.iter().zip(["sim/can0", "sim/can1"]) {
+        assert_eq!(bus["bus"], name);
+        let planned = bus["planned_load_pct"].as_f64().unwrap();
+        let measured = bus["measured_load_pct"].as_f64().unwrap();
+        assert!(
+            (0.7 * planned..=1.1 * planned).contains(&measured),
+            "{name}: measured {measured} % vs planned {planned} %"
+        );
+    }
+}
+
+#[test]
 fn identify_writes_a_model_that_model_compensation_reads() {
     let dir = temp_dir("identify");
     let file = dir.join("friction.toml");

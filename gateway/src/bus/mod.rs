@@ -39,6 +39,9 @@ use canjoint_protocol::{Frame, TimedFrame};
 
 use crate::Interrupt;
 
+/// The most buses one server joins (an arm on `can0` … `can15`).
+pub const MAX_BUSES: usize = 16;
+
 /// Whether the bus clock is simulated or the wall clock.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "lowercase")]

@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use canjoint_protocol::{DriveProtocol, Frame, TimedFrame};
 
 use super::io_thread::{CLOSE_MARGIN, Event, IoThread};
-use super::{Bus, BusError, BusStats, ClockKind};
+use super::{Bus, BusError, BusStats, ClockKind, MAX_BUSES};
 
 /// One bus and the drives on it.
 pub struct Member {
@@ -70,11 +70,10 @@ impl MultiBus {
         let unix_epoch_s = members[0].bus.unix_epoch_s();
         let remote_frames = members.iter().all(|m| m.bus.carries_remote_frames());
         let (events_tx, events) = mpsc::channel();
-        if members.len() > usize::from(u8::MAX) {
+        if members.len() > MAX_BUSES {
             return Err(BusError::Invalid(format!(
-                "{} buses: one server joins at most {}",
-                members.len(),
-                u8::MAX
+                "{} buses: one server joins at most {MAX_BUSES}",
+                members.len()
             )));
         }
         let routes = members

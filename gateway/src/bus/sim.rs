@@ -192,6 +192,13 @@ impl SimBus {
     ) -> Result<(Self, SimProbe), BusError> {
         let invalid =
             |e: &dyn std::fmt::Display| BusError::Invalid(format!("embedded sim arm: {e}"));
+        if arm.buses.len() > super::MAX_BUSES {
+            return Err(invalid(&format!(
+                "{} buses: one server joins at most {}",
+                arm.buses.len(),
+                super::MAX_BUSES
+            )));
+        }
         let joints: Vec<_> = arm.joints.iter().map(|j| j.drive.clone()).collect();
         let mut plant = ArmPlant::new(arm.model, &joints, &section.plant.integration, section.seed)
             .map_err(|e| invalid(&e))?;

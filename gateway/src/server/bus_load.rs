@@ -18,6 +18,7 @@
 use canjoint_protocol::wire::{Stuffing, frame_bits};
 
 use super::supervisor::{CURRENT_LOOP_DELAY_S, delay_budget_s};
+use crate::bus::Bus;
 use crate::session::{DriveSession, Fault};
 
 /// One bus of the server and the load its joints' cycle puts on it.
@@ -25,10 +26,50 @@ use crate::session::{DriveSession, Fault};
 pub struct BusLoad {
     /// The bus, e.g. `can0` or `socketcand://127.0.0.1:29536/can1`.
     pub bus: String,
+    /// Its index, as its frames' [`TimedFrame::bus`](canjoint_protocol::TimedFrame::bus) says.
+    pub index: u8,
     /// The drives on it.
     pub nodes: Vec<u8>,
     /// The loop's frames per cycle at the rate, % of the bitrate at worst-case stuffing.
     pub planned_load_pct: f64,
+    /// Every frame sent or received on it during the run (listening, bring-up and stop
+    /// included), % of the bitrate at worst-case stuffing (`None` before a run has measured
+    /// it).
+    pub measured_load_pct: Option<f64>,
+}
+
+/// Each bus of `bus` that carries one of `sessions`' drives, in the sessions' order, with the
+/// load the loop's frames at `rate_hz` put on it, or why it cannot carry them (see
+/// [`check_loop`]).
+pub fn plan(
+    bus: &dyn Bus,
+    sessions: &[Box<dyn DriveSession>],
+    rate_hz: f64,
+    bandwidth_hz: f64,
+    bitrate_bit_s: f64,
+) -> Vec<Result<BusLoad, String>> {
+    let mut planned: Vec<(String, Result<BusLoad, String>)> = Vec::new();
+    for session in sessions {
+        let name = bus.bus_of(session.node_id());
+        if planned.iter().any(|(b, _)| *b == name) {
+            continue;
+        }
+        let on_it: Vec<&dyn DriveSession> = sessions
+            .iter()
+            .filter(|s| bus.bus_of(s.node_id()) == name)
+            .map(|s| s.as_ref())
+            .collect();
+        let load =
+            check_loop(&name, &on_it, rate_hz, bandwidth_hz, bitrate_bit_s).map(|pct| BusLoad {
+                bus: name.clone(),
+                index: bus.bus_index_of(session.node_id()),
+                nodes: on_it.iter().map(|s| s.node_id()).collect(),
+                planned_load_pct: pct,
+                measured_load_pct: None,
+            });
+        planned.push((name, load));
+    }
+    planned.into_iter().map(|(_, load)| load).collect()
 }
 
 /// Bus load above which the loop warns, % (worst-case stuffing).
@@ -39,7 +80,7 @@ pub const LISTEN_S: f64 = 0.1;
 /// The loop's own frames on `bus` (the sessions of its joints): refused (with the reason) if
 /// the bus cannot carry them or their wire time leaves the loop without phase margin; a warning
 /// if they load it above [`WARN_PCT`]. The load at worst-case stuffing, %, when they fit.
-pub(crate) fn check_loop(
+fn check_loop(
     bus: &str,
     sessions: &[&dyn DriveSession],
     rate_hz: f64,

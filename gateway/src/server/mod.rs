@@ -49,7 +49,7 @@ pub mod supervisor;
 mod timing;
 
 pub use arm::SharedArm;
-pub use bus_load::BusLoad;
+pub use bus_load::{BusLoad, plan as plan_bus_loads};
 pub use command::{Command, IdleBehaviour, Point, Reply, Then};
 pub use joint::{JointConfig, JointError, JointState, MotionState, ReferenceState};
 pub use motion::MAX_STREAM_POINTS;
@@ -203,6 +203,7 @@ impl ServerBuilder {
     ) -> Result<JointServer, ServerError> {
         let loop_state =
             run::Loop::new(self.config, bus, probe, sessions, self.records, interrupt)?;
+        let bus_loads = loop_state.bus_loads().to_vec();
         let (tx, rx) = mpsc::sync_channel(COMMAND_QUEUE_LEN.max(self.queued.len()));
         for request in self.queued {
             tx.send(request).expect("the receiver is alive");
@@ -215,6 +216,7 @@ impl ServerBuilder {
         Ok(JointServer {
             requests: tx,
             thread: Some(thread),
+            bus_loads,
         })
     }
 }
@@ -224,6 +226,7 @@ impl ServerBuilder {
 pub struct JointServer {
     requests: SyncSender<Request>,
     thread: Option<JoinHandle<Outcome>>,
+    bus_loads: Vec<BusLoad>,
 }
 
 /// A client's handle: sends commands to a server. Cloneable; any number may exist.
@@ -246,6 +249,11 @@ impl JointServer {
             records: Vec::new(),
             realtime: Realtime::default(),
         }
+    }
+
+    /// Each bus with its drives and the load the loop plans for it (checked at start).
+    pub fn bus_loads(&self) -> &[BusLoad] {
+        &self.bus_loads
     }
 
     /// A client of this server.

@@ -113,32 +113,19 @@ impl Loop {
             ));
         }
         // Each bus carries its own joints' frames.
-        let mut bus_loads = Vec::new();
-        for session in &sessions {
-            let name = bus.bus_of(session.node_id());
-            if bus_loads.iter().any(|b: &BusLoad| b.bus == name) {
-                continue;
-            }
-            let on_it: Vec<&dyn DriveSession> = sessions
-                .iter()
-                .filter(|s| bus.bus_of(s.node_id()) == name)
-                .map(|s| s.as_ref())
-                .collect();
-            match bus_load::check_loop(
-                &name,
-                &on_it,
-                config.rate_hz,
-                config.bandwidth_hz,
-                config.bitrate_bit_s,
-            ) {
-                Ok(load_pct) => bus_loads.push(BusLoad {
-                    nodes: on_it.iter().map(|s| s.node_id()).collect(),
-                    bus: name,
-                    planned_load_pct: load_pct,
-                }),
-                Err(reason) => return invalid(reason),
-            }
-        }
+        let bus_loads = match bus_load::plan(
+            bus.as_ref(),
+            &sessions,
+            config.rate_hz,
+            config.bandwidth_hz,
+            config.bitrate_bit_s,
+        )
+        .into_iter()
+        .collect::<Result<Vec<BusLoad>, String>>()
+        {
+            Ok(loads) => loads,
+            Err(reason) => return invalid(reason),
+        };
         let node_ids: Vec<u8> = sessions.iter().map(|s| s.node_id()).collect();
         for (i, (session, joint)) in sessions.iter().zip(&config.joints).enumerate() {
             if session.node_id() != joint.node_id {
@@ -208,6 +195,11 @@ impl Loop {
         })
     }
 
+    /// Each bus's planned load, as checked.
+    pub(crate) fn bus_loads(&self) -> &[BusLoad] {
+        &self.bus_loads
+    }
+
     /// The thread's body: the server's whole life, always ending in the safe stop.
     pub(crate) fn run(mut self, requests: Receiver<Request>, realtime: Realtime) -> Outcome {
         set_fine_timer_slack();
@@ -262,7 +254,18 @@ impl Loop {
         timing.stream_errors = self.bus.stats().stream_errors;
         timing.realtime = self.realtime;
         timing.snapshots_dropped = self.publisher.dropped();
-        timing.buses = self.bus_loads.clone();
+        timing.buses = self
+            .bus_loads
+            .iter()
+            .map(|b| BusLoad {
+                measured_load_pct: Some(self.timing.bus_load_pct_of(
+                    b.index,
+                    elapsed_s,
+                    self.config.bitrate_bit_s,
+                )),
+                ..b.clone()
+            })
+            .collect();
         let last = self.snapshot(
             CycleTiming::default(),
             fault.as_ref().map(|f| f.to_string()),
@@ -510,7 +513,7 @@ impl Loop {
     /// Hands one received frame to every session; with `collect`, new samples become the
     /// coming cycle's.
     fn dispatch(&mut self, frame: &TimedFrame, collect: bool) -> Result<(), Fault> {
-        self.timing.frame_on_bus(frame.frame.dlc());
+        self.timing.frame_on_bus(frame.bus, frame.frame.dlc());
         for (j, session) in self.sessions.iter_mut().enumerate() {
             if let Some(fb) = session.on_frame(frame)? {
                 let fb = self.config.joints[j].mounting.joint_side(fb);
@@ -525,7 +528,8 @@ impl Loop {
 
     fn send(&mut self, j: usize, frame: &Frame) -> Result<(), Fault> {
         bringup::send(self.bus.as_mut(), self.sessions[j].as_mut(), frame)?;
-        self.timing.frame_on_bus(frame.dlc());
+        let bus = self.bus.bus_index_of(self.sessions[j].node_id());
+        self.timing.frame_on_bus(bus, frame.dlc());
         Ok(())
     }
 

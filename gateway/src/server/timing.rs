@@ -3,6 +3,7 @@
 //! significant digits, 1 ns to 100 s), so a run of any length keeps the same few kilobytes:
 //! nothing is stored per cycle.
 
+use crate::bus::MAX_BUSES;
 use canjoint_protocol::wire::{Stuffing, frame_bits};
 use hdrhistogram::Histogram;
 use serde::Serialize;
@@ -114,6 +115,8 @@ pub struct TimingRecorder {
     stale: u64,
     stalls: u64,
     bus_bits: f64,
+    /// Per bus index.
+    bus_bits_each: [f64; MAX_BUSES],
     bus_frames: u64,
 }
 
@@ -169,15 +172,31 @@ impl TimingRecorder {
         (self.late, self.lost)
     }
 
-    /// A frame seen on the bus in either direction.
-    pub fn frame_on_bus(&mut self, dlc: u8) {
+    /// A frame seen on bus `bus` (its index) in either direction.
+    pub fn frame_on_bus(&mut self, bus: u8, dlc: u8) {
+        let bits = frame_bits(dlc, Stuffing::Worst);
         self.bus_frames += 1;
-        self.bus_bits += frame_bits(dlc, Stuffing::Worst);
+        self.bus_bits += bits;
+        if let Some(each) = self.bus_bits_each.get_mut(usize::from(bus)) {
+            *each += bits;
+        }
     }
 
-    /// The bus load so far in % of `bitrate_bit_s`, over `elapsed_s` (worst-case stuffing).
+    /// The load of all buses so far in % of `bitrate_bit_s` (theirs together), over
+    /// `elapsed_s` (worst-case stuffing).
     pub fn bus_load_pct(&self, elapsed_s: f64, bitrate_bit_s: f64) -> f64 {
         100.0 * self.bus_bits / elapsed_s.max(f64::MIN_POSITIVE) / bitrate_bit_s
+    }
+
+    /// The load of bus `bus` (its index) so far in % of its `bitrate_bit_s`, over
+    /// `elapsed_s` (worst-case stuffing).
+    pub fn bus_load_pct_of(&self, bus: u8, elapsed_s: f64, bitrate_bit_s: f64) -> f64 {
+        let bits = self
+            .bus_bits_each
+            .get(usize::from(bus))
+            .copied()
+            .unwrap_or(0.0);
+        100.0 * bits / elapsed_s.max(f64::MIN_POSITIVE) / bitrate_bit_s
     }
 
     /// The report over `elapsed_s` of bus time at `bitrate_bit_s`.
@@ -229,7 +248,7 @@ mod tests {
         let mut r = TimingRecorder::new(1000.0);
         for k in 0..1000 {
             for _ in 0..3 {
-                r.frame_on_bus(8);
+                r.frame_on_bus(0, 8);
             }
             let t = f64::from(k) * 1e-3;
             r.command_sent(t - 1e-6, t, t + 5e-6);

@@ -279,8 +279,9 @@ impl DriveSession for MitSession {
     }
 
     fn cycle_frame_lengths(&self) -> Vec<u8> {
-        // The command and its reply (8 bytes at most).
-        vec![8, 8]
+        // The poll (the last command again) and its reply, which is the cycle's sample, then
+        // the new command and its reply (8 bytes at most): a MIT motor sends nothing unasked.
+        vec![8; 4]
     }
 
     fn accepts(&self, frame: &TimedFrame) -> bool {

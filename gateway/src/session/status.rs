@@ -46,6 +46,13 @@ pub struct StatusReport {
     pub torque_nm: Option<f64>,
     /// Whether the drive's own watchdog can be armed from here, and how to arm it if not.
     pub watchdog: Option<String>,
+    /// The CAN bus the drive is on.
+    pub can_bus: Option<String>,
+    /// The load a control loop at the configured rate would put on that bus, % of its
+    /// bitrate at worst-case bit stuffing; `None` where the bus could not carry it.
+    pub can_bus_planned_load_pct: Option<f64>,
+    /// Why the bus could not carry the loop at the configured rate.
+    pub can_bus_refusal: Option<String>,
 }
 
 /// Collects an ODrive's status.

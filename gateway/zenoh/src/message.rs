@@ -17,7 +17,7 @@
 
 use canjoint_gateway::controller::Compensation;
 use canjoint_gateway::record::CycleRow;
-use canjoint_gateway::server::{CycleTiming, JointState, Phase, Snapshot};
+use canjoint_gateway::server::{BusLoad, CycleTiming, JointState, Phase, Snapshot};
 use serde::{Deserialize, Serialize};
 
 /// One joint's state in one cycle: `<joint>/state`.
@@ -69,6 +69,11 @@ pub struct StatusMessage {
     pub joint: String,
     /// Node id.
     pub node: u8,
+    /// The bus its drive is on.
+    pub bus: String,
+    /// The load the loop's frames put on that bus, % of its bitrate at worst-case bit
+    /// stuffing (checked at start: the loop refuses a rate the bus cannot carry).
+    pub bus_planned_load_pct: Option<f64>,
     /// Where the server is.
     pub phase: Phase,
     /// The joint's motion.
@@ -88,11 +93,18 @@ pub struct StatusMessage {
 }
 
 impl StatusMessage {
-    /// The status of `joint` in `snapshot`, with the last `event`.
-    pub fn new(snapshot: &Snapshot, joint: &JointState, event: Option<String>) -> Self {
+    /// The status of `joint` on `bus` in `snapshot`, with the last `event`.
+    pub fn new(
+        snapshot: &Snapshot,
+        joint: &JointState,
+        bus: Option<&BusLoad>,
+        event: Option<String>,
+    ) -> Self {
         StatusMessage {
             joint: crate::keys::joint_name(joint.node),
             node: joint.node,
+            bus: bus.map(|b| b.bus.clone()).unwrap_or_default(),
+            bus_planned_load_pct: bus.map(|b| b.planned_load_pct),
             phase: snapshot.phase,
             motion_id: joint.motion.id,
             motion: joint.motion.kind.to_owned(),

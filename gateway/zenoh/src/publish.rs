@@ -9,7 +9,7 @@ use std::sync::mpsc::Receiver;
 use std::sync::{Arc, Mutex};
 use std::time::{SystemTime, UNIX_EPOCH};
 
-use canjoint_gateway::server::Snapshot;
+use canjoint_gateway::server::{BusLoad, Snapshot};
 use zenoh::Wait;
 use zenoh::pubsub::Publisher;
 use zenoh::qos::CongestionControl;
@@ -39,6 +39,7 @@ pub fn lock(shared: &Mutex<Shared>) -> std::sync::MutexGuard<'_, Shared> {
 
 struct JointPublishers {
     node: u8,
+    bus: Option<BusLoad>,
     state: Publisher<'static>,
     status: Publisher<'static>,
     timing: Publisher<'static>,
@@ -104,11 +105,12 @@ pub struct StatePublisher {
 }
 
 impl StatePublisher {
-    /// Declares the publications of `nodes` for a loop of period `period_s`.
+    /// Declares the publications of `nodes` (on `buses`) for a loop of period `period_s`.
     pub fn declare(
         session: &zenoh::Session,
         keys: &Keys,
         nodes: &[u8],
+        buses: &[BusLoad],
         period_s: f64,
         ros: Option<RosStates>,
         shared: Arc<Mutex<Shared>>,
@@ -118,6 +120,7 @@ impl StatePublisher {
             .map(|&node| {
                 Ok(JointPublishers {
                     node,
+                    bus: buses.iter().find(|b| b.nodes.contains(&node)).cloned(),
                     state: declare(session, keys.state(node))?,
                     status: declare(session, keys.status(node))?,
                     timing: declare(session, keys.timing(node))?,
@@ -176,7 +179,7 @@ impl StatePublisher {
                 put(publishers.state.put(text));
             }
             let event = shared.events.get(&joint.node).cloned();
-            let status = StatusMessage::new(snapshot, joint, event);
+            let status = StatusMessage::new(snapshot, joint, publishers.bus.as_ref(), event);
             if shared
                 .status
                 .get(&joint.node)

@@ -182,6 +182,7 @@ impl NetServer {
             &session,
             &keys,
             nodes,
+            server.bus_loads(),
             1.0 / options.loop_rate_hz,
             ros,
             shared.clone(),
