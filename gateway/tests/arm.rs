@@ -220,21 +220,7 @@ fn an_arm_on_three_simulated_buses_runs_at_the_rate_one_bus_refuses() {
 fn an_odrive_and_a_mit_motor_on_two_buses_make_one_coupled_arm() {
     // Different protocols on different buses: a MIT motor's replies and an ODrive's frames
     // can share CAN ids, and each session hears its own bus only.
-    let bus_and = |joint: &str, bus: &str, more: &str| {
-        (
-            format!("name = \"{joint}\""),
-            format!("name = \"{joint}\"\nbus = \"{bus}\"{more}"),
-        )
-    };
-    let (shoulder, elbow) = (
-        bus_and("shoulder", "sim/can0", ""),
-        bus_and("elbow", "sim/can1", "\nprotocol = \"mit\""),
-    );
-    let edits = [
-        (shoulder.0.as_str(), shoulder.1.as_str()),
-        (elbow.0.as_str(), elbow.1.as_str()),
-    ];
-    let bench = edited_arm_bench("planar2.toml", &edits, 1000.0);
+    let bench = arm_bench("planar2-mixed.toml", 1000.0);
     assert_eq!(
         bench.drive_layout().unwrap(),
         "sim/can0 (odrive, nodes [1]) + sim/can1 (mit, nodes [2])"

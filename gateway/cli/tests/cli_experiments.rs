@@ -180,24 +180,7 @@ fn status_and_monitor_read_the_drive() {
 #[test]
 fn status_names_each_drive_s_bus_its_protocol_and_the_loop_s_load_on_it() {
     // The planar arm with an ODrive on sim/can0 and a MIT motor on sim/can1.
-    let shipped = std::fs::read_to_string(
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../arms/planar2.toml"),
-    )
-    .unwrap();
-    let arm = temp_dir("status-arm").join("mixed.toml");
-    std::fs::write(
-        &arm,
-        shipped
-            .replace(
-                "name = \"shoulder\"",
-                "name = \"shoulder\"\nbus = \"sim/can0\"",
-            )
-            .replace(
-                "name = \"elbow\"",
-                "name = \"elbow\"\nbus = \"sim/can1\"\nprotocol = \"mit\"",
-            ),
-    )
-    .unwrap();
+    let arm = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../arms/planar2-mixed.toml");
     let out = gateway(&["--arm", arm.to_str().unwrap(), "status", "--json"]);
     assert!(
         out.status.success(),
