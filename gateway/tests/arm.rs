@@ -232,7 +232,7 @@ fn an_odrive_and_a_mit_motor_on_two_buses_make_one_coupled_arm() {
     let report = compare_arm(&bench, &motion, 100.0, &mut |_, _| {}).unwrap();
     for j in &report.joints {
         assert!(
-            j.improvement_pct > 25.0,
+            j.improvement_pct > 30.0,
             "{}: RMS velocity error {} → {} rad/s",
             j.name,
             j.rms_vel_none_rad_s,

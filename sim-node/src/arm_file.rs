@@ -74,6 +74,9 @@ pub struct JointSpec {
     /// Its drive's protocol, if not the arm's.
     #[serde(default)]
     pub protocol: Option<String>,
+    /// A MIT motor's range preset, if not `[node.mit]`'s.
+    #[serde(default)]
+    pub mit_preset: Option<String>,
     /// Gear ratio (default 50).
     #[serde(default)]
     pub gear_ratio: Option<f64>,
@@ -199,8 +202,12 @@ impl ArmFile {
                 Some(p) => parse(format!("arm.joints[{joint}].protocol"), p)?,
                 None => arm_protocol,
             };
+            let mut node = node.clone();
+            if let Some(preset) = &spec.mit_preset {
+                node.mit.preset = preset.clone();
+            }
             buses[k]
-                .add_arm_node(protocol, spec.node, Arc::clone(&plant), joint, node.clone())
+                .add_arm_node(protocol, spec.node, Arc::clone(&plant), joint, node)
                 .map_err(|e| format!("arm joint `{}` (node {}): {e}", spec.name, spec.node))?;
         }
         Ok(Rig::new(buses, vec![plant]))

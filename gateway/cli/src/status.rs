@@ -129,7 +129,7 @@ fn status_of(
             status.report().clone()
         }
         DriveProtocol::Mit => {
-            let ranges = bench.config.mit_ranges()?;
+            let ranges = bench.config.mit_ranges_of(node)?;
             let [enter, zero, exit] = mit_status_frames(node, &ranges)?;
             bus.send(&enter)?;
             bus.send(&zero)?;

@@ -107,6 +107,8 @@ pub struct SimArmJoint {
     pub protocol: DriveProtocol,
     /// Which of [`SimArm::buses`] the drive is on.
     pub bus: usize,
+    /// A MIT motor's range preset, if not `[sim.node.mit]`'s.
+    pub mit_preset: Option<String>,
     /// Gear, motor, friction, sensors, mounting.
     pub drive: ArmJointConfig,
 }
@@ -224,14 +226,12 @@ impl SimBus {
                     j.bus
                 ))
             })?;
-            bus.add_arm_node(
-                j.protocol,
-                j.node,
-                Arc::clone(&plant),
-                joint,
-                section.node.clone(),
-            )
-            .map_err(|e| BusError::Invalid(format!("embedded sim node {}: {e}", j.node)))?;
+            let mut node = section.node.clone();
+            if let Some(preset) = &j.mit_preset {
+                node.mit.preset = preset.clone();
+            }
+            bus.add_arm_node(j.protocol, j.node, Arc::clone(&plant), joint, node)
+                .map_err(|e| BusError::Invalid(format!("embedded sim node {}: {e}", j.node)))?;
             channels[j.bus].nodes.push((j.node, j.protocol));
         }
         Ok(Self::finish(

@@ -17,6 +17,7 @@
 //! node = 2                       # ODrive node id / MIT motor id
 //! bus = "can1"                   # its bus, if not --bus's (sim/can1: the embedded sim's)
 //! protocol = "odrive"            # its drive's protocol, if not the arm's
+//! mit_preset = "ak70-10"         # a MIT motor's ranges, if not [mit] preset's
 //! gear_ratio = 50                # and kt_nm_per_a, efficiency, current_limit_a: the drive
 //! rotor_inertia_kg_m2 = 0.25     # N²·J_m, link side
 //! direction = -1                 # the drive turns the joint the other way
@@ -91,6 +92,10 @@ pub struct ArmJoint {
     /// The drive's protocol, if not the arm's (every joint on its bus must speak the same).
     #[serde(default)]
     pub protocol: Option<String>,
+    /// A MIT motor's range preset (`ak80-9`, …), if not `[mit] preset`: the arm's motors
+    /// may differ joint by joint.
+    #[serde(default)]
+    pub mit_preset: Option<String>,
 
     /// Gear ratio, motor turns per link turn (default `[drive]`'s).
     #[serde(default)]
@@ -273,6 +278,15 @@ impl ArmSection {
             if let Some(bus) = &j.bus {
                 bus.parse::<crate::bus::BusSpec>().map_err(|e| {
                     invalid(format!("arm.joints[{i}].bus"), bus.clone(), &e.to_string())
+                })?;
+            }
+            if let Some(preset) = &j.mit_preset {
+                canjoint_protocol::mit::MitRanges::preset(preset).map_err(|e| {
+                    invalid(
+                        format!("arm.joints[{i}].mit_preset"),
+                        preset.clone(),
+                        &e.to_string(),
+                    )
                 })?;
             }
             if let Some(protocol) = &j.protocol {

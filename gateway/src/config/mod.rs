@@ -459,14 +459,32 @@ impl GatewayConfig {
 
     /// The MIT ranges from `[mit]`.
     pub fn mit_ranges(&self) -> Result<MitRanges, ConfigError> {
+        self.ranges_of_preset(&self.mit.preset, "mit.preset")
+    }
+
+    /// Node `node_id`'s MIT ranges: its arm joint's `mit_preset`, else `[mit] preset`, with
+    /// `[mit] torque_limit_nm` if set.
+    pub fn mit_ranges_of(&self, node_id: u8) -> Result<MitRanges, ConfigError> {
+        let own = self.arm.as_ref().and_then(|arm| {
+            let i = arm.joints.iter().position(|j| j.node == node_id)?;
+            let preset = arm.joints[i].mit_preset.as_deref()?;
+            Some((preset, format!("arm.joints[{i}].mit_preset")))
+        });
+        match own {
+            Some((preset, key)) => self.ranges_of_preset(preset, &key),
+            None => self.mit_ranges(),
+        }
+    }
+
+    fn ranges_of_preset(&self, preset_name: &str, key: &str) -> Result<MitRanges, ConfigError> {
         let invalid = |key: &str, value: String, reason: String| ConfigError::Invalid {
             path: "configuration".into(),
             key: key.into(),
             value,
             reason,
         };
-        let preset = MitRanges::preset(&self.mit.preset)
-            .map_err(|e| invalid("mit.preset", self.mit.preset.clone(), e.to_string()))?;
+        let preset = MitRanges::preset(preset_name)
+            .map_err(|e| invalid(key, preset_name.to_owned(), e.to_string()))?;
         match self.mit.torque_limit_nm {
             None => Ok(preset),
             Some(t_nm) => preset
@@ -484,7 +502,7 @@ impl GatewayConfig {
     ) -> Result<f64, ConfigError> {
         let drive = self.drive_of(node_id);
         Ok(match protocol {
-            DriveProtocol::Mit => f64::from(self.mit_ranges()?.t_max_nm),
+            DriveProtocol::Mit => f64::from(self.mit_ranges_of(node_id)?.t_max_nm),
             _ => drive
                 .units
                 .link_torque_from_current_nm(drive.current_limit_a),
@@ -639,7 +657,7 @@ impl GatewayConfig {
                         let config = MitSessionConfig {
                             motor_id: node_id,
                             bus: bus.bus_index_of(node_id),
-                            ranges: self.mit_ranges()?,
+                            ranges: self.mit_ranges_of(node_id)?,
                             position_gains: (
                                 (inertia_kg_m2 * gains.kp_per_s2) as f32,
                                 (inertia_kg_m2 * gains.kd_per_s) as f32,

@@ -372,6 +372,7 @@ impl Bench {
                         .iter()
                         .position(|(_, nodes, _)| nodes.contains(&j.node))
                         .unwrap_or(0),
+                    mit_preset: j.mit_preset.clone(),
                     drive: joint,
                 }
             })
