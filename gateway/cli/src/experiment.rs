@@ -141,13 +141,7 @@ pub fn check_experiment_duration(value: f64) -> anyhow::Result<()> {
 /// The bench of the global options and the experiment options, every override checked.
 pub fn bench(cli: &Cli, args: &ExperimentArgs, candump_per_run: bool) -> anyhow::Result<Bench> {
     let mut config = cli.config()?;
-    let is_sim = cli.bus.is_sim();
     if let Some(payload_kg) = args.payload {
-        if !is_sim {
-            bail!(
-                "--payload {payload_kg} sets the embedded simulated joint's payload; it needs --bus sim (give it to sim-node for other buses)"
-            );
-        }
         check_range("--payload", payload_kg, 0.0, 100.0, "kg")?;
     }
     if let Some(k_mu) = args.k_mu {
@@ -170,17 +164,8 @@ pub fn bench(cli: &Cli, args: &ExperimentArgs, candump_per_run: bool) -> anyhow:
             canjoint_gateway::server::supervisor::MIN_RATE_PER_BANDWIDTH
         );
     }
-    if !args.fault.is_empty() && !is_sim {
-        bail!(
-            "--fault works on the embedded sim only; for --bus {} give the faults to sim-node",
-            cli.bus
-        );
-    }
     let node_ids = cli.nodes()?;
-    if !is_sim {
-        warn_unarmed_watchdog(&config, cli)?;
-    }
-    Ok(Bench {
+    let bench = Bench {
         bus: cli.bus.clone(),
         protocol: arm_protocol(&config, cli),
         node_ids,
@@ -200,7 +185,24 @@ pub fn bench(cli: &Cli, args: &ExperimentArgs, candump_per_run: bool) -> anyhow:
         candump_per_run,
         interrupt: signals::install()?,
         realtime: args.rt,
-    })
+    };
+    // An arm's joints may name buses of their own: the run is simulated only if all are.
+    if !bench.is_sim() {
+        if let Some(payload_kg) = args.payload {
+            bail!(
+                "--payload {payload_kg} sets the embedded simulated joint's payload; it needs the embedded sim, not {} (give it to sim-node for other buses)",
+                bench.bus_names()
+            );
+        }
+        if !args.fault.is_empty() {
+            bail!(
+                "--fault works on the embedded sim only; for {} give the faults to sim-node",
+                bench.bus_names()
+            );
+        }
+        warn_unarmed_watchdog(&bench.config, cli)?;
+    }
+    Ok(bench)
 }
 
 /// Says, before any motion, where the drives' own watchdogs cannot be armed and how to arm
@@ -449,12 +451,17 @@ pub fn timing_line(result: &RunResult) -> String {
         let each: Vec<String> = t
             .buses
             .iter()
-            .map(|b| format!("{} nodes {:?} {:.0} %", b.bus, b.nodes, b.planned_load_pct))
+            .map(|b| {
+                let measured = b
+                    .measured_load_pct
+                    .map_or(String::new(), |m| format!(", measured {m:.0} %"));
+                format!(
+                    "{} nodes {:?} {:.0} % planned{measured}",
+                    b.bus, b.nodes, b.planned_load_pct
+                )
+            })
             .collect();
-        format!(
-            "; the loop's frames per bus (worst-case stuffing): {}",
-            each.join(", ")
-        )
+        format!("; per bus (worst-case stuffing): {}", each.join(", "))
     } else {
         String::new()
     };

@@ -243,6 +243,38 @@ fn status_names_each_drive_s_bus_its_protocol_and_the_loop_s_load_on_it() {
 }
 
 #[test]
+fn simulator_options_are_refused_for_an_arm_on_real_buses() {
+    // `--bus sim` is the default, but these joints name socketcand buses of their own.
+    let shipped = std::fs::read_to_string(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../arms/planar2-mixed.toml"),
+    )
+    .unwrap();
+    let arm = temp_dir("arm-on-sockets").join("net.toml");
+    std::fs::write(
+        &arm,
+        shipped.replace("sim/can", "socketcand://127.0.0.1:9/can"),
+    )
+    .unwrap();
+    for (option, value) in [("--payload", "1"), ("--fault", "silent-after=1s")] {
+        let out = gateway(&[
+            "--arm",
+            arm.to_str().unwrap(),
+            "step",
+            "--velocity",
+            "0.1",
+            option,
+            value,
+        ]);
+        assert!(!out.status.success());
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            stderr.contains(option) && stderr.contains("socketcand://127.0.0.1:9/can1"),
+            "{option}: {stderr}"
+        );
+    }
+}
+
+#[test]
 fn identify_writes_a_model_that_model_compensation_reads() {
     let dir = temp_dir("identify");
     let file = dir.join("friction.toml");
