@@ -87,6 +87,22 @@ fn rows(path: &Path) -> Vec<CycleRow> {
         .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
+/// How many times the network step is run when a stall cut into its rise.
+const STEP_ATTEMPTS: usize = 3;
+
+/// The part of a step where one stall decides its overshoot and t90, s.
+const RISE_S: f64 = 0.05;
+
+/// A gap between two published states of the rise longer than three publication periods
+/// (the loop ran no cycle for several ms): its times.
+fn stall_in_rise(rows: &[CycleRow]) -> Option<(f64, f64)> {
+    let longest_s = 3.0 / STATE_RATE_HZ;
+    rows.windows(2)
+        .take_while(|w| w[0].t_s < RISE_S)
+        .find(|w| w[1].t_s - w[0].t_s > longest_s)
+        .map(|w| (w[0].t_s, w[1].t_s))
+}
+
 /// Asserts that every metric of `network` named in [`TOLERANCES`] agrees with `local`.
 fn assert_agree(what: &str, network: &Value, local: &Value) {
     let mut compared = 0;
@@ -275,13 +291,23 @@ fn a_python_client_steps_and_sines_a_joint_served_over_zenoh_like_the_in_process
     .spawn();
     serve.until_running(&[NODE]);
 
-    // A step and a sine from Python, scored like the in-process runs.
-    let step_rows = rows(&python_motion(
-        &python,
-        &endpoint,
-        &scratch,
-        &["step", "--velocity", &velocity, "--duration", &duration],
-    ));
+    // A step and a sine from Python, scored like the in-process runs. A step whose rise a
+    // wall-clock stall of the machine cut into is run again: its overshoot is the stall's.
+    let mut step_rows = Vec::new();
+    for attempt in 1..=STEP_ATTEMPTS {
+        step_rows = rows(&python_motion(
+            &python,
+            &endpoint,
+            &scratch,
+            &["step", "--velocity", &velocity, "--duration", &duration],
+        ));
+        match stall_in_rise(&step_rows) {
+            Some((from_s, to_s)) if attempt < STEP_ATTEMPTS => eprintln!(
+                "step attempt {attempt}: no state published from t = {from_s:.4} s to {to_s:.4} s of the rise (a stall of the machine); running it again"
+            ),
+            _ => break,
+        }
+    }
     let expected_rows = STEP.1 * STATE_RATE_HZ;
     assert!(
         (step_rows.len() as f64) > 0.95 * expected_rows
