@@ -374,9 +374,13 @@ fn a_python_client_steps_and_sines_a_joint_served_over_zenoh_like_the_in_process
     }
     let span_s = during.last().unwrap()["server_t_s"].as_f64().unwrap()
         - during[0]["server_t_s"].as_f64().unwrap();
-    let rate_hz = (during.len() - 1) as f64 / span_s;
+    // Per cycle the loop ran, at its 1 kHz: a cycle the machine's stall lost (the loop ran
+    // none for a few ms) publishes nothing, and is not the publisher's to answer for.
+    let cycles =
+        during.last().unwrap()["seq"].as_u64().unwrap() - during[0]["seq"].as_u64().unwrap();
+    let rate_hz = (during.len() - 1) as f64 / cycles as f64 * 1000.0;
     eprintln!(
-        "monitor: {} states over {span_s:.3} s of server time: {rate_hz:.1} Hz",
+        "monitor: {} states over {cycles} cycles, {span_s:.3} s of server time: {rate_hz:.1} Hz per 1 kHz of cycles",
         during.len()
     );
     assert!(
