@@ -110,11 +110,6 @@ fn heartbeat_fw05() {
         odrive::axis_error_names(Profile::OdriveV3, back.axis_error),
         ["WATCHDOG_TIMER_EXPIRED", "ESTOP_REQUESTED"]
     );
-    // fw 0.5.1 heartbeats carried only error and state.
-    let Message::Heartbeat(short) = message(Profile::OdriveV3, "001#0000000008") else {
-        panic!()
-    };
-    assert_eq!(short, Heartbeat::new(AxisState::ClosedLoopControl));
 }
 
 #[test]
@@ -183,6 +178,18 @@ fn too_short_payload_names_message_and_lengths() {
             actual: 0
         })
     );
+    // A fw 0.5 heartbeat's error flags are its last three bytes: without them it is not one.
+    for short in ["021#0000000001", "021#00000000010000"] {
+        assert_eq!(
+            decode(Profile::OdriveV3, short),
+            Err(ProtocolError::PayloadTooShort {
+                message: "Heartbeat",
+                expected: 8,
+                actual: (short.len() - 4) / 2
+            }),
+            "{short}"
+        );
+    }
 }
 
 #[test]
@@ -206,6 +213,12 @@ fn requests() {
     );
     // Zero-length commands stay commands.
     assert_eq!(message(Profile::OdriveV3, "022#"), Message::Estop);
+    // fw 0.6 Enter_DFU_Mode: node 3, cmd 0x1F, no payload. fw 0.5 has no 0x1F.
+    assert_eq!(message(Profile::Odrive, "07F#"), Message::EnterDfuMode);
+    let dfu = odrive::encode(Profile::Odrive, 3, &Message::EnterDfuMode).unwrap();
+    assert_eq!(frame_text(&dfu).to_string(), "07F#");
+    assert!(odrive::encode(Profile::OdriveV3, 3, &Message::EnterDfuMode).is_err());
+    assert!(decode(Profile::OdriveV3, "07F#").is_err());
     assert_eq!(
         message(Profile::OdriveV3, "036#"),
         Message::Reboot(RebootAction::Reboot)
@@ -331,10 +344,17 @@ fn bad_ids_are_typed_errors() {
         Err(ProtocolError::ExtendedId { id: 0x029 })
     );
     assert_eq!(
-        decode(Profile::Odrive, "03F#"),
+        decode(Profile::Odrive, "03E#"),
+        Err(ProtocolError::UnknownCommand {
+            cmd: 0x1E,
+            profile: Profile::Odrive
+        })
+    );
+    assert_eq!(
+        decode(Profile::OdriveV3, "03F#"),
         Err(ProtocolError::UnknownCommand {
             cmd: 0x1F,
-            profile: Profile::Odrive
+            profile: Profile::OdriveV3
         })
     );
     assert_eq!(

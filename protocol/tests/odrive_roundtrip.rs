@@ -117,6 +117,7 @@ fn v06() -> BoxedStrategy<Message> {
     let mut all = common();
     all.extend([
         heartbeat(Profile::Odrive),
+        Just(Message::EnterDfuMode).boxed(),
         any::<[u8; 8]>()
             .prop_map(|b| {
                 Message::Version(Version {

@@ -561,7 +561,7 @@ fn short_payloads_count_as_bad_frames() {
     rig.bus.send(Frame::data(id, &[0x00, 0x00]).unwrap());
     rig.bus.send(
         Frame::data(
-            CanId::standard(u16::from(NODE) << 5 | 0x1F).unwrap(),
+            CanId::standard(u16::from(NODE) << 5 | 0x1E).unwrap(),
             &[1, 2, 3],
         )
         .unwrap(),

@@ -190,6 +190,10 @@ fn build(profile: Profile, cmd: CmdId, p: &Params<'_>) -> anyhow::Result<Message
             p.expect(&[], 0)?;
             Message::StartAnticogging
         }
+        CmdId::EnterDfuMode => {
+            p.expect(&[], 0)?;
+            Message::EnterDfuMode
+        }
         CmdId::RxSdo => {
             p.expect(&["OPCODE", "ENDPOINT_ID", "VALUE"], 3)?;
             Message::RxSdo {

@@ -78,10 +78,13 @@ pub enum CmdId {
     /// Get_Powers (drive → host, on request): f32 electrical and mechanical power in W.
     /// fw 0.5 Get_Controller_Error: the u32 controller error word.
     GetPowers = 0x1D,
+    /// Enter_DFU_Mode (host → drive), fw 0.6 only: no payload; the drive restarts into its
+    /// bootloader for a firmware update.
+    EnterDfuMode = 0x1F,
 }
 
 /// Every command id, in numeric order.
-const ALL: [CmdId; 29] = [
+const ALL: [CmdId; 30] = [
     CmdId::GetVersion,
     CmdId::Heartbeat,
     CmdId::Estop,
@@ -111,6 +114,7 @@ const ALL: [CmdId; 29] = [
     CmdId::SetVelGains,
     CmdId::GetTorques,
     CmdId::GetPowers,
+    CmdId::EnterDfuMode,
 ];
 
 impl CmdId {
@@ -127,10 +131,11 @@ impl CmdId {
         self as u8
     }
 
-    /// True if `profile` defines this command (0x00 is CANopen NMT in fw 0.5; 0x0A and 0x10 are fw 0.5 only).
+    /// True if `profile` defines this command (0x00 is CANopen NMT in fw 0.5 and 0x1F is fw 0.6
+    /// only; 0x0A and 0x10 are fw 0.5 only).
     pub const fn exists_in(self, profile: Profile) -> bool {
         match self {
-            CmdId::GetVersion => matches!(profile, Profile::Odrive),
+            CmdId::GetVersion | CmdId::EnterDfuMode => matches!(profile, Profile::Odrive),
             CmdId::GetEncoderCount | CmdId::StartAnticogging => {
                 matches!(profile, Profile::OdriveV3)
             }
@@ -236,6 +241,7 @@ impl CmdId {
             CmdId::GetTorques => "Get_Torques",
             CmdId::GetPowers if v05 => "Get_Controller_Error",
             CmdId::GetPowers => "Get_Powers",
+            CmdId::EnterDfuMode => "Enter_DFU_Mode",
         }
     }
 }

@@ -31,7 +31,7 @@ pub(super) fn encode_payload(profile: Profile, msg: &Message) -> Result<Writer, 
             .u8(v.fw_version_revision)
             .u8(v.fw_version_unreleased),
         Message::Heartbeat(hb) => encode_heartbeat(profile, &hb)?,
-        Message::Estop | Message::StartAnticogging => w,
+        Message::Estop | Message::StartAnticogging | Message::EnterDfuMode => w,
         Message::Error {
             active_errors,
             disarm_reason,
@@ -207,6 +207,7 @@ pub(super) fn decode_payload(
         CmdId::Heartbeat => Message::Heartbeat(decode_heartbeat(profile, payload, name)?),
         CmdId::Estop => Message::Estop,
         CmdId::StartAnticogging => Message::StartAnticogging,
+        CmdId::EnterDfuMode => Message::EnterDfuMode,
         CmdId::GetError if v05 => Message::MotorError(need(8)?.u64(0)),
         CmdId::GetError => {
             let p = need(8)?;
@@ -377,10 +378,11 @@ fn decode_heartbeat(
     payload: &[u8],
     name: &'static str,
 ) -> Result<Heartbeat, ProtocolError> {
-    // fw 0.5.1 filled only error and state; fw 0.6 needs the procedure result and done flag.
+    // fw 0.5 sends all 8 bytes, its three error flags last (a shorter frame would read as
+    // "no error"); fw 0.6 needs the procedure result and done flag, byte 7 is reserved.
     let needed = match profile {
         Profile::Odrive => 7,
-        Profile::OdriveV3 => 5,
+        Profile::OdriveV3 => 8,
     };
     let p = Payload::need(payload, name, needed)?;
     let mut hb = Heartbeat::new(AxisState::from_raw(u32::from(p.u8(4))));

@@ -90,6 +90,8 @@ pub enum Message {
     Heartbeat(Heartbeat),
     /// 0x02, both; no payload.
     Estop,
+    /// 0x1F, fw 0.6; no payload: restart into the bootloader (firmware update).
+    EnterDfuMode,
     /// 0x03, fw 0.6 Get_Error reply.
     Error {
         /// The errors active now.
@@ -303,6 +305,7 @@ impl Message {
             Message::Version(_) => CmdId::GetVersion,
             Message::Heartbeat(_) => CmdId::Heartbeat,
             Message::Estop => CmdId::Estop,
+            Message::EnterDfuMode => CmdId::EnterDfuMode,
             Message::Error { .. } | Message::MotorError(_) => CmdId::GetError,
             Message::RxSdo { .. } | Message::EncoderError(_) => CmdId::RxSdo,
             Message::TxSdo { .. } | Message::SensorlessError(_) => CmdId::TxSdo,
@@ -348,7 +351,8 @@ impl Message {
             | Message::Temperature { .. }
             | Message::SetAbsolutePosition { .. }
             | Message::Torques { .. }
-            | Message::Powers { .. } => Scope::V06,
+            | Message::Powers { .. }
+            | Message::EnterDfuMode => Scope::V06,
             Message::MotorError(_)
             | Message::EncoderError(_)
             | Message::SensorlessError(_)

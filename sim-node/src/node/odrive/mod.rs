@@ -312,6 +312,10 @@ impl OdriveNode {
                     "accepted; no effect in the sim"
                 );
             }
+            Message::EnterDfuMode => tracing::warn!(
+                node = self.node_id,
+                "Enter_DFU_Mode: the sim has no bootloader to restart into; ignored"
+            ),
             other => tracing::debug!(
                 node = self.node_id,
                 ?other,
