@@ -1,6 +1,7 @@
 //! `gateway decode [--mit-ranges NAME] [FILE|-]`: candump -L lines in, one JSON object per
 //! line out. A malformed line or undecodable frame gives `{"line":N,"error":"..."}` and
-//! decoding goes on; blank lines are skipped.
+//! decoding goes on; blank lines are skipped. Non-finite floats print as `"NaN"`, `"inf"` and
+//! `"-inf"`.
 //!
 //! With `--protocol mit` each frame is classified by its shape: 8 bytes `FF…FC/FD/FE` are
 //! enter / exit / zero; a 6- or 7-byte frame, or an 8-byte frame whose first byte equals the
@@ -255,8 +256,8 @@ fn odrive_fields(profile: Profile, message: &Message) -> Map<String, Value> {
 /// The fields of an enum value serialised by serde: `{"Variant": {...}}` gives `{...}`;
 /// a unit variant (a bare string) gives no fields.
 fn variant_fields<T: serde::Serialize>(value: &T) -> Map<String, Value> {
-    match serde_json::to_value(value) {
-        Ok(Value::Object(tagged)) => match tagged.into_iter().next() {
+    match to_json(value) {
+        Value::Object(tagged) => match tagged.into_iter().next() {
             Some((_, Value::Object(fields))) => fields,
             _ => Map::new(),
         },
@@ -265,9 +266,49 @@ fn variant_fields<T: serde::Serialize>(value: &T) -> Map<String, Value> {
 }
 
 fn struct_fields<T: serde::Serialize>(value: &T) -> Map<String, Value> {
-    match serde_json::to_value(value) {
-        Ok(Value::Object(fields)) => fields,
+    match to_json(value) {
+        Value::Object(fields) => fields,
         _ => Map::new(),
+    }
+}
+
+/// `value` as JSON with its non-finite floats as the strings `"NaN"`, `"inf"` and `"-inf"`
+/// (a drive can send them, and serde_json's `null` would not say which). CBOR's data model
+/// keeps them: each `null` that is a non-finite float there gets its name.
+fn to_json<T: serde::Serialize>(value: &T) -> Value {
+    let mut json = serde_json::to_value(value).unwrap_or(Value::Null);
+    if let Ok(cbor) = ciborium::Value::serialized(value) {
+        name_non_finite(&mut json, &cbor);
+    }
+    json
+}
+
+fn name_non_finite(json: &mut Value, cbor: &ciborium::Value) {
+    use ciborium::Value as Cbor;
+    match (json, cbor) {
+        (json @ Value::Null, Cbor::Float(x)) if !x.is_finite() => {
+            *json = json!(if x.is_nan() {
+                "NaN"
+            } else if *x > 0.0 {
+                "inf"
+            } else {
+                "-inf"
+            });
+        }
+        (Value::Array(items), Cbor::Array(cbor_items)) => {
+            for (item, cbor_item) in items.iter_mut().zip(cbor_items) {
+                name_non_finite(item, cbor_item);
+            }
+        }
+        (Value::Object(fields), Cbor::Map(entries)) => {
+            for (key, cbor_value) in entries {
+                if let Some(field) = key.as_text().and_then(|k| fields.get_mut(k)) {
+                    name_non_finite(field, cbor_value);
+                }
+            }
+        }
+        (json, Cbor::Tag(_, inner)) => name_non_finite(json, inner),
+        _ => {}
     }
 }
 

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use assert_cmd::Command;
-use serde_json::Value;
+use serde_json::{Value, json};
 
 fn gateway() -> Command {
     Command::new(env!("CARGO_BIN_EXE_gateway"))
@@ -27,6 +27,17 @@ fn decode(protocol: &str, file: &str) -> Vec<Value> {
         "{}",
         String::from_utf8_lossy(&output.stderr)
     );
+    parse_lines(&output.stdout)
+}
+
+/// Decodes candump lines given on standard input (fw 0.6).
+fn decode_stdin(input: &str) -> Vec<Value> {
+    let output = gateway()
+        .args(["decode", "-"])
+        .write_stdin(input)
+        .output()
+        .unwrap();
+    assert!(output.status.success());
     parse_lines(&output.stdout)
 }
 
@@ -213,13 +224,7 @@ fn decodes_mit_frames_by_shape() {
 #[test]
 fn bad_lines_give_error_objects_and_decoding_goes_on() {
     let input = "(1700000000.000001) can0 02E#0000803F\nnot a candump line\n\n(1700000000.000002) can0 02E#0000\n(1700000000.000003) can0 029#0000A03F000060C0\n(1700000000.000004) can0 20000004#0000000000000000\n";
-    let output = gateway()
-        .args(["decode", "-"])
-        .write_stdin(input)
-        .output()
-        .unwrap();
-    assert!(output.status.success());
-    let values = parse_lines(&output.stdout);
+    let values = decode_stdin(input);
     assert_eq!(values.len(), 5, "{values:?}");
     assert_eq!(values[0]["message"], "Set_Input_Torque");
     assert_eq!(values[1]["line"], 2);
@@ -237,6 +242,32 @@ fn bad_lines_give_error_objects_and_decoding_goes_on() {
     assert_eq!(values[3]["line"], 5);
     assert_eq!(values[3]["fields"]["vel_turn_s"], -3.5);
     assert_eq!(values[4]["error_frame"]["class"], "0x00000004");
+}
+
+#[test]
+fn non_finite_floats_print_by_name_and_negative_numbers_need_no_dashes() {
+    // Encoder estimates of NaN and -inf, then +inf and -0.5 (a drive can send them).
+    let input = "(1700000000.000001) can0 029#0000C07F000080FF\n(1700000000.000002) can0 029#0000807F000000BF\n";
+    let values = decode_stdin(input);
+    let fields = |i: usize| {
+        (
+            values[i]["fields"]["pos_turn"].clone(),
+            values[i]["fields"]["vel_turn_s"].clone(),
+        )
+    };
+    assert_eq!(fields(0), (json!("NaN"), json!("-inf")));
+    assert_eq!(fields(1), (json!("inf"), json!(-0.5)));
+    // The same frames back from the command line: a negative value is a value, not an option.
+    assert_eq!(encode(&["set-input-torque", "-1.5"]), "00E#0000C0BF");
+    let mit = |values: &[&str]| {
+        let mut args = vec!["--protocol", "mit", "--node", "1", "command"];
+        args.extend_from_slice(values);
+        encode(&args)
+    };
+    assert_eq!(
+        mit(&["-1", "-2", "0", "0", "-3"]),
+        mit(&["--", "-1", "-2", "0", "0", "-3"])
+    );
 }
 
 #[test]
