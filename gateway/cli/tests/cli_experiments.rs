@@ -13,6 +13,17 @@ fn gateway(args: &[&str]) -> Output {
         .expect("gateway runs")
 }
 
+/// Runs the gateway and asserts that it succeeded (its stderr otherwise).
+fn succeed(args: &[&str]) -> Output {
+    let out = gateway(args);
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
 fn json_of(output: &Output) -> Value {
     assert!(
         output.status.success(),
@@ -181,12 +192,7 @@ fn status_and_monitor_read_the_drive() {
 fn status_names_each_drive_s_bus_its_protocol_and_the_loop_s_load_on_it() {
     // The planar arm with an ODrive on sim/can0 and a MIT motor on sim/can1.
     let arm = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../arms/planar2-mixed.toml");
-    let out = gateway(&["--arm", arm.to_str().unwrap(), "status", "--json"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = succeed(&["--arm", arm.to_str().unwrap(), "status", "--json"]);
     let reports: Vec<Value> = String::from_utf8(out.stdout)
         .unwrap()
         .lines()
@@ -243,6 +249,44 @@ fn status_names_each_drive_s_bus_its_protocol_and_the_loop_s_load_on_it() {
 }
 
 #[test]
+fn a_candump_log_of_two_buses_names_each_frame_s_bus() {
+    // The ODrive shoulder's frames (ids 0x020–0x03F) are on can0, the MIT elbow's (id 2, its
+    // commands and replies) on can1.
+    let arm = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../arms/planar2-mixed.toml");
+    let log = temp_dir("candump-two-buses").join("step.log");
+    succeed(&[
+        "--arm",
+        arm.to_str().unwrap(),
+        "step",
+        "--velocity",
+        "0.1",
+        "--duration",
+        "2",
+        "--quiet",
+        "--candump",
+        log.to_str().unwrap(),
+    ]);
+    let text = std::fs::read_to_string(&log).unwrap();
+    let mut seen = [0usize; 2];
+    for line in text.lines() {
+        let mut parts = line.split_whitespace().skip(1);
+        let (interface, frame) = (parts.next().unwrap(), parts.next().unwrap());
+        let id = u16::from_str_radix(&frame[..3], 16).unwrap();
+        let expected = if (0x20..0x40).contains(&id) {
+            "can0"
+        } else {
+            "can1"
+        };
+        assert_eq!(interface, expected, "{line}");
+        seen[usize::from(expected == "can1")] += 1;
+    }
+    assert!(
+        seen[0] > 1000 && seen[1] > 1000,
+        "{seen:?} frames on can0, can1"
+    );
+}
+
+#[test]
 fn simulator_options_are_refused_for_an_arm_on_real_buses() {
     // `--bus sim` is the default, but these joints name socketcand buses of their own.
     let shipped = std::fs::read_to_string(
@@ -278,7 +322,7 @@ fn simulator_options_are_refused_for_an_arm_on_real_buses() {
 fn identify_writes_a_model_that_model_compensation_reads() {
     let dir = temp_dir("identify");
     let file = dir.join("friction.toml");
-    let out = gateway(&[
+    succeed(&[
         "identify",
         "--plateaus",
         "0.2,1.0,2.0",
@@ -288,11 +332,6 @@ fn identify_writes_a_model_that_model_compensation_reads() {
         "--output",
         file.to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let text = std::fs::read_to_string(&file).unwrap();
     let value: toml::Value = toml::from_str(&text).unwrap();
     let coulomb = value["friction_model"]["coulomb_nm"].as_float().unwrap();

@@ -187,6 +187,11 @@ pub trait Bus: Send {
         0
     }
 
+    /// The index of the bus a frame the host sends goes out on (one bus: 0).
+    fn bus_index_of_frame(&self, _frame: &Frame) -> u8 {
+        0
+    }
+
     /// The name of the bus that carries node `node_id` (one bus: this one).
     fn bus_of(&self, _node_id: u8) -> String {
         self.describe()
@@ -236,6 +241,9 @@ impl<B: Bus + ?Sized> Bus for Box<B> {
     }
     fn bus_index_of(&self, node_id: u8) -> u8 {
         (**self).bus_index_of(node_id)
+    }
+    fn bus_index_of_frame(&self, frame: &Frame) -> u8 {
+        (**self).bus_index_of_frame(frame)
     }
     fn close(&mut self, timeout_s: f64) -> Result<(), BusError> {
         (**self).close(timeout_s)

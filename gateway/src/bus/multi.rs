@@ -97,6 +97,15 @@ impl MultiBus {
         })
     }
 
+    /// The route of the drive `frame` is addressed to.
+    fn route_of_frame(&self, frame: &Frame) -> Option<usize> {
+        self.routes.iter().position(|r| {
+            r.protocol
+                .addressee(frame)
+                .is_some_and(|n| r.nodes.contains(&n))
+        })
+    }
+
     fn route_of(&self, node_id: u8) -> Option<&Route> {
         self.routes.iter().find(|r| r.nodes.contains(&node_id))
     }
@@ -111,21 +120,13 @@ impl MultiBus {
 
 impl Bus for MultiBus {
     fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
-        let route = self
-            .routes
-            .iter()
-            .find(|r| {
-                r.protocol
-                    .addressee(frame)
-                    .is_some_and(|n| r.nodes.contains(&n))
-            })
-            .ok_or_else(|| {
-                BusError::Invalid(format!(
-                    "{frame:?} is for no drive on {}: nothing to send it on",
-                    self.describe()
-                ))
-            })?;
-        route.io.send(frame)
+        let route = self.route_of_frame(frame).ok_or_else(|| {
+            BusError::Invalid(format!(
+                "{frame:?} is for no drive on {}: nothing to send it on",
+                self.describe()
+            ))
+        })?;
+        self.routes[route].io.send(frame)
     }
 
     fn recv_until(&mut self, deadline_s: f64) -> Result<Option<TimedFrame>, BusError> {
@@ -218,6 +219,10 @@ impl Bus for MultiBus {
             .zip(0u8..)
             .find_map(|(r, index)| r.nodes.contains(&node_id).then_some(index))
             .unwrap_or(0)
+    }
+
+    fn bus_index_of_frame(&self, frame: &Frame) -> u8 {
+        self.route_of_frame(frame).map_or(0, |k| k as u8)
     }
 
     fn make_io_realtime(&self, priority: i32) -> std::io::Result<()> {

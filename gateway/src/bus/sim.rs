@@ -391,6 +391,10 @@ impl Bus for SimBus {
         self.channel_of(node_id).map_or(0, |k| k as u8)
     }
 
+    fn bus_index_of_frame(&self, frame: &Frame) -> u8 {
+        self.route(frame).map_or(0, |k| k as u8)
+    }
+
     fn bus_of(&self, node_id: u8) -> String {
         self.channel_of(node_id)
             .map_or_else(|| self.describe(), |k| self.channels[k].name.clone())

@@ -44,6 +44,16 @@ fn valid_ifname(name: &str) -> bool {
 }
 
 impl BusSpec {
+    /// The CAN interface's name, as a candump log names it: `sim`, the sim's channel, the
+    /// SocketCAN interface, or the socketcand server's channel.
+    pub fn interface_name(&self) -> &str {
+        match self {
+            BusSpec::Sim => "sim",
+            BusSpec::SimChannel { channel } | BusSpec::Socketcand { channel, .. } => channel,
+            BusSpec::SocketCan { interface } => interface,
+        }
+    }
+
     /// Whether this is the embedded simulator (`sim` or one of its channels).
     pub fn is_sim(&self) -> bool {
         matches!(self, BusSpec::Sim | BusSpec::SimChannel { .. })

@@ -409,14 +409,13 @@ impl Bench {
             let path = labelled_path(path, if self.candump_per_run { label } else { "" });
             let what = format!("--candump {}", path.display());
             let file = create_output("--candump", &path)?;
-            let interface = match &self.bus {
-                BusSpec::Sim => "sim".to_owned(),
-                BusSpec::SimChannel { channel } => channel.clone(),
-                BusSpec::SocketCan { interface } => interface.clone(),
-                BusSpec::Socketcand { channel, .. } => channel.clone(),
-            };
+            let interfaces: Vec<String> = self
+                .buses()?
+                .iter()
+                .map(|(spec, ..)| spec.interface_name().to_owned())
+                .collect();
             let recording =
-                RecordingBus::new(bus, file, &interface, &what).map_err(|e| RigError::Record {
+                RecordingBus::new(bus, file, &interfaces, &what).map_err(|e| RigError::Record {
                     what: what.clone(),
                     reason: e.to_string(),
                 })?;

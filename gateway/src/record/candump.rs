@@ -18,17 +18,26 @@ use crate::bus::{Bus, BusError, BusStats, ClockKind};
 
 struct CandumpSink {
     out: BufWriter<File>,
-    interface: String,
+    /// Per bus index, its interface name.
+    interfaces: Vec<String>,
     unix_epoch_s: f64,
     last_s: f64,
 }
 
-impl Sink<(f64, Frame)> for CandumpSink {
-    fn write(&mut self, (t_s, frame): (f64, Frame)) -> io::Result<()> {
+/// One logged frame: its time, the index of its bus, the frame.
+type Logged = (f64, u8, Frame);
+
+impl Sink<Logged> for CandumpSink {
+    fn write(&mut self, (t_s, bus, frame): Logged) -> io::Result<()> {
         self.last_s = self.last_s.max(t_s);
+        let interface = self
+            .interfaces
+            .get(usize::from(bus))
+            .or(self.interfaces.first())
+            .map_or("can", String::as_str);
         let line = LogLine {
             timestamp: Timestamp::from_secs_f64(self.last_s + self.unix_epoch_s),
-            interface: &self.interface,
+            interface,
             entry: Entry::Frame(frame),
         };
         writeln!(self.out, "{line}")
@@ -42,16 +51,17 @@ impl Sink<(f64, Frame)> for CandumpSink {
 /// Wraps a bus and logs its traffic.
 pub struct RecordingBus<B: Bus> {
     inner: B,
-    writer: RecordWriter<(f64, Frame)>,
+    writer: RecordWriter<Logged>,
 }
 
 impl<B: Bus> RecordingBus<B> {
     /// Logs `inner`'s traffic to `file` (already created: the caller checks the path before
-    /// any motion) under the interface name `interface`; `what` names the record in errors.
-    pub fn new(inner: B, file: File, interface: &str, what: &str) -> io::Result<Self> {
+    /// any motion), each frame under the interface name of its bus (`interfaces`, by bus
+    /// index; one name for one bus); `what` names the record in errors.
+    pub fn new(inner: B, file: File, interfaces: &[String], what: &str) -> io::Result<Self> {
         let sink = CandumpSink {
             out: BufWriter::with_capacity(1 << 16, file),
-            interface: interface.to_owned(),
+            interfaces: interfaces.to_vec(),
             unix_epoch_s: inner.unix_epoch_s(),
             last_s: f64::NEG_INFINITY,
         };
@@ -71,14 +81,15 @@ impl<B: Bus> RecordingBus<B> {
 impl<B: Bus> Bus for RecordingBus<B> {
     fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
         self.inner.send(frame)?;
-        self.writer.push((self.inner.now_s(), *frame));
+        let bus = self.inner.bus_index_of_frame(frame);
+        self.writer.push((self.inner.now_s(), bus, *frame));
         Ok(())
     }
 
     fn recv_until(&mut self, deadline_s: f64) -> Result<Option<TimedFrame>, BusError> {
         let received = self.inner.recv_until(deadline_s)?;
         if let Some(timed) = &received {
-            self.writer.push((timed.rx_s, timed.frame));
+            self.writer.push((timed.rx_s, timed.bus, timed.frame));
         }
         Ok(received)
     }
@@ -117,6 +128,10 @@ impl<B: Bus> Bus for RecordingBus<B> {
 
     fn bus_index_of(&self, node_id: u8) -> u8 {
         self.inner.bus_index_of(node_id)
+    }
+
+    fn bus_index_of_frame(&self, frame: &Frame) -> u8 {
+        self.inner.bus_index_of_frame(frame)
     }
 
     fn make_io_realtime(&self, priority: i32) -> std::io::Result<()> {
