@@ -8,6 +8,36 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 /// (a server whose clock is not synchronised with ours), s.
 const MAX_STAMP_SKEW_S: f64 = 1.0;
 
+/// Widest gap between the two monotonic readings around a reading of another clock for the
+/// pair to count as taken at one instant.
+const PAIR_GAP: Duration = Duration::from_micros(20);
+/// Most tries at a pair that tight.
+const PAIR_TRIES: usize = 8;
+
+/// Reads `other` between two readings of the monotonic clock, again while those lie wider
+/// apart than [`PAIR_GAP`] (this thread was descheduled in between, as happens on a busy
+/// machine), and returns the midpoint of the tightest try with its reading of `other`.
+/// Two clocks read without this may disagree by a whole time slice of another process.
+pub(crate) fn read_with_instant<T>(mut other: impl FnMut() -> T) -> (Instant, T) {
+    let mut take = || {
+        let before = Instant::now();
+        let value = other();
+        let gap = before.elapsed();
+        (gap, before + gap / 2, value)
+    };
+    let mut best = take();
+    for _ in 1..PAIR_TRIES {
+        if best.0 <= PAIR_GAP {
+            break;
+        }
+        let next = take();
+        if next.0 < best.0 {
+            best = next;
+        }
+    }
+    (best.1, best.2)
+}
+
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct WallClock {
     epoch: Instant,
@@ -16,10 +46,11 @@ pub(crate) struct WallClock {
 
 impl WallClock {
     pub(crate) fn start() -> Self {
-        let epoch = Instant::now();
-        let unix_epoch_s = SystemTime::now()
-            .duration_since(UNIX_EPOCH)
-            .map_or(0.0, |d| d.as_secs_f64());
+        let (epoch, unix_epoch_s) = read_with_instant(|| {
+            SystemTime::now()
+                .duration_since(UNIX_EPOCH)
+                .map_or(0.0, |d| d.as_secs_f64())
+        });
         WallClock {
             epoch,
             unix_epoch_s,
@@ -71,5 +102,20 @@ mod tests {
         assert_eq!(clock.stamp(unix0 + 5.01, 5.0), 5.0);
         assert_eq!(clock.stamp(unix0 + 2.0, 5.0), 5.0);
         assert_eq!(clock.stamp(f64::NAN, 5.0), 5.0);
+    }
+
+    #[test]
+    fn a_pair_of_readings_is_taken_between_its_monotonic_bounds() {
+        let before = Instant::now();
+        let (at, inside) = read_with_instant(Instant::now);
+        let after = Instant::now();
+        assert!(before <= at && at <= after);
+        // The midpoint of the tightest try lies within a gap of the other clock's reading.
+        let apart = if at > inside {
+            at - inside
+        } else {
+            inside - at
+        };
+        assert!(apart <= after - before, "{apart:?}");
     }
 }

@@ -10,6 +10,7 @@ use std::time::{Duration, Instant};
 
 use canjoint_protocol::{DriveProtocol, Frame, TimedFrame};
 
+use super::clock::read_with_instant;
 use super::io_thread::{CLOSE_MARGIN, Event, IoThread};
 use super::{Bus, BusError, BusStats, ClockKind, MAX_BUSES};
 
@@ -66,7 +67,10 @@ impl MultiBus {
                 }
             }
         }
-        let epoch = Instant::now() - Duration::from_secs_f64(members[0].bus.now_s());
+        // Each clock read beside ours at one instant (a preemption between two readings
+        // would shift a bus's frames by a time slice against the others').
+        let (at, first_s) = read_with_instant(|| members[0].bus.now_s());
+        let epoch = at - Duration::from_secs_f64(first_s);
         let unix_epoch_s = members[0].bus.unix_epoch_s();
         let remote_frames = members.iter().all(|m| m.bus.carries_remote_frames());
         let (events_tx, events) = mpsc::channel();
@@ -80,7 +84,8 @@ impl MultiBus {
             .into_iter()
             .zip(0u8..)
             .map(|(m, index)| {
-                let offset_s = epoch.elapsed().as_secs_f64() - m.bus.now_s();
+                let (at, bus_s) = read_with_instant(|| m.bus.now_s());
+                let offset_s = at.saturating_duration_since(epoch).as_secs_f64() - bus_s;
                 Ok(Route {
                     io: IoThread::spawn(m.bus, index, offset_s, events_tx.clone())?,
                     nodes: m.nodes,

@@ -1,11 +1,14 @@
 //! The loop's schedule: when a cycle's samples are due, which received sample belongs to a
 //! cycle, and how a cycle that is late or lost is counted. Sans-IO: times in, decisions out.
 //!
-//! - **Streamed feedback** (ODrive cyclic messages): the drives' samples pace the loop. The
-//!   first sample sets the phase; each later one nudges the expected time of the next by
-//!   [`PHASE_GAIN`] of its error, so one late delivery hardly moves the schedule and the
-//!   schedule follows the drive's clock drift. Times are the samples' bus timestamps, so a
-//!   late wake-up of this thread does not move the schedule either.
+//! - **Streamed feedback** (ODrive cyclic messages): the drives' samples pace the loop. Each
+//!   drive streams on its own clock, at its own phase (drives on separate buses share no
+//!   clock at all), so each joint's stream has its own schedule: its first sample sets the
+//!   phase, and each later one nudges the expected time of the next by [`PHASE_GAIN`] of its
+//!   error, so one late delivery hardly moves the schedule and the schedule follows the
+//!   drive's clock drift. A cycle is due when the last joint's sample is. Times are the
+//!   samples' bus timestamps, so a late wake-up of this thread does not move the schedule
+//!   either.
 //! - **Polled feedback** (MIT, ODrive with `poll_feedback`): the loop sends its requests every
 //!   period on its own schedule and takes the first reply after each.
 //! - A cycle runs when every joint has a new sample, or half a period after it was due with
@@ -50,8 +53,10 @@ pub(crate) struct Pacer {
     period_s: f64,
     polling: bool,
     config: PacingConfig,
-    /// Streamed: expected bus time of the next sample. Polled: time of the next request.
-    expected_s: Option<f64>,
+    /// Polled: time of the next request.
+    next_poll_s: Option<f64>,
+    /// Streamed, per joint: the expected bus time of its next sample.
+    next_sample_s: Vec<Option<f64>>,
     /// Per joint: the sample time of the last sample a cycle used.
     used_s: Vec<Option<f64>>,
     /// Per joint: bus time of the last new sample (for silence).
@@ -83,7 +88,8 @@ impl Pacer {
             period_s: 1.0 / rate_hz,
             polling,
             config,
-            expected_s: None,
+            next_poll_s: None,
+            next_sample_s: vec![None; joints],
             used_s: vec![None; joints],
             heard_s: vec![now_s; joints],
             window: vec![false; config.overrun_window_cycles.max(1) as usize],
@@ -99,14 +105,14 @@ impl Pacer {
 
     /// Polled: when the next requests go out.
     pub(crate) fn next_poll_s(&self, now_s: f64) -> f64 {
-        self.expected_s.unwrap_or(now_s)
+        self.next_poll_s.unwrap_or(now_s)
     }
 
     /// Polled: the requests went out at `now_s`.
     pub(crate) fn polled(&mut self, now_s: f64) {
-        let next = self.expected_s.map_or(now_s, |t| t) + self.period_s;
+        let next = self.next_poll_s.unwrap_or(now_s) + self.period_s;
         // After a long gap, do not try to catch up on requests that were never sent.
-        self.expected_s = Some(if next < now_s {
+        self.next_poll_s = Some(if next < now_s {
             now_s + self.period_s
         } else {
             next
@@ -115,11 +121,21 @@ impl Pacer {
 
     /// When the cycle runs with whatever samples it has, given that it has some.
     pub(crate) fn soft_deadline_s(&self, now_s: f64) -> f64 {
-        match self.expected_s {
-            Some(t) if self.polling => t,
-            Some(t) => t + 0.5 * self.period_s,
-            None => now_s,
+        if self.polling {
+            return self.next_poll_s.unwrap_or(now_s);
         }
+        self.due_sample_s()
+            .map_or(now_s, |due| due + 0.5 * self.period_s)
+    }
+
+    /// Streamed: when the coming cycle's last sample is expected, once any joint's schedule
+    /// is set.
+    fn due_sample_s(&self) -> Option<f64> {
+        self.next_sample_s
+            .iter()
+            .flatten()
+            .copied()
+            .reduce(f64::max)
     }
 
     /// When joint `j` counts as silent if nothing new comes.
@@ -153,7 +169,7 @@ impl Pacer {
         if self.used_s[j].is_some_and(|used| t_s <= used) {
             return false;
         }
-        match self.expected_s {
+        match self.next_sample_s[j] {
             Some(expected) if !self.polling => t_s >= expected - 0.5 * self.period_s,
             _ => true,
         }
@@ -173,6 +189,11 @@ impl Pacer {
         run_s: f64,
     ) -> Result<CycleVerdict, Fault> {
         let mut verdict = CycleVerdict::default();
+        let due_s = if self.polling {
+            self.next_poll_s.map(|t| t - self.period_s)
+        } else {
+            self.due_sample_s()
+        };
         let mut newest_s = f64::NEG_INFINITY;
         for (j, sample) in samples.iter().enumerate() {
             match (sample, self.used_s[j]) {
@@ -186,25 +207,10 @@ impl Pacer {
             if let Some(t) = sample {
                 self.used_s[j] = Some(*t);
                 newest_s = newest_s.max(*t);
-            }
-        }
-        let due_s = match self.expected_s {
-            Some(t) if self.polling => Some(t - self.period_s),
-            other => other,
-        };
-        if !self.polling && newest_s.is_finite() {
-            self.expected_s = Some(match self.expected_s {
-                None => newest_s + self.period_s,
-                Some(expected) => {
-                    let error_s = newest_s - expected;
-                    // After a gap of more than a period, lock to the stream again.
-                    if error_s.abs() > self.period_s {
-                        newest_s + self.period_s
-                    } else {
-                        expected + self.period_s + PHASE_GAIN * error_s
-                    }
+                if !self.polling {
+                    self.next_sample_s[j] = Some(self.next_after(self.next_sample_s[j], *t));
                 }
-            });
+            }
         }
         // Late against the later of the slot it was due in and its own sample: a sample after
         // a gap is due at its own time, not in the slot of the samples that were lost.
@@ -229,9 +235,27 @@ impl Pacer {
         Ok(verdict)
     }
 
+    /// When a stream whose sample was expected at `expected_s` and came at `t_s` is
+    /// expected next.
+    fn next_after(&self, expected_s: Option<f64>, t_s: f64) -> f64 {
+        match expected_s {
+            None => t_s + self.period_s,
+            Some(expected) => {
+                let error_s = t_s - expected;
+                // After a gap of more than a period, lock to the stream again.
+                if error_s.abs() > self.period_s {
+                    t_s + self.period_s
+                } else {
+                    expected + self.period_s + PHASE_GAIN * error_s
+                }
+            }
+        }
+    }
+
     /// Forget the schedule (the drives were idle): the next sample sets it again.
     pub(crate) fn restart(&mut self, now_s: f64) {
-        self.expected_s = None;
+        self.next_poll_s = None;
+        self.next_sample_s.iter_mut().for_each(|t| *t = None);
         self.used_s.iter_mut().for_each(|u| *u = None);
         self.heard_s.iter_mut().for_each(|h| *h = now_s);
     }
@@ -322,5 +346,83 @@ mod tests {
             fault.contains("node 5 silent") && fault.contains("limit 20 ms"),
             "{fault}"
         );
+    }
+
+    /// Runs `p` as the loop does on streams of samples (per joint: the sample times, each
+    /// received the moment it is taken) and returns how many cycles ran late or lost one.
+    fn bad_cycles(p: &mut Pacer, streams: &[Vec<f64>]) -> usize {
+        let mut events: Vec<(f64, usize)> = streams
+            .iter()
+            .enumerate()
+            .flat_map(|(j, s)| s.iter().map(move |&t| (t, j)))
+            .collect();
+        events.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut pending = vec![None; streams.len()];
+        let mut bad = 0;
+        let mut run = |p: &mut Pacer, pending: &mut Vec<Option<f64>>, run_s: f64| {
+            let v = p.cycle(pending, run_s).unwrap();
+            bad += usize::from(v.late || v.lost > 0);
+            pending.iter_mut().for_each(|s| *s = None);
+        };
+        for (t, j) in events {
+            if pending.iter().any(Option::is_some) && p.soft_deadline_s(t) < t {
+                let deadline_s = p.soft_deadline_s(t);
+                run(p, &mut pending, deadline_s);
+            }
+            p.heard(j, t);
+            if p.usable(j, t) {
+                pending[j] = Some(t);
+            }
+            let any = pending.iter().any(Option::is_some);
+            if pending.iter().all(Option::is_some) || (any && p.soft_deadline_s(t) <= t) {
+                run(p, &mut pending, t);
+            }
+        }
+        bad
+    }
+
+    #[test]
+    fn drives_streaming_out_of_phase_lose_no_cycle_at_any_phase() {
+        // Two drives on separate buses, each with its own clock: their streams keep whatever
+        // phase they started with, and each sample is up to ±60 µs off its grid.
+        let period_s = 1e-3;
+        let mut seed: u32 = 12345;
+        let mut jitter_s = move || {
+            seed = seed.wrapping_mul(1_103_515_245).wrapping_add(12_345);
+            (f64::from(seed >> 16) / 65_535.0 - 0.5) * 120e-6
+        };
+        for phase in [0.0, 0.1, 0.3, 0.45, 0.5, 0.55, 0.7, 0.9, 0.98] {
+            let streams: Vec<Vec<f64>> = [0.0, phase]
+                .iter()
+                .map(|offset| {
+                    (0..2000)
+                        .map(|k| 0.01 + (f64::from(k) + offset) * period_s + jitter_s())
+                        .collect()
+                })
+                .collect();
+            let mut p = Pacer::new(1000.0, 2, false, PacingConfig::default(), 0.0);
+            let bad = bad_cycles(&mut p, &streams);
+            assert!(
+                bad <= 2,
+                "phase {phase} of a period: {bad} of 2000 cycles late or lost"
+            );
+        }
+    }
+
+    #[test]
+    fn a_drive_whose_clock_drifts_a_whole_period_against_another_costs_a_cycle_or_two() {
+        // 250 ppm apart over 4 s: the second stream slips one period past the first.
+        let period_s = 1e-3;
+        let streams: Vec<Vec<f64>> = [1.0, 1.0 + 250e-6]
+            .iter()
+            .map(|scale| {
+                (0..4000)
+                    .map(|k| 0.01 + f64::from(k) * period_s * scale)
+                    .collect()
+            })
+            .collect();
+        let mut p = Pacer::new(1000.0, 2, false, PacingConfig::default(), 0.0);
+        let bad = bad_cycles(&mut p, &streams);
+        assert!(bad <= 3, "{bad} of 4000 cycles late or lost");
     }
 }
