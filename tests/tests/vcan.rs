@@ -4,7 +4,7 @@
 
 #![cfg(feature = "vcan_tests")]
 
-use canjoint_system_tests::scenarios::faults;
+use canjoint_system_tests::scenarios::{bringup, faults};
 use canjoint_system_tests::scenarios::quality::{Experiment, matches_in_process};
 use canjoint_system_tests::sim_node::Transport;
 use canjoint_system_tests::{MIT, ODRIVE};
@@ -45,6 +45,16 @@ fn an_error_heartbeat_stops_the_run_over_vcan() {
 #[test]
 fn a_silent_node_stops_the_run_over_vcan() {
     faults::node_falls_silent(&vcan0());
+}
+
+#[test]
+fn clear_names_the_errors_it_cleared_over_vcan() {
+    bringup::clear_names_what_it_cleared(&vcan0());
+}
+
+#[test]
+fn reboot_waits_until_the_drive_is_back_over_vcan() {
+    bringup::reboot_comes_back(&vcan0());
 }
 
 #[test]

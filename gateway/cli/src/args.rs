@@ -9,7 +9,9 @@ use canjoint_protocol::DriveProtocol;
 use canjoint_protocol::odrive::UNADDRESSED_NODE;
 use clap::{Parser, Subcommand};
 
-use crate::{compare, decode, encode, identify, monitor, remote, serve, sine, status, step, tune};
+use crate::{
+    clear, compare, decode, encode, identify, monitor, reboot, remote, serve, sine, status, step, tune,
+};
 
 /// Drive a robot joint over CAN: ODrive (fw 0.6 / 0.5) or MIT-mode actuators.
 #[derive(Debug, Parser)]
@@ -59,6 +61,10 @@ pub enum Command {
     Serve(serve::ServeArgs),
     /// One look at the drive: state, errors, bus voltage, temperature, firmware.
     Status(status::StatusArgs),
+    /// Clear the drives' errors and name the ones cleared and any that persist.
+    Clear(clear::ClearArgs),
+    /// Reboot the drives and wait until they are back.
+    Reboot(reboot::RebootArgs),
     /// Live decoded feedback, as text or JSON lines.
     Monitor(monitor::MonitorArgs),
     /// Step, sine, hold, status or monitor through a running `serve --zenoh`.
@@ -131,6 +137,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Compare(args) => compare::run(&cli, args),
         Command::Serve(args) => serve::run(&cli, args),
         Command::Status(args) => status::run(&cli, args),
+        Command::Clear(args) => clear::run(&cli, args),
+        Command::Reboot(args) => reboot::run(&cli, args),
         Command::Monitor(args) => monitor::run(&cli, args),
         Command::Remote(args) => remote::run(args),
     }

@@ -5,8 +5,10 @@
 //! 3 a bus error, 130 a signal (SIGINT, SIGTERM, SIGHUP, SIGQUIT).
 
 mod args;
+mod clear;
 mod compare;
 mod decode;
+mod drive_io;
 mod encode;
 mod exit;
 mod experiment;
@@ -15,6 +17,7 @@ mod monitor;
 mod net;
 mod plot;
 mod progress;
+mod reboot;
 mod remote;
 mod serve;
 mod signals;

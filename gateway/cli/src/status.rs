@@ -12,6 +12,7 @@ use canjoint_protocol::DriveProtocol;
 use clap::Args;
 
 use crate::args::Cli;
+use crate::drive_io::listen;
 use crate::exit::ExitError;
 use crate::experiment::{check_duration, plain_bench};
 
@@ -72,30 +73,6 @@ pub fn run(cli: &Cli, args: &StatusArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Receives until `deadline_s` in slices, so that Ctrl-C is honoured at once.
-fn recv(
-    bench: &Bench,
-    bus: &mut dyn Bus,
-    deadline_s: f64,
-) -> anyhow::Result<Option<canjoint_protocol::TimedFrame>> {
-    loop {
-        if let Some(signal) = bench.interrupt.raised() {
-            return Err(ExitError {
-                code: 130,
-                message: format!("interrupted ({signal})"),
-            }
-            .into());
-        }
-        let now_s = bus.now_s();
-        if now_s >= deadline_s {
-            return Ok(None);
-        }
-        if let Some(frame) = bus.recv_until(deadline_s.min(now_s + 0.05))? {
-            return Ok(Some(frame));
-        }
-    }
-}
-
 /// Ask one node and collect its report.
 fn status_of(
     bench: &Bench,
@@ -104,7 +81,6 @@ fn status_of(
     timeout_s: f64,
 ) -> anyhow::Result<StatusReport> {
     let deadline_s = bus.now_s() + timeout_s;
-    let on_bus = bus.bus_index_of(node);
     let bus_name = bus.bus_of(node);
     let silent = || ExitError {
         code: 2,
@@ -116,13 +92,10 @@ fn status_of(
             for frame in status.requests(bus.carries_remote_frames())? {
                 bus.send(&frame)?;
             }
-            while !status.is_complete() {
-                match recv(bench, bus, deadline_s)? {
-                    Some(timed) if timed.bus == on_bus => status.on_frame(&timed.frame),
-                    Some(_) => {}
-                    None => break,
-                }
-            }
+            listen(bench, bus, node, deadline_s, |_, timed| {
+                status.on_frame(&timed.frame);
+                Ok(status.is_complete().then_some(()))
+            })?;
             if !status.heard() {
                 return Err(silent().into());
             }
@@ -133,16 +106,9 @@ fn status_of(
             let [enter, zero, exit] = mit_status_frames(node, &ranges)?;
             bus.send(&enter)?;
             bus.send(&zero)?;
-            let mut report = None;
-            while report.is_none() {
-                match recv(bench, bus, deadline_s)? {
-                    Some(timed) if timed.bus == on_bus => {
-                        report = mit_status(&timed.frame, node, &ranges);
-                    }
-                    Some(_) => {}
-                    None => break,
-                }
-            }
+            let report = listen(bench, bus, node, deadline_s, |_, timed| {
+                Ok(mit_status(&timed.frame, node, &ranges))
+            })?;
             bus.send(&exit)?;
             report.ok_or_else(silent)?
         }

@@ -1,7 +1,9 @@
 //! Drive sessions: the protocol state machine of one motor driver. A session turns the
 //! drive's frames into joint feedback, commands into the drive's frames, plans its bring-up
 //! and its stop, and notices what the drive reports (errors, leaving closed loop, silence,
-//! another master on the bus).
+//! another master on the bus). Beside the sessions, the exchanges of the maintenance
+//! commands: one look at a drive ([`OdriveStatus`]), clearing its errors
+//! ([`ErrorClearing`]) and rebooting it ([`DriveReboot`]).
 //!
 //! Sessions are sans-IO: frames and times in, frames out. The joint server
 //! ([`crate::server`]) moves the frames over a [`Bus`](crate::bus::Bus). Every quantity a
@@ -25,13 +27,16 @@
 //! assert_eq!((frame.id().raw(), frame.dlc()), (1, 8));
 //! ```
 
+mod clear;
 mod command;
 mod fault;
 mod mit;
 mod odrive;
 mod plan;
+mod reboot;
 mod status;
 
+pub use clear::{ClearReport, ErrorClearing};
 pub use command::DriveCommand;
 pub use fault::Fault;
 pub use mit::{MitSession, MitSessionConfig};
@@ -40,6 +45,7 @@ pub use odrive::{
     PositionGains, UnitsError,
 };
 pub use plan::{Step, Wait};
+pub use reboot::{DriveReboot, GAP_PERIODS, IGNORED_PERIODS, RebootReport};
 pub use status::{OdriveStatus, StatusReport, mit_status, mit_status_frames};
 
 use canjoint_protocol::{DriveProtocol, Frame, TimedFrame};

@@ -61,6 +61,7 @@ pub struct OdriveStatus {
     profile: Profile,
     report: StatusReport,
     heard: bool,
+    heartbeats: u32,
 }
 
 impl OdriveStatus {
@@ -73,6 +74,7 @@ impl OdriveStatus {
                 ..StatusReport::default()
             },
             heard: false,
+            heartbeats: 0,
         }
     }
 
@@ -119,6 +121,7 @@ impl OdriveStatus {
         let r = &mut self.report;
         match message {
             Message::Heartbeat(hb) => {
+                self.heartbeats += 1;
                 r.axis_state = Some(hb.axis_state.to_string());
                 r.errors = names(hb.axis_error);
                 if self.profile == Profile::Odrive {
@@ -181,6 +184,11 @@ impl OdriveStatus {
     /// Whether anything came from the node.
     pub fn heard(&self) -> bool {
         self.heard
+    }
+
+    /// How many heartbeats came from the node.
+    pub fn heartbeats(&self) -> u32 {
+        self.heartbeats
     }
 
     /// The report so far.

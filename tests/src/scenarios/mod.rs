@@ -5,7 +5,9 @@
 //! [`quality`]: step and sine over the bus match the in-process run; the run's candump log
 //! shows the start-up, the 1 kHz streams and the safe stop ([`session_log`]).
 //! [`faults`]: killed node, dropped frames, error heartbeat, silent node, Ctrl-C.
+//! [`bringup`]: `clear` names the errors it cleared.
 
+pub mod bringup;
 pub mod faults;
 pub mod quality;
 pub mod session_log;

@@ -1,0 +1,74 @@
+//! Bringing up a drive through the real binaries, on fw 0.6 and fw 0.5: `gateway clear`
+//! against a sim-node whose drive has latched an error, `gateway reboot` against one that
+//! reboots (silent for its 0.2 s reboot delay, heartbeat every 0.1 s).
+
+use std::time::Duration;
+
+use serde_json::Value;
+
+use super::NODE;
+use crate::cli::gateway;
+use crate::process::{Scratch, exclusive};
+use crate::sim_node::{SimNode, Transport};
+use crate::{ODRIVE, ODRIVE_V3, build_binaries};
+
+/// How long one command may take (a few heartbeats at 0.1 s, and a loaded machine).
+const LIMIT: Duration = Duration::from_secs(20);
+
+/// Runs `gateway --bus B --protocol P --node NODE COMMAND --json`, which must succeed, and
+/// returns its first JSON line.
+fn json_of(sim: &SimNode, protocol: &str, command: &str, scratch: &Scratch) -> Value {
+    let node = NODE.to_string();
+    let args = [
+        "--bus", sim.bus(), "--protocol", protocol, "--node", &node, command, "--json",
+    ];
+    let ended = gateway(&args, scratch, LIMIT);
+    ended.assert_exit(0, LIMIT);
+    let line = ended.stdout.lines().next().expect("a JSON line");
+    serde_json::from_str(line).expect("JSON")
+}
+
+/// `clear` names the latched error it cleared, and a second `clear` finds none.
+pub fn clear_names_what_it_cleared(transport: &Transport) {
+    build_binaries();
+    let _slot = exclusive();
+    for (protocol, error) in [(ODRIVE, "MOTOR_OVER_TEMP"), (ODRIVE_V3, "MOTOR_FAILED")] {
+        let scratch = Scratch::new(&format!("clear-{protocol}"));
+        let sim = SimNode::start(
+            transport,
+            protocol,
+            NODE,
+            &["drive-error=motor-over-temp"],
+            &scratch,
+        );
+        let name = protocol.to_string();
+        let clear = || json_of(&sim, &name, "clear", &scratch);
+        let first = clear();
+        assert_eq!(first["node"], NODE, "{first}");
+        assert_eq!(first["cleared"], serde_json::json!([error]), "{name}: {first}");
+        assert_eq!(first["remaining"], serde_json::json!([]), "{name}: {first}");
+        assert_eq!(first["axis_state"], "IDLE", "{name}: {first}");
+        let second = clear();
+        assert_eq!(second["cleared"], serde_json::json!([]), "{name}: {second}");
+    }
+}
+
+/// `reboot` sees the drive fall silent and come back IDLE.
+pub fn reboot_comes_back(transport: &Transport) {
+    build_binaries();
+    let _slot = exclusive();
+    for protocol in [ODRIVE, ODRIVE_V3] {
+        let scratch = Scratch::new(&format!("reboot-{protocol}"));
+        let sim = SimNode::start(transport, protocol, NODE, &[], &scratch);
+        let name = protocol.to_string();
+        let back = json_of(&sim, &name, "reboot", &scratch);
+        let number = |key: &str| back[key].as_f64().unwrap_or_else(|| panic!("{key}: {back}"));
+        let period_s = number("heartbeat_period_s");
+        let silent_s = number("silent_s");
+        assert!((0.05..0.2).contains(&period_s), "{name}: {back}");
+        // Silent for the reboot delay, and at most a period and some delivery more.
+        assert!((0.15..0.2 + period_s + 0.2).contains(&silent_s), "{name}: {back}");
+        assert!(number("back_after_s") >= silent_s - 1e-9, "{name}: {back}");
+        assert_eq!(back["axis_state"], "IDLE", "{name}: {back}");
+    }
+}

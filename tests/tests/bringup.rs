@@ -1,0 +1,15 @@
+//! Bringing up a drive over socketcand on 127.0.0.1: `gateway clear` and `gateway reboot`
+//! against the sim-node.
+
+use canjoint_system_tests::scenarios::bringup;
+use canjoint_system_tests::sim_node::Transport;
+
+#[test]
+fn clear_names_the_errors_it_cleared_on_both_firmwares() {
+    bringup::clear_names_what_it_cleared(&Transport::Socketcand);
+}
+
+#[test]
+fn reboot_waits_until_the_drive_is_back_on_both_firmwares() {
+    bringup::reboot_comes_back(&Transport::Socketcand);
+}
