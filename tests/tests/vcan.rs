@@ -4,8 +4,8 @@
 
 #![cfg(feature = "vcan_tests")]
 
-use canjoint_system_tests::scenarios::{bringup, faults};
 use canjoint_system_tests::scenarios::quality::{Experiment, matches_in_process};
+use canjoint_system_tests::scenarios::{bringup, faults};
 use canjoint_system_tests::sim_node::Transport;
 use canjoint_system_tests::{MIT, ODRIVE};
 

@@ -10,7 +10,8 @@ use canjoint_protocol::odrive::UNADDRESSED_NODE;
 use clap::{Parser, Subcommand};
 
 use crate::{
-    clear, compare, decode, encode, identify, monitor, reboot, remote, serve, sine, status, step, tune,
+    clear, compare, decode, encode, identify, monitor, reboot, remote, serve, sine, status, step,
+    tune,
 };
 
 /// Drive a robot joint over CAN: ODrive (fw 0.6 / 0.5) or MIT-mode actuators.

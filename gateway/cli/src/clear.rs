@@ -10,9 +10,9 @@ use canjoint_protocol::DriveProtocol;
 use clap::Args;
 
 use crate::args::Cli;
+use crate::drive_io::listen;
 use crate::exit::ExitError;
 use crate::experiment::{check_duration, plain_bench};
-use crate::drive_io::listen;
 
 /// Arguments of `clear`.
 #[derive(Debug, Clone, Args)]
@@ -65,7 +65,9 @@ fn clear(
 ) -> anyhow::Result<ClearReport> {
     let profile = match bench.config.protocol_of(bench.protocol, node) {
         DriveProtocol::Odrive(profile) => profile,
-        other => bail!("clear: node {node} speaks {other}, which has no message that clears errors"),
+        other => {
+            bail!("clear: node {node} speaks {other}, which has no message that clears errors")
+        }
     };
     let deadline_s = bus.now_s() + timeout_s;
     let mut clearing = ErrorClearing::new(profile, node);

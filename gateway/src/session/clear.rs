@@ -141,7 +141,11 @@ mod tests {
             c.on_frame(&heartbeat(profile, 0b10 << 12));
             let report = c.report().unwrap();
             let names = |raw| odrive::axis_error_names(profile, raw);
-            assert_eq!(names(0b11 << 12).len(), 2, "two named errors on {profile:?}");
+            assert_eq!(
+                names(0b11 << 12).len(),
+                2,
+                "two named errors on {profile:?}"
+            );
             assert_eq!(report.remaining, names(0b10 << 12), "{profile:?}");
             assert_eq!(report.cleared, names(0b01 << 12), "{profile:?}");
             assert_eq!(report.axis_state.as_deref(), Some("IDLE"));

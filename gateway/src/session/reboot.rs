@@ -170,16 +170,16 @@ mod tests {
             assert!(!r.ready());
             r.on_frame(&hb, 1.1);
             r.reboot_frame(1.12).unwrap();
-            for k in 2..20 {
+            for k in 2..10 {
                 r.on_frame(&hb, 1.0 + 0.1 * f64::from(k));
             }
             assert!(r.outcome().is_none(), "{profile:?}");
             assert!(!r.ignored(), "0.78 s is under ten periods");
+            r.on_frame(&hb, 2.0);
             r.on_frame(&hb, 2.1);
             r.on_frame(&hb, 2.2);
-            r.on_frame(&hb, 2.3);
             assert!(r.outcome().is_none() && r.ignored(), "{profile:?}");
-            assert!((r.heard_since_request_s().unwrap() - 1.18).abs() < 1e-9);
+            assert!((r.heard_since_request_s().unwrap() - 1.08).abs() < 1e-9);
         }
     }
 

@@ -20,7 +20,14 @@ const LIMIT: Duration = Duration::from_secs(20);
 fn json_of(sim: &SimNode, protocol: &str, command: &str, scratch: &Scratch) -> Value {
     let node = NODE.to_string();
     let args = [
-        "--bus", sim.bus(), "--protocol", protocol, "--node", &node, command, "--json",
+        "--bus",
+        sim.bus(),
+        "--protocol",
+        protocol,
+        "--node",
+        &node,
+        command,
+        "--json",
     ];
     let ended = gateway(&args, scratch, LIMIT);
     ended.assert_exit(0, LIMIT);
@@ -45,7 +52,11 @@ pub fn clear_names_what_it_cleared(transport: &Transport) {
         let clear = || json_of(&sim, &name, "clear", &scratch);
         let first = clear();
         assert_eq!(first["node"], NODE, "{first}");
-        assert_eq!(first["cleared"], serde_json::json!([error]), "{name}: {first}");
+        assert_eq!(
+            first["cleared"],
+            serde_json::json!([error]),
+            "{name}: {first}"
+        );
         assert_eq!(first["remaining"], serde_json::json!([]), "{name}: {first}");
         assert_eq!(first["axis_state"], "IDLE", "{name}: {first}");
         let second = clear();
@@ -62,12 +73,19 @@ pub fn reboot_comes_back(transport: &Transport) {
         let sim = SimNode::start(transport, protocol, NODE, &[], &scratch);
         let name = protocol.to_string();
         let back = json_of(&sim, &name, "reboot", &scratch);
-        let number = |key: &str| back[key].as_f64().unwrap_or_else(|| panic!("{key}: {back}"));
+        let number = |key: &str| {
+            back[key]
+                .as_f64()
+                .unwrap_or_else(|| panic!("{key}: {back}"))
+        };
         let period_s = number("heartbeat_period_s");
         let silent_s = number("silent_s");
         assert!((0.05..0.2).contains(&period_s), "{name}: {back}");
         // Silent for the reboot delay, and at most a period and some delivery more.
-        assert!((0.15..0.2 + period_s + 0.2).contains(&silent_s), "{name}: {back}");
+        assert!(
+            (0.15..0.2 + period_s + 0.2).contains(&silent_s),
+            "{name}: {back}"
+        );
         assert!(number("back_after_s") >= silent_s - 1e-9, "{name}: {back}");
         assert_eq!(back["axis_state"], "IDLE", "{name}: {back}");
     }
