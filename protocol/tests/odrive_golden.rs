@@ -204,12 +204,25 @@ fn requests() {
         decode(Profile::Odrive, "029#R8").unwrap().body,
         Body::Request
     );
-    let empty = odrive::request_empty_data(2, CmdId::GetError).unwrap();
+    let empty = odrive::request_empty_data(Profile::OdriveV3, 2, CmdId::GetError).unwrap();
     assert_eq!(frame_text(&empty).to_string(), "043#");
     let decoded = decode(Profile::OdriveV3, "043#").unwrap();
     assert_eq!(
         (decoded.node_id, decoded.cmd, decoded.body),
         (2, CmdId::GetError, Body::Request)
+    );
+    // fw 0.6 takes an empty data frame as a request for Get_Version only (node 3: 0x060).
+    let version = odrive::request_empty_data(Profile::Odrive, 3, CmdId::GetVersion).unwrap();
+    assert_eq!(frame_text(&version).to_string(), "060#");
+    let decoded = decode(Profile::Odrive, "060#").unwrap();
+    assert_eq!(
+        (decoded.node_id, decoded.cmd, decoded.body),
+        (3, CmdId::GetVersion, Body::Request)
+    );
+    assert!(odrive::request_empty_data(Profile::Odrive, 3, CmdId::GetError).is_err());
+    assert!(
+        decode(Profile::Odrive, "063#").is_err(),
+        "an empty Get_Error is no fw 0.6 request"
     );
     // Zero-length commands stay commands.
     assert_eq!(message(Profile::OdriveV3, "022#"), Message::Estop);

@@ -206,8 +206,8 @@ fn answers_every_get_request_with_data() {
         let mut rig = Rig::new(profile, no_cyclic());
         for &cmd in CmdId::ALL.iter().filter(|c| c.is_requestable(profile)) {
             let mut requests = vec![odrive::request(profile, NODE, cmd).unwrap()];
-            if profile == Profile::OdriveV3 {
-                requests.push(odrive::request_empty_data(NODE, cmd).unwrap());
+            if let Ok(empty) = odrive::request_empty_data(profile, NODE, cmd) {
+                requests.push(empty);
             }
             for request in requests {
                 rig.bus.send(request);

@@ -76,7 +76,7 @@ fn fw05_empty_data_request_is_answered() {
     let server = start(Profile::OdriveV3);
     let mut client = Client::handshake(&server);
     client.collect(Duration::from_millis(50));
-    client.send_frame(odrive::request_empty_data(0, CmdId::GetError).unwrap());
+    client.send_frame(odrive::request_empty_data(Profile::OdriveV3, 0, CmdId::GetError).unwrap());
     let (frames, _) = client.collect(Duration::from_millis(150));
     let id = odrive::frame_id(0, CmdId::GetError).unwrap();
     assert!(

@@ -1,5 +1,5 @@
-//! Bringing up a drive over socketcand on 127.0.0.1: `gateway clear` and `gateway reboot`
-//! against the sim-node.
+//! Bringing up a drive over socketcand on 127.0.0.1: `gateway enumerate`, `clear` and
+//! `reboot` against the sim-node.
 
 use canjoint_system_tests::scenarios::bringup;
 use canjoint_system_tests::sim_node::Transport;
@@ -12,4 +12,9 @@ fn clear_names_the_errors_it_cleared_on_both_firmwares() {
 #[test]
 fn reboot_waits_until_the_drive_is_back_on_both_firmwares() {
     bringup::reboot_comes_back(&Transport::Socketcand);
+}
+
+#[test]
+fn enumerate_finds_the_drives_and_tells_their_firmware() {
+    bringup::enumerate_tells_the_firmwares(&Transport::Socketcand);
 }

@@ -58,6 +58,11 @@ fn reboot_waits_until_the_drive_is_back_over_vcan() {
 }
 
 #[test]
+fn enumerate_finds_the_drives_and_tells_their_firmware_over_vcan() {
+    bringup::enumerate_tells_the_firmwares(&vcan0());
+}
+
+#[test]
 fn ctrl_c_stops_safely_over_vcan() {
     faults::interrupted(&vcan0());
 }

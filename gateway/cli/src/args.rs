@@ -10,8 +10,8 @@ use canjoint_protocol::odrive::UNADDRESSED_NODE;
 use clap::{Parser, Subcommand};
 
 use crate::{
-    clear, compare, decode, encode, identify, monitor, reboot, remote, serve, sine, status, step,
-    tune,
+    clear, compare, decode, encode, enumerate, identify, monitor, reboot, remote, serve, sine,
+    status, step, tune,
 };
 
 /// Drive a robot joint over CAN: ODrive (fw 0.6 / 0.5) or MIT-mode actuators.
@@ -66,6 +66,8 @@ pub enum Command {
     Clear(clear::ClearArgs),
     /// Reboot the drives and wait until they are back.
     Reboot(reboot::RebootArgs),
+    /// List the ODrives on the bus with their node ids and firmware.
+    Enumerate(enumerate::EnumerateArgs),
     /// Live decoded feedback, as text or JSON lines.
     Monitor(monitor::MonitorArgs),
     /// Step, sine, hold, status or monitor through a running `serve --zenoh`.
@@ -140,6 +142,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Status(args) => status::run(&cli, args),
         Command::Clear(args) => clear::run(&cli, args),
         Command::Reboot(args) => reboot::run(&cli, args),
+        Command::Enumerate(args) => enumerate::run(&cli, args),
         Command::Monitor(args) => monitor::run(&cli, args),
         Command::Remote(args) => remote::run(args),
     }

@@ -1,5 +1,5 @@
-//! The receive loop of the maintenance commands (`status`, `clear`, `reboot`): one node's
-//! frames, from its own bus, until an exchange is done or its time is up, honouring Ctrl-C.
+//! The receive loop of the maintenance commands (`status`, `clear`, `reboot`, `enumerate`):
+//! one node's frames, from its own bus (or a whole bus's), until an exchange is done or its time is up, honouring Ctrl-C.
 
 use canjoint_gateway::bus::Bus;
 use canjoint_gateway::experiment::Bench;
@@ -17,9 +17,20 @@ pub fn listen<T>(
     bus: &mut dyn Bus,
     node: u8,
     deadline_s: f64,
-    mut take: impl FnMut(&mut dyn Bus, &TimedFrame) -> anyhow::Result<Option<T>>,
+    take: impl FnMut(&mut dyn Bus, &TimedFrame) -> anyhow::Result<Option<T>>,
 ) -> anyhow::Result<Option<T>> {
     let on_bus = bus.bus_index_of(node);
+    listen_on(bench, bus, Some(on_bus), deadline_s, take)
+}
+
+/// [`listen`] to the frames of bus `on_bus` of a joined bus, or of every bus.
+pub fn listen_on<T>(
+    bench: &Bench,
+    bus: &mut dyn Bus,
+    on_bus: Option<u8>,
+    deadline_s: f64,
+    mut take: impl FnMut(&mut dyn Bus, &TimedFrame) -> anyhow::Result<Option<T>>,
+) -> anyhow::Result<Option<T>> {
     loop {
         if let Some(signal) = bench.interrupt.raised() {
             return Err(ExitError {
@@ -33,7 +44,7 @@ pub fn listen<T>(
             return Ok(None);
         }
         match bus.recv_until(deadline_s.min(now_s + SLICE_S))? {
-            Some(timed) if timed.bus == on_bus => {
+            Some(timed) if on_bus.is_none_or(|b| b == timed.bus) => {
                 if let Some(done) = take(bus, &timed)? {
                     return Ok(Some(done));
                 }

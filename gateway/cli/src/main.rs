@@ -10,6 +10,7 @@ mod compare;
 mod decode;
 mod drive_io;
 mod encode;
+mod enumerate;
 mod exit;
 mod experiment;
 mod identify;

@@ -627,7 +627,7 @@ impl GatewayConfig {
                                 return Err(invalid(
                                     "drive.poll_feedback",
                                     "true".into(),
-                                    format!("{} carries no remote frames and fw 0.6 answers only RTR requests; use the drive's cyclic messages", bus.describe()),
+                                    format!("{} carries no remote frames and fw 0.6 takes an empty data frame as a request for Get_Version only; use the drive's cyclic messages", bus.describe()),
                                 ));
                             }
                         };

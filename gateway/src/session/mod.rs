@@ -3,7 +3,8 @@
 //! and its stop, and notices what the drive reports (errors, leaving closed loop, silence,
 //! another master on the bus). Beside the sessions, the exchanges of the maintenance
 //! commands: one look at a drive ([`OdriveStatus`]), clearing its errors
-//! ([`ErrorClearing`]) and rebooting it ([`DriveReboot`]).
+//! ([`ErrorClearing`]), rebooting it ([`DriveReboot`]) and finding out its firmware
+//! ([`FirmwareDetection`]).
 //!
 //! Sessions are sans-IO: frames and times in, frames out. The joint server
 //! ([`crate::server`]) moves the frames over a [`Bus`](crate::bus::Bus). Every quantity a
@@ -29,6 +30,7 @@
 
 mod clear;
 mod command;
+mod detect;
 mod fault;
 mod mit;
 mod odrive;
@@ -38,6 +40,7 @@ mod status;
 
 pub use clear::{ClearReport, ErrorClearing};
 pub use command::DriveCommand;
+pub use detect::{DetectedDrive, FirmwareDetection, SILENT_HEARTBEATS, heartbeat_node};
 pub use fault::Fault;
 pub use mit::{MitSession, MitSessionConfig};
 pub use odrive::{

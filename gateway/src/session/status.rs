@@ -78,8 +78,9 @@ impl OdriveStatus {
         }
     }
 
-    /// The requests to send: RTR where the bus carries them, zero-length data frames on fw 0.5
-    /// otherwise, nothing on fw 0.6 without RTR (its cyclic messages carry the answers).
+    /// The requests to send: RTR where the bus carries them, otherwise empty data frames
+    /// where the firmware takes them (fw 0.5: all; fw 0.6: Get_Version; its cyclic messages
+    /// carry the rest).
     pub fn requests(&self, bus_carries_rtr: bool) -> Result<Vec<Frame>, ProtocolError> {
         let cmds: &[CmdId] = match self.profile {
             Profile::Odrive => &[
@@ -92,10 +93,10 @@ impl OdriveStatus {
         };
         let node = self.report.node;
         cmds.iter()
-            .filter_map(|&cmd| match (bus_carries_rtr, self.profile) {
-                (true, p) => Some(odrive::request(p, node, cmd)),
-                (false, Profile::OdriveV3) => Some(odrive::request_empty_data(node, cmd)),
-                (false, Profile::Odrive) => None,
+            .filter(|&&cmd| bus_carries_rtr || odrive::empty_data_requests(self.profile, cmd))
+            .map(|&cmd| match bus_carries_rtr {
+                true => odrive::request(self.profile, node, cmd),
+                false => odrive::request_empty_data(self.profile, node, cmd),
             })
             .collect()
     }
@@ -136,14 +137,8 @@ impl OdriveStatus {
                 r.disarm_reason = names(disarm_reason.bits());
             }
             Message::Version(v) => {
-                r.firmware_version = Some(format!(
-                    "{}.{}.{}",
-                    v.fw_version_major, v.fw_version_minor, v.fw_version_revision
-                ));
-                r.hardware_version = Some(format!(
-                    "{}.{}.{}",
-                    v.hw_version_major, v.hw_version_minor, v.hw_version_variant
-                ));
+                r.firmware_version = Some(v.firmware());
+                r.hardware_version = Some(v.hardware());
             }
             Message::BusVoltageCurrent {
                 voltage_v,

@@ -77,6 +77,44 @@ pub struct Version {
     pub fw_version_unreleased: u8,
 }
 
+impl Version {
+    /// A released firmware `fw` (major, minor, revision) on hardware `hw` (major, minor,
+    /// variant), CANSimple protocol version 2.
+    pub const fn released(fw: [u8; 3], hw: [u8; 3]) -> Self {
+        Version {
+            protocol_version: 2,
+            hw_version_major: hw[0],
+            hw_version_minor: hw[1],
+            hw_version_variant: hw[2],
+            fw_version_major: fw[0],
+            fw_version_minor: fw[1],
+            fw_version_revision: fw[2],
+            fw_version_unreleased: 0,
+        }
+    }
+
+    /// The firmware version as `major.minor.revision`, `-dev` added for an unreleased build.
+    pub fn firmware(&self) -> String {
+        let dev = if self.fw_version_unreleased != 0 {
+            "-dev"
+        } else {
+            ""
+        };
+        format!(
+            "{}.{}.{}{dev}",
+            self.fw_version_major, self.fw_version_minor, self.fw_version_revision
+        )
+    }
+
+    /// The hardware version as `major.minor.variant`.
+    pub fn hardware(&self) -> String {
+        format!(
+            "{}.{}.{}",
+            self.hw_version_major, self.hw_version_minor, self.hw_version_variant
+        )
+    }
+}
+
 /// One CANSimple message of either profile (the payload of a data frame).
 ///
 /// Which profile a variant belongs to is in its doc; [`Message::exists_in`] tells.

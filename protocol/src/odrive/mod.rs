@@ -48,10 +48,29 @@ pub fn request(profile: Profile, node_id: u8, cmd: CmdId) -> Result<Frame, Proto
     Frame::remote(frame_id(node_id, cmd)?, 0)
 }
 
-/// The fw 0.5 request as an empty data frame (for transports without remote frames, e.g. socketcand).
-pub fn request_empty_data(node_id: u8, cmd: CmdId) -> Result<Frame, ProtocolError> {
-    check_requestable(Profile::OdriveV3, cmd)?;
+/// A request as an empty data frame, for transports without remote frames (socketcand):
+/// fw 0.5 takes one for any Get_* message, fw 0.6 for `Get_Version` only.
+pub fn request_empty_data(
+    profile: Profile,
+    node_id: u8,
+    cmd: CmdId,
+) -> Result<Frame, ProtocolError> {
+    check_requestable(profile, cmd)?;
+    if !empty_data_requests(profile, cmd) {
+        return Err(ProtocolError::Unsupported {
+            what: "a Get_* request as an empty data frame (fw 0.6 takes one for Get_Version only; ask with a remote frame)",
+            profile,
+        });
+    }
     Frame::data(frame_id(node_id, cmd)?, &[])
+}
+
+/// Whether an empty data frame under `cmd` asks for the message (see [`request_empty_data`]).
+pub fn empty_data_requests(profile: Profile, cmd: CmdId) -> bool {
+    match profile {
+        Profile::Odrive => cmd == CmdId::GetVersion,
+        Profile::OdriveV3 => cmd.is_requestable(profile),
+    }
 }
 
 fn check_requestable(profile: Profile, cmd: CmdId) -> Result<(), ProtocolError> {
@@ -67,8 +86,8 @@ fn check_requestable(profile: Profile, cmd: CmdId) -> Result<(), ProtocolError> 
 
 /// Decodes any frame seen on a CANSimple bus. Never panics.
 ///
-/// A remote frame is a [`Body::Request`]; in fw 0.5 so is an empty data frame for a Get_*
-/// command. Extended ids, command ids the profile lacks and short payloads are errors.
+/// A remote frame is a [`Body::Request`]; so is an empty data frame for a Get_* command in
+/// fw 0.5, and for `Get_Version` in fw 0.6. Extended ids, command ids the profile lacks and short payloads are errors.
 pub fn decode(profile: Profile, frame: &Frame) -> Result<Decoded, ProtocolError> {
     let raw = frame.id().as_standard().ok_or(ProtocolError::ExtendedId {
         id: frame.id().raw(),
@@ -81,10 +100,8 @@ pub fn decode(profile: Profile, frame: &Frame) -> Result<Decoded, ProtocolError>
             cmd: cmd_raw,
             profile,
         })?;
-    let requested = frame.is_remote()
-        || (profile == Profile::OdriveV3
-            && frame.payload().is_empty()
-            && cmd.is_requestable(profile));
+    let requested =
+        frame.is_remote() || (frame.payload().is_empty() && empty_data_requests(profile, cmd));
     let body = if requested {
         Body::Request
     } else {

@@ -1,6 +1,7 @@
-//! Bringing up a drive through the real binaries, on fw 0.6 and fw 0.5: `gateway clear`
-//! against a sim-node whose drive has latched an error, `gateway reboot` against one that
-//! reboots (silent for its 0.2 s reboot delay, heartbeat every 0.1 s).
+//! Bringing up a drive through the real binaries, on fw 0.6 and fw 0.5: `gateway enumerate`
+//! finds the drives and tells their firmware, `gateway clear` against a sim-node whose drive
+//! has latched an error, `gateway reboot` against one that reboots (silent for its 0.2 s
+//! reboot delay, heartbeat every 0.1 s).
 
 use std::time::Duration;
 
@@ -9,7 +10,7 @@ use serde_json::Value;
 use super::NODE;
 use crate::cli::gateway;
 use crate::process::{Scratch, exclusive};
-use crate::sim_node::{SimNode, Transport};
+use crate::sim_node::{Options, SimNode, Transport};
 use crate::{ODRIVE, ODRIVE_V3, build_binaries};
 
 /// How long one command may take (a few heartbeats at 0.1 s, and a loaded machine).
@@ -88,5 +89,40 @@ pub fn reboot_comes_back(transport: &Transport) {
         );
         assert!(number("back_after_s") >= silent_s - 1e-9, "{name}: {back}");
         assert_eq!(back["axis_state"], "IDLE", "{name}: {back}");
+    }
+}
+
+/// `enumerate` lists every drive of a bus with the protocol of its firmware: fw 0.6 with its
+/// version (the sim's 0.6.10 on hardware 4.4.58), fw 0.5 by its silence to `Get_Version`.
+pub fn enumerate_tells_the_firmwares(transport: &Transport) {
+    build_binaries();
+    let _slot = exclusive();
+    for (protocol, nodes) in [(ODRIVE, &[1u8, 2][..]), (ODRIVE_V3, &[5][..])] {
+        let scratch = Scratch::new(&format!("enumerate-{protocol}"));
+        let sim = SimNode::start_nodes(transport, protocol, nodes, &Options::default(), &scratch);
+        // No --node and no --protocol: the drives are found, not named.
+        let ended = gateway(
+            &["--bus", sim.bus(), "enumerate", "--json"],
+            &scratch,
+            LIMIT,
+        );
+        ended.assert_exit(0, LIMIT);
+        let found: Vec<Value> = ended
+            .stdout
+            .lines()
+            .map(|l| serde_json::from_str(l).expect("JSON"))
+            .collect();
+        let ids: Vec<u64> = found.iter().filter_map(|d| d["node"].as_u64()).collect();
+        let wanted: Vec<u64> = nodes.iter().map(|&n| u64::from(n)).collect();
+        assert_eq!(ids, wanted, "{protocol}: {found:?}");
+        for drive in &found {
+            assert_eq!(drive["protocol"], protocol.to_string(), "{drive}");
+            if protocol == ODRIVE {
+                assert_eq!(drive["firmware"], "0.6.10", "{drive}");
+                assert_eq!(drive["hardware_version"], "4.4.58", "{drive}");
+            } else {
+                assert_eq!(drive["firmware"], "0.5", "{drive}");
+            }
+        }
     }
 }

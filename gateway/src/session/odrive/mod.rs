@@ -373,7 +373,7 @@ impl DriveSession for OdriveSession {
             let frame = match self.config.feedback {
                 FeedbackMode::Cyclic => return,
                 FeedbackMode::PollRtr => odrive::request(profile, node, cmd),
-                FeedbackMode::PollEmptyData => odrive::request_empty_data(node, cmd),
+                FeedbackMode::PollEmptyData => odrive::request_empty_data(profile, node, cmd),
             };
             out.push(frame.expect("encoder and Iq are requestable in both profiles"));
         }

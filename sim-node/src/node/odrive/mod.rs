@@ -522,16 +522,7 @@ impl OdriveNode {
         let f32_of = |x: f64| x as f32;
         Some(match cmd {
             CmdId::Heartbeat => Message::Heartbeat(self.heartbeat()),
-            CmdId::GetVersion => Message::Version(Version {
-                protocol_version: 2,
-                hw_version_major: 4,
-                hw_version_minor: 4,
-                hw_version_variant: 58,
-                fw_version_major: 0,
-                fw_version_minor: 6,
-                fw_version_revision: 10,
-                fw_version_unreleased: 0,
-            }),
+            CmdId::GetVersion => Message::Version(Version::released([0, 6, 10], [4, 4, 58])),
             CmdId::GetError if v06 => Message::Error {
                 active_errors: self.errors.v06(),
                 disarm_reason: self.disarm_reason.v06(),

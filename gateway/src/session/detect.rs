@@ -1,0 +1,218 @@
+//! Which ODrive firmware a drive runs: fw 0.6 answers `Get_Version` (0x00), fw 0.5 has no
+//! such message and never answers. Sans-IO: the requests out, received frames in, the
+//! finding at the end.
+//!
+//! The request goes out as a remote frame where the bus carries them and as an empty data
+//! frame otherwise (socketcand), which fw 0.6 takes for `Get_Version` too. A version reply
+//! says fw 0.6; [`SILENT_HEARTBEATS`] heartbeats after the request without one say fw 0.5
+//! (the drive was listening, and did not answer). With remote frames, fw 0.6 is also asked
+//! for its serial number (`Address`, 0x06).
+//!
+//! ```
+//! use canjoint_gateway::session::FirmwareDetection;
+//! use canjoint_protocol::odrive::{self, AxisState, Heartbeat, Message, Profile};
+//!
+//! let mut detection = FirmwareDetection::new(4);
+//! let requests = detection.requests(false).unwrap();
+//! assert_eq!(requests[0].id().raw(), 4 << 5); // Get_Version, empty data frame
+//! let heartbeat = Message::Heartbeat(Heartbeat::new(AxisState::Idle));
+//! for _ in 0..3 {
+//!     detection.on_frame(&odrive::encode(Profile::OdriveV3, 4, &heartbeat).unwrap());
+//! }
+//! let found = detection.outcome().unwrap();
+//! assert_eq!((found.profile(), found.firmware.as_str()), (Profile::OdriveV3, "0.5"));
+//! ```
+
+use canjoint_protocol::odrive::{self, Body, CmdId, Message, Profile, Version};
+use canjoint_protocol::{DriveProtocol, Frame, ProtocolError};
+use serde::Serialize;
+
+/// Heartbeats after the request without a version reply that make a drive fw 0.5.
+pub const SILENT_HEARTBEATS: u32 = 3;
+
+/// What a drive turned out to be.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct DetectedDrive {
+    /// Node id.
+    pub node: u8,
+    /// The `--protocol` that speaks its firmware.
+    pub protocol: &'static str,
+    /// Its firmware: `major.minor.revision` (fw 0.6, from `Get_Version`), or `0.5`.
+    pub firmware: String,
+    /// Its hardware version `major.minor.variant` (fw 0.6).
+    pub hardware_version: Option<String>,
+    /// Its 48-bit serial number in hex (fw 0.6 over a bus with remote frames).
+    pub serial_number: Option<String>,
+}
+
+impl DetectedDrive {
+    /// The CANSimple profile of its firmware.
+    pub fn profile(&self) -> Profile {
+        if self.firmware == "0.5" {
+            Profile::OdriveV3
+        } else {
+            Profile::Odrive
+        }
+    }
+}
+
+/// One drive's firmware detection.
+#[derive(Debug, Clone)]
+pub struct FirmwareDetection {
+    node_id: u8,
+    requested: bool,
+    asked_serial: bool,
+    heartbeats_after: u32,
+    version: Option<Version>,
+    serial_number: Option<u64>,
+}
+
+impl FirmwareDetection {
+    /// A detection of `node_id`'s firmware.
+    pub fn new(node_id: u8) -> Self {
+        FirmwareDetection {
+            node_id,
+            requested: false,
+            asked_serial: false,
+            heartbeats_after: 0,
+            version: None,
+            serial_number: None,
+        }
+    }
+
+    /// The requests to send now; heartbeats from here on count.
+    pub fn requests(&mut self, bus_carries_rtr: bool) -> Result<Vec<Frame>, ProtocolError> {
+        self.requested = true;
+        let (profile, node) = (Profile::Odrive, self.node_id);
+        if bus_carries_rtr {
+            self.asked_serial = true;
+            Ok(vec![
+                odrive::request(profile, node, CmdId::GetVersion)?,
+                odrive::request(profile, node, CmdId::Address)?,
+            ])
+        } else {
+            Ok(vec![odrive::request_empty_data(
+                profile,
+                node,
+                CmdId::GetVersion,
+            )?])
+        }
+    }
+
+    /// Takes one received frame.
+    pub fn on_frame(&mut self, frame: &Frame) {
+        let Some(raw) = frame.id().as_standard() else {
+            return;
+        };
+        if (raw >> 5) as u8 != self.node_id || frame.is_remote() {
+            return;
+        }
+        let cmd = CmdId::from_u8((raw & 0x1F) as u8);
+        if cmd == Some(CmdId::Heartbeat) {
+            self.heartbeats_after += u32::from(self.requested);
+            return;
+        }
+        // Only fw 0.6 sends data under 0x00 and 0x06: decode as fw 0.6.
+        let Ok(decoded) = odrive::decode(Profile::Odrive, frame) else {
+            return;
+        };
+        match decoded.body {
+            Body::Message(Message::Version(version)) => self.version = Some(version),
+            Body::Message(Message::Address { serial_number, .. }) => {
+                self.serial_number = Some(serial_number);
+            }
+            _ => {}
+        }
+    }
+
+    /// The finding, once the drive answered or let [`SILENT_HEARTBEATS`] heartbeats pass.
+    pub fn outcome(&self) -> Option<DetectedDrive> {
+        let waited = self.heartbeats_after >= SILENT_HEARTBEATS;
+        let Some(v) = &self.version else {
+            return waited.then(|| DetectedDrive {
+                node: self.node_id,
+                protocol: DriveProtocol::Odrive(Profile::OdriveV3).cli_name(),
+                firmware: "0.5".into(),
+                hardware_version: None,
+                serial_number: None,
+            });
+        };
+        if self.asked_serial && self.serial_number.is_none() && !waited {
+            return None;
+        }
+        Some(DetectedDrive {
+            node: self.node_id,
+            protocol: DriveProtocol::Odrive(Profile::Odrive).cli_name(),
+            firmware: v.firmware(),
+            hardware_version: Some(v.hardware()),
+            serial_number: self.serial_number.map(|s| format!("{s:012X}")),
+        })
+    }
+}
+
+/// The node whose heartbeat (CANSimple 0x01, 8 bytes, either firmware) `frame` is, if it is one.
+pub fn heartbeat_node(frame: &Frame) -> Option<u8> {
+    let raw = frame.id().as_standard()?;
+    let is_heartbeat = raw & 0x1F == CmdId::Heartbeat as u16 && !frame.is_remote();
+    (is_heartbeat && frame.dlc() == 8).then_some((raw >> 5) as u8)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use canjoint_protocol::odrive::{AxisState, Heartbeat};
+
+    fn version() -> Version {
+        Version::released([0, 6, 11], [4, 4, 58])
+    }
+
+    fn heartbeat(node: u8) -> Frame {
+        let hb = Message::Heartbeat(Heartbeat::new(AxisState::Idle));
+        odrive::encode(Profile::Odrive, node, &hb).unwrap()
+    }
+
+    #[test]
+    fn a_version_reply_is_fw_0_6_with_its_serial_where_asked() {
+        let mut d = FirmwareDetection::new(2);
+        let requests = d.requests(true).unwrap();
+        assert!(requests.iter().all(Frame::is_remote) && requests.len() == 2);
+        let reply = odrive::encode(Profile::Odrive, 2, &Message::Version(version())).unwrap();
+        d.on_frame(&reply);
+        assert!(d.outcome().is_none(), "the serial was asked for too");
+        let address = Message::Address {
+            node_id: 2,
+            serial_number: 0x3861_3435_3137,
+        };
+        d.on_frame(&odrive::encode(Profile::Odrive, 2, &address).unwrap());
+        let found = d.outcome().unwrap();
+        assert_eq!(found.protocol, "odrive");
+        assert_eq!(found.firmware, "0.6.11");
+        assert_eq!(found.hardware_version.as_deref(), Some("4.4.58"));
+        assert_eq!(found.serial_number.as_deref(), Some("386134353137"));
+        assert_eq!(found.profile(), Profile::Odrive);
+    }
+
+    #[test]
+    fn heartbeats_before_the_request_or_from_others_do_not_make_fw_0_5() {
+        let mut d = FirmwareDetection::new(2);
+        for _ in 0..5 {
+            d.on_frame(&heartbeat(2));
+        }
+        d.requests(false).unwrap();
+        for _ in 0..5 {
+            d.on_frame(&heartbeat(3));
+        }
+        d.on_frame(&heartbeat(2));
+        d.on_frame(&heartbeat(2));
+        assert!(d.outcome().is_none());
+        d.on_frame(&heartbeat(2));
+        assert_eq!(d.outcome().unwrap().firmware, "0.5");
+    }
+
+    #[test]
+    fn heartbeats_name_their_node() {
+        assert_eq!(heartbeat_node(&heartbeat(9)), Some(9));
+        let estop = odrive::encode(Profile::Odrive, 9, &Message::Estop).unwrap();
+        assert_eq!(heartbeat_node(&estop), None);
+    }
+}
