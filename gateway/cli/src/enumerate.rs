@@ -1,9 +1,9 @@
 //! `gateway enumerate`: lists the ODrives on a bus, whatever their node ids and firmware.
 //! It listens for heartbeats (both firmwares send them unasked), then asks each drive heard
-//! for `Get_Version`: an answer says fw 0.6 (with the firmware and hardware versions, and the
-//! serial number where the bus carries remote frames), a drive that lets three heartbeats
-//! pass without one runs fw 0.5. Each line names the `--protocol` for that drive. Sends no
-//! command that moves anything.
+//! for `Get_Version`. An answer says fw 0.6, with the firmware and hardware versions; where
+//! the bus carries remote frames the drive is then asked for its serial number too. A drive
+//! that lets three heartbeats pass without an answer runs fw 0.5. Each line names the
+//! `--protocol` for that drive. Sends no command that moves anything.
 
 use std::collections::BTreeMap;
 
@@ -71,13 +71,16 @@ pub fn run(cli: &Cli, args: &EnumerateArgs) -> anyhow::Result<()> {
     }
     let rtr = bus.carries_remote_frames();
     for detection in found.values_mut() {
-        for frame in detection.requests(rtr)? {
-            bus.send(&frame)?;
-        }
+        bus.send(&detection.request(rtr)?)?;
     }
     let deadline_s = bus.now_s() + args.timeout;
-    listen_on(&bench, bus, None, deadline_s, |_, timed| {
-        found.values_mut().for_each(|d| d.on_frame(&timed.frame));
+    listen_on(&bench, bus, None, deadline_s, |bus, timed| {
+        for detection in found.values_mut() {
+            detection.on_frame(&timed.frame);
+            if let Some(follow_up) = detection.follow_up() {
+                bus.send(&follow_up?)?;
+            }
+        }
         Ok(found.values().all(|d| d.outcome().is_some()).then_some(()))
     })?;
     for (&node, detection) in &found {

@@ -5,16 +5,17 @@
 //! The request goes out as a remote frame where the bus carries them and as an empty data
 //! frame otherwise (socketcand), which fw 0.6 takes for `Get_Version` too. A version reply
 //! says fw 0.6; [`SILENT_HEARTBEATS`] heartbeats after the request without one say fw 0.5
-//! (the drive was listening, and did not answer). With remote frames, fw 0.6 is also asked
-//! for its serial number (`Address`, 0x06).
+//! (the drive was listening, and did not answer). With remote frames, a drive that answered
+//! is then asked for its serial number (`Address`, 0x06). Never before: under fw 0.5, 0x06 is
+//! `Set_Axis_Node_ID`, which a drive may act on with whatever the frame carries.
 //!
 //! ```
 //! use canjoint_gateway::session::FirmwareDetection;
 //! use canjoint_protocol::odrive::{self, AxisState, Heartbeat, Message, Profile};
 //!
 //! let mut detection = FirmwareDetection::new(4);
-//! let requests = detection.requests(false).unwrap();
-//! assert_eq!(requests[0].id().raw(), 4 << 5); // Get_Version, empty data frame
+//! let request = detection.request(false).unwrap();
+//! assert_eq!((request.id().raw(), request.dlc()), (4 << 5, 0)); // Get_Version, empty
 //! let heartbeat = Message::Heartbeat(Heartbeat::new(AxisState::Idle));
 //! for _ in 0..3 {
 //!     detection.on_frame(&odrive::encode(Profile::OdriveV3, 4, &heartbeat).unwrap());
@@ -61,6 +62,7 @@ impl DetectedDrive {
 pub struct FirmwareDetection {
     node_id: u8,
     requested: bool,
+    rtr: bool,
     asked_serial: bool,
     heartbeats_after: u32,
     version: Option<Version>,
@@ -73,6 +75,7 @@ impl FirmwareDetection {
         FirmwareDetection {
             node_id,
             requested: false,
+            rtr: false,
             asked_serial: false,
             heartbeats_after: 0,
             version: None,
@@ -80,23 +83,31 @@ impl FirmwareDetection {
         }
     }
 
-    /// The requests to send now; heartbeats from here on count.
-    pub fn requests(&mut self, bus_carries_rtr: bool) -> Result<Vec<Frame>, ProtocolError> {
+    /// The `Get_Version` request to send now; heartbeats from here on count.
+    pub fn request(&mut self, bus_carries_rtr: bool) -> Result<Frame, ProtocolError> {
         self.requested = true;
+        self.rtr = bus_carries_rtr;
         let (profile, node) = (Profile::Odrive, self.node_id);
         if bus_carries_rtr {
-            self.asked_serial = true;
-            Ok(vec![
-                odrive::request(profile, node, CmdId::GetVersion)?,
-                odrive::request(profile, node, CmdId::Address)?,
-            ])
+            odrive::request(profile, node, CmdId::GetVersion)
         } else {
-            Ok(vec![odrive::request_empty_data(
-                profile,
-                node,
-                CmdId::GetVersion,
-            )?])
+            odrive::request_empty_data(profile, node, CmdId::GetVersion)
         }
+    }
+
+    /// The serial number request, once: after a version reply has shown fw 0.6, where the
+    /// bus carries remote frames.
+    pub fn follow_up(&mut self) -> Option<Result<Frame, ProtocolError>> {
+        if !self.rtr || self.asked_serial || self.version.is_none() {
+            return None;
+        }
+        self.asked_serial = true;
+        self.heartbeats_after = 0;
+        Some(odrive::request(
+            Profile::Odrive,
+            self.node_id,
+            CmdId::Address,
+        ))
     }
 
     /// Takes one received frame.
@@ -137,7 +148,8 @@ impl FirmwareDetection {
                 serial_number: None,
             });
         };
-        if self.asked_serial && self.serial_number.is_none() && !waited {
+        let serial_due = self.rtr && self.serial_number.is_none();
+        if serial_due && !(self.asked_serial && waited) {
             return None;
         }
         Some(DetectedDrive {
@@ -174,11 +186,20 @@ mod tests {
     #[test]
     fn a_version_reply_is_fw_0_6_with_its_serial_where_asked() {
         let mut d = FirmwareDetection::new(2);
-        let requests = d.requests(true).unwrap();
-        assert!(requests.iter().all(Frame::is_remote) && requests.len() == 2);
+        assert!(d.request(true).unwrap().is_remote());
+        assert!(
+            d.follow_up().is_none(),
+            "no Address request before fw 0.6 is known"
+        );
         let reply = odrive::encode(Profile::Odrive, 2, &Message::Version(version())).unwrap();
         d.on_frame(&reply);
-        assert!(d.outcome().is_none(), "the serial was asked for too");
+        assert!(d.outcome().is_none(), "the serial is still to come");
+        let address = d.follow_up().unwrap().unwrap();
+        assert_eq!(
+            (address.id().raw(), address.is_remote()),
+            (2 << 5 | 0x06, true)
+        );
+        assert!(d.follow_up().is_none(), "asked once");
         let address = Message::Address {
             node_id: 2,
             serial_number: 0x3861_3435_3137,
@@ -198,7 +219,7 @@ mod tests {
         for _ in 0..5 {
             d.on_frame(&heartbeat(2));
         }
-        d.requests(false).unwrap();
+        d.request(false).unwrap();
         for _ in 0..5 {
             d.on_frame(&heartbeat(3));
         }
@@ -207,6 +228,27 @@ mod tests {
         assert!(d.outcome().is_none());
         d.on_frame(&heartbeat(2));
         assert_eq!(d.outcome().unwrap().firmware, "0.5");
+        assert!(
+            d.follow_up().is_none(),
+            "never an Address request to fw 0.5"
+        );
+    }
+
+    #[test]
+    fn a_fw_0_6_drive_that_keeps_its_serial_is_reported_without_it() {
+        let mut d = FirmwareDetection::new(2);
+        d.request(true).unwrap();
+        d.on_frame(&odrive::encode(Profile::Odrive, 2, &Message::Version(version())).unwrap());
+        d.follow_up().unwrap().unwrap();
+        for _ in 0..SILENT_HEARTBEATS {
+            assert!(d.outcome().is_none());
+            d.on_frame(&heartbeat(2));
+        }
+        let found = d.outcome().unwrap();
+        assert_eq!(
+            (found.firmware.as_str(), found.serial_number),
+            ("0.6.11", None)
+        );
     }
 
     #[test]
