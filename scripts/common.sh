@@ -20,7 +20,7 @@ cj_common_help() {
 Bus and drive:
   --bus BUS           sim (default: the embedded simulated joint, no hardware), a SocketCAN
                       interface (vcan0, can0: see vcan-up.sh) or socketcand://HOST:PORT/CHANNEL
-  --protocol P        odrive (ODrive fw 0.6, default), odrive-v3 (fw 0.5) or mit
+  --protocol P        odrive (ODrive, firmware detected; default), odrive-0.6, odrive-0.5 (alias odrive-v3) or mit
   --node N            node id: ODrive axis node id, MIT motor id (gateway default 0)
   --config FILE       gateway configuration file (TOML)
 Loop:

@@ -36,7 +36,7 @@ use canjoint_protocol::DriveProtocol;
 use canjoint_protocol::odrive::Profile;
 
 /// The joint's drive protocol and node id.
-const PROTOCOL: DriveProtocol = DriveProtocol::Odrive(Profile::Odrive);
+const PROTOCOL: DriveProtocol = DriveProtocol::Odrive(Profile::Fw06);
 const NODE_ID: u8 = 0;
 /// How long the joint holds before the step, s.
 const HOLD_S: f64 = 0.5;

@@ -11,10 +11,10 @@ use canjoint_gateway::experiment::{
     ArmMotion, Bench, PLANAR2_AMPLITUDE_RAD, PLANAR2_FREQUENCY_HZ, RigError, SimOptions,
     compare_arm,
 };
-use canjoint_protocol::DriveProtocol;
 use canjoint_protocol::odrive::Profile;
+use canjoint_protocol::{DriveProtocol, ProtocolChoice};
 
-const ODRIVE: DriveProtocol = DriveProtocol::Odrive(Profile::Odrive);
+const ODRIVE: DriveProtocol = DriveProtocol::Odrive(Profile::Fw06);
 
 fn arm_bench(file: &str, rate_hz: f64) -> Bench {
     let mut config = GatewayConfig::default();
@@ -220,10 +220,14 @@ fn an_arm_on_three_simulated_buses_runs_at_the_rate_one_bus_refuses() {
 fn an_odrive_and_a_mit_motor_on_two_buses_make_one_coupled_arm() {
     // Different protocols on different buses: a MIT motor's replies and an ODrive's frames
     // can share CAN ids, and each session hears its own bus only.
-    let bench = arm_bench("planar2-mixed.toml", 1000.0);
+    let mut bench = arm_bench("planar2-mixed.toml", 1000.0);
+    // The arm's `protocol = "odrive"`: the shoulder's firmware is asked, the MIT elbow not.
+    let found = bench.detect_firmware(ProtocolChoice::DetectOdrive).unwrap();
+    assert_eq!(found.len(), 1, "{found:?}");
+    assert_eq!((found[0].node, found[0].protocol), (1, "odrive-0.6"));
     assert_eq!(
         bench.drive_layout().unwrap(),
-        "sim/can0 (odrive, nodes [1]) + sim/can1 (mit, nodes [2])"
+        "sim/can0 (odrive-0.6, nodes [1]) + sim/can1 (mit, nodes [2])"
     );
     let motion = ArmMotion {
         duration_s: 4.0,
@@ -250,7 +254,7 @@ fn an_odrive_and_a_mit_motor_on_two_buses_make_one_coupled_arm() {
         .unwrap_err()
         .to_string();
     assert!(
-        err.contains("nodes 1 (odrive) and 2 (mit) are both on sim")
+        err.contains("nodes 1 (odrive-0.6) and 2 (mit) are both on sim")
             && err.contains("must speak one protocol"),
         "{err}"
     );

@@ -13,7 +13,7 @@ use canjoint_gateway::trajectory::Trajectory;
 use canjoint_protocol::DriveProtocol;
 use canjoint_protocol::odrive::Profile;
 
-const ODRIVE: DriveProtocol = DriveProtocol::Odrive(Profile::Odrive);
+const ODRIVE: DriveProtocol = DriveProtocol::Odrive(Profile::Fw06);
 
 fn bench(protocol: DriveProtocol) -> Bench {
     Bench {
@@ -171,7 +171,7 @@ fn runs_are_reproducible_from_the_seed() {
 fn every_protocol_closes_the_loop() {
     for protocol in [
         ODRIVE,
-        DriveProtocol::Odrive(Profile::OdriveV3),
+        DriveProtocol::Odrive(Profile::Fw05),
         DriveProtocol::Mit,
     ] {
         let b = bench(protocol);

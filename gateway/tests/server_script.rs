@@ -16,7 +16,7 @@ use canjoint_protocol::{DriveProtocol, Frame};
 use support::{Arrival, ScriptBus, heartbeat, messages, stream, stream_moving};
 
 const NODE: u8 = 3;
-const ODRIVE: DriveProtocol = DriveProtocol::Odrive(Profile::Odrive);
+const ODRIVE: DriveProtocol = DriveProtocol::Odrive(Profile::Fw06);
 
 /// Runs a server on `bus` with `config`, the commands queued for its first cycle.
 fn serve(

@@ -72,7 +72,7 @@ fn iq(profile: Profile, node: u8, measured_a: f32) -> Frame {
 
 #[test]
 fn odrive_bring_up_frames_are_exact_in_both_profiles() {
-    for (profile, clear_errors) in [(Profile::Odrive, "078#00"), (Profile::OdriveV3, "078#")] {
+    for (profile, clear_errors) in [(Profile::Fw06, "078#00"), (Profile::Fw05, "078#")] {
         let plan = odrive_session(profile).startup_plan();
         let names: Vec<&str> = plan.iter().map(|s| s.name).collect();
         assert_eq!(
@@ -103,17 +103,17 @@ fn odrive_bring_up_frames_are_exact_in_both_profiles() {
 
 #[test]
 fn odrive_safe_stop_frames_are_zero_torque_then_idle() {
-    let s = odrive_session(Profile::Odrive);
+    let s = odrive_session(Profile::Fw06);
     assert_eq!(texts(&s.stop_frames()), ["06E#00000000", "067#01000000"]);
 }
 
 #[test]
 fn closed_loop_is_confirmed_only_by_a_heartbeat_after_the_request() {
-    let mut s = odrive_session(Profile::Odrive);
+    let mut s = odrive_session(Profile::Fw06);
     // A heartbeat from before the request (an axis left in closed loop) confirms nothing.
     s.on_frame(&at(
         0.05,
-        heartbeat(Profile::Odrive, AxisState::ClosedLoopControl, 0),
+        heartbeat(Profile::Fw06, AxisState::ClosedLoopControl, 0),
     ))
     .unwrap();
     assert!(!s.is_ready());
@@ -122,22 +122,22 @@ fn closed_loop_is_confirmed_only_by_a_heartbeat_after_the_request() {
     // One still on its way when the request went out (5 ms later): not yet.
     s.on_frame(&at(
         0.105,
-        heartbeat(Profile::Odrive, AxisState::ClosedLoopControl, 0),
+        heartbeat(Profile::Fw06, AxisState::ClosedLoopControl, 0),
     ))
     .unwrap();
     assert!(!s.is_ready());
     s.on_frame(&at(
         0.2,
-        heartbeat(Profile::Odrive, AxisState::ClosedLoopControl, 0),
+        heartbeat(Profile::Fw06, AxisState::ClosedLoopControl, 0),
     ))
     .unwrap();
     assert!(s.is_ready());
     // IDLE after the stop request, again only from a later heartbeat.
     s.sent(&parse_frame_text("067#01000000").unwrap(), 1.0);
-    s.on_frame(&at(1.005, heartbeat(Profile::Odrive, AxisState::Idle, 0)))
+    s.on_frame(&at(1.005, heartbeat(Profile::Fw06, AxisState::Idle, 0)))
         .unwrap();
     assert!(!s.stop_confirmed());
-    s.on_frame(&at(1.1, heartbeat(Profile::Odrive, AxisState::Idle, 0)))
+    s.on_frame(&at(1.1, heartbeat(Profile::Fw06, AxisState::Idle, 0)))
         .unwrap();
     assert!(s.stop_confirmed());
 }
@@ -156,20 +156,20 @@ fn running_session(profile: Profile) -> OdriveSession {
 
 #[test]
 fn an_error_bit_mid_run_is_a_drive_error_by_name() {
-    let mut s = running_session(Profile::Odrive);
+    let mut s = running_session(Profile::Fw06);
     let err = s
         .on_frame(&at(
             0.5,
-            heartbeat(Profile::Odrive, AxisState::ClosedLoopControl, 0x1000),
+            heartbeat(Profile::Fw06, AxisState::ClosedLoopControl, 0x1000),
         ))
         .unwrap_err();
     assert!(
         matches!(&err, Fault::DriveError { node_id: NODE, errors, .. } if errors == "CURRENT_LIMIT_VIOLATION"),
         "{err}"
     );
-    let mut s = running_session(Profile::OdriveV3);
+    let mut s = running_session(Profile::Fw05);
     let err = s
-        .on_frame(&at(0.5, heartbeat(Profile::OdriveV3, AxisState::Idle, 0)))
+        .on_frame(&at(0.5, heartbeat(Profile::Fw05, AxisState::Idle, 0)))
         .unwrap_err();
     assert!(
         matches!(err, Fault::LeftClosedLoop { node_id: NODE, .. }),
@@ -179,7 +179,7 @@ fn an_error_bit_mid_run_is_a_drive_error_by_name() {
 
 #[test]
 fn a_sample_needs_a_new_encoder_and_a_new_current_of_our_node() {
-    let p = Profile::Odrive;
+    let p = Profile::Fw06;
     let mut s = running_session(p);
     assert_eq!(s.on_frame(&at(1.000, encoder(p, 0.5))).unwrap(), None);
     // Another node's current does not complete ours.
@@ -213,9 +213,9 @@ fn a_sample_needs_a_new_encoder_and_a_new_current_of_our_node() {
 
 #[test]
 fn a_command_to_our_drive_from_someone_else_is_a_second_master() {
-    let mut s = running_session(Profile::Odrive);
+    let mut s = running_session(Profile::Fw06);
     // Someone asking for a value is no master.
-    let request = odrive::request(Profile::Odrive, NODE, odrive::CmdId::GetIq).unwrap();
+    let request = odrive::request(Profile::Fw06, NODE, odrive::CmdId::GetIq).unwrap();
     assert_eq!(s.on_frame(&at(0.5, request)).unwrap(), None);
     let torque = parse_frame_text("06E#0000803F").unwrap();
     let err = s.on_frame(&at(0.6, torque)).unwrap_err();
@@ -224,7 +224,7 @@ fn a_command_to_our_drive_from_someone_else_is_a_second_master() {
         "{err}"
     );
     // Another node's commands are not ours to judge.
-    let mut s = running_session(Profile::Odrive);
+    let mut s = running_session(Profile::Fw06);
     assert_eq!(
         s.on_frame(&at(0.6, parse_frame_text("08E#0000803F").unwrap()))
             .unwrap(),
@@ -302,8 +302,8 @@ fn a_session_hears_its_own_bus_only() {
         "its own bus: a drive error"
     );
 
-    let mut odrive = odrive_session(Profile::Odrive);
-    let beat = heartbeat(Profile::Odrive, AxisState::ClosedLoopControl, 0x40);
+    let mut odrive = odrive_session(Profile::Fw06);
+    let beat = heartbeat(Profile::Fw06, AxisState::ClosedLoopControl, 0x40);
     assert!(!odrive.accepts(&on_bus(1, beat)));
     assert_eq!(odrive.on_frame(&on_bus(1, beat)).unwrap(), None);
     assert!(odrive.accepts(&on_bus(0, beat)));

@@ -1,5 +1,7 @@
 //! Which drive protocol a bus speaks: the one definition every binary, session, emulated node
-//! and test uses (`--protocol odrive|odrive-v3|mit`).
+//! and test uses. [`DriveProtocol`] is a protocol for certain (`odrive-0.6`, `odrive-0.5` or
+//! its alias `odrive-v3`, `mit`); [`ProtocolChoice`] is what `--protocol` may also say:
+//! `odrive`, an ODrive whose firmware is found out by asking it.
 
 use std::fmt;
 use std::str::FromStr;
@@ -11,7 +13,7 @@ use crate::odrive::Profile;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 #[non_exhaustive]
 pub enum DriveProtocol {
-    /// ODrive CANSimple in one of its firmware profiles (`odrive` = fw 0.6, `odrive-v3` = fw 0.5).
+    /// ODrive CANSimple in one of its firmware profiles (`odrive-0.6`, `odrive-0.5`).
     Odrive(Profile),
     /// MIT mode (Mini Cheetah protocol: CubeMars AK, T-Motor, Damiao, MyActuator); `mit`.
     Mit,
@@ -20,12 +22,12 @@ pub enum DriveProtocol {
 impl DriveProtocol {
     /// Every protocol, in the order the command line lists them.
     pub const ALL: [DriveProtocol; 3] = [
-        DriveProtocol::Odrive(Profile::Odrive),
-        DriveProtocol::Odrive(Profile::OdriveV3),
+        DriveProtocol::Odrive(Profile::Fw06),
+        DriveProtocol::Odrive(Profile::Fw05),
         DriveProtocol::Mit,
     ];
 
-    /// The command-line name: `odrive`, `odrive-v3` or `mit`.
+    /// The command-line name: `odrive-0.6`, `odrive-0.5` or `mit`.
     pub const fn cli_name(self) -> &'static str {
         match self {
             DriveProtocol::Odrive(profile) => profile.cli_name(),
@@ -56,7 +58,7 @@ impl DriveProtocol {
 impl Default for DriveProtocol {
     /// ODrive fw 0.6, the command line's default.
     fn default() -> Self {
-        DriveProtocol::Odrive(Profile::Odrive)
+        DriveProtocol::Odrive(Profile::Fw06)
     }
 }
 
@@ -70,13 +72,88 @@ impl FromStr for DriveProtocol {
     type Err = ProtocolError;
 
     fn from_str(s: &str) -> Result<Self, Self::Err> {
+        if let Some(profile) = Profile::from_cli_name(s) {
+            return Ok(DriveProtocol::Odrive(profile));
+        }
         DriveProtocol::ALL
             .into_iter()
             .find(|p| p.cli_name() == s)
             .ok_or_else(|| ProtocolError::UnknownName {
                 kind: "protocol",
                 value: s.to_owned(),
-                expected: "odrive, odrive-v3, mit".to_owned(),
+                expected: "odrive-0.6, odrive-0.5 (alias odrive-v3), mit".to_owned(),
+            })
+    }
+}
+
+/// What `--protocol` (or a configuration's `protocol`) asks for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ProtocolChoice {
+    /// `odrive`: an ODrive, its firmware to be found out from the drive itself.
+    DetectOdrive,
+    /// A protocol named in full; for an ODrive still checked against the drive.
+    Known(DriveProtocol),
+}
+
+impl ProtocolChoice {
+    /// The name for an ODrive of either firmware.
+    pub const DETECT_NAME: &'static str = "odrive";
+
+    /// The protocol to assume where there is no drive to ask (encoding and decoding frames,
+    /// emulating a drive): fw 0.6 for `odrive`.
+    pub const fn assumed(self) -> DriveProtocol {
+        match self {
+            ProtocolChoice::DetectOdrive => DriveProtocol::Odrive(Profile::Fw06),
+            ProtocolChoice::Known(protocol) => protocol,
+        }
+    }
+
+    /// Whether the drive is an ODrive (of a known firmware or not).
+    pub const fn is_odrive(self) -> bool {
+        matches!(
+            self,
+            ProtocolChoice::DetectOdrive | ProtocolChoice::Known(DriveProtocol::Odrive(_))
+        )
+    }
+}
+
+impl Default for ProtocolChoice {
+    /// `odrive`, the command line's default.
+    fn default() -> Self {
+        ProtocolChoice::DetectOdrive
+    }
+}
+
+impl From<DriveProtocol> for ProtocolChoice {
+    fn from(protocol: DriveProtocol) -> Self {
+        ProtocolChoice::Known(protocol)
+    }
+}
+
+impl fmt::Display for ProtocolChoice {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ProtocolChoice::DetectOdrive => f.write_str(Self::DETECT_NAME),
+            ProtocolChoice::Known(protocol) => protocol.fmt(f),
+        }
+    }
+}
+
+impl FromStr for ProtocolChoice {
+    type Err = ProtocolError;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        if s == Self::DETECT_NAME {
+            return Ok(ProtocolChoice::DetectOdrive);
+        }
+        s.parse()
+            .map(ProtocolChoice::Known)
+            .map_err(|_| ProtocolError::UnknownName {
+                kind: "protocol",
+                value: s.to_owned(),
+                expected:
+                    "odrive (firmware detected), odrive-0.6, odrive-0.5 (alias odrive-v3), mit"
+                        .to_owned(),
             })
     }
 }
@@ -94,7 +171,7 @@ mod tests {
 
     #[test]
     fn frames_are_addressed_to_their_drive() {
-        let odrive = DriveProtocol::Odrive(Profile::Odrive);
+        let odrive = DriveProtocol::Odrive(Profile::Fw06);
         let set_torque = crate::odrive::frame_id(5, crate::odrive::CmdId::SetInputTorque).unwrap();
         let frame = crate::Frame::data(set_torque, &[0; 4]).unwrap();
         assert_eq!(odrive.addressee(&frame), Some(5));
@@ -106,15 +183,37 @@ mod tests {
     fn names_round_trip_and_unknown_names_are_named() {
         for p in DriveProtocol::ALL {
             assert_eq!(p.to_string().parse::<DriveProtocol>().unwrap(), p);
+            let choice = ProtocolChoice::Known(p);
+            assert_eq!(
+                choice.to_string().parse::<ProtocolChoice>().unwrap(),
+                choice
+            );
         }
         assert_eq!(
             "odrive-v3"
                 .parse::<DriveProtocol>()
                 .unwrap()
                 .odrive_profile(),
-            Some(Profile::OdriveV3)
+            Some(Profile::Fw05)
         );
         let err = "can".parse::<DriveProtocol>().unwrap_err().to_string();
         assert!(err.contains("'can'") && err.contains("odrive-v3"), "{err}");
+    }
+
+    #[test]
+    fn odrive_alone_is_a_choice_to_detect_and_no_protocol_by_itself() {
+        let choice: ProtocolChoice = "odrive".parse().unwrap();
+        assert_eq!(choice, ProtocolChoice::DetectOdrive);
+        assert!(choice.is_odrive() && !ProtocolChoice::Known(DriveProtocol::Mit).is_odrive());
+        assert_eq!(choice.assumed(), DriveProtocol::Odrive(Profile::Fw06));
+        assert!("odrive".parse::<DriveProtocol>().is_err());
+        let err = "odrive-0.4"
+            .parse::<ProtocolChoice>()
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("'odrive-0.4'") && err.contains("detected"),
+            "{err}"
+        );
     }
 }

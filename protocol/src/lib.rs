@@ -2,8 +2,8 @@
 //!
 //! - [`frame`]: the classic CAN [`Frame`] and [`CanId`] every codec, bus and node shares.
 //! - [`drive`]: [`DriveProtocol`], which protocol a bus speaks.
-//! - [`odrive`]: ODrive CANSimple, fw 0.6 ([`odrive::Profile::Odrive`]) and fw 0.5
-//!   ([`odrive::Profile::OdriveV3`]), typed messages in the drive's units.
+//! - [`odrive`]: ODrive CANSimple, fw 0.6 ([`odrive::Profile::Fw06`]) and fw 0.5
+//!   ([`odrive::Profile::Fw05`]), typed messages in the drive's units.
 //! - [`mit`]: MIT mode (Mini Cheetah protocol: CubeMars AK, T-Motor, Damiao), with range presets.
 //! - [`candump`]: candump `-L` log lines and cansend frame text.
 //! - [`socketcand`]: the socketcand raw-mode ASCII protocol.
@@ -17,12 +17,12 @@
 //! use odrive::{Body, Message, Profile};
 //!
 //! // Node 1 asks for 1 N·m.
-//! let frame = odrive::encode(Profile::Odrive, 1, &Message::SetInputTorque { torque_nm: 1.0 })?;
+//! let frame = odrive::encode(Profile::Fw06, 1, &Message::SetInputTorque { torque_nm: 1.0 })?;
 //! assert_eq!(candump::frame_text(&frame).to_string(), "02E#0000803F");
 //!
 //! // A logged encoder reply.
 //! let line = candump::parse_line("(1436509052.249713) can0 029#0000A03F000060C0")?;
-//! let decoded = odrive::decode(Profile::Odrive, &line.entry.frame().unwrap())?;
+//! let decoded = odrive::decode(Profile::Fw06, &line.entry.frame().unwrap())?;
 //! assert_eq!(decoded.node_id, 1);
 //! assert_eq!(decoded.body, Body::Message(Message::EncoderEstimates { pos_turn: 1.25, vel_turn_s: -3.5 }));
 //! # Ok::<(), canjoint_protocol::ProtocolError>(())
@@ -42,6 +42,6 @@ mod socketcan_frame;
 pub mod socketcand;
 pub mod wire;
 
-pub use drive::DriveProtocol;
+pub use drive::{DriveProtocol, ProtocolChoice};
 pub use error::ProtocolError;
 pub use frame::{CanId, Frame, TimedFrame};

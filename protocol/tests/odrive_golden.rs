@@ -30,7 +30,7 @@ fn set_input_torque_node_1() {
             "02E#0000803F"
         );
     }
-    let decoded = decode(Profile::Odrive, "02E#0000803F").unwrap();
+    let decoded = decode(Profile::Fw06, "02E#0000803F").unwrap();
     assert_eq!((decoded.node_id, decoded.cmd), (1, CmdId::SetInputTorque));
 }
 
@@ -40,8 +40,8 @@ fn encoder_estimates_node_1() {
         pos_turn: 1.25,
         vel_turn_s: -3.5,
     };
-    assert_eq!(text(Profile::Odrive, 1, &msg), "029#0000A03F000060C0");
-    assert_eq!(message(Profile::OdriveV3, "029#0000A03F000060C0"), msg);
+    assert_eq!(text(Profile::Fw06, 1, &msg), "029#0000A03F000060C0");
+    assert_eq!(message(Profile::Fw05, "029#0000A03F000060C0"), msg);
 }
 
 #[test]
@@ -52,15 +52,15 @@ fn set_input_pos_scales_feed_forwards_by_a_thousandth() {
         torque_ff_nm: -0.25,
     };
     // 1500 = 0x05DC, -250 = 0xFF06, little-endian.
-    assert_eq!(text(Profile::Odrive, 1, &msg), "02C#00000040DC0506FF");
-    assert_eq!(message(Profile::Odrive, "02C#00000040DC0506FF"), msg);
+    assert_eq!(text(Profile::Fw06, 1, &msg), "02C#00000040DC0506FF");
+    assert_eq!(message(Profile::Fw06, "02C#00000040DC0506FF"), msg);
     let too_fast = Message::SetInputPos {
         pos_turn: 0.0,
         vel_ff_turn_s: 40.0,
         torque_ff_nm: 0.0,
     };
     assert!(matches!(
-        odrive::encode(Profile::Odrive, 1, &too_fast),
+        odrive::encode(Profile::Fw06, 1, &too_fast),
         Err(ProtocolError::ValueOutOfRange {
             field: "vel_ff_turn_s",
             ..
@@ -76,16 +76,16 @@ fn heartbeat_fw06() {
     hb.trajectory_done = true;
     // node 3: id 3 << 5 | 1 = 0x061; error, state 8, result 3, done 1, reserved.
     assert_eq!(
-        text(Profile::Odrive, 3, &Message::Heartbeat(hb)),
+        text(Profile::Fw06, 3, &Message::Heartbeat(hb)),
         "061#0000000108030100"
     );
-    let Message::Heartbeat(back) = message(Profile::Odrive, "061#0000000108030100") else {
+    let Message::Heartbeat(back) = message(Profile::Fw06, "061#0000000108030100") else {
         panic!()
     };
     assert_eq!(back, hb);
     assert_eq!(back.errors_v06(), AxisErrorV06::WATCHDOG_TIMER_EXPIRED);
     assert_eq!(
-        odrive::axis_error_names(Profile::Odrive, back.axis_error),
+        odrive::axis_error_names(Profile::Fw06, back.axis_error),
         ["WATCHDOG_TIMER_EXPIRED"]
     );
 }
@@ -99,15 +99,15 @@ fn heartbeat_fw05() {
     hb.trajectory_done = true;
     // error 0x4800, state 1, motor flag, encoder flag, controller flag | done << 7.
     assert_eq!(
-        text(Profile::OdriveV3, 0, &Message::Heartbeat(hb)),
+        text(Profile::Fw05, 0, &Message::Heartbeat(hb)),
         "001#0048000001010081"
     );
-    let Message::Heartbeat(back) = message(Profile::OdriveV3, "001#0048000001010081") else {
+    let Message::Heartbeat(back) = message(Profile::Fw05, "001#0048000001010081") else {
         panic!()
     };
     assert_eq!(back, hb);
     assert_eq!(
-        odrive::axis_error_names(Profile::OdriveV3, back.axis_error),
+        odrive::axis_error_names(Profile::Fw05, back.axis_error),
         ["WATCHDOG_TIMER_EXPIRED", "ESTOP_REQUESTED"]
     );
 }
@@ -115,39 +115,31 @@ fn heartbeat_fw05() {
 #[test]
 fn short_payloads_real_clients_send() {
     assert_eq!(
-        message(Profile::Odrive, "027#08000000"),
+        message(Profile::Fw06, "027#08000000"),
         Message::SetAxisState(AxisState::ClosedLoopControl)
     );
     assert_eq!(
-        message(Profile::Odrive, "038#01"),
+        message(Profile::Fw06, "038#01"),
         Message::ClearErrors { identify: true }
     );
     assert_eq!(
-        message(Profile::Odrive, "038#"),
+        message(Profile::Fw06, "038#"),
         Message::ClearErrors { identify: false }
     );
     assert_eq!(
-        message(Profile::OdriveV3, "038#"),
+        message(Profile::Fw05, "038#"),
         Message::ClearErrors { identify: false }
     );
     assert_eq!(
-        text(
-            Profile::Odrive,
-            1,
-            &Message::ClearErrors { identify: false }
-        ),
+        text(Profile::Fw06, 1, &Message::ClearErrors { identify: false }),
         "038#00"
     );
     assert_eq!(
-        text(
-            Profile::OdriveV3,
-            1,
-            &Message::ClearErrors { identify: false }
-        ),
+        text(Profile::Fw05, 1, &Message::ClearErrors { identify: false }),
         "038#"
     );
     assert_eq!(
-        text(Profile::Odrive, 1, &Message::SetAxisState(AxisState::Idle)),
+        text(Profile::Fw06, 1, &Message::SetAxisState(AxisState::Idle)),
         "027#01000000"
     );
 }
@@ -155,7 +147,7 @@ fn short_payloads_real_clients_send() {
 #[test]
 fn too_short_payload_names_message_and_lengths() {
     assert_eq!(
-        decode(Profile::Odrive, "02E#0000"),
+        decode(Profile::Fw06, "02E#0000"),
         Err(ProtocolError::PayloadTooShort {
             message: "Set_Input_Torque",
             expected: 4,
@@ -163,7 +155,7 @@ fn too_short_payload_names_message_and_lengths() {
         })
     );
     assert_eq!(
-        decode(Profile::OdriveV3, "029#0000A03F"),
+        decode(Profile::Fw05, "029#0000A03F"),
         Err(ProtocolError::PayloadTooShort {
             message: "Get_Encoder_Estimates",
             expected: 8,
@@ -171,7 +163,7 @@ fn too_short_payload_names_message_and_lengths() {
         })
     );
     assert_eq!(
-        decode(Profile::Odrive, "029#"),
+        decode(Profile::Fw06, "029#"),
         Err(ProtocolError::PayloadTooShort {
             message: "Get_Encoder_Estimates",
             expected: 8,
@@ -181,7 +173,7 @@ fn too_short_payload_names_message_and_lengths() {
     // A fw 0.5 heartbeat's error flags are its last three bytes: without them it is not one.
     for short in ["021#0000000001", "021#00000000010000"] {
         assert_eq!(
-            decode(Profile::OdriveV3, short),
+            decode(Profile::Fw05, short),
             Err(ProtocolError::PayloadTooShort {
                 message: "Heartbeat",
                 expected: 8,
@@ -194,71 +186,62 @@ fn too_short_payload_names_message_and_lengths() {
 
 #[test]
 fn requests() {
-    let rtr = odrive::request(Profile::Odrive, 1, CmdId::GetEncoderEstimates).unwrap();
+    let rtr = odrive::request(Profile::Fw06, 1, CmdId::GetEncoderEstimates).unwrap();
     assert_eq!(frame_text(&rtr).to_string(), "029#R");
-    assert_eq!(
-        decode(Profile::Odrive, "029#R").unwrap().body,
-        Body::Request
-    );
-    assert_eq!(
-        decode(Profile::Odrive, "029#R8").unwrap().body,
-        Body::Request
-    );
-    let empty = odrive::request_empty_data(Profile::OdriveV3, 2, CmdId::GetError).unwrap();
+    assert_eq!(decode(Profile::Fw06, "029#R").unwrap().body, Body::Request);
+    assert_eq!(decode(Profile::Fw06, "029#R8").unwrap().body, Body::Request);
+    let empty = odrive::request_empty_data(Profile::Fw05, 2, CmdId::GetError).unwrap();
     assert_eq!(frame_text(&empty).to_string(), "043#");
-    let decoded = decode(Profile::OdriveV3, "043#").unwrap();
+    let decoded = decode(Profile::Fw05, "043#").unwrap();
     assert_eq!(
         (decoded.node_id, decoded.cmd, decoded.body),
         (2, CmdId::GetError, Body::Request)
     );
     // fw 0.6 takes an empty data frame as a request for Get_Version only (node 3: 0x060).
-    let version = odrive::request_empty_data(Profile::Odrive, 3, CmdId::GetVersion).unwrap();
+    let version = odrive::request_empty_data(Profile::Fw06, 3, CmdId::GetVersion).unwrap();
     assert_eq!(frame_text(&version).to_string(), "060#");
-    let decoded = decode(Profile::Odrive, "060#").unwrap();
+    let decoded = decode(Profile::Fw06, "060#").unwrap();
     assert_eq!(
         (decoded.node_id, decoded.cmd, decoded.body),
         (3, CmdId::GetVersion, Body::Request)
     );
-    assert!(odrive::request_empty_data(Profile::Odrive, 3, CmdId::GetError).is_err());
+    assert!(odrive::request_empty_data(Profile::Fw06, 3, CmdId::GetError).is_err());
     assert!(
-        decode(Profile::Odrive, "063#").is_err(),
+        decode(Profile::Fw06, "063#").is_err(),
         "an empty Get_Error is no fw 0.6 request"
     );
     // Zero-length commands stay commands.
-    assert_eq!(message(Profile::OdriveV3, "022#"), Message::Estop);
+    assert_eq!(message(Profile::Fw05, "022#"), Message::Estop);
     // fw 0.6 Enter_DFU_Mode: node 3, cmd 0x1F, no payload. fw 0.5 has no 0x1F.
-    assert_eq!(message(Profile::Odrive, "07F#"), Message::EnterDfuMode);
-    let dfu = odrive::encode(Profile::Odrive, 3, &Message::EnterDfuMode).unwrap();
+    assert_eq!(message(Profile::Fw06, "07F#"), Message::EnterDfuMode);
+    let dfu = odrive::encode(Profile::Fw06, 3, &Message::EnterDfuMode).unwrap();
     assert_eq!(frame_text(&dfu).to_string(), "07F#");
-    assert!(odrive::encode(Profile::OdriveV3, 3, &Message::EnterDfuMode).is_err());
-    assert!(decode(Profile::OdriveV3, "07F#").is_err());
+    assert!(odrive::encode(Profile::Fw05, 3, &Message::EnterDfuMode).is_err());
+    assert!(decode(Profile::Fw05, "07F#").is_err());
     assert_eq!(
-        message(Profile::OdriveV3, "036#"),
+        message(Profile::Fw05, "036#"),
         Message::Reboot(RebootAction::Reboot)
     );
+    assert_eq!(message(Profile::Fw05, "030#"), Message::StartAnticogging);
     assert_eq!(
-        message(Profile::OdriveV3, "030#"),
-        Message::StartAnticogging
-    );
-    assert_eq!(
-        odrive::request(Profile::Odrive, 1, CmdId::SetInputTorque),
+        odrive::request(Profile::Fw06, 1, CmdId::SetInputTorque),
         Err(ProtocolError::NotRequestable {
             message: "Set_Input_Torque",
-            profile: Profile::Odrive
+            profile: Profile::Fw06
         })
     );
 }
 
 #[test]
 fn names_differ_by_profile() {
-    assert_eq!(CmdId::GetError.name(Profile::Odrive), "Get_Error");
-    assert_eq!(CmdId::GetError.name(Profile::OdriveV3), "Get_Motor_Error");
+    assert_eq!(CmdId::GetError.name(Profile::Fw06), "Get_Error");
+    assert_eq!(CmdId::GetError.name(Profile::Fw05), "Get_Motor_Error");
     assert_eq!(
-        CmdId::GetTemperature.name(Profile::OdriveV3),
+        CmdId::GetTemperature.name(Profile::Fw05),
         "Get_Sensorless_Estimates"
     );
     assert_eq!(
-        Message::MotorError(1).name(Profile::OdriveV3),
+        Message::MotorError(1).name(Profile::Fw05),
         "Get_Motor_Error"
     );
     assert_eq!(CmdId::from_u8(0x1D), Some(CmdId::GetPowers));
@@ -271,38 +254,38 @@ fn profile_specific_payloads() {
         active_errors: AxisErrorV06::ESTOP_REQUESTED,
         disarm_reason: AxisErrorV06::CURRENT_LIMIT_VIOLATION,
     };
-    assert_eq!(text(Profile::Odrive, 1, &error), "023#0000000200100000");
+    assert_eq!(text(Profile::Fw06, 1, &error), "023#0000000200100000");
     assert_eq!(
-        message(Profile::OdriveV3, "023#0100000000000080"),
+        message(Profile::Fw05, "023#0100000000000080"),
         Message::MotorError(0x8000_0000_0000_0001)
     );
     assert_eq!(
         text(
-            Profile::Odrive,
+            Profile::Fw06,
             1,
             &Message::Reboot(RebootAction::SaveConfiguration)
         ),
         "036#01"
     );
     assert_eq!(
-        text(Profile::OdriveV3, 1, &Message::SetLinearCount(-2)),
+        text(Profile::Fw05, 1, &Message::SetLinearCount(-2)),
         "039#FEFFFFFF"
     );
     let modes = Message::SetControllerMode {
         control_mode: ControlMode::TorqueControl,
         input_mode: InputMode::Passthrough,
     };
-    assert_eq!(text(Profile::Odrive, 1, &modes), "02B#0100000001000000");
+    assert_eq!(text(Profile::Fw06, 1, &modes), "02B#0100000001000000");
     assert_eq!(
-        odrive::encode(Profile::Odrive, 1, &Message::MotorError(0)),
+        odrive::encode(Profile::Fw06, 1, &Message::MotorError(0)),
         Err(ProtocolError::MessageNotInProfile {
             message: "Get_Motor_Error",
-            profile: Profile::Odrive
+            profile: Profile::Fw06
         })
     );
     assert!(matches!(
         odrive::encode(
-            Profile::OdriveV3,
+            Profile::Fw05,
             1,
             &Message::Reboot(RebootAction::EnterDfuMode)
         ),
@@ -310,11 +293,11 @@ fn profile_specific_payloads() {
     ));
     // fw 0.5 Get_ADC_Voltage: 1-byte request naming a GPIO, f32 reply.
     assert_eq!(
-        message(Profile::OdriveV3, "03C#03"),
+        message(Profile::Fw05, "03C#03"),
         Message::GetAdcVoltage { gpio: 3 }
     );
     assert_eq!(
-        message(Profile::OdriveV3, "03C#0000404000000000"),
+        message(Profile::Fw05, "03C#0000404000000000"),
         Message::AdcVoltage { voltage_v: 3.0 }
     );
 }
@@ -322,7 +305,7 @@ fn profile_specific_payloads() {
 #[test]
 fn unknown_values_are_kept() {
     assert_eq!(
-        message(Profile::Odrive, "027#63000000"),
+        message(Profile::Fw06, "027#63000000"),
         Message::SetAxisState(AxisState::Unknown(99))
     );
     assert_eq!(AxisState::from_raw(99).raw(), 99);
@@ -345,36 +328,36 @@ fn unknown_values_are_kept() {
     );
     let err = "odrive-v9".parse::<Profile>().unwrap_err().to_string();
     assert!(err.contains("odrive-v9"), "{err}");
-    assert_eq!("odrive-v3".parse::<Profile>().unwrap(), Profile::OdriveV3);
-    assert_eq!(Profile::OdriveV3.to_string(), "odrive-v3");
+    assert_eq!("odrive-v3".parse::<Profile>().unwrap(), Profile::Fw05);
+    assert_eq!(Profile::Fw05.to_string(), "odrive-0.5");
 }
 
 #[test]
 fn bad_ids_are_typed_errors() {
     let extended = Frame::data(CanId::extended(0x029).unwrap(), &[0; 8]).unwrap();
     assert_eq!(
-        odrive::decode(Profile::Odrive, &extended),
+        odrive::decode(Profile::Fw06, &extended),
         Err(ProtocolError::ExtendedId { id: 0x029 })
     );
     assert_eq!(
-        decode(Profile::Odrive, "03E#"),
+        decode(Profile::Fw06, "03E#"),
         Err(ProtocolError::UnknownCommand {
             cmd: 0x1E,
-            profile: Profile::Odrive
+            profile: Profile::Fw06
         })
     );
     assert_eq!(
-        decode(Profile::OdriveV3, "03F#"),
+        decode(Profile::Fw05, "03F#"),
         Err(ProtocolError::UnknownCommand {
             cmd: 0x1F,
-            profile: Profile::OdriveV3
+            profile: Profile::Fw05
         })
     );
     assert_eq!(
-        decode(Profile::Odrive, "02A#0000000000000000"),
+        decode(Profile::Fw06, "02A#0000000000000000"),
         Err(ProtocolError::UnknownCommand {
             cmd: 0x0A,
-            profile: Profile::Odrive
+            profile: Profile::Fw06
         })
     );
     assert_eq!(
@@ -387,7 +370,7 @@ fn bad_ids_are_typed_errors() {
     );
     assert!(matches!(
         odrive::encode(
-            Profile::Odrive,
+            Profile::Fw06,
             1,
             &Message::SetInputTorque {
                 torque_nm: f32::NAN

@@ -23,8 +23,8 @@ fn heartbeat(profile: Profile) -> BoxedStrategy<Message> {
             hb.axis_error = axis_error;
             hb.trajectory_done = flags[0];
             match profile {
-                Profile::Odrive => hb.procedure_result = ProcedureResult::from_raw(result),
-                Profile::OdriveV3 => {
+                Profile::Fw06 => hb.procedure_result = ProcedureResult::from_raw(result),
+                Profile::Fw05 => {
                     hb.motor_error_flag = flags[1];
                     hb.encoder_error_flag = flags[2];
                     hb.controller_error_flag = flags[3];
@@ -116,7 +116,7 @@ fn common() -> Vec<BoxedStrategy<Message>> {
 fn v06() -> BoxedStrategy<Message> {
     let mut all = common();
     all.extend([
-        heartbeat(Profile::Odrive),
+        heartbeat(Profile::Fw06),
         Just(Message::EnterDfuMode).boxed(),
         any::<[u8; 8]>()
             .prop_map(|b| {
@@ -184,7 +184,7 @@ fn v06() -> BoxedStrategy<Message> {
 fn v05() -> BoxedStrategy<Message> {
     let mut all = common();
     all.extend([
-        heartbeat(Profile::OdriveV3),
+        heartbeat(Profile::Fw05),
         any::<u64>().prop_map(Message::MotorError).boxed(),
         any::<u32>().prop_map(Message::EncoderError).boxed(),
         any::<u32>().prop_map(Message::SensorlessError).boxed(),
@@ -230,18 +230,18 @@ proptest! {
 
     #[test]
     fn fw06_messages_round_trip(node_id in 0u8..=0x3F, msg in v06()) {
-        round_trip(Profile::Odrive, node_id, msg)?;
+        round_trip(Profile::Fw06, node_id, msg)?;
     }
 
     #[test]
     fn fw05_messages_round_trip(node_id in 0u8..=0x3F, msg in v05()) {
-        round_trip(Profile::OdriveV3, node_id, msg)?;
+        round_trip(Profile::Fw05, node_id, msg)?;
     }
 
     #[test]
     fn other_profile_only_messages_are_refused(msg in v06()) {
-        if !msg.exists_in(Profile::OdriveV3) {
-            prop_assert!(odrive::encode(Profile::OdriveV3, 1, &msg).is_err());
+        if !msg.exists_in(Profile::Fw05) {
+            prop_assert!(odrive::encode(Profile::Fw05, 1, &msg).is_err());
         }
     }
 }

@@ -12,7 +12,7 @@ fn one_second_at_1khz(c: &mut Criterion) {
         b.iter(|| {
             let mut bus = VirtualBus::new(1);
             bus.add_node(
-                canjoint_protocol::DriveProtocol::Odrive(Profile::Odrive),
+                canjoint_protocol::DriveProtocol::Odrive(Profile::Fw06),
                 0,
                 PlantConfig::default(),
                 NodeConfig::default(),
@@ -22,10 +22,10 @@ fn one_second_at_1khz(c: &mut Criterion) {
                 control_mode: ControlMode::TorqueControl,
                 input_mode: InputMode::Passthrough,
             };
-            bus.send(odrive::encode(Profile::Odrive, 0, &mode).unwrap());
+            bus.send(odrive::encode(Profile::Fw06, 0, &mode).unwrap());
             bus.send(
                 odrive::encode(
-                    Profile::Odrive,
+                    Profile::Fw06,
                     0,
                     &Message::SetAxisState(AxisState::ClosedLoopControl),
                 )
@@ -35,7 +35,7 @@ fn one_second_at_1khz(c: &mut Criterion) {
             for cycle in 0..1000 {
                 let torque_nm = if cycle < 500 { 0.2 } else { -0.2 };
                 bus.send(
-                    odrive::encode(Profile::Odrive, 0, &Message::SetInputTorque { torque_nm })
+                    odrive::encode(Profile::Fw06, 0, &Message::SetInputTorque { torque_nm })
                         .unwrap(),
                 );
                 bus.step(0.001);

@@ -29,8 +29,8 @@
 //! use canjoint_sim::virtual_bus::VirtualBus;
 //!
 //! let mut bus = VirtualBus::new(7);
-//! bus.add_node(canjoint_protocol::DriveProtocol::Odrive(Profile::Odrive), 1, PlantConfig::default(), NodeConfig::default()).unwrap();
-//! let send = |bus: &mut VirtualBus, msg: Message| bus.send(odrive::encode(Profile::Odrive, 1, &msg).unwrap());
+//! bus.add_node(canjoint_protocol::DriveProtocol::Odrive(Profile::Fw06), 1, PlantConfig::default(), NodeConfig::default()).unwrap();
+//! let send = |bus: &mut VirtualBus, msg: Message| bus.send(odrive::encode(Profile::Fw06, 1, &msg).unwrap());
 //! send(&mut bus, Message::SetControllerMode { control_mode: ControlMode::TorqueControl, input_mode: InputMode::Passthrough });
 //! send(&mut bus, Message::SetAxisState(AxisState::ClosedLoopControl));
 //! // 0.1 N·m at the motor is 0.1·η·N = 4.5 N·m at the link, above the 3.5 N·m stiction.

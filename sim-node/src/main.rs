@@ -15,7 +15,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::{Context, bail};
-use canjoint_protocol::DriveProtocol;
+use canjoint_protocol::{DriveProtocol, ProtocolChoice, ProtocolError};
 use canjoint_sim::arm_file::ArmFile;
 use canjoint_sim::attach::realtime::{Runner, RunnerOptions, TruthSink};
 use canjoint_sim::attach::{BusEvent, BusLink, Quirk, socketcan, socketcand};
@@ -36,8 +36,9 @@ struct Args {
     /// socketcand raw-mode TCP address to listen on [default: 127.0.0.1:29536].
     #[arg(long, value_name = "ADDR:PORT")]
     listen: Option<SocketAddr>,
-    /// Protocol: odrive (fw 0.6), odrive-v3 (fw 0.5) or mit.
-    #[arg(long, default_value = "odrive")]
+    /// Protocol: odrive-0.6, odrive-0.5 (alias odrive-v3) or mit; odrive is an ODrive on
+    /// fw 0.6.
+    #[arg(long, default_value = "odrive", value_parser = emulated_protocol)]
     protocol: DriveProtocol,
     /// Node (MIT: motor) id; repeat or give a comma list for several nodes [default: 0].
     #[arg(long, value_name = "N", value_delimiter = ',')]
@@ -255,6 +256,11 @@ fn parse_args() -> Result<Args, ExitCode> {
         eprintln!("sim-node: {reason} (see --help)");
         ExitCode::FAILURE
     })
+}
+
+/// `--protocol`: an emulated drive runs one firmware, so `odrive` is fw 0.6.
+fn emulated_protocol(name: &str) -> Result<DriveProtocol, ProtocolError> {
+    name.parse::<ProtocolChoice>().map(ProtocolChoice::assumed)
 }
 
 fn main() -> ExitCode {

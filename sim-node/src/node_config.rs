@@ -24,7 +24,7 @@
 //! Sim defaults of the cyclic messages (they differ from the firmware's on purpose, so that a
 //! 1 kHz loop gets feedback every cycle over socketcand, where there are no remote frames):
 //!
-//! | message | `odrive` (fw 0.6) | `odrive-v3` (fw 0.5) |
+//! | message | `odrive-0.6` | `odrive-0.5` |
 //! |---|---|---|
 //! | heartbeat | 100 ms | 100 ms |
 //! | encoder estimates, Iq | 1 ms | 1 ms (firmware: encoder 10 ms, Iq off) |
@@ -118,7 +118,7 @@ pub(crate) struct CyclicPeriods {
 impl CyclicConfig {
     /// The periods for `profile`, defaults filled in; messages `profile` lacks are off.
     pub(crate) fn periods(&self, profile: Profile) -> CyclicPeriods {
-        let v06 = profile == Profile::Odrive;
+        let v06 = profile == Profile::Fw06;
         let only_v06 =
             |value: Option<f64>, default_s: f64| if v06 { value.unwrap_or(default_s) } else { 0.0 };
         CyclicPeriods {
@@ -380,11 +380,11 @@ mod tests {
     fn empty_file_gives_defaults() {
         let config = SimConfig::from_toml_str("", "test").unwrap();
         assert_eq!(config, SimConfig::default());
-        let periods = config.node.cyclic.periods(Profile::Odrive);
+        let periods = config.node.cyclic.periods(Profile::Fw06);
         assert_eq!(periods.heartbeat_s, 0.1);
         assert_eq!(periods.encoder_s, 0.001);
         assert_eq!(periods.torques_s, 0.0);
-        let v05 = config.node.cyclic.periods(Profile::OdriveV3);
+        let v05 = config.node.cyclic.periods(Profile::Fw05);
         assert_eq!(
             (v05.iq_s, v05.torques_s, v05.temperature_s),
             (0.001, 0.0, 0.0)
@@ -397,10 +397,7 @@ mod tests {
         let config = SimConfig::from_toml_str(text, "test").unwrap();
         assert_eq!(config.plant.joint.payload_kg, 1.5);
         assert_eq!(config.node.watchdog_timeout_s, 0.2);
-        assert_eq!(
-            config.node.cyclic.periods(Profile::Odrive).heartbeat_s,
-            0.05
-        );
+        assert_eq!(config.node.cyclic.periods(Profile::Fw06).heartbeat_s, 0.05);
     }
 
     #[test]

@@ -20,12 +20,12 @@
 //! use canjoint_sim::virtual_bus::VirtualBus;
 //!
 //! let mut bus = VirtualBus::new(1);
-//! bus.add_node(canjoint_protocol::DriveProtocol::Odrive(Profile::Odrive), 3, PlantConfig::default(), NodeConfig::default()).unwrap();
-//! bus.send(odrive::encode(Profile::Odrive, 3, &Message::SetAxisState(AxisState::ClosedLoopControl)).unwrap());
+//! bus.add_node(canjoint_protocol::DriveProtocol::Odrive(Profile::Fw06), 3, PlantConfig::default(), NodeConfig::default()).unwrap();
+//! bus.send(odrive::encode(Profile::Fw06, 3, &Message::SetAxisState(AxisState::ClosedLoopControl)).unwrap());
 //! bus.step(0.25);
 //! let mut states = Vec::new();
 //! while let Some(timed) = bus.recv() {
-//!     if let Ok(d) = odrive::decode(Profile::Odrive, &timed.frame) {
+//!     if let Ok(d) = odrive::decode(Profile::Fw06, &timed.frame) {
 //!         if let Body::Message(Message::Heartbeat(hb)) = d.body {
 //!             assert_eq!(d.node_id, 3);
 //!             states.push(hb.axis_state);

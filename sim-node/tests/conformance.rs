@@ -136,8 +136,8 @@ fn heartbeat_period_and_layout_in_both_profiles() {
                 // (fw 0.6: procedure result, trajectory done in bit 0; fw 0.5: motor, encoder and
                 // controller error flags, trajectory done in bit 7 of the last byte).
                 let golden: [u8; 8] = match profile {
-                    Profile::Odrive => [0, 0, 0, 0, 1, 0, 1, 0],
-                    Profile::OdriveV3 => [0, 0, 0, 0, 1, 0, 0, 0x80],
+                    Profile::Fw06 => [0, 0, 0, 0, 1, 0, 1, 0],
+                    Profile::Fw05 => [0, 0, 0, 0, 1, 0, 0, 0x80],
                 };
                 assert_eq!(timed.frame.payload(), golden, "{profile}");
                 times.push(timed.t_s);
@@ -193,7 +193,7 @@ fn torque_both_ways_moves_the_joint_both_ways() {
 
 #[test]
 fn idle_axis_applies_no_current() {
-    let mut rig = Rig::new(Profile::Odrive, NodeConfig::default());
+    let mut rig = Rig::new(Profile::Fw06, NodeConfig::default());
     rig.send(Message::SetInputTorque { torque_nm: 1.0 });
     rig.run(0.2);
     let truth = rig.bus.truth(NODE).unwrap();
@@ -232,10 +232,10 @@ fn answers_every_get_request_with_data() {
 
 #[test]
 fn frames_to_other_nodes_are_ignored() {
-    let mut rig = Rig::new(Profile::Odrive, NodeConfig::default());
+    let mut rig = Rig::new(Profile::Fw06, NodeConfig::default());
     rig.send_to(2, Message::SetAxisState(AxisState::ClosedLoopControl));
     rig.bus
-        .send(odrive::request(Profile::Odrive, 2, CmdId::GetIq).unwrap());
+        .send(odrive::request(Profile::Fw06, 2, CmdId::GetIq).unwrap());
     let frames = rig.run(0.25);
     assert!(frames.iter().all(|(_, d)| d.node_id == NODE));
     assert_eq!(last_heartbeat(&frames).axis_state, AxisState::Idle);
@@ -245,11 +245,8 @@ fn frames_to_other_nodes_are_ignored() {
 #[test]
 fn watchdog_expiry_sets_the_error_bit_and_idles() {
     let expected = [
-        (Profile::Odrive, AxisErrorV06::WATCHDOG_TIMER_EXPIRED.bits()),
-        (
-            Profile::OdriveV3,
-            AxisErrorV05::WATCHDOG_TIMER_EXPIRED.bits(),
-        ),
+        (Profile::Fw06, AxisErrorV06::WATCHDOG_TIMER_EXPIRED.bits()),
+        (Profile::Fw05, AxisErrorV05::WATCHDOG_TIMER_EXPIRED.bits()),
     ];
     for (profile, bit) in expected {
         let mut rig = Rig::new(
@@ -283,8 +280,8 @@ fn watchdog_expiry_sets_the_error_bit_and_idles() {
 #[test]
 fn estop_latches_until_clear_errors() {
     let expected = [
-        (Profile::Odrive, AxisErrorV06::ESTOP_REQUESTED.bits()),
-        (Profile::OdriveV3, AxisErrorV05::ESTOP_REQUESTED.bits()),
+        (Profile::Fw06, AxisErrorV06::ESTOP_REQUESTED.bits()),
+        (Profile::Fw05, AxisErrorV05::ESTOP_REQUESTED.bits()),
     ];
     for (profile, bit) in expected {
         let mut rig = Rig::new(profile, NodeConfig::default());
@@ -318,10 +315,10 @@ fn estop_latches_until_clear_errors() {
 
 #[test]
 fn get_error_reports_active_errors_and_disarm_reason() {
-    let mut rig = Rig::new(Profile::Odrive, no_cyclic());
+    let mut rig = Rig::new(Profile::Fw06, no_cyclic());
     rig.send(Message::Estop);
     rig.bus
-        .send(odrive::request(Profile::Odrive, NODE, CmdId::GetError).unwrap());
+        .send(odrive::request(Profile::Fw06, NODE, CmdId::GetError).unwrap());
     let frames = rig.run(0.001);
     let Body::Message(Message::Error {
         active_errors,
@@ -366,7 +363,7 @@ fn iq_setpoints(frames: &[(f64, Decoded)]) -> Vec<f32> {
 
 #[test]
 fn set_limits_clamps_the_current() {
-    let mut rig = Rig::new(Profile::Odrive, NodeConfig::default());
+    let mut rig = Rig::new(Profile::Fw06, NodeConfig::default());
     rig.closed_loop_torque_mode();
     rig.send(Message::SetLimits {
         vel_limit_turn_s: 50.0,
@@ -387,7 +384,7 @@ fn set_limits_clamps_the_current() {
 
 #[test]
 fn torque_mode_velocity_limit_caps_the_speed() {
-    let mut rig = Rig::new(Profile::Odrive, NodeConfig::default());
+    let mut rig = Rig::new(Profile::Fw06, NodeConfig::default());
     rig.closed_loop_torque_mode();
     rig.send(Message::SetLimits {
         vel_limit_turn_s: 5.0,
@@ -412,7 +409,7 @@ fn torque_mode_velocity_limit_caps_the_speed() {
 fn overspeed_raises_velocity_limit_violation_without_the_torque_mode_limit() {
     let mut config = NodeConfig::default();
     config.controller.enable_torque_mode_vel_limit = false;
-    let mut rig = Rig::new(Profile::Odrive, config);
+    let mut rig = Rig::new(Profile::Fw06, config);
     rig.closed_loop_torque_mode();
     rig.send(Message::SetLimits {
         vel_limit_turn_s: 5.0,
@@ -456,7 +453,7 @@ fn velocity_mode_converges() {
 
 #[test]
 fn position_mode_converges_and_gains_matter() {
-    let mut rig = Rig::new(Profile::Odrive, NodeConfig::default());
+    let mut rig = Rig::new(Profile::Fw06, NodeConfig::default());
     rig.send(Message::SetAxisState(AxisState::ClosedLoopControl)); // POSITION is the firmware default
     rig.send(Message::SetInputPos {
         pos_turn: 2.0,
@@ -497,8 +494,8 @@ fn injected_drive_error_shows_in_both_profiles() {
         let hb = last_heartbeat(&rig.run(0.15));
         assert_eq!(hb.axis_state, AxisState::Idle);
         match profile {
-            Profile::Odrive => assert_eq!(hb.errors_v06(), AxisErrorV06::MOTOR_OVER_TEMP),
-            Profile::OdriveV3 => {
+            Profile::Fw06 => assert_eq!(hb.errors_v06(), AxisErrorV06::MOTOR_OVER_TEMP),
+            Profile::Fw05 => {
                 assert_eq!(hb.errors_v05(), AxisErrorV05::MOTOR_FAILED);
                 assert!(hb.motor_error_flag);
             }
@@ -511,7 +508,7 @@ fn two_nodes_share_one_bus() {
     let mut bus = VirtualBus::new(3);
     for id in [1, 2] {
         bus.add_node(
-            canjoint_protocol::DriveProtocol::Odrive(Profile::Odrive),
+            canjoint_protocol::DriveProtocol::Odrive(Profile::Fw06),
             id,
             PlantConfig::default(),
             NodeConfig::default(),
@@ -520,7 +517,7 @@ fn two_nodes_share_one_bus() {
     }
     assert!(
         bus.add_node(
-            canjoint_protocol::DriveProtocol::Odrive(Profile::Odrive),
+            canjoint_protocol::DriveProtocol::Odrive(Profile::Fw06),
             2,
             PlantConfig::default(),
             NodeConfig::default()
@@ -529,7 +526,7 @@ fn two_nodes_share_one_bus() {
     );
     let mut rig = Rig {
         bus,
-        profile: Profile::Odrive,
+        profile: Profile::Fw06,
     };
     rig.send_to(
         2,
@@ -556,7 +553,7 @@ fn two_nodes_share_one_bus() {
 
 #[test]
 fn short_payloads_count_as_bad_frames() {
-    let mut rig = Rig::new(Profile::Odrive, NodeConfig::default());
+    let mut rig = Rig::new(Profile::Fw06, NodeConfig::default());
     let id = odrive::frame_id(NODE, CmdId::SetInputTorque).unwrap();
     rig.bus.send(Frame::data(id, &[0x00, 0x00]).unwrap());
     rig.bus.send(
@@ -578,7 +575,7 @@ proptest! {
         frames in proptest::collection::vec((0u16..0x800, proptest::collection::vec(any::<u8>(), 0..=8), any::<bool>()), 1..40),
         v3 in any::<bool>(),
     ) {
-        let profile = if v3 { Profile::OdriveV3 } else { Profile::Odrive };
+        let profile = if v3 { Profile::Fw05 } else { Profile::Fw06 };
         let mut rig = Rig::new(profile, NodeConfig::default());
         for (id, data, remote) in frames {
             let id = CanId::standard(id).unwrap();

@@ -26,22 +26,22 @@ fn heartbeat_states(profile: Profile, frames: &[canjoint_protocol::Frame]) -> Ve
 
 #[test]
 fn handshake_then_frames_flow_both_ways() {
-    let server = start(Profile::Odrive);
+    let server = start(Profile::Fw06);
     let mut client = Client::handshake(&server);
     let (frames, others) = client.collect(Duration::from_millis(300));
     assert!(others.is_empty(), "{others:?}");
     assert!(frames.len() > 200, "cyclic stream: {}", frames.len());
     assert!(frames.iter().all(|f| !f.is_remote()));
     assert!(
-        heartbeat_states(Profile::Odrive, &frames)
+        heartbeat_states(Profile::Fw06, &frames)
             .iter()
             .all(|s| *s == AxisState::Idle)
     );
     let request = OdriveMessage::SetAxisState(AxisState::ClosedLoopControl);
-    client.send_frame(odrive::encode(Profile::Odrive, 0, &request).unwrap());
+    client.send_frame(odrive::encode(Profile::Fw06, 0, &request).unwrap());
     client.collect(Duration::from_millis(120));
     let (frames, _) = client.collect(Duration::from_millis(250));
-    let states = heartbeat_states(Profile::Odrive, &frames);
+    let states = heartbeat_states(Profile::Fw06, &frames);
     assert!(
         !states.is_empty() && states.iter().all(|s| *s == AxisState::ClosedLoopControl),
         "{states:?}"
@@ -50,14 +50,14 @@ fn handshake_then_frames_flow_both_ways() {
 
 #[test]
 fn a_second_client_hears_the_first() {
-    let server = start(Profile::Odrive);
+    let server = start(Profile::Fw06);
     let mut a = Client::handshake(&server);
     let mut b = Client::handshake(&server);
     // Both in raw mode (each has heard the nodes) before one sends: a client hears only what
     // is on the bus after its raw mode has started.
     assert!(!a.collect(Duration::from_millis(60)).0.is_empty());
     assert!(!b.collect(Duration::from_millis(60)).0.is_empty());
-    let estop = odrive::encode(Profile::Odrive, 0, &OdriveMessage::Estop).unwrap();
+    let estop = odrive::encode(Profile::Fw06, 0, &OdriveMessage::Estop).unwrap();
     a.send_frame(estop);
     // Generous bound: a loaded CI machine may delay the forwarded frame behind the cyclic stream.
     let deadline = std::time::Instant::now() + Duration::from_secs(3);
@@ -73,10 +73,10 @@ fn a_second_client_hears_the_first() {
 
 #[test]
 fn fw05_empty_data_request_is_answered() {
-    let server = start(Profile::OdriveV3);
+    let server = start(Profile::Fw05);
     let mut client = Client::handshake(&server);
     client.collect(Duration::from_millis(50));
-    client.send_frame(odrive::request_empty_data(Profile::OdriveV3, 0, CmdId::GetError).unwrap());
+    client.send_frame(odrive::request_empty_data(Profile::Fw05, 0, CmdId::GetError).unwrap());
     let (frames, _) = client.collect(Duration::from_millis(150));
     let id = odrive::frame_id(0, CmdId::GetError).unwrap();
     assert!(
@@ -88,7 +88,7 @@ fn fw05_empty_data_request_is_answered() {
 
 #[test]
 fn echo_and_malformed_messages() {
-    let server = start(Profile::Odrive);
+    let server = start(Profile::Fw06);
     let mut client = Client::connect(&server);
     assert_eq!(client.recv_raw(), "< hi >");
     client.send("< echo >");
@@ -118,7 +118,7 @@ fn echo_and_malformed_messages() {
 
 #[test]
 fn a_malformed_send_is_dropped_and_counted_and_the_connection_keeps_working() {
-    let server = start(Profile::Odrive);
+    let server = start(Profile::Fw06);
     let mut a = Client::handshake(&server);
     let mut b = Client::handshake(&server);
     assert!(!b.collect(Duration::from_millis(60)).0.is_empty());
@@ -128,7 +128,7 @@ fn a_malformed_send_is_dropped_and_counted_and_the_connection_keeps_working() {
     assert_eq!(server.stats.malformed(), 1);
 
     // The connection still carries frames both ways.
-    let estop = odrive::encode(Profile::Odrive, 0, &OdriveMessage::Estop).unwrap();
+    let estop = odrive::encode(Profile::Fw06, 0, &OdriveMessage::Estop).unwrap();
     a.send_frame(estop);
     let deadline = Instant::now() + Duration::from_secs(3);
     let mut heard = false;
@@ -143,7 +143,7 @@ fn a_malformed_send_is_dropped_and_counted_and_the_connection_keeps_working() {
     assert!(others.is_empty(), "{others:?}");
     let estopped = frames.iter().any(|f| {
         matches!(
-            odrive::decode(Profile::Odrive, f).map(|d| d.body),
+            odrive::decode(Profile::Fw06, f).map(|d| d.body),
             Ok(Body::Message(OdriveMessage::Heartbeat(hb)))
                 if hb.errors_v06().contains(AxisErrorV06::ESTOP_REQUESTED)
         )
@@ -154,7 +154,7 @@ fn a_malformed_send_is_dropped_and_counted_and_the_connection_keeps_working() {
 
 #[test]
 fn connections_beyond_the_cap_are_refused() {
-    let server = start(Profile::Odrive);
+    let server = start(Profile::Fw06);
     let mut open: Vec<Client> = (0..MAX_CLIENTS).map(|_| Client::connect(&server)).collect();
     for client in &mut open {
         assert_eq!(client.recv_raw(), "< hi >");
@@ -176,7 +176,7 @@ fn connections_beyond_the_cap_are_refused() {
 
 #[test]
 fn a_client_that_stops_reading_loses_whole_frames_and_the_others_nothing() {
-    let server = start_with(Profile::Odrive, &[0, 1, 2, 3], None);
+    let server = start_with(Profile::Fw06, &[0, 1, 2, 3], None);
     let mut stalled = Client::handshake(&server);
     let size: libc::c_int = 4096;
     // SAFETY: a valid socket descriptor and a c_int option value of the size given.
@@ -241,7 +241,7 @@ fn a_connection_that_never_finishes_the_handshake_is_closed() {
         handshake: Duration::from_millis(200),
         ..Limits::default()
     };
-    let server = start_limited(Profile::Odrive, &[0], None, limits);
+    let server = start_limited(Profile::Fw06, &[0], None, limits);
     let mut idle = Client::connect(&server);
     assert_eq!(idle.recv_raw(), "< hi >");
     idle.send("< open vcan0 >");

@@ -75,7 +75,7 @@ fn one_client(addr: SocketAddr, close: Close, trial: u8) {
 /// Runs [`TRIALS`] abrupt and [`TRIALS`] draining clients (two at a time) while an observer
 /// listens; the trials whose frame the observer heard, per kind.
 fn run_trials(quirk: Option<Quirk>) -> (BTreeSet<u8>, BTreeSet<u8>) {
-    let server = start_with(Profile::Odrive, &[0], quirk);
+    let server = start_with(Profile::Fw06, &[0], quirk);
     let mut observer = Client::handshake(&server);
     assert!(!observer.collect(Duration::from_millis(60)).0.is_empty());
     let (done_tx, done_rx) = mpsc::channel();

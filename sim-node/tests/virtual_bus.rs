@@ -9,7 +9,7 @@ use canjoint_sim::virtual_bus::{TimedFrame, VirtualBus};
 fn bus_with_node(seed: u64, faults: &[&str]) -> VirtualBus {
     let mut bus = VirtualBus::new(seed);
     bus.add_node(
-        canjoint_protocol::DriveProtocol::Odrive(Profile::Odrive),
+        canjoint_protocol::DriveProtocol::Odrive(Profile::Fw06),
         1,
         PlantConfig::default(),
         NodeConfig::default(),
@@ -121,7 +121,7 @@ fn reboot_at_resets_the_axis() {
     let mut bus = bus_with_node(1, &["reboot-at=0.1s"]);
     bus.send(
         odrive::encode(
-            Profile::Odrive,
+            Profile::Fw06,
             1,
             &Message::SetAxisState(AxisState::ClosedLoopControl),
         )
@@ -137,7 +137,7 @@ fn reboot_at_resets_the_axis() {
     );
     let last = frames.iter().rev().find(|f| is_heartbeat(f)).unwrap();
     let Body::Message(Message::Heartbeat(hb)) =
-        odrive::decode(Profile::Odrive, &last.frame).unwrap().body
+        odrive::decode(Profile::Fw06, &last.frame).unwrap().body
     else {
         panic!()
     };
@@ -153,7 +153,7 @@ fn bus_off_stops_everything_and_says_so() {
     bus.step(0.2);
     assert!(bus.bus_off());
     assert!(drain(&mut bus).iter().all(|f| f.t_s <= 0.1 + 1e-9));
-    bus.send(odrive::encode(Profile::Odrive, 1, &Message::Estop).unwrap());
+    bus.send(odrive::encode(Profile::Fw06, 1, &Message::Estop).unwrap());
     bus.step(0.1);
     assert!(bus.recv().is_none());
 }
@@ -170,7 +170,7 @@ fn plant_access_and_truth() {
     assert!(bus.truth(7).is_none() && bus.plant_mut(7).is_none());
     assert!(
         bus.add_node(
-            canjoint_protocol::DriveProtocol::Odrive(Profile::Odrive),
+            canjoint_protocol::DriveProtocol::Odrive(Profile::Fw06),
             2,
             PlantConfig::default(),
             NodeConfig::default()
@@ -196,7 +196,7 @@ fn two_drives_on_one_arm_move_the_same_coupled_plant() {
     let arm = Arc::new(Mutex::new(config.plant(3).unwrap()));
     let mut bus = VirtualBus::new(3);
     bus.add_arm(Arc::clone(&arm));
-    let odrive = canjoint_protocol::DriveProtocol::Odrive(Profile::Odrive);
+    let odrive = canjoint_protocol::DriveProtocol::Odrive(Profile::Fw06);
     for (id, joint) in [(4, 0), (5, 1)] {
         bus.add_arm_node(odrive, id, Arc::clone(&arm), joint, NodeConfig::default())
             .unwrap();
@@ -220,7 +220,7 @@ fn two_drives_on_one_arm_move_the_same_coupled_plant() {
     // Each drive reports its own joint (motor turns = N·q / 2π).
     let mut seen = [None, None];
     for f in drain(&mut bus) {
-        if let Ok(d) = decode(Profile::Odrive, &f.frame) {
+        if let Ok(d) = decode(Profile::Fw06, &f.frame) {
             if let Body::Message(Message::EncoderEstimates { pos_turn, .. }) = d.body {
                 seen[usize::from(d.node_id - 4)] = Some(f64::from(pos_turn));
             }

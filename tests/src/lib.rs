@@ -73,10 +73,10 @@ pub fn build_binaries() {
 
 pub use canjoint_protocol::DriveProtocol as Protocol;
 
-/// ODrive CANSimple, firmware 0.6 (`--protocol odrive`).
-pub const ODRIVE: Protocol = Protocol::Odrive(canjoint_protocol::odrive::Profile::Odrive);
-/// ODrive CANSimple, firmware 0.5 (`--protocol odrive-v3`).
-pub const ODRIVE_V3: Protocol = Protocol::Odrive(canjoint_protocol::odrive::Profile::OdriveV3);
+/// ODrive CANSimple, firmware 0.6 (`--protocol odrive-0.6`).
+pub const ODRIVE: Protocol = Protocol::Odrive(canjoint_protocol::odrive::Profile::Fw06);
+/// ODrive CANSimple, firmware 0.5 (`--protocol odrive-0.5`).
+pub const ODRIVE_V3: Protocol = Protocol::Odrive(canjoint_protocol::odrive::Profile::Fw05);
 /// MIT mode (`--protocol mit`).
 pub const MIT: Protocol = Protocol::Mit;
 

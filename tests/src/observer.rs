@@ -107,7 +107,7 @@ impl Observer {
         let messages = seen
             .into_iter()
             .filter_map(|seen| {
-                let decoded = odrive::decode(Profile::Odrive, &seen.frame).ok()?;
+                let decoded = odrive::decode(Profile::Fw06, &seen.frame).ok()?;
                 match decoded.body {
                     Body::Message(message) if decoded.node_id == node => Some(Stamped {
                         stamp_s: seen.stamp_s,

@@ -1,5 +1,5 @@
-//! Bringing up a drive over socketcand on 127.0.0.1: `gateway enumerate`, `clear` and
-//! `reboot` against the sim-node.
+//! Bringing up a drive over socketcand on 127.0.0.1: `gateway enumerate`, `clear`, `reboot`
+//! and firmware detection against the sim-node.
 
 use canjoint_system_tests::scenarios::bringup;
 use canjoint_system_tests::sim_node::Transport;
@@ -17,4 +17,9 @@ fn reboot_waits_until_the_drive_is_back_on_both_firmwares() {
 #[test]
 fn enumerate_finds_the_drives_and_tells_their_firmware() {
     bringup::enumerate_tells_the_firmwares(&Transport::Socketcand);
+}
+
+#[test]
+fn detection_picks_each_firmware_and_refuses_the_wrong_profile() {
+    bringup::detection_picks_the_firmware(&Transport::Socketcand);
 }

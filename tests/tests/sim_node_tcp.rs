@@ -29,7 +29,7 @@ impl Session {
     }
 
     fn send(&mut self, message: Message) {
-        let frame = odrive::encode(Profile::Odrive, NODE, &message).unwrap();
+        let frame = odrive::encode(Profile::Fw06, NODE, &message).unwrap();
         self.stream
             .write_all(Sc::Send(frame).to_string().as_bytes())
             .unwrap();
@@ -56,7 +56,7 @@ impl Session {
 }
 
 fn decode(frame: &Frame) -> Option<Message> {
-    let decoded = odrive::decode(Profile::Odrive, frame).ok()?;
+    let decoded = odrive::decode(Profile::Fw06, frame).ok()?;
     match decoded.body {
         Body::Message(m) if decoded.node_id == NODE => Some(m),
         _ => None,

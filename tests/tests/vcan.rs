@@ -63,6 +63,11 @@ fn enumerate_finds_the_drives_and_tells_their_firmware_over_vcan() {
 }
 
 #[test]
+fn detection_picks_each_firmware_and_refuses_the_wrong_profile_over_vcan() {
+    bringup::detection_picks_the_firmware(&vcan0());
+}
+
+#[test]
 fn ctrl_c_stops_safely_over_vcan() {
     faults::interrupted(&vcan0());
 }

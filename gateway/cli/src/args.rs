@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::bail;
 use canjoint_gateway::bus::BusSpec;
 use canjoint_gateway::config::GatewayConfig;
-use canjoint_protocol::DriveProtocol;
+use canjoint_protocol::ProtocolChoice;
 use canjoint_protocol::odrive::UNADDRESSED_NODE;
 use clap::{Parser, Subcommand};
 
@@ -21,9 +21,11 @@ pub struct Cli {
     /// `sim` (embedded simulated joint), a SocketCAN interface (`can0`, `vcan0`) or `socketcand://HOST:PORT/CHANNEL`.
     #[arg(long, global = true, default_value = "sim")]
     pub bus: BusSpec,
-    /// Drive protocol: odrive (fw 0.6), odrive-v3 (fw 0.5) or mit.
+    /// Drive protocol: odrive (an ODrive; its firmware is asked before anything else is
+    /// sent), odrive-0.6, odrive-0.5 (alias odrive-v3; both checked against the drive) or mit.
+    /// `encode` and `decode` have no drive to ask: odrive is fw 0.6 there.
     #[arg(long, global = true, default_value = "odrive")]
-    pub protocol: DriveProtocol,
+    pub protocol: ProtocolChoice,
     /// Node id (ODrive axis node id, or MIT motor id); experiments, `serve`, `status` and
     /// `monitor` take several, comma separated, for several joints on one bus [default: 0, or
     /// the arm's joints].
@@ -111,7 +113,7 @@ impl Cli {
                     join(&self.node)
                 );
             }
-            if matches!(self.protocol, DriveProtocol::Odrive(_)) && node > UNADDRESSED_NODE {
+            if self.protocol.is_odrive() && node > UNADDRESSED_NODE {
                 bail!("--node {node}: an ODrive node id is 0..={UNADDRESSED_NODE}");
             }
         }

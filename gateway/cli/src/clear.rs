@@ -10,9 +10,9 @@ use canjoint_protocol::DriveProtocol;
 use clap::Args;
 
 use crate::args::Cli;
-use crate::drive_io::listen;
 use crate::exit::ExitError;
 use crate::experiment::{check_duration, plain_bench};
+use canjoint_gateway::bus::listen;
 
 /// Arguments of `clear`.
 #[derive(Debug, Clone, Args)]
@@ -72,13 +72,13 @@ fn clear(
     let deadline_s = bus.now_s() + timeout_s;
     let mut clearing = ErrorClearing::new(profile, node);
     let mut sent = false;
-    let report = listen(bench, bus, node, deadline_s, |bus, timed| {
+    let report = listen(bus, &bench.interrupt, node, deadline_s, |bus, timed| {
         clearing.on_frame(&timed.frame);
         if !sent && clearing.ready_to_clear() {
             bus.send(&clearing.clear_frame()?)?;
             sent = true;
         }
-        Ok(clearing.report())
+        Ok::<_, anyhow::Error>(clearing.report())
     })?;
     report.ok_or_else(|| {
         let when = if sent {

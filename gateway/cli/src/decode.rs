@@ -40,7 +40,7 @@ pub(crate) enum Decoder {
 }
 
 pub fn run(cli: &Cli, args: &DecodeArgs) -> anyhow::Result<()> {
-    let decoder = match cli.protocol.odrive_profile() {
+    let decoder = match cli.protocol.assumed().odrive_profile() {
         Some(profile) => Decoder::Odrive(profile),
         None => Decoder::Mit(MitRanges::preset(&args.mit_ranges).context("--mit-ranges")?),
     };
@@ -237,12 +237,12 @@ fn odrive_fields(profile: Profile, message: &Message) -> Map<String, Value> {
     let mut fields = variant_fields(message);
     if let Message::Heartbeat(heartbeat) = message {
         let other_profile: &[&str] = match profile {
-            Profile::Odrive => &[
+            Profile::Fw06 => &[
                 "motor_error_flag",
                 "encoder_error_flag",
                 "controller_error_flag",
             ],
-            Profile::OdriveV3 => &["procedure_result"],
+            Profile::Fw05 => &["procedure_result"],
         };
         for key in other_profile {
             fields.remove(*key);

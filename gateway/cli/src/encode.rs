@@ -33,7 +33,7 @@ pub struct EncodeArgs {
 
 pub fn run(cli: &Cli, args: &EncodeArgs) -> anyhow::Result<()> {
     let (name, rest) = args.words.split_first().context("no message given")?;
-    let frame = match cli.protocol.odrive_profile() {
+    let frame = match cli.protocol.assumed().odrive_profile() {
         Some(profile) => encode_odrive(
             profile,
             cli.node.first().copied().unwrap_or(0),
@@ -172,7 +172,7 @@ fn parse_bool(text: &str) -> Option<bool> {
 }
 
 fn build(profile: Profile, cmd: CmdId, p: &Params<'_>) -> anyhow::Result<Message> {
-    let v05 = profile == Profile::OdriveV3;
+    let v05 = profile == Profile::Fw05;
     let one = |name: &str| -> anyhow::Result<f32> {
         p.expect(&[name], 1)?;
         p.get(0, name, 0.0)

@@ -11,13 +11,12 @@ use anyhow::bail;
 use canjoint_gateway::session::{
     DetectedDrive, FirmwareDetection, SILENT_HEARTBEATS, heartbeat_node,
 };
-use canjoint_protocol::DriveProtocol;
 use clap::Args;
 
 use crate::args::Cli;
-use crate::drive_io::listen_on;
 use crate::exit::ExitError;
-use crate::experiment::{check_duration, plain_bench};
+use crate::experiment::{check_duration, undetected_bench};
+use canjoint_gateway::bus::listen_on;
 
 /// Arguments of `enumerate`.
 #[derive(Debug, Clone, Args)]
@@ -39,24 +38,24 @@ pub struct EnumerateArgs {
 pub fn run(cli: &Cli, args: &EnumerateArgs) -> anyhow::Result<()> {
     check_duration("--listen", args.listen, 60.0)?;
     check_duration("--timeout", args.timeout, 60.0)?;
-    let bench = plain_bench(cli)?;
-    if !matches!(bench.protocol, DriveProtocol::Odrive(_)) {
+    if !cli.protocol.is_odrive() {
         bail!(
             "enumerate: {} motors send nothing unasked, so a bus of them cannot be listed; name them with --node and use status",
-            bench.protocol
+            cli.protocol
         );
     }
+    let bench = undetected_bench(cli)?;
     let (mut bus, _probe) = bench.open_bus(None)?;
     let bus = bus.as_mut();
     let mut found: BTreeMap<u8, FirmwareDetection> = BTreeMap::new();
     let listen_until_s = bus.now_s() + args.listen;
-    listen_on(&bench, bus, None, listen_until_s, |_, timed| {
+    listen_on(bus, &bench.interrupt, None, listen_until_s, |_, timed| {
         if let Some(node) = heartbeat_node(&timed.frame) {
             found
                 .entry(node)
                 .or_insert_with(|| FirmwareDetection::new(node));
         }
-        Ok(None::<()>)
+        Ok::<_, anyhow::Error>(None::<()>)
     })?;
     if found.is_empty() {
         return Err(ExitError {
@@ -74,14 +73,14 @@ pub fn run(cli: &Cli, args: &EnumerateArgs) -> anyhow::Result<()> {
         bus.send(&detection.request(rtr)?)?;
     }
     let deadline_s = bus.now_s() + args.timeout;
-    listen_on(&bench, bus, None, deadline_s, |bus, timed| {
+    listen_on(bus, &bench.interrupt, None, deadline_s, |bus, timed| {
         for detection in found.values_mut() {
             detection.on_frame(&timed.frame);
             if let Some(follow_up) = detection.follow_up() {
                 bus.send(&follow_up?)?;
             }
         }
-        Ok(found.values().all(|d| d.outcome().is_some()).then_some(()))
+        Ok::<_, anyhow::Error>(found.values().all(|d| d.outcome().is_some()).then_some(()))
     })?;
     for (&node, detection) in &found {
         match detection.outcome() {

@@ -1,5 +1,5 @@
 //! Exit codes: 0 success, 1 bad input (or an output that could not be written), 2 a run that
-//! stopped on a fault, 3 a bus error, 130 a signal.
+//! stopped on a fault or a drive that did not answer, 3 a bus error, 130 a signal.
 
 use canjoint_gateway::bus::BusError;
 use canjoint_gateway::experiment::{IdentifyError, RigError};
@@ -68,6 +68,7 @@ pub fn code_of(error: &anyhow::Error) -> u8 {
             return match rig {
                 RigError::Bus(bus) => bus_code(bus),
                 RigError::Stopped { fault, .. } => fault_code(fault),
+                RigError::NoAnswer(_) => 2,
                 _ => 1,
             };
         }

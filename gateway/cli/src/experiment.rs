@@ -13,6 +13,7 @@ use canjoint_gateway::experiment::{
 use canjoint_gateway::record::{CycleRecord, CycleRow, RecordWriter, csv_writer, mcap_writer};
 use canjoint_gateway::server::rt::Realtime;
 use canjoint_gateway::server::supervisor::MAX_DURATION_S;
+use canjoint_gateway::session::DetectedDrive;
 use canjoint_gateway::trajectory::Trajectory;
 use clap::Args;
 use serde_json::json;
@@ -165,7 +166,7 @@ pub fn bench(cli: &Cli, args: &ExperimentArgs, candump_per_run: bool) -> anyhow:
         );
     }
     let node_ids = cli.nodes()?;
-    let bench = Bench {
+    let mut bench = Bench {
         bus: cli.bus.clone(),
         protocol: arm_protocol(&config, cli),
         node_ids,
@@ -200,23 +201,22 @@ pub fn bench(cli: &Cli, args: &ExperimentArgs, candump_per_run: bool) -> anyhow:
                 bench.bus_names()
             );
         }
-        warn_unarmed_watchdog(&bench.config, cli)?;
+    }
+    bench.detect_firmware(cli.protocol)?;
+    if !bench.is_sim() {
+        warn_unarmed_watchdog(&bench);
     }
     Ok(bench)
 }
 
 /// Says, before any motion, where the drives' own watchdogs cannot be armed and how to arm
 /// them (a real drive only: the embedded sim needs none).
-pub fn warn_unarmed_watchdog(
-    config: &canjoint_gateway::config::GatewayConfig,
-    cli: &Cli,
-) -> anyhow::Result<()> {
-    for node in cli.nodes()? {
-        if let Some(note) = config.watchdog_note(cli.protocol, node) {
+pub fn warn_unarmed_watchdog(bench: &Bench) {
+    for &node in &bench.node_ids {
+        if let Some(note) = bench.config.watchdog_note(bench.protocol, node) {
             eprintln!("gateway: {note}");
         }
     }
-    Ok(())
 }
 
 /// How a run's text heading ends: where it ran and with which compensation.
@@ -231,7 +231,8 @@ pub fn heading_tail(bench: &Bench, exp: &ExperimentArgs, k_mu_per_s: f64) -> Str
     )
 }
 
-/// `--protocol`, or the arm's `[arm] protocol`.
+/// `--protocol`, or the arm's `[arm] protocol`, as far as it is known before the drives are
+/// asked (see [`Bench::detect_firmware`]).
 fn arm_protocol(
     config: &canjoint_gateway::config::GatewayConfig,
     cli: &Cli,
@@ -240,11 +241,26 @@ fn arm_protocol(
         .arm
         .as_ref()
         .map_or(cli.protocol, |arm| arm.protocol(cli.protocol))
+        .assumed()
 }
 
-/// A bench for the commands that run no experiment (`status`, `monitor`, `serve`): the
-/// global options only.
+/// A bench for the commands that run no experiment (`status`, `monitor`, `serve`, `clear`,
+/// `reboot`): the global options only, with each ODrive's firmware asked and checked; with
+/// what was found.
+pub fn detected_bench(cli: &Cli) -> anyhow::Result<(Bench, Vec<DetectedDrive>)> {
+    let mut bench = undetected_bench(cli)?;
+    let found = bench.detect_firmware(cli.protocol)?;
+    Ok((bench, found))
+}
+
+/// [`detected_bench`] without what was found.
 pub fn plain_bench(cli: &Cli) -> anyhow::Result<Bench> {
+    Ok(detected_bench(cli)?.0)
+}
+
+/// The bench of the global options, its drives not asked (`enumerate` asks every drive on
+/// the bus itself).
+pub fn undetected_bench(cli: &Cli) -> anyhow::Result<Bench> {
     let config = cli.config()?;
     Ok(Bench {
         bus: cli.bus.clone(),

@@ -8,7 +8,6 @@ mod args;
 mod clear;
 mod compare;
 mod decode;
-mod drive_io;
 mod encode;
 mod enumerate;
 mod exit;

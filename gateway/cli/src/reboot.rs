@@ -11,9 +11,9 @@ use canjoint_protocol::DriveProtocol;
 use clap::Args;
 
 use crate::args::Cli;
-use crate::drive_io::listen;
 use crate::exit::ExitError;
 use crate::experiment::{check_duration, plain_bench};
+use canjoint_gateway::bus::listen;
 
 /// Arguments of `reboot`.
 #[derive(Debug, Clone, Args)]
@@ -62,14 +62,14 @@ fn reboot(
     let deadline_s = bus.now_s() + timeout_s;
     let mut rebooting = DriveReboot::new(profile, node);
     let mut sent = false;
-    listen(bench, bus, node, deadline_s, |bus, timed| {
+    listen(bus, &bench.interrupt, node, deadline_s, |bus, timed| {
         rebooting.on_frame(&timed.frame, timed.t_s);
         if !sent && rebooting.ready() {
             let frame = rebooting.reboot_frame(bus.now_s())?;
             bus.send(&frame)?;
             sent = true;
         }
-        Ok((rebooting.outcome().is_some() || rebooting.ignored()).then_some(()))
+        Ok::<_, anyhow::Error>((rebooting.outcome().is_some() || rebooting.ignored()).then_some(()))
     })?;
     if let Some(report) = rebooting.outcome() {
         return Ok(report.clone());

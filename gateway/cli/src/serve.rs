@@ -109,7 +109,7 @@ pub fn run(cli: &Cli, args: &ServeArgs) -> anyhow::Result<()> {
         anyhow::bail!("--fault and --payload set up the embedded sim; they need --bus sim");
     }
     if !bench.is_sim() {
-        warn_unarmed_watchdog(&bench.config, cli)?;
+        warn_unarmed_watchdog(&bench);
     }
     let opened = bench.open(false, "", None)?;
     let config = bench.config.server(&bench.node_ids, false);

@@ -12,9 +12,9 @@ use canjoint_protocol::DriveProtocol;
 use clap::Args;
 
 use crate::args::Cli;
-use crate::drive_io::listen;
 use crate::exit::ExitError;
-use crate::experiment::{check_duration, plain_bench};
+use crate::experiment::{check_duration, detected_bench};
+use canjoint_gateway::bus::listen;
 
 /// Arguments of `status`.
 #[derive(Debug, Clone, Args)]
@@ -30,7 +30,7 @@ pub struct StatusArgs {
 /// Ask and print.
 pub fn run(cli: &Cli, args: &StatusArgs) -> anyhow::Result<()> {
     check_duration("--timeout", args.timeout, 60.0)?;
-    let bench = plain_bench(cli)?;
+    let (bench, found) = detected_bench(cli)?;
     let (mut bus, _probe) = bench.open_bus(None)?;
     let sessions = bench
         .config
@@ -45,6 +45,16 @@ pub fn run(cli: &Cli, args: &StatusArgs) -> anyhow::Result<()> {
     );
     for (session, &node) in sessions.iter().zip(&bench.node_ids) {
         let mut report = status_of(&bench, bus.as_mut(), node, args.timeout)?;
+        report.protocol = Some(bench.config.protocol_of(bench.protocol, node).cli_name());
+        if let Some(drive) = found.iter().find(|d| d.node == node) {
+            report
+                .firmware_version
+                .get_or_insert_with(|| drive.firmware.clone());
+            report.hardware_version = report
+                .hardware_version
+                .take()
+                .or(drive.hardware_version.clone());
+        }
         report.can_bus = Some(bus.bus_of(node));
         for load in &loads {
             match load {
@@ -92,9 +102,9 @@ fn status_of(
             for frame in status.requests(bus.carries_remote_frames())? {
                 bus.send(&frame)?;
             }
-            listen(bench, bus, node, deadline_s, |_, timed| {
+            listen(bus, &bench.interrupt, node, deadline_s, |_, timed| {
                 status.on_frame(&timed.frame);
-                Ok(status.is_complete().then_some(()))
+                Ok::<_, anyhow::Error>(status.is_complete().then_some(()))
             })?;
             if !status.heard() {
                 return Err(silent().into());
@@ -106,8 +116,8 @@ fn status_of(
             let [enter, zero, exit] = mit_status_frames(node, &ranges)?;
             bus.send(&enter)?;
             bus.send(&zero)?;
-            let report = listen(bench, bus, node, deadline_s, |_, timed| {
-                Ok(mit_status(&timed.frame, node, &ranges))
+            let report = listen(bus, &bench.interrupt, node, deadline_s, |_, timed| {
+                Ok::<_, anyhow::Error>(mit_status(&timed.frame, node, &ranges))
             })?;
             bus.send(&exit)?;
             report.ok_or_else(silent)?
@@ -118,7 +128,10 @@ fn status_of(
 
 fn print_text(r: &StatusReport) {
     let show = |v: Option<f64>, unit: &str| v.map_or("-".to_owned(), |x| format!("{x:.3} {unit}"));
-    println!("node {}", r.node);
+    match r.protocol {
+        Some(protocol) => println!("node {} ({protocol})", r.node),
+        None => println!("node {}", r.node),
+    }
     if let Some(state) = &r.axis_state {
         println!("  state: {state}");
     }
@@ -136,11 +149,10 @@ fn print_text(r: &StatusReport) {
     if let Some(p) = &r.procedure_result {
         println!("  procedure result: {p}");
     }
-    if let Some(v) = &r.firmware_version {
-        println!(
-            "  firmware {v}, hardware {}",
-            r.hardware_version.as_deref().unwrap_or("-")
-        );
+    match (&r.firmware_version, &r.hardware_version) {
+        (Some(v), Some(hw)) => println!("  firmware {v}, hardware {hw}"),
+        (Some(v), None) => println!("  firmware {v}"),
+        _ => {}
     }
     println!(
         "  bus: {} / {}",

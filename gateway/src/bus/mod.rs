@@ -18,6 +18,7 @@
 
 mod clock;
 mod io_thread;
+mod listen;
 mod multi;
 
 #[cfg(feature = "sim")]
@@ -27,6 +28,7 @@ mod socketcand;
 mod spec;
 mod wait;
 
+pub use listen::{listen, listen_on};
 pub use multi::{Member, MultiBus};
 pub use socketcan::SocketCanBus;
 pub use socketcand::SocketcandBus;

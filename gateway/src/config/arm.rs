@@ -16,7 +16,7 @@
 //! name = "shoulder"              # the URDF joint
 //! node = 2                       # ODrive node id / MIT motor id
 //! bus = "can1"                   # its bus, if not --bus's (sim/can1: the embedded sim's)
-//! protocol = "odrive"            # its drive's protocol, if not the arm's
+//! protocol = "odrive"            # its drive's protocol (firmware detected), if not the arm's
 //! mit_preset = "ak70-10"         # a MIT motor's ranges, if not [mit] preset's
 //! gear_ratio = 50                # and kt_nm_per_a, efficiency, current_limit_a: the drive
 //! rotor_inertia_kg_m2 = 0.25     # N²·J_m, link side
@@ -28,7 +28,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use canjoint_protocol::DriveProtocol;
+use canjoint_protocol::{DriveProtocol, ProtocolChoice};
 use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
 
@@ -56,7 +56,7 @@ pub struct ArmSection {
     /// Where the payload sits, in the frame of the last joint's link, m.
     #[serde(default)]
     pub payload_at_m: [f64; 3],
-    /// The drives' protocol: `odrive` (fw 0.6), `odrive-v3` (fw 0.5) or `mit`; default
+    /// The drives' protocol: `odrive` (firmware detected), `odrive-0.6`, `odrive-0.5` or `mit`; default
     /// `--protocol`. A joint may name its own; the joints on one bus share one protocol,
     /// since drives of different protocols can use the same CAN ids.
     #[serde(default)]
@@ -188,7 +188,7 @@ impl ArmSection {
     }
 
     /// The arm's protocol (`[arm] protocol`), `default` (`--protocol`) where it names none.
-    pub fn protocol(&self, default: DriveProtocol) -> DriveProtocol {
+    pub fn protocol(&self, default: ProtocolChoice) -> ProtocolChoice {
         self.protocol
             .as_ref()
             .and_then(|p| p.parse().ok())
@@ -197,10 +197,17 @@ impl ArmSection {
 
     /// The protocol of the drive of node `node_id`: its joint's, else the arm's (see
     /// [`ArmSection::protocol`]); `None` where the node is no joint of the arm.
-    pub fn joint_protocol(&self, node_id: u8, default: DriveProtocol) -> Option<DriveProtocol> {
+    pub fn joint_protocol(&self, node_id: u8, default: ProtocolChoice) -> Option<ProtocolChoice> {
         let joint = self.joints.iter().find(|j| j.node == node_id)?;
         let own = joint.protocol.as_ref().and_then(|p| p.parse().ok());
         Some(own.unwrap_or_else(|| self.protocol(default)))
+    }
+
+    /// Fixes node `node_id`'s protocol (to what its drive turned out to speak).
+    pub fn set_joint_protocol(&mut self, node_id: u8, protocol: DriveProtocol) {
+        if let Some(joint) = self.joints.iter_mut().find(|j| j.node == node_id) {
+            joint.protocol = Some(protocol.cli_name().to_owned());
+        }
     }
 
     /// Each bus with the protocol its joints share (see [`ArmSection::buses`]), or why they
@@ -213,7 +220,10 @@ impl ArmSection {
         self.buses(default_bus)
             .into_iter()
             .map(|(spec, nodes)| {
-                let of = |n: u8| self.joint_protocol(n, default).unwrap_or(default);
+                let of = |n: u8| {
+                    self.joint_protocol(n, default.into())
+                        .map_or(default, ProtocolChoice::assumed)
+                };
                 let first = of(nodes[0]);
                 match nodes.iter().find(|&&n| of(n) != first) {
                     Some(&other) => Err(format!(
@@ -257,7 +267,7 @@ impl ArmSection {
         };
         if let Some(protocol) = &self.protocol {
             protocol
-                .parse::<DriveProtocol>()
+                .parse::<ProtocolChoice>()
                 .map_err(|e| invalid("arm.protocol".into(), protocol.clone(), &e.to_string()))?;
         }
         if self.joints.is_empty() {
@@ -290,7 +300,7 @@ impl ArmSection {
                 })?;
             }
             if let Some(protocol) = &j.protocol {
-                protocol.parse::<DriveProtocol>().map_err(|e| {
+                protocol.parse::<ProtocolChoice>().map_err(|e| {
                     invalid(
                         format!("arm.joints[{i}].protocol"),
                         protocol.clone(),

@@ -30,9 +30,9 @@
 
 use std::path::{Path, PathBuf};
 
-use canjoint_protocol::DriveProtocol;
 use canjoint_protocol::mit::MitRanges;
 use canjoint_protocol::odrive::Profile;
+use canjoint_protocol::{DriveProtocol, ProtocolChoice};
 use serde::{Deserialize, Serialize};
 
 use crate::bus::Bus;
@@ -513,6 +513,12 @@ impl GatewayConfig {
     /// `[[arm.joints]]` entry) or else the arm's (`[arm] protocol`), else `default`
     /// (`--protocol`).
     pub fn protocol_of(&self, default: DriveProtocol, node_id: u8) -> DriveProtocol {
+        self.protocol_choice_of(default.into(), node_id).assumed()
+    }
+
+    /// What node `node_id`'s protocol is said to be, as [`GatewayConfig::protocol_of`] finds
+    /// it, before its drive has been asked: `odrive` leaves the firmware open.
+    pub fn protocol_choice_of(&self, default: ProtocolChoice, node_id: u8) -> ProtocolChoice {
         self.arm
             .as_ref()
             .and_then(|arm| arm.joint_protocol(node_id, default))
@@ -590,7 +596,7 @@ impl GatewayConfig {
         // fw 0.6 ODrives arm their watchdog over the endpoints of this file.
         let uses_fw06 = node_ids
             .iter()
-            .any(|&n| self.protocol_of(protocol, n) == DriveProtocol::Odrive(Profile::Odrive));
+            .any(|&n| self.protocol_of(protocol, n) == DriveProtocol::Odrive(Profile::Fw06));
         let watchdog = match (&self.drive.endpoints_file, uses_fw06) {
             (Some(path), true) => {
                 let endpoints = Endpoints::load(path).map_err(|e| {
@@ -622,8 +628,8 @@ impl GatewayConfig {
                         let feedback = match (self.drive.poll_feedback, bus.carries_remote_frames(), profile) {
                             (false, _, _) => FeedbackMode::Cyclic,
                             (true, true, _) => FeedbackMode::PollRtr,
-                            (true, false, Profile::OdriveV3) => FeedbackMode::PollEmptyData,
-                            (true, false, Profile::Odrive) => {
+                            (true, false, Profile::Fw05) => FeedbackMode::PollEmptyData,
+                            (true, false, Profile::Fw06) => {
                                 return Err(invalid(
                                     "drive.poll_feedback",
                                     "true".into(),
@@ -646,7 +652,7 @@ impl GatewayConfig {
                                 inertia_kg_m2,
                                 bandwidth_hz: self.control.bandwidth_hz,
                             }),
-                            watchdog: watchdog.filter(|_| profile == Profile::Odrive),
+                            watchdog: watchdog.filter(|_| profile == Profile::Fw06),
                             pair_window_s: PAIR_WINDOW_PERIODS / self.control.rate_hz,
                         };
                         Ok(Box::new(OdriveSession::new(config).map_err(|e| {

@@ -40,6 +40,9 @@ pub enum RigError {
     /// The motion was refused before it started.
     #[error("{0}")]
     Refused(String),
+    /// A drive did not answer what was asked before the run (its firmware).
+    #[error("{0}")]
+    NoAnswer(String),
     /// One run of several stopped on a fault.
     #[error("run {run}: {fault}")]
     Stopped {

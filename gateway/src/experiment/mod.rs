@@ -8,6 +8,7 @@ mod arm;
 mod bench;
 mod compare;
 mod evaluate;
+mod firmware;
 mod identify;
 mod limits;
 mod tune;
@@ -26,6 +27,7 @@ pub use compare::{
     compare, default_cases,
 };
 pub use evaluate::{RunMetrics, step_metrics, tracking_metrics};
+pub use firmware::DETECT_TIMEOUT_S;
 pub use identify::{
     DEFAULT_DWELL_S, DEFAULT_PLATEAUS_RAD_S, IdentifyError, IdentifyReport, PlateauSample, identify,
 };

@@ -12,9 +12,9 @@
 //!
 //! let heartbeat = |axis_error| {
 //!     let hb = Heartbeat { axis_error, ..Heartbeat::new(AxisState::Idle) };
-//!     odrive::encode(Profile::Odrive, 3, &Message::Heartbeat(hb)).unwrap()
+//!     odrive::encode(Profile::Fw06, 3, &Message::Heartbeat(hb)).unwrap()
 //! };
-//! let mut clearing = ErrorClearing::new(Profile::Odrive, 3);
+//! let mut clearing = ErrorClearing::new(Profile::Fw06, 3);
 //! clearing.on_frame(&heartbeat(0x2000)); // MOTOR_OVER_TEMP
 //! assert!(clearing.ready_to_clear());
 //! let clear = clearing.clear_frame().unwrap();
@@ -129,7 +129,7 @@ mod tests {
 
     #[test]
     fn an_error_whose_cause_persists_is_named_as_remaining() {
-        for profile in [Profile::Odrive, Profile::OdriveV3] {
+        for profile in [Profile::Fw06, Profile::Fw05] {
             let mut c = ErrorClearing::new(profile, 5);
             assert!(!c.ready_to_clear());
             // Two errors before; after the clear one comes back.
@@ -154,11 +154,11 @@ mod tests {
 
     #[test]
     fn another_nodes_heartbeat_is_not_taken_for_the_outcome() {
-        let mut c = ErrorClearing::new(Profile::Odrive, 5);
-        c.on_frame(&heartbeat(Profile::Odrive, 0x2000));
+        let mut c = ErrorClearing::new(Profile::Fw06, 5);
+        c.on_frame(&heartbeat(Profile::Fw06, 0x2000));
         c.clear_frame().unwrap();
         let other = odrive::encode(
-            Profile::Odrive,
+            Profile::Fw06,
             6,
             &Message::Heartbeat(Heartbeat::new(AxisState::Idle)),
         )

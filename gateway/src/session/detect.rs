@@ -5,7 +5,8 @@
 //! The request goes out as a remote frame where the bus carries them and as an empty data
 //! frame otherwise (socketcand), which fw 0.6 takes for `Get_Version` too. A version reply
 //! says fw 0.6; [`SILENT_HEARTBEATS`] heartbeats after the request without one say fw 0.5
-//! (the drive was listening, and did not answer). With remote frames, a drive that answered
+//! (the drive was listening, and did not answer). The request is repeated after each of
+//! those heartbeats, so that one lost frame does not make a fw 0.6 drive look like fw 0.5. With remote frames, a drive that answered
 //! is then asked for its serial number (`Address`, 0x06). Never before: under fw 0.5, 0x06 is
 //! `Set_Axis_Node_ID`, which a drive may act on with whatever the frame carries.
 //!
@@ -18,10 +19,10 @@
 //! assert_eq!((request.id().raw(), request.dlc()), (4 << 5, 0)); // Get_Version, empty
 //! let heartbeat = Message::Heartbeat(Heartbeat::new(AxisState::Idle));
 //! for _ in 0..3 {
-//!     detection.on_frame(&odrive::encode(Profile::OdriveV3, 4, &heartbeat).unwrap());
+//!     detection.on_frame(&odrive::encode(Profile::Fw05, 4, &heartbeat).unwrap());
 //! }
 //! let found = detection.outcome().unwrap();
-//! assert_eq!((found.profile(), found.firmware.as_str()), (Profile::OdriveV3, "0.5"));
+//! assert_eq!((found.profile(), found.firmware.as_str()), (Profile::Fw05, "0.5"));
 //! ```
 
 use canjoint_protocol::odrive::{self, Body, CmdId, Message, Profile, Version};
@@ -47,12 +48,23 @@ pub struct DetectedDrive {
 }
 
 impl DetectedDrive {
+    /// A fw 0.5 drive: it tells nothing more about itself.
+    pub fn fw05(node: u8) -> Self {
+        DetectedDrive {
+            node,
+            protocol: DriveProtocol::Odrive(Profile::Fw05).cli_name(),
+            firmware: Profile::Fw05.firmware_line().into(),
+            hardware_version: None,
+            serial_number: None,
+        }
+    }
+
     /// The CANSimple profile of its firmware.
     pub fn profile(&self) -> Profile {
-        if self.firmware == "0.5" {
-            Profile::OdriveV3
+        if self.firmware == Profile::Fw05.firmware_line() {
+            Profile::Fw05
         } else {
-            Profile::Odrive
+            Profile::Fw06
         }
     }
 }
@@ -64,7 +76,9 @@ pub struct FirmwareDetection {
     requested: bool,
     rtr: bool,
     asked_serial: bool,
+    want_serial: bool,
     heartbeats_after: u32,
+    repeat_due: bool,
     version: Option<Version>,
     serial_number: Option<u64>,
 }
@@ -77,37 +91,59 @@ impl FirmwareDetection {
             requested: false,
             rtr: false,
             asked_serial: false,
+            want_serial: true,
             heartbeats_after: 0,
+            repeat_due: false,
             version: None,
             serial_number: None,
         }
+    }
+
+    /// This detection without the serial number: the firmware is all it finds out, so a
+    /// fw 0.6 drive is known at its version reply.
+    pub fn firmware_only(mut self) -> Self {
+        self.want_serial = false;
+        self
+    }
+
+    /// Heartbeats heard since the request.
+    pub fn heartbeats_after(&self) -> u32 {
+        self.heartbeats_after
     }
 
     /// The `Get_Version` request to send now; heartbeats from here on count.
     pub fn request(&mut self, bus_carries_rtr: bool) -> Result<Frame, ProtocolError> {
         self.requested = true;
         self.rtr = bus_carries_rtr;
-        let (profile, node) = (Profile::Odrive, self.node_id);
-        if bus_carries_rtr {
+        self.get_version()
+    }
+
+    fn get_version(&self) -> Result<Frame, ProtocolError> {
+        let (profile, node) = (Profile::Fw06, self.node_id);
+        if self.rtr {
             odrive::request(profile, node, CmdId::GetVersion)
         } else {
             odrive::request_empty_data(profile, node, CmdId::GetVersion)
         }
     }
 
-    /// The serial number request, once: after a version reply has shown fw 0.6, where the
-    /// bus carries remote frames.
+    /// The next frame to send, if one is due: `Get_Version` again after a heartbeat that came
+    /// without a version reply, or, once a reply has shown fw 0.6, the serial number request
+    /// (once, where the bus carries remote frames).
     pub fn follow_up(&mut self) -> Option<Result<Frame, ProtocolError>> {
-        if !self.rtr || self.asked_serial || self.version.is_none() {
+        if self.version.is_none() {
+            if !self.repeat_due || self.outcome().is_some() {
+                return None;
+            }
+            self.repeat_due = false;
+            return Some(self.get_version());
+        }
+        if !self.rtr || !self.want_serial || self.asked_serial {
             return None;
         }
         self.asked_serial = true;
         self.heartbeats_after = 0;
-        Some(odrive::request(
-            Profile::Odrive,
-            self.node_id,
-            CmdId::Address,
-        ))
+        Some(odrive::request(Profile::Fw06, self.node_id, CmdId::Address))
     }
 
     /// Takes one received frame.
@@ -121,10 +157,11 @@ impl FirmwareDetection {
         let cmd = CmdId::from_u8((raw & 0x1F) as u8);
         if cmd == Some(CmdId::Heartbeat) {
             self.heartbeats_after += u32::from(self.requested);
+            self.repeat_due = self.requested && self.version.is_none();
             return;
         }
         // Only fw 0.6 sends data under 0x00 and 0x06: decode as fw 0.6.
-        let Ok(decoded) = odrive::decode(Profile::Odrive, frame) else {
+        let Ok(decoded) = odrive::decode(Profile::Fw06, frame) else {
             return;
         };
         match decoded.body {
@@ -140,21 +177,15 @@ impl FirmwareDetection {
     pub fn outcome(&self) -> Option<DetectedDrive> {
         let waited = self.heartbeats_after >= SILENT_HEARTBEATS;
         let Some(v) = &self.version else {
-            return waited.then(|| DetectedDrive {
-                node: self.node_id,
-                protocol: DriveProtocol::Odrive(Profile::OdriveV3).cli_name(),
-                firmware: "0.5".into(),
-                hardware_version: None,
-                serial_number: None,
-            });
+            return waited.then(|| DetectedDrive::fw05(self.node_id));
         };
-        let serial_due = self.rtr && self.serial_number.is_none();
+        let serial_due = self.rtr && self.want_serial && self.serial_number.is_none();
         if serial_due && !(self.asked_serial && waited) {
             return None;
         }
         Some(DetectedDrive {
             node: self.node_id,
-            protocol: DriveProtocol::Odrive(Profile::Odrive).cli_name(),
+            protocol: DriveProtocol::Odrive(Profile::Fw06).cli_name(),
             firmware: v.firmware(),
             hardware_version: Some(v.hardware()),
             serial_number: self.serial_number.map(|s| format!("{s:012X}")),
@@ -180,7 +211,7 @@ mod tests {
 
     fn heartbeat(node: u8) -> Frame {
         let hb = Message::Heartbeat(Heartbeat::new(AxisState::Idle));
-        odrive::encode(Profile::Odrive, node, &hb).unwrap()
+        odrive::encode(Profile::Fw06, node, &hb).unwrap()
     }
 
     #[test]
@@ -191,7 +222,7 @@ mod tests {
             d.follow_up().is_none(),
             "no Address request before fw 0.6 is known"
         );
-        let reply = odrive::encode(Profile::Odrive, 2, &Message::Version(version())).unwrap();
+        let reply = odrive::encode(Profile::Fw06, 2, &Message::Version(version())).unwrap();
         d.on_frame(&reply);
         assert!(d.outcome().is_none(), "the serial is still to come");
         let address = d.follow_up().unwrap().unwrap();
@@ -204,13 +235,13 @@ mod tests {
             node_id: 2,
             serial_number: 0x3861_3435_3137,
         };
-        d.on_frame(&odrive::encode(Profile::Odrive, 2, &address).unwrap());
+        d.on_frame(&odrive::encode(Profile::Fw06, 2, &address).unwrap());
         let found = d.outcome().unwrap();
-        assert_eq!(found.protocol, "odrive");
+        assert_eq!(found.protocol, "odrive-0.6");
         assert_eq!(found.firmware, "0.6.11");
         assert_eq!(found.hardware_version.as_deref(), Some("4.4.58"));
         assert_eq!(found.serial_number.as_deref(), Some("386134353137"));
-        assert_eq!(found.profile(), Profile::Odrive);
+        assert_eq!(found.profile(), Profile::Fw06);
     }
 
     #[test]
@@ -223,8 +254,13 @@ mod tests {
         for _ in 0..5 {
             d.on_frame(&heartbeat(3));
         }
-        d.on_frame(&heartbeat(2));
-        d.on_frame(&heartbeat(2));
+        assert!(d.follow_up().is_none(), "no heartbeat of its own yet");
+        for _ in 1..SILENT_HEARTBEATS {
+            d.on_frame(&heartbeat(2));
+            let again = d.follow_up().expect("asked again").unwrap();
+            assert_eq!((again.id().raw(), again.dlc()), (2 << 5, 0), "Get_Version");
+            assert!(d.follow_up().is_none(), "once per heartbeat");
+        }
         assert!(d.outcome().is_none());
         d.on_frame(&heartbeat(2));
         assert_eq!(d.outcome().unwrap().firmware, "0.5");
@@ -235,10 +271,36 @@ mod tests {
     }
 
     #[test]
+    fn firmware_only_is_done_at_the_version_reply() {
+        let mut d = FirmwareDetection::new(2).firmware_only();
+        d.request(true).unwrap();
+        d.on_frame(&odrive::encode(Profile::Fw06, 2, &Message::Version(version())).unwrap());
+        assert!(d.follow_up().is_none(), "no serial asked");
+        assert_eq!(d.outcome().unwrap().serial_number, None);
+    }
+
+    #[test]
+    fn a_lost_request_is_made_good_by_the_next_one() {
+        let mut d = FirmwareDetection::new(2);
+        d.request(true).unwrap(); // lost
+        d.on_frame(&heartbeat(2));
+        assert!(d.follow_up().unwrap().unwrap().is_remote());
+        d.on_frame(&odrive::encode(Profile::Fw06, 2, &Message::Version(version())).unwrap());
+        d.on_frame(&heartbeat(2));
+        d.on_frame(&heartbeat(2));
+        let address = d.follow_up().unwrap().unwrap();
+        assert_eq!(
+            address.id().raw() & 0x1F,
+            0x06,
+            "now the serial, not fw 0.5"
+        );
+    }
+
+    #[test]
     fn a_fw_0_6_drive_that_keeps_its_serial_is_reported_without_it() {
         let mut d = FirmwareDetection::new(2);
         d.request(true).unwrap();
-        d.on_frame(&odrive::encode(Profile::Odrive, 2, &Message::Version(version())).unwrap());
+        d.on_frame(&odrive::encode(Profile::Fw06, 2, &Message::Version(version())).unwrap());
         d.follow_up().unwrap().unwrap();
         for _ in 0..SILENT_HEARTBEATS {
             assert!(d.outcome().is_none());
@@ -254,7 +316,7 @@ mod tests {
     #[test]
     fn heartbeats_name_their_node() {
         assert_eq!(heartbeat_node(&heartbeat(9)), Some(9));
-        let estop = odrive::encode(Profile::Odrive, 9, &Message::Estop).unwrap();
+        let estop = odrive::encode(Profile::Fw06, 9, &Message::Estop).unwrap();
         assert_eq!(heartbeat_node(&estop), None);
     }
 }

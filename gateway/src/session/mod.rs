@@ -96,8 +96,8 @@ pub fn watchdog_unavailable(
 ) -> Option<WatchdogUnavailable> {
     use canjoint_protocol::odrive::Profile;
     let text = match protocol {
-        DriveProtocol::Odrive(Profile::Odrive) if has_endpoint_file => return None,
-        DriveProtocol::Odrive(Profile::Odrive) => format!(
+        DriveProtocol::Odrive(Profile::Fw06) if has_endpoint_file => return None,
+        DriveProtocol::Odrive(Profile::Fw06) => format!(
             "node {node_id}: the drive's watchdog is not armed, so a gateway killed with SIGKILL leaves the axis in closed loop; \
              name the firmware's flat_endpoints.json in `[drive] endpoints_file` to arm it over CAN for each run"
         ),

@@ -10,8 +10,8 @@
 //! use canjoint_gateway::session::DriveReboot;
 //! use canjoint_protocol::odrive::{self, AxisState, Heartbeat, Message, Profile};
 //!
-//! let heartbeat = odrive::encode(Profile::Odrive, 3, &Message::Heartbeat(Heartbeat::new(AxisState::Idle))).unwrap();
-//! let mut reboot = DriveReboot::new(Profile::Odrive, 3);
+//! let heartbeat = odrive::encode(Profile::Fw06, 3, &Message::Heartbeat(Heartbeat::new(AxisState::Idle))).unwrap();
+//! let mut reboot = DriveReboot::new(Profile::Fw06, 3);
 //! reboot.on_frame(&heartbeat, 0.0);
 //! reboot.on_frame(&heartbeat, 0.1);
 //! assert!(reboot.ready());
@@ -163,7 +163,7 @@ mod tests {
 
     #[test]
     fn heartbeats_without_a_gap_are_no_reboot() {
-        for profile in [Profile::Odrive, Profile::OdriveV3] {
+        for profile in [Profile::Fw06, Profile::Fw05] {
             let mut r = DriveReboot::new(profile, 2);
             let hb = heartbeat(profile, 2);
             r.on_frame(&hb, 1.0);
@@ -185,13 +185,13 @@ mod tests {
 
     #[test]
     fn the_first_heartbeat_after_the_silence_is_the_drive_back() {
-        let mut r = DriveReboot::new(Profile::OdriveV3, 2);
-        let hb = heartbeat(Profile::OdriveV3, 2);
+        let mut r = DriveReboot::new(Profile::Fw05, 2);
+        let hb = heartbeat(Profile::Fw05, 2);
         r.on_frame(&hb, 0.0);
         r.on_frame(&hb, 0.1);
         r.reboot_frame(0.12).unwrap();
         // Another node's heartbeats in the silence do not count.
-        r.on_frame(&heartbeat(Profile::OdriveV3, 7), 0.25);
+        r.on_frame(&heartbeat(Profile::Fw05, 7), 0.25);
         r.on_frame(&hb, 0.5);
         let back = r.outcome().unwrap();
         assert!((back.heartbeat_period_s - 0.1).abs() < 1e-9);

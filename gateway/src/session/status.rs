@@ -14,6 +14,8 @@ use serde::Serialize;
 pub struct StatusReport {
     /// Node or motor id.
     pub node: u8,
+    /// The `--protocol` its drive speaks (an ODrive's found out from the drive).
+    pub protocol: Option<&'static str>,
     /// Axis state name (ODrive).
     pub axis_state: Option<String>,
     /// Active error names (ODrive heartbeat / Get_Error; MIT error code).
@@ -22,7 +24,8 @@ pub struct StatusReport {
     pub disarm_reason: Vec<String>,
     /// Procedure result (fw 0.6).
     pub procedure_result: Option<String>,
-    /// Firmware version `major.minor.revision` (fw 0.6 Get_Version).
+    /// Firmware version: `major.minor.revision` (fw 0.6 Get_Version), `0.5` (a drive found to
+    /// run fw 0.5, which has no version message).
     pub firmware_version: Option<String>,
     /// Hardware version `major.minor.variant` (fw 0.6 Get_Version).
     pub hardware_version: Option<String>,
@@ -83,13 +86,13 @@ impl OdriveStatus {
     /// carry the rest).
     pub fn requests(&self, bus_carries_rtr: bool) -> Result<Vec<Frame>, ProtocolError> {
         let cmds: &[CmdId] = match self.profile {
-            Profile::Odrive => &[
+            Profile::Fw06 => &[
                 CmdId::GetVersion,
                 CmdId::GetError,
                 CmdId::GetBusVoltageCurrent,
                 CmdId::GetTemperature,
             ],
-            Profile::OdriveV3 => &[CmdId::GetError, CmdId::GetBusVoltageCurrent],
+            Profile::Fw05 => &[CmdId::GetError, CmdId::GetBusVoltageCurrent],
         };
         let node = self.report.node;
         cmds.iter()
@@ -125,7 +128,7 @@ impl OdriveStatus {
                 self.heartbeats += 1;
                 r.axis_state = Some(hb.axis_state.to_string());
                 r.errors = names(hb.axis_error);
-                if self.profile == Profile::Odrive {
+                if self.profile == Profile::Fw06 {
                     r.procedure_result = Some(hb.procedure_result.to_string());
                 }
             }
@@ -169,10 +172,10 @@ impl OdriveStatus {
         let r = &self.report;
         let base = r.axis_state.is_some() && r.bus_voltage_v.is_some() && r.position.is_some();
         match self.profile {
-            Profile::Odrive => {
+            Profile::Fw06 => {
                 base && r.motor_temperature_c.is_some() && r.firmware_version.is_some()
             }
-            Profile::OdriveV3 => base,
+            Profile::Fw05 => base,
         }
     }
 

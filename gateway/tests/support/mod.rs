@@ -90,7 +90,7 @@ impl ScriptBus {
                 node_id,
                 body: odrive::Body::Message(Message::SetAxisState(state)),
                 ..
-            }) = odrive::decode(Profile::Odrive, frame)
+            }) = odrive::decode(Profile::Fw06, frame)
             else {
                 return;
             };
@@ -108,7 +108,7 @@ impl ScriptBus {
             pending.retain(|a| {
                 a.rx_s < from_s
                     || !matches!(
-                        odrive::decode(Profile::Odrive, &a.frame),
+                        odrive::decode(Profile::Fw06, &a.frame),
                         Ok(odrive::Decoded {
                             node_id,
                             body: odrive::Body::Message(Message::Heartbeat(hb)),
@@ -189,7 +189,7 @@ impl Bus for ScriptBus {
 /// An ODrive fw 0.6 heartbeat of `node`.
 pub fn heartbeat(node: u8, state: AxisState, axis_error: u32) -> Frame {
     odrive::encode(
-        Profile::Odrive,
+        Profile::Fw06,
         node,
         &Message::Heartbeat(Heartbeat {
             axis_error,
@@ -207,7 +207,7 @@ pub fn heartbeat(node: u8, state: AxisState, axis_error: u32) -> Frame {
 /// Encoder estimates of `node` (motor turns, turn/s).
 pub fn encoder(node: u8, pos_turn: f32, vel_turn_s: f32) -> Frame {
     odrive::encode(
-        Profile::Odrive,
+        Profile::Fw06,
         node,
         &Message::EncoderEstimates {
             pos_turn,
@@ -220,7 +220,7 @@ pub fn encoder(node: u8, pos_turn: f32, vel_turn_s: f32) -> Frame {
 /// Get_Iq of `node`.
 pub fn iq(node: u8, measured_a: f32) -> Frame {
     odrive::encode(
-        Profile::Odrive,
+        Profile::Fw06,
         node,
         &Message::Iq {
             setpoint_a: measured_a,
@@ -233,7 +233,7 @@ pub fn iq(node: u8, measured_a: f32) -> Frame {
 /// The decoded fw 0.6 messages among `sent`, with their times.
 pub fn messages(sent: &[(f64, Frame)]) -> Vec<(f64, Message)> {
     sent.iter()
-        .filter_map(|(t, f)| match odrive::decode(Profile::Odrive, f) {
+        .filter_map(|(t, f)| match odrive::decode(Profile::Fw06, f) {
             Ok(odrive::Decoded {
                 body: odrive::Body::Message(m),
                 ..

@@ -36,7 +36,9 @@ fn a_step_through_zenoh_is_published_every_cycle_and_scored_like_the_in_process_
         .unwrap();
     assert_eq!(run.reply["ok"], true, "{}", run.reply);
     assert!(run.fault.is_none(), "{:?}", run.fault);
-    // At the loop rate every cycle is published; on loopback next to nothing is lost.
+    // At the loop rate every cycle is published. The publisher skips to the newest state when
+    // its thread is held up and counts each skip, so under load (this crate's other servers
+    // run beside this one, and CI adds two CPU hogs) a few percent may be missing: 5 % at most.
     assert!(run.rows.len() >= 950, "{} rows", run.rows.len());
     assert!(
         run.rows
@@ -46,7 +48,7 @@ fn a_step_through_zenoh_is_published_every_cycle_and_scored_like_the_in_process_
         "only the step's own cycles, each with the step's reference"
     );
     assert!(
-        run.missing_cycles <= 20,
+        run.missing_cycles <= 50,
         "{} cycles missing",
         run.missing_cycles
     );

@@ -135,9 +135,9 @@ impl CmdId {
     /// only; 0x0A and 0x10 are fw 0.5 only).
     pub const fn exists_in(self, profile: Profile) -> bool {
         match self {
-            CmdId::GetVersion | CmdId::EnterDfuMode => matches!(profile, Profile::Odrive),
+            CmdId::GetVersion | CmdId::EnterDfuMode => matches!(profile, Profile::Fw06),
             CmdId::GetEncoderCount | CmdId::StartAnticogging => {
-                matches!(profile, Profile::OdriveV3)
+                matches!(profile, Profile::Fw05)
             }
             _ => true,
         }
@@ -146,7 +146,7 @@ impl CmdId {
     /// True for a Get_* command that the host asks for with a remote frame (or, fw 0.5, an empty data frame).
     pub const fn is_requestable(self, profile: Profile) -> bool {
         match profile {
-            Profile::Odrive => matches!(
+            Profile::Fw06 => matches!(
                 self,
                 CmdId::GetVersion
                     | CmdId::GetError
@@ -159,7 +159,7 @@ impl CmdId {
                     | CmdId::GetPowers
             ),
             // 0x1C Get_ADC_Voltage is asked for with a data frame carrying the GPIO number.
-            Profile::OdriveV3 => matches!(
+            Profile::Fw05 => matches!(
                 self,
                 CmdId::GetError
                     | CmdId::RxSdo
@@ -179,7 +179,7 @@ impl CmdId {
     /// Get_* replies. On a bus with one master, only that master sends these.
     pub const fn sent_by_host(self, profile: Profile) -> bool {
         match profile {
-            Profile::Odrive => !matches!(
+            Profile::Fw06 => !matches!(
                 self,
                 CmdId::GetVersion
                     | CmdId::Heartbeat
@@ -192,16 +192,14 @@ impl CmdId {
                     | CmdId::GetTorques
                     | CmdId::GetPowers
             ),
-            Profile::OdriveV3 => {
-                !(matches!(self, CmdId::Heartbeat) || self.is_requestable(profile))
-            }
+            Profile::Fw05 => !(matches!(self, CmdId::Heartbeat) || self.is_requestable(profile)),
         }
     }
 
     /// The message name used by `profile`'s documentation. A command that `profile` lacks
     /// gets the other profile's name (the only meaning that id has).
     pub const fn name(self, profile: Profile) -> &'static str {
-        let v05 = matches!(profile, Profile::OdriveV3);
+        let v05 = matches!(profile, Profile::Fw05);
         match self {
             CmdId::GetVersion if v05 => "CANopen_NMT",
             CmdId::GetVersion => "Get_Version",

@@ -108,9 +108,9 @@ pub(super) fn encode_payload(profile: Profile, msg: &Message) -> Result<Writer, 
             w.f32("fet_c", fet_c)?.f32("motor_c", motor_c)?
         }
         Message::Reboot(action) => match profile {
-            Profile::Odrive => w.u8(action.raw()),
-            Profile::OdriveV3 if action == RebootAction::Reboot => w,
-            Profile::OdriveV3 => {
+            Profile::Fw06 => w.u8(action.raw()),
+            Profile::Fw05 if action == RebootAction::Reboot => w,
+            Profile::Fw05 => {
                 return Err(ProtocolError::Unsupported {
                     what: "a Reboot action other than REBOOT",
                     profile,
@@ -122,9 +122,9 @@ pub(super) fn encode_payload(profile: Profile, msg: &Message) -> Result<Writer, 
             current_a,
         } => w.f32("voltage_v", voltage_v)?.f32("current_a", current_a)?,
         Message::ClearErrors { identify } => match profile {
-            Profile::Odrive => w.u8(u8::from(identify)),
-            Profile::OdriveV3 if !identify => w,
-            Profile::OdriveV3 => {
+            Profile::Fw06 => w.u8(u8::from(identify)),
+            Profile::Fw05 if !identify => w,
+            Profile::Fw05 => {
                 return Err(ProtocolError::Unsupported {
                     what: "Clear_Errors with identify",
                     profile,
@@ -170,11 +170,11 @@ fn encode_heartbeat(profile: Profile, hb: &Heartbeat) -> Result<Writer, Protocol
     })?;
     let w = Writer::new().u32(hb.axis_error).u8(state);
     Ok(match profile {
-        Profile::Odrive => w
+        Profile::Fw06 => w
             .u8(hb.procedure_result.raw())
             .u8(u8::from(hb.trajectory_done))
             .pad(),
-        Profile::OdriveV3 => w
+        Profile::Fw05 => w
             .u8(u8::from(hb.motor_error_flag))
             .u8(u8::from(hb.encoder_error_flag))
             .u8(u8::from(hb.controller_error_flag) | u8::from(hb.trajectory_done) << 7),
@@ -189,7 +189,7 @@ pub(super) fn decode_payload(
 ) -> Result<Message, ProtocolError> {
     let name = cmd.name(profile);
     let need = |n| Payload::need(payload, name, n);
-    let v05 = profile == Profile::OdriveV3;
+    let v05 = profile == Profile::Fw05;
     Ok(match cmd {
         CmdId::GetVersion => {
             let p = need(8)?;
@@ -381,18 +381,18 @@ fn decode_heartbeat(
     // fw 0.5 sends all 8 bytes, its three error flags last (a shorter frame would read as
     // "no error"); fw 0.6 needs the procedure result and done flag, byte 7 is reserved.
     let needed = match profile {
-        Profile::Odrive => 7,
-        Profile::OdriveV3 => 8,
+        Profile::Fw06 => 7,
+        Profile::Fw05 => 8,
     };
     let p = Payload::need(payload, name, needed)?;
     let mut hb = Heartbeat::new(AxisState::from_raw(u32::from(p.u8(4))));
     hb.axis_error = p.u32(0);
     match profile {
-        Profile::Odrive => {
+        Profile::Fw06 => {
             hb.procedure_result = ProcedureResult::from_raw(p.u8(5));
             hb.trajectory_done = p.u8(6) & 1 != 0;
         }
-        Profile::OdriveV3 => {
+        Profile::Fw05 => {
             hb.motor_error_flag = p.u8(5) & 1 != 0;
             hb.encoder_error_flag = p.u8(6) & 1 != 0;
             hb.controller_error_flag = p.u8(7) & 1 != 0;

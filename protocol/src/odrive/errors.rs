@@ -93,11 +93,11 @@ bitflags! {
 /// Bits the profile does not name are left out (see [`unknown_axis_error_bits`]).
 pub fn axis_error_names(profile: Profile, raw: u32) -> Vec<&'static str> {
     match profile {
-        Profile::Odrive => AxisErrorV06::from_bits_retain(raw)
+        Profile::Fw06 => AxisErrorV06::from_bits_retain(raw)
             .iter_names()
             .map(|(name, _)| name)
             .collect(),
-        Profile::OdriveV3 => AxisErrorV05::from_bits_retain(raw)
+        Profile::Fw05 => AxisErrorV05::from_bits_retain(raw)
             .iter_names()
             .map(|(name, _)| name)
             .collect(),
@@ -107,7 +107,7 @@ pub fn axis_error_names(profile: Profile, raw: u32) -> Vec<&'static str> {
 /// The bits of a raw axis error word that `profile` has no name for.
 pub fn unknown_axis_error_bits(profile: Profile, raw: u32) -> u32 {
     match profile {
-        Profile::Odrive => raw & !AxisErrorV06::all().bits(),
-        Profile::OdriveV3 => raw & !AxisErrorV05::all().bits(),
+        Profile::Fw06 => raw & !AxisErrorV06::all().bits(),
+        Profile::Fw05 => raw & !AxisErrorV05::all().bits(),
     }
 }

@@ -410,8 +410,8 @@ impl Message {
     pub const fn exists_in(&self, profile: Profile) -> bool {
         match self.scope() {
             Scope::Both => true,
-            Scope::V06 => matches!(profile, Profile::Odrive),
-            Scope::V05 => matches!(profile, Profile::OdriveV3),
+            Scope::V06 => matches!(profile, Profile::Fw06),
+            Scope::V05 => matches!(profile, Profile::Fw05),
         }
     }
 
@@ -424,8 +424,8 @@ impl Message {
     /// The name in the profile that defines it (fw 0.6 for messages of both).
     pub const fn own_name(&self) -> &'static str {
         match self.scope() {
-            Scope::V05 => self.name(Profile::OdriveV3),
-            Scope::Both | Scope::V06 => self.name(Profile::Odrive),
+            Scope::V05 => self.name(Profile::Fw05),
+            Scope::Both | Scope::V06 => self.name(Profile::Fw06),
         }
     }
 }

@@ -1,4 +1,4 @@
-//! ODrive CANSimple: fw 0.6 (profile [`Profile::Odrive`]) and fw 0.5 ([`Profile::OdriveV3`]).
+//! ODrive CANSimple: fw 0.6 (profile [`Profile::Fw06`]) and fw 0.5 ([`Profile::Fw05`]).
 //!
 //! 11-bit id = `node_id << 5 | cmd_id`, little-endian payloads. Get_* messages are requested
 //! with a remote frame (fw 0.5 also answers an empty data frame) and answered with data under
@@ -68,8 +68,8 @@ pub fn request_empty_data(
 /// Whether an empty data frame under `cmd` asks for the message (see [`request_empty_data`]).
 pub fn empty_data_requests(profile: Profile, cmd: CmdId) -> bool {
     match profile {
-        Profile::Odrive => cmd == CmdId::GetVersion,
-        Profile::OdriveV3 => cmd.is_requestable(profile),
+        Profile::Fw06 => cmd == CmdId::GetVersion,
+        Profile::Fw05 => cmd.is_requestable(profile),
     }
 }
 

@@ -1,4 +1,5 @@
-//! Bringing up a drive through the real binaries, on fw 0.6 and fw 0.5: `gateway enumerate`
+//! Bringing up a drive through the real binaries, on fw 0.6 and fw 0.5: `--protocol odrive`
+//! tells the firmware before anything else, `gateway enumerate`
 //! finds the drives and tells their firmware, `gateway clear` against a sim-node whose drive
 //! has latched an error, `gateway reboot` against one that reboots (silent for its 0.2 s
 //! reboot delay, heartbeat every 0.1 s).
@@ -124,5 +125,68 @@ pub fn enumerate_tells_the_firmwares(transport: &Transport) {
                 assert_eq!(drive["firmware"], "0.5", "{drive}");
             }
         }
+    }
+}
+
+/// `--protocol odrive` finds each sim profile's firmware, in `status` and before a run; a
+/// named profile that the drive contradicts is refused, naming both, before anything moves.
+pub fn detection_picks_the_firmware(transport: &Transport) {
+    build_binaries();
+    let _slot = exclusive();
+    for (protocol, other, firmware) in [(ODRIVE, ODRIVE_V3, "0.6.10"), (ODRIVE_V3, ODRIVE, "0.5")] {
+        let scratch = Scratch::new(&format!("detect-{protocol}"));
+        let sim = SimNode::start(transport, protocol, NODE, &[], &scratch);
+        let status = json_of(&sim, "odrive", "status", &scratch);
+        assert_eq!(status["protocol"], protocol.cli_name(), "{status}");
+        assert_eq!(status["firmware_version"], firmware, "{status}");
+
+        let node = NODE.to_string();
+        let wrong = other.cli_name();
+        let refused = gateway(
+            &[
+                "--bus",
+                sim.bus(),
+                "--protocol",
+                wrong,
+                "--node",
+                &node,
+                "status",
+            ],
+            &scratch,
+            LIMIT,
+        );
+        refused.assert_exit(1, LIMIT);
+        for named in [
+            format!("--protocol {wrong}"),
+            format!("use --protocol {}", protocol.cli_name()),
+        ] {
+            assert!(
+                refused.stderr.contains(&named),
+                "{named}: {}",
+                refused.stderr
+            );
+        }
+        assert!(refused.stdout.is_empty(), "{}", refused.stdout);
+
+        let step = [
+            "--bus",
+            sim.bus(),
+            "--protocol",
+            "odrive",
+            "--node",
+            &node,
+            "step",
+            "--velocity",
+            "0.5",
+            "--duration",
+            "0.5",
+            "--json",
+            "--quiet",
+        ];
+        let ended = gateway(&step, &scratch, LIMIT);
+        ended.assert_exit(0, LIMIT);
+        let run: Value = serde_json::from_str(&ended.stdout).expect("the run's JSON");
+        assert_eq!(run["parameters"]["protocol"], protocol.cli_name(), "{run}");
+        assert_eq!(run["fault"], Value::Null, "{run}");
     }
 }

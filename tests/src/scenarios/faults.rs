@@ -225,7 +225,7 @@ const HEARTBEAT_PERIOD_S: f64 = 0.1;
 fn disarmed_at_s(log: &[Logged]) -> Option<f64> {
     let mut applying = false;
     let mut commanding = false;
-    odrive_messages(log, Profile::Odrive, NODE)
+    odrive_messages(log, Profile::Fw06, NODE)
         .iter()
         .find_map(|m| match m.message {
             Message::SetInputTorque { torque_nm } => {

@@ -1,4 +1,4 @@
-//! ODrive CANSimple session (fw 0.6 `odrive` and fw 0.5 `odrive-v3`).
+//! ODrive CANSimple session (fw 0.6 `odrive-0.6` and fw 0.5 `odrive-0.5`).
 //!
 //! Start-up, as real ODrives need it: wait for the heartbeat, clear errors, set the controller
 //! mode (TORQUE or POSITION, PASSTHROUGH), apply the limits, request CLOSED_LOOP_CONTROL and
@@ -433,7 +433,7 @@ impl DriveSession for OdriveSession {
 
     fn watchdog_frames(&self, arm: bool) -> Result<Vec<Frame>, WatchdogUnavailable> {
         match (self.config.profile, self.config.watchdog) {
-            (Profile::Odrive, Some((ids, timeout_s))) => Ok(if arm {
+            (Profile::Fw06, Some((ids, timeout_s))) => Ok(if arm {
                 vec![
                     self.sdo_write(ids.timeout_id, (timeout_s as f32).to_bits()),
                     self.sdo_write(ids.enable_id, 1),

@@ -85,7 +85,7 @@ mod tests {
 
     #[test]
     fn same_period_messages_fall_due_together() {
-        let periods = CyclicConfig::default().periods(Profile::Odrive);
+        let periods = CyclicConfig::default().periods(Profile::Fw06);
         let mut cyclic = Cyclic::new(&periods, 0.0);
         let mut due = Vec::new();
         cyclic.due(0.0, &mut due);

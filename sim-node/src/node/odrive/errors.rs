@@ -117,11 +117,11 @@ impl FaultSet {
     /// The heartbeat's axis error word in `profile`.
     pub fn axis_error(self, profile: Profile) -> u32 {
         match profile {
-            Profile::Odrive => self
+            Profile::Fw06 => self
                 .iter()
                 .fold(AxisErrorV06::empty(), |w, f| w | f.v06())
                 .bits(),
-            Profile::OdriveV3 => self
+            Profile::Fw05 => self
                 .iter()
                 .fold(AxisErrorV05::empty(), |w, f| w | f.v05())
                 .bits(),
@@ -130,7 +130,7 @@ impl FaultSet {
 
     /// fw 0.6 error bits.
     pub fn v06(self) -> AxisErrorV06 {
-        AxisErrorV06::from_bits_retain(self.axis_error(Profile::Odrive))
+        AxisErrorV06::from_bits_retain(self.axis_error(Profile::Fw06))
     }
 
     /// fw 0.5 motor error word (Get_Motor_Error).
@@ -157,14 +157,14 @@ mod tests {
         let mut set = FaultSet::default();
         assert!(set.is_empty());
         set.insert(AxisFault::Watchdog);
-        assert_eq!(set.axis_error(Profile::Odrive), 0x0100_0000);
-        assert_eq!(set.axis_error(Profile::OdriveV3), 0x800);
+        assert_eq!(set.axis_error(Profile::Fw06), 0x0100_0000);
+        assert_eq!(set.axis_error(Profile::Fw05), 0x800);
         set.insert(AxisFault::Estop);
-        assert_eq!(set.axis_error(Profile::Odrive), 0x0300_0000);
-        assert_eq!(set.axis_error(Profile::OdriveV3), 0x4800);
+        assert_eq!(set.axis_error(Profile::Fw06), 0x0300_0000);
+        assert_eq!(set.axis_error(Profile::Fw05), 0x4800);
         set.insert(AxisFault::Drive(DriveErrorKind::MotorOverTemp));
         assert_eq!(set.v06(), AxisErrorV06::from_bits_retain(0x0300_2000));
-        assert_eq!(set.axis_error(Profile::OdriveV3), 0x4840);
+        assert_eq!(set.axis_error(Profile::Fw05), 0x4840);
         assert_eq!(set.v05_motor_error(), 0x2_0000);
         assert_eq!(set.v05_controller_error(), 0);
         set.insert(AxisFault::Overspeed);

@@ -1,4 +1,4 @@
-//! One emulated ODrive axis speaking CANSimple (fw 0.6 `odrive` or fw 0.5 `odrive-v3`), with
+//! One emulated ODrive axis speaking CANSimple (fw 0.6 `odrive-0.6` or fw 0.5 `odrive-0.5`), with
 //! the plant behind it. Sans-IO: frames in through [`OdriveNode::handle_frame`], time through
 //! [`OdriveNode::advance`], frames out into the caller's vector.
 //!
@@ -38,11 +38,11 @@ pub mod sdo;
 
 use std::f64::consts::TAU;
 
-use canjoint_protocol::Frame;
 use canjoint_protocol::odrive::{
     self, AxisState, Body, CmdId, ControlMode, Heartbeat, InputMode, Message, ProcedureResult,
     Profile, RebootAction, Version,
 };
+use canjoint_protocol::{Frame, ProtocolError};
 
 use crate::faults::DriveErrorKind;
 use crate::node_config::NodeConfig;
@@ -189,7 +189,19 @@ impl OdriveNode {
             Err(err) => {
                 if addressed_node(frame) == Some(self.node_id) {
                     self.last_feed_s = now_s;
-                    self.count_bad(frame, &err.to_string());
+                    let other = match self.profile {
+                        Profile::Fw06 => Profile::Fw05,
+                        Profile::Fw05 => Profile::Fw06,
+                    };
+                    if matches!(err, ProtocolError::UnknownCommand { .. })
+                        && odrive::decode(other, frame).is_ok()
+                    {
+                        // The other firmware's message, which this one passes over: a host
+                        // telling the firmware (fw 0.6's Get_Version, sent to fw 0.5).
+                        tracing::debug!(node = self.node_id, id = frame.id().raw(), "{err}");
+                    } else {
+                        self.count_bad(frame, &err.to_string());
+                    }
                 }
                 return;
             }
@@ -516,7 +528,7 @@ impl OdriveNode {
 
     /// The message the axis sends under `cmd` (a Get_* reply or a cyclic message).
     fn message_for(&self, cmd: CmdId, s: &Sensors) -> Option<Message> {
-        let v06 = self.profile == Profile::Odrive;
+        let v06 = self.profile == Profile::Fw06;
         let pos_turn = self.pos_turn(s);
         let vel_turn_s = turn_from_rad(s.motor_vel_rad_s);
         let f32_of = |x: f64| x as f32;
@@ -581,8 +593,8 @@ impl OdriveNode {
         heartbeat.axis_error = self.errors.axis_error(self.profile);
         heartbeat.trajectory_done = true;
         match self.profile {
-            Profile::Odrive => heartbeat.procedure_result = self.procedure_result,
-            Profile::OdriveV3 => {
+            Profile::Fw06 => heartbeat.procedure_result = self.procedure_result,
+            Profile::Fw05 => {
                 heartbeat.motor_error_flag = self.errors.v05_motor_error() != 0;
                 heartbeat.controller_error_flag = self.errors.v05_controller_error() != 0;
             }
