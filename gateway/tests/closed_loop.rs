@@ -173,6 +173,7 @@ fn every_protocol_closes_the_loop() {
         ODRIVE,
         DriveProtocol::Odrive(Profile::Fw05),
         DriveProtocol::Mit,
+        DriveProtocol::Damiao,
     ] {
         let b = bench(protocol);
         let r = run(&b, Compensation::Observer, HIGH_SINE, 2.0, 0.0);
@@ -226,6 +227,19 @@ fn a_drive_error_in_the_heartbeat_stops_the_run() {
     assert!(fault.contains("MOTOR_OVER_TEMP"), "{fault}");
     let last_s = r.rows.last().unwrap().t_s;
     assert!(last_s < 1.0, "last cycle at {last_s} s");
+}
+
+#[test]
+fn a_damiao_motor_in_an_error_state_stops_the_run_naming_it() {
+    let mut b = bench(DriveProtocol::Damiao);
+    b.sim.faults = vec!["drive-error=over-current@1s".parse().unwrap()];
+    let spec = spec("fault", Compensation::Observer, LOW_SINE, 3.0);
+    let r = b.run(&spec, None, &mut |_| {}).unwrap();
+    let fault = r.fault.expect("the run must stop").to_string();
+    assert!(fault.contains("OVER_CURRENT"), "{fault}");
+    let last_s = r.rows.last().unwrap().t_s;
+    // The error comes at bus time 1 s; the trajectory started after the bring-up.
+    assert!((0.8..1.0).contains(&last_s), "last cycle at {last_s} s");
 }
 
 #[test]

@@ -3,11 +3,11 @@
 //! and what a session refuses to trust. The expected frames are written out as cansend text.
 
 use canjoint_gateway::session::{
-    DriveCommand, DriveSession, DriveUnits, Fault, FeedbackMode, MitSession, MitSessionConfig,
-    OdriveSession, OdriveSessionConfig,
+    DriveCommand, DriveSession, DriveUnits, Fault, FeedbackMode, MitDialect, MitSession,
+    MitSessionConfig, OdriveSession, OdriveSessionConfig,
 };
 use canjoint_protocol::candump::{frame_text, parse_frame_text};
-use canjoint_protocol::mit::{self, MitRanges, MitReply, ReplyVariant};
+use canjoint_protocol::mit::{self, MitRanges, MitReply, ReplyId, ReplyVariant};
 use canjoint_protocol::odrive::{self, AxisState, Heartbeat, Message, Profile};
 use canjoint_protocol::{Frame, TimedFrame};
 
@@ -240,6 +240,9 @@ fn mit_session() -> MitSession {
         position_gains: (0.0, 0.0),
         zero_on_start: false,
         reply_timeout_s: 0.35,
+        dialect: MitDialect::Standard {
+            reply_id: ReplyId::default(),
+        },
     })
     .unwrap()
 }
@@ -256,6 +259,7 @@ fn mit_reply(vel_rad_s: f32, error: u8) -> Frame {
         },
         &MitRanges::preset("ak80-6-v2").unwrap(),
         ReplyVariant::CubeMars,
+        ReplyId::default(),
     )
     .unwrap()
 }

@@ -1,6 +1,6 @@
 //! Which drive protocol a bus speaks: the one definition every binary, session, emulated node
 //! and test uses. [`DriveProtocol`] is a protocol for certain (`odrive-0.6`, `odrive-0.5` or
-//! its alias `odrive-v3`, `mit`); [`ProtocolChoice`] is what `--protocol` may also say:
+//! its alias `odrive-v3`, `mit`, `damiao`); [`ProtocolChoice`] is what `--protocol` may also say:
 //! `odrive`, an ODrive whose firmware is found out by asking it.
 
 use std::fmt;
@@ -15,24 +15,33 @@ use crate::odrive::Profile;
 pub enum DriveProtocol {
     /// ODrive CANSimple in one of its firmware profiles (`odrive-0.6`, `odrive-0.5`).
     Odrive(Profile),
-    /// MIT mode (Mini Cheetah protocol: CubeMars AK, T-Motor, Damiao, MyActuator); `mit`.
+    /// MIT mode (Mini Cheetah protocol: CubeMars AK, T-Motor, MyActuator); `mit`.
     Mit,
+    /// Damiao's MIT mode: MIT commands, replies of its own under the master id; `damiao`.
+    Damiao,
 }
 
 impl DriveProtocol {
     /// Every protocol, in the order the command line lists them.
-    pub const ALL: [DriveProtocol; 3] = [
+    pub const ALL: [DriveProtocol; 4] = [
         DriveProtocol::Odrive(Profile::Fw06),
         DriveProtocol::Odrive(Profile::Fw05),
         DriveProtocol::Mit,
+        DriveProtocol::Damiao,
     ];
 
-    /// The command-line name: `odrive-0.6`, `odrive-0.5` or `mit`.
+    /// The command-line name: `odrive-0.6`, `odrive-0.5`, `mit` or `damiao`.
     pub const fn cli_name(self) -> &'static str {
         match self {
             DriveProtocol::Odrive(profile) => profile.cli_name(),
             DriveProtocol::Mit => "mit",
+            DriveProtocol::Damiao => "damiao",
         }
+    }
+
+    /// Whether it is MIT mode, Damiao's included.
+    pub const fn is_mit_mode(self) -> bool {
+        matches!(self, DriveProtocol::Mit | DriveProtocol::Damiao)
     }
 
     /// The drive a frame the host sends is addressed to: the node id of an ODrive frame
@@ -42,7 +51,7 @@ impl DriveProtocol {
         let id = frame.id().as_standard()?;
         match self {
             DriveProtocol::Odrive(_) => u8::try_from(id >> 5).ok(),
-            DriveProtocol::Mit => u8::try_from(id).ok(),
+            DriveProtocol::Mit | DriveProtocol::Damiao => u8::try_from(id).ok(),
         }
     }
 
@@ -50,7 +59,7 @@ impl DriveProtocol {
     pub const fn odrive_profile(self) -> Option<Profile> {
         match self {
             DriveProtocol::Odrive(profile) => Some(profile),
-            DriveProtocol::Mit => None,
+            DriveProtocol::Mit | DriveProtocol::Damiao => None,
         }
     }
 }
@@ -81,7 +90,7 @@ impl FromStr for DriveProtocol {
             .ok_or_else(|| ProtocolError::UnknownName {
                 kind: "protocol",
                 value: s.to_owned(),
-                expected: "odrive-0.6, odrive-0.5 (alias odrive-v3), mit".to_owned(),
+                expected: "odrive-0.6, odrive-0.5 (alias odrive-v3), mit, damiao".to_owned(),
             })
     }
 }
@@ -152,7 +161,7 @@ impl FromStr for ProtocolChoice {
                 kind: "protocol",
                 value: s.to_owned(),
                 expected:
-                    "odrive (firmware detected), odrive-0.6, odrive-0.5 (alias odrive-v3), mit"
+                    "odrive (firmware detected), odrive-0.6, odrive-0.5 (alias odrive-v3), mit, damiao"
                         .to_owned(),
             })
     }

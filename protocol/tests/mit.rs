@@ -1,7 +1,9 @@
 //! MIT mode: hand-assembled frames from the bit layout, quantisation round trips.
 
 use canjoint_protocol::candump::frame_text;
-use canjoint_protocol::mit::{self, MitCommand, MitFrame, MitRanges, MitReply, ReplyVariant};
+use canjoint_protocol::mit::{
+    self, MitCommand, MitFrame, MitRanges, MitReply, ReplyId, ReplyVariant,
+};
 use canjoint_protocol::{CanId, Frame, ProtocolError};
 use proptest::prelude::*;
 
@@ -123,9 +125,12 @@ fn reply_bit_layout() {
     };
     // [id] [7F FF] [v>>4 = 7F] [(v&F)<<4 | t>>8 = F7] [t&FF = FF] [40 °C = 28] [error 00]
     assert_eq!(
-        hex(&mit::encode_reply(&reply, &r, ReplyVariant::CubeMars).unwrap()),
+        hex(&mit::encode_reply(&reply, &r, ReplyVariant::CubeMars, ReplyId::Motor).unwrap()),
         "001#017FFF7FF7FF2800"
     );
+    // Under the master id (0, the default): the same bytes, and a reply by its CAN id.
+    let under_master = mit::encode_reply(&reply, &r, ReplyVariant::CubeMars, ReplyId::default());
+    assert_eq!(hex(&under_master.unwrap()), "000#017FFF7FF7FF2800");
 }
 
 #[test]
@@ -227,7 +232,7 @@ proptest! {
             error: Some(error),
         };
         for (variant, len) in [(ReplyVariant::MiniCheetah, 6), (ReplyVariant::WithTemperature, 7), (ReplyVariant::CubeMars, 8)] {
-            let frame = mit::encode_reply(&sent, &r, variant).unwrap();
+            let frame = mit::encode_reply(&sent, &r, variant, ReplyId::Motor).unwrap();
             prop_assert_eq!(frame.dlc(), len);
             let got = mit::decode_reply(&frame, &r).unwrap();
             prop_assert_eq!(got.motor_id, motor_id);

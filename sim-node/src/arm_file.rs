@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
 use canjoint_dynamics::{ArmSource, Planar2};
-use canjoint_protocol::DriveProtocol;
+use canjoint_protocol::{DriveProtocol, ProtocolChoice};
 use serde::Deserialize;
 
 use crate::node_config::NodeConfig;
@@ -186,8 +186,11 @@ impl ArmFile {
             .enumerate()
             .map(|(k, _)| VirtualBus::new(seed.wrapping_add(k as u64)))
             .collect();
+        // An emulated drive runs one firmware: `odrive` is fw 0.6.
         let parse = |key: String, p: &str| -> Result<DriveProtocol, String> {
-            p.parse().map_err(|e| format!("{key}: {e}"))
+            p.parse::<ProtocolChoice>()
+                .map(ProtocolChoice::assumed)
+                .map_err(|e| format!("{key}: {e}"))
         };
         let arm_protocol = match &a.protocol {
             Some(p) => parse("arm.protocol".into(), p)?,

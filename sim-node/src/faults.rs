@@ -11,6 +11,7 @@
 //! | `silent-after=T` | from bus time T the nodes neither send nor receive (unplugged) |
 //! | `reboot-at=T` | the nodes reboot at T |
 //! | `no-heartbeat` | the nodes never send heartbeats |
+//! | `calibration-fails` | every motor calibration fails (PHASE_RESISTANCE_OUT_OF_RANGE) |
 //! | `drive-error=KIND[@T]` | the drive raises KIND at T (default 0) |
 //! | `bus-off@T` | the bus goes bus-off at T: no frame moves any more (in-process bus only) |
 //!
@@ -104,6 +105,8 @@ pub enum FaultSpec {
     },
     /// Never send heartbeats.
     NoHeartbeat,
+    /// Every motor calibration fails.
+    CalibrationFails,
     /// Raise a drive error at this bus time.
     DriveError {
         /// The error the drives latch.
@@ -140,6 +143,9 @@ impl FromStr for FaultSpec {
         if text == "no-heartbeat" {
             return Ok(FaultSpec::NoHeartbeat);
         }
+        if text == "calibration-fails" {
+            return Ok(FaultSpec::CalibrationFails);
+        }
         if let Some(at) = text.strip_prefix("bus-off@") {
             return Ok(FaultSpec::BusOff {
                 at_s: parse_duration_s(at).map_err(fail)?,
@@ -147,7 +153,7 @@ impl FromStr for FaultSpec {
         }
         let Some((key, value)) = text.split_once('=') else {
             return Err(fail(
-                "expected KEY=VALUE, no-heartbeat or bus-off@T (keys: drop, delay, jitter, corrupt, corrupt-feedback, \
+                "expected KEY=VALUE, no-heartbeat, calibration-fails or bus-off@T (keys: drop, delay, jitter, corrupt, corrupt-feedback, \
                  silent-after, reboot-at, drive-error)"
                     .into(),
             ));
@@ -191,7 +197,7 @@ impl FromStr for FaultSpec {
             }
             other => Err(fail(format!(
                 "unknown fault '{other}' (expected drop, delay, jitter, corrupt, corrupt-feedback, silent-after, reboot-at, \
-                 drive-error, no-heartbeat, bus-off@T)"
+                 drive-error, no-heartbeat, calibration-fails, bus-off@T)"
             ))),
         }
     }
@@ -321,6 +327,7 @@ mod tests {
             ("silent-after=3s", FaultSpec::SilentAfter { t_s: 3.0 }),
             ("reboot-at=2", FaultSpec::RebootAt { t_s: 2.0 }),
             ("no-heartbeat", FaultSpec::NoHeartbeat),
+            ("calibration-fails", FaultSpec::CalibrationFails),
             (
                 "drive-error=motor-over-temp@2s",
                 FaultSpec::DriveError {

@@ -64,7 +64,7 @@ struct Args {
     #[arg(long, value_name = "FILE.csv")]
     truth: Option<PathBuf>,
     /// Inject a fault, e.g. drop=0.1, delay=2ms, jitter=1ms, corrupt=0.01, silent-after=3s,
-    /// reboot-at=2s, no-heartbeat, drive-error=motor-over-temp@2s (repeatable).
+    /// reboot-at=2s, no-heartbeat, calibration-fails, drive-error=motor-over-temp@2s (repeatable).
     #[arg(long, value_name = "SPEC")]
     fault: Vec<FaultSpec>,
     /// Stop after this many seconds, in (0, 1e7].

@@ -8,6 +8,8 @@
 //! [node]
 //! watchdog_timeout_s = 0.2      # 0 = off (the firmware's default)
 //! reboot_delay_s = 0.2
+//! motor_calibration_s = 1.0     # MOTOR_CALIBRATION's duration
+//! encoder_calibration_s = 2.0   # ENCODER_OFFSET_CALIBRATION's (and the other encoder ones')
 //!
 //! [node.cyclic]                 # periods in s, 0 = off; absent = the profile's sim default
 //! heartbeat_s = 0.1
@@ -19,6 +21,7 @@
 //! [node.mit]
 //! preset = "ak80-6-v2"
 //! torque_limit_nm = 100.0
+//! reply_id = 0                  # the master id replies go under, or "motor"
 //! ```
 //!
 //! Sim defaults of the cyclic messages (they differ from the firmware's on purpose, so that a
@@ -36,7 +39,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use canjoint_protocol::mit::{MitRanges, ReplyVariant};
+use canjoint_protocol::mit::{MitRanges, ReplyId, ReplyVariant};
 use canjoint_protocol::odrive::Profile;
 
 use crate::plant::{ConfigError, PlantConfig};
@@ -229,8 +232,12 @@ pub struct MitConfig {
     /// Reply layout: `cubemars` (8 bytes, with temperature and error; default),
     /// `with-temperature` (7 bytes) or `mini-cheetah` (6 bytes).
     pub reply: String,
-    /// Without a command for this long the motor zeroes kp, kd and t_ff, s; 0 = never. Default 0.5.
+    /// Without a command for this long the motor zeroes kp, kd and t_ff, s; 0 = never. Default
+    /// 0.5. A Damiao motor disables itself instead and reports COMMUNICATION_LOST.
     pub command_timeout_s: f64,
+    /// The CAN id the replies go out under: a master id (default 0; a Damiao motor's MST_ID),
+    /// or `"motor"` for the motor's own id.
+    pub reply_id: ReplyId,
 }
 
 impl MitConfig {
@@ -273,6 +280,7 @@ impl Default for MitConfig {
             torque_limit_nm: Some(100.0),
             reply: "cubemars".into(),
             command_timeout_s: 0.5,
+            reply_id: ReplyId::default(),
         }
     }
 }
@@ -287,6 +295,12 @@ pub struct NodeConfig {
     pub endpoints: crate::node::odrive::sdo::EndpointIds,
     /// Time a rebooting drive stays silent, s, ≥ 0. Default 0.2.
     pub reboot_delay_s: f64,
+    /// Time the motor calibration takes, s, ≥ 0. Default 1.0 (a real drive takes a few
+    /// seconds; shorter here, so tests are quick).
+    pub motor_calibration_s: f64,
+    /// Time an encoder calibration (offset, index search, direction, hall) or anticogging
+    /// calibration takes, s, ≥ 0. Default 2.0.
+    pub encoder_calibration_s: f64,
     /// Periods of the ODrive's cyclic messages (`[node.cyclic]`).
     pub cyclic: CyclicConfig,
     /// The ODrive controller's gains and limits (`[node.controller]`).
@@ -301,6 +315,8 @@ impl Default for NodeConfig {
             watchdog_timeout_s: 0.0,
             endpoints: crate::node::odrive::sdo::EndpointIds::default(),
             reboot_delay_s: 0.2,
+            motor_calibration_s: 1.0,
+            encoder_calibration_s: 2.0,
             cyclic: CyclicConfig::default(),
             controller: ControllerConfig::default(),
             mit: MitConfig::default(),
@@ -313,6 +329,8 @@ impl NodeConfig {
     pub fn validate(&self) -> Result<(), SimConfigError> {
         non_negative("node.watchdog_timeout_s", self.watchdog_timeout_s)?;
         non_negative("node.reboot_delay_s", self.reboot_delay_s)?;
+        non_negative("node.motor_calibration_s", self.motor_calibration_s)?;
+        non_negative("node.encoder_calibration_s", self.encoder_calibration_s)?;
         non_negative("node.mit.command_timeout_s", self.mit.command_timeout_s)?;
         if let Some(torque_nm) = self.mit.torque_limit_nm {
             positive("node.mit.torque_limit_nm", torque_nm)?;

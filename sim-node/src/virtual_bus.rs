@@ -132,6 +132,7 @@ pub struct VirtualBus {
     scheduled: Vec<Scheduled>,
     silent_after_s: Option<f64>,
     no_heartbeat: bool,
+    calibration_fails: bool,
     bus_off: bool,
     to_nodes: VecDeque<InFlight>,
     to_host: VecDeque<InFlight>,
@@ -156,6 +157,7 @@ impl VirtualBus {
             scheduled: Vec::new(),
             silent_after_s: None,
             no_heartbeat: false,
+            calibration_fails: false,
             bus_off: false,
             to_nodes: VecDeque::new(),
             to_host: VecDeque::new(),
@@ -178,6 +180,9 @@ impl VirtualBus {
     fn push_node(&mut self, mut node: Node) {
         if self.no_heartbeat {
             node.stop_heartbeat();
+        }
+        if self.calibration_fails {
+            node.fail_calibrations();
         }
         self.nodes.push(node);
     }
@@ -226,7 +231,8 @@ impl VirtualBus {
             DriveProtocol::Odrive(profile) => {
                 Node::Odrive(OdriveNode::new(id, profile, plant, config)?)
             }
-            DriveProtocol::Mit => Node::Mit(MitNode::new(id, plant, &config)?),
+            DriveProtocol::Mit => Node::Mit(MitNode::new(id, plant, &config, false)?),
+            DriveProtocol::Damiao => Node::Mit(MitNode::new(id, plant, &config, true)?),
             other => return Err(VirtualBusError::Unsupported(other)),
         };
         self.push_node(node);
@@ -253,7 +259,8 @@ impl VirtualBus {
     }
 
     /// Puts a fault into force. Link faults act from now on; node faults at their time
-    /// (`silent-after`, `reboot-at`, `drive-error`, `bus-off` are bus times); `no-heartbeat` at once.
+    /// (`silent-after`, `reboot-at`, `drive-error`, `bus-off` are bus times); `no-heartbeat` and
+    /// `calibration-fails` at once.
     pub fn inject(&mut self, spec: FaultSpec) {
         if self.link.apply_spec(spec) {
             return;
@@ -262,6 +269,10 @@ impl VirtualBus {
             FaultSpec::NoHeartbeat => {
                 self.no_heartbeat = true;
                 self.nodes.iter_mut().for_each(Node::stop_heartbeat);
+            }
+            FaultSpec::CalibrationFails => {
+                self.calibration_fails = true;
+                self.nodes.iter_mut().for_each(Node::fail_calibrations);
             }
             FaultSpec::SilentAfter { t_s } => self.silent_after_s = Some(t_s),
             FaultSpec::RebootAt { t_s: at_s }

@@ -3,7 +3,7 @@
 
 use canjoint_protocol::odrive::{
     self, AxisErrorV05, AxisErrorV06, AxisState, Body, CmdId, ControlMode, Decoded, Heartbeat,
-    InputMode, Message, Profile, RebootAction,
+    InputMode, Message, ProcedureResult, Profile, RebootAction,
 };
 use canjoint_protocol::{CanId, Frame};
 use canjoint_sim::faults::{DriveErrorKind, FaultSpec};
@@ -549,6 +549,79 @@ fn two_nodes_share_one_bus() {
     assert_eq!(heartbeats(&frames, 1).len(), heartbeats(&frames, 2).len());
     assert!(rig.bus.truth(1).unwrap().qd_rad_s.abs() < 1e-9);
     assert!(rig.bus.truth(2).unwrap().qd_rad_s > 0.5);
+}
+
+#[test]
+fn a_full_calibration_takes_its_time_in_two_phases_and_fails_on_request() {
+    let config = NodeConfig::default();
+    let (motor_s, encoder_s) = (config.motor_calibration_s, config.encoder_calibration_s);
+    for profile in [Profile::Fw06, Profile::Fw05] {
+        let mut rig = Rig::new(profile, config.clone());
+        rig.send(Message::SetAxisState(AxisState::FullCalibrationSequence));
+        let frames = rig.run(motor_s + encoder_s + 0.15);
+        let states: Vec<(f64, AxisState)> = heartbeats(&frames, NODE)
+            .into_iter()
+            .map(|(t, hb)| (t, hb.axis_state))
+            .collect();
+        let first = |state| states.iter().find(|(_, s)| *s == state).map(|(t, _)| *t);
+        let encoder = first(AxisState::EncoderOffsetCalibration).expect("the encoder phase");
+        assert!(
+            first(AxisState::MotorCalibration).unwrap() < motor_s,
+            "{states:?}"
+        );
+        assert!((motor_s..motor_s + 0.11).contains(&encoder), "{states:?}");
+        let end = last_heartbeat(&frames);
+        assert_eq!(
+            (end.axis_state, end.axis_error),
+            (AxisState::Idle, 0),
+            "{profile:?}"
+        );
+        if profile == Profile::Fw06 {
+            assert_eq!(end.procedure_result, ProcedureResult::Success);
+        }
+
+        rig.bus.inject(FaultSpec::CalibrationFails);
+        rig.send(Message::SetAxisState(AxisState::MotorCalibration));
+        let during = rig.run(motor_s - 0.15);
+        assert_eq!(
+            last_heartbeat(&during).axis_state,
+            AxisState::MotorCalibration
+        );
+        let end = last_heartbeat(&rig.run(0.3));
+        assert_eq!(end.axis_state, AxisState::Idle);
+        match profile {
+            Profile::Fw06 => {
+                assert_eq!(end.axis_error, AxisErrorV06::CALIBRATION_ERROR.bits());
+                assert_eq!(
+                    end.procedure_result,
+                    ProcedureResult::PhaseResistanceOutOfRange
+                );
+            }
+            Profile::Fw05 => {
+                assert_eq!(end.axis_error, AxisErrorV05::MOTOR_FAILED.bits());
+                rig.bus
+                    .send(odrive::request(profile, NODE, CmdId::GetError).unwrap());
+                let reply = rig.run(0.01).into_iter().find_map(|(_, d)| match d.body {
+                    Body::Message(Message::MotorError(raw)) => Some(raw),
+                    _ => None,
+                });
+                assert_eq!(reply, Some(0x1), "PHASE_RESISTANCE_OUT_OF_RANGE");
+            }
+        }
+    }
+}
+
+#[test]
+fn idle_requested_during_a_calibration_cancels_it() {
+    let mut rig = Rig::new(Profile::Fw06, NodeConfig::default());
+    rig.send(Message::SetAxisState(AxisState::FullCalibrationSequence));
+    rig.run(0.5);
+    rig.send(Message::SetAxisState(AxisState::Idle));
+    let end = last_heartbeat(&rig.run(0.25));
+    assert_eq!(
+        (end.axis_state, end.procedure_result),
+        (AxisState::Idle, ProcedureResult::Cancelled)
+    );
 }
 
 #[test]

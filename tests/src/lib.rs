@@ -79,6 +79,8 @@ pub const ODRIVE: Protocol = Protocol::Odrive(canjoint_protocol::odrive::Profile
 pub const ODRIVE_V3: Protocol = Protocol::Odrive(canjoint_protocol::odrive::Profile::Fw05);
 /// MIT mode (`--protocol mit`).
 pub const MIT: Protocol = Protocol::Mit;
+/// Damiao's MIT mode (`--protocol damiao`).
+pub const DAMIAO: Protocol = Protocol::Damiao;
 
 /// A child process that is killed (by its PID) and reaped when dropped.
 #[derive(Debug)]

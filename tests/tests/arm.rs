@@ -2,7 +2,7 @@
 //! each joint's drive on its own channel (`can0`, `can1`), the arm moving as one plant, and
 //! `gateway compare --arm` runs the coupled observer and inverse dynamics across both
 //! channels. Its RMS tracking errors must be within 25 % of the same runs in-process (the
-//! embedded sim, one bus, virtual time).
+//! embedded sim, one bus, virtual time), both at 500 Hz (`RATE_HZ`).
 
 use std::path::Path;
 use std::time::Duration;
@@ -52,6 +52,11 @@ fn json_of(stdout: &str) -> Value {
     serde_json::from_str(line).expect("JSON")
 }
 
+/// The loop rate of both runs. At 1 kHz, beside the two CPU hogs of scripts/test.sh, the
+/// socketcand runs overran (more than half of 1000 cycles late or lost) in 6 of 9 tries on
+/// this project's 2-core machines; at 500 Hz none did.
+const RATE_HZ: f64 = 500.0;
+
 #[test]
 fn two_channel_arm_over_socketcand_tracks_like_the_in_process_run() {
     build_binaries();
@@ -73,7 +78,7 @@ fn two_channel_arm_over_socketcand_tracks_like_the_in_process_run() {
     std::fs::write(
         &config_path,
         test_config(
-            "",
+            &format!("rate_hz = {RATE_HZ}"),
             &format!("[limits]\nmax_feedback_age_s = {TEST_MAX_FEEDBACK_AGE_S}"),
         ),
     )
@@ -95,6 +100,8 @@ fn two_channel_arm_over_socketcand_tracks_like_the_in_process_run() {
     ]);
     let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../gateway/arms/planar2.toml");
     let in_process = run(&[
+        "--config",
+        config_path.to_str().unwrap(),
         "--arm",
         shipped.to_str().unwrap(),
         "compare",

@@ -2,11 +2,11 @@
 //! match the in-process quality (tolerances and their reasons in
 //! `canjoint_system_tests::scenarios::quality`), and each run's candump log shows the start-up
 //! sequence, ≈ 1 kHz torque streaming with encoder feedback, and the final zero torque and
-//! IDLE request (MIT: enter, commands, exit).
+//! IDLE request (MIT and Damiao: enter, commands, exit).
 
 use canjoint_system_tests::scenarios::quality::{Experiment, matches_in_process};
 use canjoint_system_tests::sim_node::Transport;
-use canjoint_system_tests::{MIT, ODRIVE, ODRIVE_V3};
+use canjoint_system_tests::{DAMIAO, MIT, ODRIVE, ODRIVE_V3};
 
 const STEP: Experiment = Experiment::Step {
     velocity_rad_s: 0.1,
@@ -36,4 +36,9 @@ fn odrive_v3_sine_over_socketcand_matches_in_process() {
 #[test]
 fn mit_sine_over_socketcand_matches_in_process() {
     matches_in_process(&Transport::Socketcand, MIT, SINE);
+}
+
+#[test]
+fn damiao_step_over_socketcand_matches_in_process() {
+    matches_in_process(&Transport::Socketcand, DAMIAO, STEP);
 }

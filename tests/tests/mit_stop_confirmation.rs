@@ -12,7 +12,7 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use canjoint_gateway::config::MitHostConfig;
-use canjoint_protocol::mit::{self, MitFrame, MitRanges, MitReply, ReplyVariant};
+use canjoint_protocol::mit::{self, MitFrame, MitRanges, MitReply, ReplyId, ReplyVariant};
 use canjoint_protocol::socketcand::{Message as Sc, Splitter, Timestamp};
 use canjoint_system_tests::gateway::{EXIT_FAULT, Gateway};
 use canjoint_system_tests::observer::unix_now_s;
@@ -135,7 +135,13 @@ fn serve(
                         temperature_c: None,
                         error: None,
                     };
-                    let frame = mit::encode_reply(&reply, &ranges, ReplyVariant::CubeMars).unwrap();
+                    let frame = mit::encode_reply(
+                        &reply,
+                        &ranges,
+                        ReplyVariant::CubeMars,
+                        ReplyId::default(),
+                    )
+                    .unwrap();
                     Some(Sc::Frame(frame, Timestamp::from_secs_f64(unix_now_s())).to_string())
                 }
                 _ => None,

@@ -7,7 +7,7 @@
 use canjoint_system_tests::scenarios::quality::{Experiment, matches_in_process};
 use canjoint_system_tests::scenarios::{bringup, faults};
 use canjoint_system_tests::sim_node::Transport;
-use canjoint_system_tests::{MIT, ODRIVE};
+use canjoint_system_tests::{DAMIAO, MIT, ODRIVE};
 
 fn vcan0() -> Transport {
     Transport::SocketCan("vcan0".into())
@@ -30,6 +30,15 @@ fn mit_sine_over_vcan_matches_in_process() {
         duration_s: 2.0,
     };
     matches_in_process(&vcan0(), MIT, sine);
+}
+
+#[test]
+fn damiao_step_over_vcan_matches_in_process() {
+    let step = Experiment::Step {
+        velocity_rad_s: 0.1,
+        duration_s: 1.5,
+    };
+    matches_in_process(&vcan0(), DAMIAO, step);
 }
 
 #[test]
@@ -65,6 +74,16 @@ fn enumerate_finds_the_drives_and_tells_their_firmware_over_vcan() {
 #[test]
 fn detection_picks_each_firmware_and_refuses_the_wrong_profile_over_vcan() {
     bringup::detection_picks_the_firmware(&vcan0());
+}
+
+#[test]
+fn calibrate_reports_success_and_the_failure_asked_for_over_vcan() {
+    bringup::calibrate_reports_success_and_failure(&vcan0());
+}
+
+#[test]
+fn a_damiao_error_state_is_shown_and_cleared_over_vcan() {
+    bringup::damiao_error_is_shown_and_cleared(&vcan0());
 }
 
 #[test]

@@ -10,8 +10,8 @@ use canjoint_protocol::odrive::UNADDRESSED_NODE;
 use clap::{Parser, Subcommand};
 
 use crate::{
-    clear, compare, decode, encode, enumerate, identify, monitor, reboot, remote, serve, sine,
-    status, step, tune,
+    calibrate, clear, compare, decode, encode, enumerate, identify, monitor, reboot, remote, serve,
+    sine, status, step, tune,
 };
 
 /// Drive a robot joint over CAN: ODrive (fw 0.6 / 0.5) or MIT-mode actuators.
@@ -66,6 +66,8 @@ pub enum Command {
     Status(status::StatusArgs),
     /// Clear the drives' errors and name the ones cleared and any that persist.
     Clear(clear::ClearArgs),
+    /// Run a calibration procedure on the drives and report its outcome.
+    Calibrate(calibrate::CalibrateArgs),
     /// Reboot the drives and wait until they are back.
     Reboot(reboot::RebootArgs),
     /// List the ODrives on the bus with their node ids and firmware.
@@ -143,6 +145,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Serve(args) => serve::run(&cli, args),
         Command::Status(args) => status::run(&cli, args),
         Command::Clear(args) => clear::run(&cli, args),
+        Command::Calibrate(args) => calibrate::run(&cli, args),
         Command::Reboot(args) => reboot::run(&cli, args),
         Command::Enumerate(args) => enumerate::run(&cli, args),
         Command::Monitor(args) => monitor::run(&cli, args),

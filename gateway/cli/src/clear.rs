@@ -1,17 +1,16 @@
-//! `gateway clear`: clears each drive's errors (ODrive `Clear_Errors`) and names the ones it
-//! cleared and any whose cause persists. Sends no torque and no state change: a drive that
+//! `gateway clear`: clears each drive's errors (ODrive `Clear_Errors`; Damiao clear-error,
+//! `…FB`) and names the ones it cleared and any whose cause persists. Sends no torque and no state change: a drive that
 //! was disarmed stays IDLE until a run or `serve` brings it up. Exits 2 while errors remain.
 
-use anyhow::bail;
 use canjoint_gateway::bus::Bus;
 use canjoint_gateway::experiment::Bench;
-use canjoint_gateway::session::{ClearReport, ErrorClearing};
+use canjoint_gateway::session::{ClearReport, DamiaoClearing, ErrorClearing, MitDialect};
 use canjoint_protocol::DriveProtocol;
 use clap::Args;
 
 use crate::args::Cli;
 use crate::exit::ExitError;
-use crate::experiment::{check_duration, plain_bench};
+use crate::experiment::{check_duration, odrive_profile_of, plain_bench};
 use canjoint_gateway::bus::listen;
 
 /// Arguments of `clear`.
@@ -63,12 +62,10 @@ fn clear(
     node: u8,
     timeout_s: f64,
 ) -> anyhow::Result<ClearReport> {
-    let profile = match bench.config.protocol_of(bench.protocol, node) {
-        DriveProtocol::Odrive(profile) => profile,
-        other => {
-            bail!("clear: node {node} speaks {other}, which has no message that clears errors")
-        }
-    };
+    if bench.config.protocol_of(bench.protocol, node) == DriveProtocol::Damiao {
+        return clear_damiao(bench, bus, node, timeout_s);
+    }
+    let profile = odrive_profile_of(bench, node, "clear", "no message that clears errors")?;
     let deadline_s = bus.now_s() + timeout_s;
     let mut clearing = ErrorClearing::new(profile, node);
     let mut sent = false;
@@ -90,6 +87,40 @@ fn clear(
             code: 2,
             message: format!(
                 "node {node} on {}: too few heartbeats within {timeout_s} s {when} (a heartbeat period is 0.1 s by default)",
+                bus.bus_of(node)
+            ),
+        }
+        .into()
+    })
+}
+
+/// Clears a Damiao motor's error: its state from a zero command's reply, clear-error, the
+/// state after from that frame's reply.
+fn clear_damiao(
+    bench: &Bench,
+    bus: &mut dyn Bus,
+    node: u8,
+    timeout_s: f64,
+) -> anyhow::Result<ClearReport> {
+    let MitDialect::Damiao { master_id } =
+        bench.config.mit_dialect_of(DriveProtocol::Damiao, node)?
+    else {
+        unreachable!("a Damiao node has the Damiao dialect");
+    };
+    let mut clearing = DamiaoClearing::new(node, master_id, bench.config.mit_ranges_of(node)?);
+    let deadline_s = bus.now_s() + timeout_s;
+    bus.send(&clearing.state_request()?)?;
+    let report = listen(bus, &bench.interrupt, node, deadline_s, |bus, timed| {
+        if let Some(clear) = clearing.on_frame(&timed.frame) {
+            bus.send(&clear?)?;
+        }
+        Ok::<_, anyhow::Error>(clearing.report())
+    })?;
+    report.ok_or_else(|| {
+        ExitError {
+            code: 2,
+            message: format!(
+                "motor {node} on {}: no reply under master id 0x{master_id:X} within {timeout_s} s (is `[mit] reply_id` its MST_ID?)",
                 bus.bus_of(node)
             ),
         }

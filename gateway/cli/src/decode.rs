@@ -3,19 +3,22 @@
 //! decoding goes on; blank lines are skipped. Non-finite floats print as `"NaN"`, `"inf"` and
 //! `"-inf"`.
 //!
-//! With `--protocol mit` each frame is classified by its shape: 8 bytes `FF…FC/FD/FE` are
-//! enter / exit / zero; a 6- or 7-byte frame, or an 8-byte frame whose first byte equals the
-//! low byte of its CAN id (CubeMars replies under the motor id and repeat it in byte 0), is a
-//! motor reply; any other 8-byte frame is a command. A command whose position's high byte
-//! happens to equal the motor id is therefore shown as a reply.
+//! With `--protocol mit` and `damiao` each frame's direction is told by the CAN id the
+//! motors reply under (`--reply-id`, else `[mit] reply_id` of `--config`, else the master id
+//! 0): frames under it are replies, 8-byte frames under any other id are host frames, whatever
+//! their bytes. Where motors reply under their own id (`--reply-id motor`) the shape decides: a
+//! 6- or 7-byte frame, or an 8-byte one whose first byte is its id's low byte, is a reply.
+//! Each object says which way the frame went and what told it (`"direction"`,
+//! `"direction_by"`).
 
 use std::fs::File;
 use std::io::{self, BufRead, BufReader, BufWriter, Write};
 use std::path::PathBuf;
 
 use anyhow::Context;
+use canjoint_gateway::session::MitDialect;
 use canjoint_protocol::candump::{self, Entry, frame_text};
-use canjoint_protocol::mit::{self, MitFrame, MitRanges};
+use canjoint_protocol::mit::{self, Direction, Heading, MitFrame, MitRanges, ReplyId, ToldBy};
 use canjoint_protocol::odrive::{self, Body, Message, Profile};
 use canjoint_protocol::{Frame, ProtocolError};
 use clap::Args;
@@ -26,9 +29,13 @@ use crate::args::Cli;
 
 #[derive(Debug, Args)]
 pub struct DecodeArgs {
-    /// MIT range preset used to scale frames with --protocol mit.
+    /// MIT range preset used to scale frames with --protocol mit or damiao.
     #[arg(long, default_value = "ak80-6-v2")]
     pub mit_ranges: String,
+    /// The CAN id MIT replies come under: a master id (Damiao: the motors' MST_ID), or
+    /// `motor` for motors that reply under their own id [default: `[mit] reply_id`, 0].
+    #[arg(long, value_name = "ID|motor")]
+    pub reply_id: Option<ReplyId>,
     /// candump -L log; `-` or nothing reads standard input.
     pub file: Option<PathBuf>,
 }
@@ -36,13 +43,22 @@ pub struct DecodeArgs {
 /// How frames are interpreted.
 pub(crate) enum Decoder {
     Odrive(Profile),
-    Mit(MitRanges),
+    Mit(MitRanges, MitDialect),
 }
 
 pub fn run(cli: &Cli, args: &DecodeArgs) -> anyhow::Result<()> {
-    let decoder = match cli.protocol.assumed().odrive_profile() {
+    let protocol = cli.protocol.assumed();
+    let decoder = match protocol.odrive_profile() {
         Some(profile) => Decoder::Odrive(profile),
-        None => Decoder::Mit(MitRanges::preset(&args.mit_ranges).context("--mit-ranges")?),
+        None => {
+            let mut config = cli.config()?;
+            if let Some(reply_id) = args.reply_id {
+                config.mit.reply_id = reply_id;
+            }
+            let ranges = MitRanges::preset(&args.mit_ranges).context("--mit-ranges")?;
+            let dialect = config.mit_dialect_of(protocol, 0).context("--reply-id")?;
+            Decoder::Mit(ranges, dialect)
+        }
     };
     let (source, mut input): (String, Box<dyn BufRead>) = match &args.file {
         Some(path) if path.as_os_str() != "-" => {
@@ -97,6 +113,10 @@ enum Record<'a> {
         node: u32,
         message: &'static str,
         request: bool,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        direction: Option<Direction>,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        direction_by: Option<ToldBy>,
         fields: Map<String, Value>,
     },
     ErrorFrame {
@@ -123,6 +143,8 @@ struct Decoded {
     node: u32,
     message: &'static str,
     request: bool,
+    /// MIT: which way it went, and what told it.
+    heading: Option<Heading>,
     fields: Map<String, Value>,
 }
 
@@ -162,13 +184,14 @@ fn decode_line<'a>(decoder: &Decoder, number: usize, text: &'a str) -> Record<'a
     };
     let decoded = match decoder {
         Decoder::Odrive(profile) => decode_odrive(*profile, &frame),
-        Decoder::Mit(ranges) => decode_mit(&frame, ranges),
+        Decoder::Mit(ranges, dialect) => decode_mit(&frame, ranges, *dialect),
     };
     match decoded {
         Ok(Decoded {
             node,
             message,
             request,
+            heading,
             mut fields,
         }) => {
             fields.values_mut().for_each(shorten_floats);
@@ -183,6 +206,8 @@ fn decode_line<'a>(decoder: &Decoder, number: usize, text: &'a str) -> Record<'a
                 node,
                 message,
                 request,
+                direction: heading.map(|h| h.direction),
+                direction_by: heading.map(|h| h.told_by),
                 fields,
             }
         }
@@ -228,6 +253,7 @@ fn decode_odrive(profile: Profile, frame: &Frame) -> Result<Decoded, ProtocolErr
         node: u32::from(decoded.node_id),
         message: decoded.cmd.name(profile),
         request,
+        heading: None,
         fields,
     })
 }
@@ -312,38 +338,44 @@ fn name_non_finite(json: &mut Value, cbor: &ciborium::Value) {
     }
 }
 
-fn is_special(payload: &[u8]) -> bool {
-    payload.len() == 8
-        && payload[..7].iter().all(|b| *b == 0xFF)
-        && (0xFC..=0xFE).contains(&payload[7])
-}
-
-fn is_reply(frame: &Frame) -> bool {
-    let payload = frame.payload();
-    match payload.len() {
-        6 | 7 => true,
-        8 => !is_special(payload) && u32::from(payload[0]) == frame.id().raw() & 0xFF,
-        _ => false,
-    }
-}
-
-fn decode_mit(frame: &Frame, ranges: &MitRanges) -> Result<Decoded, ProtocolError> {
-    let (node, message, fields) = if is_reply(frame) {
-        let reply = mit::decode_reply(frame, ranges)?;
-        (u32::from(reply.motor_id), "Reply", struct_fields(&reply))
-    } else {
-        let node = frame.id().raw();
-        match mit::decode_host_frame(frame, ranges)? {
-            MitFrame::Enter => (node, "Enter_Motor_Mode", Map::new()),
-            MitFrame::Exit => (node, "Exit_Motor_Mode", Map::new()),
-            MitFrame::Zero => (node, "Set_Zero_Position", Map::new()),
-            MitFrame::Command(command) => (node, "Command", struct_fields(&command)),
+fn decode_mit(
+    frame: &Frame,
+    ranges: &MitRanges,
+    dialect: MitDialect,
+) -> Result<Decoded, ProtocolError> {
+    let (reply_id, damiao) = match dialect {
+        MitDialect::Standard { reply_id } => (reply_id, false),
+        MitDialect::Damiao { master_id } => (ReplyId::Master(master_id), true),
+    };
+    let heading = mit::heading(frame, reply_id);
+    let (node, message, fields) = match (heading.direction, damiao) {
+        (Direction::FromMotor, true) => {
+            let reply = mit::decode_damiao_reply(frame, ranges)?;
+            (u32::from(reply.motor_id), "Reply", struct_fields(&reply))
+        }
+        (Direction::FromMotor, false) => {
+            let reply = mit::decode_reply(frame, ranges)?;
+            (u32::from(reply.motor_id), "Reply", struct_fields(&reply))
+        }
+        (Direction::ToMotor, _) => {
+            let node = frame.id().raw();
+            let name = |mit: &'static str, damiao_name: &'static str| {
+                if damiao { damiao_name } else { mit }
+            };
+            match mit::decode_host_frame(frame, ranges)? {
+                MitFrame::Enter => (node, name("Enter_Motor_Mode", "Enable"), Map::new()),
+                MitFrame::Exit => (node, name("Exit_Motor_Mode", "Disable"), Map::new()),
+                MitFrame::Zero => (node, "Set_Zero_Position", Map::new()),
+                MitFrame::ClearError => (node, "Clear_Error", Map::new()),
+                MitFrame::Command(command) => (node, "Command", struct_fields(&command)),
+            }
         }
     };
     Ok(Decoded {
         node,
         message,
         request: false,
+        heading: Some(heading),
         fields,
     })
 }
@@ -352,7 +384,7 @@ fn decode_mit(frame: &Frame, ranges: &MitRanges) -> Result<Decoded, ProtocolErro
 pub(crate) fn frame_json(decoder: &Decoder, frame: &Frame) -> Result<Value, ProtocolError> {
     let mut decoded = match decoder {
         Decoder::Odrive(profile) => decode_odrive(*profile, frame),
-        Decoder::Mit(ranges) => decode_mit(frame, ranges),
+        Decoder::Mit(ranges, dialect) => decode_mit(frame, ranges, *dialect),
     }?;
     decoded.fields.values_mut().for_each(shorten_floats);
     Ok(json!({
@@ -362,6 +394,8 @@ pub(crate) fn frame_json(decoder: &Decoder, frame: &Frame) -> Result<Value, Prot
         "node": decoded.node,
         "message": decoded.message,
         "request": decoded.request,
+        "direction": decoded.heading.map(|h| h.direction),
+        "direction_by": decoded.heading.map(|h| h.told_by),
         "fields": decoded.fields,
     }))
 }

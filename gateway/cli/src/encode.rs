@@ -4,7 +4,8 @@
 //! (`set-input-torque 1.0`), arguments in the drive's units (turn, turn/s, N·m, A), enums by
 //! name or number; `request get-encoder-estimates` (or `--rtr get-encoder-estimates`) gives the
 //! remote frame. MIT: `enter`, `exit`, `zero`, `command POS_RAD VEL_RAD_S KP KD TORQUE_NM`
-//! scaled with `--ranges`.
+//! scaled with `--ranges`; Damiao (`--protocol damiao`) calls enter and exit `enable` and
+//! `disable`, and has `clear-error` too.
 
 use std::fmt::Display;
 use std::str::FromStr;
@@ -44,6 +45,7 @@ pub fn run(cli: &Cli, args: &EncodeArgs) -> anyhow::Result<()> {
         None => encode_mit(
             cli.node.first().copied().unwrap_or(0),
             &args.ranges,
+            cli.protocol.assumed() == canjoint_protocol::DriveProtocol::Damiao,
             name,
             rest,
         )?,
@@ -313,20 +315,29 @@ fn drive_reply(cmd: CmdId, profile: Profile) -> anyhow::Error {
     anyhow!("{} is sent by the drive, not the host", cmd.name(profile))
 }
 
-fn encode_mit(node: u8, ranges: &str, name: &str, rest: &[String]) -> anyhow::Result<Frame> {
+fn encode_mit(
+    node: u8,
+    ranges: &str,
+    damiao: bool,
+    name: &str,
+    rest: &[String],
+) -> anyhow::Result<Frame> {
     let p = Params {
         message: name,
         values: rest,
     };
+    let special = match (damiao, name) {
+        (false, "enter") | (true, "enable") => Some(mit::enter(node)?),
+        (false, "exit") | (true, "disable") => Some(mit::exit(node)?),
+        (_, "zero") => Some(mit::zero(node)?),
+        (true, "clear-error") => Some(mit::clear_error(node)?),
+        _ => None,
+    };
+    if let Some(frame) = special {
+        p.expect(&[], 0)?;
+        return Ok(frame);
+    }
     let frame = match name {
-        "enter" | "exit" | "zero" => {
-            p.expect(&[], 0)?;
-            match name {
-                "enter" => mit::enter(node)?,
-                "exit" => mit::exit(node)?,
-                _ => mit::zero(node)?,
-            }
-        }
         "command" => {
             let ranges = MitRanges::preset(ranges).context("--ranges")?;
             let fields = ["POS_RAD", "VEL_RAD_S", "KP", "KD", "TORQUE_NM"];
@@ -340,6 +351,9 @@ fn encode_mit(node: u8, ranges: &str, name: &str, rest: &[String]) -> anyhow::Re
             };
             mit::encode_command(node, &command, &ranges)?
         }
+        _ if damiao => bail!(
+            "unknown Damiao message '{name}'; expected one of: enable, disable, zero, clear-error, command"
+        ),
         _ => bail!("unknown MIT message '{name}'; expected one of: enter, exit, zero, command"),
     };
     Ok(frame)

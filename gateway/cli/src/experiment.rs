@@ -258,6 +258,20 @@ pub fn plain_bench(cli: &Cli) -> anyhow::Result<Bench> {
     Ok(detected_bench(cli)?.0)
 }
 
+/// The ODrive firmware profile node `node` speaks, for a maintenance `command` that other
+/// protocols lack (`what` says what they lack, e.g. "no reboot message").
+pub fn odrive_profile_of(
+    bench: &Bench,
+    node: u8,
+    command: &str,
+    what: &str,
+) -> anyhow::Result<canjoint_protocol::odrive::Profile> {
+    match bench.config.protocol_of(bench.protocol, node) {
+        canjoint_protocol::DriveProtocol::Odrive(profile) => Ok(profile),
+        other => bail!("{command}: node {node} speaks {other}, which has {what}"),
+    }
+}
+
 /// The bench of the global options, its drives not asked (`enumerate` asks every drive on
 /// the bus itself).
 pub fn undetected_bench(cli: &Cli) -> anyhow::Result<Bench> {

@@ -5,6 +5,7 @@
 //! 3 a bus error, 130 a signal (SIGINT, SIGTERM, SIGHUP, SIGQUIT).
 
 mod args;
+mod calibrate;
 mod clear;
 mod compare;
 mod decode;

@@ -49,7 +49,13 @@ pub fn run(cli: &Cli, args: &MonitorArgs) -> anyhow::Result<()> {
     };
     let decoder = match bench.protocol {
         DriveProtocol::Odrive(profile) => Decoder::Odrive(profile),
-        DriveProtocol::Mit => Decoder::Mit(bench.config.mit_ranges()?),
+        protocol @ (DriveProtocol::Mit | DriveProtocol::Damiao) => {
+            let node = bench.first_node();
+            Decoder::Mit(
+                bench.config.mit_ranges_of(node)?,
+                bench.config.mit_dialect_of(protocol, node)?,
+            )
+        }
         other => bail!("monitor: no decoder for protocol {other}"),
     };
     let (mut bus, _probe) = bench.open_bus(None)?;

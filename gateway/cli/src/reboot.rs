@@ -3,16 +3,14 @@
 //! send a heartbeat again. Says how long it was silent and the state it came back in. A drive
 //! whose heartbeats go on without a gap for ten periods did not reboot (exit 2).
 
-use anyhow::bail;
 use canjoint_gateway::bus::Bus;
 use canjoint_gateway::experiment::Bench;
 use canjoint_gateway::session::{DriveReboot, RebootReport};
-use canjoint_protocol::DriveProtocol;
 use clap::Args;
 
 use crate::args::Cli;
 use crate::exit::ExitError;
-use crate::experiment::{check_duration, plain_bench};
+use crate::experiment::{check_duration, odrive_profile_of, plain_bench};
 use canjoint_gateway::bus::listen;
 
 /// Arguments of `reboot`.
@@ -55,10 +53,7 @@ fn reboot(
     node: u8,
     timeout_s: f64,
 ) -> anyhow::Result<RebootReport> {
-    let profile = match bench.config.protocol_of(bench.protocol, node) {
-        DriveProtocol::Odrive(profile) => profile,
-        other => bail!("reboot: node {node} speaks {other}, which has no reboot message"),
-    };
+    let profile = odrive_profile_of(bench, node, "reboot", "no reboot message")?;
     let deadline_s = bus.now_s() + timeout_s;
     let mut rebooting = DriveReboot::new(profile, node);
     let mut sent = false;

@@ -111,15 +111,23 @@ fn status_of(
             }
             status.report().clone()
         }
-        DriveProtocol::Mit => {
+        protocol @ (DriveProtocol::Mit | DriveProtocol::Damiao) => {
             let ranges = bench.config.mit_ranges_of(node)?;
+            let dialect = bench.config.mit_dialect_of(protocol, node)?;
             let [enter, zero, exit] = mit_status_frames(node, &ranges)?;
-            bus.send(&enter)?;
+            // A Damiao motor answers a command even while disabled, with its state: it is
+            // not enabled for a look. A MIT motor answers in motor mode only.
+            let mit = protocol == DriveProtocol::Mit;
+            if mit {
+                bus.send(&enter)?;
+            }
             bus.send(&zero)?;
             let report = listen(bus, &bench.interrupt, node, deadline_s, |_, timed| {
-                Ok::<_, anyhow::Error>(mit_status(&timed.frame, node, &ranges))
+                Ok::<_, anyhow::Error>(mit_status(&timed.frame, node, &ranges, dialect))
             })?;
-            bus.send(&exit)?;
+            if mit {
+                bus.send(&exit)?;
+            }
             report.ok_or_else(silent)?
         }
         other => bail!("status: no status for protocol {other}"),

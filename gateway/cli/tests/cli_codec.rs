@@ -17,8 +17,14 @@ fn data(name: &str) -> PathBuf {
 
 /// Decodes a file and returns one JSON value per output line.
 fn decode(protocol: &str, file: &str) -> Vec<Value> {
+    decode_with(&["--protocol", protocol], file)
+}
+
+/// [`decode`] with more arguments (`--protocol` among them).
+fn decode_with(args: &[&str], file: &str) -> Vec<Value> {
     let output = gateway()
-        .args(["decode", "--protocol", protocol])
+        .arg("decode")
+        .args(args)
         .arg(data(file))
         .output()
         .unwrap();
@@ -192,7 +198,12 @@ fn decodes_every_fw05_line() {
 
 #[test]
 fn decodes_mit_frames_by_shape() {
-    let values = decode("mit", "mit.log");
+    // A CubeMars log: replies under the motor's own id, so only the shape tells them.
+    let values = decode_with(&["--protocol", "mit", "--reply-id", "motor"], "mit.log");
+    assert!(
+        values.iter().all(|v| v["direction_by"] == "shape"),
+        "{values:?}"
+    );
     let messages: Vec<&str> = values
         .iter()
         .map(|v| v["message"].as_str().unwrap())
@@ -219,6 +230,79 @@ fn decodes_mit_frames_by_shape() {
     assert_eq!(reply["temperature_c"], 31.0);
     assert_eq!(reply["error"], 0);
     assert_eq!(values[4]["fields"]["temperature_c"], Value::Null);
+}
+
+#[test]
+fn mit_frames_under_the_master_id_are_replies_and_any_other_is_a_command() {
+    // The same log under the default convention (replies under the master id 0): every
+    // 8-byte frame under motor 1's id is a host frame, even one that starts with its id.
+    let values = decode("mit", "mit.log");
+    let messages: Vec<&str> = values
+        .iter()
+        .map(|v| v["message"].as_str().unwrap())
+        .collect();
+    assert_eq!(messages[3], "Command", "{values:?}");
+    assert_eq!(
+        (
+            values[3]["direction"].as_str(),
+            values[3]["direction_by"].as_str()
+        ),
+        (Some("to_motor"), Some("can_id"))
+    );
+    assert_eq!(
+        values[4]["direction"], "from_motor",
+        "6 bytes are a reply anyway"
+    );
+    // A zero command to motor 127 begins with 0x7F, its id: still a command.
+    let encoded = gateway()
+        .args([
+            "encode",
+            "--protocol",
+            "mit",
+            "--node",
+            "127",
+            "command",
+            "0",
+            "0",
+            "0",
+            "0",
+            "0",
+        ])
+        .output()
+        .unwrap();
+    let frame = String::from_utf8(encoded.stdout).unwrap();
+    let output = gateway()
+        .args(["decode", "--protocol", "mit", "-"])
+        .write_stdin(format!("(1700000000.000001) can0 {}", frame.trim()))
+        .output()
+        .unwrap();
+    let values = parse_lines(&output.stdout);
+    assert_eq!(
+        (values[0]["message"].as_str(), values[0]["node"].as_u64()),
+        (Some("Command"), Some(127))
+    );
+    // And a Damiao reply under master id 0x11: motor 1's, state ENABLED, both temperatures.
+    let output = gateway()
+        .args(["decode", "--protocol", "damiao", "--reply-id", "0x11", "-"])
+        .write_stdin("(1700000000.000001) can0 011#1180008007FF1E23\n(1700000000.000002) can0 001#FFFFFFFFFFFFFFFB\n")
+        .output()
+        .unwrap();
+    let values = parse_lines(&output.stdout);
+    let reply = &values[0];
+    assert_eq!(
+        (reply["message"].as_str(), reply["node"].as_u64()),
+        (Some("Reply"), Some(1)),
+        "{reply}"
+    );
+    assert_eq!(reply["fields"]["state"], "ENABLED", "{reply}");
+    assert_eq!(
+        (
+            reply["fields"]["mos_temperature_c"].as_f64(),
+            reply["fields"]["rotor_temperature_c"].as_f64()
+        ),
+        (Some(30.0), Some(35.0))
+    );
+    assert_eq!(values[1]["message"], "Clear_Error");
 }
 
 #[test]

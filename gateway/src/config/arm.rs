@@ -18,6 +18,7 @@
 //! bus = "can1"                   # its bus, if not --bus's (sim/can1: the embedded sim's)
 //! protocol = "odrive"            # its drive's protocol (firmware detected), if not the arm's
 //! mit_preset = "ak70-10"         # a MIT motor's ranges, if not [mit] preset's
+//! reply_id = 0x12                # the CAN id its replies come under, if not [mit]'s
 //! gear_ratio = 50                # and kt_nm_per_a, efficiency, current_limit_a: the drive
 //! rotor_inertia_kg_m2 = 0.25     # N²·J_m, link side
 //! direction = -1                 # the drive turns the joint the other way
@@ -96,6 +97,11 @@ pub struct ArmJoint {
     /// may differ joint by joint.
     #[serde(default)]
     pub mit_preset: Option<String>,
+
+    /// The CAN id a MIT motor's replies come under, if not `[mit] reply_id`: a Damiao arm's
+    /// motors often have a master id each.
+    #[serde(default)]
+    pub reply_id: Option<canjoint_protocol::mit::ReplyId>,
 
     /// Gear ratio, motor turns per link turn (default `[drive]`'s).
     #[serde(default)]

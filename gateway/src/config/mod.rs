@@ -11,7 +11,7 @@
 //!                    # overrun_max_fraction, bitrate_bit_s, stop_timeout_s
 //! [model]            # the controller's rigid-body model (SingleJoint fields)
 //! [friction_model]   # coulomb_nm, viscous_nm_s_per_rad (written by `gateway identify`)
-//! [mit]              # preset, torque_limit_nm, zero_on_start
+//! [mit]              # preset, torque_limit_nm, zero_on_start, reply_id
 //! [limits]           # position_rad, velocity_rad_s, following_error_rad, following_error_rad_s,
 //!                    # max_feedback_age_s, max_accel_rad_s2, velocity_noise_rad_s
 //! [server]           # idle = "hold" | "zero-torque" | "idle"
@@ -47,8 +47,10 @@ use crate::session::{
 use crate::small_file::read_small_file;
 
 pub mod arm;
+mod mit;
 
 pub use arm::{ArmFile, ArmJoint, ArmSection};
+pub use mit::MitHostConfig;
 
 /// Largest configuration file read, bytes.
 /// ODrive encoder and Iq frames further apart than this many loop periods are of different
@@ -175,30 +177,6 @@ impl Default for ControlConfig {
             overrun_max_fraction: pacing.overrun_max_fraction,
             bitrate_bit_s: 1e6,
             stop_timeout_s: 0.5,
-        }
-    }
-}
-
-/// `[mit]`: host-side MIT settings.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct MitHostConfig {
-    /// A range preset name (see `canjoint_protocol::mit::MitRanges::PRESET_NAMES`).
-    pub preset: String,
-    /// Overrides the preset's torque range ±T, N·m.
-    pub torque_limit_nm: Option<f64>,
-    /// Zero the motor position after entering motor mode.
-    pub zero_on_start: bool,
-}
-
-impl Default for MitHostConfig {
-    /// The AK80-6 V2 ranges with the torque range widened to ±100 N·m: the reference bench
-    /// joint reaches η·N·K_t·I_max = 90 N·m at the link.
-    fn default() -> Self {
-        MitHostConfig {
-            preset: "ak80-6-v2".into(),
-            torque_limit_nm: Some(100.0),
-            zero_on_start: false,
         }
     }
 }
@@ -457,42 +435,6 @@ impl GatewayConfig {
         Ok(())
     }
 
-    /// The MIT ranges from `[mit]`.
-    pub fn mit_ranges(&self) -> Result<MitRanges, ConfigError> {
-        self.ranges_of_preset(&self.mit.preset, "mit.preset")
-    }
-
-    /// Node `node_id`'s MIT ranges: its arm joint's `mit_preset`, else `[mit] preset`, with
-    /// `[mit] torque_limit_nm` if set.
-    pub fn mit_ranges_of(&self, node_id: u8) -> Result<MitRanges, ConfigError> {
-        let own = self.arm.as_ref().and_then(|arm| {
-            let i = arm.joints.iter().position(|j| j.node == node_id)?;
-            let preset = arm.joints[i].mit_preset.as_deref()?;
-            Some((preset, format!("arm.joints[{i}].mit_preset")))
-        });
-        match own {
-            Some((preset, key)) => self.ranges_of_preset(preset, &key),
-            None => self.mit_ranges(),
-        }
-    }
-
-    fn ranges_of_preset(&self, preset_name: &str, key: &str) -> Result<MitRanges, ConfigError> {
-        let invalid = |key: &str, value: String, reason: String| ConfigError::Invalid {
-            path: "configuration".into(),
-            key: key.into(),
-            value,
-            reason,
-        };
-        let preset = MitRanges::preset(preset_name)
-            .map_err(|e| invalid(key, preset_name.to_owned(), e.to_string()))?;
-        match self.mit.torque_limit_nm {
-            None => Ok(preset),
-            Some(t_nm) => preset
-                .with_torque_max(t_nm as f32)
-                .map_err(|e| invalid("mit.torque_limit_nm", t_nm.to_string(), e.to_string())),
-        }
-    }
-
     /// The largest link torque node `node_id`'s drive is set up for, N·m: the ODrive current
     /// limit through the gear, or the MIT torque range.
     pub fn torque_limit_nm(
@@ -502,7 +444,9 @@ impl GatewayConfig {
     ) -> Result<f64, ConfigError> {
         let drive = self.drive_of(node_id);
         Ok(match protocol {
-            DriveProtocol::Mit => f64::from(self.mit_ranges_of(node_id)?.t_max_nm),
+            DriveProtocol::Mit | DriveProtocol::Damiao => {
+                f64::from(self.mit_ranges_of(node_id)?.t_max_nm)
+            }
             _ => drive
                 .units
                 .link_torque_from_current_nm(drive.current_limit_a),
@@ -659,7 +603,8 @@ impl GatewayConfig {
                             invalid("node id", node_id.to_string(), e.to_string())
                         })?))
                     }
-                    DriveProtocol::Mit => {
+                    protocol @ (DriveProtocol::Mit | DriveProtocol::Damiao) => {
+                        let dialect = self.mit_dialect_of(protocol, node_id)?;
                         let config = MitSessionConfig {
                             motor_id: node_id,
                             bus: bus.bus_index_of(node_id),
@@ -670,6 +615,7 @@ impl GatewayConfig {
                             ),
                             zero_on_start: self.mit.zero_on_start,
                             reply_timeout_s: self.drive.heartbeat_timeout_s,
+                            dialect,
                         };
                         Ok(Box::new(MitSession::new(config).map_err(|e| {
                             invalid("node id", node_id.to_string(), e.to_string())

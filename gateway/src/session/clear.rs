@@ -1,5 +1,5 @@
-//! `clear`: clears an ODrive's errors and says which ones it cleared. Sans-IO: frames in,
-//! the frame to send out, a report at the end.
+//! `clear`: clears an ODrive's (or a Damiao motor's) errors and says which ones it cleared.
+//! Sans-IO: frames in, the frame to send out, a report at the end.
 //!
 //! The errors before come from the drive's heartbeat (and `Get_Error`, with the disarm
 //! reason, where it is heard). After `Clear_Errors` the second heartbeat counts (the first
@@ -26,6 +26,7 @@
 //! assert!(report.remaining.is_empty());
 //! ```
 
+use canjoint_protocol::mit::{self, DamiaoState, MitCommand, MitRanges};
 use canjoint_protocol::odrive::{self, Message, Profile};
 use canjoint_protocol::{Frame, ProtocolError};
 use serde::Serialize;
@@ -114,6 +115,76 @@ impl ErrorClearing {
     }
 }
 
+/// A Damiao motor's error clearing: a zero command (kp = kd = t_ff = 0, which the motor
+/// answers with its state, enabled or not), then clear-error (`…FB`), whose reply tells what
+/// is left.
+#[derive(Debug, Clone)]
+pub struct DamiaoClearing {
+    motor_id: u8,
+    master_id: u16,
+    ranges: MitRanges,
+    before: Option<DamiaoState>,
+    cleared_sent: bool,
+    after: Option<DamiaoState>,
+}
+
+impl DamiaoClearing {
+    /// A clearing of motor `motor_id`, whose replies come under `master_id`.
+    pub fn new(motor_id: u8, master_id: u16, ranges: MitRanges) -> Self {
+        DamiaoClearing {
+            motor_id,
+            master_id,
+            ranges,
+            before: None,
+            cleared_sent: false,
+            after: None,
+        }
+    }
+
+    /// The zero command that asks for the state.
+    pub fn state_request(&self) -> Result<Frame, ProtocolError> {
+        mit::encode_command(self.motor_id, &MitCommand::ZERO, &self.ranges)
+    }
+
+    /// Takes one received frame; returns the clear-error frame to send once the state before
+    /// is known.
+    pub fn on_frame(&mut self, frame: &Frame) -> Option<Result<Frame, ProtocolError>> {
+        if !mit::is_damiao_reply_from(frame, self.motor_id, self.master_id) {
+            return None;
+        }
+        let state = mit::decode_damiao_reply(frame, &self.ranges).ok()?.state;
+        if self.cleared_sent {
+            self.after = Some(state);
+            return None;
+        }
+        self.before = Some(state);
+        self.cleared_sent = true;
+        Some(mit::clear_error(self.motor_id))
+    }
+
+    /// The outcome, once the reply to clear-error came.
+    pub fn report(&self) -> Option<ClearReport> {
+        let (before, after) = (self.before?, self.after?);
+        let named = |state: DamiaoState| {
+            if state.is_error() {
+                vec![state.to_string()]
+            } else {
+                Vec::new()
+            }
+        };
+        let remaining = named(after);
+        Some(ClearReport {
+            node: self.motor_id,
+            cleared: named(before)
+                .into_iter()
+                .filter(|n| !remaining.contains(n))
+                .collect(),
+            remaining,
+            axis_state: Some(after.to_string()),
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -166,5 +237,35 @@ mod tests {
         c.on_frame(&other);
         c.on_frame(&other);
         assert!(c.report().is_none());
+    }
+
+    #[test]
+    fn a_damiao_motor_is_asked_then_cleared_and_named() {
+        let ranges = MitRanges::preset("damiao-j4310").unwrap();
+        let mut c = DamiaoClearing::new(2, 0x12, ranges);
+        assert_eq!(c.state_request().unwrap().id().raw(), 2);
+        let reply = |state| {
+            let r = mit::DamiaoReply {
+                motor_id: 2,
+                state,
+                pos_rad: 0.0,
+                vel_rad_s: 0.0,
+                torque_nm: 0.0,
+                mos_temperature_c: 30.0,
+                rotor_temperature_c: 30.0,
+            };
+            mit::encode_damiao_reply(&r, &ranges, 0x12).unwrap()
+        };
+        let clear = c
+            .on_frame(&reply(DamiaoState::CommunicationLost))
+            .unwrap()
+            .unwrap();
+        assert_eq!(clear.payload()[7], 0xFB);
+        assert!(c.report().is_none());
+        c.on_frame(&reply(DamiaoState::Disabled));
+        let report = c.report().unwrap();
+        assert_eq!(report.cleared, ["COMMUNICATION_LOST"]);
+        assert!(report.remaining.is_empty());
+        assert_eq!(report.axis_state.as_deref(), Some("DISABLED"));
     }
 }

@@ -1,4 +1,4 @@
-//! MIT-mode session (CubeMars AK, T-Motor, Damiao, MyActuator).
+//! MIT-mode session (CubeMars AK, T-Motor, MyActuator, and Damiao in its own dialect).
 //!
 //! Start-up enters motor mode (and zeroes the position when asked). A MIT motor answers each
 //! command with one state reply and streams nothing, so its feedback is always polled: each
@@ -8,12 +8,17 @@
 //! The stop sends a zero command (kp = kd = t_ff = 0) and exits motor mode; the reply to the
 //! exit frame confirms it.
 //!
+//! Replies are told from other hosts' commands by their CAN id ([`MitDialect`]): under the
+//! master id, or (motors that reply under their own id) by their shape. A Damiao motor's
+//! replies carry its state: an error state (over-current, over-temperature, communication
+//! lost, …) or a motor found disabled is a fault, by name.
+//!
 //! A motor answers each frame once, so more replies than frames sent means someone else is
 //! commanding it: another master on the bus, a fault. A reply value at the end of the
 //! protocol's range is reported as [`JointFeedback::pinned`]: the motor is beyond what the
 //! wire can carry, so the value is not a measurement.
 
-use canjoint_protocol::mit::{self, MitCommand, MitRanges};
+use canjoint_protocol::mit::{self, DamiaoState, MitCommand, MitRanges, MitReply, ReplyId};
 use canjoint_protocol::{DriveProtocol, Frame, ProtocolError, TimedFrame};
 
 use super::plan::{Step, Wait};
@@ -23,6 +28,21 @@ use super::{
 
 /// Replies beyond the frames we sent before the motor counts as commanded by someone else.
 const MAX_UNSOLICITED_REPLIES: i64 = 10;
+
+/// Which MIT dialect a motor speaks, with the CAN id its replies come under.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MitDialect {
+    /// The Mini Cheetah replies (6–8 bytes, byte 0 the motor id), under `reply_id`.
+    Standard {
+        /// Where the replies come from.
+        reply_id: ReplyId,
+    },
+    /// Damiao's replies (id nibble and state, two temperatures), under the master id.
+    Damiao {
+        /// The motor's master id (its MST_ID register).
+        master_id: u16,
+    },
+}
 
 /// Settings of a MIT session.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -41,6 +61,8 @@ pub struct MitSessionConfig {
     pub zero_on_start: bool,
     /// Reply silence that counts as a lost motor, in s.
     pub reply_timeout_s: f64,
+    /// The dialect and reply id.
+    pub dialect: MitDialect,
 }
 
 /// Sans-IO MIT session state.
@@ -95,6 +117,33 @@ impl MitSession {
     fn encode(&self, command: &MitCommand) -> Result<Frame, ProtocolError> {
         mit::encode_command(self.config.motor_id, command, &self.config.ranges)
     }
+
+    /// The reply's MIT fields, or the fault its Damiao state is.
+    fn decode(&self, frame: &Frame) -> Result<Option<MitReply>, Fault> {
+        let ranges = &self.config.ranges;
+        let MitDialect::Damiao { .. } = self.config.dialect else {
+            return Ok(mit::decode_reply(frame, ranges).ok());
+        };
+        let Ok(reply) = mit::decode_damiao_reply(frame, ranges) else {
+            return Ok(None);
+        };
+        let stopping = self.exit_sent;
+        match reply.state {
+            DamiaoState::Enabled => Ok(Some(reply.as_mit())),
+            // Disabled is what the stop asks for.
+            DamiaoState::Disabled if stopping => Ok(Some(reply.as_mit())),
+            state => Err(Fault::DriveError {
+                node_id: self.config.motor_id,
+                errors: state.to_string(),
+                state: if state.is_error() {
+                    "error"
+                } else {
+                    "not enabled"
+                }
+                .to_owned(),
+            }),
+        }
+    }
 }
 
 impl DriveSession for MitSession {
@@ -103,7 +152,10 @@ impl DriveSession for MitSession {
     }
 
     fn protocol(&self) -> DriveProtocol {
-        DriveProtocol::Mit
+        match self.config.dialect {
+            MitDialect::Standard { .. } => DriveProtocol::Mit,
+            MitDialect::Damiao { .. } => DriveProtocol::Damiao,
+        }
     }
 
     fn torque_limit_nm(&self) -> f64 {
@@ -142,8 +194,20 @@ impl DriveSession for MitSession {
         if !self.accepts(frame) {
             return Ok(None);
         }
-        let Ok(reply) = mit::decode_reply(&frame.frame, &self.config.ranges) else {
-            return Ok(None);
+        let decoded = self.decode(&frame.frame);
+        let reply = match decoded {
+            Ok(Some(reply)) => reply,
+            Ok(None) => return Ok(None),
+            Err(fault) if self.exit_sent => {
+                // The stop is under way: the reply still answers a frame.
+                tracing::debug!(%fault, "during the stop");
+                self.last_reply_s = Some(frame.t_s);
+                self.outstanding -= 1;
+                self.unanswered = 0;
+                self.replies_since_exit += 1;
+                return Ok(None);
+            }
+            Err(fault) => return Err(fault),
         };
         self.last_reply_s = Some(frame.t_s);
         self.outstanding -= 1;
@@ -265,7 +329,7 @@ impl DriveSession for MitSession {
 
     fn watchdog_frames(&self, _arm: bool) -> Result<Vec<Frame>, WatchdogUnavailable> {
         Err(
-            watchdog_unavailable(DriveProtocol::Mit, self.config.motor_id, false)
+            watchdog_unavailable(self.protocol(), self.config.motor_id, false)
                 .expect("MIT mode has no watchdog to arm"),
         )
     }
@@ -285,6 +349,14 @@ impl DriveSession for MitSession {
     }
 
     fn accepts(&self, frame: &TimedFrame) -> bool {
-        frame.bus == self.config.bus && mit::is_reply_from(&frame.frame, self.config.motor_id)
+        frame.bus == self.config.bus
+            && match self.config.dialect {
+                MitDialect::Standard { reply_id } => {
+                    mit::is_reply_from(&frame.frame, self.config.motor_id, reply_id)
+                }
+                MitDialect::Damiao { master_id } => {
+                    mit::is_damiao_reply_from(&frame.frame, self.config.motor_id, master_id)
+                }
+            }
     }
 }

@@ -3,8 +3,8 @@
 //! and its stop, and notices what the drive reports (errors, leaving closed loop, silence,
 //! another master on the bus). Beside the sessions, the exchanges of the maintenance
 //! commands: one look at a drive ([`OdriveStatus`]), clearing its errors
-//! ([`ErrorClearing`]), rebooting it ([`DriveReboot`]) and finding out its firmware
-//! ([`FirmwareDetection`]).
+//! ([`ErrorClearing`]), rebooting it ([`DriveReboot`]), calibrating it
+//! ([`DriveCalibration`]) and finding out its firmware ([`FirmwareDetection`]).
 //!
 //! Sessions are sans-IO: frames and times in, frames out. The joint server
 //! ([`crate::server`]) moves the frames over a [`Bus`](crate::bus::Bus). Every quantity a
@@ -28,6 +28,7 @@
 //! assert_eq!((frame.id().raw(), frame.dlc()), (1, 8));
 //! ```
 
+mod calibrate;
 mod clear;
 mod command;
 mod detect;
@@ -38,11 +39,14 @@ mod plan;
 mod reboot;
 mod status;
 
-pub use clear::{ClearReport, ErrorClearing};
+pub use calibrate::{
+    CalibrationPhase, CalibrationReport, DriveCalibration, NotACalibration, calibration_states,
+};
+pub use clear::{ClearReport, DamiaoClearing, ErrorClearing};
 pub use command::DriveCommand;
 pub use detect::{DetectedDrive, FirmwareDetection, SILENT_HEARTBEATS, heartbeat_node};
 pub use fault::Fault;
-pub use mit::{MitSession, MitSessionConfig};
+pub use mit::{MitDialect, MitSession, MitSessionConfig};
 pub use odrive::{
     DriveUnits, EndpointError, Endpoints, FeedbackMode, OdriveSession, OdriveSessionConfig,
     PositionGains, UnitsError,

@@ -4,7 +4,8 @@
 //! the drive's cyclic messages. MIT: enter motor mode, one zero command (kp = kd = t_ff = 0, no
 //! torque), read the reply, exit motor mode.
 
-use canjoint_protocol::mit::{self, MitCommand, MitRanges};
+use super::MitDialect;
+use canjoint_protocol::mit::{self, MitCommand, MitRanges, MitReply};
 use canjoint_protocol::odrive::{self, Body, CmdId, Message, Profile, axis_error_names};
 use canjoint_protocol::{Frame, ProtocolError};
 use serde::Serialize;
@@ -204,25 +205,54 @@ pub fn mit_status_frames(motor_id: u8, ranges: &MitRanges) -> Result<[Frame; 3],
     ])
 }
 
-/// Read a MIT reply into a report, if `frame` is one from `motor_id`.
-pub fn mit_status(frame: &Frame, motor_id: u8, ranges: &MitRanges) -> Option<StatusReport> {
-    if !mit::is_reply_from(frame, motor_id) {
-        return None;
-    }
-    let reply = mit::decode_reply(frame, ranges).ok()?;
-    Some(StatusReport {
+/// Read a MIT reply into a report, if `frame` is one from `motor_id` in `dialect`.
+pub fn mit_status(
+    frame: &Frame,
+    motor_id: u8,
+    ranges: &MitRanges,
+    dialect: MitDialect,
+) -> Option<StatusReport> {
+    let report = |reply: &MitReply| StatusReport {
         node: motor_id,
-        errors: reply
-            .error
-            .filter(|&e| e != 0)
-            .map(|e| vec![format!("MIT error code {e}")])
-            .unwrap_or_default(),
-        motor_temperature_c: reply.temperature_c.map(f64::from),
         position: Some(f64::from(reply.pos_rad)),
         position_unit: Some("rad"),
         velocity: Some(f64::from(reply.vel_rad_s)),
         velocity_unit: Some("rad/s"),
         torque_nm: Some(f64::from(reply.torque_nm)),
         ..StatusReport::default()
-    })
+    };
+    match dialect {
+        MitDialect::Standard { reply_id } => {
+            if !mit::is_reply_from(frame, motor_id, reply_id) {
+                return None;
+            }
+            let reply = mit::decode_reply(frame, ranges).ok()?;
+            Some(StatusReport {
+                errors: reply
+                    .error
+                    .filter(|&e| e != 0)
+                    .map(|e| vec![format!("MIT error code {e}")])
+                    .unwrap_or_default(),
+                motor_temperature_c: reply.temperature_c.map(f64::from),
+                ..report(&reply)
+            })
+        }
+        MitDialect::Damiao { master_id } => {
+            if !mit::is_damiao_reply_from(frame, motor_id, master_id) {
+                return None;
+            }
+            let reply = mit::decode_damiao_reply(frame, ranges).ok()?;
+            Some(StatusReport {
+                axis_state: Some(reply.state.to_string()),
+                errors: if reply.state.is_error() {
+                    vec![reply.state.to_string()]
+                } else {
+                    Vec::new()
+                },
+                fet_temperature_c: Some(f64::from(reply.mos_temperature_c)),
+                motor_temperature_c: Some(f64::from(reply.rotor_temperature_c)),
+                ..report(&reply.as_mit())
+            })
+        }
+    }
 }

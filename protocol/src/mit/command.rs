@@ -10,6 +10,7 @@ use crate::frame::Frame;
 const ENTER: u8 = 0xFC;
 const EXIT: u8 = 0xFD;
 const ZERO: u8 = 0xFE;
+const CLEAR_ERROR: u8 = 0xFB;
 
 /// One impedance command; the motor applies τ = kp·(pos − θ) + kd·(vel − ω) + torque_ff.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -48,6 +49,8 @@ pub enum MitFrame {
     Exit,
     /// Set the current position as zero (`…FE`).
     Zero,
+    /// Clear the motor's error (`…FB`; Damiao).
+    ClearError,
     /// An impedance command.
     Command(MitCommand),
 }
@@ -72,6 +75,11 @@ pub fn exit(motor_id: u8) -> Result<Frame, ProtocolError> {
 /// The set-zero frame `FF FF FF FF FF FF FF FE`.
 pub fn zero(motor_id: u8) -> Result<Frame, ProtocolError> {
     special(motor_id, ZERO)
+}
+
+/// The clear-error frame `FF FF FF FF FF FF FF FB` (Damiao).
+pub fn clear_error(motor_id: u8) -> Result<Frame, ProtocolError> {
+    special(motor_id, CLEAR_ERROR)
 }
 
 /// The command frame: p 16 bits, v/kp/kd/t 12 bits, big-endian packed; each value is
@@ -139,6 +147,7 @@ pub fn decode_host_frame(frame: &Frame, ranges: &MitRanges) -> Result<MitFrame, 
             ENTER => return Ok(MitFrame::Enter),
             EXIT => return Ok(MitFrame::Exit),
             ZERO => return Ok(MitFrame::Zero),
+            CLEAR_ERROR => return Ok(MitFrame::ClearError),
             _ => {}
         }
     }

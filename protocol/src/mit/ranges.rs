@@ -29,8 +29,12 @@ pub struct MitRanges {
 ///   tabulated by TMotorCANControl (AK80-6: V ±76, T ±12; AK80-9: V ±50, T ±18; AK10-9: V ±50,
 ///   T ±65; AK70-10: V ±50, T ±25; all P ±12.5).
 /// - `damiao-j4310`: Damiao J4310-2EC defaults PMAX 12.5, VMAX 30, TMAX 10 (Damiao / Seeed wiki table).
+/// - `damiao-j3507` … `damiao-j10010`: the defaults of the damiao-motor package (1.0.6)'s
+///   motor table. They are only defaults of the motor's PMAX/VMAX/TMAX registers, which can be
+///   rewritten, and other tables differ for some models (J4340 VMAX 8, J6006 TMAX 12): check
+///   the motor's registers.
 /// - KP 0–500 and KD 0–5 for all of them (the Mini Cheetah defaults these drives kept).
-const PRESETS: [(&str, MitRanges); 7] = [
+const PRESETS: [(&str, MitRanges); 14] = [
     ("ak80-6-v1", ranges(95.5, 45.0, 18.0)),
     ("ak80-6-v1.1", ranges(12.5, 22.5, 12.0)),
     ("ak80-6-v2", ranges(12.5, 76.0, 12.0)),
@@ -38,6 +42,13 @@ const PRESETS: [(&str, MitRanges); 7] = [
     ("ak10-9", ranges(12.5, 50.0, 65.0)),
     ("ak70-10", ranges(12.5, 50.0, 25.0)),
     ("damiao-j4310", ranges(12.5, 30.0, 10.0)),
+    ("damiao-j3507", ranges(12.566, 50.0, 5.0)),
+    ("damiao-j4310p", ranges(12.5, 50.0, 10.0)),
+    ("damiao-j4340", ranges(12.5, 10.0, 28.0)),
+    ("damiao-j6006", ranges(12.5, 45.0, 20.0)),
+    ("damiao-j8006", ranges(12.5, 45.0, 40.0)),
+    ("damiao-j8009", ranges(12.5, 45.0, 54.0)),
+    ("damiao-j10010", ranges(12.5, 20.0, 200.0)),
 ];
 
 const fn preset_names() -> [&'static str; PRESETS.len()] {

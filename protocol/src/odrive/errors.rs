@@ -89,6 +89,81 @@ bitflags! {
     }
 }
 
+bitflags! {
+    /// fw 0.5 (0.5.2 and later) `Motor.Error` (Get_Motor_Error, 0x03), behind the axis error
+    /// MOTOR_FAILED.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+    #[cfg_attr(feature = "serde", derive(serde::Serialize))]
+    pub struct MotorErrorV05: u64 {
+        /// Motor calibration measured a phase resistance out of range.
+        const PHASE_RESISTANCE_OUT_OF_RANGE = 0x1;
+        /// Motor calibration measured a phase inductance out of range.
+        const PHASE_INDUCTANCE_OUT_OF_RANGE = 0x2;
+        /// The gate driver chip reported a fault.
+        const DRV_FAULT = 0x8;
+        /// The control loop missed its deadline.
+        const CONTROL_DEADLINE_MISSED = 0x10;
+        /// The modulation magnitude exceeded its limit.
+        const MODULATION_MAGNITUDE = 0x80;
+        /// A current sensor saturated.
+        const CURRENT_SENSE_SATURATION = 0x400;
+        /// The motor current exceeded its limit.
+        const CURRENT_LIMIT_VIOLATION = 0x1000;
+        /// The modulation came out NaN.
+        const MODULATION_IS_NAN = 0x1_0000;
+        /// The motor thermistor is over temperature.
+        const MOTOR_THERMISTOR_OVER_TEMP = 0x2_0000;
+        /// The FET thermistor is over temperature.
+        const FET_THERMISTOR_OVER_TEMP = 0x4_0000;
+        /// A timer update was missed.
+        const TIMER_UPDATE_MISSED = 0x8_0000;
+        /// No current measurement was available.
+        const CURRENT_MEASUREMENT_UNAVAILABLE = 0x10_0000;
+        /// The motor's controller failed.
+        const CONTROLLER_FAILED = 0x20_0000;
+        /// The DC bus current was out of range.
+        const I_BUS_OUT_OF_RANGE = 0x40_0000;
+        /// The brake resistor was disarmed.
+        const BRAKE_RESISTOR_DISARMED = 0x80_0000;
+        /// A system-level error (bus voltage, …) disarmed the motor.
+        const SYSTEM_LEVEL = 0x100_0000;
+        /// Bad timing.
+        const BAD_TIMING = 0x200_0000;
+        /// The phase estimate is unknown.
+        const UNKNOWN_PHASE_ESTIMATE = 0x400_0000;
+        /// The phase velocity is unknown.
+        const UNKNOWN_PHASE_VEL = 0x800_0000;
+        /// The torque is unknown.
+        const UNKNOWN_TORQUE = 0x1000_0000;
+        /// The current command is unknown.
+        const UNKNOWN_CURRENT_COMMAND = 0x2000_0000;
+        /// The current measurement is unknown.
+        const UNKNOWN_CURRENT_MEASUREMENT = 0x4000_0000;
+        /// The bus voltage is unknown.
+        const UNKNOWN_VBUS_VOLTAGE = 0x8000_0000;
+        /// The voltage command is unknown.
+        const UNKNOWN_VOLTAGE_COMMAND = 0x1_0000_0000;
+        /// The gains are unknown.
+        const UNKNOWN_GAINS = 0x2_0000_0000;
+        /// The controller is still initialising.
+        const CONTROLLER_INITIALIZING = 0x4_0000_0000;
+        /// Motor calibration found the phases unbalanced.
+        const UNBALANCED_PHASES = 0x8_0000_0000;
+    }
+}
+
+/// The names of the bits set in a fw 0.5 motor error word, in bit order; unnamed bits as one
+/// `0x…` entry.
+pub fn motor_error_names_v05(raw: u64) -> Vec<String> {
+    let known = MotorErrorV05::from_bits_retain(raw);
+    let mut names: Vec<String> = known.iter_names().map(|(n, _)| n.to_owned()).collect();
+    let unknown = raw & !MotorErrorV05::all().bits();
+    if unknown != 0 {
+        names.push(format!("0x{unknown:X}"));
+    }
+    names
+}
+
 /// The names of the bits set in a raw axis error word, in bit order, for `profile`.
 /// Bits the profile does not name are left out (see [`unknown_axis_error_bits`]).
 pub fn axis_error_names(profile: Profile, raw: u32) -> Vec<&'static str> {

@@ -16,7 +16,10 @@ mod wire;
 
 pub use cmd::CmdId;
 pub use enums::{AxisState, ControlMode, InputMode, ProcedureResult, RebootAction};
-pub use errors::{AxisErrorV05, AxisErrorV06, axis_error_names, unknown_axis_error_bits};
+pub use errors::{
+    AxisErrorV05, AxisErrorV06, MotorErrorV05, axis_error_names, motor_error_names_v05,
+    unknown_axis_error_bits,
+};
 pub use message::{Body, Decoded, Heartbeat, Message, Version};
 pub use profile::Profile;
 

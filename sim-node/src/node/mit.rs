@@ -1,9 +1,15 @@
-//! One emulated MIT-mode motor (Mini Cheetah protocol, as CubeMars AK and others speak it),
-//! with the plant behind it. Sans-IO like [`crate::node::odrive::OdriveNode`].
+//! One emulated MIT-mode motor (Mini Cheetah protocol, as CubeMars AK and others speak it, or
+//! Damiao's dialect), with the plant behind it. Sans-IO like
+//! [`crate::node::odrive::OdriveNode`].
 //!
 //! - Enter (`…FC`) starts motor mode, exit (`…FD`) ends it (zero current), zero (`…FE`) makes
 //!   the present position 0. Every valid frame addressed to the motor id gets one reply, in the
-//!   configured layout (CubeMars 8 bytes by default), sent under the motor's id.
+//!   configured layout (CubeMars 8 bytes by default), sent under `[node.mit] reply_id` (the
+//!   master id 0 by default, or the motor's own id).
+//! - Damiao (`--protocol damiao`): enter and exit are enable and disable, `…FB` clears an
+//!   error; replies are Damiao's (id nibble and state, MOS and rotor temperature) under the
+//!   master id. An error latches until cleared, and enable is refused while one is latched.
+//!   The command timeout disables the motor with COMMUNICATION_LOST.
 //! - Drive law, link side: `τ = kp·(p_des − q) + kd·(v_des − q̇) + t_ff`, clamped to ±t_max of
 //!   the ranges, current `τ / (η·N·K_t)`. An MIT actuator reports its output shaft after its
 //!   internal gear, so position, velocity and torque here are the plant's link-side q, q̇ and
@@ -15,7 +21,10 @@
 //! - A reboot ends motor mode and keeps the motor silent for `reboot_delay_s`.
 
 use canjoint_protocol::Frame;
-use canjoint_protocol::mit::{self, MitCommand, MitFrame, MitRanges, MitReply, ReplyVariant};
+use canjoint_protocol::mit::{
+    self, DamiaoReply, DamiaoState, MitCommand, MitFrame, MitRanges, MitReply, ReplyId,
+    ReplyVariant,
+};
 
 use crate::faults::DriveErrorKind;
 use crate::node_config::{NodeConfig, SimConfigError};
@@ -43,6 +52,8 @@ pub struct MitNode {
     plant: DrivenJoint,
     ranges: MitRanges,
     variant: ReplyVariant,
+    reply_id: ReplyId,
+    damiao: bool,
     link_nm_per_a: f64,
     command_timeout_s: f64,
     reboot_delay_s: f64,
@@ -51,17 +62,28 @@ pub struct MitNode {
     last_command_s: f64,
     pos_offset_rad: f64,
     error: Option<DriveErrorKind>,
+    communication_lost: bool,
     rebooting_until_s: Option<f64>,
     bad_frames: u64,
 }
 
 impl MitNode {
-    /// A motor with CAN id `motor_id`, out of motor mode.
+    /// A motor with CAN id `motor_id`, out of motor mode; `damiao` makes it speak Damiao's
+    /// dialect.
     pub fn new(
         motor_id: u8,
         plant: DrivenJoint,
         config: &NodeConfig,
+        damiao: bool,
     ) -> Result<Self, MitNodeError> {
+        let reply_id = config.mit.reply_id;
+        if damiao && reply_id == ReplyId::Motor {
+            return Err(MitNodeError::Config(SimConfigError::Invalid {
+                key: "node.mit.reply_id".into(),
+                value: "motor".into(),
+                reason: "a Damiao motor replies under its master id".into(),
+            }));
+        }
         let ranges = config.mit.ranges()?;
         let variant = config.mit.reply_variant()?;
         let link_nm_per_a = plant.params().torque_per_amp_nm_per_a;
@@ -71,6 +93,8 @@ impl MitNode {
             plant,
             ranges,
             variant,
+            reply_id,
+            damiao,
             link_nm_per_a,
             command_timeout_s: config.mit.command_timeout_s,
             reboot_delay_s: config.reboot_delay_s,
@@ -78,6 +102,7 @@ impl MitNode {
             command: MitCommand::ZERO,
             pos_offset_rad: 0.0,
             error: None,
+            communication_lost: false,
             rebooting_until_s: None,
             bad_frames: 0,
         })
@@ -121,10 +146,16 @@ impl MitNode {
             return;
         }
         match mit::decode_host_frame(frame, &self.ranges) {
+            // A Damiao motor stays disabled while an error is latched.
+            Ok(MitFrame::Enter) if self.damiao && self.latched() => {}
             Ok(MitFrame::Enter) => {
                 self.motor_mode = true;
                 self.error = None;
                 self.last_command_s = now_s;
+            }
+            Ok(MitFrame::ClearError) if self.damiao => {
+                self.error = None;
+                self.communication_lost = false;
             }
             Ok(MitFrame::Exit) => {
                 self.motor_mode = false;
@@ -135,30 +166,67 @@ impl MitNode {
                 self.command = command;
                 self.last_command_s = now_s;
             }
+            Ok(MitFrame::ClearError) => {
+                self.count_bad(frame, "clear-error (…FB) is Damiao's, no MIT frame");
+                return;
+            }
             Err(err) => {
-                self.bad_frames += 1;
-                tracing::warn!(
-                    motor = self.motor_id,
-                    len = frame.dlc(),
-                    "bad MIT frame: {err}"
-                );
+                self.count_bad(frame, &err.to_string());
                 return;
             }
         }
         self.reply(out);
     }
 
+    fn count_bad(&mut self, frame: &Frame, reason: &str) {
+        self.bad_frames += 1;
+        tracing::warn!(
+            motor = self.motor_id,
+            len = frame.dlc(),
+            "bad MIT frame: {reason}"
+        );
+    }
+
+    /// An error or a lost communication is latched.
+    fn latched(&self) -> bool {
+        self.error.is_some() || self.communication_lost
+    }
+
     fn reply(&self, out: &mut Vec<Frame>) {
         let s: Sensors = self.plant.sensors();
+        let pos_rad = (s.link_pos_rad - self.pos_offset_rad) as f32;
+        let torque_nm = (self.link_nm_per_a * s.iq_measured_a) as f32;
+        if let (true, ReplyId::Master(master_id)) = (self.damiao, self.reply_id) {
+            let state = match (self.error, self.communication_lost, self.motor_mode) {
+                (Some(kind), ..) => damiao_state(kind),
+                (None, true, _) => DamiaoState::CommunicationLost,
+                (None, false, true) => DamiaoState::Enabled,
+                (None, false, false) => DamiaoState::Disabled,
+            };
+            let reply = DamiaoReply {
+                motor_id: self.motor_id,
+                state,
+                pos_rad,
+                vel_rad_s: s.link_vel_rad_s as f32,
+                torque_nm,
+                mos_temperature_c: s.fet_temperature_c as f32,
+                rotor_temperature_c: s.motor_temperature_c as f32,
+            };
+            match mit::encode_damiao_reply(&reply, &self.ranges, master_id) {
+                Ok(frame) => out.push(frame),
+                Err(err) => tracing::warn!(motor = self.motor_id, "cannot encode reply: {err}"),
+            }
+            return;
+        }
         let reply = MitReply {
             motor_id: self.motor_id,
-            pos_rad: (s.link_pos_rad - self.pos_offset_rad) as f32,
+            pos_rad,
             vel_rad_s: s.link_vel_rad_s as f32,
-            torque_nm: (self.link_nm_per_a * s.iq_measured_a) as f32,
+            torque_nm,
             temperature_c: Some(s.motor_temperature_c as f32),
             error: Some(self.error.map_or(0, cubemars_error_code)),
         };
-        match mit::encode_reply(&reply, &self.ranges, self.variant) {
+        match mit::encode_reply(&reply, &self.ranges, self.variant, self.reply_id) {
             Ok(frame) => out.push(frame),
             Err(err) => tracing::warn!(motor = self.motor_id, "cannot encode MIT reply: {err}"),
         }
@@ -187,6 +255,10 @@ impl MitNode {
             self.command.kp = 0.0;
             self.command.kd = 0.0;
             self.command.torque_ff_nm = 0.0;
+            if self.damiao && self.motor_mode {
+                self.motor_mode = false;
+                self.communication_lost = true;
+            }
         }
         if !self.motor_mode || self.error.is_some() || self.rebooting_until_s.is_some() {
             self.plant.set_current_command_a(0.0);
@@ -222,6 +294,17 @@ impl MitNode {
         self.error = None;
         self.plant.set_current_command_a(0.0);
         self.rebooting_until_s = Some(self.plant.time_s() + self.reboot_delay_s);
+    }
+}
+
+/// The Damiao state of a drive error.
+fn damiao_state(kind: DriveErrorKind) -> DamiaoState {
+    match kind {
+        DriveErrorKind::MotorOverTemp => DamiaoState::RotorOverTemperature,
+        DriveErrorKind::FetOverTemp => DamiaoState::MosOverTemperature,
+        DriveErrorKind::OverCurrent => DamiaoState::OverCurrent,
+        DriveErrorKind::OverVoltage => DamiaoState::OverVoltage,
+        DriveErrorKind::UnderVoltage => DamiaoState::UnderVoltage,
     }
 }
 

@@ -94,4 +94,11 @@ impl Node {
             n.set_heartbeat_enabled(false);
         }
     }
+
+    /// Makes an ODrive's motor calibrations fail from now on (MIT motors have none).
+    pub fn fail_calibrations(&mut self) {
+        if let Node::Odrive(n) = self {
+            n.fail_calibrations();
+        }
+    }
 }

@@ -12,7 +12,7 @@ use super::NODE;
 use crate::cli::gateway;
 use crate::process::{Scratch, exclusive};
 use crate::sim_node::{Options, SimNode, Transport};
-use crate::{ODRIVE, ODRIVE_V3, build_binaries};
+use crate::{DAMIAO, ODRIVE, ODRIVE_V3, build_binaries};
 
 /// How long one command may take (a few heartbeats at 0.1 s, and a loaded machine).
 const LIMIT: Duration = Duration::from_secs(20);
@@ -189,4 +189,108 @@ pub fn detection_picks_the_firmware(transport: &Transport) {
         assert_eq!(run["parameters"]["protocol"], protocol.cli_name(), "{run}");
         assert_eq!(run["fault"], Value::Null, "{run}");
     }
+}
+
+/// `calibrate` follows FULL_CALIBRATION_SEQUENCE through its two phases (the sim's 1 s motor
+/// and 2 s encoder offset calibration) back to IDLE, and names the failure the sim raises on
+/// request (`calibration-fails`): fw 0.6 by its procedure result, fw 0.5 by its motor error;
+/// `clear` then clears it.
+pub fn calibrate_reports_success_and_failure(transport: &Transport) {
+    build_binaries();
+    let _slot = exclusive();
+    for protocol in [ODRIVE, ODRIVE_V3] {
+        let scratch = Scratch::new(&format!("calibrate-{protocol}"));
+        let name = protocol.cli_name();
+        let sim = SimNode::start(transport, protocol, NODE, &[], &scratch);
+        let done = json_of(&sim, name, "calibrate", &scratch);
+        assert_eq!(done["succeeded"], true, "{done}");
+        let phases: Vec<&str> = done["phases"]
+            .as_array()
+            .expect("phases")
+            .iter()
+            .filter_map(|p| p["state"].as_str())
+            .collect();
+        assert_eq!(
+            phases,
+            ["MOTOR_CALIBRATION", "ENCODER_OFFSET_CALIBRATION"],
+            "{done}"
+        );
+        let duration_s = done["duration_s"].as_f64().expect("duration");
+        // 3 s of calibration, seen at the next heartbeat (0.1 s), plus delivery.
+        assert!((2.95..3.6).contains(&duration_s), "{done}");
+        assert_eq!(done["axis_state"], "IDLE", "{done}");
+        drop(sim);
+
+        let sim = SimNode::start(transport, protocol, NODE, &["calibration-fails"], &scratch);
+        let node = NODE.to_string();
+        let args = [
+            "--bus",
+            sim.bus(),
+            "--protocol",
+            name,
+            "--node",
+            &node,
+            "calibrate",
+            "--json",
+        ];
+        let ended = gateway(&args, &scratch, LIMIT);
+        ended.assert_exit(2, LIMIT);
+        let failed: Value = serde_json::from_str(ended.stdout.trim()).expect("the report");
+        assert_eq!(failed["succeeded"], false, "{failed}");
+        let (error, detail) = if protocol == ODRIVE {
+            assert_eq!(
+                failed["procedure_result"], "PHASE_RESISTANCE_OUT_OF_RANGE",
+                "{failed}"
+            );
+            ("CALIBRATION_ERROR", None)
+        } else {
+            ("MOTOR_FAILED", Some("PHASE_RESISTANCE_OUT_OF_RANGE"))
+        };
+        assert_eq!(failed["errors"], serde_json::json!([error]), "{failed}");
+        if let Some(detail) = detail {
+            assert_eq!(
+                failed["motor_errors"],
+                serde_json::json!([detail]),
+                "{failed}"
+            );
+        }
+        assert!(
+            ended.stderr.contains("calibration failed"),
+            "{}",
+            ended.stderr
+        );
+        let cleared = json_of(&sim, name, "clear", &scratch);
+        assert_eq!(cleared["cleared"], serde_json::json!([error]), "{cleared}");
+    }
+}
+
+/// A Damiao motor's error state, by name: `status` shows it (without enabling the motor),
+/// `clear` clears it and names it.
+pub fn damiao_error_is_shown_and_cleared(transport: &Transport) {
+    build_binaries();
+    let _slot = exclusive();
+    let scratch = Scratch::new("damiao-clear");
+    let sim = SimNode::start(
+        transport,
+        DAMIAO,
+        NODE,
+        &["drive-error=over-current"],
+        &scratch,
+    );
+    let status = json_of(&sim, "damiao", "status", &scratch);
+    assert_eq!(status["axis_state"], "OVER_CURRENT", "{status}");
+    assert_eq!(
+        status["errors"],
+        serde_json::json!(["OVER_CURRENT"]),
+        "{status}"
+    );
+    assert!(status["fet_temperature_c"].is_number(), "{status}");
+    let cleared = json_of(&sim, "damiao", "clear", &scratch);
+    assert_eq!(
+        cleared["cleared"],
+        serde_json::json!(["OVER_CURRENT"]),
+        "{cleared}"
+    );
+    assert_eq!(cleared["remaining"], serde_json::json!([]), "{cleared}");
+    assert_eq!(cleared["axis_state"], "DISABLED", "{cleared}");
 }

@@ -21,7 +21,7 @@
 use crate::gateway::Gateway;
 use crate::process::{Scratch, exclusive};
 use crate::sim_node::{SimNode, Transport};
-use crate::{MIT, Protocol, build_binaries};
+use crate::{Protocol, build_binaries};
 
 use super::session_log::{assert_safe_stop, assert_startup, streaming};
 use super::{NODE, RATE_HZ, assert_records_complete, run_limit};
@@ -128,7 +128,7 @@ pub fn matches_in_process(transport: &Transport, protocol: Protocol, experiment:
         reference.json()["metrics"]
     );
 
-    if matches!(experiment, Experiment::Step { .. }) && protocol != MIT {
+    if matches!(experiment, Experiment::Step { .. }) && !protocol.is_mit_mode() {
         let key = "rise_time_s";
         assert_ratio(key, run.metric(key), reference.metric(key), RISE_TIME_RATIO);
     }
@@ -149,7 +149,11 @@ pub fn matches_in_process(transport: &Transport, protocol: Protocol, experiment:
     let records = assert_records_complete(&run, protocol);
     assert_startup(protocol, &records.events);
     let streams = streaming(&records.events);
-    let max_torque_per_s = if protocol == MIT { 2200.0 } else { 1100.0 };
+    let max_torque_per_s = if protocol.is_mit_mode() {
+        2200.0
+    } else {
+        1100.0
+    };
     assert!(
         (MIN_STREAM_PER_S..=max_torque_per_s).contains(&streams.torque_per_s)
             && streams.feedback_per_s >= MIN_STREAM_PER_S,

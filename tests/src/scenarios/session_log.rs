@@ -2,11 +2,11 @@
 //! frames are reduced to protocol-independent [`Step`]s, then checked in order.
 
 use canjoint_gateway::config::MitHostConfig;
-use canjoint_protocol::mit::{self, MitFrame, MitRanges};
+use canjoint_protocol::mit::{self, MitFrame, MitRanges, ReplyId};
 use canjoint_protocol::odrive::{AxisState, CmdId, ControlMode, InputMode, Message, Profile};
 
+use crate::Protocol;
 use crate::records::{Logged, odrive_messages};
-use crate::{MIT, Protocol};
 
 /// What one frame of the log means to the session.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -50,7 +50,7 @@ pub struct Event {
 pub fn events(protocol: Protocol, node: u8, log: &[Logged]) -> Vec<Event> {
     match protocol.odrive_profile() {
         Some(profile) => odrive_events(profile, node, log),
-        None => mit_events(node, log),
+        None => mit_events(protocol, node, log),
     }
 }
 
@@ -105,14 +105,21 @@ fn gateway_mit_ranges() -> MitRanges {
     }
 }
 
-fn mit_events(node: u8, log: &[Logged]) -> Vec<Event> {
+fn mit_events(protocol: Protocol, node: u8, log: &[Logged]) -> Vec<Event> {
     let ranges = gateway_mit_ranges();
+    // The replies of the gateway's default: under the master id 0.
+    let reply_id = MitHostConfig::default().reply_id;
     // One step of the 12-bit torque field: a zero torque quantises to within it.
     let torque_quantum_nm = 2.0 * ranges.t_max_nm / 4095.0;
     log.iter()
         .map(|logged| {
-            let reply = mit::is_reply_from(&logged.frame, node);
-            // A reply may use the motor's own id: only what is not a reply is the host's.
+            let reply = match (protocol, reply_id) {
+                (Protocol::Damiao, ReplyId::Master(master)) => {
+                    mit::is_damiao_reply_from(&logged.frame, node, master)
+                }
+                _ => mit::is_reply_from(&logged.frame, node, reply_id),
+            };
+            // Only what is not a reply is the host's.
             let host = !reply && logged.frame.id().raw() == u32::from(node);
             let step = if reply {
                 Step::Feedback
@@ -127,7 +134,7 @@ fn mit_events(node: u8, log: &[Logged]) -> Vec<Event> {
                             && c.kd == 0.0
                             && c.torque_ff_nm.abs() <= torque_quantum_nm,
                     },
-                    Ok(MitFrame::Zero) | Err(_) => Step::Other,
+                    Ok(MitFrame::Zero | MitFrame::ClearError) | Err(_) => Step::Other,
                 }
             };
             Event {
@@ -156,7 +163,7 @@ pub fn assert_startup(protocol: Protocol, events: &[Event]) {
         .position(|e| is_torque(e.step))
         .expect("no torque command in the log");
     let at = |step: Step| first(events, step).unwrap_or_else(|| panic!("no {step:?} in the log"));
-    if protocol == MIT {
+    if protocol.is_mit_mode() {
         assert!(
             at(Step::EnterMotorMode) < first_torque,
             "commands before entering motor mode"

@@ -9,6 +9,7 @@
 //! | overspeed | VELOCITY_LIMIT_VIOLATION | CONTROLLER_FAILED (controller OVERSPEED 0x1) |
 //! | watchdog | WATCHDOG_TIMER_EXPIRED | WATCHDOG_TIMER_EXPIRED |
 //! | Estop | ESTOP_REQUESTED | ESTOP_REQUESTED |
+//! | failed motor calibration | CALIBRATION_ERROR | MOTOR_FAILED (motor PHASE_RESISTANCE_OUT_OF_RANGE 0x1) |
 
 use canjoint_protocol::odrive::{AxisErrorV05, AxisErrorV06, Profile};
 
@@ -27,9 +28,12 @@ pub enum AxisFault {
     Watchdog,
     /// The host sent Estop.
     Estop,
+    /// A motor calibration failed (`--fault calibration-fails`).
+    Calibration,
 }
 
 /// fw 0.5 motor error bits this emulation raises (`Motor.Error`, fw 0.5.2+).
+const V05_MOTOR_PHASE_RESISTANCE_OUT_OF_RANGE: u64 = 0x1;
 const V05_MOTOR_CURRENT_LIMIT_VIOLATION: u64 = 0x1000;
 const V05_MOTOR_THERMISTOR_OVER_TEMP: u64 = 0x2_0000;
 const V05_FET_THERMISTOR_OVER_TEMP: u64 = 0x4_0000;
@@ -38,7 +42,7 @@ const V05_MOTOR_SYSTEM_LEVEL: u64 = 0x100_0000;
 const V05_CONTROLLER_OVERSPEED: u32 = 0x1;
 
 impl AxisFault {
-    const ALL: [AxisFault; 8] = [
+    const ALL: [AxisFault; 9] = [
         AxisFault::Drive(DriveErrorKind::MotorOverTemp),
         AxisFault::Drive(DriveErrorKind::FetOverTemp),
         AxisFault::Drive(DriveErrorKind::OverVoltage),
@@ -47,6 +51,7 @@ impl AxisFault {
         AxisFault::Overspeed,
         AxisFault::Watchdog,
         AxisFault::Estop,
+        AxisFault::Calibration,
     ];
 
     fn bit(self) -> u16 {
@@ -63,12 +68,13 @@ impl AxisFault {
             AxisFault::Overspeed => AxisErrorV06::VELOCITY_LIMIT_VIOLATION,
             AxisFault::Watchdog => AxisErrorV06::WATCHDOG_TIMER_EXPIRED,
             AxisFault::Estop => AxisErrorV06::ESTOP_REQUESTED,
+            AxisFault::Calibration => AxisErrorV06::CALIBRATION_ERROR,
         }
     }
 
     fn v05(self) -> AxisErrorV05 {
         match self {
-            AxisFault::Drive(_) => AxisErrorV05::MOTOR_FAILED,
+            AxisFault::Drive(_) | AxisFault::Calibration => AxisErrorV05::MOTOR_FAILED,
             AxisFault::Overspeed => AxisErrorV05::CONTROLLER_FAILED,
             AxisFault::Watchdog => AxisErrorV05::WATCHDOG_TIMER_EXPIRED,
             AxisFault::Estop => AxisErrorV05::ESTOP_REQUESTED,
@@ -83,6 +89,7 @@ impl AxisFault {
                 V05_MOTOR_SYSTEM_LEVEL
             }
             AxisFault::Drive(DriveErrorKind::OverCurrent) => V05_MOTOR_CURRENT_LIMIT_VIOLATION,
+            AxisFault::Calibration => V05_MOTOR_PHASE_RESISTANCE_OUT_OF_RANGE,
             _ => 0,
         }
     }

@@ -5,8 +5,14 @@
 //! Behaviour, after the firmware:
 //! - **States.** IDLE ⇄ CLOSED_LOOP_CONTROL on Set_Axis_State. A closed-loop request while an
 //!   error is latched is refused (state stays IDLE, the heartbeat shows the error; fw 0.6
-//!   procedure result DISARMED). Other requested states (calibrations, …) complete at once:
-//!   the emulated axis is calibrated. In IDLE the current is zero and the plant coasts.
+//!   procedure result DISARMED). A calibration state (full sequence, motor, encoder offset,
+//!   index search, direction, hall, fw 0.6 anticogging) runs for its configured time in its
+//!   phases ([`calibration`]), procedure result BUSY, then returns to IDLE with SUCCESS; with
+//!   `calibration-fails` the motor calibration fails (fw 0.6 CALIBRATION_ERROR and procedure
+//!   result PHASE_RESISTANCE_OUT_OF_RANGE; fw 0.5 MOTOR_FAILED, motor error
+//!   PHASE_RESISTANCE_OUT_OF_RANGE). Any other state requested during a calibration cancels it
+//!   (IDLE, fw 0.6 procedure result CANCELLED). Other states (homing, lock-in spin) complete at once. In IDLE and during
+//!   calibration the current is zero and the plant coasts.
 //! - **Errors** latch and disarm (IDLE): Estop (ESTOP_REQUESTED), watchdog, overspeed
 //!   (|vel| > `vel_limit_tolerance`·vel_limit: VELOCITY_LIMIT_VIOLATION, fw 0.5
 //!   CONTROLLER_FAILED) and injected drive errors. Clear_Errors clears all of them, Estop
@@ -31,6 +37,7 @@
 //! Units: the drive speaks the motor shaft in turns and turn/s, torque in motor-side N·m
 //! (`K_t·i_q`); the plant's SI radians are converted here and only here.
 
+mod calibration;
 pub(crate) mod controller;
 mod cyclic;
 mod errors;
@@ -47,6 +54,7 @@ use canjoint_protocol::{Frame, ProtocolError};
 use crate::faults::DriveErrorKind;
 use crate::node_config::NodeConfig;
 use crate::plant::{ConfigError, DrivenJoint, Sensors};
+use calibration::{Calibration, Progress};
 use controller::{Controller, Inputs, Tuning};
 use cyclic::Cyclic;
 pub use errors::{AxisFault, FaultSet};
@@ -84,6 +92,8 @@ pub struct OdriveNode {
     last_feed_s: f64,
     watchdog: WatchdogSettings,
     rebooting_until_s: Option<f64>,
+    calibration: Option<Calibration>,
+    calibration_fails: bool,
     cyclic: Cyclic,
     heartbeat_enabled: bool,
     bad_frames: u64,
@@ -130,6 +140,8 @@ impl OdriveNode {
             last_feed_s: start_s,
             watchdog: watchdog_from(&config),
             rebooting_until_s: None,
+            calibration: None,
+            calibration_fails: false,
             cyclic: Cyclic::new(&config.cyclic.periods(profile), start_s),
             heartbeat_enabled: true,
             bad_frames: 0,
@@ -360,6 +372,34 @@ impl OdriveNode {
     }
 
     fn request_state(&mut self, requested: AxisState) {
+        let now_s = self.plant.time_s();
+        if let Some(calibration) = Calibration::start(
+            requested,
+            self.profile,
+            &self.config,
+            self.calibration_fails,
+            now_s,
+        ) {
+            if !self.errors.is_empty() {
+                self.procedure_result = ProcedureResult::Disarmed;
+                tracing::info!(
+                    node = self.node_id,
+                    "calibration refused: errors are latched"
+                );
+                return;
+            }
+            self.plant.set_current_command_a(0.0);
+            self.procedure_result = ProcedureResult::Busy;
+            self.calibration = Some(calibration);
+            self.update_calibration(now_s);
+            return;
+        }
+        if self.calibration.take().is_some() {
+            self.procedure_result = ProcedureResult::Cancelled;
+            self.state = AxisState::Idle;
+            tracing::info!(node = self.node_id, ?requested, "calibration cancelled");
+            return;
+        }
         match requested {
             AxisState::ClosedLoopControl if !self.errors.is_empty() => {
                 self.procedure_result = ProcedureResult::Disarmed;
@@ -393,6 +433,31 @@ impl OdriveNode {
         tracing::info!(node = self.node_id, ?fault, "axis disarmed");
     }
 
+    /// Makes every later motor calibration fail (`--fault calibration-fails`).
+    pub fn fail_calibrations(&mut self) {
+        self.calibration_fails = true;
+    }
+
+    /// Moves a calibration under way on to its state at `now_s`.
+    fn update_calibration(&mut self, now_s: f64) {
+        let Some(calibration) = &self.calibration else {
+            return;
+        };
+        match calibration.progress(now_s) {
+            Progress::Running(phase) => self.state = phase,
+            Progress::Succeeded => {
+                self.calibration = None;
+                self.state = AxisState::Idle;
+                self.procedure_result = ProcedureResult::Success;
+            }
+            Progress::Failed => {
+                self.calibration = None;
+                self.disarm(AxisFault::Calibration);
+                self.procedure_result = ProcedureResult::PhaseResistanceOutOfRange;
+            }
+        }
+    }
+
     /// Latches an injected drive error (and disarms).
     pub fn raise_drive_error(&mut self, kind: DriveErrorKind) {
         self.disarm(AxisFault::Drive(kind));
@@ -409,6 +474,7 @@ impl OdriveNode {
         let now_s = self.plant.time_s();
         self.plant.set_current_command_a(0.0);
         self.state = AxisState::Idle;
+        self.calibration = None;
         self.rebooting_until_s = Some(now_s + self.config.reboot_delay_s);
         tracing::info!(node = self.node_id, "rebooting");
     }
@@ -487,6 +553,7 @@ impl OdriveNode {
             }
             self.finish_reboot(now_s);
         }
+        self.update_calibration(now_s);
         if self.watchdog.enabled
             && self.state == AxisState::ClosedLoopControl
             && now_s - self.last_feed_s > f64::from(self.watchdog.timeout_s)
