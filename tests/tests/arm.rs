@@ -52,9 +52,9 @@ fn json_of(stdout: &str) -> Value {
     serde_json::from_str(line).expect("JSON")
 }
 
-/// The loop rate of both runs. At 1 kHz, beside the two CPU hogs of scripts/test.sh, the
-/// socketcand runs overran (more than half of 1000 cycles late or lost) in 6 of 9 tries on
-/// this project's 2-core machines; at 500 Hz none did.
+/// The loop rate of both runs. At 1 kHz the socketcand run overran (more than half of 1000
+/// cycles late or lost) beside the two CPU hogs of scripts/test.sh on this project's 2-core
+/// machines, and in most tries beside four; at 500 Hz it passed beside four.
 const RATE_HZ: f64 = 500.0;
 
 #[test]
