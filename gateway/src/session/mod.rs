@@ -12,8 +12,10 @@
 //! (ODrive: turns, motor-side N·m, current) stay inside its session.
 //!
 //! ```
-//! use canjoint_gateway::session::{DriveCommand, DriveSession, MitSession, MitSessionConfig};
-//! use canjoint_protocol::mit::MitRanges;
+//! use canjoint_gateway::session::{
+//!     DriveCommand, DriveSession, MitDialect, MitSession, MitSessionConfig,
+//! };
+//! use canjoint_protocol::mit::{MitRanges, ReplyId};
 //!
 //! let mut session = MitSession::new(MitSessionConfig {
 //!     motor_id: 1,
@@ -22,6 +24,7 @@
 //!     position_gains: (0.0, 0.0),
 //!     zero_on_start: false,
 //!     reply_timeout_s: 0.35,
+//!     dialect: MitDialect::Standard { reply_id: ReplyId::Master(0) },
 //! })
 //! .unwrap();
 //! let frame = session.command_frame(&DriveCommand::Torque { torque_nm: 1.5 }).unwrap();
