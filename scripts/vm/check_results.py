@@ -91,14 +91,34 @@ def load_json(path, checks):
         return None
 
 
-def load_records(path, checks):
-    """The decoded candump log: one JSON object per frame; an error object fails the check."""
+# The gateway asks every ODrive for Get_Version (id node<<5, remote frame) before a run, to
+# tell its firmware; fw 0.5 has no such message, so in a fw 0.5 log these requests, at most
+# one per heartbeat until three heartbeats went unanswered, do not decode.
+DETECTION_REQUESTS_MAX = 3
+
+
+def is_detection_request(record):
+    return record.get("error", "").startswith(f"{NODE << 5:03X}#R:")
+
+
+def load_records(path, checks, profile=None):
+    """The decoded candump log: one JSON object per frame; an error object fails the check
+    (in a fw 0.5 log, except the firmware detection's Get_Version requests)."""
     try:
         lines = path.read_text().splitlines()
     except OSError as error:
         checks.check(f"read {path.name}", False, str(error))
         return None
     records = [json.loads(line) for line in lines if line.strip()]
+    if profile == "odrive-v3":
+        asked = [r for r in records if is_detection_request(r)]
+        checks.check(
+            f"{path.name}: firmware detection: {len(asked)} Get_Version requests, none answered",
+            1 <= len(asked) <= DETECTION_REQUESTS_MAX
+            and not any(r.get("message") == "Get_Version" for r in records),
+            f"expected 1-{DETECTION_REQUESTS_MAX}",
+        )
+        records = [r for r in records if not is_detection_request(r)]
     errors = [r for r in records if "error" in r]
     checks.check(
         f"{path.name}: {len(records)} frames decode",
@@ -422,7 +442,9 @@ def main():
             ref = load_json(args.reference / f"{profile}-{experiment}.json", checks)
             compare_metrics(profile, experiment, vm, ref, args.rate_hz, checks, summary)
             print(f"{profile} {experiment}: candump -L log, decoded:")
-            records = load_records(args.results / f"{profile}-{experiment}.decoded.jsonl", checks)
+            records = load_records(
+                args.results / f"{profile}-{experiment}.decoded.jsonl", checks, profile
+            )
             if records is None or vm is None:
                 continue
             duration_s = (vm.get("parameters") or {}).get("duration_s", 0.0)

@@ -79,6 +79,10 @@ struct Args {
     /// frames).
     #[arg(long, value_enum, value_name = "QUIRK", conflicts_with = "bus")]
     quirk: Option<Quirk>,
+    /// Write the emulated fw 0.6 axis' endpoint table to FILE, in the layout of an ODrive
+    /// flat_endpoints.json (for the gateway's `param` and `config --endpoints`), and exit.
+    #[arg(long, value_name = "FILE")]
+    write_endpoints: Option<PathBuf>,
 }
 
 /// Longest `--duration`, s (≈ 116 days).
@@ -237,6 +241,20 @@ async fn run(args: Args) -> anyhow::Result<()> {
 
 /// The arguments, or the exit code: 0 after `--help` / `--version`, 1 for a usage error (with
 /// its reason on one line).
+/// Writes the sim's endpoint file, versioned as the emulated axis reports itself.
+fn write_endpoints(path: &std::path::Path) -> ExitCode {
+    use canjoint_sim::node::odrive::{FIRMWARE_VERSION, HARDWARE_VERSION, sdo};
+    let dotted = |v: [u8; 3]| format!("{}.{}.{}", v[0], v[1], v[2]);
+    let text = sdo::endpoint_file(&dotted(FIRMWARE_VERSION), &dotted(HARDWARE_VERSION));
+    match std::fs::write(path, text) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(err) => {
+            eprintln!("sim-node: --write-endpoints {}: {err}", path.display());
+            ExitCode::FAILURE
+        }
+    }
+}
+
 fn parse_args() -> Result<Args, ExitCode> {
     Args::try_parse().map_err(|err| {
         use clap::error::ErrorKind;
@@ -268,6 +286,9 @@ fn main() -> ExitCode {
         Ok(args) => args,
         Err(code) => return code,
     };
+    if let Some(path) = &args.write_endpoints {
+        return write_endpoints(path);
+    }
     tracing_subscriber::fmt()
         .with_env_filter(
             EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info")),

@@ -291,8 +291,6 @@ impl Default for MitConfig {
 pub struct NodeConfig {
     /// ODrive watchdog timeout in s; 0 = off (the firmware's default). Runs in closed loop only.
     pub watchdog_timeout_s: f64,
-    /// The fw 0.6 SDO endpoint ids the axis answers (the watchdog's).
-    pub endpoints: crate::node::odrive::sdo::EndpointIds,
     /// Time a rebooting drive stays silent, s, ≥ 0. Default 0.2.
     pub reboot_delay_s: f64,
     /// Time the motor calibration takes, s, ≥ 0. Default 1.0 (a real drive takes a few
@@ -313,7 +311,6 @@ impl Default for NodeConfig {
     fn default() -> Self {
         NodeConfig {
             watchdog_timeout_s: 0.0,
-            endpoints: crate::node::odrive::sdo::EndpointIds::default(),
             reboot_delay_s: 0.2,
             motor_calibration_s: 1.0,
             encoder_calibration_s: 2.0,

@@ -5,7 +5,7 @@
 #![cfg(feature = "vcan_tests")]
 
 use canjoint_system_tests::scenarios::quality::{Experiment, matches_in_process};
-use canjoint_system_tests::scenarios::{bringup, faults};
+use canjoint_system_tests::scenarios::{bringup, faults, parameters};
 use canjoint_system_tests::sim_node::Transport;
 use canjoint_system_tests::{DAMIAO, MIT, ODRIVE};
 
@@ -84,6 +84,21 @@ fn calibrate_reports_success_and_the_failure_asked_for_over_vcan() {
 #[test]
 fn a_damiao_error_state_is_shown_and_cleared_over_vcan() {
     bringup::damiao_error_is_shown_and_cleared(&vcan0());
+}
+
+#[test]
+fn backup_change_restore_gives_back_every_sim_endpoint_over_vcan() {
+    parameters::backup_change_restore_round_trips(&vcan0());
+}
+
+#[test]
+fn restore_with_save_keeps_the_values_through_the_restart_over_vcan() {
+    parameters::saved_values_survive_the_restart(&vcan0());
+}
+
+#[test]
+fn other_firmware_bad_values_and_fw_0_5_are_refused_over_vcan() {
+    parameters::wrong_files_values_and_firmware_are_refused(&vcan0());
 }
 
 #[test]

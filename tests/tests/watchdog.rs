@@ -17,7 +17,7 @@ use canjoint_system_tests::gateway::Gateway;
 use canjoint_system_tests::observer::{Observer, Stamped, currents, heartbeats, unix_now_s};
 use canjoint_system_tests::process::{Scratch, Signal, exclusive};
 use canjoint_system_tests::scenarios::NODE;
-use canjoint_system_tests::sim_node::{Options, SimNode, Transport};
+use canjoint_system_tests::sim_node::{SimNode, Transport};
 use canjoint_system_tests::{ODRIVE, build_binaries};
 
 /// The watchdog timeout the gateway arms, s.
@@ -36,11 +36,6 @@ fn endpoints_file() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/flat_endpoints.json")
 }
 
-/// The sim-node is told the fw 0.6.11 endpoint ids explicitly (they are also its default).
-fn sim_node_config() -> String {
-    "[node.endpoints]\nwatchdog_timeout = 233\nenable_watchdog = 234\nwatchdog_feed = 593\n".into()
-}
-
 /// Runs a step, waits until the drive is in closed loop under torque, SIGKILLs the gateway
 /// and returns the node's messages seen from the sim-node, the kill's Unix time and the
 /// gateway's candump log up to the kill.
@@ -48,11 +43,7 @@ fn killed_mid_run(label: &str, arm: bool) -> (Vec<Stamped>, f64) {
     let _slot = exclusive();
     build_binaries();
     let scratch = Scratch::new(label);
-    let options = Options {
-        config: Some(sim_node_config()),
-        ..Options::default()
-    };
-    let node = SimNode::start_with(&Transport::Socketcand, ODRIVE, NODE, &options, &scratch);
+    let node = SimNode::start(&Transport::Socketcand, ODRIVE, NODE, &[], &scratch);
     let observer = Observer::connect(node.address());
     let args = ["step", "--velocity", "0.1", "--duration", "10"];
     let mut gateway = Gateway::new(node.bus(), ODRIVE, NODE, &args, &scratch, label);

@@ -10,8 +10,8 @@ use canjoint_protocol::odrive::UNADDRESSED_NODE;
 use clap::{Parser, Subcommand};
 
 use crate::{
-    calibrate, clear, compare, decode, encode, enumerate, identify, monitor, reboot, remote, serve,
-    sine, status, step, tune,
+    backup, calibrate, clear, compare, decode, encode, enumerate, identify, monitor, param, reboot,
+    remote, serve, sine, status, step, tune,
 };
 
 /// Drive a robot joint over CAN: ODrive (fw 0.6 / 0.5) or MIT-mode actuators.
@@ -70,6 +70,10 @@ pub enum Command {
     Calibrate(calibrate::CalibrateArgs),
     /// Reboot the drives and wait until they are back.
     Reboot(reboot::RebootArgs),
+    /// Read or write a fw 0.6 drive's setting by its endpoint path.
+    Param(param::ParamArgs),
+    /// Back up a fw 0.6 drive's configuration to JSON, or restore and verify it.
+    Config(backup::ConfigArgs),
     /// List the ODrives on the bus with their node ids and firmware.
     Enumerate(enumerate::EnumerateArgs),
     /// Live decoded feedback, as text or JSON lines.
@@ -147,6 +151,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Clear(args) => clear::run(&cli, args),
         Command::Calibrate(args) => calibrate::run(&cli, args),
         Command::Reboot(args) => reboot::run(&cli, args),
+        Command::Param(args) => param::run(&cli, args),
+        Command::Config(args) => backup::run(&cli, args),
         Command::Enumerate(args) => enumerate::run(&cli, args),
         Command::Monitor(args) => monitor::run(&cli, args),
         Command::Remote(args) => remote::run(args),

@@ -5,6 +5,7 @@
 //! 3 a bus error, 130 a signal (SIGINT, SIGTERM, SIGHUP, SIGQUIT).
 
 mod args;
+mod backup;
 mod calibrate;
 mod clear;
 mod compare;
@@ -16,10 +17,12 @@ mod experiment;
 mod identify;
 mod monitor;
 mod net;
+mod param;
 mod plot;
 mod progress;
 mod reboot;
 mod remote;
+mod sdo;
 mod serve;
 mod signals;
 mod sine;

@@ -54,8 +54,26 @@ fn reboot(
     timeout_s: f64,
 ) -> anyhow::Result<RebootReport> {
     let profile = odrive_profile_of(bench, node, "reboot", "no reboot message")?;
+    wait_reboot(
+        bench,
+        bus,
+        &mut DriveReboot::new(profile, node),
+        timeout_s,
+        "reboot",
+    )
+}
+
+/// Sends `rebooting`'s request once its heartbeat period is known and waits until the drive
+/// is back; `what` names the request in errors ("reboot", "save").
+pub fn wait_reboot(
+    bench: &Bench,
+    bus: &mut dyn Bus,
+    rebooting: &mut DriveReboot,
+    timeout_s: f64,
+    what: &str,
+) -> anyhow::Result<RebootReport> {
+    let node = rebooting.node_id();
     let deadline_s = bus.now_s() + timeout_s;
-    let mut rebooting = DriveReboot::new(profile, node);
     let mut sent = false;
     listen(bus, &bench.interrupt, node, deadline_s, |bus, timed| {
         rebooting.on_frame(&timed.frame, timed.t_s);
@@ -72,13 +90,13 @@ fn reboot(
     let bus_name = bus.bus_of(node);
     let message = match rebooting.heard_since_request_s() {
         _ if !sent => format!(
-            "node {node} on {bus_name}: fewer than two heartbeats within {timeout_s} s, so no reboot was asked for"
+            "node {node} on {bus_name}: fewer than two heartbeats within {timeout_s} s, so no {what} was asked for"
         ),
         Some(heard_s) => format!(
-            "node {node} on {bus_name} did not reboot: its heartbeats went on without a gap for {heard_s:.3} s after the request"
+            "node {node} on {bus_name} did not restart after the {what} request: its heartbeats went on without a gap for {heard_s:.3} s"
         ),
         None => format!(
-            "node {node} on {bus_name}: silent since the reboot request, not back within {timeout_s} s"
+            "node {node} on {bus_name}: silent since the {what} request, not back within {timeout_s} s"
         ),
     };
     Err(ExitError { code: 2, message }.into())

@@ -4,7 +4,8 @@
 //! another master on the bus). Beside the sessions, the exchanges of the maintenance
 //! commands: one look at a drive ([`OdriveStatus`]), clearing its errors
 //! ([`ErrorClearing`]), rebooting it ([`DriveReboot`]), calibrating it
-//! ([`DriveCalibration`]) and finding out its firmware ([`FirmwareDetection`]).
+//! ([`DriveCalibration`]), finding out its firmware ([`FirmwareDetection`]) and reading or
+//! writing its settings ([`SdoExchange`], [`ConfigBackup`]).
 //!
 //! Sessions are sans-IO: frames and times in, frames out. The joint server
 //! ([`crate::server`]) moves the frames over a [`Bus`](crate::bus::Bus). Every quantity a
@@ -40,6 +41,7 @@ mod mit;
 mod odrive;
 mod plan;
 mod reboot;
+mod sdo;
 mod status;
 
 pub use calibrate::{
@@ -51,11 +53,12 @@ pub use detect::{DetectedDrive, FirmwareDetection, SILENT_HEARTBEATS, heartbeat_
 pub use fault::Fault;
 pub use mit::{MitDialect, MitSession, MitSessionConfig};
 pub use odrive::{
-    DriveUnits, EndpointError, Endpoints, FeedbackMode, OdriveSession, OdriveSessionConfig,
-    PositionGains, UnitsError,
+    ConfigBackup, DriveUnits, Endpoint, EndpointError, Endpoints, FeedbackMode, Mismatch,
+    OdriveSession, OdriveSessionConfig, PlannedWrite, PositionGains, UnitsError, ValueType,
 };
 pub use plan::{Step, Wait};
 pub use reboot::{DriveReboot, GAP_PERIODS, IGNORED_PERIODS, RebootReport};
+pub use sdo::{ANSWER_TIMEOUT_S, READ_TRIES, SdoAccess, SdoAnswer, SdoExchange, WRITE_CONFIRM_S};
 pub use status::{OdriveStatus, StatusReport, mit_status, mit_status_frames};
 
 use canjoint_protocol::{DriveProtocol, Frame, TimedFrame};

@@ -53,6 +53,7 @@ pub struct RebootReport {
 pub struct DriveReboot {
     profile: Profile,
     node_id: u8,
+    action: RebootAction,
     /// Bus times of the heartbeats before the request (the first two).
     before_s: Vec<f64>,
     /// When the request went out.
@@ -68,11 +69,24 @@ impl DriveReboot {
         DriveReboot {
             profile,
             node_id,
+            action: RebootAction::Reboot,
             before_s: Vec::new(),
             sent_s: None,
             last_s: None,
             outcome: None,
         }
+    }
+
+    /// The same, with fw 0.6's `SaveConfiguration` action instead: the drive saves its
+    /// configuration to flash and restarts.
+    pub fn saving(mut self) -> Self {
+        self.action = RebootAction::SaveConfiguration;
+        self
+    }
+
+    /// The node.
+    pub fn node_id(&self) -> u8 {
+        self.node_id
     }
 
     /// Takes one received frame with its bus time.
@@ -122,11 +136,7 @@ impl DriveReboot {
     /// The `Reboot` frame, sent at bus time `now_s`.
     pub fn reboot_frame(&mut self, now_s: f64) -> Result<Frame, ProtocolError> {
         self.sent_s = Some(now_s);
-        odrive::encode(
-            self.profile,
-            self.node_id,
-            &Message::Reboot(RebootAction::Reboot),
-        )
+        odrive::encode(self.profile, self.node_id, &Message::Reboot(self.action))
     }
 
     /// How long the heartbeats have gone on without a gap since the request, s (a drive

@@ -6,9 +6,11 @@
 //! shows the start-up, the 1 kHz streams and the safe stop ([`session_log`]).
 //! [`faults`]: killed node, dropped frames, error heartbeat, silent node, Ctrl-C.
 //! [`bringup`]: `clear` names the errors it cleared.
+//! [`parameters`]: `param` and `config backup|restore` by endpoint name.
 
 pub mod bringup;
 pub mod faults;
+pub mod parameters;
 pub mod quality;
 pub mod session_log;
 

@@ -4,7 +4,9 @@
 //! that belongs to the drive's firmware (`[drive] endpoints_file`).
 //!
 //! The file is JSON: `fw_version`, `hw_version` and an `endpoints` object mapping each path
-//! (e.g. `axis0.config.enable_watchdog`) to `{"id": N, "type": "bool", ...}`.
+//! (e.g. `axis0.config.enable_watchdog`) to `{"id": N, "type": "bool", "access": "rw"}`.
+//! [`Endpoints::check_drive`] refuses a file that belongs to other firmware than the drive
+//! runs: its ids would name other values.
 //!
 //! ```
 //! use canjoint_gateway::session::Endpoints;
@@ -50,11 +52,37 @@ pub enum EndpointError {
         /// Why.
         reason: String,
     },
+    /// The file belongs to other firmware or hardware than the drive's.
+    #[error(
+        "endpoint file {path} is for {what} {file_version}, but node {node} runs {drive_version}: its endpoint ids would name other values; use the flat_endpoints.json of the drive's release"
+    )]
+    WrongFirmware {
+        /// The file.
+        path: String,
+        /// "firmware" or "hardware".
+        what: &'static str,
+        /// What the file says.
+        file_version: String,
+        /// The node.
+        node: u8,
+        /// What the drive says.
+        drive_version: String,
+    },
+    /// No such endpoint, or one that cannot be used so.
+    #[error("endpoint file {path}: {reason}")]
+    Endpoint {
+        /// The file.
+        path: String,
+        /// Why.
+        reason: String,
+    },
 }
 
 #[derive(Debug, Clone, Deserialize)]
 struct File {
     fw_version: String,
+    #[serde(default)]
+    hw_version: Option<String>,
     endpoints: BTreeMap<String, Entry>,
 }
 
@@ -63,6 +91,21 @@ struct Entry {
     id: u16,
     #[serde(rename = "type")]
     kind: String,
+    #[serde(default)]
+    access: Option<String>,
+}
+
+/// One endpoint of the file.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Endpoint {
+    /// Its path, e.g. `axis0.controller.config.vel_limit`.
+    pub path: String,
+    /// Its id in RxSdo/TxSdo.
+    pub id: u16,
+    /// Its type as the file names it (`float`, `uint32`, `bool`, `function`, …).
+    pub kind: String,
+    /// Whether it can be written (`"access": "rw"`).
+    pub writable: bool,
 }
 
 /// The endpoint ids of one firmware release.
@@ -70,7 +113,8 @@ struct Entry {
 pub struct Endpoints {
     origin: String,
     fw_version: String,
-    entries: BTreeMap<String, (u16, String)>,
+    hw_version: Option<String>,
+    entries: BTreeMap<String, Endpoint>,
 }
 
 /// The two endpoints that arm the axis watchdog.
@@ -102,10 +146,19 @@ impl Endpoints {
         Ok(Endpoints {
             origin: origin.to_owned(),
             fw_version: file.fw_version,
+            hw_version: file.hw_version,
             entries: file
                 .endpoints
                 .into_iter()
-                .map(|(path, e)| (path, (e.id, e.kind)))
+                .map(|(path, e)| {
+                    let endpoint = Endpoint {
+                        path: path.clone(),
+                        id: e.id,
+                        writable: e.access.as_deref().is_some_and(|a| a.contains('w')),
+                        kind: e.kind,
+                    };
+                    (path, endpoint)
+                })
                 .collect(),
         })
     }
@@ -115,12 +168,66 @@ impl Endpoints {
         &self.fw_version
     }
 
+    /// The hardware version the file belongs to, where it says.
+    pub fn hw_version(&self) -> Option<&str> {
+        self.hw_version.as_deref()
+    }
+
+    /// Where the file came from, as errors name it.
+    pub fn origin(&self) -> &str {
+        &self.origin
+    }
+
+    /// Refuses the file unless it belongs to the firmware (`major.minor.revision`) and, where
+    /// both say, the hardware that node `node` reports in `Get_Version`. A suffix of the
+    /// file's version after `-` (a build number) is not compared.
+    pub fn check_drive(
+        &self,
+        node: u8,
+        firmware: &str,
+        hardware: Option<&str>,
+    ) -> Result<(), EndpointError> {
+        let release = self.fw_version.split('-').next().unwrap_or_default();
+        let release = release.strip_prefix('v').unwrap_or(release);
+        let wrong = |what, file_version: &str, drive_version: &str| EndpointError::WrongFirmware {
+            path: self.origin.clone(),
+            what,
+            file_version: file_version.to_owned(),
+            node,
+            drive_version: drive_version.to_owned(),
+        };
+        if release != firmware {
+            return Err(wrong("firmware", &self.fw_version, firmware));
+        }
+        if let (Some(file_hw), Some(drive_hw)) = (self.hw_version.as_deref(), hardware)
+            && file_hw != drive_hw
+        {
+            return Err(wrong("hardware", file_hw, drive_hw));
+        }
+        Ok(())
+    }
+
+    /// The endpoint at `path`, or an error naming the path and the file.
+    pub fn get(&self, path: &str) -> Result<&Endpoint, EndpointError> {
+        self.entries
+            .get(path)
+            .ok_or_else(|| EndpointError::Endpoint {
+                path: self.origin.clone(),
+                reason: format!("no endpoint {path}"),
+            })
+    }
+
+    /// Every endpoint, by path.
+    pub fn iter(&self) -> impl Iterator<Item = &Endpoint> {
+        self.entries.values()
+    }
+
     fn id_of(&self, path: &str, kind: &str) -> Result<u16, EndpointError> {
         match self.entries.get(path) {
-            Some((id, k)) if k == kind => Ok(*id),
-            Some((_, k)) => Err(EndpointError::Format {
+            Some(e) if e.kind == kind => Ok(e.id),
+            Some(e) => Err(EndpointError::Format {
                 path: self.origin.clone(),
-                reason: format!("{path} has type {k}, expected {kind}"),
+                reason: format!("{path} has type {}, expected {kind}", e.kind),
             }),
             None => Err(EndpointError::Format {
                 path: self.origin.clone(),
@@ -157,6 +264,40 @@ mod tests {
             .to_string();
         assert!(err.contains(WATCHDOG_TIMEOUT), "{err}");
         assert!(Endpoints::from_json("[1]", "f.json").is_err());
+    }
+
+    #[test]
+    fn a_file_of_other_firmware_or_hardware_is_refused_naming_both() {
+        let text = r#"{"fw_version": "0.6.11-1", "hw_version": "4.4.58", "endpoints": {
+            "axis0.config.watchdog_timeout": {"id": 233, "type": "float", "access": "rw"},
+            "vbus_voltage": {"id": 1, "type": "float", "access": "r"}}}"#;
+        let e = Endpoints::from_json(text, "f.json").unwrap();
+        e.check_drive(3, "0.6.11", Some("4.4.58")).unwrap();
+        e.check_drive(3, "0.6.11", None).unwrap();
+        let err = e
+            .check_drive(3, "0.6.10", Some("4.4.58"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("0.6.11-1") && err.contains("0.6.10") && err.contains("node 3"),
+            "{err}"
+        );
+        let err = e
+            .check_drive(3, "0.6.11", Some("5.2.0"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("hardware 4.4.58") && err.contains("5.2.0"),
+            "{err}"
+        );
+        assert!(e.get("axis0.config.watchdog_timeout").unwrap().writable);
+        assert!(!e.get("vbus_voltage").unwrap().writable);
+        assert!(
+            e.get("axis9")
+                .unwrap_err()
+                .to_string()
+                .contains("no endpoint axis9")
+        );
     }
 
     #[test]

@@ -12,8 +12,10 @@
 //! Clear_Errors, …) comes from another master on the bus and is a fault: on SocketCAN and
 //! socketcand our own frames are not echoed back to us, every other sender's are.
 
+mod backup;
 mod endpoints;
 mod units;
+mod value;
 
 use canjoint_protocol::odrive::{
     self, AxisState, Body, CmdId, ControlMode, Heartbeat, InputMode, Message, Profile,
@@ -21,8 +23,10 @@ use canjoint_protocol::odrive::{
 };
 use canjoint_protocol::{DriveProtocol, Frame, ProtocolError, TimedFrame};
 
-pub use endpoints::{EndpointError, Endpoints, WatchdogEndpoints};
+pub use backup::{ConfigBackup, Mismatch, PlannedWrite};
+pub use endpoints::{Endpoint, EndpointError, Endpoints, WatchdogEndpoints};
 pub use units::{DriveUnits, UnitsError};
+pub use value::ValueType;
 
 use super::plan::{Step, Wait};
 use super::{

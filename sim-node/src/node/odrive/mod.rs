@@ -17,17 +17,20 @@
 //!   (|vel| > `vel_limit_tolerance`·vel_limit: VELOCITY_LIMIT_VIOLATION, fw 0.5
 //!   CONTROLLER_FAILED) and injected drive errors. Clear_Errors clears all of them, Estop
 //!   included, in both profiles.
-//! - **Reboot** (fw 0.6 actions reboot and erase; fw 0.5 always): current off at once, the axis
-//!   is silent for `reboot_delay_s`, then comes back IDLE, errors cleared, gains and limits
-//!   from the configuration, with a heartbeat at once. Save-configuration and DFU do nothing.
+//! - **Reboot** (fw 0.6 actions reboot, save and erase; fw 0.5 always): current off at once,
+//!   the axis is silent for `reboot_delay_s`, then comes back IDLE, errors cleared, gains,
+//!   limits and endpoint values from the configuration, with a heartbeat at once. Save
+//!   (the action, or the `save_configuration` endpoint) keeps every writable endpoint's value
+//!   for later boots, then restarts; erase forgets what was saved. DFU does nothing.
 //! - **Controller** (the crate-internal `controller` module): TORQUE (passthrough, torque-mode velocity limit),
 //!   VELOCITY and POSITION (P → PI cascade with feed-forwards). Input modes are accepted and
 //!   all act as PASSTHROUGH. On arming in POSITION mode, and on switching to it, the position
 //!   input takes the current position (no jump). Set_Limits sets the velocity limit (clamps the
 //!   velocity setpoint, drives the torque-mode limit and the overspeed error) and the current
 //!   limit (clamps the torque to `current_limit·K_t`).
+//! - **Endpoints** (fw 0.6, [`sdo`]): the sim's own endpoint table, read and written over SDO.
 //! - **Watchdog**: armed by `watchdog_timeout_s > 0` in the configuration or, fw 0.6, over SDO
-//!   ([`sdo`]: `axis0.config.watchdog_timeout`, `axis0.config.enable_watchdog`); in closed
+//!   (`axis0.config.watchdog_timeout`, `axis0.config.enable_watchdog`); in closed
 //!   loop, any frame addressed to the axis feeds it; expiry latches WATCHDOG_TIMER_EXPIRED and
 //!   disarms.
 //! - **Requests**: every Get_* remote frame (fw 0.5 also an empty data frame) of this node is
@@ -60,6 +63,11 @@ use cyclic::Cyclic;
 pub use errors::{AxisFault, FaultSet};
 use sdo::{SdoOutcome, WatchdogSettings};
 
+/// The firmware version the axis reports in `Get_Version` (and its endpoint file names).
+pub const FIRMWARE_VERSION: [u8; 3] = [0, 6, 10];
+/// The hardware version it reports.
+pub const HARDWARE_VERSION: [u8; 3] = [4, 4, 58];
+
 /// Longest plant step between two controller updates, s (the firmware runs at 8 kHz).
 const CONTROL_STEP_S: f64 = 1.0 / 8000.0;
 /// The serial number the axis reports (fw 0.6 Address).
@@ -91,6 +99,8 @@ pub struct OdriveNode {
     pos_offset_turn: f64,
     last_feed_s: f64,
     watchdog: WatchdogSettings,
+    held: std::collections::BTreeMap<u16, u32>,
+    saved: Option<std::collections::BTreeMap<u16, u32>>,
     rebooting_until_s: Option<f64>,
     calibration: Option<Calibration>,
     calibration_fails: bool,
@@ -139,6 +149,8 @@ impl OdriveNode {
             pos_offset_turn: 0.0,
             last_feed_s: start_s,
             watchdog: watchdog_from(&config),
+            held: sdo::held_defaults(),
+            saved: None,
             rebooting_until_s: None,
             calibration: None,
             calibration_fails: false,
@@ -248,7 +260,12 @@ impl OdriveNode {
                 self.procedure_result = ProcedureResult::Success;
             }
             Message::Reboot(action) => match action {
-                RebootAction::Reboot | RebootAction::EraseConfiguration => self.reboot(),
+                RebootAction::Reboot => self.reboot(),
+                RebootAction::SaveConfiguration => self.save_configuration(),
+                RebootAction::EraseConfiguration => {
+                    self.saved = None;
+                    self.reboot()
+                }
                 other => tracing::info!(
                     node = self.node_id,
                     ?other,
@@ -312,13 +329,10 @@ impl OdriveNode {
                 opcode,
                 endpoint_id,
                 value,
-            } => match self
-                .config
-                .endpoints
-                .access(&mut self.watchdog, opcode, endpoint_id, value)
-            {
+            } => match self.endpoints().access(opcode, endpoint_id, value) {
                 SdoOutcome::Reply(value) => self.send(&Message::TxSdo { endpoint_id, value }, out),
                 SdoOutcome::Fed => {}
+                SdoOutcome::Save => self.save_configuration(),
                 SdoOutcome::Unknown => self.count_bad(frame, "no such endpoint"),
             },
             Message::GetAdcVoltage { .. } => {
@@ -469,6 +483,25 @@ impl OdriveNode {
         self.cyclic.set_heartbeat_enabled(enabled);
     }
 
+    /// The endpoints over the axis' state.
+    fn endpoints(&mut self) -> sdo::Endpoints<'_> {
+        sdo::Endpoints {
+            tuning: &mut self.tuning,
+            watchdog: &mut self.watchdog,
+            held: &mut self.held,
+            axis_state: self.state.raw() as u8,
+            bus_voltage_v: self.plant.sensors().bus_voltage_v,
+        }
+    }
+
+    /// Saves every writable endpoint's value for the next boots, then restarts, as fw 0.6's
+    /// `save_configuration` does.
+    fn save_configuration(&mut self) {
+        self.saved = Some(self.endpoints().snapshot());
+        tracing::info!(node = self.node_id, "configuration saved");
+        self.reboot();
+    }
+
     /// Reboots: current off now, silent for `reboot_delay_s`, then back in IDLE with defaults.
     pub fn reboot(&mut self) {
         let now_s = self.plant.time_s();
@@ -491,6 +524,11 @@ impl OdriveNode {
             Tuning::from_config(&self.config.controller, self.plant.params().current_max_a);
         self.controller = Controller::new(&self.config.controller);
         self.watchdog = watchdog_from(&self.config);
+        self.held = sdo::held_defaults();
+        if let Some(saved) = self.saved.take() {
+            self.endpoints().apply(&saved);
+            self.saved = Some(saved);
+        }
         self.torque_target_nm = 0.0;
         self.cyclic = Cyclic::new(&self.config.cyclic.periods(self.profile), now_s);
         self.cyclic.set_heartbeat_enabled(self.heartbeat_enabled);
@@ -601,7 +639,9 @@ impl OdriveNode {
         let f32_of = |x: f64| x as f32;
         Some(match cmd {
             CmdId::Heartbeat => Message::Heartbeat(self.heartbeat()),
-            CmdId::GetVersion => Message::Version(Version::released([0, 6, 10], [4, 4, 58])),
+            CmdId::GetVersion => {
+                Message::Version(Version::released(FIRMWARE_VERSION, HARDWARE_VERSION))
+            }
             CmdId::GetError if v06 => Message::Error {
                 active_errors: self.errors.v06(),
                 disarm_reason: self.disarm_reason.v06(),
