@@ -14,7 +14,10 @@ Runs gateway and sim-node over real SocketCAN in a VM, with can-utils, for each 
   2. host: assembles a busybox initramfs (the binaries, the libraries ldd names, candump,
      cansend, bash, scripts/vcan-up.sh, the CAN modules) and boots it under qemu TCG, with
      no network device, within a timeout;
-  3. VM: brings up vcan0, starts `sim-node --bus vcan0`, runs `gateway --bus vcan0 step` and
+  3. VM: brings up vcan0; runs the gateway's SocketCAN unit tests and the system tests'
+     vcan scenarios of the bring-up commands (firmware detection, enumerate, clear, reboot,
+     calibrate, param and config backup/restore, Damiao) against the release binaries; then
+     per profile starts `sim-node --bus vcan0`, runs `gateway --bus vcan0 step` and
      `sine` at a reduced loop rate while `candump -L vcan0` records, sends one frame with
      cansend, and prints everything on the serial console;
   4. host: compares the metrics with an in-process run at the same rate, decodes the candump
@@ -78,6 +81,9 @@ done
 node=1
 rate_hz=250
 step_args="--velocity 0.1 --duration 1"
+# The system tests run in the VM (tests/tests/vcan.rs, by name): the bring-up commands and a
+# Damiao motor's error state, each against a sim-node on vcan0.
+system_tests="clear_names reboot_waits enumerate_finds detection_picks calibrate_reports a_damiao_error backup_change restore_with_save other_firmware"
 sine_args="--amplitude 0.1 --frequency 1 --duration 2"
 # Cyclic feedback every 4 ms = one message per 250 Hz cycle. Temperature and bus voltage are
 # off so that the answer to cansend's Get_Bus_Voltage_Current request is unambiguous.
@@ -142,6 +148,19 @@ for line in sys.stdin:
     if m.get("reason") == "compiler-artifact" and m.get("executable") and m["target"]["kind"] == ["lib"]:
         print(m["executable"])') || die "cannot build the gateway unit tests with --features vcan_tests"
     [ -x "$unit_tests" ] || die "no gateway unit test binary came out of cargo test --no-run"
+}
+
+# Sets system_test_binary: the system tests' vcan test binary (tests/tests/vcan.rs, feature
+# vcan_tests), which the VM runs for the bring-up commands against the release binaries.
+build_system_tests() {
+    step "cargo test -p canjoint-system-tests --features vcan_tests --test vcan --no-run"
+    system_test_binary=$(cargo test -p canjoint-system-tests --features vcan_tests --test vcan --no-run --message-format=json |
+        python3 -c 'import json, sys
+for line in sys.stdin:
+    m = json.loads(line)
+    if m.get("reason") == "compiler-artifact" and m.get("executable") and m["target"]["name"] == "vcan":
+        print(m["executable"])') || die "cannot build the vcan system tests"
+    [ -x "$system_test_binary" ] || die "no vcan system test binary came out of cargo test --no-run"
 }
 
 # --- kernel ----------------------------------------------------------------------------
@@ -250,6 +269,7 @@ assemble_initramfs() {
     install_binary "$root/target/release/gateway" bin/gateway strip
     install_binary "$root/target/release/sim-node" bin/sim-node strip
     install_binary "$unit_tests" bin/gateway-unit-tests strip
+    install_binary "$system_test_binary" bin/vcan-system-tests strip
     cp "$root/scripts/vcan-up.sh" "$initramfs/scripts/vcan-up.sh"
     cp "$root/scripts/vm/init.sh" "$initramfs/init"
     chmod 755 "$initramfs/init" "$initramfs/scripts/vcan-up.sh"
@@ -269,6 +289,7 @@ NODE=$node
 RATE_HZ=$rate_hz
 STEP_ARGS="$step_args"
 SINE_ARGS="$sine_args"
+SYSTEM_TESTS="$system_tests"
 EOF
     printf '[node.cyclic]\n%s\n' "$cyclic" >"$initramfs/etc/canjoint/sim-node.toml"
     (cd "$initramfs" && find . -print0 | cpio --null --create --format=newc --quiet | gzip -1) >"$work/initrd.gz" ||
@@ -379,6 +400,7 @@ main() {
         [ -x "target/release/$binary" ] || die "target/release/$binary is missing (run without --no-build)"
     done
     build_unit_tests
+    build_system_tests
     mkdir -p "$work"
     fetch_kernel
     check_module_order
@@ -391,6 +413,7 @@ main() {
     # shellcheck disable=SC2086 # the lists are meant to split
     python3 "$root/scripts/vm/check_results.py" --results "$work/results" \
         --reference "$work/reference" --profiles $profiles --modules $modules \
+        --system-tests $system_tests \
         --node "$node" --rate-hz "$rate_hz" --feedback-period-s "$feedback_period_s" \
         --summary "$work/summary.json" ||
         die "the vcan end-to-end checks failed (details above; files in ${work#"$root"/})"

@@ -143,7 +143,7 @@ def check_statuses(results, profiles, modules, checks):
     except (OSError, ValueError) as error:
         checks.check("read status.txt", False, str(error))
         return
-    expected = [f"insmod.{m}" for m in modules] + ["vcan-up", "unit-socketcan"]
+    expected = [f"insmod.{m}" for m in modules] + ["vcan-up", "unit-socketcan", "system-tests"]
     for p in profiles:
         expected += [
             f"{p}.{s}"
@@ -178,6 +178,22 @@ def check_unit_tests(results, checks):
             f"gateway unit test bus::socketcan::tests::{test} passed on vcan0",
             f"bus::socketcan::tests::{test} ... ok" in text,
         )
+
+
+def check_system_tests(results, filters, checks):
+    """The system tests' vcan scenarios ran in the VM: one passed test per filter, none failed."""
+    try:
+        text = (results / "system-tests.txt").read_text()
+    except OSError as error:
+        checks.check("read system-tests.txt", False, str(error))
+        return
+    for name in filters:
+        checks.check(
+            f"system test *{name}* passed over vcan0",
+            any(line.startswith("test ") and name in line and line.endswith(" ... ok")
+                for line in text.splitlines()),
+        )
+    checks.check("no system test failed over vcan0", " FAILED" not in text and "test result: ok." in text)
 
 
 def compare_metrics(profile, experiment, vm, ref, rate_hz, checks, summary):
@@ -421,6 +437,7 @@ def main():
     parser.add_argument("--results", type=pathlib.Path, required=True)
     parser.add_argument("--reference", type=pathlib.Path, required=True)
     parser.add_argument("--profiles", nargs="+", required=True)
+    parser.add_argument("--system-tests", nargs="+", required=True)
     parser.add_argument("--modules", nargs="+", required=True)
     parser.add_argument("--node", type=int, required=True)
     parser.add_argument("--rate-hz", type=float, required=True)
@@ -435,6 +452,7 @@ def main():
     print("VM steps:")
     check_statuses(args.results, args.profiles, args.modules, checks)
     check_unit_tests(args.results, checks)
+    check_system_tests(args.results, args.system_tests, checks)
     for profile in args.profiles:
         for experiment in ("step", "sine"):
             print(f"{profile} {experiment}: metrics, VM over vcan0 vs in-process:")

@@ -4,7 +4,8 @@
 #
 # For each profile it brings up vcan0 with scripts/vcan-up.sh, starts `sim-node --bus vcan0`,
 # runs the gateway's step and sine over real SocketCAN while can-utils' candump records the
-# bus, then sends one frame with can-utils' cansend and records the answer.
+# bus, then sends one frame with can-utils' cansend and records the answer. Before the
+# profiles, the system tests' vcan scenarios of the bring-up commands run (SYSTEM_TESTS).
 #
 # Everything goes back to the host on the serial console, one marker per line:
 #   @@CANJOINT STATUS <name> <exit code>       after every command the host checks
@@ -78,6 +79,17 @@ run vcan-up bash /scripts/vcan-up.sh vcan0
 run unit-socketcan unit_tests
 cat /tmp/unit-socketcan.txt
 send /tmp/unit-socketcan.txt
+
+# The bring-up commands (detection, enumerate, clear, reboot, calibrate, parameters by name,
+# Damiao) through the system tests' vcan scenarios, against the release gateway and sim-node.
+system_tests() {
+    # shellcheck disable=SC2086 # the test name filters are meant to split
+    CANJOINT_BIN_DIR=/bin vcan-system-tests --test-threads=1 $SYSTEM_TESTS >/tmp/system-tests.txt 2>&1
+}
+echo "== vm: system tests over vcan0: $SYSTEM_TESTS"
+run system-tests system_tests
+cat /tmp/system-tests.txt
+send /tmp/system-tests.txt
 
 for item in $PROFILES; do
     profile=${item%%:*}

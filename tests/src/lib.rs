@@ -36,8 +36,22 @@ use std::path::PathBuf;
 use std::process::Command;
 use std::sync::{Mutex, OnceLock};
 
-/// Builds `bin` of `package` (debug profile) once and returns the executable's path.
+/// Where prebuilt binaries are taken from instead of building them (the vcan test VM, which
+/// has no cargo, sets it).
+pub const BIN_DIR_VAR: &str = "CANJOINT_BIN_DIR";
+
+/// Builds `bin` of `package` (debug profile) once and returns the executable's path; where
+/// [`BIN_DIR_VAR`] names a directory, its `bin` instead, unbuilt.
 pub fn binary(package: &str, bin: &str) -> PathBuf {
+    if let Some(dir) = std::env::var_os(BIN_DIR_VAR) {
+        let path = PathBuf::from(dir).join(bin);
+        assert!(
+            path.exists(),
+            "{} not found ({BIN_DIR_VAR})",
+            path.display()
+        );
+        return path;
+    }
     static BUILT: OnceLock<Mutex<Vec<(String, PathBuf)>>> = OnceLock::new();
     let built = BUILT.get_or_init(|| Mutex::new(Vec::new()));
     let mut built = built.lock().unwrap_or_else(|e| e.into_inner());
