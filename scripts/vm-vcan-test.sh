@@ -82,8 +82,8 @@ node=1
 rate_hz=250
 step_args="--velocity 0.1 --duration 1"
 # The system tests run in the VM (tests/tests/vcan.rs, by name): the bring-up commands and a
-# Damiao motor's error state, each against a sim-node on vcan0.
-system_tests="clear_names reboot_waits enumerate_finds detection_picks calibrate_reports a_damiao_error backup_change restore_with_save other_firmware"
+# Damiao motor's error state, a bus-off, each against a sim-node on vcan0.
+system_tests="clear_names reboot_waits enumerate_finds detection_picks calibrate_reports a_damiao_error backup_change restore_with_save other_firmware a_bus_off"
 sine_args="--amplitude 0.1 --frequency 1 --duration 2"
 # Cyclic feedback every 4 ms = one message per 250 Hz cycle. Temperature and bus voltage are
 # off so that the answer to cansend's Get_Bus_Voltage_Current request is unambiguous.

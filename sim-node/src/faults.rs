@@ -13,7 +13,7 @@
 //! | `no-heartbeat` | the nodes never send heartbeats |
 //! | `calibration-fails` | every motor calibration fails (PHASE_RESISTANCE_OUT_OF_RANGE) |
 //! | `drive-error=KIND[@T]` | the drive raises KIND at T (default 0) |
-//! | `bus-off@T` | the bus goes bus-off at T: no frame moves any more (in-process bus only) |
+//! | `bus-off@T` | the bus goes bus-off at T: no frame moves any more (in-process); the sim-node reports it as a bus-off error frame (`< error 40 … >` over socketcand) and restarts the controller 0.1 s later, as `restart-ms 100` does |
 //!
 //! Drive error kinds: `motor-over-temp`, `fet-over-temp`, `over-voltage`, `under-voltage`,
 //! `over-current`.

@@ -85,6 +85,10 @@ struct Args {
     write_endpoints: Option<PathBuf>,
 }
 
+/// How long a `--fault bus-off@T` lasts: the controller restarts after it, as with
+/// `ip link set can0 type can restart-ms 100`.
+const BUS_OFF_RESTART_S: f64 = 0.1;
+
 /// Longest `--duration`, s (≈ 116 days).
 const MAX_DURATION_S: f64 = 1e7;
 
@@ -148,10 +152,9 @@ fn build_rig(args: &Args) -> anyhow::Result<(Rig, Vec<String>)> {
         }
     };
     for spec in &args.fault {
-        if matches!(spec, FaultSpec::BusOff { .. }) {
-            bail!("--fault bus-off: bus-off is only available on the in-process bus");
-        }
         for bus in rig.0.buses_mut() {
+            // A bus-off here ends like one on a SocketCAN interface with restart-ms.
+            bus.restart_after(BUS_OFF_RESTART_S);
             bus.inject(*spec);
         }
     }

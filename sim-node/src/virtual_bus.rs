@@ -134,10 +134,27 @@ pub struct VirtualBus {
     no_heartbeat: bool,
     calibration_fails: bool,
     bus_off: bool,
+    restart_after_s: Option<f64>,
+    restart_at_s: Option<f64>,
+    error_reports: Vec<ErrorReport>,
     to_nodes: VecDeque<InFlight>,
     to_host: VecDeque<InFlight>,
     received: VecDeque<TimedFrame>,
     scratch: Vec<Frame>,
+}
+
+/// The error class of a bus-off (`CAN_ERR_BUSOFF`, linux/can/error.h).
+pub const CAN_ERR_BUSOFF: u32 = 0x40;
+/// The error class of a controller restart (`CAN_ERR_RESTARTED`).
+pub const CAN_ERR_RESTARTED: u32 = 0x100;
+
+/// A controller event on the bus, as an error frame reports it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ErrorReport {
+    /// Bus time, s.
+    pub t_s: f64,
+    /// The error class bits (`CAN_ERR_BUSOFF`, `CAN_ERR_RESTARTED`).
+    pub class: u32,
 }
 
 impl VirtualBus {
@@ -159,6 +176,9 @@ impl VirtualBus {
             no_heartbeat: false,
             calibration_fails: false,
             bus_off: false,
+            restart_after_s: None,
+            restart_at_s: None,
+            error_reports: Vec::new(),
             to_nodes: VecDeque::new(),
             to_host: VecDeque::new(),
             received: VecDeque::new(),
@@ -289,9 +309,22 @@ impl VirtualBus {
         self.now_s
     }
 
-    /// True once a bus-off fault has struck: no frame moves any more.
+    /// True once a bus-off fault has struck: no frame moves (until the restart, where
+    /// [`Self::restart_after`] set one).
     pub fn bus_off(&self) -> bool {
         self.bus_off
+    }
+
+    /// Makes a bus-off end after `delay_s`, as a SocketCAN controller configured with
+    /// `restart-ms` restarts itself; without it (the default) a bus-off lasts.
+    pub fn restart_after(&mut self, delay_s: f64) {
+        self.restart_after_s = Some(delay_s.max(0.0));
+    }
+
+    /// The controller events since the last call, in order: what a SocketCAN interface
+    /// reports as error frames.
+    pub fn take_error_reports(&mut self) -> Vec<ErrorReport> {
+        std::mem::take(&mut self.error_reports)
     }
 
     /// The ids of the nodes, in the order they were added.
@@ -370,6 +403,15 @@ impl VirtualBus {
 
     fn fire_scheduled(&mut self) {
         let now_s = self.now_s;
+        if self.restart_at_s.is_some_and(|t_s| t_s <= now_s + 1e-12) {
+            tracing::warn!(t_s = now_s, "controller restarted after bus-off");
+            self.restart_at_s = None;
+            self.bus_off = false;
+            self.error_reports.push(ErrorReport {
+                t_s: now_s,
+                class: CAN_ERR_RESTARTED,
+            });
+        }
         let (due, rest): (Vec<_>, Vec<_>) =
             self.scheduled.iter().partition(|s| s.at_s <= now_s + 1e-12);
         if due.is_empty() {
@@ -388,6 +430,11 @@ impl VirtualBus {
                     self.bus_off = true;
                     self.to_nodes.clear();
                     self.to_host.clear();
+                    self.error_reports.push(ErrorReport {
+                        t_s: now_s,
+                        class: CAN_ERR_BUSOFF,
+                    });
+                    self.restart_at_s = self.restart_after_s.map(|d| now_s + d);
                 }
                 _ => {}
             }

@@ -1,6 +1,6 @@
 //! Fault runs of the real `gateway` against the real `sim-node` over socketcand on 127.0.0.1:
-//! the node killed mid-run, dropped frames, a drive error in the heartbeat, a silent node and
-//! Ctrl-C. Bounds and their reasons: `canjoint_system_tests::scenarios::faults`.
+//! the node killed mid-run, dropped frames, a drive error in the heartbeat, a silent node,
+//! Ctrl-C and a bus-off. Bounds and their reasons: `canjoint_system_tests::scenarios::faults`.
 
 use canjoint_system_tests::scenarios::faults;
 use canjoint_system_tests::sim_node::Transport;
@@ -28,4 +28,9 @@ fn a_silent_node_stops_the_run_after_the_silence_limit() {
 #[test]
 fn ctrl_c_stops_safely_with_exit_130() {
     faults::interrupted(&Transport::Socketcand);
+}
+
+#[test]
+fn a_bus_off_ends_the_run_by_name_and_the_next_run_goes_after_clear() {
+    faults::bus_off_is_named_and_recovered(&Transport::Socketcand);
 }

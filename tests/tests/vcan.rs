@@ -102,6 +102,11 @@ fn other_firmware_bad_values_and_fw_0_5_are_refused_over_vcan() {
 }
 
 #[test]
+fn a_bus_off_ends_the_run_by_name_and_the_next_run_goes_after_clear_over_vcan() {
+    faults::bus_off_is_named_and_recovered(&vcan0());
+}
+
+#[test]
 fn ctrl_c_stops_safely_over_vcan() {
     faults::interrupted(&vcan0());
 }

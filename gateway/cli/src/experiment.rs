@@ -13,8 +13,9 @@ use canjoint_gateway::experiment::{
 use canjoint_gateway::record::{CycleRecord, CycleRow, RecordWriter, csv_writer, mcap_writer};
 use canjoint_gateway::server::rt::Realtime;
 use canjoint_gateway::server::supervisor::MAX_DURATION_S;
-use canjoint_gateway::session::DetectedDrive;
+use canjoint_gateway::session::{DetectedDrive, Endpoints};
 use canjoint_gateway::trajectory::Trajectory;
+use canjoint_protocol::odrive::Profile;
 use clap::Args;
 use serde_json::json;
 
@@ -250,6 +251,20 @@ fn arm_protocol(
 pub fn detected_bench(cli: &Cli) -> anyhow::Result<(Bench, Vec<DetectedDrive>)> {
     let mut bench = undetected_bench(cli)?;
     let found = bench.detect_firmware(cli.protocol)?;
+    // The watchdog's endpoint ids must be those of the firmware the drives run.
+    if let Some(path) = &bench.config.drive.endpoints_file {
+        let endpoints =
+            Endpoints::load(path).map_err(|e| anyhow::anyhow!("[drive] endpoints_file: {e}"))?;
+        for drive in found.iter().filter(|d| d.profile() == Profile::Fw06) {
+            endpoints
+                .check_drive(
+                    drive.node,
+                    &drive.firmware,
+                    drive.hardware_version.as_deref(),
+                )
+                .map_err(|e| anyhow::anyhow!("[drive] endpoints_file: {e}"))?;
+        }
+    }
     Ok((bench, found))
 }
 

@@ -70,6 +70,7 @@ pub fn run(cli: &Cli, args: &MonitorArgs) -> anyhow::Result<()> {
         let _ = out.flush();
     });
     let mut dropped = 0u64;
+    let mut error_frames_seen = bus.stats().error_events;
     let end_s = bus.now_s() + duration_s;
     while bus.now_s() < end_s {
         if let Some(signal) = bench.interrupt.raised() {
@@ -81,7 +82,26 @@ pub fn run(cli: &Cli, args: &MonitorArgs) -> anyhow::Result<()> {
             .into());
         }
         let slice_end_s = (bus.now_s() + 0.05).min(end_s);
-        let Some(timed) = bus.recv_until(slice_end_s)? else {
+        let received = bus.recv_until(slice_end_s)?;
+        let stats = bus.stats();
+        if stats.error_events > error_frames_seen {
+            error_frames_seen = stats.error_events;
+            let names = stats
+                .last_error
+                .map_or_else(|| "error report".to_owned(), |e| e.names());
+            let line = if args.json {
+                json!({"t_s": bus.now_s(), "can_error": names, "can_error_frames": error_frames_seen}).to_string()
+            } else {
+                format!(
+                    "{:>10.4} s  CAN error frame: {names} ({error_frames_seen} in all)",
+                    bus.now_s()
+                )
+            };
+            if lines.try_send(line).is_err() {
+                dropped += 1;
+            }
+        }
+        let Some(timed) = received else {
             continue;
         };
         let fields = match frame_json(&decoder, &timed.frame) {

@@ -1,6 +1,7 @@
 //! `gateway status`: one look at the drive — state, errors by name, bus voltage, temperature,
 //! firmware version where the profile has one, whether its watchdog can be armed, and the load
-//! a control loop at the configured rate would put on its CAN bus. Sends no torque. Every
+//! a control loop at the configured rate would put on its CAN bus, and the CAN error frames
+//! seen while listening (bus health). Sends no torque. Every
 //! wait is bounded by `--timeout` and honours Ctrl-C.
 
 use anyhow::bail;
@@ -67,6 +68,9 @@ pub fn run(cli: &Cli, args: &StatusArgs) -> anyhow::Result<()> {
                 _ => {}
             }
         }
+        let stats = bus.stats();
+        report.can_bus_error_frames = Some(stats.error_events);
+        report.can_bus_last_error = stats.last_error.map(|e| e.names());
         report.watchdog = Some(match session.watchdog_frames(true) {
             Ok(_) => format!(
                 "armed over CAN for each run ({} s timeout, from [drive] endpoints_file)",
@@ -191,6 +195,14 @@ fn print_text(r: &StatusReport) {
                 println!("  on {can_bus}: the control loop would be refused: {why}")
             }
             (None, None) => println!("  on {can_bus}"),
+        }
+        match (r.can_bus_error_frames, &r.can_bus_last_error) {
+            (Some(0), _) => println!("  bus health: no CAN error frames"),
+            (Some(n), Some(last)) => {
+                println!("  bus health: {n} CAN error frames, the last: {last}")
+            }
+            (Some(n), None) => println!("  bus health: {n} CAN error reports"),
+            (None, _) => {}
         }
     }
 }

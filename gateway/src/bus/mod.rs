@@ -68,6 +68,33 @@ pub struct BusStats {
     pub stream_errors: u64,
     /// Sends that had to be retried (ENOBUFS on a full TX queue).
     pub tx_retries: u64,
+    /// The last CAN error frame (or socketcand error report), by name.
+    pub last_error: Option<CanErrorReport>,
+}
+
+/// One CAN error frame as the controller reported it: its class bits and data bytes.
+/// Serialises as the names of what it reports (`"error-passive, error counters tx 128 rx 0"`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CanErrorReport {
+    /// The error class bits of the frame's id (CAN_ERR_MASK).
+    pub class: u32,
+    /// Its data bytes (controller state, protocol error location, counters).
+    pub data: [u8; 8],
+}
+
+impl CanErrorReport {
+    /// What the frame reports, by name.
+    pub fn names(&self) -> String {
+        ::socketcan::CanErrorFrame::new_error(self.class, &self.data)
+            .map(|frame| self::socketcan::error_names(&frame.into_error()))
+            .unwrap_or_else(|_| format!("error class 0x{:X}", self.class))
+    }
+}
+
+impl serde::Serialize for CanErrorReport {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&self.names())
+    }
 }
 
 impl BusStats {
@@ -79,6 +106,7 @@ impl BusStats {
             error_events: self.error_events + other.error_events,
             stream_errors: self.stream_errors + other.stream_errors,
             tx_retries: self.tx_retries + other.tx_retries,
+            last_error: other.last_error.or(self.last_error),
         }
     }
 }

@@ -115,6 +115,13 @@ impl Bus for SocketCanBus {
         loop {
             match self.socket.read_frame_with_timestamp() {
                 Ok((CanFrame::Error(error_frame), _)) => {
+                    let mut data = [0u8; 8];
+                    let bytes = socketcan::EmbeddedFrame::data(&error_frame);
+                    data[..bytes.len()].copy_from_slice(bytes);
+                    self.stats.last_error = Some(super::CanErrorReport {
+                        class: error_frame.error_bits(),
+                        data,
+                    });
                     let names = decode_error_frame(&self.name, error_frame)?;
                     self.error_event(format!("CAN error frame: {names}"));
                 }
@@ -222,7 +229,7 @@ pub(super) fn decode_error_frame(
     Ok(error_names(&error))
 }
 
-fn error_names(error: &CanError) -> String {
+pub(super) fn error_names(error: &CanError) -> String {
     let mut names = Vec::new();
     for cause in error.causes() {
         match cause {
@@ -246,7 +253,10 @@ fn error_names(error: &CanError) -> String {
                     names.push("controller problem".into());
                 }
             }
-            ErrorCause::NoAck => names.push("no-ack (no node acknowledged the frame)".into()),
+            ErrorCause::NoAck => names.push(
+                "no-ack: no other node acknowledged the frame (is the drive powered, on this bus at this bitrate, and the bus terminated?)"
+                    .into(),
+            ),
             ErrorCause::LostArbitration(bit) => {
                 names.push(format!("lost arbitration at bit {bit}"))
             }

@@ -305,6 +305,12 @@ impl SocketcandBus {
             _ => None,
         };
         self.stats.error_events += 1;
+        if let Some(class) = class {
+            self.stats.last_error = Some(super::CanErrorReport {
+                class,
+                data: [0; 8],
+            });
+        }
         let what = match class.and_then(|class| CanErrorFrame::new_error(class, &[]).ok()) {
             Some(error_frame) => format!(
                 "CAN error reported by the socketcand server: {}",

@@ -251,7 +251,10 @@ impl Loop {
         let mut timing = self
             .timing
             .report(clock, elapsed_s, self.total_bitrate_bit_s());
-        timing.stream_errors = self.bus.stats().stream_errors;
+        let stats = self.bus.stats();
+        timing.stream_errors = stats.stream_errors;
+        timing.can_error_frames = stats.error_events;
+        timing.last_can_error = stats.last_error.map(|e| e.names());
         timing.realtime = self.realtime;
         timing.snapshots_dropped = self.publisher.dropped();
         timing.buses = self

@@ -91,6 +91,10 @@ pub struct TimingReport {
     pub bitrate_bit_s: f64,
     /// Malformed messages from the transport.
     pub stream_errors: u64,
+    /// CAN error frames (or socketcand error reports) seen during the run.
+    pub can_error_frames: u64,
+    /// The last of them, by name.
+    pub last_can_error: Option<String>,
     /// Snapshots dropped because a subscriber fell behind.
     pub snapshots_dropped: u64,
     /// Whether the control thread ran under SCHED_FIFO.
@@ -218,6 +222,8 @@ impl TimingRecorder {
             bus_load_pct,
             bitrate_bit_s,
             stream_errors: 0,
+            can_error_frames: 0,
+            last_can_error: None,
             snapshots_dropped: 0,
             realtime: false,
             stale_samples: self.stale,

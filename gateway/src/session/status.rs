@@ -57,6 +57,10 @@ pub struct StatusReport {
     pub can_bus_planned_load_pct: Option<f64>,
     /// Why the bus could not carry the loop at the configured rate.
     pub can_bus_refusal: Option<String>,
+    /// CAN error frames (or socketcand error reports) seen on the bus since it was opened.
+    pub can_bus_error_frames: Option<u64>,
+    /// The last of them, by name (error-warning, error-passive, no-ack, …).
+    pub can_bus_last_error: Option<String>,
 }
 
 /// Collects an ODrive's status.

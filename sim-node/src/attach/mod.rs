@@ -48,11 +48,21 @@ pub enum Origin {
     Client(u64),
 }
 
-/// A frame seen on the bus.
+/// What went on the bus.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum OnWire {
+    /// A frame as it left the wire (after any injected corruption).
+    Frame(Frame),
+    /// A controller event (bus-off, restart) with these error class bits, which SocketCAN
+    /// reports as an error frame.
+    Error(u32),
+}
+
+/// A frame or controller event seen on the bus.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BusEvent {
-    /// The frame as it left the wire (after any injected corruption).
-    pub frame: Frame,
+    /// What it was.
+    pub what: OnWire,
     /// Unix time at which it was on the bus, s.
     pub unix_s: f64,
     /// Who sent it; the tap ([`Hub::tap`]) only ever carries [`Origin::Node`].

@@ -326,6 +326,13 @@ impl Clients {
         }
     }
 
+    /// Queues an error report (`< error … >`) for every client on `channel`.
+    pub fn queue_report(&mut self, message: &[u8], channel: usize) {
+        for client in self.list.iter_mut().filter(|c| c.channel == channel) {
+            client.queue(message);
+        }
+    }
+
     /// Writes every client's backlog, one call each. A client whose write fails is dropped;
     /// outside quirk mode its last input goes to `host` first.
     pub fn flush(&mut self, host: &mut Vec<(Frame, u64, usize)>) {

@@ -32,7 +32,7 @@ use canjoint_protocol::socketcand::{Message, Timestamp};
 
 use super::clock;
 use super::raw::Clients;
-use super::{BusEvent, Hub, Origin, Quirk, ServerStats};
+use super::{BusEvent, Hub, OnWire, Origin, Quirk, ServerStats};
 use crate::plant::Truth;
 use crate::rig::Rig;
 use crate::virtual_bus::VirtualBus;
@@ -223,12 +223,26 @@ fn run(
         let elapsed_s = (woke_ns - start_ns) as f64 * 1e-9;
         rig.step(bus_start_s + elapsed_s - rig.now_s());
         for (channel, bus) in rig.buses_mut().iter_mut().enumerate() {
+            for report in bus.take_error_reports() {
+                let unix_s = unix_start_s + report.t_s;
+                line.clear();
+                let stamp = Timestamp::from_secs_f64(unix_s);
+                let _ = write!(
+                    line,
+                    "{}",
+                    Message::Error(format!("{:X} {stamp}", report.class))
+                );
+                clients.queue_report(line.as_bytes(), channel);
+                if channel == 0 {
+                    tap(&mut hub, OnWire::Error(report.class), unix_s);
+                }
+            }
             while let Some(timed) = bus.recv() {
                 let unix_s = unix_start_s + timed.t_s;
                 format_frame(&mut line, timed.frame, unix_s);
                 clients.queue(line.as_bytes(), &timed.frame, None, channel);
                 if channel == 0 {
-                    tap(&mut hub, timed.frame, unix_s);
+                    tap(&mut hub, OnWire::Frame(timed.frame), unix_s);
                 }
             }
         }
@@ -256,11 +270,11 @@ fn run(
     Ok(rig)
 }
 
-/// Offers a node frame to the SocketCAN transport, if one listens.
-fn tap(hub: &mut Hub, frame: Frame, unix_s: f64) {
+/// Offers a node frame or a controller event to the SocketCAN transport, if one listens.
+fn tap(hub: &mut Hub, what: OnWire, unix_s: f64) {
     let Some(tap) = hub.tap.as_ref() else { return };
     let event = BusEvent {
-        frame,
+        what,
         unix_s,
         origin: Origin::Node,
     };

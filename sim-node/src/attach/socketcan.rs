@@ -7,11 +7,11 @@
 use std::time::Duration;
 
 use canjoint_protocol::Frame;
-use socketcan::CanFrame;
+use socketcan::{CanErrorFrame, CanFrame};
 use tokio::sync::mpsc;
 
 use super::stats::RateLimited;
-use super::{BusEvent, BusLink, Origin, SendError};
+use super::{BusEvent, BusLink, OnWire, Origin, SendError};
 
 /// Attempts to write a frame while the TX queue is full (ENOBUFS).
 const WRITE_RETRIES: u32 = 20;
@@ -84,7 +84,16 @@ pub async fn serve(
             }
             event = tap.recv() => match event {
                 Some(event) => {
-                    let Ok(frame) = CanFrame::try_from(&event.frame) else { continue };
+                    let frame = match event.what {
+                        OnWire::Frame(frame) => match CanFrame::try_from(&frame) {
+                            Ok(frame) => frame,
+                            Err(_) => continue,
+                        },
+                        OnWire::Error(class) => match CanErrorFrame::new_error(class, &[0; 8]) {
+                            Ok(frame) => CanFrame::Error(frame),
+                            Err(_) => continue,
+                        },
+                    };
                     write_with_retry(&socket, frame).await.map_err(io)?;
                 }
                 None => return Ok(()),

@@ -1,5 +1,5 @@
 //! Fault runs of an ODrive (fw 0.6) session over a bus: the sim-node killed mid-run, dropped
-//! frames, a heartbeat carrying a drive error, a node that falls silent, Ctrl-C. Each checks
+//! frames, a heartbeat carrying a drive error, a node that falls silent, Ctrl-C, a bus-off. Each checks
 //! how fast the gateway stops, what it says, its exit code, the safe stop in the candump log
 //! and that its records are complete.
 //!
@@ -305,4 +305,35 @@ pub fn interrupted(transport: &Transport) {
     let records = assert_records_complete(&run, PROTOCOL);
     assert_streamed_before(&records);
     assert_safe_stop(&records.events);
+}
+
+/// A bus-off mid-run, reported by the sim-node as a CAN controller reports it (an error frame
+/// on SocketCAN, `< error 40 … >` over socketcand), the controller restarting 0.1 s later as
+/// with `restart-ms 100`: the run ends naming the bus-off with the bus exit code, the drive
+/// is left IDLE, and after `gateway clear` the next run completes.
+pub fn bus_off_is_named_and_recovered(transport: &Transport) {
+    let _slot = exclusive();
+    build_binaries();
+    let scratch = Scratch::new("bus-off");
+    let node = SimNode::start(transport, PROTOCOL, NODE, &["bus-off@1.5"], &scratch);
+    let run = gateway(&node, &scratch, "bus-off").run(run_limit(DURATION_S));
+    run.assert_exit(EXIT_BUS);
+    assert_reason(&run, &["bus-off"]);
+    let limit = Duration::from_secs(20);
+    let id = NODE.to_string();
+    let look = |command: &str| {
+        let args = ["--bus", node.bus(), "--node", &id, command, "--json"];
+        let ended = crate::cli::gateway(&args, &scratch, limit);
+        ended.assert_exit(0, limit);
+        let line = ended.stdout.lines().next().expect("a JSON line").to_owned();
+        serde_json::from_str::<serde_json::Value>(&line).expect("JSON")
+    };
+    let status = look("status");
+    assert_eq!(
+        status["axis_state"], "IDLE",
+        "left after the bus-off: {status}"
+    );
+    look("clear");
+    let again = gateway(&node, &scratch, "after-bus-off").run(run_limit(DURATION_S));
+    again.assert_exit(0);
 }
