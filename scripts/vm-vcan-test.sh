@@ -5,7 +5,7 @@ set -euo pipefail
 
 usage() {
     cat <<'EOF'
-Usage: scripts/vm-vcan-test.sh [--timeout S] [--profiles "odrive odrive-v3 mit"] [--no-build]
+Usage: scripts/vm-vcan-test.sh [--timeout S] [--profiles "odrive odrive-v3 mit damiao"] [--no-build]
 
 Runs gateway and sim-node over real SocketCAN in a VM, with can-utils, for each profile:
   1. host: builds the release binaries; installs qemu-system-x86, busybox-static, can-utils
@@ -27,7 +27,7 @@ Any missing step fails the run (non-zero exit); nothing is skipped.
 
 Options:
   --timeout S      host timeout of the VM run, s (default 900)
-  --profiles LIST  protocol profiles to test (default "odrive odrive-v3 mit")
+  --profiles LIST  protocol profiles to test (default "odrive odrive-v3 mit damiao")
   --no-build       use target/release/{gateway,sim-node} as they are
   -h, --help       this text
 
@@ -46,7 +46,7 @@ root=$PWD
 cache=$root/target/vm-cache
 work=$root/target/vm
 timeout_s=900
-profiles="odrive odrive-v3 mit"
+profiles="odrive odrive-v3 mit damiao"
 build=1
 while [ $# -gt 0 ]; do
     case $1 in
@@ -74,7 +74,7 @@ done
 case $timeout_s in '' | *[!0-9]*) die "--timeout '$timeout_s' is not a whole number of seconds" ;; esac
 [ -n "${profiles// /}" ] || die "--profiles is empty"
 for profile in $profiles; do
-    case $profile in odrive | odrive-v3 | mit) ;; *) die "unknown profile '$profile' (odrive, odrive-v3, mit)" ;; esac
+    case $profile in odrive | odrive-v3 | mit | damiao) ;; *) die "unknown profile '$profile' (odrive, odrive-v3, mit, damiao)" ;; esac
 done
 
 # The test plan, shared by the VM run and the in-process reference.
@@ -95,10 +95,10 @@ torques_s = $feedback_period_s
 temperature_s = 0.0
 bus_voltage_s = 0.0"
 # The frame cansend sends per profile: ODrive Get_Bus_Voltage_Current RTR for node 1
-# (id 1<<5 | 0x17), MIT enter-motor-mode for motor 1.
+# (id 1<<5 | 0x17), MIT enter-motor-mode (Damiao: enable) for motor 1.
 cansend_frame() {
     case $1 in
-    mit) echo "001#FFFFFFFFFFFFFFFC" ;;
+    mit | damiao) echo "001#FFFFFFFFFFFFFFFC" ;;
     *) echo "037#R" ;;
     esac
 }

@@ -28,6 +28,8 @@ So:
   it dithers depends on sub-code timing (VM / in-process 1.88 and 2.00 in two CI runs, 0.026
   and 0.028 rad/s: under one code);
 - overshoot within 25 points for ODrive (6 seen), 80 for MIT (two velocity codes and a margin);
+- Damiao (MIT mode with Damiao's replies, enable/disable instead of enter/exit) is held to
+  MIT's bounds: its reply packs the velocity in the same 12 bits;
 - loop timing: at least 95 % of the cycles, at most 2 % missed deadlines, no fault.
 """
 
@@ -40,9 +42,19 @@ import sys
 RATIO_TIGHT = (0.7, 1.3)
 RATIO_LOOSE = (0.5, 2.0)
 # Steady-state velocity error, per profile (see above).
-STEADY_VEL_RATIO = {"odrive": RATIO_LOOSE, "odrive-v3": RATIO_LOOSE, "mit": (0.5, 3.0)}
+STEADY_VEL_RATIO = {
+    "odrive": RATIO_LOOSE,
+    "odrive-v3": RATIO_LOOSE,
+    "mit": (0.5, 3.0),
+    "damiao": (0.5, 3.0),
+}
 # Overshoot tolerance in percentage points, per profile (see above).
-OVERSHOOT_PP = {"odrive": 25.0, "odrive-v3": 25.0, "mit": 80.0}
+OVERSHOOT_PP = {"odrive": 25.0, "odrive-v3": 25.0, "mit": 80.0, "damiao": 80.0}
+# The MIT-mode profiles, with the names of their enter and exit frames in `gateway decode`.
+MIT_MODES = {
+    "mit": ("Enter_Motor_Mode", "Exit_Motor_Mode"),
+    "damiao": ("Enable", "Disable"),
+}
 MIN_CYCLE_SHARE = 0.95
 MAX_MISSED_SHARE = 0.02
 # Streaming must carry this share of the expected commands and feedback messages.
@@ -349,14 +361,15 @@ def raw_data(raw_lines, record):
     return line.rsplit("#", 1)[-1].strip().upper()
 
 
-def check_mit_log(label, records, raw_lines, cycles_expected, checks):
+def check_mit_log(label, profile, records, raw_lines, cycles_expected, checks):
+    enter_name, exit_name = MIT_MODES[profile]
     enter, command, exit_ = check_order(
         label,
         records,
         [
-            ("start-up Enter_Motor_Mode", named("Enter_Motor_Mode")),
+            (f"start-up {enter_name}", named(enter_name)),
             ("streaming Command", named("Command")),
-            ("safe stop Exit_Motor_Mode", named("Exit_Motor_Mode")),
+            (f"safe stop {exit_name}", named(exit_name)),
         ],
         checks,
     )
@@ -387,13 +400,13 @@ def check_mit_log(label, records, raw_lines, cycles_expected, checks):
     )
     last = raw_data(raw_lines, commands[-1]) if commands else None
     checks.check(
-        f"{label}: safe stop zero Command ({MIT_ZERO_COMMAND}) before Exit_Motor_Mode",
+        f"{label}: safe stop zero Command ({MIT_ZERO_COMMAND}) before {exit_name}",
         last == MIT_ZERO_COMMAND,
         f"last command {last}",
     )
     later = first(records, exit_, named("Command"))
     checks.check(
-        f"{label}: no Command after Exit_Motor_Mode",
+        f"{label}: no Command after {exit_name}",
         later is None,
         f"frame {records[later]['line']}" if later is not None else "",
     )
@@ -401,12 +414,13 @@ def check_mit_log(label, records, raw_lines, cycles_expected, checks):
 
 def check_cansend(profile, records, checks):
     label = f"{profile} cansend"
-    if profile == "mit":
-        request = first(records, 0, named("Enter_Motor_Mode"))
+    if profile in MIT_MODES:
+        enter_name = MIT_MODES[profile][0]
+        request = first(records, 0, named(enter_name))
         answer = None if request is None else first(
             records, request + 1, lambda r: named("Reply")(r) and r["fields"].get("motor_id") == NODE
         )
-        what = "Enter_Motor_Mode", f"Reply from motor {NODE}"
+        what = enter_name, f"Reply from motor {NODE}"
     else:
         request = first(
             records,
@@ -467,9 +481,9 @@ def main():
                 continue
             duration_s = (vm.get("parameters") or {}).get("duration_s", 0.0)
             label = f"{profile} {experiment} log"
-            if profile == "mit":
+            if profile in MIT_MODES:
                 raw_lines = (args.results / f"{profile}-{experiment}.log").read_text().splitlines()
-                check_mit_log(label, records, raw_lines, args.rate_hz * duration_s, checks)
+                check_mit_log(label, profile, records, raw_lines, args.rate_hz * duration_s, checks)
             else:
                 feedback = duration_s / args.feedback_period_s
                 check_odrive_log(label, records, args.rate_hz * duration_s, feedback, checks)

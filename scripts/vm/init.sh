@@ -2,7 +2,7 @@
 # PID 1 of the vcan test VM (busybox ash). scripts/vm-vcan-test.sh copies this file into the
 # initramfs as /init, next to /etc/canjoint/test.env (what to run) and the sim-node TOML.
 #
-# For each profile it brings up vcan0 with scripts/vcan-up.sh, starts `sim-node --bus vcan0`,
+# For each profile (ODrive fw 0.6 and 0.5, MIT, Damiao) it brings up vcan0 with scripts/vcan-up.sh, starts `sim-node --bus vcan0`,
 # runs the gateway's step and sine over real SocketCAN while can-utils' candump records the
 # bus, then sends one frame with can-utils' cansend and records the answer. Before the
 # profiles, the system tests' vcan scenarios of the bring-up commands run (SYSTEM_TESTS).
