@@ -133,7 +133,7 @@ impl JointState {
             noise_std_a: j.sensors.current_noise_std_a,
             current: CurrentLoop::new(j.current_max_a, j.current_loop_tau_s, h_s),
             lugre: LuGre::new(j.friction.motor.clone()),
-            link_friction: LinkFriction::new(j.friction.link.clone(), 0.0, 0.0),
+            link_friction: LinkFriction::new(j.friction.link.clone(), j.gear_ratio, 0.0, 0.0),
             encoder: Encoder::new(j.sensors.encoder_bits),
             pll: VelocityPll::new(j.sensors.velocity_filter_bandwidth_hz),
             measured_rad: 0.0,
@@ -316,6 +316,9 @@ impl ArmPlant {
         let force = tau_m - &terms.coriolis_qd_nm - &terms.gravity_nm + tau_ext;
         let mobility = inverse_spd(terms.total_inertia);
         let v_free = &self.qd_rad_s + h_s * &mobility * force;
+        for (i, joint) in self.joints.iter_mut().enumerate() {
+            joint.link_friction.set_position_rad(self.q_rad[i]);
+        }
         let v = self.solve_friction(&mobility, &v_free, h_s);
         for (i, joint) in self.joints.iter_mut().enumerate() {
             let lugre_step = joint.lugre.evaluate(v[i], h_s);

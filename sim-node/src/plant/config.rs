@@ -9,6 +9,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use super::departures::RippleConfig;
+
 use canjoint_dynamics::SingleJoint;
 
 /// Standard gravity, m/s²: the payload's weight moment `m_p·g_n·l_p` loads the bearings even
@@ -152,11 +154,12 @@ impl Default for LuGreConfig {
 }
 
 /// Link-side friction (output bearing and gear output stage), link-side units:
-/// `τ = [F_c + (F_s−F_c)e^{−(|v|/v_s)^δ}]·tanh(v/ε) + F_v(T)·v` with the load dependence
-/// `F_c ← F_c0 + μ_l·τ_load`, `F_s ← F_s0 + μ_l·τ_load` and `τ_load = m_p·g_n·l_p`, the payload's
-/// weight moment on the bearings (`g_n` = [`STANDARD_GRAVITY_M_S2`], whatever the joint's
-/// orientation), and the viscous drift `F_v(T) = F_v0·max(0, 1 + α·(T − T_ambient))` with T the
-/// joint (motor) temperature.
+/// `τ = [F_c + (F_s−F_c)e^{−(|v|/v_s)^δ}]·tanh(v/ε) + F_v(T)·v` with
+/// `F_c ← (F_c0·max(0, 1 + β·ΔT) + F_wear + μ_l·τ_load)·ρ(q)` (the same for `F_s`),
+/// `τ_load = m_p·g_n·l_p` the payload's weight moment on the bearings (`g_n` =
+/// [`STANDARD_GRAVITY_M_S2`], whatever the joint's orientation), `ρ(q)` the angle ripple, and
+/// the viscous drift `F_v(T) = F_v0·max(0, 1 + α·ΔT)`, `ΔT` the joint (motor) temperature above
+/// ambient. Only the load term is on by default.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LinkFrictionConfig {
@@ -176,6 +179,12 @@ pub struct LinkFrictionConfig {
     pub load_coefficient: f64,
     /// Viscous temperature coefficient `α`, 1/K (negative: warm grease is thinner). Default 0 (off).
     pub viscous_temperature_coefficient_per_k: f64,
+    /// Temperature coefficient `β` of the dry friction (`F_c0`, `F_s0`), 1/K. Default 0 (off).
+    pub coulomb_temperature_coefficient_per_k: f64,
+    /// Dry friction added by wear since identification `F_wear`, N·m (both levels). Default 0.
+    pub wear_coulomb_nm: f64,
+    /// Ripple of the dry friction with the link angle (`[friction.link.ripple]`). Default off.
+    pub ripple: RippleConfig,
 }
 
 impl Default for LinkFrictionConfig {
@@ -189,6 +198,9 @@ impl Default for LinkFrictionConfig {
             tanh_velocity_rad_s: 1.0e-5,
             load_coefficient: 0.05,
             viscous_temperature_coefficient_per_k: 0.0,
+            coulomb_temperature_coefficient_per_k: 0.0,
+            wear_coulomb_nm: 0.0,
+            ripple: RippleConfig::default(),
         }
     }
 }
@@ -243,6 +255,9 @@ pub struct ThermalConfig {
     pub fet_thermal_resistance_k_per_w: f64,
     /// FET thermal time constant, s, > 0. Default 30.
     pub fet_thermal_time_constant_s: f64,
+    /// Motor temperature above ambient at the start (a joint warm from earlier work), K, ≥ 0.
+    /// Default 0.
+    pub start_rise_k: f64,
 }
 
 impl Default for ThermalConfig {
@@ -254,6 +269,7 @@ impl Default for ThermalConfig {
             fet_resistance_ohm: 0.002,
             fet_thermal_resistance_k_per_w: 2.0,
             fet_thermal_time_constant_s: 30.0,
+            start_rise_k: 0.0,
         }
     }
 }
@@ -395,6 +411,7 @@ impl PlantConfig {
             "thermal.fet_thermal_time_constant_s",
             t.fet_thermal_time_constant_s,
         )?;
+        non_negative("thermal.start_rise_k", t.start_rise_k)?;
         positive("integration.rate_hz", self.integration.rate_hz)?;
         if let Some(e) = &self.elastic {
             self.validate_elastic(e)?;
@@ -512,10 +529,20 @@ pub(crate) fn validate_link_friction(
         f.tanh_velocity_rad_s,
     )?;
     non_negative(&format!("{section}.load_coefficient"), f.load_coefficient)?;
-    finite(
-        &format!("{section}.viscous_temperature_coefficient_per_k"),
-        f.viscous_temperature_coefficient_per_k,
-    )
+    for (key, value) in [
+        (
+            "viscous_temperature_coefficient_per_k",
+            f.viscous_temperature_coefficient_per_k,
+        ),
+        (
+            "coulomb_temperature_coefficient_per_k",
+            f.coulomb_temperature_coefficient_per_k,
+        ),
+    ] {
+        finite(&format!("{section}.{key}"), value)?;
+    }
+    non_negative(&format!("{section}.wear_coulomb_nm"), f.wear_coulomb_nm)?;
+    f.ripple.validate(&format!("{section}.ripple"))
 }
 
 pub(crate) fn validate_sensors(section: &str, s: &SensorsConfig) -> Result<(), ConfigError> {

@@ -66,43 +66,71 @@ impl LuGre {
     }
 }
 
-/// Link-side Stribeck + Coulomb + viscous friction with load and temperature dependence.
+/// Link-side Stribeck + Coulomb + viscous friction with load, temperature, wear and angle
+/// dependence (see [`super::departures`]).
 #[derive(Debug, Clone)]
 pub struct LinkFriction {
     params: LinkFrictionConfig,
+    gear_ratio: f64,
+    load_nm: f64,
+    temperature_rise_k: f64,
+    ripple_scale: f64,
     coulomb_nm: f64,
     stiction_nm: f64,
     viscous_nm_s_per_rad: f64,
 }
 
 impl LinkFriction {
-    /// Friction for a load torque `τ_load` (N·m) and a temperature rise over ambient (K).
-    pub fn new(params: LinkFrictionConfig, load_nm: f64, temperature_rise_k: f64) -> Self {
+    /// Friction of a joint with `gear_ratio` for a load torque `τ_load` (N·m) and a
+    /// temperature rise over ambient (K), at link angle 0.
+    pub fn new(
+        params: LinkFrictionConfig,
+        gear_ratio: f64,
+        load_nm: f64,
+        temperature_rise_k: f64,
+    ) -> Self {
         let mut f = LinkFriction {
             params,
+            gear_ratio,
+            load_nm,
+            temperature_rise_k,
+            ripple_scale: 1.0,
             coulomb_nm: 0.0,
             stiction_nm: 0.0,
             viscous_nm_s_per_rad: 0.0,
         };
-        f.set_load_nm(load_nm);
-        f.set_temperature_rise_k(temperature_rise_k);
+        f.set_position_rad(0.0);
         f
     }
 
-    /// `F_c = F_c0 + μ_l·|τ_load|`, `F_s = F_s0 + μ_l·|τ_load|`.
+    /// `F_c = F_c0·max(0, 1 + β·ΔT) + F_wear + μ_l·|τ_load|` (the same for `F_s`).
     pub fn set_load_nm(&mut self, load_nm: f64) {
-        let extra_nm = self.params.load_coefficient * load_nm.abs();
-        self.coulomb_nm = self.params.coulomb_nm + extra_nm;
-        self.stiction_nm = self.params.stiction_nm + extra_nm;
+        self.load_nm = load_nm;
+        self.refresh();
     }
 
-    /// `F_v = F_v0·max(0, 1 + α·ΔT)`.
+    /// `F_v = F_v0·max(0, 1 + α·ΔT)`, and the dry friction's `β` term.
     pub fn set_temperature_rise_k(&mut self, temperature_rise_k: f64) {
-        let scale =
-            (1.0 + self.params.viscous_temperature_coefficient_per_k * temperature_rise_k).max(0.0);
-        self.viscous_nm_s_per_rad = self.params.viscous_nm_s_per_rad * scale;
+        self.temperature_rise_k = temperature_rise_k;
+        self.refresh();
     }
 
+    /// The link angle, which sets the ripple of the dry friction.
+    pub fn set_position_rad(&mut self, q_rad: f64) {
+        self.ripple_scale = self.params.ripple.scale(q_rad, self.gear_ratio);
+        self.refresh();
+    }
+
+    fn refresh(&mut self) {
+        let p = &self.params;
+        let dt_k = self.temperature_rise_k;
+        let dry_scale = (1.0 + p.coulomb_temperature_coefficient_per_k * dt_k).max(0.0);
+        let extra_nm = p.wear_coulomb_nm + p.load_coefficient * self.load_nm.abs();
+        self.coulomb_nm = (p.coulomb_nm * dry_scale + extra_nm) * self.ripple_scale;
+        self.stiction_nm = (p.stiction_nm * dry_scale + extra_nm) * self.ripple_scale;
+        let viscous_scale = (1.0 + p.viscous_temperature_coefficient_per_k * dt_k).max(0.0);
+        self.viscous_nm_s_per_rad = p.viscous_nm_s_per_rad * viscous_scale;
+    }
     /// Friction torque at velocity `v`, N·m.
     pub fn torque_nm(&self, v_rad_s: f64) -> f64 {
         let p = &self.params;

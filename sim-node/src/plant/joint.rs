@@ -83,8 +83,9 @@ impl Plant {
             lugre: LuGre::new(config.friction.motor.clone()),
             link_friction: LinkFriction::new(
                 config.friction.link.clone(),
+                config.joint.gear_ratio,
                 config.friction_load_nm(),
-                0.0,
+                config.thermal.start_rise_k,
             ),
             thermal: Thermal::new(config.thermal.clone()),
             q_rad: 0.0,
@@ -148,6 +149,7 @@ impl Plant {
     /// One body `M + B` with both frictions, `force_nm` the smooth torque on it.
     fn rigid_substep(&mut self, force_nm: f64, h_s: f64) {
         let inertia = self.model.total_inertia_kg_m2();
+        self.link_friction.set_position_rad(self.q_rad);
         let (lugre, link) = (&self.lugre, &self.link_friction);
         let v = solve_velocity(
             inertia / h_s,
@@ -167,6 +169,7 @@ impl Plant {
     /// Link body `M` (link friction) and motor body `B` (LuGre), each under its smooth torque.
     fn elastic_substep(&mut self, link_force_nm: f64, motor_force_nm: f64, h_s: f64) {
         let link_inertia = self.model.link_side_inertia_kg_m2();
+        self.link_friction.set_position_rad(self.q_rad);
         let link = &self.link_friction;
         let qd = solve_velocity(
             link_inertia / h_s,

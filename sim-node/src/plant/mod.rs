@@ -24,6 +24,7 @@
 mod arm;
 mod clock;
 mod config;
+mod departures;
 mod drive;
 mod driven;
 mod friction;
@@ -38,6 +39,7 @@ pub use config::{
     ConfigError, ElasticConfig, FrictionConfig, IntegrationConfig, JointConfig, LinkFrictionConfig,
     LuGreConfig, MotorConfig, PlantConfig, STANDARD_GRAVITY_M_S2, SensorsConfig, ThermalConfig,
 };
+pub use departures::{REALISTIC_START_RISE_K, RippleConfig};
 pub use driven::{DriveParams, DrivenJoint, SharedArmPlant, lock as lock_arm};
 pub use joint::Plant;
 pub use planar2::Planar2Config;

@@ -13,8 +13,8 @@ impl Thermal {
     pub fn new(config: ThermalConfig) -> Self {
         let ambient_c = config.ambient_c;
         Thermal {
+            motor_c: ambient_c + config.start_rise_k,
             config,
-            motor_c: ambient_c,
             fet_c: ambient_c,
         }
     }
