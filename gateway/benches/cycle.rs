@@ -1,9 +1,11 @@
 //! Per-cycle compute of the control core: one observer update, the friction-compensation
-//! pick and one controller update, for the 1-DOF bench joint and the 2-DOF planar arm.
+//! pick and one controller update, for the 1-DOF bench joint (the observer alone, and the
+//! model with the observer on its residual) and the 2-DOF planar arm.
 
 use std::hint::black_box;
 
 use canjoint_gateway::controller::{Compensation, Gains, InverseDynamicsController, Reference};
+use canjoint_gateway::friction_model::CoulombViscous;
 use canjoint_gateway::model::{Planar2, RigidBodyModel, SingleJoint, bench_joint};
 use canjoint_gateway::observer::{MomentumObserver, ObserverInput};
 use canjoint_gateway::session::DriveUnits;
@@ -20,14 +22,14 @@ struct Cycle<const N: usize> {
 }
 
 impl<const N: usize> Cycle<N> {
-    fn new() -> Self {
+    fn new(compensation: Compensation) -> Self {
         Cycle {
             observer: MomentumObserver::new(SVector::repeat(100.0)).unwrap(),
             controller: InverseDynamicsController::new(
                 [Gains::critically_damped(10.0); N],
                 SVector::repeat(90.0),
-                Compensation::Observer,
-                None,
+                compensation,
+                Some([CoulombViscous::new(2.5, 1.0); N]),
             )
             .unwrap(),
             units: DriveUnits::default(),
@@ -43,11 +45,12 @@ impl<const N: usize> Cycle<N> {
         qd_rad_s: &SVector<f64, N>,
         iq_a: &SVector<f64, N>,
     ) -> SVector<f64, N> {
+        let tau_m_nm = iq_a.map(|i| self.units.link_torque_from_current_nm(i));
         let input = ObserverInput {
             q_rad: *q_rad,
             qd_rad_s: *qd_rad_s,
             theta_dot_rad_s: None,
-            tau_m_nm: iq_a.map(|i| self.units.link_torque_from_current_nm(i)),
+            tau_m_nm: self.controller.observer_torque_nm(&tau_m_nm, qd_rad_s),
         };
         let estimate_nm = self.observer.update(model, &input, PERIOD_S);
         let friction_nm = self
@@ -68,29 +71,37 @@ fn bench_cycles(c: &mut Criterion) {
         gravity_m_s2: 9.81,
         ..bench_joint()
     };
-    let mut cycle1 = Cycle::<1>::new();
     let reference1 = Reference {
         q_rad: SVector::from([0.3]),
         qd_rad_s: SVector::from([0.5]),
         qdd_rad_s2: SVector::from([0.0]),
     };
     let mut k = 0u32;
-    c.bench_function("cycle/single_joint", |b| {
-        b.iter(|| {
-            k = k.wrapping_add(1);
-            let q = SVector::from([0.3 + 1e-4 * f64::from(k % 100)]);
-            cycle1.run(
-                &joint,
-                black_box(&reference1),
-                black_box(&q),
-                black_box(&SVector::from([0.49])),
-                black_box(&SVector::from([1.2])),
-            )
-        })
-    });
+    for (name, compensation) in [
+        ("cycle/single_joint", Compensation::Observer),
+        (
+            "cycle/single_joint_model_observer",
+            Compensation::ModelObserver,
+        ),
+    ] {
+        let mut cycle1 = Cycle::<1>::new(compensation);
+        c.bench_function(name, |b| {
+            b.iter(|| {
+                k = k.wrapping_add(1);
+                let q = SVector::from([0.3 + 1e-4 * f64::from(k % 100)]);
+                cycle1.run(
+                    &joint,
+                    black_box(&reference1),
+                    black_box(&q),
+                    black_box(&SVector::from([0.49])),
+                    black_box(&SVector::from([1.2])),
+                )
+            })
+        });
+    }
 
     let arm = Planar2::default();
-    let mut cycle2 = Cycle::<2>::new();
+    let mut cycle2 = Cycle::<2>::new(Compensation::Observer);
     let reference2 = Reference {
         q_rad: SVector::from([0.3, 1.0]),
         qd_rad_s: SVector::from([0.5, -0.2]),

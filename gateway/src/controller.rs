@@ -80,7 +80,8 @@ use serde::{Deserialize, Serialize};
 use crate::friction_model::{CoulombViscous, FitError};
 use crate::model::RigidBodyModel;
 
-/// Which friction term the controller adds (`--compensation none|observer|model`).
+/// Which friction term the controller adds
+/// (`--compensation none|observer|model|model+observer`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Compensation {
@@ -91,16 +92,42 @@ pub enum Compensation {
     Observer,
     /// The identified Coulomb + viscous model at the desired velocity.
     Model,
+    /// The model at the desired velocity plus the observer's estimate of what the model
+    /// misses: the observer sees `τ_m − f̂(q̇)` instead of `τ_m`, so its residual converges to
+    /// `τ_f − f̂(q̇)`, the friction the model does not explain (warm-up, wear, load, ripple),
+    /// and the command adds `f̂(q̇_d) + r`. The model carries the fast part at reversals,
+    /// without the observer's lag; the observer carries the slow departures.
+    #[serde(rename = "model+observer")]
+    ModelObserver,
 }
 
 impl Compensation {
+    /// Every mode, in the order the CLI lists them.
+    pub const ALL: [Compensation; 4] = [
+        Compensation::None,
+        Compensation::Observer,
+        Compensation::Model,
+        Compensation::ModelObserver,
+    ];
+
     /// The CLI/config spelling.
     pub fn as_str(self) -> &'static str {
         match self {
             Compensation::None => "none",
             Compensation::Observer => "observer",
             Compensation::Model => "model",
+            Compensation::ModelObserver => "model+observer",
         }
+    }
+
+    /// Whether the mode needs an identified friction model.
+    pub fn needs_friction_model(self) -> bool {
+        matches!(self, Compensation::Model | Compensation::ModelObserver)
+    }
+
+    /// Whether the mode adds a friction term at all.
+    pub fn compensates(self) -> bool {
+        self != Compensation::None
     }
 }
 
@@ -112,19 +139,17 @@ impl fmt::Display for Compensation {
 
 /// An unknown compensation name.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown compensation `{0}` (expected none, observer or model)")]
+#[error("unknown compensation `{0}` (expected none, observer, model or model+observer)")]
 pub struct ParseCompensationError(pub String);
 
 impl FromStr for Compensation {
     type Err = ParseCompensationError;
 
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "none" => Ok(Compensation::None),
-            "observer" => Ok(Compensation::Observer),
-            "model" => Ok(Compensation::Model),
-            other => Err(ParseCompensationError(other.to_owned())),
-        }
+        Compensation::ALL
+            .into_iter()
+            .find(|c| c.as_str() == s)
+            .ok_or_else(|| ParseCompensationError(s.to_owned()))
     }
 }
 
@@ -233,9 +258,9 @@ pub enum ControllerError {
         /// The offending value.
         value: f64,
     },
-    /// `model` compensation was chosen without a friction model.
-    #[error("controller: compensation `model` needs a friction model (run `identify` first)")]
-    MissingFrictionModel,
+    /// A model-based compensation was chosen without a friction model.
+    #[error("controller: compensation `{0}` needs a friction model (run `identify` first)")]
+    MissingFrictionModel(Compensation),
     /// A friction model parameter is invalid.
     #[error("controller: friction_model[{joint}]: {source}")]
     InvalidFrictionModel {
@@ -305,7 +330,9 @@ impl<const N: usize> InverseDynamicsController<N> {
 
     /// The friction term `τ̂_f` to pass to [`update`](Self::update), per the compensation mode:
     /// `none` → 0; `observer` → `observer_estimate_nm` (the estimate of the previous cycle);
-    /// `model` → `F_c·tanh(q̇_d/ε) + F_v·q̇_d`.
+    /// `model` → `f̂(q̇_d) = F_c·tanh(q̇_d/ε) + F_v·q̇_d`; `model+observer` →
+    /// `f̂(q̇_d) + observer_estimate_nm` (the observer then estimates the model's residual, see
+    /// [`observer_torque_nm`](Self::observer_torque_nm)).
     ///
     /// The model is evaluated at the *desired* velocity `q̇_d`, not the measured one: it is
     /// noise-free (no chatter of `±F_c` around rest), it leads at reversals and at break-away
@@ -319,8 +346,41 @@ impl<const N: usize> InverseDynamicsController<N> {
         match &self.friction_term {
             FrictionTerm::None => SVector::zeros(),
             FrictionTerm::Observer => *observer_estimate_nm,
-            FrictionTerm::Model(models) => {
-                SVector::from_fn(|j, _| models[j].torque_nm(reference.qd_rad_s[j]))
+            FrictionTerm::Model(models) => model_torque(models, &reference.qd_rad_s),
+            FrictionTerm::Residual(models) => {
+                model_torque(models, &reference.qd_rad_s) + observer_estimate_nm
+            }
+        }
+    }
+
+    /// The motor torque the observer is to see for a measured `tau_m_nm` at the measured
+    /// velocity `qd_rad_s`: `τ_m` itself, or for `model+observer` `τ_m − f̂(q̇)`, so that the
+    /// observer's estimate converges to the friction the model misses, `τ_f − f̂(q̇)`.
+    pub fn observer_torque_nm(
+        &self,
+        tau_m_nm: &SVector<f64, N>,
+        qd_rad_s: &SVector<f64, N>,
+    ) -> SVector<f64, N> {
+        tau_m_nm - self.observed_model_nm(qd_rad_s)
+    }
+
+    /// The total friction the observer's `estimate_nm` stands for at the measured `qd_rad_s`:
+    /// the estimate itself, or for `model+observer` `f̂(q̇) + r`.
+    pub fn total_friction_estimate_nm(
+        &self,
+        estimate_nm: &SVector<f64, N>,
+        qd_rad_s: &SVector<f64, N>,
+    ) -> SVector<f64, N> {
+        estimate_nm + self.observed_model_nm(qd_rad_s)
+    }
+
+    /// The part of the friction the observer is told beforehand: `f̂(q̇)` in `model+observer`,
+    /// zero otherwise.
+    fn observed_model_nm(&self, qd_rad_s: &SVector<f64, N>) -> SVector<f64, N> {
+        match &self.friction_term {
+            FrictionTerm::Residual(models) => model_torque(models, qd_rad_s),
+            FrictionTerm::None | FrictionTerm::Observer | FrictionTerm::Model(_) => {
+                SVector::zeros()
             }
         }
     }
@@ -425,8 +485,11 @@ impl<const N: usize> InverseDynamicsController<N> {
         })
     }
 
-    /// Switches the compensation mode while running (the integral is kept); `model` needs
-    /// `friction_model`. On an error nothing changes.
+    /// Switches the compensation mode while running (the integral is kept); `model` and
+    /// `model+observer` need `friction_model`. On an error nothing changes. Into or out of
+    /// `model+observer` the observer's estimate changes meaning (total friction or the model's
+    /// residual): shift it by what
+    /// [`total_friction_estimate_nm`](Self::total_friction_estimate_nm) adds before and after.
     pub fn set_compensation(
         &mut self,
         compensation: Compensation,
@@ -452,6 +515,7 @@ impl<const N: usize> InverseDynamicsController<N> {
             FrictionTerm::None => Compensation::None,
             FrictionTerm::Observer => Compensation::Observer,
             FrictionTerm::Model(_) => Compensation::Model,
+            FrictionTerm::Residual(_) => Compensation::ModelObserver,
         }
     }
 
@@ -465,10 +529,10 @@ impl<const N: usize> InverseDynamicsController<N> {
         self.torque_limit_nm
     }
 
-    /// The friction model, when the compensation is `model`.
+    /// The friction model, when the compensation uses one.
     pub fn friction_model(&self) -> Option<&[CoulombViscous; N]> {
         match &self.friction_term {
-            FrictionTerm::Model(models) => Some(models),
+            FrictionTerm::Model(models) | FrictionTerm::Residual(models) => Some(models),
             FrictionTerm::None | FrictionTerm::Observer => None,
         }
     }
@@ -480,6 +544,7 @@ enum FrictionTerm<const N: usize> {
     None,
     Observer,
     Model([CoulombViscous; N]),
+    Residual([CoulombViscous; N]),
 }
 
 impl<const N: usize> FrictionTerm<N> {
@@ -495,9 +560,20 @@ impl<const N: usize> FrictionTerm<N> {
             (Compensation::None, _) => Ok(FrictionTerm::None),
             (Compensation::Observer, _) => Ok(FrictionTerm::Observer),
             (Compensation::Model, Some(models)) => Ok(FrictionTerm::Model(models)),
-            (Compensation::Model, None) => Err(ControllerError::MissingFrictionModel),
+            (Compensation::ModelObserver, Some(models)) => Ok(FrictionTerm::Residual(models)),
+            (mode @ (Compensation::Model | Compensation::ModelObserver), None) => {
+                Err(ControllerError::MissingFrictionModel(mode))
+            }
         }
     }
+}
+
+/// `f̂(q̇)` of each joint's model.
+fn model_torque<const N: usize>(
+    models: &[CoulombViscous; N],
+    qd_rad_s: &SVector<f64, N>,
+) -> SVector<f64, N> {
+    SVector::from_fn(|j, _| models[j].torque_nm(qd_rad_s[j]))
 }
 
 fn check_finite<const N: usize>(

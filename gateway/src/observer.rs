@@ -198,6 +198,14 @@ impl<const N: usize> MomentumObserver<N> {
         self.prev = None;
     }
 
+    /// Adds `shift_nm` to the estimate (when what it estimates changes by a known amount, e.g.
+    /// from total friction to a model's residual).
+    pub fn shift_estimate(&mut self, shift_nm: &SVector<f64, N>) {
+        if shift_nm.iter().all(|x| x.is_finite()) {
+            self.residual_nm += shift_nm;
+        }
+    }
+
     /// The observer gains in 1/s.
     pub fn k_mu_per_s(&self) -> SVector<f64, N> {
         self.k_mu_per_s

@@ -1,33 +1,19 @@
 //! Closed-loop tests on the embedded simulated joint, in virtual time: the observer and the
 //! compensation must measurably work, and faults must end in a safe stop.
 
-use canjoint_gateway::Interrupt;
-use canjoint_gateway::bus::BusSpec;
 use canjoint_gateway::config::GatewayConfig;
 use canjoint_gateway::controller::Compensation;
 use canjoint_gateway::experiment::{
-    Bench, LoopOwner, RunMetrics, RunResult, RunSpec, SimOptions, step_metrics, tracking_metrics,
+    Bench, LoopOwner, RunMetrics, RunResult, RunSpec, step_metrics, tracking_metrics,
 };
 use canjoint_gateway::metrics::{StepMetrics, TrackingMetrics};
 use canjoint_gateway::trajectory::Trajectory;
 use canjoint_protocol::DriveProtocol;
 use canjoint_protocol::odrive::Profile;
 
-const ODRIVE: DriveProtocol = DriveProtocol::Odrive(Profile::Fw06);
+mod sim_bench;
 
-fn bench(protocol: DriveProtocol) -> Bench {
-    Bench {
-        bus: BusSpec::Sim,
-        protocol,
-        node_ids: vec![1],
-        config: GatewayConfig::default(),
-        sim: SimOptions::default(),
-        candump: None,
-        candump_per_run: false,
-        interrupt: Interrupt::new(),
-        realtime: canjoint_gateway::server::rt::Realtime::Off,
-    }
-}
+use sim_bench::{HIGH_SINE, LOW_SINE, ODRIVE, bench};
 
 /// A run at `K_μ` = 100/s without `K_μ` scheduling, the payload the bench's.
 fn spec(
@@ -94,16 +80,6 @@ fn low_step_motion(bench: &Bench, compensation: Compensation) -> StepMetrics {
     .unwrap()
     .motion
 }
-
-const LOW_SINE: Trajectory = Trajectory::Sine {
-    amplitude_rad: 0.1,
-    frequency_hz: 0.5,
-};
-
-const HIGH_SINE: Trajectory = Trajectory::Sine {
-    amplitude_rad: 0.5,
-    frequency_hz: 1.0,
-};
 
 const LOW_STEP: Trajectory = Trajectory::VelocityStep {
     vel_rad_s: 0.1,

@@ -129,6 +129,45 @@ fn compensation_modes_pick_their_friction_term() {
 }
 
 #[test]
+fn model_with_observer_adds_the_residual_to_the_model_and_shows_the_observer_the_rest() {
+    let gains = Gains::critically_damped(10.0);
+    let reference = Reference {
+        q_rad: Vector1::new(0.0),
+        qd_rad_s: Vector1::new(0.5),
+        qdd_rad_s2: Vector1::new(0.0),
+    };
+    let c = controller::<1>(gains, Compensation::ModelObserver, Some([FRICTION]));
+    assert_eq!(c.compensation(), Compensation::ModelObserver);
+    assert_eq!(c.friction_model(), Some(&[FRICTION]));
+    let f_d = FRICTION.torque_nm(0.5);
+    let residual = Vector1::new(0.3);
+    // The command: the model at the desired velocity plus the residual.
+    let got = c.friction_compensation_nm(&residual, &reference)[0];
+    assert!((got - (f_d + 0.3)).abs() < 1e-12, "{got}");
+    // The observer sees the motor torque less the model at the measured velocity, and its
+    // estimate stands for that much more friction.
+    let qd = Vector1::new(0.45);
+    let f_m = FRICTION.torque_nm(0.45);
+    let seen = c.observer_torque_nm(&Vector1::new(4.0), &qd)[0];
+    assert!((seen - (4.0 - f_m)).abs() < 1e-12, "{seen}");
+    let total = c.total_friction_estimate_nm(&residual, &qd)[0];
+    assert!((total - (f_m + 0.3)).abs() < 1e-12, "{total}");
+    // Without a model it is refused by name.
+    let err = InverseDynamicsController::<1>::new(
+        [gains],
+        Vector1::new(TORQUE_LIMIT_NM),
+        Compensation::ModelObserver,
+        None,
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("model+observer"), "{err}");
+    // The other modes show the observer the motor torque itself.
+    let observer = controller::<1>(gains, Compensation::Observer, None);
+    assert_eq!(observer.observer_torque_nm(&Vector1::new(4.0), &qd)[0], 4.0);
+    assert_eq!(observer.total_friction_estimate_nm(&residual, &qd)[0], 0.3);
+}
+
+#[test]
 fn set_compensation_switches_the_term_and_keeps_the_integral() {
     let gains = Gains {
         ki_per_s3: 100.0,
@@ -157,7 +196,7 @@ fn set_compensation_switches_the_term_and_keeps_the_integral() {
     // `model` without a model, or with an invalid one, is refused and changes nothing.
     assert_eq!(
         c.set_compensation(Compensation::Model, None),
-        Err(ControllerError::MissingFrictionModel)
+        Err(ControllerError::MissingFrictionModel(Compensation::Model))
     );
     let bad_model = CoulombViscous::new(f64::NAN, 1.0);
     assert!(matches!(
@@ -265,7 +304,7 @@ fn bad_configuration_and_inputs_are_named_errors() {
     let limit = Vector1::new(TORQUE_LIMIT_NM);
     assert_eq!(
         InverseDynamicsController::new([gains], limit, Compensation::Model, None).unwrap_err(),
-        ControllerError::MissingFrictionModel
+        ControllerError::MissingFrictionModel(Compensation::Model)
     );
     let negative = Gains {
         kd_per_s: -1.0,
@@ -340,6 +379,7 @@ fn compensation_parses_prints_and_serialises() {
         ("none", Compensation::None),
         ("observer", Compensation::Observer),
         ("model", Compensation::Model),
+        ("model+observer", Compensation::ModelObserver),
     ] {
         assert_eq!(text.parse::<Compensation>().unwrap(), mode);
         assert_eq!(mode.to_string(), text);

@@ -395,7 +395,7 @@ fn a_python_client_steps_and_sines_a_joint_served_over_zenoh_like_the_in_process
     // Never more than configured, and most of it: a state lost beside the CPU hogs is a
     // performance figure, a state between two published cycles is a decimation bug.
     assert!(
-        rate_hz <= 1.02 * STATE_RATE_HZ && rate_hz >= MOST_DELIVERED * STATE_RATE_HZ,
+        (MOST_DELIVERED * STATE_RATE_HZ..=1.02 * STATE_RATE_HZ).contains(&rate_hz),
         "the second client saw {rate_hz:.1} Hz, configured {STATE_RATE_HZ}"
     );
     let strides: Vec<u64> = during

@@ -37,6 +37,11 @@ pub struct CompareArgs {
     /// Skip the payload cases (required off the embedded sim, where the payload cannot be set).
     #[arg(long)]
     pub no_payload: bool,
+    /// Identify the model on the embedded sim's plain joint (cold, unloaded), then run every
+    /// case on the joint as it is after a while of work: 40 K warm (thinner grease), worn, with
+    /// friction ripple over the angle (and the payload cases' load on its bearings).
+    #[arg(long)]
+    pub realistic: bool,
     /// Length of each arm run (`--arm`, `--model planar2`), s.
     #[arg(long, alias = "planar2-duration", default_value_t = 6.0)]
     pub arm_duration: f64,
@@ -67,8 +72,18 @@ pub fn run(cli: &Cli, args: &CompareArgs) -> anyhow::Result<()> {
             bench.bus
         );
     }
+    if args.realistic && !bench.is_sim() {
+        bail!(
+            "compare --realistic on {}: the realistic joint is the embedded sim's; a real joint is as realistic as it is",
+            bench.bus
+        );
+    }
     ensure_friction_model(&mut bench, Compensation::Model)?;
     let friction_model = bench.config.friction_model.expect("ensured above");
+    #[cfg(feature = "sim")]
+    {
+        bench.sim.realistic = args.realistic;
+    }
     let payloads: &[f64] = if args.no_payload {
         &[0.0]
     } else {

@@ -27,7 +27,8 @@ use crate::signals;
 /// Options every experiment takes.
 #[derive(Debug, Clone, Args)]
 pub struct ExperimentArgs {
-    /// Friction compensation: none, observer or model (Coulomb + viscous from `identify`).
+    /// Friction compensation: none, observer, model (Coulomb + viscous from `identify`) or
+    /// model+observer (the model, and the observer on what it misses).
     #[arg(long, default_value = "observer")]
     pub compensation: Compensation,
     /// Observer gain K_μ in 1/s (default: `[control] k_mu_per_s`, 100).
@@ -182,6 +183,7 @@ pub fn bench(cli: &Cli, args: &ExperimentArgs, candump_per_run: bool) -> anyhow:
             payload_kg: args.payload,
             seed: args.seed,
             real_time: false,
+            realistic: false,
         },
         candump: args.candump.clone(),
         candump_per_run,
@@ -470,12 +472,12 @@ pub fn multi_run_checks(cli: &Cli, args: &ExperimentArgs, command: &str) -> anyh
 /// `model` compensation needs Coulomb + viscous parameters: take them from the config, or on
 /// the embedded sim identify them first and say so.
 pub fn ensure_friction_model(bench: &mut Bench, compensation: Compensation) -> anyhow::Result<()> {
-    if compensation != Compensation::Model || bench.config.friction_model.is_some() {
+    if !compensation.needs_friction_model() || bench.config.friction_model.is_some() {
         return Ok(());
     }
     if !bench.is_sim() {
         bail!(
-            "--compensation model needs a [friction_model] section: run `gateway identify --output friction.toml` on this joint and pass `--config friction.toml`"
+            "--compensation {compensation} needs a [friction_model] section: run `gateway identify --output friction.toml` on this joint and pass `--config friction.toml`"
         );
     }
     let mut plain = bench.clone();

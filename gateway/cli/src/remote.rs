@@ -95,7 +95,7 @@ pub enum RemoteCommand {
 /// Compensation changes sent before a motion.
 #[derive(Debug, Clone, Args)]
 pub struct Tuning {
-    /// Friction compensation: none, observer or model.
+    /// Friction compensation: none, observer, model or model+observer.
     #[arg(long)]
     pub compensation: Option<Compensation>,
     /// Observer gain K_μ, 1/s.

@@ -83,6 +83,9 @@ pub struct SimOptions {
     pub seed: Option<u64>,
     /// Run the simulated joint in real time (as `serve` does) instead of virtual time.
     pub real_time: bool,
+    /// Give the plant the departures a working joint shows from its identified friction
+    /// (warm, worn, rippled: `PlantConfig::with_realistic_departures`).
+    pub realistic: bool,
 }
 
 /// Everything needed to open a bus and its drives.
@@ -222,6 +225,18 @@ impl Bench {
         }
     }
 
+    /// Whether the runs are on the embedded sim's realistic plant (see [`SimOptions`]).
+    pub fn sim_is_realistic(&self) -> bool {
+        #[cfg(feature = "sim")]
+        {
+            self.is_sim() && self.sim.realistic
+        }
+        #[cfg(not(feature = "sim"))]
+        {
+            false
+        }
+    }
+
     /// Where the joints are: `--bus`, or an arm's buses joined with ` + `.
     pub fn bus_names(&self) -> String {
         match &self.config.arm {
@@ -312,6 +327,9 @@ impl Bench {
         }
         if let Some(seed) = self.sim.seed {
             section.seed = seed;
+        }
+        if self.sim.realistic {
+            section.plant = section.plant.with_realistic_departures();
         }
         let pace = if self.sim.real_time {
             Pace::RealTime

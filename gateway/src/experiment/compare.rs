@@ -62,10 +62,16 @@ pub struct CompareCase {
 pub const DEFAULT_REVERSAL_K_MU_PER_S: f64 = 500.0;
 
 /// The modes compared, in table order: name, who closes the loop, whether K_μ is scheduled.
-/// `observer` is the paper's plain method; `observer+` adds K_μ scheduling near reversals.
-pub const MODES: [(&str, LoopOwner, bool); 5] = [
+/// `observer` is the paper's plain method; `observer+` adds K_μ scheduling near reversals;
+/// `model+observer` adds the observer's estimate of what the model misses to the model.
+pub const MODES: [(&str, LoopOwner, bool); 6] = [
     ("none", LoopOwner::Gateway(Compensation::None), false),
     ("model", LoopOwner::Gateway(Compensation::Model), false),
+    (
+        "model+observer",
+        LoopOwner::Gateway(Compensation::ModelObserver),
+        false,
+    ),
     (
         "observer",
         LoopOwner::Gateway(Compensation::Observer),
@@ -119,8 +125,11 @@ pub struct CompareReport {
     pub k_mu_per_s: f64,
     /// K_μ near reversals in the `observer+` runs, 1/s.
     pub reversal_k_mu_per_s: f64,
-    /// The Coulomb + viscous model used by `model`.
+    /// The Coulomb + viscous model used by `model` and `model+observer`.
     pub friction_model: CoulombViscous,
+    /// Whether the runs were on the realistic plant (warm, worn, rippled) while the model was
+    /// identified on the plain one.
+    pub realistic: bool,
     /// Every row.
     pub rows: Vec<CompareRow>,
 }
@@ -276,10 +285,7 @@ pub fn compare(
             let (rise_time_s, rms_vel, rms_pos) = (s.rise_time_s, s.rms_vel, s.rms_pos);
             let (base_vel, base_pos, base_rise) =
                 *baseline.get_or_insert((rms_vel, rms_pos, rise_time_s));
-            let compensates = matches!(
-                owner,
-                LoopOwner::Gateway(Compensation::Model | Compensation::Observer)
-            );
+            let compensates = matches!(owner, LoopOwner::Gateway(c) if c.compensates());
             rows.push(CompareRow {
                 case: case.label.clone(),
                 band: case.band,
@@ -302,6 +308,7 @@ pub fn compare(
         k_mu_per_s,
         reversal_k_mu_per_s,
         friction_model,
+        realistic: bench.sim_is_realistic(),
         rows,
     })
 }
@@ -312,15 +319,20 @@ impl CompareReport {
         let mut out = String::new();
         let _ = writeln!(
             out,
-            "K_μ = {} 1/s (observer+: {} 1/s near reversals); model: F_c = {:.3} N·m, F_v = {:.3} N·m·s/rad",
+            "K_μ = {} 1/s (observer+: {} 1/s near reversals); model: F_c = {:.3} N·m, F_v = {:.3} N·m·s/rad{}",
             self.k_mu_per_s,
             self.reversal_k_mu_per_s,
             self.friction_model.coulomb_nm,
-            self.friction_model.viscous_nm_s_per_rad
+            self.friction_model.viscous_nm_s_per_rad,
+            if self.realistic {
+                "; realistic plant: identified cold and unloaded, run 40 K warm, worn, with ripple"
+            } else {
+                ""
+            }
         );
         let _ = writeln!(
             out,
-            "{:<20} {:<9} {:>9} {:>9} {:>12} {:>8} {:>11} {:>8} {:>10} {:>10} {:>10}",
+            "{:<20} {:<14} {:>9} {:>9} {:>12} {:>8} {:>11} {:>8} {:>10} {:>10} {:>10}",
             "case",
             "mode",
             "rise ms",
@@ -339,7 +351,7 @@ impl CompareReport {
         for r in &self.rows {
             let _ = writeln!(
                 out,
-                "{:<20} {:<9} {:>9} {:>9} {:>12.5} {:>8.1} {:>11.6} {:>8.1} {:>10} {:>10} {:>10}{}",
+                "{:<20} {:<14} {:>9} {:>9} {:>12.5} {:>8.1} {:>11.6} {:>8.1} {:>10} {:>10} {:>10}{}",
                 r.case,
                 r.mode,
                 opt(r.rise_time_s, 1e3, 1),

@@ -395,11 +395,12 @@ impl JointController {
                         )));
                     }
                 }
-                if *mode == Some(Compensation::Model) && self.config.friction_model.is_none() {
-                    return Err(MotionRefused(
-                        "compensation `model` needs a [friction_model] (run `gateway identify`)"
-                            .into(),
-                    ));
+                if let Some(mode) = mode.filter(|m| m.needs_friction_model()) {
+                    if self.config.friction_model.is_none() {
+                        return Err(MotionRefused(format!(
+                            "compensation `{mode}` needs a [friction_model] (run `gateway identify`)"
+                        )));
+                    }
                 }
                 return Ok(None);
             }
@@ -427,9 +428,15 @@ impl JointController {
     ) -> Result<(), MotionRefused> {
         if let Some(mode) = mode {
             if !self.config.drive_closes_loop {
+                // The estimate keeps standing for the same friction across the switch.
+                let qd = Vector1::new(self.last_sample.map_or(0.0, |s| s.qd_rad_s));
+                let residual = self.observer.estimate_nm();
+                let total = self.controller.total_friction_estimate_nm(&residual, &qd);
                 self.controller
                     .set_compensation(mode, self.config.friction_model.map(|m| [m]))
                     .map_err(|e| MotionRefused(e.to_string()))?;
+                let shift = self.controller.observer_torque_nm(&total, &qd) - residual;
+                self.observer.shift_estimate(&shift);
             }
             self.config.compensation = mode;
         }
@@ -594,10 +601,13 @@ impl JointController {
     /// torque, and the command adds the friction term to the model torque.
     pub(crate) fn finish(&mut self, p: Prepared, terms: &JointTerms) -> Result<CycleOut, Fault> {
         let fb = p.fb;
+        let qd = Vector1::new(fb.qd_rad_s);
         let estimate = self.observer.update_terms(
             &Vector1::new(terms.momentum_nm_s),
             &Vector1::new(terms.model_torque_nm),
-            &Vector1::new(fb.tau_m_nm),
+            &self
+                .controller
+                .observer_torque_nm(&Vector1::new(fb.tau_m_nm), &qd),
             p.dt_s,
         );
         let (command, reference, tau_cmd_nm, torque_out_nm, saturated, comp_nm) = match p.demand {
@@ -683,7 +693,7 @@ impl JointController {
             tau_cmd_nm,
             torque_out_nm,
             saturated,
-            friction_est_nm: estimate[0],
+            friction_est_nm: self.controller.total_friction_estimate_nm(&estimate, &qd)[0],
             friction_comp_nm: comp_nm,
             friction_model_nm: self.config.friction_model.map(|m| m.torque_nm(fb.qd_rad_s)),
             compensation: self.config.compensation,

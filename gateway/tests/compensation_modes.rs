@@ -1,0 +1,122 @@
+//! Closed-loop tests of the `model+observer` compensation on the embedded simulated joint, in
+//! virtual time: on a joint that has drifted from its identified model (warm, worn, rippled,
+//! loaded) it must beat the model, and on the joint the model was identified on it must not
+//! lose to it.
+
+mod sim_bench;
+
+use canjoint_gateway::controller::Compensation;
+use canjoint_gateway::experiment::{Bench, LoopOwner, RunSpec, tracking_metrics};
+use canjoint_gateway::friction_model::CoulombViscous;
+use canjoint_gateway::metrics::improvement_pct;
+use canjoint_gateway::trajectory::Trajectory;
+use sim_bench::{HIGH_SINE, LOW_SINE, ODRIVE};
+
+/// What `gateway identify` finds on the plain (cold, unloaded) simulated joint.
+const IDENTIFIED_COLD: CoulombViscous = CoulombViscous {
+    coulomb_nm: 2.513,
+    viscous_nm_s_per_rad: 0.995,
+    smoothing_rad_s: canjoint_gateway::friction_model::DEFAULT_SMOOTHING_RAD_S,
+};
+
+/// The simulated joint with the model identified on it cold, and, when `realistic`, run as it
+/// is after a while of work (warm, worn, rippled).
+fn bench(realistic: bool) -> Bench {
+    let mut bench = sim_bench::bench(ODRIVE);
+    bench.config.friction_model = Some(IDENTIFIED_COLD);
+    bench.sim.realistic = realistic;
+    bench
+}
+
+/// RMS velocity error (rad/s) and the applied compensation's RMSE against the true friction
+/// (N·m, none for `none`) of a 4 s run, its first second skipped.
+fn score(
+    bench: &Bench,
+    compensation: Compensation,
+    trajectory: Trajectory,
+    payload_kg: f64,
+) -> (f64, Option<f64>) {
+    let spec = RunSpec {
+        label: format!("test-{compensation}"),
+        owner: LoopOwner::Gateway(compensation),
+        k_mu_per_s: 100.0,
+        reversal_k_mu_per_s: None,
+        payload_kg: Some(payload_kg),
+        trajectory,
+        per_joint: Vec::new(),
+        duration_s: 4.0,
+    };
+    let result = bench.run(&spec, None, &mut |_| {}).expect("the run starts");
+    assert!(result.fault.is_none(), "run stopped: {:?}", result.fault);
+    let m = tracking_metrics(&result.rows, 1.0, 100.0).unwrap();
+    (
+        m.motion.rms_vel_error_rad_s,
+        m.compensation_friction
+            .filter(|_| compensation.compensates())
+            .map(|f| f.rmse_nm),
+    )
+}
+
+#[test]
+fn on_a_drifted_joint_the_model_with_the_observer_beats_the_model_slowly() {
+    let b = bench(true);
+    for payload_kg in [0.0, 2.0] {
+        let (none, _) = score(&b, Compensation::None, LOW_SINE, payload_kg);
+        let (model, model_rmse) = score(&b, Compensation::Model, LOW_SINE, payload_kg);
+        let (both, both_rmse) = score(&b, Compensation::ModelObserver, LOW_SINE, payload_kg);
+        let (model_pct, both_pct) = (improvement_pct(none, model), improvement_pct(none, both));
+        let (model_rmse, both_rmse) = (model_rmse.unwrap(), both_rmse.unwrap());
+        eprintln!(
+            "payload {payload_kg} kg: velocity improvement model {model_pct:.1} %, \
+             model+observer {both_pct:.1} %; friction RMSE {model_rmse:.3} vs {both_rmse:.3} N·m"
+        );
+        assert!(
+            both_pct >= model_pct + 15.0,
+            "payload {payload_kg} kg: model {model_pct:.1} %, model+observer {both_pct:.1} %"
+        );
+        assert!(
+            both_rmse <= 0.5 * model_rmse,
+            "payload {payload_kg} kg: friction RMSE model {model_rmse}, model+observer {both_rmse}"
+        );
+    }
+}
+
+#[test]
+fn on_a_drifted_joint_the_model_with_the_observer_estimates_fast_friction_better() {
+    let b = bench(true);
+    let (none, _) = score(&b, Compensation::None, HIGH_SINE, 0.0);
+    let (model, model_rmse) = score(&b, Compensation::Model, HIGH_SINE, 0.0);
+    let (both, both_rmse) = score(&b, Compensation::ModelObserver, HIGH_SINE, 0.0);
+    let (model_rmse, both_rmse) = (model_rmse.unwrap(), both_rmse.unwrap());
+    eprintln!(
+        "fast: RMS velocity error none {none:.5}, model {model:.5}, model+observer {both:.5} rad/s; \
+         friction RMSE {model_rmse:.3} vs {both_rmse:.3} N·m"
+    );
+    assert!(both < model, "model {model}, model+observer {both}");
+    assert!(
+        both_rmse <= 0.75 * model_rmse,
+        "friction RMSE model {model_rmse}, model+observer {both_rmse}"
+    );
+}
+
+#[test]
+fn on_the_identified_joint_the_model_with_the_observer_is_as_good_as_the_model() {
+    let b = bench(false);
+    for trajectory in [LOW_SINE, HIGH_SINE] {
+        let label = format!("{trajectory:?}");
+        let (none, _) = score(&b, Compensation::None, trajectory.clone(), 0.0);
+        let (model, model_rmse) = score(&b, Compensation::Model, trajectory.clone(), 0.0);
+        let (both, both_rmse) = score(&b, Compensation::ModelObserver, trajectory, 0.0);
+        let (model_rmse, both_rmse) = (model_rmse.unwrap(), both_rmse.unwrap());
+        eprintln!(
+            "{label}: RMS velocity error none {none:.5}, model {model:.5}, \
+             model+observer {both:.5} rad/s; friction RMSE {model_rmse:.3} vs {both_rmse:.3} N·m"
+        );
+        assert!(both < 0.5 * none, "none {none}, model+observer {both}");
+        assert!(both < 1.1 * model, "model {model}, model+observer {both}");
+        assert!(
+            both_rmse <= 1.15 * model_rmse,
+            "friction RMSE model {model_rmse}, model+observer {both_rmse}"
+        );
+    }
+}
