@@ -6,7 +6,9 @@
 mod sim_bench;
 
 use canjoint_gateway::controller::Compensation;
-use canjoint_gateway::experiment::{Bench, LoopOwner, RunSpec, tracking_metrics};
+use canjoint_gateway::experiment::{
+    Bench, LoopOwner, MISMATCHES, RunSpec, compare_mismatch, default_cases, tracking_metrics,
+};
 use canjoint_gateway::friction_model::CoulombViscous;
 use canjoint_gateway::metrics::improvement_pct;
 use canjoint_gateway::trajectory::Trajectory;
@@ -119,4 +121,36 @@ fn on_the_identified_joint_the_model_with_the_observer_is_as_good_as_the_model()
             "friction RMSE model {model_rmse}, model+observer {both_rmse}"
         );
     }
+}
+
+#[test]
+fn observer_modes_keep_most_of_their_improvement_with_a_wrong_model() {
+    // Target: with the model's inertia ±20 % and K_t ±10 % off, in every corner, the
+    // observer-based modes keep ≥ 80 % of the velocity improvement they make with the right
+    // model. Measured (`gateway compare --mismatch`): observer 88.8 / 85.4 %, model+observer
+    // 90.8 / 81.9 % of it on the low / high sinusoid.
+    let mut b = sim_bench::bench(ODRIVE);
+    b.config.friction_model = Some(IDENTIFIED_COLD);
+    let cases: Vec<_> = default_cases(&[0.0])
+        .into_iter()
+        .filter(|c| c.label.starts_with("sine"))
+        .collect();
+    let report = compare_mismatch(&b, &cases, 100.0, 500.0, IDENTIFIED_COLD, &mut |_, _, _| {})
+        .expect("the runs start");
+    assert_eq!(report.rows.len(), MISMATCHES.len() * cases.len() * 4);
+    for mode in ["observer", "model+observer"] {
+        let kept = report
+            .least_kept_pct(mode, &["sine-low", "sine-high"])
+            .unwrap();
+        eprintln!("{mode}: keeps at least {kept:.1} % of its improvement");
+        assert!(
+            kept >= 80.0,
+            "{mode} keeps {kept:.1} %:\n{}",
+            report.to_text()
+        );
+    }
+    // The model's own improvement with a wrong K_t: identified through the same K_t, the
+    // model commands the same current, so only the inertia error costs it.
+    let model = report.least_kept_pct("model", &["sine-low"]).unwrap();
+    assert!(model >= 95.0, "model keeps {model:.1} %");
 }

@@ -7,8 +7,9 @@ use anyhow::bail;
 use canjoint_gateway::config::ArmSection;
 use canjoint_gateway::controller::Compensation;
 use canjoint_gateway::experiment::{
-    ARM_SKIP_S, ArmMotion, Bench, DEFAULT_REVERSAL_K_MU_PER_S, PAYLOAD_KG, PLANAR2_AMPLITUDE_RAD,
-    PLANAR2_FREQUENCY_HZ, PLANAR2_LADDER_PER_S, compare, compare_arm, default_cases, k_mu_ladder,
+    ARM_SKIP_S, ArmMotion, Bench, CompareReport, DEFAULT_REVERSAL_K_MU_PER_S, PAYLOAD_KG,
+    PLANAR2_AMPLITUDE_RAD, PLANAR2_FREQUENCY_HZ, PLANAR2_LADDER_PER_S, compare, compare_arm,
+    compare_mismatch, default_cases, k_mu_ladder,
 };
 use clap::{Args, ValueEnum};
 use serde_json::json;
@@ -42,6 +43,10 @@ pub struct CompareArgs {
     /// friction ripple over the angle (and the payload cases' load on its bearings).
     #[arg(long)]
     pub realistic: bool,
+    /// Run the table again with the controller's model wrong in each corner of ±20 % inertia
+    /// and ±10 % K_t, and show how much of each mode's improvement it keeps.
+    #[arg(long)]
+    pub mismatch: bool,
     /// Length of each arm run (`--arm`, `--model planar2`), s.
     #[arg(long, alias = "planar2-duration", default_value_t = 6.0)]
     pub arm_duration: f64,
@@ -97,17 +102,37 @@ pub fn run(cli: &Cli, args: &CompareArgs) -> anyhow::Result<()> {
         .k_mu_reversal_per_s
         .unwrap_or(DEFAULT_REVERSAL_K_MU_PER_S);
     let quiet = args.exp.quiet;
+    let mut on_run = |i, n, label: &str| {
+        if !quiet {
+            eprintln!("compare {i}/{n}: {label}");
+        }
+    };
+    if args.mismatch {
+        let report = compare_mismatch(
+            &bench,
+            &cases,
+            k_mu_per_s,
+            reversal_k_mu_per_s,
+            friction_model,
+            &mut on_run,
+        )?;
+        if args.exp.json {
+            println!(
+                "{}",
+                json!({ "command": "compare", "model": "single", "mismatch": true, "parameters": parameters_json(&bench, &args.exp), "result": report })
+            );
+        } else {
+            print!("{}", report.to_text());
+        }
+        return stopped_runs(&report.matched);
+    }
     let report = compare(
         &bench,
         &cases,
         k_mu_per_s,
         reversal_k_mu_per_s,
         friction_model,
-        &mut |i, n, label| {
-            if !quiet {
-                eprintln!("compare {i}/{n}: {label}");
-            }
-        },
+        &mut on_run,
     )?;
     if args.exp.json {
         println!(
@@ -117,6 +142,11 @@ pub fn run(cli: &Cli, args: &CompareArgs) -> anyhow::Result<()> {
     } else {
         print!("{}", report.to_text());
     }
+    stopped_runs(&report)
+}
+
+/// Exit 2 naming the runs that stopped on a fault, if any.
+fn stopped_runs(report: &CompareReport) -> anyhow::Result<()> {
     let stopped: Vec<&str> = report
         .rows
         .iter()

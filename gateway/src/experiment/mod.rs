@@ -11,6 +11,7 @@ mod evaluate;
 mod firmware;
 mod identify;
 mod limits;
+mod mismatch;
 mod tune;
 
 pub use arm::{
@@ -32,4 +33,5 @@ pub use identify::{
     DEFAULT_DWELL_S, DEFAULT_PLATEAUS_RAD_S, IdentifyError, IdentifyReport, PlateauSample, identify,
 };
 pub use limits::MAX_EXPERIMENT_S;
+pub use mismatch::{MISMATCHES, MismatchReport, MismatchRow, ModelMismatch, compare_mismatch};
 pub use tune::{DEFAULT_LADDER_PER_S, TuneReport, TuneRung, choose, tune};

@@ -43,13 +43,14 @@ impl LuGre {
         let p = &self.params;
         let sigma0 = p.bristle_stiffness_nm_per_rad;
         let viscous_nm = p.viscous_nm_s_per_rad * v_rad_s;
-        if sigma0 == 0.0 {
+        let s_nm = self.stribeck_nm(v_rad_s);
+        if sigma0 == 0.0 || s_nm <= 0.0 {
+            // No dry friction: nothing for the bristles to hold.
             return LuGreStep {
                 force_nm: viscous_nm,
                 z_next_rad: 0.0,
             };
         }
-        let s_nm = self.stribeck_nm(v_rad_s);
         let z_ss = v_rad_s.signum() * s_nm / sigma0;
         let decay = (-sigma0 * v_rad_s.abs() * h_s / s_nm).exp();
         let z_next_rad = z_ss + (self.z_rad - z_ss) * decay;
@@ -142,5 +143,24 @@ impl LinkFriction {
         };
         let level_nm = self.coulomb_nm + (self.stiction_nm - self.coulomb_nm) * (-stribeck).exp();
         level_nm * (v_rad_s / p.tanh_velocity_rad_s).tanh() + self.viscous_nm_s_per_rad * v_rad_s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lugre_without_dry_friction_is_viscous_only() {
+        let lugre = LuGre::new(LuGreConfig {
+            coulomb_nm: 0.0,
+            stiction_nm: 0.0,
+            ..LuGreConfig::default()
+        });
+        for v_rad_s in [0.0, 1e-9, -0.3, 2.0] {
+            let step = lugre.evaluate(v_rad_s, 5e-5);
+            assert_eq!(step.force_nm, 0.4 * v_rad_s, "at {v_rad_s} rad/s");
+            assert_eq!(step.z_next_rad, 0.0);
+        }
     }
 }

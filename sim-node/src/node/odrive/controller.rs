@@ -84,6 +84,14 @@ impl Controller {
         vel_turn_s: f64,
         dt_s: f64,
     ) -> Output {
+        if !(pos_turn.is_finite() && vel_turn_s.is_finite()) {
+            // No estimate to act on (a plant that diverged): command nothing.
+            self.reset();
+            return Output {
+                torque_nm: 0.0,
+                overspeed: false,
+            };
+        }
         let vel_limit = tuning.vel_limit_turn_s;
         let vel_des = match mode {
             ControlMode::PositionControl => {
@@ -134,6 +142,24 @@ impl Controller {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn estimates_that_are_not_numbers_command_nothing() {
+        let mut c = Controller::new(&ControllerConfig {
+            enable_torque_mode_vel_limit: true,
+            ..ControllerConfig::default()
+        });
+        let inputs = Inputs {
+            torque_nm: 1.0,
+            ..Inputs::default()
+        };
+        for mode in [ControlMode::TorqueControl, ControlMode::PositionControl] {
+            let out = c.update(mode, &inputs, &tuning(), 0.08, 0.0, f64::NAN, 1e-3);
+            assert_eq!(out.torque_nm, 0.0, "{mode:?}");
+            let out = c.update(mode, &inputs, &tuning(), 0.08, f64::NAN, 0.0, 1e-3);
+            assert_eq!(out.torque_nm, 0.0, "{mode:?}");
+        }
+    }
 
     fn tuning() -> Tuning {
         Tuning::from_config(&ControllerConfig::default(), 20.0)
