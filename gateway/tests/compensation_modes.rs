@@ -154,3 +154,61 @@ fn observer_modes_keep_most_of_their_improvement_with_a_wrong_model() {
     let model = report.least_kept_pct("model", &["sine-low"]).unwrap();
     assert!(model >= 95.0, "model keeps {model:.1} %");
 }
+
+#[test]
+fn a_push_on_the_link_lands_in_the_estimate_and_the_observer_holds_against_it() {
+    // 3 N·m on the link from 1.5 s of sim time (the run starts a few ms later). Without
+    // compensation the PD gives way by τ/(M̂·K_P) ≈ 2.5 mrad; the observer's estimate takes the
+    // push for negative friction (r → τ_f − τ_ext), so its compensation holds the path.
+    let push_nm = 3.0;
+    let hold_error_rad = |compensation| {
+        let mut b = sim_bench::bench(ODRIVE);
+        b.sim.disturbance = vec![format!("step:1.5:{push_nm}").parse().unwrap()];
+        let spec = RunSpec {
+            label: format!("push-{compensation}"),
+            owner: LoopOwner::Gateway(compensation),
+            k_mu_per_s: 100.0,
+            reversal_k_mu_per_s: None,
+            payload_kg: Some(0.0),
+            trajectory: LOW_SINE,
+            per_joint: Vec::new(),
+            duration_s: 3.0,
+        };
+        let result = b.run(&spec, None, &mut |_| {}).expect("the run starts");
+        assert!(result.fault.is_none(), "run stopped: {:?}", result.fault);
+        let pushed: Vec<_> = result
+            .rows
+            .iter()
+            .filter(|r| r.t_s >= 2.0 && r.t_s <= 3.0)
+            .collect();
+        assert!(pushed.len() > 900, "{} rows", pushed.len());
+        let n = pushed.len() as f64;
+        let offset_nm = pushed
+            .iter()
+            .map(|r| r.friction_est_nm - r.friction_true_nm)
+            .sum::<f64>()
+            / n;
+        let rms_pos_rad = (pushed
+            .iter()
+            .map(|r| (r.q_ref_rad - r.q_rad).powi(2))
+            .sum::<f64>()
+            / n)
+            .sqrt();
+        (offset_nm, rms_pos_rad)
+    };
+    let (offset_nm, observer_rad) = hold_error_rad(Compensation::Observer);
+    let (_, none_rad) = hold_error_rad(Compensation::None);
+    eprintln!(
+        "pushed: estimate − true friction {offset_nm:.3} N·m; RMS position error none \
+         {none_rad:.6} rad, observer {observer_rad:.6} rad"
+    );
+    assert!(
+        (offset_nm + push_nm).abs() < 0.3,
+        "the estimate is off the true friction by {offset_nm} N·m, the push is {push_nm} N·m"
+    );
+    assert!(none_rad > 1.5e-3, "without compensation: {none_rad} rad");
+    assert!(
+        observer_rad < 0.3 * none_rad,
+        "observer {observer_rad} rad, none {none_rad} rad"
+    );
+}

@@ -52,6 +52,10 @@ struct Args {
     /// beyond what the arm file's model assumes).
     #[arg(long, value_name = "KG")]
     payload: Option<f64>,
+    /// External torque on the joint's link over time, added to plant.disturbance: step:T:NM,
+    /// sine:NM:HZ[:T] or ramp:T:NM_PER_S:MAX_NM (plant time in s, N·m); repeat to add.
+    #[arg(long, value_name = "SPEC")]
+    disturbance: Vec<canjoint_sim::plant::Disturbance>,
     /// Serve an arm: the gateway's arm file (its model, URDF or planar, and a drive per joint),
     /// the arm moving as one plant; each joint's drive on the socketcand channel its `bus`
     /// names (the last part: `socketcand://HOST:PORT/can1` → `can1`; default `can0`).
@@ -111,6 +115,9 @@ fn build_rig(args: &Args) -> anyhow::Result<(Rig, Vec<String>)> {
     let mut rig = match &args.arm {
         Some(path) => {
             let file = ArmFile::load(path).map_err(|e| anyhow::anyhow!(e))?;
+            if !args.disturbance.is_empty() {
+                bail!("--disturbance acts on the single-joint plant, not on an --arm");
+            }
             let payload_kg = args.payload.unwrap_or(0.0);
             if !(payload_kg.is_finite() && payload_kg >= 0.0) {
                 bail!("--payload {payload_kg}: must be a mass >= 0 kg");
@@ -130,6 +137,10 @@ fn build_rig(args: &Args) -> anyhow::Result<(Rig, Vec<String>)> {
             (rig, channels)
         }
         None => {
+            config
+                .plant
+                .disturbance
+                .extend(args.disturbance.iter().copied());
             if let Some(payload_kg) = args.payload {
                 config.plant.joint.payload_kg = payload_kg;
                 config

@@ -41,6 +41,11 @@ pub struct ExperimentArgs {
     /// Payload of the embedded simulated joint, kg (sim only).
     #[arg(long)]
     pub payload: Option<f64>,
+    /// External torque on the embedded simulated joint's link (sim only): step:T:NM,
+    /// sine:NM:HZ[:T] or ramp:T:NM_PER_S:MAX_NM (sim time in s, N·m); repeat to add.
+    #[cfg(feature = "sim")]
+    #[arg(long, value_name = "SPEC")]
+    pub disturbance: Vec<canjoint_sim::plant::Disturbance>,
     /// Write one row per control cycle and joint as the run goes: CSV, or MCAP (JSON
     /// messages, a channel per joint) when the name ends in `.mcap`.
     #[arg(long)]
@@ -184,17 +189,29 @@ pub fn bench(cli: &Cli, args: &ExperimentArgs, candump_per_run: bool) -> anyhow:
             seed: args.seed,
             real_time: false,
             realistic: false,
+            disturbance: args.disturbance.clone(),
         },
         candump: args.candump.clone(),
         candump_per_run,
         interrupt: signals::install()?,
         realtime: args.rt,
     };
+    #[cfg(feature = "sim")]
+    if bench.config.arm.is_some() && !args.disturbance.is_empty() {
+        bail!("--disturbance acts on the single simulated joint, not on an arm");
+    }
     // An arm's joints may name buses of their own: the run is simulated only if all are.
     if !bench.is_sim() {
         if let Some(payload_kg) = args.payload {
             bail!(
                 "--payload {payload_kg} sets the embedded simulated joint's payload; it needs the embedded sim, not {} (give it to sim-node for other buses)",
+                bench.bus_names()
+            );
+        }
+        #[cfg(feature = "sim")]
+        if !args.disturbance.is_empty() {
+            bail!(
+                "--disturbance works on the embedded sim only; for {} give it to sim-node",
                 bench.bus_names()
             );
         }

@@ -86,6 +86,8 @@ pub struct SimOptions {
     /// Give the plant the departures a working joint shows from its identified friction
     /// (warm, worn, rippled: `PlantConfig::with_realistic_departures`).
     pub realistic: bool,
+    /// External torque on the plant's link over time (added to `[sim.plant] disturbance`).
+    pub disturbance: Vec<canjoint_sim::plant::Disturbance>,
 }
 
 /// Everything needed to open a bus and its drives.
@@ -331,6 +333,10 @@ impl Bench {
         if self.sim.realistic {
             section.plant = section.plant.with_realistic_departures();
         }
+        section
+            .plant
+            .disturbance
+            .extend(self.sim.disturbance.iter().copied());
         let pace = if self.sim.real_time {
             Pace::RealTime
         } else {

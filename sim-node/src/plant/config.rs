@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::departures::RippleConfig;
+use super::disturbance::Disturbance;
 
 use canjoint_dynamics::SingleJoint;
 
@@ -328,6 +329,9 @@ pub struct PlantConfig {
     pub integration: IntegrationConfig,
     /// `None` (no `[elastic]` table): rigid joint.
     pub elastic: Option<ElasticConfig>,
+    /// External torque on the link over time, e.g. `disturbance = ["step:1:2", "sine:0.5:2"]`
+    /// (see [`Disturbance`]). Default none.
+    pub disturbance: Vec<Disturbance>,
 }
 
 impl PlantConfig {

@@ -6,6 +6,7 @@ use rand_distr::StandardNormal;
 
 use super::clock::SubStepClock;
 use super::config::{ConfigError, PlantConfig, invalid, non_negative};
+use super::disturbance::total_nm;
 use super::drive::{CurrentLoop, Encoder, VelocityPll};
 use super::friction::{LinkFriction, LuGre};
 use super::implicit::solve_velocity;
@@ -47,6 +48,8 @@ pub struct Plant {
     theta_rad: f64,
     theta_dot_rad_s: f64,
     tau_external_nm: f64,
+    /// The configured disturbance profile's torque at the last sub-step, N·m.
+    disturbance_nm: f64,
     tau_f_motor_nm: f64,
     tau_f_link_nm: f64,
     motor_encoder: Encoder,
@@ -93,6 +96,7 @@ impl Plant {
             theta_rad: 0.0,
             theta_dot_rad_s: 0.0,
             tau_external_nm: 0.0,
+            disturbance_nm: 0.0,
             tau_f_motor_nm: 0.0,
             tau_f_link_nm: 0.0,
             motor_encoder: Encoder::new(config.sensors.encoder_bits),
@@ -130,13 +134,15 @@ impl Plant {
         self.current.step();
         let tau_m_nm = self.tau_m_nm();
         let gravity_nm = self.model.gravity_moment_nm() * self.q_rad.sin();
+        self.disturbance_nm = total_nm(&self.config.disturbance, self.clock.time_s());
+        let external_nm = self.tau_external_nm + self.disturbance_nm;
         match &self.elastic {
-            None => self.rigid_substep(tau_m_nm - gravity_nm + self.tau_external_nm, h_s),
+            None => self.rigid_substep(tau_m_nm - gravity_nm + external_nm, h_s),
             Some(e) => {
                 let tau_j_nm = e.stiffness_nm_per_rad * (self.theta_rad - self.q_rad)
                     + e.damping_nm_s_per_rad * (self.theta_dot_rad_s - self.qd_rad_s);
                 self.elastic_substep(
-                    tau_j_nm - gravity_nm + self.tau_external_nm,
+                    tau_j_nm - gravity_nm + external_nm,
                     tau_m_nm - tau_j_nm,
                     h_s,
                 );
@@ -266,7 +272,7 @@ impl Plant {
             tau_f_link_nm: self.tau_f_link_nm,
             tau_f_total_nm: self.tau_f_motor_nm + self.tau_f_link_nm,
             payload_kg: self.config.joint.payload_kg,
-            tau_external_nm: self.tau_external_nm,
+            tau_external_nm: self.tau_external_nm + self.disturbance_nm,
         }
     }
 

@@ -25,6 +25,7 @@ mod arm;
 mod clock;
 mod config;
 mod departures;
+mod disturbance;
 mod drive;
 mod driven;
 mod friction;
@@ -40,6 +41,7 @@ pub use config::{
     LuGreConfig, MotorConfig, PlantConfig, STANDARD_GRAVITY_M_S2, SensorsConfig, ThermalConfig,
 };
 pub use departures::{REALISTIC_START_RISE_K, RippleConfig};
+pub use disturbance::{Disturbance, DisturbanceError};
 pub use driven::{DriveParams, DrivenJoint, SharedArmPlant, lock as lock_arm};
 pub use joint::Plant;
 pub use planar2::Planar2Config;
