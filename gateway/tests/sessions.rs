@@ -285,6 +285,58 @@ fn mit_stop_is_a_zero_command_then_exit_confirmed_by_its_reply() {
 }
 
 #[test]
+fn a_late_reply_to_a_command_before_the_exit_does_not_confirm_the_stop() {
+    // Replies lag two frames behind: the one read after the exit went out answers the last
+    // command, not the exit, and a motor that ignores the exit never confirms the stop.
+    let mut s = mit_session();
+    let cmd = s
+        .command_frame(&DriveCommand::Torque { torque_nm: 1.0 })
+        .unwrap();
+    s.sent(&cmd, 1.000);
+    s.sent(&cmd, 1.001);
+    s.on_frame(&at(1.0015, mit_reply(0.0, 0))).unwrap();
+    let stop = s.stop_frames();
+    s.sent(&stop[0], 1.002);
+    s.sent(&stop[1], 1.002);
+    // The second command's and the zero command's replies; the exit is ignored.
+    s.on_frame(&at(1.0025, mit_reply(0.0, 0))).unwrap();
+    s.on_frame(&at(1.003, mit_reply(0.0, 0))).unwrap();
+    assert!(!s.stop_confirmed(), "no reply answered the exit");
+    s.on_frame(&at(1.0035, mit_reply(0.0, 0))).unwrap();
+    assert!(s.stop_confirmed(), "the exit's reply");
+}
+
+#[test]
+fn a_reply_lost_during_the_run_leaves_the_stop_unconfirmed() {
+    // Counting alone cannot tell a lost reply from one that lags: the safe side is to count
+    // the frame as unanswered, so the stop of that run is not confirmed.
+    let mut s = mit_session();
+    let cmd = s
+        .command_frame(&DriveCommand::Torque { torque_nm: 1.0 })
+        .unwrap();
+    s.sent(&cmd, 1.0);
+    for k in 1..500 {
+        let t_s = 1.0 + 1e-3 * f64::from(k);
+        s.sent(&cmd, t_s);
+        s.on_frame(&at(t_s + 2e-4, mit_reply(0.0, 0))).unwrap();
+    }
+    for frame in s.stop_frames() {
+        s.sent(&frame, 1.5);
+    }
+    s.on_frame(&at(1.5002, mit_reply(0.0, 0))).unwrap();
+    s.on_frame(&at(1.5004, mit_reply(0.0, 0))).unwrap();
+    assert!(!s.stop_confirmed());
+    // The next run starts counting afresh.
+    s.reset();
+    for frame in s.stop_frames() {
+        s.sent(&frame, 2.0);
+    }
+    s.on_frame(&at(2.0002, mit_reply(0.0, 0))).unwrap();
+    s.on_frame(&at(2.0004, mit_reply(0.0, 0))).unwrap();
+    assert!(s.stop_confirmed());
+}
+
+#[test]
 fn a_session_hears_its_own_bus_only() {
     // An ODrive on bus 0 and a MIT motor on bus 1 of one server: the MIT motor's reply with
     // an error code, and even the ODrive's own heartbeat, are not the other bus's session's.

@@ -75,7 +75,9 @@ pub struct MitSession {
     outstanding: i64,
     /// Whether the motor-mode exit has gone out (the stop has begun).
     exit_sent: bool,
-    /// Frames sent since the last reply (the motor answers each, in order).
+    /// Frames sent and not answered yet: the motor answers each, in order, so a reply answers
+    /// the oldest. (A reply that was lost keeps its frame counted: that run's stop then stays
+    /// unconfirmed, the safe side; a reply late past the exit must not confirm it.)
     unanswered: u32,
     /// Replies the stop needs: the frames unanswered when the first motor-mode exit went
     /// out, plus every frame sent from it on.
@@ -203,7 +205,7 @@ impl DriveSession for MitSession {
                 tracing::debug!(%fault, "during the stop");
                 self.last_reply_s = Some(frame.t_s);
                 self.outstanding -= 1;
-                self.unanswered = 0;
+                self.unanswered = self.unanswered.saturating_sub(1);
                 self.replies_since_exit += 1;
                 return Ok(None);
             }
@@ -211,7 +213,7 @@ impl DriveSession for MitSession {
         };
         self.last_reply_s = Some(frame.t_s);
         self.outstanding -= 1;
-        self.unanswered = 0;
+        self.unanswered = self.unanswered.saturating_sub(1);
         // Every reply read after the exit went out counts, whatever its stamp: the frames it
         // may answer were counted as unanswered then.
         if self.exit_sent {
@@ -321,8 +323,9 @@ impl DriveSession for MitSession {
 
     /// The motor answers every frame, in order, the exits too: the stop is confirmed once the
     /// replies since the first exit cover every frame that was unanswered then and every frame
-    /// sent since, the exits last. A motor that never got the exits cannot confirm them; a
-    /// reply lost during the stop leaves it unconfirmed (the safe side).
+    /// sent since, the exits last. A motor that never got the exits cannot confirm them, even
+    /// when replies lag behind the commands; a reply lost during the run or the stop leaves it
+    /// unconfirmed (the safe side).
     fn stop_confirmed(&self) -> bool {
         self.exit_sent && self.replies_since_exit >= self.replies_needed
     }
