@@ -34,7 +34,9 @@ pub fn run_limit(duration_s: f64) -> Duration {
 }
 
 /// Largest gap allowed between the last CSV row and the last torque command of the candump
-/// log (both are written every cycle, so a complete pair agrees to a cycle or two).
+/// log beyond the run's oldest sample (both are written every cycle, so a complete pair agrees
+/// to a cycle or two; the CSV is in the samples' bus time and the log in send time, which a
+/// sample that arrived late, after a stall of the machine, puts further apart).
 const RECORDS_AGREE_S: f64 = 0.02;
 
 /// A run's records, read back and checked by [`assert_records_complete`].
@@ -70,9 +72,17 @@ pub fn assert_records_complete(run: &Finished, protocol: Protocol) -> Records {
         .collect();
     if let (Some(first), Some(last)) = (torque_times.first(), torque_times.last()) {
         let log_end_s = last - first;
+        let timing = &run.json()["timing"];
+        let late_s = 1e-6
+            * (timing["feedback_age"]["max_us"].as_f64().unwrap_or(0.0)
+                + timing["feedback_to_command_latency"]["max_us"]
+                    .as_f64()
+                    .unwrap_or(0.0));
         assert!(
-            (csv_end_s - log_end_s).abs() < RECORDS_AGREE_S,
-            "the CSV ends at {csv_end_s:.4} s, the candump log's torque stream at {log_end_s:.4} s"
+            (csv_end_s - log_end_s).abs() < RECORDS_AGREE_S + late_s,
+            "the CSV ends at {csv_end_s:.4} s, the candump log's torque stream at {log_end_s:.4} s \
+             (the oldest sample was {:.1} ms old when sent)",
+            late_s * 1e3
         );
     }
     Records { csv, log, events }
