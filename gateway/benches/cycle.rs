@@ -1,11 +1,13 @@
 //! Per-cycle compute of the control core: one observer update, the friction-compensation
 //! pick and one controller update, for the 1-DOF bench joint (the observer alone, and the
-//! model with the observer on its residual) and the 2-DOF planar arm.
+//! model with the observer on its residual), the 1-DOF joint under impedance control, and
+//! the 2-DOF planar arm.
 
 use std::hint::black_box;
 
 use canjoint_gateway::controller::{Compensation, Gains, InverseDynamicsController, Reference};
 use canjoint_gateway::friction_model::CoulombViscous;
+use canjoint_gateway::impedance::Impedance;
 use canjoint_gateway::model::{Planar2, RigidBodyModel, SingleJoint, bench_joint};
 use canjoint_gateway::observer::{MomentumObserver, ObserverInput};
 use canjoint_gateway::session::DriveUnits;
@@ -61,6 +63,39 @@ impl<const N: usize> Cycle<N> {
             .map(|out| out.torque_nm)
             .unwrap_or_else(|_| SVector::zeros())
     }
+
+    /// One 1 kHz cycle under impedance control around `rest_rad`: the observer still runs
+    /// (it is reported), the command is the spring–damper, the model's gravity and Coriolis
+    /// torque and the friction model at the measured velocity, clamped.
+    #[allow(clippy::too_many_arguments)]
+    fn run_impedance<M: RigidBodyModel<N>>(
+        &mut self,
+        model: &M,
+        law: &Impedance,
+        friction: &CoulombViscous,
+        rest_rad: &SVector<f64, N>,
+        q_rad: &SVector<f64, N>,
+        qd_rad_s: &SVector<f64, N>,
+        iq_a: &SVector<f64, N>,
+    ) -> SVector<f64, N> {
+        let tau_m_nm = iq_a.map(|i| self.units.link_torque_from_current_nm(i));
+        let input = ObserverInput {
+            q_rad: *q_rad,
+            qd_rad_s: *qd_rad_s,
+            theta_dot_rad_s: None,
+            tau_m_nm,
+        };
+        black_box(self.observer.update(model, &input, PERIOD_S));
+        let tau_cmd_nm = model.coriolis_matrix(q_rad, qd_rad_s) * qd_rad_s
+            + model.gravity_nm(q_rad)
+            + SVector::<f64, N>::from_fn(|j, _| {
+                law.torque_nm(rest_rad[j], q_rad[j], qd_rad_s[j]) + friction.torque_nm(qd_rad_s[j])
+            });
+        self.controller
+            .clamp(&tau_cmd_nm)
+            .map(|(torque_nm, _)| torque_nm)
+            .unwrap_or_else(|_| SVector::zeros())
+    }
 }
 
 fn bench_cycles(c: &mut Criterion) {
@@ -99,6 +134,25 @@ fn bench_cycles(c: &mut Criterion) {
             })
         });
     }
+
+    let mut impedance = Cycle::<1>::new(Compensation::Model);
+    let law = Impedance::new(20.0, 2.0).unwrap();
+    let friction = CoulombViscous::new(2.5, 1.0);
+    c.bench_function("cycle/single_joint_impedance", |b| {
+        b.iter(|| {
+            k = k.wrapping_add(1);
+            let q = SVector::from([0.3 + 1e-4 * f64::from(k % 100)]);
+            impedance.run_impedance(
+                &joint,
+                &law,
+                &friction,
+                black_box(&SVector::from([0.2])),
+                black_box(&q),
+                black_box(&SVector::from([0.49])),
+                black_box(&SVector::from([1.2])),
+            )
+        })
+    });
 
     let arm = Planar2::default();
     let mut cycle2 = Cycle::<2>::new(Compensation::Observer);

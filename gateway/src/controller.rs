@@ -464,14 +464,8 @@ impl<const N: usize> InverseDynamicsController<N> {
     ) -> Result<ControllerOutput<N>, ControllerError> {
         check_finite("friction_estimate_nm", friction_estimate_nm)?;
         let tau_cmd_nm = model_torque_nm + friction_estimate_nm;
-        check_finite("tau_cmd_nm", &tau_cmd_nm)?;
-
-        let mut saturated = [false; N];
-        let mut torque_nm = SVector::<f64, N>::zeros();
+        let (torque_nm, saturated) = self.clamp(&tau_cmd_nm)?;
         for j in 0..N {
-            let limit_nm = self.torque_limit_nm[j];
-            saturated[j] = tau_cmd_nm[j].abs() > limit_nm;
-            torque_nm[j] = tau_cmd_nm[j].clamp(-limit_nm, limit_nm);
             let winding_up = saturated[j] && tau_cmd_nm[j] * demand.err_rad[j] > 0.0;
             if !winding_up {
                 self.integral_rad_s[j] = demand.integral_candidate[j];
@@ -483,6 +477,22 @@ impl<const N: usize> InverseDynamicsController<N> {
             saturated,
             tau_comp_nm: *friction_estimate_nm,
         })
+    }
+
+    /// `tau_cmd_nm` clamped at the torque limits, and which joints were clamped. A non-finite
+    /// torque is an error.
+    pub fn clamp(
+        &self,
+        tau_cmd_nm: &SVector<f64, N>,
+    ) -> Result<(SVector<f64, N>, [bool; N]), ControllerError> {
+        check_finite("tau_cmd_nm", tau_cmd_nm)?;
+        let mut saturated = [false; N];
+        let torque_nm = SVector::<f64, N>::from_fn(|j, _| {
+            let limit_nm = self.torque_limit_nm[j];
+            saturated[j] = tau_cmd_nm[j].abs() > limit_nm;
+            tau_cmd_nm[j].clamp(-limit_nm, limit_nm)
+        });
+        Ok((torque_nm, saturated))
     }
 
     /// Switches the compensation mode while running (the integral is kept); `model` and

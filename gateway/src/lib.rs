@@ -6,7 +6,8 @@
 //! - the pure core, sans-IO (plain structs stepped with explicit time and measurements; no
 //!   clocks, sockets or threads): [`model`] (rigid-body models), [`observer`] (the
 //!   total-momentum friction observer, `r → +τ_f`), [`controller`] (inverse dynamics with
-//!   `none | observer | model` compensation and a torque clamp), [`friction_model`] (the
+//!   `none | observer | model` compensation and a torque clamp), [`impedance`] (a virtual
+//!   spring–damper with friction compensation), [`friction_model`] (the
 //!   Coulomb + viscous baseline and its least-squares fit), [`trajectory`], [`metrics`];
 //! - [`session`]: the drive protocols' state machines (ODrive CANSimple fw 0.6 and 0.5, MIT
 //!   mode), also sans-IO: frames in, frames out, link-side SI units at their edge;
@@ -64,6 +65,7 @@ pub mod config;
 pub mod controller;
 pub mod experiment;
 pub mod friction_model;
+pub mod impedance;
 mod interrupt;
 pub mod metrics;
 pub mod model;

@@ -26,6 +26,8 @@ pub struct ProbeSample {
     /// A link-side encoder's position (rad) and velocity (rad/s), for the dual-encoder total
     /// momentum.
     pub link_encoder: Option<(f64, f64)>,
+    /// The external torque on the link (a push), N·m, positive along `q`.
+    pub external_torque_nm: Option<f64>,
 }
 
 /// A source of [`ProbeSample`]s, asked once per joint and control cycle, right after the

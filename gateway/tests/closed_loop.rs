@@ -30,6 +30,7 @@ fn spec(
         payload_kg: None,
         trajectory,
         per_joint: Vec::new(),
+        impedance: None,
         duration_s,
     }
 }

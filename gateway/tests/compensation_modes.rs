@@ -46,6 +46,7 @@ fn score(
         payload_kg: Some(payload_kg),
         trajectory,
         per_joint: Vec::new(),
+        impedance: None,
         duration_s: 4.0,
     };
     let result = bench.run(&spec, None, &mut |_| {}).expect("the run starts");
@@ -172,6 +173,7 @@ fn a_push_on_the_link_lands_in_the_estimate_and_the_observer_holds_against_it() 
             payload_kg: Some(0.0),
             trajectory: LOW_SINE,
             per_joint: Vec::new(),
+            impedance: None,
             duration_s: 3.0,
         };
         let result = b.run(&spec, None, &mut |_| {}).expect("the run starts");

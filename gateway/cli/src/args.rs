@@ -10,8 +10,8 @@ use canjoint_protocol::odrive::UNADDRESSED_NODE;
 use clap::{Parser, Subcommand};
 
 use crate::{
-    backup, calibrate, clear, compare, decode, encode, enumerate, identify, monitor, param, reboot,
-    remote, serve, sine, status, step, tune,
+    backup, calibrate, clear, compare, decode, encode, enumerate, identify, impedance, monitor,
+    param, reboot, remote, serve, sine, status, step, tune,
 };
 
 /// Drive a robot joint over CAN: ODrive (fw 0.6 / 0.5) or MIT-mode actuators.
@@ -54,6 +54,9 @@ pub enum Command {
     Step(step::StepArgs),
     /// Position sinusoid tracking.
     Sine(sine::SineArgs),
+    /// Hold a virtual spring–damper with friction compensation (scored against a push on the
+    /// embedded sim).
+    Impedance(impedance::ImpedanceArgs),
     /// Choose K_μ by the paper's rule from a ladder of velocity steps.
     Tune(tune::TuneArgs),
     /// Identify Coulomb + viscous friction from velocity plateaus.
@@ -143,6 +146,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Encode(args) => encode::run(&cli, args),
         Command::Step(args) => step::run(&cli, args),
         Command::Sine(args) => sine::run(&cli, args),
+        Command::Impedance(args) => impedance::run(&cli, args),
         Command::Tune(args) => tune::run(&cli, args),
         Command::Identify(args) => identify::run(&cli, args),
         Command::Compare(args) => compare::run(&cli, args),

@@ -358,6 +358,7 @@ pub fn run_single(
         trajectory,
         duration_s,
         per_joint: Vec::new(),
+        impedance: None,
     };
     let outputs = Outputs::open(args, bench.is_sim())?;
     let mut progress = Progress::new(spec.label.clone(), spec.duration_s, !args.quiet);

@@ -15,6 +15,7 @@ mod enumerate;
 mod exit;
 mod experiment;
 mod identify;
+mod impedance;
 mod monitor;
 mod net;
 mod param;

@@ -413,6 +413,7 @@ impl Probe for SimProbe {
             friction_nm: Some(truth.tau_f_total_nm),
             vel_rad_s: Some(truth.qd_rad_s),
             link_encoder: Some((sensors.link_pos_rad, sensors.link_vel_rad_s)),
+            external_torque_nm: Some(truth.tau_external_nm),
         }
     }
 }

@@ -110,6 +110,7 @@ fn spec(label: &str, compensation: Compensation, k_mu_per_s: f64, motion: &ArmMo
         payload_kg: None,
         trajectory: trajectories[0].clone(),
         per_joint: trajectories,
+        impedance: None,
         duration_s: motion.duration_s,
     }
 }

@@ -12,6 +12,7 @@ use crate::Interrupt;
 use crate::bus::{self, Bus, BusError, BusSpec};
 use crate::config::{ConfigError, GatewayConfig};
 use crate::controller::Compensation;
+use crate::impedance::Impedance;
 use crate::probe::Probe;
 use crate::record::{CycleRecord, CycleRow, Health, RecordWriter, RecordingBus, TimingRow};
 use crate::server::rt::Realtime;
@@ -164,6 +165,8 @@ pub struct RunSpec {
     /// What each joint follows instead, in node order (a joint-space trajectory of an arm);
     /// empty: `trajectory` for every joint.
     pub per_joint: Vec<Trajectory>,
+    /// Instead of a trajectory, every joint holds this spring–damper around its start.
+    pub impedance: Option<Impedance>,
     /// How long, s.
     pub duration_s: f64,
 }
@@ -493,7 +496,15 @@ impl Bench {
             duration_s: spec.duration_s,
             then: Then::Shutdown,
         };
-        let commands: Vec<Command> = if spec.per_joint.is_empty() {
+        let commands: Vec<Command> = if let Some(law) = spec.impedance {
+            vec![Command::Impedance {
+                joint: None,
+                stiffness_nm_per_rad: law.stiffness_nm_per_rad,
+                damping_nm_s_per_rad: law.damping_nm_s_per_rad,
+                duration_s: spec.duration_s,
+                then: Then::Shutdown,
+            }]
+        } else if spec.per_joint.is_empty() {
             vec![run(None, &spec.trajectory)]
         } else if spec.per_joint.len() == self.node_ids.len() {
             self.node_ids

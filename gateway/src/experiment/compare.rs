@@ -269,6 +269,7 @@ pub fn compare(
                 trajectory,
                 duration_s,
                 per_joint: Vec::new(),
+                impedance: None,
             };
             let result = bench.run(&spec, None, &mut |_| {})?;
             let s = match case.motion {

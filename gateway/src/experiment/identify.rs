@@ -76,6 +76,7 @@ pub fn identify(
         trajectory,
         duration_s,
         per_joint: Vec::new(),
+        impedance: None,
     };
     let RunResult { rows, fault, .. } = bench.run(&spec, None, &mut |_| {})?;
     if let Some(fault) = fault {

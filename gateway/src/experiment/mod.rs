@@ -1,6 +1,6 @@
 //! The experiments of the paper, as clients of the joint server, on any bus: velocity steps,
 //! position sinusoids, K_μ tuning, Coulomb + viscous identification, the comparison table, and
-//! an arm's joint-space experiments.
+//! an arm's joint-space experiments, and impedance control scored against a push.
 //! On the embedded sim they run in virtual time (fast, deterministic, scored against the
 //! plant's ground truth through the simulator's probe).
 
@@ -10,6 +10,7 @@ mod compare;
 mod evaluate;
 mod firmware;
 mod identify;
+mod impedance;
 mod limits;
 mod mismatch;
 mod tune;
@@ -31,6 +32,12 @@ pub use evaluate::{RunMetrics, step_metrics, tracking_metrics};
 pub use firmware::DETECT_TIMEOUT_S;
 pub use identify::{
     DEFAULT_DWELL_S, DEFAULT_PLATEAUS_RAD_S, IdentifyError, IdentifyReport, PlateauSample, identify,
+};
+#[cfg(feature = "sim")]
+pub use impedance::default_push;
+pub use impedance::{
+    FrictionLearning, LearnedFriction, impedance_series, learn_friction, run_impedance,
+    score_impedance,
 };
 pub use limits::MAX_EXPERIMENT_S;
 pub use mismatch::{MISMATCHES, MismatchReport, MismatchRow, ModelMismatch, compare_mismatch};

@@ -76,6 +76,7 @@ pub fn tune(
             },
             duration_s,
             per_joint: Vec::new(),
+            impedance: None,
         };
         on_run(i + 1, ladder_per_s.len(), &spec.label);
         let result = bench.run(&spec, None, &mut |_| {})?;

@@ -9,14 +9,18 @@
 //! - [`step`]: rise time, `t90`, settling time, overshoot; [`StepMetrics`].
 //! - [`tracking`]: recorded series and [`TrackingMetrics`].
 //! - [`friction`]: velocity reversals and [`FrictionScore`].
+//! - [`impedance`]: apparent stiffness, damping and friction under impedance control, the felt
+//!   breakaway torque; [`ImpedanceMetrics`].
 
 pub mod friction;
+pub mod impedance;
 pub mod step;
 pub mod tracking;
 
 pub use friction::{
     FrictionScore, REVERSAL_HALF_WINDOW_S, friction_score, near_reversal_mask, reversal_times_s,
 };
+pub use impedance::{ImpedanceMetrics, ImpedanceMetricsError, ImpedanceSeries, impedance_metrics};
 pub use step::{
     SETTLING_BAND_FRAC, StepMetrics, overshoot_frac, rise_time_10_90_s, settling_time_s,
     time_to_fraction_s,

@@ -74,6 +74,11 @@ pub struct CycleRow {
     #[schemars(with = "Option<f64>")]
     #[serde(deserialize_with = "null_is_nan")]
     pub qd_true_rad_s: f64,
+    /// The external torque on the link, a push (embedded sim only), N·m. Absent in records
+    /// from before this column: NaN.
+    #[schemars(with = "Option<f64>")]
+    #[serde(deserialize_with = "null_is_nan", default = "nan")]
+    pub tau_ext_true_nm: f64,
 }
 
 impl CycleRow {
@@ -101,8 +106,13 @@ impl CycleRow {
             friction_model_nm: j.friction_model_nm.unwrap_or(f64::NAN),
             friction_true_nm: j.probe.friction_nm.unwrap_or(f64::NAN),
             qd_true_rad_s: j.probe.vel_rad_s.unwrap_or(f64::NAN),
+            tau_ext_true_nm: j.probe.external_torque_nm.unwrap_or(f64::NAN),
         }
     }
+}
+
+fn nan() -> f64 {
+    f64::NAN
 }
 
 /// A number that JSON may carry as `null` (NaN when it was written).

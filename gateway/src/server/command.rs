@@ -175,6 +175,23 @@ pub enum Command {
         /// The points, in time order.
         points: Vec<Point>,
     },
+    /// Hold a virtual spring–damper around the present position, with the friction
+    /// compensation at the measured velocity (`none` or `model`: the raw observer estimate
+    /// would hold the push too).
+    Impedance {
+        /// The joint (node id), or all.
+        #[serde(default)]
+        joint: Option<u8>,
+        /// Stiffness, N·m/rad.
+        stiffness_nm_per_rad: f64,
+        /// Damping, N·m·s/rad.
+        damping_nm_s_per_rad: f64,
+        /// Length, s.
+        duration_s: f64,
+        /// What follows.
+        #[serde(default)]
+        then: Then,
+    },
     /// Change the friction compensation and/or K_μ while running.
     Compensation {
         /// The joint (node id), or all.
@@ -210,6 +227,7 @@ impl Command {
             Command::Sine { .. } => "sine",
             Command::Run { .. } => "run",
             Command::Points { .. } => "points",
+            Command::Impedance { .. } => "impedance",
             Command::Compensation { .. } => "compensation",
             Command::Stop { .. } => "stop",
             Command::Shutdown => "shutdown",
@@ -228,6 +246,7 @@ impl Command {
             | Command::Sine { joint, .. }
             | Command::Run { joint, .. }
             | Command::Points { joint, .. }
+            | Command::Impedance { joint, .. }
             | Command::Compensation { joint, .. }
             | Command::Stop { joint } => *joint,
             Command::Shutdown => None,

@@ -11,6 +11,7 @@ use crate::controller::{
     Reference,
 };
 use crate::friction_model::CoulombViscous;
+use crate::impedance::Impedance;
 use crate::model::SingleJoint;
 use crate::observer::{MomentumObserver, ObserverError};
 use crate::probe::ProbeSample;
@@ -385,6 +386,33 @@ impl JointController {
                 check_points(None, points).map_err(MotionRefused)?;
                 Motion::Stream(points.iter().copied().collect())
             }
+            Command::Impedance {
+                stiffness_nm_per_rad,
+                damping_nm_s_per_rad,
+                duration_s,
+                then,
+                ..
+            } => {
+                let law = Impedance::new(*stiffness_nm_per_rad, *damping_nm_s_per_rad)
+                    .map_err(|e| MotionRefused(e.to_string()))?;
+                if self.config.drive_closes_loop {
+                    return Err(MotionRefused(
+                        "impedance needs the gateway's torque law; the drive closes the loop here"
+                            .into(),
+                    ));
+                }
+                check_impedance_compensation(self.config.compensation)?;
+                self.supervisor.check_motion(
+                    &crate::trajectory::Peaks::default(),
+                    *duration_s,
+                    0.0,
+                )?;
+                Motion::Impedance {
+                    law,
+                    duration_s: *duration_s,
+                    then: *then,
+                }
+            }
             Command::Compensation {
                 mode, k_mu_per_s, ..
             } => {
@@ -394,6 +422,9 @@ impl JointController {
                             "k_mu_per_s {k}: must be in (0, 1e6] 1/s"
                         )));
                     }
+                }
+                if let (Some(mode), Motion::Impedance { .. }) = (mode, &self.active.motion) {
+                    check_impedance_compensation(*mode)?;
                 }
                 if let Some(mode) = mode.filter(|m| m.needs_friction_model()) {
                     if self.config.friction_model.is_none() {
@@ -545,7 +576,8 @@ impl JointController {
                 None => (fb.q_rad, fb.qd_rad_s, None),
             };
         let (control, accel_rad_s2) = match demand {
-            Demand::Torque(_) => (None, 0.0),
+            // A spring–damper asks for no acceleration: the model adds gravity and Coriolis.
+            Demand::Torque(_) | Demand::Impedance { .. } => (None, 0.0),
             Demand::Track(reference) => {
                 let jump = self.last_ref.map_or(reference.qd_rad_s[0].abs(), |r| {
                     (reference.qd_rad_s[0] - r.qd_rad_s[0]).abs()
@@ -620,6 +652,31 @@ impl JointController {
                     torque_nm,
                     false,
                     0.0,
+                )
+            }
+            Demand::Impedance { rest_rad, law } => {
+                // The hold after it starts where the push left the joint.
+                self.last_ref = None;
+                let compensation_nm = match (self.config.compensation, self.config.friction_model) {
+                    (Compensation::Model, Some(model)) => model.torque_nm(fb.qd_rad_s),
+                    _ => 0.0,
+                };
+                let tau_cmd_nm = terms.command_torque_nm
+                    + law.torque_nm(rest_rad, fb.q_rad, fb.qd_rad_s)
+                    + compensation_nm;
+                let (torque_nm, saturated) = self
+                    .controller
+                    .clamp(&Vector1::new(tau_cmd_nm))
+                    .map_err(|e| self.control_error(e))?;
+                (
+                    DriveCommand::Torque {
+                        torque_nm: torque_nm[0],
+                    },
+                    Some(Reference::hold(Vector1::new(rest_rad))),
+                    tau_cmd_nm,
+                    torque_nm[0],
+                    saturated[0],
+                    compensation_nm,
                 )
             }
             Demand::Track(reference) => {
@@ -738,6 +795,18 @@ impl Prepared {
     /// When the sample was received, s.
     pub(crate) fn input_rx_s(&self) -> f64 {
         self.fb.rx_s
+    }
+}
+
+/// Impedance takes the friction model at the measured velocity or nothing: an observer's
+/// estimate holds every torque the model misses, the push included, and would make the joint
+/// rigid.
+fn check_impedance_compensation(mode: Compensation) -> Result<(), MotionRefused> {
+    match mode {
+        Compensation::None | Compensation::Model => Ok(()),
+        Compensation::Observer | Compensation::ModelObserver => Err(MotionRefused(format!(
+            "impedance with compensation `{mode}`: the observer's estimate holds the push as well as the friction and would make the joint rigid; use none or model (`gateway impedance --compensation observer` fits the model to the observer first)"
+        ))),
     }
 }
 

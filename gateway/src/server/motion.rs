@@ -4,6 +4,7 @@
 use std::collections::VecDeque;
 
 use crate::controller::Reference;
+use crate::impedance::Impedance;
 use crate::trajectory::Trajectory;
 
 use super::command::{Point, Then};
@@ -38,6 +39,12 @@ pub(crate) enum Motion {
     },
     /// Streamed points.
     Stream(VecDeque<Point>),
+    /// A virtual spring–damper around the position where it began, for a duration.
+    Impedance {
+        law: Impedance,
+        duration_s: f64,
+        then: Then,
+    },
 }
 
 impl Motion {
@@ -51,6 +58,7 @@ impl Motion {
             Motion::Run { .. } => "run",
             Motion::MoveTo { .. } => "ramp",
             Motion::Stream(_) => "points",
+            Motion::Impedance { .. } => "impedance",
         }
     }
 }
@@ -62,6 +70,9 @@ pub(crate) enum Demand {
     Track(Reference<1>),
     /// Send this torque.
     Torque(f64),
+    /// Hold this spring–damper around `rest_rad` (with the compensation at the measured
+    /// velocity).
+    Impedance { rest_rad: f64, law: Impedance },
 }
 
 /// A motion in progress: the motion, its id, and where and when it started.
@@ -156,6 +167,20 @@ impl Active {
             }
             Motion::MoveTo { .. } => unreachable!("turned into a run above"),
             Motion::Stream(points) => (Demand::Track(stream_reference(points, t_s, q0)), None),
+            Motion::Impedance {
+                law,
+                duration_s,
+                then,
+            } => (
+                Demand::Impedance {
+                    rest_rad: q0,
+                    law: *law,
+                },
+                (t_rel >= *duration_s).then_some(Ended {
+                    id: self.id,
+                    then: *then,
+                }),
+            ),
         }
     }
 
@@ -164,6 +189,9 @@ impl Active {
         match (&self.motion, self.start) {
             (
                 Motion::Run {
+                    duration_s, then, ..
+                }
+                | Motion::Impedance {
                     duration_s, then, ..
                 },
                 Some((t0, _)),
@@ -255,7 +283,7 @@ mod tests {
     fn track(d: Demand) -> Reference<1> {
         match d {
             Demand::Track(r) => r,
-            Demand::Torque(_) => panic!("expected a reference"),
+            Demand::Torque(_) | Demand::Impedance { .. } => panic!("expected a reference"),
         }
     }
 

@@ -9,7 +9,7 @@
 //!   "node":1,"t_s":0.1,"q_ref_rad":0.01,"qd_ref_rad_s":0.1,"q_rad":0.0099,"qd_rad_s":0.1,
 //!   "iq_measured_a":null,"tau_m_nm":0.3,"tau_cmd_nm":0.3,"torque_out_nm":0.3,"saturated":false,
 //!   "friction_est_nm":0.2,"friction_comp_nm":0.2,"friction_model_nm":null,
-//!   "friction_true_nm":null,"qd_true_rad_s":null}"#;
+//!   "friction_true_nm":null,"qd_true_rad_s":null,"tau_ext_true_nm":null}"#;
 //! let state: StateMessage = serde_json::from_str(text).unwrap();
 //! assert_eq!(state.row.node, 1);
 //! assert!(state.row.iq_measured_a.is_nan(), "null reads back as NaN");
