@@ -153,6 +153,7 @@ pub fn run(cli: &Cli, args: &ImpedanceArgs) -> anyhow::Result<()> {
         params["stiffness_nm_per_rad"] = json!(args.stiffness);
         params["damping_nm_s_per_rad"] = json!(args.damping);
         params["duration_s"] = json!(args.duration);
+        params["realistic"] = json!(args.realistic);
         params["friction_model"] = json!(bench.config.friction_model);
         params["learned_friction"] = json!(learned);
         #[cfg(feature = "sim")]
