@@ -48,7 +48,7 @@ fn absurd_numbers_are_refused_naming_the_value() {
             .copied()
             .collect()
     };
-    let cases: [(Program, Vec<&str>, &[&str]); 8] = [
+    let cases: [(Program, Vec<&str>, &[&str]); 10] = [
         (
             cli::gateway,
             step(&["--duration", "1e9"]),
@@ -84,6 +84,24 @@ fn absurd_numbers_are_refused_naming_the_value() {
             cli::sim_node,
             vec!["--duration", "1e300"],
             &["--duration", "1e300"],
+        ),
+        (
+            cli::gateway,
+            vec!["impedance", "--stiffness=-5", "--damping", "1"],
+            &["--stiffness", "stiffness_nm_per_rad -5"],
+        ),
+        (
+            cli::gateway,
+            vec![
+                "impedance",
+                "--stiffness",
+                "20",
+                "--damping",
+                "1",
+                "--compensation",
+                "model+observer",
+            ],
+            &["model+observer", "push"],
         ),
     ];
     for (program, args, words) in cases {
