@@ -2,7 +2,8 @@
 //! each joint's drive on its own channel (`can0`, `can1`), the arm moving as one plant, and
 //! `gateway compare --arm` runs the coupled observer and inverse dynamics across both
 //! channels. Its RMS tracking errors must be within 25 % of the same runs in-process (the
-//! embedded sim, one bus, virtual time), both at 500 Hz (`RATE_HZ`).
+//! embedded sim, one bus, virtual time), both at 500 Hz (`RATE_HZ`). A socketcand run that the
+//! machine stalled (its own timing report says so) is tried again, up to `ATTEMPTS` times.
 
 use std::path::Path;
 use std::time::Duration;
@@ -89,15 +90,6 @@ fn two_channel_arm_over_socketcand_tracks_like_the_in_process_run() {
         ended.assert_exit(0, limit);
         json_of(&ended.stdout)
     };
-    let network = run(&[
-        "--config",
-        config_path.to_str().unwrap(),
-        "--arm",
-        arm_path.to_str().unwrap(),
-        "compare",
-        "--json",
-        "--quiet",
-    ]);
     let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../gateway/arms/planar2.toml");
     let in_process = run(&[
         "--config",
@@ -108,22 +100,77 @@ fn two_channel_arm_over_socketcand_tracks_like_the_in_process_run() {
         "--json",
         "--quiet",
     ]);
+    let mut attempt = 1;
+    let failures = loop {
+        let network = run(&[
+            "--config",
+            config_path.to_str().unwrap(),
+            "--arm",
+            arm_path.to_str().unwrap(),
+            "compare",
+            "--json",
+            "--quiet",
+        ]);
+        let failures = disagreements(&network, &in_process);
+        let stalled = stalled_runs(&network);
+        if failures.is_empty() || stalled.is_empty() || attempt == ATTEMPTS {
+            break failures;
+        }
+        // The machine, not the loop: a run whose control thread was not scheduled for
+        // longer than a period tracks worse however good the loop is. Run it again.
+        eprintln!(
+            "attempt {attempt}: {failures:?}, but the machine stalled the loop ({stalled:?}); again"
+        );
+        attempt += 1;
+    };
     drop(sim);
+    assert!(failures.is_empty(), "{failures:?}");
+}
+
+/// How often the socketcand runs are tried when the machine stalled them.
+const ATTEMPTS: u32 = 3;
+
+/// What fails the comparison of `network` against `in_process`, per joint.
+fn disagreements(network: &Value, in_process: &Value) -> Vec<String> {
+    let mut failures = Vec::new();
     for ((name, none_net, obs_net), (_, none_sim, obs_sim)) in
-        joints(&network).into_iter().zip(joints(&in_process))
+        joints(network).into_iter().zip(joints(in_process))
     {
         eprintln!(
             "{name}: RMS velocity error none {none_net:.5} / {none_sim:.5} rad/s, observer {obs_net:.5} / {obs_sim:.5} rad/s (socketcand / in-process)"
         );
         for (what, net, sim) in [("none", none_net, none_sim), ("observer", obs_net, obs_sim)] {
-            assert!(
-                (net - sim).abs() <= 0.25 * sim,
-                "{name}, {what}: {net} rad/s over socketcand vs {sim} in-process"
-            );
+            if (net - sim).abs() > 0.25 * sim {
+                failures.push(format!(
+                    "{name}, {what}: {net} rad/s over socketcand vs {sim} in-process"
+                ));
+            }
         }
-        assert!(
-            obs_net < 0.7 * none_net,
-            "{name}: the observer helps over the network too"
-        );
+        if obs_net >= 0.7 * none_net {
+            failures.push(format!(
+                "{name}: the observer does not help over the network ({obs_net} vs {none_net} rad/s)"
+            ));
+        }
     }
+    failures
+}
+
+/// The runs of `out` whose loop the machine stalled: a control thread not run for longer
+/// than a period, or more than 1 % of the cycles late or lost.
+fn stalled_runs(out: &Value) -> Vec<String> {
+    ["none", "observer"]
+        .iter()
+        .filter_map(|run| {
+            let t = &out["result"]["timing"][run];
+            let count = |key: &str| t[key].as_u64().unwrap_or(0);
+            let missed = count("late_cycles") + count("lost_cycles");
+            (count("stalls") > 0 || missed * 100 > count("cycles")).then(|| {
+                format!(
+                    "{run}: {} stalls, {missed} of {} cycles late or lost",
+                    count("stalls"),
+                    count("cycles")
+                )
+            })
+        })
+        .collect()
 }

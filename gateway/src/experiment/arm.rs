@@ -24,6 +24,7 @@ use crate::metrics::{self, FrictionScore};
 use crate::model::{ArmModel, Decoupled};
 use crate::observer::MomentumObserver;
 use crate::record::CycleRow;
+use crate::server::TimingReport;
 use crate::trajectory::Trajectory;
 
 /// The first second of every run is not scored (the start of the sinusoids).
@@ -98,6 +99,17 @@ pub struct ArmReport {
     pub k_mu_per_s: f64,
     /// Per joint.
     pub joints: Vec<ArmJointResult>,
+    /// The loop timing of the run without compensation and of the observer's run.
+    pub timing: ArmTiming,
+}
+
+/// The loop timing of `compare --arm`'s two runs.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ArmTiming {
+    /// Without compensation.
+    pub none: TimingReport,
+    /// With the coupled observer's compensation.
+    pub observer: TimingReport,
 }
 
 fn spec(label: &str, compensation: Compensation, k_mu_per_s: f64, motion: &ArmMotion) -> RunSpec {
@@ -268,6 +280,10 @@ pub fn compare_arm(
         motion: motion.clone(),
         k_mu_per_s,
         joints,
+        timing: ArmTiming {
+            none: none.timing,
+            observer: observer.timing,
+        },
     })
 }
 
