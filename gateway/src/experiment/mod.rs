@@ -16,7 +16,7 @@ mod mismatch;
 mod tune;
 
 pub use arm::{
-    ARM_SKIP_S, ArmJointResult, ArmTiming, ArmMotion, ArmReport, LadderReport, LadderRung,
+    ARM_SKIP_S, ArmJointResult, ArmMotion, ArmReport, ArmTiming, LadderReport, LadderRung,
     PLANAR2_AMPLITUDE_RAD, PLANAR2_FREQUENCY_HZ, PLANAR2_LADDER_PER_S, compare_arm, k_mu_ladder,
 };
 #[cfg(feature = "sim")]
