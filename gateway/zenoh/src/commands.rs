@@ -68,7 +68,8 @@ fn watch_of(command: &Command) -> Watch {
         Command::Step { .. }
         | Command::Ramp { .. }
         | Command::Sine { .. }
-        | Command::Run { .. } => Watch::Bounded,
+        | Command::Run { .. }
+        | Command::Impedance { .. } => Watch::Bounded,
         Command::Hold { .. } | Command::Stop { .. } => Watch::Release,
         _ => Watch::Unchanged,
     }

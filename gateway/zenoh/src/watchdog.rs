@@ -25,7 +25,7 @@ use std::collections::BTreeMap;
 pub enum Watch {
     /// A setpoint that only lasts while it is renewed (torque, velocity, position, points).
     Streamed,
-    /// A motion that ends by itself (step, ramp, sine, trajectory): watched only for the
+    /// A motion that ends by itself (step, ramp, sine, trajectory, impedance): watched only for the
     /// client's presence.
     Bounded,
     /// Releases the joint (hold, stop).
