@@ -87,6 +87,11 @@ pub enum ImpedanceMetricsError {
     /// The series are empty, of unequal length, or not finite.
     #[error("impedance metrics: {0}")]
     Series(&'static str),
+    /// The push is not known at every sample (only the embedded simulator reports it).
+    #[error(
+        "impedance metrics: the push on the link is not known (the embedded sim reports it; a real joint would need a torque sensor)"
+    )]
+    UnknownPush,
     /// Too few moving samples, or a push that does not separate the terms.
     #[error(
         "impedance metrics: the push did not move the joint enough to fit its stiffness and damping ({moving} moving samples)"
@@ -114,10 +119,11 @@ pub fn impedance_metrics(
         return Err(ImpedanceMetricsError::Series("series of unequal length"));
     }
     let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
-    if !(finite(&s.t_s) && finite(&s.x_rad) && finite(&s.vel_rad_s) && finite(&s.external_nm)) {
-        return Err(ImpedanceMetricsError::Series(
-            "a sample is not finite (no external torque known: the simulator knows it)",
-        ));
+    if !finite(&s.external_nm) {
+        return Err(ImpedanceMetricsError::UnknownPush);
+    }
+    if !(finite(&s.t_s) && finite(&s.x_rad) && finite(&s.vel_rad_s)) {
+        return Err(ImpedanceMetricsError::Series("a sample is not finite"));
     }
     let (mut normal, mut rhs, mut moving) = (Matrix4::zeros(), Vector4::zeros(), 0);
     for i in 1..n - 1 {
@@ -240,6 +246,16 @@ mod tests {
         assert!(free.breakaway_nm.unwrap().abs() < 0.01, "{free:?}");
         assert!(free.friction_nm.abs() < 0.05, "{free:?}");
         assert!(free.max_abs_deviation_rad < 2e-3, "{free:?}");
+    }
+
+    #[test]
+    fn a_run_without_a_known_push_is_not_scored() {
+        let mut s = simulate(2.0, 3.0, |t| 4.0 * t);
+        s.external_nm.iter_mut().for_each(|f| *f = f64::NAN);
+        assert_eq!(
+            impedance_metrics(&s, 20.0, 2.0, 0.3),
+            Err(ImpedanceMetricsError::UnknownPush)
+        );
     }
 
     #[test]
