@@ -58,8 +58,29 @@ pub fn binary(package: &str, bin: &str) -> PathBuf {
     if let Some((_, path)) = built.iter().find(|(name, _)| name == bin) {
         return path.clone();
     }
-    let status = Command::new(env!("CARGO"))
-        .args(["build", "--quiet", "-p", package, "--bin", bin])
+    let mut build = Command::new(env!("CARGO"));
+    build.args(["build", "--quiet", "-p", package, "--bin", bin]);
+    // Without the variables cargo sets for this test: a build script that watches one
+    // (ring's watches CARGO_MANIFEST_DIR and CARGO_PKG_NAME) would rebuild the binaries'
+    // dependencies, unlike the build of scripts/test.sh beforehand, and scripts/test.sh's
+    // next build again.
+    for (key, _) in std::env::vars_os() {
+        let key = key.to_string_lossy();
+        if [
+            "CARGO_PKG_",
+            "CARGO_MANIFEST_",
+            "CARGO_CRATE_",
+            "CARGO_BIN_",
+            "CARGO_TARGET_TMPDIR",
+        ]
+        .iter()
+        .any(|prefix| key.starts_with(prefix))
+            || key == "CARGO_PRIMARY_PACKAGE"
+        {
+            build.env_remove(key.as_ref());
+        }
+    }
+    let status = build
         .status()
         .unwrap_or_else(|e| panic!("cannot run cargo build for {bin}: {e}"));
     assert!(

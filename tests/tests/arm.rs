@@ -4,13 +4,15 @@
 //! channels. Its RMS tracking errors must be within 25 % of the same runs in-process (the
 //! embedded sim, one bus, virtual time), both at 500 Hz (`RATE_HZ`). A socketcand run that the
 //! machine stalled (its own timing report says so) is tried again, up to `ATTEMPTS` times.
+//! And a sim-node that the machine freezes again and again does not make the gateway stop.
 
 use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use canjoint_system_tests::cli::gateway;
 use canjoint_system_tests::gateway::TEST_MAX_FEEDBACK_AGE_S;
-use canjoint_system_tests::process::{Scratch, exclusive};
+use canjoint_system_tests::process::{Scratch, Signal, exclusive};
 use canjoint_system_tests::serve::test_config;
 use canjoint_system_tests::sim_node::{Options, SimNode, Transport};
 use canjoint_system_tests::{ODRIVE, build_binaries};
@@ -58,21 +60,15 @@ fn json_of(stdout: &str) -> Value {
 /// machines, and in most tries beside four; at 500 Hz it passed beside four.
 const RATE_HZ: f64 = 500.0;
 
-#[test]
-fn two_channel_arm_over_socketcand_tracks_like_the_in_process_run() {
-    build_binaries();
-    let _guard = exclusive();
-    let scratch = Scratch::new("arm-two-channels");
+/// `sim-node --arm` over socketcand with each joint on its own channel, and the gateway's
+/// config and arm files for it in `scratch`: `(sim, config path, arm path)`.
+fn two_channel_arm(scratch: &Scratch) -> (SimNode, String, String) {
     let options = Options {
         arm: Some(arm_on_two_channels("127.0.0.1:0")),
         ..Options::default()
     };
-    let sim = SimNode::start_nodes(&Transport::Socketcand, ODRIVE, &[], &options, &scratch);
-    let server = sim
-        .bus()
-        .trim_start_matches("socketcand://")
-        .trim_end_matches("/vcan0")
-        .to_owned();
+    let sim = SimNode::start_nodes(&Transport::Socketcand, ODRIVE, &[], &options, scratch);
+    let server = sim.address().to_owned();
     let arm_path = scratch.path("arm.toml");
     std::fs::write(&arm_path, arm_on_two_channels(&server)).unwrap();
     let config_path = scratch.path("gateway.toml");
@@ -84,33 +80,36 @@ fn two_channel_arm_over_socketcand_tracks_like_the_in_process_run() {
         ),
     )
     .unwrap();
-    let limit = Duration::from_secs(120);
+    let path = |p: &Path| p.to_str().unwrap().to_owned();
+    (sim, path(&config_path), path(&arm_path))
+}
+
+/// Bound of one `compare --arm` run.
+const RUN_LIMIT: Duration = Duration::from_secs(120);
+
+/// The command line of `compare --arm` with the gateway config `config` and the arm `arm`.
+fn compare<'a>(config: &'a str, arm: &'a str) -> [&'a str; 7] {
+    [
+        "--config", config, "--arm", arm, "compare", "--json", "--quiet",
+    ]
+}
+
+#[test]
+fn two_channel_arm_over_socketcand_tracks_like_the_in_process_run() {
+    build_binaries();
+    let _guard = exclusive();
+    let scratch = Scratch::new("arm-two-channels");
+    let (sim, config_path, arm_path) = two_channel_arm(&scratch);
     let run = |args: &[&str]| {
-        let ended = gateway(args, &scratch, limit);
-        ended.assert_exit(0, limit);
+        let ended = gateway(args, &scratch, RUN_LIMIT);
+        ended.assert_exit(0, RUN_LIMIT);
         json_of(&ended.stdout)
     };
     let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../gateway/arms/planar2.toml");
-    let in_process = run(&[
-        "--config",
-        config_path.to_str().unwrap(),
-        "--arm",
-        shipped.to_str().unwrap(),
-        "compare",
-        "--json",
-        "--quiet",
-    ]);
+    let in_process = run(&compare(&config_path, shipped.to_str().unwrap()));
     let mut attempt = 1;
     let failures = loop {
-        let network = run(&[
-            "--config",
-            config_path.to_str().unwrap(),
-            "--arm",
-            arm_path.to_str().unwrap(),
-            "compare",
-            "--json",
-            "--quiet",
-        ]);
+        let network = run(&compare(&config_path, &arm_path));
         let failures = disagreements(&network, &in_process);
         let stalled = stalled_runs(&network);
         if failures.is_empty() || stalled.is_empty() || attempt == ATTEMPTS {
@@ -129,6 +128,46 @@ fn two_channel_arm_over_socketcand_tracks_like_the_in_process_run() {
 
 /// How often the socketcand runs are tried when the machine stalled them.
 const ATTEMPTS: u32 = 3;
+
+/// How long the stall test freezes the sim-node, and how long it lets it run in between.
+const FROZEN: Duration = Duration::from_millis(10);
+const THAWED: Duration = Duration::from_millis(70);
+
+/// A busy machine stalls processes, the simulated drives' included. Frozen for 10 ms after
+/// every 70 ms, the sim-node catches up on its bus time when it thaws: its frames must still show
+/// only commands sent before their stamps, and the gateway, which then acts on a burst of
+/// samples a few periods old, must not take them for a drive that does not follow its
+/// torque commands. Both compare runs end without a fault.
+#[test]
+fn a_sim_node_the_machine_stalls_does_not_stop_the_arm() {
+    build_binaries();
+    let _guard = exclusive();
+    let scratch = Scratch::new("arm-stalled-sim");
+    let (sim, config_path, arm_path) = two_channel_arm(&scratch);
+    let done = AtomicBool::new(false);
+    let (ended, stalls) = std::thread::scope(|s| {
+        let staller = s.spawn(|| {
+            let mut stalls = 0u32;
+            while !done.load(Ordering::Relaxed) {
+                std::thread::sleep(THAWED);
+                sim.signal(Signal::Stop);
+                std::thread::sleep(FROZEN);
+                sim.signal(Signal::Cont);
+                stalls += 1;
+            }
+            stalls
+        });
+        let ended = gateway(&compare(&config_path, &arm_path), &scratch, RUN_LIMIT);
+        done.store(true, Ordering::Relaxed);
+        (
+            ended,
+            staller.join().expect("the thread freezing the sim-node"),
+        )
+    });
+    assert!(stalls >= 20, "only {stalls} stalls of the sim-node");
+    ended.assert_exit(0, RUN_LIMIT);
+    drop(sim);
+}
 
 /// What fails the comparison of `network` against `in_process`, per joint.
 fn disagreements(network: &Value, in_process: &Value) -> Vec<String> {

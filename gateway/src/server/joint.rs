@@ -21,6 +21,7 @@ use crate::trajectory::Trajectory;
 use super::arm::{ArmInput, JointTerms};
 use super::command::{Command, IdleBehaviour};
 use super::motion::{Active, Demand, Ended, Motion, check_points};
+use super::sent_torques::SentTorques;
 use super::supervisor::{Freshness, Limits, MotionRefused, Supervisor};
 
 /// Reference speeds below this count as rest for K_μ scheduling, rad/s.
@@ -29,8 +30,9 @@ const VEL_ZERO_RAD_S: f64 = 1e-9;
 /// Samples further apart than this are not differenced: the observer and the following
 /// checks start again (the drives were idle, or the loop stalled), s.
 const MAX_SAMPLE_GAP_S: f64 = 0.1;
-/// The commands a measured torque is held against: a sample may reflect any of the last
-/// four (the drive's current loop lags, and a sample can reach us a few cycles late).
+/// The commands a measured torque is held against: a sample may reflect any of the last four
+/// sent before it was taken (the drive's current loop lags, and a command can reach the drive
+/// a few cycles late).
 const TRACKED_COMMANDS: usize = 4;
 
 /// The settings of one joint of the server.
@@ -162,8 +164,8 @@ pub(crate) struct JointController {
     idle: IdleBehaviour,
     last_ref: Option<Reference<1>>,
     last_sample: Option<JointFeedback>,
-    /// The last torques sent, newest first (torque control only).
-    sent_torque_nm: [Option<f64>; TRACKED_COMMANDS],
+    /// The torques sent, with when (torque control only).
+    sent_torques: SentTorques<TRACKED_COMMANDS>,
     nominal_dt_s: f64,
     k_mu_per_s: f64,
 }
@@ -188,22 +190,23 @@ impl JointController {
             },
             config.friction_model.map(|m| [m]),
         )?;
+        let supervisor = Supervisor::new(
+            config.node_id,
+            config.limits,
+            rate_hz,
+            bandwidth_hz,
+            torque_limit_nm,
+            &config.model,
+        );
         Ok(JointController {
             observer: MomentumObserver::new(Vector1::new(config.k_mu_per_s))?,
             controller,
-            supervisor: Supervisor::new(
-                config.node_id,
-                config.limits,
-                rate_hz,
-                bandwidth_hz,
-                torque_limit_nm,
-                &config.model,
-            ),
+            sent_torques: SentTorques::new(supervisor.max_feedback_age_s()),
+            supervisor,
             active: Active::new(idle_motion(idle), 0),
             idle,
             last_ref: None,
             last_sample: None,
-            sent_torque_nm: [None; TRACKED_COMMANDS],
             nominal_dt_s: 1.0 / rate_hz,
             k_mu_per_s: config.k_mu_per_s,
             config,
@@ -237,7 +240,7 @@ impl JointController {
         self.supervisor.restart();
         self.last_sample = None;
         self.last_ref = None;
-        self.sent_torque_nm = [None; TRACKED_COMMANDS];
+        self.sent_torques.clear();
         self.enter_idle();
     }
 
@@ -544,8 +547,7 @@ impl JointController {
         }
         let friction_est_nm = self.observer.estimate_nm()[0];
         self.supervisor.check_sample(fb, friction_est_nm)?;
-        if self.sent_torque_nm.iter().all(Option::is_some) {
-            let commands = self.sent_torque_nm.map(|c| c.unwrap_or_default());
+        if let Some(commands) = self.sent_torques.before(fb.t_s) {
             self.supervisor
                 .check_torque_tracking(fb.tau_m_nm, &commands)?;
         }
@@ -605,6 +607,7 @@ impl JointController {
             }
         };
         Ok(Some(Prepared {
+            now_s,
             fb: *fb,
             probe,
             dt_s,
@@ -728,11 +731,8 @@ impl JointController {
         }
         self.last_sample = Some(fb);
         match command {
-            DriveCommand::Torque { torque_nm } => {
-                self.sent_torque_nm.rotate_right(1);
-                self.sent_torque_nm[0] = Some(torque_nm);
-            }
-            DriveCommand::Position { .. } => self.sent_torque_nm = [None; TRACKED_COMMANDS],
+            DriveCommand::Torque { torque_nm } => self.sent_torques.push(p.now_s, torque_nm),
+            DriveCommand::Position { .. } => self.sent_torques.clear(),
         }
         let state = JointState {
             node: self.config.node_id,
@@ -774,6 +774,8 @@ impl JointController {
 /// A joint's cycle between [`JointController::prepare`] and [`JointController::finish`].
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Prepared {
+    /// The cycle's bus time: the command computed from it is sent then.
+    now_s: f64,
     fb: JointFeedback,
     probe: ProbeSample,
     dt_s: f64,

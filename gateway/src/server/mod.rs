@@ -44,6 +44,7 @@ mod mounting;
 mod pacing;
 pub mod rt;
 mod run;
+mod sent_torques;
 mod snapshot;
 pub mod supervisor;
 mod timing;

@@ -14,7 +14,8 @@
 //! 5. writes the ground truth as CSV every millisecond of bus time, if asked to.
 //!
 //! A step that wakes more than a step late covers the lost time at once (the bus catches up
-//! in one step) and the deadlines move on from now, instead of running a burst of steps;
+//! in one step, before the host frames that came meanwhile are put on it) and the deadlines
+//! move on from now, instead of running a burst of steps;
 //! late wake-ups are counted ([`ServerStats::late_steps`]). With `--rt` the thread
 //! runs at SCHED_FIFO priority 50 with the memory locked: the sim stands in for hardware,
 //! which does not share the host's CPU.
@@ -210,6 +211,12 @@ fn run(
             };
             host.push((frame, id, channel));
         }
+        let elapsed_s = (woke_ns - start_ns) as f64 * 1e-9;
+        // After a late wake-up the missed time passes first, with the commands the drives
+        // had then: what the hosts sent meanwhile reaches the bus a step before now, not
+        // where the runner fell behind (frames stamped there would show commands that had
+        // not been sent yet).
+        rig.step(bus_start_s + elapsed_s - STEP.as_secs_f64() - rig.now_s());
         let now_s = rig.now_s();
         for (frame, id, channel) in host.drain(..) {
             let Some(bus) = rig.buses_mut().get_mut(channel) else {
@@ -220,7 +227,6 @@ fn run(
             clients.queue(line.as_bytes(), &frame, Some(id), channel);
         }
 
-        let elapsed_s = (woke_ns - start_ns) as f64 * 1e-9;
         rig.step(bus_start_s + elapsed_s - rig.now_s());
         for (channel, bus) in rig.buses_mut().iter_mut().enumerate() {
             for report in bus.take_error_reports() {
