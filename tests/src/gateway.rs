@@ -40,6 +40,13 @@ pub const TEST_MAX_FEEDBACK_AGE_S: f64 = 0.1;
 /// a healthy serve session at the earlier bound of 100.
 pub const TEST_MAX_MISSED_CYCLES: u32 = 250;
 
+/// Share of late or lost cycles (of the last 1000) at which a serve session in these tests
+/// stops on an overrun. The default (half) stopped the Zenoh test's 1 kHz serve session at 501
+/// of 1000 while a Python client started beside the two CPU hogs of scripts/test.sh, the
+/// sim-node's SCHED_FIFO runner waking up to 15 ms late dozens of times a second. The tests
+/// score the runs themselves; the overrun stop has tests of its own.
+pub const TEST_OVERRUN_MAX_FRACTION: f64 = 0.9;
+
 /// A gateway command line against one bus; `--candump` and `--record` go to the scratch
 /// directory, stdout and stderr to files there (never a pipe that could fill up).
 #[derive(Debug)]
@@ -96,10 +103,16 @@ impl Gateway {
         args.extend(experiment.iter().map(OsString::from));
         args.extend(["--json".into(), "--candump".into(), candump.clone().into()]);
         args.extend(["--record".into(), record.clone().into()]);
-        let mut config = vec![(
-            "control".to_owned(),
-            format!("max_missed_cycles = {TEST_MAX_MISSED_CYCLES}"),
-        )];
+        let mut config = vec![
+            (
+                "control".to_owned(),
+                format!("max_missed_cycles = {TEST_MAX_MISSED_CYCLES}"),
+            ),
+            (
+                "control".to_owned(),
+                format!("overrun_max_fraction = {TEST_OVERRUN_MAX_FRACTION}"),
+            ),
+        ];
         if bus != "sim" {
             if realtime_permitted() {
                 args.push("--rt".into());

@@ -31,7 +31,7 @@ use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
-use crate::gateway::TEST_MAX_MISSED_CYCLES;
+use crate::gateway::{TEST_MAX_MISSED_CYCLES, TEST_OVERRUN_MAX_FRACTION};
 pub use crate::process::exclusive;
 use crate::process::{Scratch, exit_code, realtime_permitted};
 pub use crate::sim_node::node_list;
@@ -47,7 +47,9 @@ pub const START_LIMIT: Duration = Duration::from_secs(15);
 /// (see [`TEST_MAX_MISSED_CYCLES`]) plus `control` (more `[control]` keys, one per line), then
 /// `rest` (other sections).
 pub fn test_config(control: &str, rest: &str) -> String {
-    format!("[control]\nmax_missed_cycles = {TEST_MAX_MISSED_CYCLES}\n{control}\n{rest}\n")
+    format!(
+        "[control]\nmax_missed_cycles = {TEST_MAX_MISSED_CYCLES}\noverrun_max_fraction = {TEST_OVERRUN_MAX_FRACTION}\n{control}\n{rest}\n"
+    )
 }
 
 /// A running `sim-node --listen 127.0.0.1:0` with one or several nodes, killed by PID when
