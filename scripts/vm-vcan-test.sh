@@ -8,7 +8,8 @@ usage() {
 Usage: scripts/vm-vcan-test.sh [--timeout S] [--profiles "odrive odrive-v3 mit damiao"] [--no-build]
 
 Runs gateway and sim-node over real SocketCAN in a VM, with can-utils, for each profile:
-  1. host: builds the release binaries; installs qemu-system-x86, busybox-static, can-utils
+  1. host: builds the binaries (the dev profile, optimised; the same build the system
+     tests use, so nothing is built twice); installs qemu-system-x86, busybox-static, can-utils
      and cpio with apt-get when they are missing; downloads the Debian kernel package behind
      linux-image-amd64 into target/vm-cache (kept between runs) and unpacks it;
   2. host: assembles a busybox initramfs (the binaries, the libraries ldd names, candump,
@@ -16,7 +17,7 @@ Runs gateway and sim-node over real SocketCAN in a VM, with can-utils, for each 
      no network device, within a timeout;
   3. VM: brings up vcan0; runs the gateway's SocketCAN unit tests and the system tests'
      vcan scenarios of the bring-up commands (firmware detection, enumerate, clear, reboot,
-     calibrate, param and config backup/restore, Damiao) against the release binaries; then
+     calibrate, param and config backup/restore, Damiao) against those binaries; then
      per profile starts `sim-node --bus vcan0`, runs `gateway --bus vcan0 step` and
      `sine` at a reduced loop rate while `candump -L vcan0` records, sends one frame with
      cansend, and prints everything on the serial console;
@@ -28,7 +29,7 @@ Any missing step fails the run (non-zero exit); nothing is skipped.
 Options:
   --timeout S      host timeout of the VM run, s (default 900)
   --profiles LIST  protocol profiles to test (default "odrive odrive-v3 mit damiao")
-  --no-build       use target/release/{gateway,sim-node} as they are
+  --no-build       use target/debug/{gateway,sim-node} as they are
   -h, --help       this text
 
 Outputs in target/vm: serial.log (the whole console), results/ (files from the VM),
@@ -44,6 +45,7 @@ die() {
 cd "$(dirname "$0")/.."
 root=$PWD
 cache=$root/target/vm-cache
+bindir=$root/target/debug
 work=$root/target/vm
 timeout_s=900
 profiles="odrive odrive-v3 mit damiao"
@@ -151,7 +153,7 @@ for line in sys.stdin:
 }
 
 # Sets system_test_binary: the system tests' vcan test binary (tests/tests/vcan.rs, feature
-# vcan_tests), which the VM runs for the bring-up commands against the release binaries.
+# vcan_tests), which the VM runs for the bring-up commands against the gateway and sim-node.
 build_system_tests() {
     step "cargo test -p canjoint-system-tests --features vcan_tests --test vcan --no-run"
     system_test_binary=$(cargo test -p canjoint-system-tests --features vcan_tests --test vcan --no-run --message-format=json |
@@ -266,8 +268,8 @@ assemble_initramfs() {
     install_binary "$(command -v bash)" bin/bash
     install_binary "$(command -v candump)" bin/candump
     install_binary "$(command -v cansend)" bin/cansend
-    install_binary "$root/target/release/gateway" bin/gateway strip
-    install_binary "$root/target/release/sim-node" bin/sim-node strip
+    install_binary "$bindir/gateway" bin/gateway strip
+    install_binary "$bindir/sim-node" bin/sim-node strip
     install_binary "$unit_tests" bin/gateway-unit-tests strip
     install_binary "$system_test_binary" bin/vcan-system-tests strip
     cp "$root/scripts/vcan-up.sh" "$initramfs/scripts/vcan-up.sh"
@@ -362,7 +364,7 @@ reference_runs() {
         for experiment in step sine; do
             if [ "$experiment" = step ]; then args=$step_args; else args=$sine_args; fi
             # shellcheck disable=SC2086 # the argument list is meant to split
-            "$root/target/release/gateway" --bus sim --protocol "$profile" --node "$node" \
+            "$bindir/gateway" --bus sim --protocol "$profile" --node "$node" \
                 --config "$reference/gateway.toml" "$experiment" $args --rate "$rate_hz" \
                 --json --quiet >"$reference/$profile-$experiment.json" ||
                 die "in-process reference run $profile $experiment failed"
@@ -375,7 +377,7 @@ decode_logs() {
     for profile in $profiles; do
         for log in step sine cansend; do
             [ -f "$results/$profile-$log.log" ] || die "no candump log $profile-$log.log came back from the VM"
-            "$root/target/release/gateway" --protocol "$profile" --node "$node" \
+            "$bindir/gateway" --protocol "$profile" --node "$node" \
                 decode "$results/$profile-$log.log" >"$results/$profile-$log.decoded.jsonl" ||
                 die "gateway decode $profile-$log.log failed"
         done
@@ -392,12 +394,17 @@ main() {
     fi
     ensure_tools
     if [ "$build" = 1 ]; then
-        step "cargo build --release -p canjoint-gateway-cli -p canjoint-sim"
-        cargo build --release -p canjoint-gateway-cli -p canjoint-sim || die "release build failed"
+        # Per package, as scripts/test.sh and the system tests build them (one feature set,
+        # so neither build undoes the other). The dev profile optimises the workspace
+        # (Cargo.toml): a second, release build of every dependency would take longer than
+        # the whole VM run.
+        step "cargo build -p canjoint-gateway-cli --bin gateway; cargo build -p canjoint-sim --bin sim-node"
+        cargo build -p canjoint-gateway-cli --bin gateway || die "gateway build failed"
+        cargo build -p canjoint-sim --bin sim-node || die "sim-node build failed"
     fi
     local binary
     for binary in gateway sim-node; do
-        [ -x "target/release/$binary" ] || die "target/release/$binary is missing (run without --no-build)"
+        [ -x "$bindir/$binary" ] || die "${bindir#"$root"/}/$binary is missing (run without --no-build)"
     done
     build_unit_tests
     build_system_tests

@@ -19,7 +19,11 @@ and its noise is seeded per process. Measured, VM / in-process, over four runs:
     of 0.037 rad/s (ak80-6-v2 preset, ±76 rad/s), 37 % of the 0.1 rad/s step, so the peak
     that sets the overshoot jumps by 37 points with sub-code timing differences.
 So:
-- rise time within 30 % (ratio 0.7-1.3): over twice the largest deviation seen (16 %);
+- ODrive's rise time within 30 % (ratio 0.7-1.3): over twice the largest deviation seen
+  (7 %);
+- MIT's rise time within a factor of 2 (0.5-2): the 10 % and 90 % crossings are the first and
+  third 0.037 rad/s velocity codes, so sub-code timing moves each by part of the 4 ms period
+  (VM / in-process 0.82 in most runs, 0.58 in one: 4.8 vs 8.3 ms);
 - t90, RMS and peak errors within a factor of 2 either way (ratio 0.5-2), above MIT's 1.6;
   a loop that misses deadlines or loses feedback is off by a factor of 10-100 (seen in plain
   TCG, where 40-80 % of the deadlines were missed);
@@ -48,6 +52,13 @@ STEADY_VEL_RATIO = {
     "mit": (0.5, 3.0),
     "damiao": (0.5, 3.0),
 }
+# Rise time, per profile (see above).
+RISE_TIME_RATIO = {
+    "odrive": RATIO_TIGHT,
+    "odrive-v3": RATIO_TIGHT,
+    "mit": RATIO_LOOSE,
+    "damiao": RATIO_LOOSE,
+}
 # Overshoot tolerance in percentage points, per profile (see above).
 OVERSHOOT_PP = {"odrive": 25.0, "odrive-v3": 25.0, "mit": 80.0, "damiao": 80.0}
 # The MIT-mode profiles, with the names of their enter and exit frames in `gateway decode`.
@@ -63,7 +74,7 @@ MIN_STREAM_SHARE = 0.9
 NODE = 1
 
 STEP_METRICS = [
-    ("rise_time_s", "ratio", RATIO_TIGHT),
+    ("rise_time_s", "ratio", RISE_TIME_RATIO),  # per profile
     ("t90_s", "ratio", RATIO_LOOSE),
     ("overshoot_pct", "diff", OVERSHOOT_PP),  # per profile
     ("rms_vel_error_rad_s", "ratio", RATIO_LOOSE),

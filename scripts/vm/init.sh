@@ -81,7 +81,7 @@ cat /tmp/unit-socketcan.txt
 send /tmp/unit-socketcan.txt
 
 # The bring-up commands (detection, enumerate, clear, reboot, calibrate, parameters by name,
-# Damiao) through the system tests' vcan scenarios, against the release gateway and sim-node.
+# Damiao) through the system tests' vcan scenarios, against the gateway and sim-node.
 system_tests() {
     # shellcheck disable=SC2086 # the test name filters are meant to split
     CANJOINT_BIN_DIR=/bin vcan-system-tests --test-threads=1 $SYSTEM_TESTS >/tmp/system-tests.txt 2>&1
