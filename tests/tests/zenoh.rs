@@ -30,7 +30,7 @@ use canjoint_system_tests::gateway::{Gateway, TEST_MAX_FEEDBACK_AGE_S};
 use canjoint_system_tests::lines::LineChild;
 use canjoint_system_tests::process::{Scratch, Signal, signal, wait_bounded};
 use canjoint_system_tests::serve::{ServeCommand, SimNodes, exclusive, test_config};
-use canjoint_system_tests::{ODRIVE, binary, build_binaries};
+use canjoint_system_tests::{Child, ODRIVE, binary, build_binaries};
 use serde_json::Value;
 
 const NODE: u8 = 1;
@@ -78,6 +78,22 @@ fn repo(path: &str) -> PathBuf {
 fn free_endpoint() -> String {
     let listener = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
     format!("tcp/127.0.0.1:{}", listener.local_addr().unwrap().port())
+}
+
+/// `gateway serve --zenoh` of `node` on `bus` as [`GATEWAY`], listening at `endpoint`.
+fn zenoh_serve(
+    bus: &str,
+    node: u8,
+    config: &str,
+    endpoint: &str,
+    scratch: &Scratch,
+) -> ServeCommand {
+    ServeCommand::new(bus, ODRIVE, &[node], config, 10.0, scratch, "serve")
+        .arg("--zenoh")
+        .arg("--listen")
+        .arg(endpoint)
+        .arg("--name")
+        .arg(GATEWAY)
 }
 
 /// The rows of a CSV with the `--record` columns (extra columns are ignored).
@@ -275,25 +291,12 @@ fn a_python_client_steps_and_sines_a_joint_served_over_zenoh_like_the_in_process
 
     let endpoint = free_endpoint();
     let limits = format!("[limits]\nmax_feedback_age_s = {TEST_MAX_FEEDBACK_AGE_S}");
-    let mut serve = ServeCommand::new(
-        &bus,
-        ODRIVE,
-        &[NODE],
-        &test_config("", &limits),
-        10.0,
-        &scratch,
-        "serve",
-    )
-    .arg("--zenoh")
-    .arg("--listen")
-    .arg(&endpoint)
-    .arg("--name")
-    .arg(GATEWAY)
-    .arg("--zenoh-rate")
-    .arg(&STATE_RATE_HZ.to_string())
-    .arg("--watchdog")
-    .arg(&WATCHDOG_S.to_string())
-    .spawn();
+    let mut serve = zenoh_serve(&bus, NODE, &test_config("", &limits), &endpoint, &scratch)
+        .arg("--zenoh-rate")
+        .arg(&STATE_RATE_HZ.to_string())
+        .arg("--watchdog")
+        .arg(&WATCHDOG_S.to_string())
+        .spawn();
     serve.until_running(&[NODE]);
 
     // A step and a sine from Python, scored like the in-process runs. A step whose rise a
@@ -487,4 +490,71 @@ fn a_python_client_steps_and_sines_a_joint_served_over_zenoh_like_the_in_process
     assert_eq!(ended.code, 0, "serve: {}", ended.stderr);
     drop(watcher);
     drop(sim);
+}
+
+/// `gateway remote impedance` through `serve --zenoh` on the embedded sim, whose joint is
+/// pushed by a 5 N·m sinusoid: scored from the published state, the model's friction
+/// compensation takes most of the drag a pusher feels without it, and the spring is the
+/// commanded one.
+#[test]
+fn remote_impedance_is_scored_from_the_published_state_and_feels_the_compensation() {
+    let _slot = exclusive();
+    build_binaries();
+    let scratch = Scratch::new("zenoh-impedance");
+    let endpoint = free_endpoint();
+    // The identified model of the default joint (`gateway identify`), and the push.
+    let rest = "[friction_model]\ncoulomb_nm = 2.513\nviscous_nm_s_per_rad = 0.995\n\n\
+                [sim.plant]\ndisturbance = [\"sine:5:0.5\"]";
+    let mut serve = zenoh_serve("sim", 0, &test_config("", rest), &endpoint, &scratch).spawn();
+    serve.until_running(&[0]);
+    let (stiffness, damping) = (20.0, 2.0);
+    let run = |compensation: &str| -> Value {
+        let mut command = Command::new(binary("canjoint-gateway-cli", "gateway"));
+        command
+            .args(["remote", "--connect", &endpoint, "--name", GATEWAY])
+            .args(["--joint", "0", "--json", "--quiet", "impedance"])
+            .args(["--stiffness", &stiffness.to_string()])
+            .args(["--damping", &damping.to_string()])
+            .args(["--duration", "6", "--compensation", compensation])
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped());
+        let mut child = Child(command.spawn().expect("gateway remote impedance"));
+        let (status, _) = wait_bounded(&mut child, RUN_LIMIT, "gateway remote impedance");
+        let mut out = String::new();
+        std::io::Read::read_to_string(child.0.stdout.as_mut().unwrap(), &mut out).unwrap();
+        let mut err = String::new();
+        std::io::Read::read_to_string(child.0.stderr.as_mut().unwrap(), &mut err).unwrap();
+        assert!(status.success(), "remote impedance {compensation}: {err}");
+        serde_json::from_str(&out).unwrap_or_else(|e| panic!("{e}: {out} {err}"))
+    };
+    let model = run("model");
+    let none = run("none");
+    eprintln!("model: {}\nnone: {}", model["metrics"], none["metrics"]);
+    let metric = |report: &Value, key: &str| {
+        report["metrics"][key]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{key} in {report}"))
+    };
+    for report in [&model, &none] {
+        assert!(report["rows"].as_u64().unwrap() > 3000, "{report}");
+        assert!(report["fault"].is_null(), "{report}");
+    }
+    let k_model = metric(&model, "stiffness_nm_per_rad");
+    assert!(
+        (k_model / stiffness - 1.0).abs() < 0.1,
+        "apparent stiffness {k_model} N·m/rad, commanded {stiffness}"
+    );
+    let (drag_model, drag_none) = (metric(&model, "friction_nm"), metric(&none, "friction_nm"));
+    assert!(
+        drag_none > 2.0 && drag_model < 0.2 * drag_none,
+        "drag felt while moving: model {drag_model} N·m, none {drag_none} N·m"
+    );
+    assert!(
+        metric(&model, "rms_deviation_rad") < 0.5 * metric(&none, "rms_deviation_rad"),
+        "model {model}, none {none}"
+    );
+    serve.write_line(r#"{"cmd":"shutdown"}"#);
+    let ended = serve.finish(Duration::from_secs(15));
+    assert_eq!(ended.code, 0, "serve: {}", ended.stderr);
 }

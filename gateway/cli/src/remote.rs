@@ -1,7 +1,8 @@
-//! `gateway remote <step|sine|hold|status|monitor> --connect ENDPOINT --joint NAME`: the same
-//! commands, through a running `gateway serve --zenoh`, from this or another machine. A step
-//! or a sine is scored from the state the server publishes, with the same metrics as the
-//! in-process commands (at the server's full state rate the rows are the same rows).
+//! `gateway remote <step|sine|impedance|hold|status|monitor> --connect ENDPOINT --joint NAME`:
+//! the same commands, through a running `gateway serve --zenoh`, from this or another machine.
+//! A step, a sine or an impedance hold is scored from the state the server publishes, with the
+//! same metrics as the in-process commands (at the server's full state rate the rows are the
+//! same rows; an impedance hold only where the server knows the push, its embedded sim).
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -9,7 +10,9 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use canjoint_gateway::controller::Compensation;
-use canjoint_gateway::experiment::{step_metrics, tracking_metrics};
+use canjoint_gateway::experiment::{impedance_series, step_metrics, tracking_metrics};
+use canjoint_gateway::impedance::Impedance;
+use canjoint_gateway::metrics::impedance_metrics;
 use canjoint_zenoh::DEFAULT_GATEWAY;
 use canjoint_zenoh::config::{DEFAULT_LISTEN, Mode, session_config};
 use canjoint_zenoh::keys::{joint_name, parse_joint};
@@ -19,6 +22,7 @@ use serde_json::{Value, json};
 
 use crate::exit::ExitError;
 use crate::experiment::check_experiment_duration;
+use crate::impedance::print_impedance_metrics;
 use crate::progress::Progress;
 use crate::sine::{SKIP_S, print_tracking_metrics};
 use crate::step::print_step_metrics;
@@ -80,6 +84,21 @@ pub enum RemoteCommand {
         #[command(flatten)]
         tuning: Tuning,
     },
+    /// Hold a virtual spring–damper around the present position (compensation none or
+    /// model). Scored where the server knows the push on the link (its embedded sim).
+    Impedance {
+        /// Stiffness of the virtual spring, N·m/rad.
+        #[arg(long)]
+        stiffness: f64,
+        /// Damping of the virtual damper, N·m·s/rad.
+        #[arg(long)]
+        damping: f64,
+        /// Run length, s.
+        #[arg(long, default_value_t = 10.0)]
+        duration: f64,
+        #[command(flatten)]
+        tuning: Tuning,
+    },
     /// Hold the present position with friction compensation.
     Hold,
     /// The joint's status.
@@ -127,10 +146,10 @@ pub fn run(args: &RemoteArgs) -> anyhow::Result<()> {
             check_experiment_duration(*duration)?;
             let command = json!({"cmd": "step", "vel_rad_s": velocity, "ramp_s": ramp, "duration_s": duration});
             let (k_mu, run) = motion(&remote, args, node, tuning, &command, *duration)?;
-            let metrics = step_metrics(&run.rows, *velocity, k_mu);
+            let metrics = step_metrics(&run.rows, *velocity, k_mu).ok_or_else(|| too_few(&run));
             let params =
                 json!({"velocity_rad_s": velocity, "duration_s": duration, "ramp_s": ramp});
-            report(args, "step", params, k_mu, &run, &metrics, |m| {
+            report(args, "step", params, k_mu, &run, metrics, |m| {
                 println!(
                     "step {velocity} rad/s for {duration} s on {} via zenoh, K_μ {k_mu} 1/s",
                     joint_name(node)
@@ -153,14 +172,43 @@ pub fn run(args: &RemoteArgs) -> anyhow::Result<()> {
             check_experiment_duration(*duration)?;
             let command = json!({"cmd": "sine", "amplitude_rad": amplitude, "frequency_hz": frequency, "duration_s": duration});
             let (k_mu, run) = motion(&remote, args, node, tuning, &command, *duration)?;
-            let metrics = tracking_metrics(&run.rows, SKIP_S, k_mu);
+            let metrics = tracking_metrics(&run.rows, SKIP_S, k_mu).ok_or_else(|| too_few(&run));
             let params = json!({"amplitude_rad": amplitude, "frequency_hz": frequency, "duration_s": duration});
-            report(args, "sine", params, k_mu, &run, &metrics, |m| {
+            report(args, "sine", params, k_mu, &run, metrics, |m| {
                 println!(
                     "sine {amplitude} rad at {frequency} Hz for {duration} s on {} via zenoh, K_μ {k_mu} 1/s",
                     joint_name(node)
                 );
                 print_tracking_metrics(m);
+            })
+        }
+        RemoteCommand::Impedance {
+            stiffness,
+            damping,
+            duration,
+            tuning,
+        } => {
+            let law = Impedance::new(*stiffness, *damping).map_err(|e| {
+                anyhow::anyhow!("--stiffness {stiffness} / --damping {damping}: {e}")
+            })?;
+            check_experiment_duration(*duration)?;
+            let command = json!({"cmd": "impedance", "stiffness_nm_per_rad": stiffness, "damping_nm_s_per_rad": damping, "duration_s": duration});
+            let (k_mu, run) = motion(&remote, args, node, tuning, &command, *duration)?;
+            // The server does not publish its model: the ideal response takes the joint's
+            // apparent inertia from the fit.
+            let metrics =
+                impedance_metrics(&impedance_series(&run.rows), *stiffness, *damping, None)
+                    .map_err(|e| e.to_string());
+            let params = json!({"stiffness_nm_per_rad": stiffness, "damping_nm_s_per_rad": damping, "duration_s": duration});
+            println_unless_json(
+                args,
+                &format!(
+                    "impedance K = {stiffness} N·m/rad, D = {damping} N·m·s/rad for {duration} s on {} via zenoh",
+                    joint_name(node)
+                ),
+            );
+            report(args, "impedance", params, k_mu, &run, metrics, |m| {
+                print_impedance_metrics(m, &law);
             })
         }
         RemoteCommand::Hold => {
@@ -237,6 +285,17 @@ fn motion(
     Ok((k_mu, run))
 }
 
+/// Why a motion's rows could not be scored.
+fn too_few(run: &MotionRun) -> String {
+    format!("too few states ({} rows)", run.rows.len())
+}
+
+fn println_unless_json(args: &RemoteArgs, line: &str) {
+    if !args.json {
+        println!("{line}");
+    }
+}
+
 /// A refusal as the command's error (exit 1).
 fn refused(reply: &Value) -> anyhow::Result<()> {
     if reply["ok"] == json!(true) {
@@ -266,14 +325,15 @@ fn print_reply(args: &RemoteArgs, reply: &Value) -> anyhow::Result<()> {
     refused(reply)
 }
 
-/// Prints a motion's result as the in-process command does; a fault during it is exit 2.
+/// Prints a motion's result as the in-process command does (`metrics` or why it could not be
+/// scored); a fault during it is exit 2.
 fn report<M: serde::Serialize>(
     args: &RemoteArgs,
     command: &str,
     parameters: Value,
     k_mu_per_s: f64,
     run: &MotionRun,
-    metrics: &Option<M>,
+    metrics: Result<M, String>,
     print: impl Fn(&M),
 ) -> anyhow::Result<()> {
     if args.json {
@@ -283,16 +343,17 @@ fn report<M: serde::Serialize>(
             "joint": args.joint,
             "parameters": parameters,
             "k_mu_per_s": k_mu_per_s,
-            "metrics": metrics,
+            "metrics": metrics.as_ref().ok(),
+            "not_scored": metrics.as_ref().err(),
             "rows": run.rows.len(),
             "missing_cycles": run.missing_cycles,
             "fault": run.fault,
         });
         println!("{out}");
     } else {
-        match metrics {
-            Some(m) => print(m),
-            None => println!("  too few states to score ({} rows)", run.rows.len()),
+        match &metrics {
+            Ok(m) => print(m),
+            Err(why) => println!("  not scored: {why}"),
         }
         println!(
             "  {} states received, {} cycles of the motion not received",

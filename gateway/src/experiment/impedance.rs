@@ -142,12 +142,22 @@ pub fn run_impedance(
     bench.run(&spec, csv, progress)
 }
 
-/// One joint's rows as an impedance series: displacement from the start, the true velocity
-/// where known (else the measured one), and the true push.
+/// One joint's rows as an impedance series: displacement from the rest position (the rows'
+/// reference, else the start), the true velocity where known (else the measured one), and the
+/// true push.
 pub fn impedance_series(rows: &[CycleRow]) -> ImpedanceSeries {
     ImpedanceSeries {
         t_s: rows.iter().map(|r| r.t_s).collect(),
-        x_rad: rows.iter().map(|r| r.q_rad).collect(),
+        x_rad: rows
+            .iter()
+            .map(|r| {
+                if r.q_ref_rad.is_finite() {
+                    r.q_rad - r.q_ref_rad
+                } else {
+                    r.q_rad
+                }
+            })
+            .collect(),
         vel_rad_s: rows
             .iter()
             .map(|r| {
@@ -181,6 +191,6 @@ pub fn score_impedance(
         &impedance_series(rows),
         law.stiffness_nm_per_rad,
         law.damping_nm_s_per_rad,
-        inertia_kg_m2,
+        inertia_kg_m2.is_finite().then_some(inertia_kg_m2),
     )
 }

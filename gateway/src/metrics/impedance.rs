@@ -10,7 +10,8 @@
 //!   commanded spring–damper would have: the extra it takes to get the joint going;
 //! - **deviation from the commanded spring–damper**: the displacement against the response
 //!   of the ideal `J·ẍ + D·ẋ + K·x = τ_ext` to the same push (`J` the joint's inertia, which
-//!   impedance control does not change), RMS and largest.
+//!   impedance control does not change; where it is not known, as for a client of the joint
+//!   server, the fit's apparent inertia `J_a`), RMS and largest.
 //!
 //! ```
 //! use canjoint_gateway::metrics::{ImpedanceSeries, impedance_metrics};
@@ -29,7 +30,7 @@
 //!     v += (push - k * x - d * v) / j * 1e-3;
 //!     x += v * 1e-3;
 //! }
-//! let m = impedance_metrics(&s, k, d, j).unwrap();
+//! let m = impedance_metrics(&s, k, d, Some(j)).unwrap();
 //! assert!((m.stiffness_nm_per_rad - k).abs() < 0.2);
 //! assert!(m.friction_nm.abs() < 0.05);
 //! assert!(m.max_abs_deviation_rad < 1e-3);
@@ -103,12 +104,13 @@ pub enum ImpedanceMetricsError {
 }
 
 /// Scores `series` against the commanded stiffness `k_nm_per_rad` and damping `d_nm_s_per_rad`
-/// of a joint of inertia `inertia_kg_m2`.
+/// of a joint of inertia `inertia_kg_m2` (`None`: not known, the ideal response then takes the
+/// fitted apparent inertia).
 pub fn impedance_metrics(
     series: &ImpedanceSeries,
     k_nm_per_rad: f64,
     d_nm_s_per_rad: f64,
-    inertia_kg_m2: f64,
+    inertia_kg_m2: Option<f64>,
 ) -> Result<ImpedanceMetrics, ImpedanceMetricsError> {
     let s = series;
     let n = s.t_s.len();
@@ -143,6 +145,7 @@ pub fn impedance_metrics(
         .flatten()
         .filter(|x| x.iter().all(|v| v.is_finite()))
         .ok_or(ImpedanceMetricsError::NotExcited { moving })?;
+    let inertia_kg_m2 = inertia_kg_m2.unwrap_or(fit[2]);
     let ideal_rad = ideal_response_rad(s, k_nm_per_rad, d_nm_s_per_rad, inertia_kg_m2);
     let deviation: Vec<f64> = s.x_rad.iter().zip(&ideal_rad).map(|(x, i)| x - i).collect();
     Ok(ImpedanceMetrics {
@@ -234,7 +237,8 @@ mod tests {
                 0.0
             }
         };
-        let m = impedance_metrics(&simulate(2.0, 3.0, ramp_then_sine), 20.0, 2.0, 0.3).unwrap();
+        let m =
+            impedance_metrics(&simulate(2.0, 3.0, ramp_then_sine), 20.0, 2.0, Some(0.3)).unwrap();
         assert!((m.stiffness_nm_per_rad - 20.0).abs() < 1.0, "{m:?}");
         assert!((m.friction_nm - 2.0).abs() < 0.2, "{m:?}");
         // Stuck until the push reaches the stiction; the ideal joint was moving at 0.2 N·m.
@@ -242,10 +246,25 @@ mod tests {
         assert!((2.6..3.0).contains(&breakaway), "{breakaway}");
         assert!(m.max_abs_deviation_rad > 0.05, "{m:?}");
 
-        let free = impedance_metrics(&simulate(0.0, 0.0, ramp_then_sine), 20.0, 2.0, 0.3).unwrap();
+        let free =
+            impedance_metrics(&simulate(0.0, 0.0, ramp_then_sine), 20.0, 2.0, Some(0.3)).unwrap();
         assert!(free.breakaway_nm.unwrap().abs() < 0.01, "{free:?}");
         assert!(free.friction_nm.abs() < 0.05, "{free:?}");
         assert!(free.max_abs_deviation_rad < 2e-3, "{free:?}");
+    }
+
+    #[test]
+    fn an_unknown_inertia_is_taken_from_the_fit() {
+        let push = |t: f64| 4.0 * (std::f64::consts::TAU * 0.5 * t).sin();
+        let free = impedance_metrics(&simulate(0.0, 0.0, push), 20.0, 2.0, None).unwrap();
+        assert!((free.inertia_kg_m2 - 0.3).abs() < 0.03, "{free:?}");
+        assert!(free.max_abs_deviation_rad < 2e-3, "{free:?}");
+        // A wrong inertia shows as deviation: the fit's is the joint's.
+        let wrong = impedance_metrics(&simulate(0.0, 0.0, push), 20.0, 2.0, Some(3.0)).unwrap();
+        assert!(
+            wrong.max_abs_deviation_rad > 10.0 * free.max_abs_deviation_rad,
+            "{wrong:?}"
+        );
     }
 
     #[test]
@@ -253,7 +272,7 @@ mod tests {
         let mut s = simulate(2.0, 3.0, |t| 4.0 * t);
         s.external_nm.iter_mut().for_each(|f| *f = f64::NAN);
         assert_eq!(
-            impedance_metrics(&s, 20.0, 2.0, 0.3),
+            impedance_metrics(&s, 20.0, 2.0, Some(0.3)),
             Err(ImpedanceMetricsError::UnknownPush)
         );
     }
@@ -262,7 +281,7 @@ mod tests {
     fn a_joint_that_never_moves_cannot_be_fitted() {
         let s = simulate(2.0, 3.0, |_| 1.0);
         assert_eq!(
-            impedance_metrics(&s, 20.0, 2.0, 0.3),
+            impedance_metrics(&s, 20.0, 2.0, Some(0.3)),
             Err(ImpedanceMetricsError::NotExcited { moving: 0 })
         );
     }
