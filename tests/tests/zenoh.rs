@@ -60,7 +60,9 @@ const TOLERANCES: &[(&str, f64, f64)] = &[
     ("rms_vel_error_rad_s", 0.25, 0.005),
     ("rms_pos_error_rad", 0.3, 0.0002),
     ("steady_rms_vel_error_rad_s", 0.5, 0.002),
-    ("max_abs_pos_error_rad", 0.3, 0.0002),
+    // A maximum is set by the worst cycle: beside the CPU hogs one late cycle of the server
+    // doubled it (1.38 vs 0.70 mrad) while the RMS errors agreed within 4 %.
+    ("max_abs_pos_error_rad", 1.5, 0.0002),
 ];
 
 fn python() -> Option<OsString> {

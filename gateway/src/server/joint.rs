@@ -31,8 +31,8 @@ const VEL_ZERO_RAD_S: f64 = 1e-9;
 /// checks start again (the drives were idle, or the loop stalled), s.
 const MAX_SAMPLE_GAP_S: f64 = 0.1;
 /// The commands a measured torque is held against: a sample may reflect any of the last four
-/// sent before it was taken (the drive's current loop lags, and a command can reach the drive
-/// a few cycles late).
+/// sent before it was taken (the drive's current loop lags), and any sent within the
+/// feedback-age limit before it (a command can reach the drive that late).
 const TRACKED_COMMANDS: usize = 4;
 
 /// The settings of one joint of the server.
@@ -547,7 +547,7 @@ impl JointController {
         }
         let friction_est_nm = self.observer.estimate_nm()[0];
         self.supervisor.check_sample(fb, friction_est_nm)?;
-        if let Some(commands) = self.sent_torques.before(fb.t_s) {
+        if let Some(commands) = self.sent_torques.in_effect(fb.t_s) {
             self.supervisor
                 .check_torque_tracking(fb.tau_m_nm, &commands)?;
         }
