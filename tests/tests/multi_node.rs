@@ -141,8 +141,8 @@ fn assert_every_joint_stepped(run: &Finished, nodes: &[u8]) -> f64 {
     // No period goes without a cycle. A period can take two: when some joints' samples come
     // after the half-period deadline, the cycle runs with the others and the late ones get
     // a cycle of their own (beside the CPU hogs, eight nodes over socketcand once ran 288
-    // cycles in 1 s at 250 Hz, with 42 late and 57 lost). Twice the rate would be a loop
-    // running without its samples.
+    // cycles in 1 s at 250 Hz, with 42 late and 57 lost). Half again the rate would be a
+    // loop running without its samples.
     let cycles = run.timing("cycles");
     assert!(
         (0.95 * RATE_HZ..=1.5 * RATE_HZ).contains(&cycles),

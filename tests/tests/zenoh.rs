@@ -108,19 +108,43 @@ fn rows(path: &Path) -> Vec<CycleRow> {
 }
 
 /// How many times the network step is run when a stall cut into its rise.
-const STEP_ATTEMPTS: usize = 3;
+const ATTEMPTS: usize = 3;
 
 /// The part of a step where one stall decides its overshoot and t90, s.
 const RISE_S: f64 = 0.05;
+/// A gap in a sine's published states that is a stall of the machine, not Zenoh dropping a
+/// few states (gaps of 3–4 states beside the hogs): 10 periods. A 100 ms stall of the
+/// sim-node left gaps of 50 ms and raised the RMS velocity error by 60 %.
+const SINE_STALL_S: f64 = 10.0 / STATE_RATE_HZ;
 
-/// A gap between two published states of the rise longer than three publication periods
-/// (the loop ran no cycle for several ms): its times.
-fn stall_in_rise(rows: &[CycleRow]) -> Option<(f64, f64)> {
-    let longest_s = 3.0 / STATE_RATE_HZ;
+/// The first gap between two published states from `from_s` to `to_s` longer than
+/// `longest_s` (the loop ran no cycle meanwhile): its times.
+fn gap(rows: &[CycleRow], from_s: f64, to_s: f64, longest_s: f64) -> Option<(f64, f64)> {
     rows.windows(2)
-        .take_while(|w| w[0].t_s < RISE_S)
+        .skip_while(|w| w[1].t_s < from_s)
+        .take_while(|w| w[0].t_s < to_s)
         .find(|w| w[1].t_s - w[0].t_s > longest_s)
         .map(|w| (w[0].t_s, w[1].t_s))
+}
+
+/// Runs `motion` again (at most [`ATTEMPTS`] times in all) while `stall` finds a stall of the
+/// machine in its rows: such a run measures the stall, not the network. The last rows.
+fn unstalled(
+    what: &str,
+    mut motion: impl FnMut() -> Vec<CycleRow>,
+    stall: impl Fn(&[CycleRow]) -> Option<(f64, f64)>,
+) -> Vec<CycleRow> {
+    let mut attempt = 1;
+    loop {
+        let rows = motion();
+        match stall(&rows) {
+            Some((from_s, to_s)) if attempt < ATTEMPTS => eprintln!(
+                "{what} attempt {attempt}: no state published from t = {from_s:.4} s to {to_s:.4} s (a stall of the machine); running it again"
+            ),
+            _ => return rows,
+        }
+        attempt += 1;
+    }
 }
 
 /// Asserts that every metric of `network` named in [`TOLERANCES`] agrees with `local`.
@@ -276,20 +300,16 @@ fn a_python_client_steps_and_sines_a_joint_served_over_zenoh_like_the_in_process
     );
     let (amplitude, frequency, sine_s) =
         (SINE.0.to_string(), SINE.1.to_string(), SINE.2.to_string());
-    let local_sine = in_process(
-        &bus,
-        &[
-            "sine",
-            "--amplitude",
-            &amplitude,
-            "--frequency",
-            &frequency,
-            "--duration",
-            &sine_s,
-        ],
-        &scratch,
+    let sine_args = [
         "sine",
-    );
+        "--amplitude",
+        &amplitude,
+        "--frequency",
+        &frequency,
+        "--duration",
+        &sine_s,
+    ];
+    let local_sine = in_process(&bus, &sine_args, &scratch, "sine");
 
     let endpoint = free_endpoint();
     let limits = format!("[limits]\nmax_feedback_age_s = {TEST_MAX_FEEDBACK_AGE_S}");
@@ -303,21 +323,19 @@ fn a_python_client_steps_and_sines_a_joint_served_over_zenoh_like_the_in_process
 
     // A step and a sine from Python, scored like the in-process runs. A step whose rise a
     // wall-clock stall of the machine cut into is run again: its overshoot is the stall's.
-    let mut step_rows = Vec::new();
-    for attempt in 1..=STEP_ATTEMPTS {
-        step_rows = rows(&python_motion(
-            &python,
-            &endpoint,
-            &scratch,
-            &["step", "--velocity", &velocity, "--duration", &duration],
-        ));
-        match stall_in_rise(&step_rows) {
-            Some((from_s, to_s)) if attempt < STEP_ATTEMPTS => eprintln!(
-                "step attempt {attempt}: no state published from t = {from_s:.4} s to {to_s:.4} s of the rise (a stall of the machine); running it again"
-            ),
-            _ => break,
-        }
-    }
+    // So is a sine with a long stall where it is scored.
+    let step_rows = unstalled(
+        "step",
+        || {
+            rows(&python_motion(
+                &python,
+                &endpoint,
+                &scratch,
+                &["step", "--velocity", &velocity, "--duration", &duration],
+            ))
+        },
+        |rows| gap(rows, 0.0, RISE_S, 3.0 / STATE_RATE_HZ),
+    );
     // The publisher skips to the newest state when its thread was held up, and Zenoh drops
     // rather than blocks: beside two CPU hogs runs lost 54 of 1000 states (5.4 %) in gaps of
     // 3–4 states, and once 469 (the Python subscriber starved too). How many arrive is a
@@ -332,20 +350,11 @@ fn a_python_client_steps_and_sines_a_joint_served_over_zenoh_like_the_in_process
     );
     let network_step = serde_json::to_value(step_metrics(&step_rows, STEP.0, K_MU_PER_S)).unwrap();
     assert_agree("step", &network_step, &local_step);
-    let sine_rows = rows(&python_motion(
-        &python,
-        &endpoint,
-        &scratch,
-        &[
-            "sine",
-            "--amplitude",
-            &amplitude,
-            "--frequency",
-            &frequency,
-            "--duration",
-            &sine_s,
-        ],
-    ));
+    let sine_rows = unstalled(
+        "sine",
+        || rows(&python_motion(&python, &endpoint, &scratch, &sine_args)),
+        |rows| gap(rows, SINE_SKIP_S, f64::INFINITY, SINE_STALL_S),
+    );
     let network_sine =
         serde_json::to_value(tracking_metrics(&sine_rows, SINE_SKIP_S, K_MU_PER_S)).unwrap();
     assert_agree("sine", &network_sine, &local_sine);
