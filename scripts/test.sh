@@ -16,8 +16,9 @@ echo "== cargo clippy (all targets, -D warnings; default features and without th
 cargo clippy --workspace --all-targets -- -D warnings
 cargo clippy -p canjoint-gateway -p canjoint-gateway-cli --no-default-features --all-targets -- -D warnings
 
-echo "== the gateway builds without the simulator, and contains none of it"
-cargo build -p canjoint-gateway -p canjoint-gateway-cli --no-default-features
+# The clippy run above compiled the gateway without the simulator (a full build of it would
+# compile every dependency once more, about 15 minutes on a cold CI machine, for no new check).
+echo "== the gateway without the simulator contains none of it"
 if cargo tree -p canjoint-gateway --no-default-features --prefix none | grep -q '^canjoint-sim '; then
     echo "canjoint-sim is in the dependency tree of canjoint-gateway --no-default-features" >&2
     exit 1
