@@ -127,8 +127,8 @@ pub struct CompareReport {
     pub reversal_k_mu_per_s: f64,
     /// The Coulomb + viscous model used by `model` and `model+observer`.
     pub friction_model: CoulombViscous,
-    /// Whether the runs were on the realistic plant (warm, worn, rippled) while the model was
-    /// identified on the plain one.
+    /// Whether the runs were on the realistic plant (warm, worn, rippled). Where the model
+    /// came from (identified on the plain joint, or configured) is the caller's to say.
     pub realistic: bool,
     /// Every row.
     pub rows: Vec<CompareRow>,
@@ -326,7 +326,7 @@ impl CompareReport {
             self.friction_model.coulomb_nm,
             self.friction_model.viscous_nm_s_per_rad,
             if self.realistic {
-                "; realistic plant: identified cold and unloaded, run 40 K warm, worn, with ripple"
+                "; realistic plant: run 40 K warm, worn, with ripple"
             } else {
                 ""
             }
