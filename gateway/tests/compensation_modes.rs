@@ -12,6 +12,7 @@ use canjoint_gateway::experiment::{
 use canjoint_gateway::friction_model::CoulombViscous;
 use canjoint_gateway::metrics::improvement_pct;
 use canjoint_gateway::trajectory::Trajectory;
+use canjoint_sim::plant::PlantConfig;
 use sim_bench::{HIGH_SINE, LOW_SINE, ODRIVE};
 
 /// What `gateway identify` finds on the plain (cold, unloaded) simulated joint.
@@ -20,6 +21,21 @@ const IDENTIFIED_COLD: CoulombViscous = CoulombViscous {
     viscous_nm_s_per_rad: 0.995,
     smoothing_rad_s: canjoint_gateway::friction_model::DEFAULT_SMOOTHING_RAD_S,
 };
+
+/// The exact Coulomb + viscous model of the realistic joint (warm, worn), known beforehand: its
+/// link side's levels at the start temperature plus wear, and the motor side's.
+fn warm_exact_model() -> CoulombViscous {
+    let plant = PlantConfig::default().with_realistic_departures();
+    let (link, motor) = (&plant.friction.link, &plant.friction.motor);
+    let rise_k = plant.thermal.start_rise_k;
+    CoulombViscous::new(
+        link.coulomb_nm * (1.0 + link.coulomb_temperature_coefficient_per_k * rise_k)
+            + link.wear_coulomb_nm
+            + motor.coulomb_nm,
+        link.viscous_nm_s_per_rad * (1.0 + link.viscous_temperature_coefficient_per_k * rise_k)
+            + motor.viscous_nm_s_per_rad,
+    )
+}
 
 /// The simulated joint with the model identified on it cold, and, when `realistic`, run as it
 /// is after a while of work (warm, worn, rippled).
@@ -99,6 +115,23 @@ fn on_a_drifted_joint_the_model_with_the_observer_estimates_fast_friction_better
     assert!(
         both_rmse <= 0.75 * model_rmse,
         "friction RMSE model {model_rmse}, model+observer {both_rmse}"
+    );
+    // The residual takes up the warm-up and the wear: about as good as the exact model of the
+    // warm joint, which is what bounds every estimate of the slow departures.
+    let mut exact = b.clone();
+    exact.config.friction_model = Some(warm_exact_model());
+    let (warm, warm_rmse) = score(&exact, Compensation::Model, HIGH_SINE, 0.0);
+    let warm_rmse = warm_rmse.unwrap();
+    eprintln!(
+        "exact warm model: RMS velocity error {warm:.5} rad/s, friction RMSE {warm_rmse:.3} N·m"
+    );
+    assert!(
+        both <= 1.05 * warm,
+        "exact warm model {warm}, model+observer {both}"
+    );
+    assert!(
+        both_rmse <= 1.15 * warm_rmse,
+        "friction RMSE exact warm model {warm_rmse}, model+observer {both_rmse}"
     );
 }
 
