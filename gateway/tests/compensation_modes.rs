@@ -162,7 +162,7 @@ fn observer_modes_keep_most_of_their_improvement_with_a_wrong_model() {
     // Target: with the model's inertia ±20 % and K_t ±10 % off, in every corner, the
     // observer-based modes keep ≥ 80 % of the velocity improvement they make with the right
     // model. Measured (`gateway compare --mismatch`): observer 88.8 / 85.4 %, model+observer
-    // 90.8 / 81.9 % of it on the low / high sinusoid.
+    // 91.5 / 81.3 % of it on the low / high sinusoid.
     let mut b = sim_bench::bench(ODRIVE);
     b.config.friction_model = Some(IDENTIFIED_COLD);
     let cases: Vec<_> = default_cases(&[0.0])
@@ -183,10 +183,30 @@ fn observer_modes_keep_most_of_their_improvement_with_a_wrong_model() {
             report.to_text()
         );
     }
-    // The model's own improvement with a wrong K_t: identified through the same K_t, the
-    // model commands the same current, so only the inertia error costs it.
+    // The drive takes torque in N·m, so the gateway's K_t only converts the measured current.
+    // A model identified through a K_t 10 % off is 10 % off itself: too small it leaves more
+    // of the low sinusoid's friction, too large it leaves less.
+    let model_pct = |kt_factor: f64| {
+        report
+            .rows
+            .iter()
+            .find(|r| {
+                r.mode == "model"
+                    && r.case == "sine-low"
+                    && r.mismatch.inertia_factor == 0.8
+                    && r.mismatch.kt_factor == kt_factor
+            })
+            .map(|r| r.vel_improvement_pct)
+            .unwrap()
+    };
+    let (low, high) = (model_pct(0.9), model_pct(1.1));
+    eprintln!("model on sine-low, inertia ×0.8: K_t ×0.9 {low:.1} %, K_t ×1.1 {high:.1} %");
+    assert!(
+        high >= low + 5.0,
+        "K_t ×0.9 {low:.1} %, K_t ×1.1 {high:.1} %"
+    );
     let model = report.least_kept_pct("model", &["sine-low"]).unwrap();
-    assert!(model >= 95.0, "model keeps {model:.1} %");
+    assert!(model >= 85.0, "model keeps {model:.1} %");
 }
 
 #[test]

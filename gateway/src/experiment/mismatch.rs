@@ -55,12 +55,18 @@ impl ModelMismatch {
         config.model.link_inertia_kg_m2 *= self.inertia_factor;
         config.model.rotor_inertia_kg_m2 *= self.inertia_factor;
         config.drive.units.kt_nm_per_a *= self.kt_factor;
-        config.friction_model = Some(CoulombViscous {
+        config.friction_model = Some(self.identified_through(friction_model));
+        config
+    }
+
+    /// `friction_model` as `identify` would have found it through this `K_t`: every torque
+    /// it measured was `kt_factor` times the true one.
+    pub fn identified_through(&self, friction_model: CoulombViscous) -> CoulombViscous {
+        CoulombViscous {
             coulomb_nm: friction_model.coulomb_nm * self.kt_factor,
             viscous_nm_s_per_rad: friction_model.viscous_nm_s_per_rad * self.kt_factor,
             ..friction_model
-        });
-        config
+        }
     }
 }
 
@@ -105,17 +111,17 @@ pub fn compare_mismatch(
 ) -> Result<MismatchReport, RigError> {
     let per_table = cases.len() * super::compare::MODES.len();
     let total = per_table * (MISMATCHES.len() + 1);
-    let mut table = |bench: &Bench, offset: usize, prefix: String| {
+    let mut table = |bench: &Bench, model: CoulombViscous, offset: usize, prefix: String| {
         compare(
             bench,
             cases,
             k_mu_per_s,
             reversal_k_mu_per_s,
-            friction_model,
+            model,
             &mut |i, _, label| on_run(offset + i, total, &format!("{prefix}{label}")),
         )
     };
-    let matched = table(bench, 0, String::new())?;
+    let matched = table(bench, friction_model, 0, String::new())?;
     let (mut rows, mut stopped) = (Vec::new(), Vec::new());
     for (n, mismatch) in MISMATCHES.iter().enumerate() {
         let mut wrong = bench.clone();
@@ -124,7 +130,12 @@ pub fn compare_mismatch(
             "inertia ×{}, K_t ×{}: ",
             mismatch.inertia_factor, mismatch.kt_factor
         );
-        let report = table(&wrong, per_table * (n + 1), prefix.clone())?;
+        let report = table(
+            &wrong,
+            mismatch.identified_through(friction_model),
+            per_table * (n + 1),
+            prefix.clone(),
+        )?;
         for row in report.rows.iter().filter(|r| r.fault.is_some()) {
             stopped.push(format!(
                 "{prefix}{} {}: {}",
