@@ -4,7 +4,8 @@
 use canjoint_gateway::config::GatewayConfig;
 use canjoint_gateway::controller::Compensation;
 use canjoint_gateway::experiment::{
-    Bench, LoopOwner, RunMetrics, RunResult, RunSpec, step_metrics, tracking_metrics,
+    Bench, DEFAULT_REVERSAL_K_MU_PER_S, LoopOwner, RunMetrics, RunResult, RunSpec, step_metrics,
+    tracking_metrics,
 };
 use canjoint_gateway::metrics::{StepMetrics, TrackingMetrics};
 use canjoint_gateway::trajectory::Trajectory;
@@ -247,7 +248,7 @@ fn k_mu_scheduling_sharpens_the_estimate_at_low_velocity_reversals() {
         };
         friction_rmse_nm(&run_clean(&b, &spec))
     };
-    let (plain, scheduled) = (score(None), score(Some(500.0)));
+    let (plain, scheduled) = (score(None), score(Some(DEFAULT_REVERSAL_K_MU_PER_S)));
     assert!(
         scheduled < 0.7 * plain,
         "RMSE plain {plain} N·m, scheduled {scheduled} N·m"

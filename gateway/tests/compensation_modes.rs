@@ -7,8 +7,8 @@ mod sim_bench;
 
 use canjoint_gateway::controller::Compensation;
 use canjoint_gateway::experiment::{
-    Bench, KtErrorSite, LoopOwner, MISMATCHES, PAYLOAD_KG, RunSpec, compare_mismatch,
-    default_cases, tracking_metrics,
+    Bench, DEFAULT_REVERSAL_K_MU_PER_S, KtErrorSite, LoopOwner, MISMATCHES, PAYLOAD_KG, RunSpec,
+    compare_mismatch, default_cases, tracking_metrics,
 };
 use canjoint_gateway::friction_model::CoulombViscous;
 use canjoint_gateway::metrics::improvement_pct;
@@ -163,22 +163,30 @@ fn observer_modes_keep_most_of_their_improvement_with_a_wrong_model() {
     // Target: with the model's inertia ±20 % and K_t ±10 % off, in every corner, the
     // observer-based modes keep ≥ 80 % of the velocity improvement they make with the right
     // model. Measured (`gateway compare --mismatch`), with the K_t error in the motor: observer
-    // and model+observer keep ≥ 89.8 % on every sinusoid, with and without payload. With the
-    // error in the gateway's K_t alone: observer 88.8 / 85.4 %, model+observer 91.5 / 81.3 % on
-    // the low / high sinusoid without payload (the payload's high sinusoid keeps less).
+    // and model+observer keep ≥ 89.8 % on every sinusoid, with and without payload, observer+
+    // ≥ 89.1 %. With the error in the gateway's K_t alone: observer 88.8 / 85.4 %,
+    // model+observer 91.5 / 81.3 %, observer+ 86.0 / 80.2 % on the low / high sinusoid without
+    // payload (the payload's sinusoids keep less).
     let mut b = sim_bench::bench(ODRIVE);
     b.config.friction_model = Some(IDENTIFIED_COLD);
     let cases: Vec<_> = default_cases(&[0.0, PAYLOAD_KG])
         .into_iter()
         .filter(|c| c.label.starts_with("sine"))
         .collect();
-    let report = compare_mismatch(&b, &cases, 100.0, 500.0, IDENTIFIED_COLD, &mut |_, _, _| {})
-        .expect("the runs start");
-    // Every mode that compensates has a row per corner and case, and no observer or
-    // model+observer run stops.
+    let report = compare_mismatch(
+        &b,
+        &cases,
+        100.0,
+        DEFAULT_REVERSAL_K_MU_PER_S,
+        IDENTIFIED_COLD,
+        &mut |_, _, _| {},
+    )
+    .expect("the runs start");
+    // Every mode that compensates has a row per corner and case, and no run of an observer
+    // mode stops.
     assert_eq!(report.rows.len(), MISMATCHES.len() * cases.len() * 4);
     for r in &report.rows {
-        if r.mode == "observer" || r.mode == "model+observer" {
+        if r.mode != "model" {
             assert!(
                 r.fault.is_none(),
                 "{} {} {}: {:?}",
@@ -196,7 +204,7 @@ fn observer_modes_keep_most_of_their_improvement_with_a_wrong_model() {
         "sine-low-payload",
         "sine-high-payload",
     ];
-    for mode in ["observer", "model+observer"] {
+    for mode in ["observer", "model+observer", "observer+"] {
         for (site, cases, least) in [
             (KtErrorSite::Motor, &all_sines[..], 85.0),
             (KtErrorSite::Gateway, &sines[..], 80.0),
