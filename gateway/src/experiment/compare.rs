@@ -60,14 +60,15 @@ pub struct CompareCase {
 
 /// Scheduled observer gain near reversals used by the `observer+` mode, 1/s.
 ///
-/// The observer closes a loop of its own through the joint: with the model's inertia `Ĵ`
-/// (or, equally, a `K_t` error of the motor) off from the true `J`, its estimate carries
-/// `(J − Ĵ)·q̈`, an acceleration feedback at the observer's bandwidth that the loop's delay
-/// (sampling, current loop, the drive's velocity PLL) can make ring. 200 1/s is the largest
-/// of 200, 250, 300, 350, 400 and 500 with which no `observer+` run of `compare --mismatch`
-/// stops and it keeps ≥ 80 % of its improvement on the sinusoids (every one with the `K_t`
-/// error in the motor, those without payload with it in the gateway). 500 gains up to 17
-/// points with the right model, and stops with the inertia 20 % and `K_t` 10 % off.
+/// The observer closes a loop of its own through the joint: with the model's inertia `Ĵ` off
+/// from the true `J`, or the motor's `K_t` `1/k` times the one the drive and the gateway use,
+/// its estimate carries `(J − Ĵ/k)·q̈`, an acceleration feedback at the observer's bandwidth
+/// that the loop's delay (sampling, current loop, the drive's velocity PLL) can make ring.
+/// 200 1/s is the largest of 200, 250, 300, 350, 400 and 500 with which no `observer+` run of
+/// `compare --mismatch` stops and it keeps ≥ 80 % of its improvement on the sinusoids (every
+/// one with the `K_t` error in the motor, those without payload with it in the gateway). 500
+/// gains up to 17 points with the right model, and stops with the inertia 20 % and `K_t`
+/// 10 % off.
 pub const DEFAULT_REVERSAL_K_MU_PER_S: f64 = 200.0;
 
 /// The modes compared, in table order: name, who closes the loop, whether K_μ is scheduled.
