@@ -52,8 +52,8 @@ struct Args {
     /// beyond what the arm file's model assumes).
     #[arg(long, value_name = "KG")]
     payload: Option<f64>,
-    /// External torque on the joint's link over time, added to plant.disturbance: step:T:NM,
-    /// sine:NM:HZ[:T] or ramp:T:NM_PER_S:MAX_NM (plant time in s, N·m); repeat to add.
+    /// External torque on the joint's link over time, added to plant.disturbance: `step:T:NM`,
+    /// `sine:NM:HZ[:T]` or `ramp:T:NM_PER_S:MAX_NM` (plant time in s, N·m); repeat to add.
     #[arg(long, value_name = "SPEC")]
     disturbance: Vec<canjoint_sim::plant::Disturbance>,
     /// Serve an arm: the gateway's arm file (its model, URDF or planar, and a drive per joint),

@@ -41,8 +41,8 @@ pub struct ExperimentArgs {
     /// Payload of the embedded simulated joint, kg (sim only).
     #[arg(long)]
     pub payload: Option<f64>,
-    /// External torque on the embedded simulated joint's link (sim only): step:T:NM,
-    /// sine:NM:HZ[:T] or ramp:T:NM_PER_S:MAX_NM (sim time in s, N·m); repeat to add.
+    /// External torque on the embedded simulated joint's link (sim only): `step:T:NM`,
+    /// `sine:NM:HZ[:T]` or `ramp:T:NM_PER_S:MAX_NM` (sim time in s, N·m); repeat to add.
     #[cfg(feature = "sim")]
     #[arg(long, value_name = "SPEC")]
     pub disturbance: Vec<canjoint_sim::plant::Disturbance>,

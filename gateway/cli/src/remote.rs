@@ -39,7 +39,7 @@ pub struct RemoteArgs {
     /// The gateway's name (`serve --name`).
     #[arg(long, default_value = DEFAULT_GATEWAY, global = true)]
     pub name: String,
-    /// The joint: node<N> or N.
+    /// The joint: `node<N>` or `N`.
     #[arg(long, default_value = "node1", global = true)]
     pub joint: String,
     /// A Zenoh JSON5 configuration file (TLS, user name and password).

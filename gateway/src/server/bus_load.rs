@@ -40,7 +40,7 @@ pub struct BusLoad {
 
 /// Each bus of `bus` that carries one of `sessions`' drives, in the sessions' order, with the
 /// load the loop's frames at `rate_hz` put on it, or why it cannot carry them (see
-/// [`check_loop`]).
+/// `check_loop`).
 pub fn plan(
     bus: &dyn Bus,
     sessions: &[Box<dyn DriveSession>],

@@ -1,6 +1,6 @@
 //! [`NetServer`]: a running joint server's Zenoh side. It declares the joints' publications,
 //! queryables and liveliness tokens, and runs two threads beside the control loop: the
-//! publisher ([`crate::publish`]) and the command thread ([`crate::commands`]).
+//! publisher (the `publish` module) and the command thread (the `commands` module).
 
 use std::sync::mpsc::{self, Sender};
 use std::sync::{Arc, Mutex};

@@ -12,7 +12,7 @@
 //!   [`REACTION_WALL_S`] of its receive time (≈ 50 µs on an idle machine).
 //! - silent node: the stop follows the last feedback after the silence limit,
 //!   `TEST_MAX_MISSED_CYCLES` cycles (N = 250, 250 ms), and within [`REACTION_WALL_S`] more
-//!   (measured from the frame's arrival in the record, which can be up to [`DELIVERY_S`] after
+//!   (measured from the frame's arrival in the record, which can be up to `DELIVERY_S` after
 //!   the bus stamp the gateway counts from).
 //! - Ctrl-C: exit 130 within [`STOP_WITHIN`] of SIGINT, with zero torque and IDLE logged.
 //!

@@ -7,7 +7,7 @@
 //!   error is latched is refused (state stays IDLE, the heartbeat shows the error; fw 0.6
 //!   procedure result DISARMED). A calibration state (full sequence, motor, encoder offset,
 //!   index search, direction, hall, fw 0.6 anticogging) runs for its configured time in its
-//!   phases ([`calibration`]), procedure result BUSY, then returns to IDLE with SUCCESS; with
+//!   phases (the `calibration` module), procedure result BUSY, then returns to IDLE with SUCCESS; with
 //!   `calibration-fails` the motor calibration fails (fw 0.6 CALIBRATION_ERROR and procedure
 //!   result PHASE_RESISTANCE_OUT_OF_RANGE; fw 0.5 MOTOR_FAILED, motor error
 //!   PHASE_RESISTANCE_OUT_OF_RANGE). Any other state requested during a calibration cancels it
