@@ -261,6 +261,27 @@ fn observer_modes_keep_most_of_their_improvement_with_a_wrong_model() {
             "model, {site:?} K_t error: keeps {model:.1} %"
         );
     }
+    // What a share kept is measured against: in the gateway's corner of inertia ×1.2 and K_t
+    // ×1.1 the model's extra inertia takes up part of the payload's, so `none` tracks the
+    // payload's high sinusoid better than with the right model, while the observer tracks it
+    // about as well as with the right model.
+    let row = report
+        .rows
+        .iter()
+        .find(|r| {
+            r.mode == "observer"
+                && r.case == "sine-high-payload"
+                && r.mismatch.kt_error == KtErrorSite::Gateway
+                && r.mismatch.inertia_factor == 1.2
+                && r.mismatch.kt_factor == 1.1
+        })
+        .unwrap();
+    assert!(
+        row.none_rms_vel_error_ratio < 0.9 && row.rms_vel_error_ratio < 1.1,
+        "none ×{:.2}, observer ×{:.2}",
+        row.none_rms_vel_error_ratio,
+        row.rms_vel_error_ratio
+    );
 }
 
 #[test]

@@ -154,6 +154,12 @@ pub struct MismatchRow {
     pub vel_improvement_pct: f64,
     /// `100 · vel_improvement_pct / matched_vel_improvement_pct`, %.
     pub kept_pct: f64,
+    /// The mode's RMS velocity error with the wrong model over its error with the right one.
+    pub rms_vel_error_ratio: f64,
+    /// The same for `none`, the reference both improvements are measured against: a wrong
+    /// model can make `none` itself track better (a stiffer loop), and so shrink what the
+    /// mode keeps while the mode tracks better too.
+    pub none_rms_vel_error_ratio: f64,
     /// Why the mismatched run stopped, if it did: then it kept nothing of its improvement,
     /// whatever its cycles scored.
     pub fault: Option<String>,
@@ -238,6 +244,8 @@ pub fn compare_mismatch(
             if !compensates(row.mode) {
                 continue;
             }
+            let none_ratio = rms_vel_error_of("none", &row.case, &report)
+                / rms_vel_error_of("none", &row.case, &matched);
             rows.push(MismatchRow {
                 mismatch: *mismatch,
                 case: row.case.clone(),
@@ -245,6 +253,8 @@ pub fn compare_mismatch(
                 matched_vel_improvement_pct: right.vel_improvement_pct,
                 vel_improvement_pct: row.vel_improvement_pct,
                 kept_pct: 100.0 * row.vel_improvement_pct / right.vel_improvement_pct,
+                rms_vel_error_ratio: row.rms_vel_error_rad_s / right.rms_vel_error_rad_s,
+                none_rms_vel_error_ratio: none_ratio,
                 fault: row.fault.clone(),
             });
         }
@@ -254,6 +264,15 @@ pub fn compare_mismatch(
         rows,
         stopped,
     })
+}
+
+/// The RMS velocity error of `mode` on `case` in `report` (NaN if the table has no such row).
+fn rms_vel_error_of(mode: &str, case: &str, report: &CompareReport) -> f64 {
+    report
+        .rows
+        .iter()
+        .find(|r| r.mode == mode && r.case == case)
+        .map_or(f64::NAN, |r| r.rms_vel_error_rad_s)
 }
 
 /// Whether the table's mode `mode` compensates friction (so has an improvement to keep).
@@ -270,7 +289,8 @@ impl MismatchReport {
         let mut out = String::new();
         let _ = writeln!(
             out,
-            "velocity improvement with the right model, and with inertia ±20 % and K_t ±10 % (the worst corner)"
+            "velocity improvement with the right model, and with inertia ±20 % and K_t ±10 % (the worst corner);\n\
+             none × / mode ×: their RMS velocity errors in that corner over those with the right model"
         );
         for site in [KtErrorSite::Motor, KtErrorSite::Gateway] {
             if !self.rows.iter().any(|r| r.mismatch.kt_error == site) {
@@ -279,8 +299,8 @@ impl MismatchReport {
             let _ = writeln!(out, "\n{}", site.describe());
             let _ = writeln!(
                 out,
-                "{:<20} {:<14} {:>9} {:>11} {:>8}  worst corner",
-                "case", "mode", "matched %", "mismatch %", "kept %"
+                "{:<20} {:<14} {:>9} {:>11} {:>8} {:>7} {:>7}  worst corner",
+                "case", "mode", "matched %", "mismatch %", "kept %", "none ×", "mode ×"
             );
             for right in &self.matched.rows {
                 let worst = self
@@ -291,21 +311,24 @@ impl MismatchReport {
                     })
                     .min_by(|a, b| a.kept_rank().total_cmp(&b.kept_rank()));
                 let Some(w) = worst else { continue };
-                let (mismatch, kept) = match w.fault {
-                    Some(_) => ("stopped".to_owned(), "stopped".to_owned()),
+                let (mismatch, kept, ratio) = match w.fault {
+                    Some(_) => ("stopped".to_owned(), "stopped".to_owned(), "-".to_owned()),
                     None => (
                         format!("{:.1}", w.vel_improvement_pct),
                         format!("{:.1}", w.kept_pct),
+                        format!("{:.2}", w.rms_vel_error_ratio),
                     ),
                 };
                 let _ = writeln!(
                     out,
-                    "{:<20} {:<14} {:>9.1} {:>11} {:>8}  inertia ×{}, K_t ×{}",
+                    "{:<20} {:<14} {:>9.1} {:>11} {:>8} {:>7.2} {:>7}  inertia ×{}, K_t ×{}",
                     w.case,
                     w.mode,
                     w.matched_vel_improvement_pct,
                     mismatch,
                     kept,
+                    w.none_rms_vel_error_ratio,
+                    ratio,
                     w.mismatch.inertia_factor,
                     w.mismatch.kt_factor
                 );
