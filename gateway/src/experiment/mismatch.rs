@@ -154,11 +154,12 @@ pub struct MismatchRow {
     pub vel_improvement_pct: f64,
     /// `100 · vel_improvement_pct / matched_vel_improvement_pct`, %.
     pub kept_pct: f64,
-    /// The mode's RMS velocity error with the wrong model over its error with the right one.
+    /// The mode's RMS velocity error with the wrong model over its error with the right one
+    /// (dimensionless; below 1: it tracks better with the wrong model).
     pub rms_vel_error_ratio: f64,
-    /// The same for `none`, the reference both improvements are measured against: a wrong
-    /// model can make `none` itself track better (a stiffer loop), and so shrink what the
-    /// mode keeps while the mode tracks better too.
+    /// The same for `none`, the reference both improvements are measured against (NaN if the
+    /// table has no `none` row): a wrong model can make `none` itself track better (a stiffer
+    /// loop), and so shrink what the mode keeps while the mode tracks better too.
     pub none_rms_vel_error_ratio: f64,
     /// Why the mismatched run stopped, if it did: then it kept nothing of its improvement,
     /// whatever its cycles scored.
@@ -283,8 +284,9 @@ fn compensates(mode: &str) -> bool {
 }
 
 impl MismatchReport {
-    /// Per `K_t` error site, case and mode, the improvement with the right model and the least
-    /// kept of it.
+    /// Per `K_t` error site, case and mode, the improvement with the right model, the least kept
+    /// of it, and in that corner the RMS velocity errors of `none` and of the mode over those
+    /// with the right model.
     pub fn to_text(&self) -> String {
         let mut out = String::new();
         let _ = writeln!(
