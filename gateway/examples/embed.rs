@@ -21,7 +21,6 @@
 use std::error::Error;
 use std::process::ExitCode;
 use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
 use std::sync::mpsc::{Receiver, RecvTimeoutError};
 use std::time::Duration;
 
@@ -68,7 +67,7 @@ fn run() -> Result<(), AnyError> {
         .as_deref()
         .unwrap_or("sim")
         .parse()?;
-    let interrupt = catch_signals()?;
+    let interrupt = Interrupt::on_signals()?;
     let config = GatewayConfig::default();
     let nodes = [NODE_ID];
 
@@ -261,18 +260,3 @@ fn mean(values: &[f64]) -> Option<f64> {
     (!values.is_empty()).then(|| values.iter().sum::<f64>() / values.len() as f64)
 }
 
-/// A stop flag that the termination signals raise; the server ends in its safe stop when it
-/// sees it. A second signal during that stop ends the process at once (exit 130).
-fn catch_signals() -> Result<Interrupt, AnyError> {
-    use signal_hook::consts::{SIGHUP, SIGINT, SIGQUIT, SIGTERM};
-    let interrupt = Interrupt::new();
-    let stopping = Arc::new(AtomicBool::new(false));
-    for signal in [SIGINT, SIGTERM, SIGHUP, SIGQUIT] {
-        // Handlers run in the order they are registered: the first signal finds `stopping`
-        // false, then sets it.
-        signal_hook::flag::register_conditional_shutdown(signal, 130, stopping.clone())?;
-        signal_hook::flag::register(signal, stopping.clone())?;
-        signal_hook::flag::register_usize(signal, interrupt.atomic(), signal as usize)?;
-    }
-    Ok(interrupt)
-}

@@ -78,4 +78,4 @@ pub mod session;
 mod small_file;
 pub mod trajectory;
 
-pub use interrupt::Interrupt;
+pub use interrupt::{Interrupt, terminating_signals};

@@ -406,7 +406,7 @@ fn a_server_that_is_not_socketcand_is_rejected() {
         "accepted a non-socketcand server",
     );
     server.join().unwrap();
-    assert!(matches!(err, BusError::Invalid(_)), "{err}");
+    assert!(matches!(err, BusError::Handshake { .. }), "{err}");
     assert!(
         err.to_string()
             .contains(&format!("socketcand://127.0.0.1:{port}/vcan0")),

@@ -53,6 +53,10 @@ pub enum Signal {
     Stop,
     /// Lets a frozen process go on.
     Cont,
+    /// User-defined signals and the alarm: they end a process that does not handle them.
+    Usr1,
+    Usr2,
+    Alrm,
 }
 
 impl Signal {
@@ -64,6 +68,9 @@ impl Signal {
             Signal::Kill => libc::SIGKILL,
             Signal::Stop => libc::SIGSTOP,
             Signal::Cont => libc::SIGCONT,
+            Signal::Usr1 => libc::SIGUSR1,
+            Signal::Usr2 => libc::SIGUSR2,
+            Signal::Alrm => libc::SIGALRM,
         }
     }
 }

@@ -149,3 +149,47 @@ fn sigint_during_the_handshake_exits_130_at_once() {
         run.waited
     );
 }
+
+/// A server that answers the connection with `greeting`, reads for a while, then closes.
+fn one_answer(greeting: Vec<u8>) -> (u16, JoinHandle<()>) {
+    let listener = TcpListener::bind("127.0.0.1:0").expect("bind 127.0.0.1:0");
+    let port = listener.local_addr().unwrap().port();
+    let thread = std::thread::spawn(move || {
+        let Ok((mut stream, _)) = listener.accept() else {
+            return;
+        };
+        let _ = stream.write_all(&greeting);
+        let _ = stream.set_read_timeout(Some(Duration::from_secs(3)));
+        let mut sink = [0u8; 256];
+        let _ = std::io::Read::read(&mut stream, &mut sink);
+        // Answer the `< open >` with yet another greeting.
+        let _ = stream.write_all(&greeting);
+        let _ = std::io::Read::read(&mut stream, &mut sink);
+    });
+    (port, thread)
+}
+
+#[test]
+fn a_server_that_answers_garbage_is_a_bus_error() {
+    build_binaries();
+    let scratch = Scratch::new("garbage-greeting");
+    let cases: [(&str, Vec<u8>); 4] = [
+        ("garbage", b"HTTP/1.1 400 Bad Request\r\n\r\n".to_vec()),
+        ("nul", b"< hi \0\0\0 >".to_vec()),
+        ("long", [b"< ".as_slice(), &[b'x'; 4096]].concat()),
+        ("hi-twice", b"< hi >".to_vec()),
+    ];
+    for (label, greeting) in cases {
+        let (port, server) = one_answer(greeting);
+        let bus = format!("socketcand://127.0.0.1:{port}/vcan0");
+        let run = step(&bus, &scratch, label).run(Duration::from_secs(20));
+        server.join().expect("the server thread");
+        eprintln!("{label}: exit {}: {}", run.code, run.reason());
+        run.assert_exit(EXIT_BUS);
+        assert!(
+            run.reason().contains("handshake") || run.reason().contains("socketcand"),
+            "{label}: the reason should say the handshake failed: {:?}",
+            run.reason()
+        );
+    }
+}

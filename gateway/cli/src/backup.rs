@@ -110,7 +110,7 @@ fn backup(drive: &mut SdoDrive, file: &PathBuf) -> anyhow::Result<()> {
     };
     let text = serde_json::to_string_pretty(&backup)? + "\n";
     std::fs::write(file, text).with_context(|| format!("writing {}", file.display()))?;
-    println!(
+    outln!(
         "node {}: {count} values of fw {} saved to {}",
         drive.node,
         backup.fw_version,
@@ -164,7 +164,7 @@ fn restore(drive: &mut SdoDrive, file: &PathBuf, save: bool, timeout_s: f64) -> 
         "restore",
         &ConfigBackup::mismatches(&writes, &read_back(&answers[writes.len()..])),
     )?;
-    println!(
+    outln!(
         "node {node}: {} values written and read back from {}",
         writes.len(),
         file.display()
@@ -187,7 +187,7 @@ fn restore(drive: &mut SdoDrive, file: &PathBuf, save: bool, timeout_s: f64) -> 
             "the save and restart",
             &ConfigBackup::mismatches(&writes, &read_back(&answers)),
         )?;
-        println!(
+        outln!(
             "node {node}: saved; back after {:.3} s with every value kept",
             report.back_after_s
         );

@@ -41,7 +41,7 @@ pub fn run(cli: &Cli, args: &CalibrateArgs) -> anyhow::Result<()> {
     for &node in &bench.node_ids {
         let report = calibrate(&bench, bus.as_mut(), node, args)?;
         if args.json {
-            println!("{}", serde_json::to_string(&report)?);
+            outln!("{}", serde_json::to_string(&report)?);
         } else {
             print_text(&report);
         }
@@ -119,7 +119,7 @@ fn print_text(r: &CalibrationReport) {
         .map(|p| format!("{} from {:.1} s", p.state, p.from_s))
         .collect();
     match &r.reason {
-        None => println!(
+        None => outln!(
             "node {}: {} succeeded in {:.1} s ({}), {}",
             r.node,
             r.procedure,
@@ -127,7 +127,7 @@ fn print_text(r: &CalibrationReport) {
             phases.join(", "),
             r.axis_state
         ),
-        Some(reason) => println!(
+        Some(reason) => outln!(
             "node {}: {} failed after {:.1} s: {reason}",
             r.node, r.procedure, r.duration_s
         ),

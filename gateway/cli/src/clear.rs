@@ -34,7 +34,7 @@ pub fn run(cli: &Cli, args: &ClearArgs) -> anyhow::Result<()> {
     for &node in &bench.node_ids {
         let report = clear(&bench, bus.as_mut(), node, args.timeout)?;
         if args.json {
-            println!("{}", serde_json::to_string(&report)?);
+            outln!("{}", serde_json::to_string(&report)?);
         } else {
             print_text(&report);
         }
@@ -140,5 +140,5 @@ fn print_text(r: &ClearReport) {
     } else {
         format!("still active: {}", r.remaining.join(", "))
     };
-    println!("node {}: {cleared}; {remaining} ({state})", r.node);
+    outln!("node {}: {cleared}; {remaining} ({state})", r.node);
 }

@@ -117,12 +117,12 @@ pub fn run(cli: &Cli, args: &CompareArgs) -> anyhow::Result<()> {
             &mut on_run,
         )?;
         if args.exp.json {
-            println!(
+            outln!(
                 "{}",
                 json!({ "command": "compare", "model": "single", "mismatch": true, "parameters": parameters_json(&bench, &args.exp), "result": report })
             );
         } else {
-            print!("{}", report.to_text());
+            out!("{}", report.to_text());
         }
         return stopped_runs(&report.matched);
     }
@@ -135,12 +135,12 @@ pub fn run(cli: &Cli, args: &CompareArgs) -> anyhow::Result<()> {
         &mut on_run,
     )?;
     if args.exp.json {
-        println!(
+        outln!(
             "{}",
             json!({ "command": "compare", "model": "single", "parameters": parameters_json(&bench, &args.exp), "result": report })
         );
     } else {
-        print!("{}", report.to_text());
+        out!("{}", report.to_text());
     }
     stopped_runs(&report)
 }
@@ -221,13 +221,13 @@ fn arm(bench: &Bench, args: &CompareArgs) -> anyhow::Result<()> {
         &mut progress(quiet, motion.duration_s),
     )?;
     if args.exp.json {
-        println!(
+        outln!(
             "{}",
             json!({ "command": "compare", "model": "arm", "parameters": parameters_json(bench, &args.exp), "result": report })
         );
     } else {
-        println!("arm on {}", bench.drive_layout()?);
-        print!("{}", report.to_text());
+        outln!("arm on {}", bench.drive_layout()?);
+        out!("{}", report.to_text());
     }
     Ok(())
 }
@@ -256,12 +256,12 @@ fn planar2(bench: &mut Bench, args: &CompareArgs) -> anyhow::Result<()> {
         &mut progress(quiet, motion.duration_s),
     )?;
     if args.exp.json {
-        println!(
+        outln!(
             "{}",
             json!({ "command": "compare", "model": "planar2", "parameters": parameters_json(bench, &args.exp), "result": report })
         );
     } else {
-        print!("{}", report.to_text());
+        out!("{}", report.to_text());
     }
     Ok(())
 }

@@ -50,7 +50,7 @@ pub fn run(cli: &Cli, args: &EncodeArgs) -> anyhow::Result<()> {
             rest,
         )?,
     };
-    println!("{}", frame_text(&frame));
+    outln!("{}", frame_text(&frame));
     Ok(())
 }
 

@@ -84,13 +84,13 @@ pub fn run(cli: &Cli, args: &EnumerateArgs) -> anyhow::Result<()> {
     })?;
     for (&node, detection) in &found {
         match detection.outcome() {
-            Some(drive) if args.json => println!("{}", serde_json::to_string(&drive)?),
+            Some(drive) if args.json => outln!("{}", serde_json::to_string(&drive)?),
             Some(drive) => print_text(&drive),
-            None if args.json => println!(
+            None if args.json => outln!(
                 "{}",
                 serde_json::json!({"node": node, "protocol": null, "firmware": null})
             ),
-            None => println!(
+            None => outln!(
                 "node {node}: firmware unknown (no version reply and fewer than {SILENT_HEARTBEATS} heartbeats within {} s)",
                 args.timeout
             ),
@@ -107,5 +107,5 @@ fn print_text(d: &DetectedDrive) {
     if let Some(serial) = &d.serial_number {
         line += &format!(", serial {serial}");
     }
-    println!("{line}   (--protocol {})", d.protocol);
+    outln!("{line}   (--protocol {})", d.protocol);
 }

@@ -2,7 +2,8 @@
 //! output files opened before any motion, progress, `--record`, `--plot`, `--json`, exit codes.
 
 use std::fs::File;
-use std::path::PathBuf;
+use std::os::unix::fs::{FileTypeExt, MetadataExt};
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
 use canjoint_gateway::controller::{Compensation, Gains};
@@ -22,7 +23,6 @@ use serde_json::json;
 use crate::args::Cli;
 use crate::exit::{ExitError, from_fault};
 use crate::progress::Progress;
-use crate::signals;
 
 /// Options every experiment takes.
 #[derive(Debug, Clone, Args)]
@@ -88,6 +88,11 @@ pub struct Outputs {
 impl Outputs {
     /// Creates `--record` and `--plot` now, so a bad path fails before the drive moves.
     pub fn open(args: &ExperimentArgs, lossless: bool) -> anyhow::Result<Self> {
+        distinct_outputs(&[
+            ("--record", args.record.as_deref()),
+            ("--plot", args.plot.as_deref()),
+            ("--candump", args.candump.as_deref()),
+        ])?;
         let csv = match &args.record {
             Some(path) => {
                 let file = create_output("--record", path)?;
@@ -123,6 +128,36 @@ impl Outputs {
         }
         Ok(())
     }
+}
+
+/// Refuses two output options that name the same file: their writers would interleave and
+/// neither record would survive whole.
+fn distinct_outputs(outputs: &[(&str, Option<&Path>)]) -> anyhow::Result<()> {
+    // The file a path names: the existing file's device and inode, else the absolute path.
+    // A character device (`/dev/null`) takes any number of writers.
+    let identity = |path: &Path| match std::fs::metadata(path) {
+        Ok(meta) if meta.file_type().is_char_device() => None,
+        Ok(meta) => Some(Err((meta.dev(), meta.ino()))),
+        Err(_) => {
+            let dir = path.parent().filter(|d| !d.as_os_str().is_empty());
+            let dir = std::fs::canonicalize(dir.unwrap_or(Path::new("."))).ok();
+            let full = dir.zip(path.file_name()).map(|(d, f)| d.join(f));
+            Some(Ok(full.unwrap_or_else(|| path.to_owned())))
+        }
+    };
+    let named: Vec<_> = outputs
+        .iter()
+        .filter_map(|(option, path)| path.and_then(|p| Some((*option, p, identity(p)?))))
+        .collect();
+    for (i, (first, path, id)) in named.iter().enumerate() {
+        if let Some((second, ..)) = named[i + 1..].iter().find(|(_, _, other)| other == id) {
+            bail!(
+                "{first} and {second} both name {}: give each its own file",
+                path.display()
+            );
+        }
+    }
+    Ok(())
 }
 
 /// A number option in a range, or an error naming it.
@@ -194,7 +229,7 @@ pub fn bench(cli: &Cli, args: &ExperimentArgs, candump_per_run: bool) -> anyhow:
         },
         candump: args.candump.clone(),
         candump_per_run,
-        interrupt: signals::install()?,
+        interrupt: canjoint_gateway::Interrupt::on_signals()?,
         realtime: args.rt,
     };
     #[cfg(feature = "sim")]
@@ -320,7 +355,7 @@ pub fn undetected_bench(cli: &Cli) -> anyhow::Result<Bench> {
         sim: canjoint_gateway::experiment::SimOptions::default(),
         candump: None,
         candump_per_run: false,
-        interrupt: signals::install()?,
+        interrupt: canjoint_gateway::Interrupt::on_signals()?,
         realtime: Realtime::Off,
     })
 }
@@ -384,7 +419,7 @@ pub fn print_per_node<M>(metrics: &[(u8, Option<M>)], print: impl Fn(&M)) {
     for (node, metrics) in metrics {
         let Some(metrics) = metrics else { continue };
         if several {
-            println!("  node {node}:");
+            outln!("  node {node}:");
         }
         print(metrics);
     }
@@ -445,7 +480,7 @@ pub fn print_run_json<M: serde::Serialize>(
         "fault": result.fault.as_ref().map(|f| f.to_string()),
         "record_error": result.record_error,
     });
-    println!("{out}");
+    outln!("{out}");
 }
 
 /// The command's end: a fault that stopped the run (exit 2, 3 or 130), then an incomplete

@@ -59,26 +59,26 @@ pub fn run(cli: &Cli, args: &IdentifyArgs) -> anyhow::Result<()> {
     }
     if args.exp.json {
         let out = json!({ "command": "identify", "parameters": parameters_json(&bench, &args.exp), "result": report });
-        println!("{out}");
+        outln!("{out}");
     } else {
-        println!("{:>12} {:>12} {:>12}", "v_cmd rad/s", "v rad/s", "τ_m N·m");
+        outln!("{:>12} {:>12} {:>12}", "v_cmd rad/s", "v rad/s", "τ_m N·m");
         for s in &report.samples {
-            println!(
+            outln!(
                 "{:>12.3} {:>12.4} {:>12.4}",
                 s.vel_cmd_rad_s, s.vel_rad_s, s.torque_nm
             );
         }
-        println!(
+        outln!(
             "Coulomb + viscous: F_c = {:.4} N·m, F_v = {:.4} N·m·s/rad (residual RMS {:.4} N·m)",
             report.model.coulomb_nm, report.model.viscous_nm_s_per_rad, report.residual_rms_nm
         );
         match &args.output {
-            Some(path) => println!(
+            Some(path) => outln!(
                 "written to {} — use it with --config {}",
                 path.display(),
                 path.display()
             ),
-            None => print!("{toml}"),
+            None => out!("{toml}"),
         }
     }
     Ok(())

@@ -162,7 +162,7 @@ pub fn run(cli: &Cli, args: &ImpedanceArgs) -> anyhow::Result<()> {
         }
         print_run_json("impedance", params, &metrics, &result);
     } else {
-        println!(
+        outln!(
             "impedance K = {} N·m/rad, D = {} N·m·s/rad for {} s on {} (compensation {})",
             args.stiffness,
             args.damping,
@@ -172,23 +172,23 @@ pub fn run(cli: &Cli, args: &ImpedanceArgs) -> anyhow::Result<()> {
         );
         match &scored {
             Ok(_) => print_per_node(&metrics, |m| print_impedance_metrics(m, &law)),
-            Err(e) => println!("  not scored: {e}"),
+            Err(e) => outln!("  not scored: {e}"),
         }
-        println!("  {}", timing_line(&result));
+        outln!("  {}", timing_line(&result));
     }
     finish(&result)
 }
 
 /// The text lines of an impedance run's metrics.
 pub fn print_impedance_metrics(m: &ImpedanceMetrics, law: &Impedance) {
-    println!(
+    outln!(
         "  apparent stiffness {:.2} N·m/rad ({:+.1} % of the command)   damping {:.2} N·m·s/rad   friction felt while moving {:.3} N·m",
         m.stiffness_nm_per_rad,
         100.0 * (m.stiffness_nm_per_rad / law.stiffness_nm_per_rad - 1.0),
         m.damping_nm_s_per_rad,
         m.friction_nm
     );
-    println!(
+    outln!(
         "  breakaway felt {}   deviation from the commanded spring–damper: RMS {:.5} rad, max {:.5} rad (largest displacement {:.4} rad)",
         m.breakaway_nm.map_or(
             "not measured (not pushed from rest)".to_owned(),

@@ -2,7 +2,10 @@
 //! monitor, decode, encode. Parses the command line, runs one command, and on failure prints a
 //! one-line reason to stderr and exits with the documented code:
 //! 0 success, 1 bad input or an output that could not be written, 2 a run stopped on a fault,
-//! 3 a bus error, 130 a signal (SIGINT, SIGTERM, SIGHUP, SIGQUIT).
+//! 3 a bus error, 130 a signal (SIGINT, SIGTERM and every other catchable terminating signal).
+
+#[macro_use]
+mod output;
 
 mod args;
 mod backup;
@@ -25,7 +28,6 @@ mod reboot;
 mod remote;
 mod sdo;
 mod serve;
-mod signals;
 mod sine;
 mod status;
 mod step;
@@ -57,7 +59,22 @@ fn main() -> ExitCode {
             return ExitCode::from(code);
         }
     };
-    match args::run(cli) {
+    if let Err(why) = output::check_standard_output() {
+        eprintln!("gateway: {why}");
+        return ExitCode::from(1);
+    }
+    let result = args::run(cli);
+    // A command that could not print its output failed, even when its run went well (the
+    // run's own error, with its code, comes first).
+    let result = result.and_then(|()| match output::failure() {
+        Some(why) => Err(exit::ExitError {
+            code: 1,
+            message: why.to_owned(),
+        }
+        .into()),
+        None => Ok(()),
+    });
+    match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {
             eprintln!("gateway: {error:#}");

@@ -88,9 +88,9 @@ pub fn run(cli: &Cli, args: &ParamArgs) -> anyhow::Result<()> {
                 let raw = read_value(answer, node, path)?;
                 if args.json {
                     let j = json!({"node": node, "path": path, "type": t.name(), "value": t.to_json(raw)});
-                    println!("{j}");
+                    outln!("{j}");
                 } else {
-                    println!("node {node}: {path} = {} ({})", t.show(raw), t.name());
+                    outln!("node {node}: {path} = {} ({})", t.show(raw), t.name());
                 }
             }
         }
@@ -115,9 +115,9 @@ pub fn run(cli: &Cli, args: &ParamArgs) -> anyhow::Result<()> {
             let now = read_value(answers[2], node, path)?;
             if args.json {
                 let j = json!({"node": node, "path": path, "type": t.name(), "was": t.to_json(was), "value": t.to_json(now)});
-                println!("{j}");
+                outln!("{j}");
             } else {
-                println!(
+                outln!(
                     "node {node}: {path} = {} (was {}; read back after the write)",
                     t.show(now),
                     t.show(was)

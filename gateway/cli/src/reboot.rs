@@ -32,9 +32,9 @@ pub fn run(cli: &Cli, args: &RebootArgs) -> anyhow::Result<()> {
     for &node in &bench.node_ids {
         let report = reboot(&bench, bus.as_mut(), node, args.timeout)?;
         if args.json {
-            println!("{}", serde_json::to_string(&report)?);
+            outln!("{}", serde_json::to_string(&report)?);
         } else {
-            println!(
+            outln!(
                 "node {}: back after {:.3} s ({:.3} s silent; heartbeat every {:.3} s), {}",
                 report.node,
                 report.back_after_s,

@@ -150,7 +150,7 @@ pub fn run(args: &RemoteArgs) -> anyhow::Result<()> {
             let params =
                 json!({"velocity_rad_s": velocity, "duration_s": duration, "ramp_s": ramp});
             report(args, "step", params, k_mu, &run, metrics, |m| {
-                println!(
+                outln!(
                     "step {velocity} rad/s for {duration} s on {} via zenoh, K_μ {k_mu} 1/s",
                     joint_name(node)
                 );
@@ -175,7 +175,7 @@ pub fn run(args: &RemoteArgs) -> anyhow::Result<()> {
             let metrics = tracking_metrics(&run.rows, SKIP_S, k_mu).ok_or_else(|| too_few(&run));
             let params = json!({"amplitude_rad": amplitude, "frequency_hz": frequency, "duration_s": duration});
             report(args, "sine", params, k_mu, &run, metrics, |m| {
-                println!(
+                outln!(
                     "sine {amplitude} rad at {frequency} Hz for {duration} s on {} via zenoh, K_μ {k_mu} 1/s",
                     joint_name(node)
                 );
@@ -218,9 +218,9 @@ pub fn run(args: &RemoteArgs) -> anyhow::Result<()> {
         RemoteCommand::Status => {
             let status = remote.status(node)?;
             if args.json {
-                println!("{}", serde_json::to_string(&status)?);
+                outln!("{}", serde_json::to_string(&status)?);
             } else {
-                println!(
+                outln!(
                     "{}: {:?}, motion {} ({}), compensation {}, K_μ {} 1/s{}{}",
                     status.joint,
                     status.phase,
@@ -292,7 +292,7 @@ fn too_few(run: &MotionRun) -> String {
 
 fn println_unless_json(args: &RemoteArgs, line: &str) {
     if !args.json {
-        println!("{line}");
+        outln!("{line}");
     }
 }
 
@@ -314,9 +314,9 @@ fn refused(reply: &Value) -> anyhow::Result<()> {
 
 fn print_reply(args: &RemoteArgs, reply: &Value) -> anyhow::Result<()> {
     if args.json {
-        println!("{reply}");
+        outln!("{reply}");
     } else if reply["ok"] == json!(true) {
-        println!(
+        outln!(
             "{}: accepted, motion {}",
             reply["cmd"].as_str().unwrap_or("?"),
             reply["motion"]
@@ -349,13 +349,13 @@ fn report<M: serde::Serialize>(
             "missing_cycles": run.missing_cycles,
             "fault": run.fault,
         });
-        println!("{out}");
+        outln!("{out}");
     } else {
         match &metrics {
             Ok(m) => print(m),
-            Err(why) => println!("  not scored: {why}"),
+            Err(why) => outln!("  not scored: {why}"),
         }
-        println!(
+        outln!(
             "  {} states received, {} cycles of the motion not received",
             run.rows.len(),
             run.missing_cycles
@@ -378,7 +378,7 @@ fn monitor(
     node: u8,
     duration_s: Option<f64>,
 ) -> anyhow::Result<()> {
-    let interrupt = crate::signals::install()?;
+    let interrupt = canjoint_gateway::Interrupt::on_signals()?;
     let states = remote.states(node)?;
     let until = duration_s.map(|s| Instant::now() + Duration::from_secs_f64(s));
     let mut out = std::io::stdout().lock();

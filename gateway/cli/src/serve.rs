@@ -8,7 +8,7 @@
 //! snapshots) follow at that rate. End of input shuts the server down (the safe stop, exit 0),
 //! except with `--zenoh`: a network server runs until `{"cmd":"shutdown"}` (on stdin or on
 //! the gateway's Zenoh `cmd` key) or a signal, so it can run with stdin closed. SIGINT,
-//! SIGTERM, SIGHUP or SIGQUIT give the safe stop and exit 130.
+//! SIGTERM or any other terminating signal give the safe stop and exit 130.
 //!
 //! ```text
 //! {"cmd":"step","vel_rad_s":0.2,"duration_s":2}
@@ -18,7 +18,7 @@
 //! {"cmd":"stop"}
 //! ```
 
-use std::io::{BufRead, Read, Write};
+use std::io::{BufRead, Read};
 use std::sync::mpsc::{self, SyncSender, TrySendError};
 use std::time::{Duration, Instant};
 
@@ -29,7 +29,7 @@ use clap::Args;
 use serde_json::json;
 
 use crate::args::Cli;
-use crate::exit::from_fault;
+use crate::exit::{ExitError, from_fault};
 use crate::experiment::{check_range, plain_bench, warn_unarmed_watchdog};
 
 /// Longest command line read, bytes; a longer one is an error reply.
@@ -112,6 +112,7 @@ pub fn run(cli: &Cli, args: &ServeArgs) -> anyhow::Result<()> {
         warn_unarmed_watchdog(&bench);
     }
     let opened = bench.open(false, "", None)?;
+    let candump = opened.candump.clone();
     let config = bench.config.server(&bench.node_ids, false);
     let mut builder = JointServer::builder(config);
     let states = (args.state_rate > 0.0).then(|| {
@@ -139,16 +140,17 @@ pub fn run(cli: &Cli, args: &ServeArgs) -> anyhow::Result<()> {
 
     let (out, queue) = mpsc::sync_channel::<Out>(OUT_QUEUE);
     let (flushed_tx, flushed) = mpsc::channel::<()>();
+    let stopper = server.client();
     std::thread::Builder::new()
         .name("serve-stdout".into())
         .spawn(move || {
-            let mut stdout = std::io::stdout().lock();
             for item in queue {
                 let Out::Line(text) = item else { break };
-                if writeln!(stdout, "{text}")
-                    .and_then(|()| stdout.flush())
-                    .is_err()
-                {
+                outln!("{text}");
+                if crate::output::failure().is_some() {
+                    // Nobody can read the replies or the state any more: the safe stop, then
+                    // exit 1 (main reports the failed write).
+                    let _ = stopper.send(Command::Shutdown);
                     return;
                 }
             }
@@ -190,9 +192,17 @@ pub fn run(cli: &Cli, args: &ServeArgs) -> anyhow::Result<()> {
     if let Some(e) = &outcome.stop_error {
         eprintln!("gateway: the safe stop: {e}");
     }
-    match &outcome.fault {
-        None => Ok(()),
-        Some(fault) => Err(from_fault(fault)),
+    if let Some(fault) = &outcome.fault {
+        return Err(from_fault(fault));
+    }
+    // The last lines reach the candump file when its writer closes, after the run.
+    match candump.map(|health| health.verdict()) {
+        Some(Err(e)) => Err(ExitError {
+            code: 1,
+            message: e.to_string(),
+        }
+        .into()),
+        _ => Ok(()),
     }
 }
 
@@ -253,9 +263,14 @@ fn read_commands(
                 break;
             }
             Ok(_) if raw.last() != Some(&b'\n') && raw.len() as u64 >= MAX_LINE_BYTES => {
-                // Skip the rest of the over-long line.
-                let mut rest = Vec::new();
-                let _ = input.read_until(b'\n', &mut rest);
+                // Skip the rest of the over-long line, a slice at a time.
+                loop {
+                    raw.clear();
+                    match (&mut input).take(MAX_LINE_BYTES).read_until(b'\n', &mut raw) {
+                        Ok(n) if n > 0 && raw.last() != Some(&b'\n') => {}
+                        _ => break,
+                    }
+                }
                 Reply::error(
                     "?",
                     format!("line {number}: longer than {MAX_LINE_BYTES} bytes"),
@@ -280,7 +295,7 @@ fn read_commands(
             }
         };
         if out.send(Out::Line(line(&reply))).is_err() {
-            return;
+            break;
         }
     }
     if shutdown_at_end {

@@ -88,7 +88,7 @@ pub fn run(cli: &Cli, args: &SineArgs) -> anyhow::Result<()> {
         params["duration_s"] = json!(args.duration);
         print_run_json("sine", params, &metrics, &result);
     } else {
-        println!(
+        outln!(
             "sine {} rad at {} Hz (peak {:.3} rad/s) for {} s {}",
             args.amplitude,
             args.frequency,
@@ -97,21 +97,21 @@ pub fn run(cli: &Cli, args: &SineArgs) -> anyhow::Result<()> {
             heading_tail(&bench, &args.exp, k_mu_per_s)
         );
         print_per_node(&metrics, print_tracking_metrics);
-        println!("  {}", timing_line(&result));
+        outln!("  {}", timing_line(&result));
     }
     finish(&result)
 }
 
 /// The text lines of a sinusoid's metrics (one joint).
 pub fn print_tracking_metrics(metrics: &RunMetrics<TrackingMetrics>) {
-    println!(
+    outln!(
         "  after {SKIP_S} s: RMS velocity error {:.5} rad/s   RMS position error {:.6} rad   max |position error| {:.6} rad",
         metrics.motion.rms_vel_error_rad_s,
         metrics.motion.rms_pos_error_rad,
         metrics.motion.max_abs_pos_error_rad
     );
     if let (Some(f), Some(c)) = (metrics.observer_friction, metrics.compensation_friction) {
-        println!(
+        outln!(
             "  friction estimate vs plant truth: RMSE {:.3} N·m ({:.1} % of RMS τ_f), {:.3} N·m within ±50 ms of reversals; applied compensation RMSE {:.3} N·m",
             f.rmse_nm,
             100.0 * f.normalised,

@@ -86,7 +86,7 @@ pub fn run(cli: &Cli, args: &StatusArgs) -> anyhow::Result<()> {
             Err(why) => why.to_string(),
         });
         if args.json {
-            println!("{}", serde_json::to_string(&report)?);
+            outln!("{}", serde_json::to_string(&report)?);
         } else {
             print_text(&report);
         }
@@ -202,13 +202,13 @@ fn status_of(
 fn print_text(r: &StatusReport) {
     let show = |v: Option<f64>, unit: &str| v.map_or("-".to_owned(), |x| format!("{x:.3} {unit}"));
     match r.protocol {
-        Some(protocol) => println!("node {} ({protocol})", r.node),
-        None => println!("node {}", r.node),
+        Some(protocol) => outln!("node {} ({protocol})", r.node),
+        None => outln!("node {}", r.node),
     }
     if let Some(state) = &r.axis_state {
-        println!("  state: {state}");
+        outln!("  state: {state}");
     }
-    println!(
+    outln!(
         "  errors: {}",
         if r.errors.is_empty() {
             "none".to_owned()
@@ -217,27 +217,27 @@ fn print_text(r: &StatusReport) {
         }
     );
     if !r.disarm_reason.is_empty() {
-        println!("  disarm reason: {}", r.disarm_reason.join(", "));
+        outln!("  disarm reason: {}", r.disarm_reason.join(", "));
     }
     if let Some(p) = &r.procedure_result {
-        println!("  procedure result: {p}");
+        outln!("  procedure result: {p}");
     }
     match (&r.firmware_version, &r.hardware_version) {
-        (Some(v), Some(hw)) => println!("  firmware {v}, hardware {hw}"),
-        (Some(v), None) => println!("  firmware {v}"),
+        (Some(v), Some(hw)) => outln!("  firmware {v}, hardware {hw}"),
+        (Some(v), None) => outln!("  firmware {v}"),
         _ => {}
     }
-    println!(
+    outln!(
         "  bus: {} / {}",
         show(r.bus_voltage_v, "V"),
         show(r.bus_current_a, "A")
     );
-    println!(
+    outln!(
         "  temperature: FET {} / motor {}",
         show(r.fet_temperature_c, "°C"),
         show(r.motor_temperature_c, "°C")
     );
-    println!(
+    outln!(
         "  position {}   velocity {}{}",
         show(r.position, r.position_unit.unwrap_or("")),
         show(r.velocity, r.velocity_unit.unwrap_or("")),
@@ -245,27 +245,27 @@ fn print_text(r: &StatusReport) {
             .map_or(String::new(), |t| format!("   torque {t:.3} N·m"))
     );
     if let Some(w) = &r.watchdog {
-        println!("  watchdog: {w}");
+        outln!("  watchdog: {w}");
     }
     if let Some(k) = &r.kt_check {
-        println!("  K_t: {k}");
+        outln!("  K_t: {k}");
     }
     if let Some(can_bus) = &r.can_bus {
         match (r.can_bus_planned_load_pct, &r.can_bus_refusal) {
             (Some(pct), _) => {
-                println!("  on {can_bus}: the control loop would load it to {pct:.1} %")
+                outln!("  on {can_bus}: the control loop would load it to {pct:.1} %")
             }
             (None, Some(why)) => {
-                println!("  on {can_bus}: the control loop would be refused: {why}")
+                outln!("  on {can_bus}: the control loop would be refused: {why}")
             }
-            (None, None) => println!("  on {can_bus}"),
+            (None, None) => outln!("  on {can_bus}"),
         }
         match (r.can_bus_error_frames, &r.can_bus_last_error) {
-            (Some(0), _) => println!("  bus health: no CAN error frames"),
+            (Some(0), _) => outln!("  bus health: no CAN error frames"),
             (Some(n), Some(last)) => {
-                println!("  bus health: {n} CAN error frames, the last: {last}")
+                outln!("  bus health: {n} CAN error frames, the last: {last}")
             }
-            (Some(n), None) => println!("  bus health: {n} CAN error reports"),
+            (Some(n), None) => outln!("  bus health: {n} CAN error reports"),
             (None, _) => {}
         }
     }

@@ -77,14 +77,14 @@ pub fn run(cli: &Cli, args: &StepArgs) -> anyhow::Result<()> {
         params["ramp_s"] = json!(args.ramp);
         print_run_json("step", params, &metrics, &result);
     } else {
-        println!(
+        outln!(
             "step {} rad/s for {} s {}",
             args.velocity,
             args.duration,
             heading_tail(&bench, &args.exp, k_mu_per_s)
         );
         print_per_node(&metrics, print_step_metrics);
-        println!("  {}", timing_line(&result));
+        outln!("  {}", timing_line(&result));
     }
     finish(&result)
 }
@@ -93,19 +93,19 @@ pub fn run(cli: &Cli, args: &StepArgs) -> anyhow::Result<()> {
 pub fn print_step_metrics(metrics: &RunMetrics<StepMetrics>) {
     let ms = |v: Option<f64>| v.map_or("not reached".to_owned(), |s| format!("{:.1} ms", s * 1e3));
     let m = &metrics.motion;
-    println!(
+    outln!(
         "  rise time 10–90 %: {}   t90: {}   settling 2 %: {}   overshoot: {:.1} %",
         ms(m.rise_time_s),
         ms(m.t90_s),
         ms(m.settling_time_s),
         m.overshoot_pct
     );
-    println!(
+    outln!(
         "  RMS velocity error: {:.5} rad/s (steady state {:.5})   RMS position error: {:.6} rad",
         m.rms_vel_error_rad_s, m.steady_rms_vel_error_rad_s, m.rms_pos_error_rad
     );
     if let Some(f) = metrics.observer_friction {
-        println!(
+        outln!(
             "  friction estimate vs plant truth: RMSE {:.3} N·m ({:.1} % of RMS τ_f)",
             f.rmse_nm,
             100.0 * f.normalised

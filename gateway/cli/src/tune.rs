@@ -63,18 +63,18 @@ pub fn run(cli: &Cli, args: &TuneArgs) -> anyhow::Result<()> {
     )?;
     if args.exp.json {
         let out = json!({ "command": "tune", "parameters": parameters_json(&bench, &args.exp), "result": report });
-        println!("{out}");
+        outln!("{out}");
     } else {
-        println!(
+        outln!(
             "K_μ ladder, velocity step {} rad/s, observer compensation:",
             report.step_velocity_rad_s
         );
-        println!(
+        outln!(
             "{:>8} {:>7} {:>10} {:>12} {:>12} {:>11}",
             "K_μ 1/s", "K_μ·T", "rise ms", "noise N·m", "level N·m", "admissible"
         );
         for r in &report.ladder {
-            println!(
+            outln!(
                 "{:>8} {:>7.3} {:>10} {:>12.4} {:>12.3} {:>11}",
                 r.k_mu_per_s,
                 r.k_mu_t,
@@ -85,7 +85,7 @@ pub fn run(cli: &Cli, args: &TuneArgs) -> anyhow::Result<()> {
                 if r.admissible { "yes" } else { "no" }
             );
         }
-        println!(
+        outln!(
             "chosen K_μ = {} 1/s: {}",
             report.chosen_k_mu_per_s, report.reason
         );

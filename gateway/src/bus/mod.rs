@@ -155,6 +155,14 @@ pub enum BusError {
         /// What the bus was doing.
         what: String,
     },
+    /// The server at the other end does not follow the socketcand handshake.
+    #[error("bus {bus}: the socketcand handshake failed: {reason}")]
+    Handshake {
+        /// The bus.
+        bus: String,
+        /// What the server said instead.
+        reason: String,
+    },
     /// Any other I/O failure.
     #[error("bus {bus}: {error}")]
     Io {

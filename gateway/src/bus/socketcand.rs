@@ -238,11 +238,9 @@ impl SocketcandBus {
                 None => None,
             };
             if let Some(got) = next {
-                let got = got.map_err(|e| {
-                    BusError::Invalid(format!(
-                        "{}: bad answer to {after} ({e}): is this a socketcand server?",
-                        self.name
-                    ))
+                let got = got.map_err(|e| BusError::Handshake {
+                    bus: self.name.clone(),
+                    reason: format!("bad answer to {after} ({e}): is this a socketcand server?"),
                 })?;
                 return match got {
                     got if got == wanted => Ok(()),
@@ -250,10 +248,10 @@ impl SocketcandBus {
                         bus: self.name.clone(),
                         reason: format!("the server refused {after}: {text}"),
                     }),
-                    other => Err(BusError::Invalid(format!(
-                        "{}: expected {wanted} after {after}, got {other}",
-                        self.name
-                    ))),
+                    other => Err(BusError::Handshake {
+                        bus: self.name.clone(),
+                        reason: format!("expected {wanted} after {after}, got {other}"),
+                    }),
                 };
             }
             if let Some(signal) = interrupt.raised() {

@@ -119,7 +119,7 @@ pub struct Bench {
     pub candump: Option<PathBuf>,
     /// Multi-run commands write one candump file per run, the run's label added to the name.
     pub candump_per_run: bool,
-    /// Set by Ctrl-C, SIGTERM, SIGHUP, SIGQUIT.
+    /// Set by Ctrl-C and every other terminating signal ([`crate::terminating_signals`]).
     pub interrupt: Interrupt,
     /// How the control thread is scheduled (`--rt`).
     pub realtime: Realtime,

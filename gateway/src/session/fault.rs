@@ -218,7 +218,7 @@ pub enum Fault {
         /// The panic message.
         message: String,
     },
-    /// Stopped by a signal (SIGINT, SIGTERM, SIGHUP, SIGQUIT).
+    /// Stopped by a signal (SIGINT, SIGTERM, or any other terminating signal).
     #[error("interrupted ({signal})")]
     Interrupted {
         /// Which signal.
