@@ -4,8 +4,8 @@
 //! | spec | effect |
 //! |---|---|
 //! | `drop=P` | each frame (either direction) is lost with probability P |
-//! | `delay=D` | each frame arrives D late (`2ms`, `500us`, `0.1s`; a bare number is seconds) |
-//! | `jitter=D` | each frame arrives a further uniform 0..D late (frames stay in order) |
+//! | `delay=D` | each frame arrives D late (`2ms`, `500us`, `0.1s`; a bare number is seconds; at most 1 s) |
+//! | `jitter=D` | each frame arrives a further uniform 0..D late (frames stay in order; at most 1 s) |
 //! | `corrupt=P` | with probability P one random payload bit of a frame flips |
 //! | `corrupt-feedback=P` | the same, for the frames the nodes send only |
 //! | `silent-after=T` | from bus time T the nodes neither send nor receive (unplugged) |
@@ -77,12 +77,13 @@ pub enum FaultSpec {
     },
     /// Deliver each frame this much later.
     Delay {
-        /// Extra latency added to every frame, s, ≥ 0.
+        /// Extra latency added to every frame, s, in `0..=MAX_LATENCY_S` (the parser rejects
+        /// anything else).
         delay_s: f64,
     },
     /// Deliver each frame a further uniform 0..jitter later.
     Jitter {
-        /// Upper bound of the uniform extra latency, s, ≥ 0 (0 = no jitter).
+        /// Upper bound of the uniform extra latency, s, in `0..=MAX_LATENCY_S` (0 = no jitter).
         jitter_s: f64,
     },
     /// Flip one payload bit of a frame with this probability (of a frame the nodes send only,
@@ -167,10 +168,10 @@ impl FromStr for FaultSpec {
                 feedback_only: key == "corrupt-feedback",
             }),
             "delay" => Ok(FaultSpec::Delay {
-                delay_s: parse_duration_s(value).map_err(fail)?,
+                delay_s: parse_latency_s(value).map_err(fail)?,
             }),
             "jitter" => Ok(FaultSpec::Jitter {
-                jitter_s: parse_duration_s(value).map_err(fail)?,
+                jitter_s: parse_latency_s(value).map_err(fail)?,
             }),
             "silent-after" => Ok(FaultSpec::SilentAfter {
                 t_s: parse_duration_s(value).map_err(fail)?,
@@ -226,6 +227,22 @@ fn parse_duration_s(value: &str) -> Result<f64, String> {
         _ => Err(format!(
             "duration '{value}' must be a non-negative number with unit us, ms or s"
         )),
+    }
+}
+
+/// Longest `delay` and `jitter`, s: every frame on its way waits in the bus's queues, so the
+/// latency bounds them (and a CAN frame a second late is lost to any controller).
+pub const MAX_LATENCY_S: f64 = 1.0;
+
+/// A `delay` or `jitter`: a duration of at most [`MAX_LATENCY_S`].
+fn parse_latency_s(value: &str) -> Result<f64, String> {
+    let latency_s = parse_duration_s(value)?;
+    if latency_s <= MAX_LATENCY_S {
+        Ok(latency_s)
+    } else {
+        Err(format!(
+            "latency '{value}' is more than the {MAX_LATENCY_S} s a frame may be delayed"
+        ))
     }
 }
 
@@ -355,6 +372,8 @@ mod tests {
             ("drop=1.5", "'1.5'"),
             ("delay=-2ms", "'-2ms'"),
             ("delay=2min", "'2min'"),
+            ("delay=1.5s", "'1.5s' is more than the 1 s"),
+            ("jitter=2", "'2' is more than the 1 s"),
             ("drive-error=melted@1s", "'melted'"),
             ("explode=1", "'explode'"),
             ("whatever", "'whatever'"),

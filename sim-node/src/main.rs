@@ -249,7 +249,15 @@ async fn run(args: Args) -> anyhow::Result<()> {
     let stats = Arc::clone(runner.stats());
     let stopped = runner.stop();
     tracing::info!("{}", stats.summary());
-    stopped.context("truth file")?;
+    let rig = stopped.context("truth file")?;
+    let (host_frames, node_frames) = rig.buses().iter().fold((0, 0), |(host, node), bus| {
+        let drops = bus.dropped();
+        (host + drops.host_frames, node + drops.node_frames)
+    });
+    tracing::info!(
+        "summary: {host_frames} host frames and {node_frames} node frames dropped for a full \
+         wire queue (the bus overloaded)"
+    );
     outcome
 }
 

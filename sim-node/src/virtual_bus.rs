@@ -4,10 +4,14 @@
 //!
 //! The bus is one wire: every frame, in either direction, occupies it for its transmission
 //! time at the bitrate ([`frame_time_s`]: 123 µs for 8 data bytes at 1 Mbit/s), one after the
-//! other, so a bus loaded near its capacity delivers late and one loaded beyond it falls
-//! further behind with every frame, as a real one does. Host frames ([`VirtualBus::send`])
-//! reach the nodes when their transmission ends (plus injected latency); node frames come out
-//! of [`VirtualBus::recv`] in order with the time they reached the host.
+//! other, so a bus loaded near its capacity delivers late. At most [`WIRE_QUEUE_FRAMES`] frames
+//! of the host and as many of the nodes wait for the wire: a bus loaded beyond its capacity
+//! falls that far behind and then loses the frames that find their side's queue full, as a
+//! real controller refuses a frame when its transmit queue is full; they are counted
+//! ([`VirtualBus::dropped`]) and warned about at most once a second of bus time. Host frames
+//! ([`VirtualBus::send`]) reach the nodes when their transmission ends (plus injected
+//! latency); node frames come out of [`VirtualBus::recv`] in order with the time they reached
+//! the host.
 //! [`VirtualBus::step`] advances every node and its plant in sub-steps of 50 µs.
 //! Faults ([`crate::faults`]) apply to frames in both directions (`corrupt-feedback` to the
 //! nodes' frames only), with the bus's seeded RNG:
@@ -64,19 +68,68 @@ pub fn frame_time_s(dlc: u8, bitrate_bit_s: f64) -> f64 {
     frame_bits(dlc, Stuffing::Typical) / bitrate_bit_s
 }
 
-/// The one wire all frames share.
-#[derive(Debug, Clone, Copy)]
+/// Frames waiting for the wire, at most, per side: the host's (its controller's transmit queue,
+/// SocketCAN's `txqueuelen`) and the nodes' (their mailboxes). A frame that finds its side's
+/// queue full is dropped, as a controller refuses a frame then (`ENOBUFS`): a bus offered more
+/// than it carries delivers late by at most twice this many frame times (≈ 32 ms at
+/// 1 Mbit/s) and loses the rest.
+pub const WIRE_QUEUE_FRAMES: usize = 128;
+
+/// Bus time between two warnings of dropped frames, at least, s.
+const DROP_WARN_INTERVAL_S: f64 = 1.0;
+
+/// Frames dropped because [`WIRE_QUEUE_FRAMES`] of their side were waiting for the wire.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct WireDrops {
+    /// Sent by the host.
+    pub host_frames: u64,
+    /// Sent by the nodes.
+    pub node_frames: u64,
+}
+
+/// Who puts a frame on the wire.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Side {
+    Host = 0,
+    Nodes = 1,
+}
+
+/// The one wire all frames share, in the order they were put on it.
+#[derive(Debug, Clone)]
 struct Wire {
     bitrate_bit_s: f64,
     free_at_s: f64,
+    /// Per [`Side`]: when each of its frames waiting for the wire (or on it) will have been
+    /// sent, in order.
+    waiting_end_s: [VecDeque<f64>; 2],
 }
 
 impl Wire {
-    /// Puts a frame on the wire at `now_s` (or when it is free); returns when it has been sent.
-    fn transmit(&mut self, now_s: f64, dlc: u8) -> f64 {
+    fn new(bitrate_bit_s: f64, now_s: f64) -> Self {
+        Wire {
+            bitrate_bit_s,
+            free_at_s: now_s,
+            waiting_end_s: [
+                VecDeque::with_capacity(WIRE_QUEUE_FRAMES),
+                VecDeque::with_capacity(WIRE_QUEUE_FRAMES),
+            ],
+        }
+    }
+
+    /// Puts a frame of `side` on the wire at `now_s` (or when it is free); returns when it has
+    /// been sent, or `None` if [`WIRE_QUEUE_FRAMES`] of that side are waiting already.
+    fn transmit(&mut self, now_s: f64, dlc: u8, side: Side) -> Option<f64> {
+        let waiting = &mut self.waiting_end_s[side as usize];
+        while waiting.front().is_some_and(|end_s| *end_s <= now_s) {
+            waiting.pop_front();
+        }
+        if waiting.len() >= WIRE_QUEUE_FRAMES {
+            return None;
+        }
         let end_s = now_s.max(self.free_at_s) + frame_time_s(dlc, self.bitrate_bit_s);
         self.free_at_s = end_s;
-        end_s
+        waiting.push_back(end_s);
+        Some(end_s)
     }
 }
 
@@ -137,6 +190,9 @@ pub struct VirtualBus {
     restart_after_s: Option<f64>,
     restart_at_s: Option<f64>,
     error_reports: Vec<ErrorReport>,
+    drops: WireDrops,
+    /// The drops at the last warning, and its bus time.
+    drops_warned: (WireDrops, Option<f64>),
     to_nodes: VecDeque<InFlight>,
     to_host: VecDeque<InFlight>,
     received: VecDeque<TimedFrame>,
@@ -167,10 +223,7 @@ impl VirtualBus {
             nodes: Vec::new(),
             arms: Vec::new(),
             link: LinkFaults::default(),
-            wire: Some(Wire {
-                bitrate_bit_s: DEFAULT_BITRATE_BIT_S,
-                free_at_s: 0.0,
-            }),
+            wire: Some(Wire::new(DEFAULT_BITRATE_BIT_S, 0.0)),
             scheduled: Vec::new(),
             silent_after_s: None,
             no_heartbeat: false,
@@ -179,6 +232,8 @@ impl VirtualBus {
             restart_after_s: None,
             restart_at_s: None,
             error_reports: Vec::new(),
+            drops: WireDrops::default(),
+            drops_warned: (WireDrops::default(), None),
             to_nodes: VecDeque::new(),
             to_host: VecDeque::new(),
             received: VecDeque::new(),
@@ -264,18 +319,45 @@ impl VirtualBus {
     pub fn set_bitrate(&mut self, bitrate_bit_s: Option<f64>) {
         self.wire = bitrate_bit_s
             .filter(|b| b.is_finite() && *b > 0.0)
-            .map(|bitrate_bit_s| Wire {
-                bitrate_bit_s,
-                free_at_s: self.now_s,
-            });
+            .map(|bitrate_bit_s| Wire::new(bitrate_bit_s, self.now_s));
     }
 
-    /// When the wire finishes a frame of `dlc` bytes put on it now.
-    fn on_wire(&mut self, dlc: u8) -> f64 {
-        match &mut self.wire {
-            Some(wire) => wire.transmit(self.now_s, dlc),
-            None => self.now_s,
+    /// When the wire finishes a frame of `dlc` bytes put on it now, or `None` (counted) if
+    /// the wire's queue is full.
+    fn on_wire(&mut self, dlc: u8, side: Side) -> Option<f64> {
+        let Some(wire) = &mut self.wire else {
+            return Some(self.now_s);
+        };
+        let sent_s = wire.transmit(self.now_s, dlc, side);
+        if sent_s.is_none() {
+            self.note_drop(side);
         }
+        sent_s
+    }
+
+    /// Counts a frame dropped for a full wire queue; warns at most once per
+    /// `DROP_WARN_INTERVAL_S` of bus time, with the drops since the last warning.
+    fn note_drop(&mut self, side: Side) {
+        match side {
+            Side::Host => self.drops.host_frames += 1,
+            Side::Nodes => self.drops.node_frames += 1,
+        }
+        let (warned, at_s) = self.drops_warned;
+        if at_s.is_some_and(|t_s| self.now_s - t_s < DROP_WARN_INTERVAL_S) {
+            return;
+        }
+        tracing::warn!(
+            t_s = self.now_s,
+            host_frames = self.drops.host_frames - warned.host_frames,
+            node_frames = self.drops.node_frames - warned.node_frames,
+            "bus overloaded: frames dropped, {WIRE_QUEUE_FRAMES} of their side waiting for the wire"
+        );
+        self.drops_warned = (self.drops, Some(self.now_s));
+    }
+
+    /// The frames dropped so far because the wire's queue was full.
+    pub fn dropped(&self) -> WireDrops {
+        self.drops
     }
 
     /// Puts a fault into force. Link faults act from now on; node faults at their time
@@ -355,16 +437,22 @@ impl VirtualBus {
         self.bus_off || self.silent_after_s.is_some_and(|t_s| self.now_s >= t_s)
     }
 
-    /// Sends a frame from the host; it reaches the nodes at the current time plus injected
-    /// latency. Lost while the bus is off or the nodes are silent.
-    pub fn send(&mut self, frame: Frame) {
+    /// Sends a frame from the host; it reaches the nodes when the wire has carried it, plus
+    /// injected latency. Lost while the bus is off or the nodes are silent (or by a `drop`
+    /// fault), yet taken, as a controller takes a frame that is lost on the bus later.
+    /// Returns `false` if the frame was not taken because the wire's queue was full: it is
+    /// dropped and counted ([`Self::dropped`]).
+    pub fn send(&mut self, frame: Frame) -> bool {
         if self.bus_off {
-            return;
+            return true;
         }
         if let Some((frame, latency_s)) = self.link.transmit(frame, false, &mut self.rng) {
-            let sent_s = self.on_wire(frame.dlc());
+            let Some(sent_s) = self.on_wire(frame.dlc(), Side::Host) else {
+                return false;
+            };
             enqueue(&mut self.to_nodes, sent_s + latency_s, frame);
         }
+        true
     }
 
     /// The next frame that reached the host, in order.
@@ -467,8 +555,9 @@ impl VirtualBus {
                 continue;
             }
             if let Some((frame, latency_s)) = self.link.transmit(frame, true, &mut self.rng) {
-                let sent_s = self.on_wire(frame.dlc());
-                enqueue(&mut self.to_host, sent_s + latency_s, frame);
+                if let Some(sent_s) = self.on_wire(frame.dlc(), Side::Nodes) {
+                    enqueue(&mut self.to_host, sent_s + latency_s, frame);
+                }
             }
         }
     }
@@ -478,4 +567,75 @@ impl VirtualBus {
 fn enqueue(queue: &mut VecDeque<InFlight>, due_s: f64, frame: Frame) {
     let due_s = queue.back().map_or(due_s, |last| due_s.max(last.due_s));
     queue.push_back(InFlight { due_s, frame });
+}
+
+#[cfg(test)]
+mod tests {
+    use canjoint_protocol::CanId;
+    use canjoint_protocol::odrive::{self, Body, CmdId, Message, Profile};
+
+    use super::*;
+
+    /// The longest a frame takes on the wire at the default bitrate, s (8 bytes, worst stuffing).
+    fn worst_frame_time_s() -> f64 {
+        frame_bits(8, Stuffing::Worst) / DEFAULT_BITRATE_BIT_S
+    }
+
+    #[test]
+    fn a_flood_beyond_the_wire_is_dropped_and_counted_and_the_wire_stays_near_now() {
+        let mut bus = VirtualBus::new(1);
+        let protocol = DriveProtocol::Odrive(Profile::Fw06);
+        bus.add_node(protocol, 0, PlantConfig::default(), NodeConfig::default())
+            .unwrap();
+        let flood = Frame::data(CanId::standard(0x7F0).unwrap(), &[0xA5; 8]).unwrap();
+        // 100 frames per ms for 1 s: twelve times what the wire carries.
+        let (offered, mut taken, mut longest_queue, mut longest_backlog_s) = (100_000, 0, 0, 0.0);
+        for _ in 0..1000 {
+            for _ in 0..100 {
+                taken += usize::from(bus.send(flood));
+            }
+            bus.step(0.001);
+            while bus.recv().is_some() {}
+            longest_queue = longest_queue.max(bus.to_nodes.len() + bus.to_host.len());
+            let wire = bus.wire.as_ref().unwrap();
+            longest_backlog_s = f64::max(longest_backlog_s, wire.free_at_s - bus.now_s);
+        }
+        let drops = bus.dropped();
+        assert_eq!(drops.host_frames as usize, offered - taken);
+        // What one second of wire carries at best (frames of 0 bytes do not come into it),
+        // and one queue's worth.
+        let carried_at_most = (1.0 / frame_time_s(8, DEFAULT_BITRATE_BIT_S)) as usize;
+        assert!(
+            taken <= carried_at_most + WIRE_QUEUE_FRAMES,
+            "{taken} taken"
+        );
+        assert!(taken > carried_at_most / 2, "{taken} taken");
+        // Frames due by now wait for the next sub-step: a few beyond the two queues.
+        assert!(
+            longest_queue <= 2 * WIRE_QUEUE_FRAMES + 4,
+            "{longest_queue} queued"
+        );
+        let backlog_limit_s = 2.0 * WIRE_QUEUE_FRAMES as f64 * worst_frame_time_s();
+        assert!(
+            longest_backlog_s <= backlog_limit_s,
+            "{longest_backlog_s} s booked ahead"
+        );
+
+        // After the flood, a request goes out and is answered within the backlog it left.
+        let asked_s = bus.now_s();
+        assert!(bus.send(odrive::request_empty_data(Profile::Fw06, 0, CmdId::GetVersion).unwrap()));
+        let answered_s = (0..100).find_map(|_| {
+            bus.step(0.001);
+            std::iter::from_fn(|| bus.recv()).find_map(|timed| {
+                let decoded = odrive::decode(Profile::Fw06, &timed.frame).ok()?;
+                matches!(decoded.body, Body::Message(Message::Version(_))).then_some(timed.t_s)
+            })
+        });
+        let answered_s = answered_s.expect("the version request is answered within 0.1 s");
+        assert!(
+            answered_s - asked_s <= backlog_limit_s,
+            "answered after {} s",
+            answered_s - asked_s
+        );
+    }
 }

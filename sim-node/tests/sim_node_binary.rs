@@ -186,8 +186,17 @@ fn flood(addr: SocketAddr) -> usize {
     written
 }
 
+/// The flood tests run one after the other: each measures a sim-node that has the machine's
+/// two cores to itself.
+fn flood_slot() -> std::sync::MutexGuard<'static, ()> {
+    static SLOT: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    SLOT.lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 #[test]
 fn a_flooding_client_neither_bloats_the_server_nor_starves_the_others() {
+    let _slot = flood_slot();
     let log = std::env::temp_dir().join(format!("sim-node-flood-{}.log", std::process::id()));
     let (mut sim, addr) = start_sim_node(&log);
     let pid = sim.0.id();
@@ -266,4 +275,82 @@ fn a_flooding_client_neither_bloats_the_server_nor_starves_the_others() {
         "{summary}"
     );
     assert!(written > 1_000_000, "the flood wrote {written} bytes");
+}
+
+/// Clients flooding at once, together far beyond the bus's capacity.
+const FLOODERS: usize = 20;
+/// Largest growth of the resident set under their flood, kB.
+const FLOOD_GROWTH_LIMIT_KB: u64 = 8 * 1024;
+/// Longest time from a command to the heartbeat that shows it, once the flood has ended.
+const COMMAND_LIMIT: Duration = Duration::from_secs(1);
+
+#[test]
+fn many_flooding_clients_neither_bloat_the_server_nor_delay_the_next_client() {
+    use canjoint_protocol::odrive::{self, AxisState, Body, Message as OdriveMessage, Profile};
+
+    let _slot = flood_slot();
+
+    let log = std::env::temp_dir().join(format!("sim-node-floods-{}.log", std::process::id()));
+    let (sim, addr) = start_sim_node(&log);
+    let pid = sim.0.id();
+    thread::sleep(Duration::from_millis(200));
+    let start_rss_kb = vm_rss_kb(pid);
+    let flooders: Vec<_> = (0..FLOODERS)
+        .map(|_| thread::spawn(move || flood(addr)))
+        .collect();
+    let mut max_rss_kb = start_rss_kb;
+    while !flooders.iter().all(|f| f.is_finished()) {
+        max_rss_kb = max_rss_kb.max(vm_rss_kb(pid));
+        thread::sleep(Duration::from_millis(50));
+    }
+    let written: usize = flooders
+        .into_iter()
+        .map(|f| f.join().expect("flooder"))
+        .sum();
+    max_rss_kb = max_rss_kb.max(vm_rss_kb(pid));
+
+    // Right after the flood, a new client is heard and served at once.
+    let mut client = Client::handshake_to(addr);
+    let request = odrive::encode(
+        Profile::Fw06,
+        0,
+        &OdriveMessage::SetAxisState(AxisState::ClosedLoopControl),
+    )
+    .unwrap();
+    client.send_frame(request);
+    let sent = Instant::now();
+    let served = loop {
+        let elapsed = sent.elapsed();
+        if elapsed > COMMAND_LIMIT {
+            break None;
+        }
+        let Message::Frame(frame, _) = client.next() else {
+            continue;
+        };
+        if let Ok(Body::Message(OdriveMessage::Heartbeat(hb))) =
+            odrive::decode(Profile::Fw06, &frame).map(|d| d.body)
+        {
+            if hb.axis_state == AxisState::ClosedLoopControl {
+                break Some(elapsed);
+            }
+        }
+    };
+    drop(client);
+    drop(sim);
+    let text = std::fs::read_to_string(&log).unwrap();
+    let _ = std::fs::remove_file(&log);
+    eprintln!(
+        "{FLOODERS} flooders wrote {written} bytes; sim-node RSS {start_rss_kb} kB before, \
+         {max_rss_kb} kB at most; the next client's command served after {served:?}"
+    );
+    assert!(
+        max_rss_kb < start_rss_kb + FLOOD_GROWTH_LIMIT_KB,
+        "RSS {start_rss_kb} kB before, {max_rss_kb} kB under the flood"
+    );
+    assert!(
+        served.is_some(),
+        "the command was not served within {COMMAND_LIMIT:?}\n{text}"
+    );
+    let warnings = text.lines().filter(|line| line.contains("WARN")).count();
+    assert!(warnings < 40, "rate-limited warnings: {warnings}\n{text}");
 }

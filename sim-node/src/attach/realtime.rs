@@ -7,7 +7,8 @@
 //! scheduler slice ([`clock`]). Then it:
 //! 1. takes the clients that finished their handshake, and reads every client's input
 //!    (with [`Quirk::ResetOnClose`]: at the end of the step instead, after writing);
-//! 2. puts the host frames on the bus and queues them for every other client;
+//! 2. puts the host frames on the bus and queues them for every other client (those the
+//!    bus's full wire queue refused for none: they are dropped and counted by the bus);
 //! 3. steps the bus and queues the nodes' frames for every client (and the SocketCAN tap);
 //! 4. writes each client its queued messages, one `send` call per message
 //!    ([`super::raw`]);
@@ -222,7 +223,10 @@ fn run(
             let Some(bus) = rig.buses_mut().get_mut(channel) else {
                 continue;
             };
-            bus.send(frame);
+            // A frame the wire's full queue refused never was on the bus: no client hears it.
+            if !bus.send(frame) {
+                continue;
+            }
             format_frame(&mut line, frame, unix_start_s + now_s);
             clients.queue(line.as_bytes(), &frame, Some(id), channel);
         }
