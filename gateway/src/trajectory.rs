@@ -127,7 +127,9 @@ impl Trajectory {
                 ramp_s,
                 start_s,
             } => {
-                check("vel_rad_s", *vel_rad_s, "finite", f64::is_finite)?;
+                check("vel_rad_s", *vel_rad_s, "finite and non-zero", |v| {
+                    v.is_finite() && v != 0.0
+                })?;
                 check("ramp_s", *ramp_s, "finite and >= 0", non_negative)?;
                 check("start_s", *start_s, "finite and >= 0", non_negative)
             }
@@ -139,7 +141,7 @@ impl Trajectory {
                 amplitude_rad,
                 frequency_hz,
             } => {
-                check("amplitude_rad", *amplitude_rad, "finite", f64::is_finite)?;
+                check("amplitude_rad", *amplitude_rad, "finite and > 0", positive)?;
                 check("frequency_hz", *frequency_hz, "finite and > 0", positive)
             }
             Trajectory::Plateaus {

@@ -396,6 +396,34 @@ fn bad_lines() -> Vec<(String, &'static str)> {
             r#"{"cmd":"compensation","k_mu_per_s":-5}"#.into(),
             "k_mu_per_s -5",
         ),
+        // Every motion gets the checks the CLI makes, on this path too.
+        (
+            r#"{"cmd":"points","points":[{"t_s":3,"q_rad":1e300}]}"#.into(),
+            "following-error bound",
+        ),
+        (
+            r#"{"cmd":"points","points":[{"t_s":1000,"q_rad":0},{"t_s":1000.1,"q_rad":1.2}]}"#
+                .into(),
+            "velocity limit",
+        ),
+        (r#"{"cmd":"points","points":[]}"#.into(), "empty"),
+        (
+            r#"{"cmd":"points","points":[{"t_s":1e300,"q_rad":0}]}"#.into(),
+            "duration",
+        ),
+        (
+            r#"{"cmd":"step","vel_rad_s":0,"duration_s":1}"#.into(),
+            "`vel_rad_s` must be finite and non-zero",
+        ),
+        (
+            r#"{"cmd":"sine","amplitude_rad":-0.1,"frequency_hz":1,"duration_s":2}"#.into(),
+            "`amplitude_rad` must be finite and > 0",
+        ),
+        (r#"{"cmd":"compensation"}"#.into(), "nothing to change"),
+        (
+            r#"{"cmd":"step","vel_rad_s":0.1,"ramp_s":2,"duration_s":1}"#.into(),
+            "ramp_s 2 s",
+        ),
         (
             format!(r#"{{"cmd":"hold","pad":"{}"}}"#, "x".repeat(70_000)),
             "longer than 65536 bytes",

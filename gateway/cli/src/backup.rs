@@ -120,14 +120,7 @@ fn backup(drive: &mut SdoDrive, file: &PathBuf) -> anyhow::Result<()> {
 }
 
 fn restore(drive: &mut SdoDrive, file: &PathBuf, save: bool, timeout_s: f64) -> anyhow::Result<()> {
-    let text =
-        std::fs::read_to_string(file).with_context(|| format!("reading {}", file.display()))?;
-    let backup: ConfigBackup = serde_json::from_str(&text).with_context(|| {
-        format!(
-            "{} is not a backup of `gateway config backup`",
-            file.display()
-        )
-    })?;
+    let backup = ConfigBackup::from_file(file)?;
     let node = drive.node;
     if backup.fw_version != drive.drive.firmware {
         bail!(

@@ -129,7 +129,9 @@ fn print_text(r: &CalibrationReport) {
         ),
         Some(reason) => outln!(
             "node {}: {} failed after {:.1} s: {reason}",
-            r.node, r.procedure, r.duration_s
+            r.node,
+            r.procedure,
+            r.duration_s
         ),
     }
 }

@@ -26,6 +26,10 @@ use serde::Serialize;
 use serde_json::{Map, Value, json};
 
 use crate::args::Cli;
+use crate::lines::{Line, read_line};
+
+/// Longest input line decoded, bytes: a candump `-L` line of a 64-byte frame is under 200.
+const MAX_LINE_BYTES: u64 = 4096;
 
 #[derive(Debug, Args)]
 pub struct DecodeArgs {
@@ -71,25 +75,26 @@ pub fn run(cli: &Cli, args: &DecodeArgs) -> anyhow::Result<()> {
     let mut out = BufWriter::new(io::stdout().lock());
     let mut raw = Vec::new();
     for number in 1.. {
-        raw.clear();
-        if input
-            .read_until(b'\n', &mut raw)
-            .with_context(|| format!("reading {source}"))?
-            == 0
-        {
-            break;
-        }
-        let value = match std::str::from_utf8(&raw) {
-            Ok(text) => {
-                let text = text.trim_end_matches(['\n', '\r']);
-                if text.trim().is_empty() {
-                    continue;
-                }
-                decode_line(&decoder, number, text)
-            }
-            Err(_) => Record::Error {
+        let read = read_line(&mut input, &mut raw, MAX_LINE_BYTES)
+            .with_context(|| format!("reading {source}"))?;
+        let value = match read {
+            Line::End => break,
+            Line::TooLong => Record::Error {
                 line: number,
-                error: "line is not UTF-8 text".to_owned(),
+                error: format!("line longer than {MAX_LINE_BYTES} bytes: no candump line is"),
+            },
+            Line::Whole => match std::str::from_utf8(&raw) {
+                Ok(text) => {
+                    let text = text.trim_end_matches(['\n', '\r']);
+                    if text.trim().is_empty() {
+                        continue;
+                    }
+                    decode_line(&decoder, number, text)
+                }
+                Err(_) => Record::Error {
+                    line: number,
+                    error: "line is not UTF-8 text".to_owned(),
+                },
             },
         };
         serde_json::to_writer(&mut out, &value)?;

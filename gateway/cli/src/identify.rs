@@ -65,12 +65,16 @@ pub fn run(cli: &Cli, args: &IdentifyArgs) -> anyhow::Result<()> {
         for s in &report.samples {
             outln!(
                 "{:>12.3} {:>12.4} {:>12.4}",
-                s.vel_cmd_rad_s, s.vel_rad_s, s.torque_nm
+                s.vel_cmd_rad_s,
+                s.vel_rad_s,
+                s.torque_nm
             );
         }
         outln!(
             "Coulomb + viscous: F_c = {:.4} N·m, F_v = {:.4} N·m·s/rad (residual RMS {:.4} N·m)",
-            report.model.coulomb_nm, report.model.viscous_nm_s_per_rad, report.residual_rms_nm
+            report.model.coulomb_nm,
+            report.model.viscous_nm_s_per_rad,
+            report.residual_rms_nm
         );
         match &args.output {
             Some(path) => outln!(

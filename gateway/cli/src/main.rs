@@ -19,6 +19,7 @@ mod exit;
 mod experiment;
 mod identify;
 mod impedance;
+mod lines;
 mod monitor;
 mod net;
 mod param;

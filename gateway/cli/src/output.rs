@@ -52,8 +52,10 @@ pub fn check_standard_output() -> Result<(), String> {
     // SAFETY: F_GETFL only reads the descriptor's flags.
     let flags = unsafe { libc::fcntl(1, libc::F_GETFL) };
     let read_write = flags != -1 && flags & libc::O_ACCMODE == libc::O_RDWR;
-    let on_null = std::fs::metadata("/proc/self/fd/1").is_ok_and(|m| m.file_type().is_char_device())
-        && std::fs::read_link("/proc/self/fd/1").is_ok_and(|p| p == std::path::Path::new("/dev/null"));
+    let on_null = std::fs::metadata("/proc/self/fd/1")
+        .is_ok_and(|m| m.file_type().is_char_device())
+        && std::fs::read_link("/proc/self/fd/1")
+            .is_ok_and(|p| p == std::path::Path::new("/dev/null"));
     if flags == -1 || (read_write && on_null) {
         return Err(
             "standard output is closed: what the command prints would be lost (redirect it to /dev/null to discard it)"

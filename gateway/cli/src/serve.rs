@@ -18,7 +18,6 @@
 //! {"cmd":"stop"}
 //! ```
 
-use std::io::{BufRead, Read};
 use std::sync::mpsc::{self, SyncSender, TrySendError};
 use std::time::{Duration, Instant};
 
@@ -31,6 +30,7 @@ use serde_json::json;
 use crate::args::Cli;
 use crate::exit::{ExitError, from_fault};
 use crate::experiment::{check_range, plain_bench, warn_unarmed_watchdog};
+use crate::lines::{Line, read_line};
 
 /// Longest command line read, bytes; a longer one is an error reply.
 const MAX_LINE_BYTES: u64 = 64 * 1024;
@@ -249,12 +249,8 @@ fn read_commands(
     let mut input = stdin.lock();
     let mut raw = Vec::new();
     for number in 1u64.. {
-        raw.clear();
-        let read = (&mut input)
-            .take(MAX_LINE_BYTES)
-            .read_until(b'\n', &mut raw);
-        let reply = match read {
-            Ok(0) => break,
+        let reply = match read_line(&mut input, &mut raw, MAX_LINE_BYTES) {
+            Ok(Line::End) => break,
             Err(e) => {
                 let _ = out.send(Out::Line(line(&Reply::error(
                     "?",
@@ -262,21 +258,11 @@ fn read_commands(
                 ))));
                 break;
             }
-            Ok(_) if raw.last() != Some(&b'\n') && raw.len() as u64 >= MAX_LINE_BYTES => {
-                // Skip the rest of the over-long line, a slice at a time.
-                loop {
-                    raw.clear();
-                    match (&mut input).take(MAX_LINE_BYTES).read_until(b'\n', &mut raw) {
-                        Ok(n) if n > 0 && raw.last() != Some(&b'\n') => {}
-                        _ => break,
-                    }
-                }
-                Reply::error(
-                    "?",
-                    format!("line {number}: longer than {MAX_LINE_BYTES} bytes"),
-                )
-            }
-            Ok(_) => {
+            Ok(Line::TooLong) => Reply::error(
+                "?",
+                format!("line {number}: longer than {MAX_LINE_BYTES} bytes"),
+            ),
+            Ok(Line::Whole) => {
                 let text = String::from_utf8_lossy(&raw);
                 let text = text.trim();
                 if text.is_empty() {

@@ -102,7 +102,9 @@ pub fn print_step_metrics(metrics: &RunMetrics<StepMetrics>) {
     );
     outln!(
         "  RMS velocity error: {:.5} rad/s (steady state {:.5})   RMS position error: {:.6} rad",
-        m.rms_vel_error_rad_s, m.steady_rms_vel_error_rad_s, m.rms_pos_error_rad
+        m.rms_vel_error_rad_s,
+        m.steady_rms_vel_error_rad_s,
+        m.rms_pos_error_rad
     );
     if let Some(f) = metrics.observer_friction {
         outln!(

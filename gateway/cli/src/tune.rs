@@ -71,7 +71,12 @@ pub fn run(cli: &Cli, args: &TuneArgs) -> anyhow::Result<()> {
         );
         outln!(
             "{:>8} {:>7} {:>10} {:>12} {:>12} {:>11}",
-            "K_μ 1/s", "K_μ·T", "rise ms", "noise N·m", "level N·m", "admissible"
+            "K_μ 1/s",
+            "K_μ·T",
+            "rise ms",
+            "noise N·m",
+            "level N·m",
+            "admissible"
         );
         for r in &report.ladder {
             outln!(
@@ -87,7 +92,8 @@ pub fn run(cli: &Cli, args: &TuneArgs) -> anyhow::Result<()> {
         }
         outln!(
             "chosen K_μ = {} 1/s: {}",
-            report.chosen_k_mu_per_s, report.reason
+            report.chosen_k_mu_per_s,
+            report.reason
         );
     }
     Ok(())

@@ -721,6 +721,10 @@ mod tests {
                 "[limits]\nposition_rad = [1.0, -1.0]\n",
                 "limits.position_rad",
             ),
+            (
+                "[limits]\nposition_rad = [-1.0, 1.0, 5.0]\n",
+                "position_rad",
+            ),
             ("[mit]\npreset = \"ak99\"\n", "mit.preset"),
         ] {
             let e = GatewayConfig::from_toml_str(text, "f.toml")

@@ -16,10 +16,10 @@ use crate::model::SingleJoint;
 use crate::observer::{MomentumObserver, ObserverError};
 use crate::probe::ProbeSample;
 use crate::session::{DriveCommand, Fault, JointFeedback};
-use crate::trajectory::Trajectory;
+use crate::trajectory::{Peaks, Trajectory};
 
 use super::arm::{ArmInput, JointTerms};
-use super::command::{Command, IdleBehaviour};
+use super::command::{Command, IdleBehaviour, Point};
 use super::motion::{Active, Demand, Ended, Motion, check_points};
 use super::sent_torques::SentTorques;
 use super::supervisor::{Freshness, Limits, MotionRefused, Supervisor};
@@ -260,6 +260,13 @@ impl JointController {
         trajectory
             .validate()
             .map_err(|e| MotionRefused(e.to_string()))?;
+        if let Trajectory::VelocityStep { ramp_s, .. } = trajectory {
+            if *ramp_s >= duration_s {
+                return Err(MotionRefused(format!(
+                    "ramp_s {ramp_s} s: must be shorter than the step's duration {duration_s} s"
+                )));
+            }
+        }
         let peaks = trajectory.peaks();
         self.supervisor.check_motion(
             &peaks,
@@ -281,6 +288,52 @@ impl JointController {
         Ok(())
     }
 
+    /// Streamed points, checked as a motion: the path from where the joint is (or from the
+    /// stream's last point) through the points must keep the position, velocity and torque
+    /// limits, the first point must be within the following-error bound of where the joint is
+    /// (the reference goes there when its time comes), and the last within the longest motion.
+    fn check_stream(&self, points: &[Point]) -> Result<(), MotionRefused> {
+        let Some(last) = points.last() else {
+            return Err(MotionRefused("points: the list is empty".into()));
+        };
+        let queued = match &self.active.motion {
+            Motion::Stream(queue) => queue.back().copied(),
+            _ => None,
+        };
+        check_points(queued.map(|p| p.t_s), points).map_err(MotionRefused)?;
+        let now_s = self.last_sample.map_or(0.0, |s| s.t_s);
+        let from = match queued {
+            Some(p) => p,
+            None => {
+                let q_rad = self.present_rad().ok_or_else(|| {
+                    MotionRefused("no feedback from the joint yet: nothing to stream from".into())
+                })?;
+                self.supervisor
+                    .check_position_step(q_rad, points[0].q_rad)?;
+                Point {
+                    t_s: now_s.min(points[0].t_s),
+                    q_rad,
+                    qd_rad_s: Some(0.0),
+                }
+            }
+        };
+        let path: Vec<Point> = std::iter::once(from)
+            .chain(points.iter().copied())
+            .collect();
+        let peaks = stream_peaks(&path);
+        let (lo, hi) = path
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+                (lo.min(p.q_rad), hi.max(p.q_rad))
+            });
+        self.supervisor.check_range(0.0, (lo, hi))?;
+        self.supervisor.check_motion(
+            &peaks,
+            (last.t_s - now_s).max(f64::MIN_POSITIVE),
+            self.friction_reserve_nm(peaks.vel_rad_s),
+        )
+    }
+
     /// The motion a command asks of this joint, checked against its limits before any motion.
     pub(crate) fn motion_for(&self, command: &Command) -> Result<Option<Motion>, MotionRefused> {
         Ok(Some(match command {
@@ -291,7 +344,7 @@ impl JointController {
             }
             Command::Velocity { vel_rad_s, .. } => {
                 let v = *vel_rad_s;
-                let peaks = crate::trajectory::Peaks {
+                let peaks = Peaks {
                     vel_rad_s: v.abs(),
                     accel_rad_s2: 0.0,
                     vel_jump_rad_s: (v - self.last_ref.map_or(0.0, |r| r.qd_rad_s[0])).abs(),
@@ -386,7 +439,7 @@ impl JointController {
                 }
             }
             Command::Points { points, .. } => {
-                check_points(None, points).map_err(MotionRefused)?;
+                self.check_stream(points)?;
                 Motion::Stream(points.iter().copied().collect())
             }
             Command::Impedance {
@@ -405,11 +458,8 @@ impl JointController {
                     ));
                 }
                 check_impedance_compensation(self.config.compensation)?;
-                self.supervisor.check_motion(
-                    &crate::trajectory::Peaks::default(),
-                    *duration_s,
-                    0.0,
-                )?;
+                self.supervisor
+                    .check_motion(&Peaks::default(), *duration_s, 0.0)?;
                 Motion::Impedance {
                     law,
                     duration_s: *duration_s,
@@ -419,6 +469,11 @@ impl JointController {
             Command::Compensation {
                 mode, k_mu_per_s, ..
             } => {
+                if mode.is_none() && k_mu_per_s.is_none() {
+                    return Err(MotionRefused(
+                        "nothing to change: give `mode`, `k_mu_per_s` or both".into(),
+                    ));
+                }
                 if let Some(k) = k_mu_per_s {
                     if !(k.is_finite() && *k > 0.0 && *k <= 1e6) {
                         return Err(MotionRefused(format!(
@@ -803,6 +858,46 @@ impl Prepared {
 /// Impedance takes the friction model at the measured velocity or nothing: an observer's
 /// estimate holds every torque the model misses, the push included, and would make the joint
 /// rigid.
+/// The largest velocity, acceleration and velocity jump of the reference through `path`
+/// (cubic Hermite segments, each point's velocity its own or the slope to the next point; the
+/// acceleration of a cubic is largest at a segment's ends).
+fn stream_peaks(path: &[Point]) -> Peaks {
+    let mut peaks = Peaks::default();
+    let mut arriving_rad_s: Option<f64> = None;
+    for pair in path.windows(2) {
+        let (a, b) = (pair[0], pair[1]);
+        let h = b.t_s - a.t_s;
+        if h <= 0.0 {
+            continue;
+        }
+        let slope = (b.q_rad - a.q_rad) / h;
+        let (va, vb) = (a.qd_rad_s.unwrap_or(slope), b.qd_rad_s.unwrap_or(slope));
+        let start_accel = 6.0 * slope / h - (4.0 * va + 2.0 * vb) / h;
+        let end_accel = -6.0 * slope / h + (2.0 * va + 4.0 * vb) / h;
+        // A cubic's velocity peaks at an end or where its acceleration is zero.
+        let mid_s = start_accel / (start_accel - end_accel);
+        let mid_vel = if (0.0..=1.0).contains(&mid_s) {
+            va + h * mid_s * (start_accel + 0.5 * mid_s * (end_accel - start_accel))
+        } else {
+            0.0
+        };
+        peaks.vel_rad_s = peaks
+            .vel_rad_s
+            .max(va.abs())
+            .max(vb.abs())
+            .max(mid_vel.abs());
+        peaks.accel_rad_s2 = peaks
+            .accel_rad_s2
+            .max(start_accel.abs())
+            .max(end_accel.abs());
+        if let Some(v) = arriving_rad_s {
+            peaks.vel_jump_rad_s = peaks.vel_jump_rad_s.max((va - v).abs());
+        }
+        arriving_rad_s = Some(vb);
+    }
+    peaks
+}
+
 fn check_impedance_compensation(mode: Compensation) -> Result<(), MotionRefused> {
     match mode {
         Compensation::None | Compensation::Model => Ok(()),

@@ -78,6 +78,7 @@ pub fn delay_budget_s(bandwidth_hz: f64) -> f64 {
 #[serde(default, deny_unknown_fields)]
 pub struct Limits {
     /// Allowed position range `[min, max]`, rad (default: none, a continuous joint).
+    #[serde(deserialize_with = "min_max")]
     pub position_rad: Option<[f64; 2]>,
     /// Largest |velocity|, rad/s.
     pub velocity_rad_s: f64,
@@ -95,6 +96,18 @@ pub struct Limits {
     /// Noise of the drive's velocity estimate between two samples, beyond what the joint's
     /// acceleration explains, rad/s. Raise it for a noisy estimate.
     pub velocity_noise_rad_s: f64,
+}
+
+/// `[min, max]`: exactly two numbers (serde's fixed-size arrays would ignore a third).
+fn min_max<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<[f64; 2]>, D::Error> {
+    let values = Vec::<f64>::deserialize(d)?;
+    match values[..] {
+        [min, max] => Ok(Some([min, max])),
+        _ => Err(serde::de::Error::invalid_length(
+            values.len(),
+            &"two values, [min, max]",
+        )),
+    }
 }
 
 impl Default for Limits {

@@ -53,9 +53,9 @@ pub use detect::{DetectedDrive, FirmwareDetection, SILENT_HEARTBEATS, heartbeat_
 pub use fault::Fault;
 pub use mit::{MitDialect, MitSession, MitSessionConfig};
 pub use odrive::{
-    ConfigBackup, DriveUnits, Endpoint, EndpointError, Endpoints, FeedbackMode, KT_AGREEMENT,
-    Mismatch, OdriveSession, OdriveSessionConfig, PlannedWrite, PositionGains, UnitsError,
-    ValueType, kt_disagreement,
+    BackupFileError, ConfigBackup, DriveUnits, Endpoint, EndpointError, Endpoints, FeedbackMode,
+    KT_AGREEMENT, Mismatch, OdriveSession, OdriveSessionConfig, PlannedWrite, PositionGains,
+    UnitsError, ValueType, kt_disagreement,
 };
 pub use plan::{Step, Wait};
 pub use reboot::{DriveReboot, GAP_PERIODS, IGNORED_PERIODS, RebootReport};

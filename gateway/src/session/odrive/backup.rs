@@ -36,8 +36,67 @@ pub struct ConfigBackup {
     pub hw_version: Option<String>,
     /// The node it was read from.
     pub node: u8,
-    /// Each configuration endpoint's value, by path.
+    /// Each configuration endpoint's value, by path (a path given twice is refused: which
+    /// value was meant?).
+    #[serde(deserialize_with = "unique_paths")]
     pub values: BTreeMap<String, Value>,
+}
+
+/// The largest backup file read, bytes (a fw 0.6 drive's configuration is a few tens of kB).
+pub(crate) const MAX_BACKUP_BYTES: u64 = 4 * 1024 * 1024;
+
+/// Why a backup file cannot be read.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{path}: {reason}")]
+pub struct BackupFileError {
+    /// The file.
+    pub path: String,
+    /// What is wrong with it.
+    pub reason: String,
+}
+
+impl ConfigBackup {
+    /// Reads a backup file: a regular file of at most 4 MiB, as `gateway
+    /// config backup` wrote it.
+    pub fn from_file(path: &std::path::Path) -> Result<Self, BackupFileError> {
+        let error = |reason: String| BackupFileError {
+            path: path.display().to_string(),
+            reason,
+        };
+        let text = crate::small_file::read_small_file(path, MAX_BACKUP_BYTES).map_err(error)?;
+        serde_json::from_str(&text)
+            .map_err(|e| error(format!("not a backup of `gateway config backup`: {e}")))
+    }
+}
+
+/// A JSON object of endpoint values that refuses a path given twice (serde's map would keep
+/// the last one silently).
+fn unique_paths<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> Result<BTreeMap<String, Value>, D::Error> {
+    struct Unique;
+    impl<'de> serde::de::Visitor<'de> for Unique {
+        type Value = BTreeMap<String, Value>;
+        fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            f.write_str("an object of endpoint values by path")
+        }
+        fn visit_map<A: serde::de::MapAccess<'de>>(
+            self,
+            mut map: A,
+        ) -> Result<Self::Value, A::Error> {
+            let mut values = BTreeMap::new();
+            while let Some((path, value)) = map.next_entry::<String, Value>()? {
+                if values.contains_key(&path) {
+                    return Err(serde::de::Error::custom(format!(
+                        "endpoint `{path}` is given twice"
+                    )));
+                }
+                values.insert(path, value);
+            }
+            Ok(values)
+        }
+    }
+    d.deserialize_map(Unique)
 }
 
 /// One write of a restore.
@@ -127,6 +186,32 @@ impl ConfigBackup {
 mod tests {
     use super::*;
     use serde_json::json;
+
+    #[test]
+    fn a_backup_file_is_a_small_regular_file_with_each_path_once() {
+        let dir = std::env::temp_dir().join(format!("canjoint-backup-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let twice = dir.join("twice.json");
+        std::fs::write(
+            &twice,
+            r#"{"fw_version":"0.6.10","node":0,"values":{"a.config.x":1,"a.config.x":2}}"#,
+        )
+        .unwrap();
+        let e = ConfigBackup::from_file(&twice).unwrap_err().to_string();
+        assert!(e.contains("`a.config.x` is given twice"), "{e}");
+        let once = dir.join("once.json");
+        std::fs::write(
+            &once,
+            r#"{"fw_version":"0.6.10","node":0,"values":{"a.config.x":1,"a.config.y":2}}"#,
+        )
+        .unwrap();
+        assert_eq!(ConfigBackup::from_file(&once).unwrap().values.len(), 2);
+        let e = ConfigBackup::from_file(std::path::Path::new("/dev/zero"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("not a regular file"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     fn endpoints() -> Endpoints {
         Endpoints::from_json(

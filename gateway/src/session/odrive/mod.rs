@@ -25,7 +25,7 @@ use canjoint_protocol::odrive::{
 };
 use canjoint_protocol::{DriveProtocol, Frame, ProtocolError, TimedFrame};
 
-pub use backup::{ConfigBackup, Mismatch, PlannedWrite};
+pub use backup::{BackupFileError, ConfigBackup, Mismatch, PlannedWrite};
 pub use endpoints::{Endpoint, EndpointError, Endpoints, WatchdogEndpoints};
 
 use endpoints::TORQUE_CONSTANT;
