@@ -259,4 +259,3 @@ fn report(session: Result<Summary, AnyError>, outcome: &Outcome) -> Result<(), A
 fn mean(values: &[f64]) -> Option<f64> {
     (!values.is_empty()).then(|| values.iter().sum::<f64>() / values.len() as f64)
 }
-

@@ -95,7 +95,14 @@ fn sigalrm_gives_the_safe_stop_and_exit_130() {
 /// The axis state `gateway status` reads from the node.
 fn axis_state(bus: &str, scratch: &Scratch) -> String {
     let args = [
-        "--bus", bus, "--protocol", "odrive", "--node", "1", "status", "--json",
+        "--bus",
+        bus,
+        "--protocol",
+        "odrive",
+        "--node",
+        "1",
+        "status",
+        "--json",
     ];
     let ended = cli::gateway(&args, scratch, Duration::from_secs(20));
     ended.assert_exit(0, Duration::from_secs(20));
@@ -144,12 +151,17 @@ fn signalled_twice(after: Duration, gap: Duration, first: Signal, second: Signal
     // gateway's IDLE request and the drive's IDLE heartbeat.
     if run.candump.exists() {
         let events = events(ODRIVE, NODE, &read_candump(&run.candump));
-        if let Some(asked) = events.iter().rposition(|e| e.step == Step::RequestClosedLoop) {
+        if let Some(asked) = events
+            .iter()
+            .rposition(|e| e.step == Step::RequestClosedLoop)
+        {
             let release = (asked..events.len())
                 .find(|&i| events[i].host && events[i].step == Step::Release)
                 .unwrap_or_else(|| panic!("{label}: no IDLE request after closed loop"));
             assert!(
-                events[release..].iter().any(|e| e.step == Step::IdleHeartbeat),
+                events[release..]
+                    .iter()
+                    .any(|e| e.step == Step::IdleHeartbeat),
                 "{label}: the IDLE request was not confirmed"
             );
         }
