@@ -84,4 +84,4 @@ pub use arm::{ArmModel, ArmTerms, BlockDiagonal, Decoupled};
 pub use planar2::Planar2;
 pub use single_joint::SingleJoint;
 pub use source::ArmSource;
-pub use urdf::{UrdfArm, UrdfError};
+pub use urdf::{MAX_URDF_JOINTS, UrdfArm, UrdfError};

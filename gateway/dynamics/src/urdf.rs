@@ -8,6 +8,9 @@
 //! - The model's joint order is the order of the list, whatever the order in the file.
 //! - Gravity is a vector in the root link's frame (ROS convention: `[0, 0, −9.81]`).
 //! - The rotor inertias `B` are not in URDF: they come with the arm's joint configuration.
+//! - A URDF has at most [`MAX_URDF_JOINTS`] joints, and its links form one tree (one root, one
+//!   parent joint per link); the tree is walked on a stack of its own, so a deep chain cannot
+//!   overflow the caller's.
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -72,7 +75,22 @@ pub enum UrdfError {
     /// No joint moves.
     #[error("the arm has no joints: list at least one revolute or continuous joint")]
     NoJoints,
+    /// The URDF has more joints or links than an arm model may have.
+    #[error("the URDF has {count} {what}, more than the {limit} an arm model may have")]
+    TooLarge {
+        /// `joints` or `links`.
+        what: &'static str,
+        /// How many it has.
+        count: usize,
+        /// How many it may have.
+        limit: usize,
+    },
 }
+
+/// Joints a URDF may have, at most, fixed ones included (its links: one more). A humanoid's
+/// URDF has about a hundred; the cap bounds the work and memory of building a model (its mass
+/// matrix grows with the square of the joints).
+pub const MAX_URDF_JOINTS: usize = 1000;
 
 /// An arm whose rigid-body model comes from URDF.
 ///
@@ -152,9 +170,18 @@ fn link_inertia(link: &urdf_rs::Link) -> Result<Inertia, UrdfError> {
     ))
 }
 
+/// A link still to be added to the tree: reached from `parent` (its body, `None`: the base) at
+/// `at` in that body's frame, through `joint` (`None` for the root link).
+struct Pending<'a> {
+    link: &'a urdf_rs::Link,
+    joint: Option<&'a urdf_rs::Joint>,
+    parent: Option<usize>,
+    at: Isometry3<f64>,
+}
+
 /// Walks the tree from the root, making a body of every listed joint and welding the rest.
 struct Builder<'a> {
-    robot: &'a urdf_rs::Robot,
+    links: HashMap<&'a str, &'a urdf_rs::Link>,
     children: HashMap<&'a str, Vec<&'a urdf_rs::Joint>>,
     listed: HashMap<&'a str, usize>,
     bodies: Vec<Body>,
@@ -163,52 +190,118 @@ struct Builder<'a> {
 }
 
 impl<'a> Builder<'a> {
-    /// Adds `link` (at `at` in the frame of `body`, `None`: the base) and everything below it.
-    fn walk(
-        &mut self,
-        link: &'a str,
-        body: Option<usize>,
-        at: Isometry3<f64>,
-    ) -> Result<(), UrdfError> {
-        let link_data = self
-            .robot
-            .links
-            .iter()
-            .find(|l| l.name == link)
-            .ok_or_else(|| UrdfError::NotATree(format!("joint child link `{link}` is missing")))?;
-        if let Some(b) = body {
-            let welded = transform_inertia(&at, &link_inertia(link_data)?);
-            self.bodies[b].inertia += welded;
-        }
-        for joint in self.children.get(link).cloned().unwrap_or_default() {
-            let origin = at * pose(&joint.origin);
-            match self.listed.get(joint.name.as_str()) {
-                Some(&k) => {
-                    let axis = Vector3::from(joint.axis.xyz.0);
-                    if !(axis.iter().all(|a| a.is_finite()) && axis.norm() > 1e-9) {
-                        return Err(UrdfError::BadValue {
-                            what: format!("joint `{}` axis norm", joint.name),
-                            value: axis.norm(),
-                            why: "must be a finite non-zero vector",
-                        });
-                    }
-                    self.bodies.push(Body {
-                        parent: body,
-                        origin,
-                        axis: Unit::new_normalize(axis),
-                        inertia: Inertia::zeros(),
-                    });
-                    self.body_of[k] = Some(self.bodies.len() - 1);
-                    self.walk(
-                        &joint.child.link,
-                        Some(self.bodies.len() - 1),
-                        Isometry3::identity(),
-                    )?;
-                }
-                None => self.walk(&joint.child.link, body, origin)?,
+    fn link(&self, name: &str) -> Result<&'a urdf_rs::Link, UrdfError> {
+        self.links
+            .get(name)
+            .copied()
+            .ok_or_else(|| UrdfError::NotATree(format!("joint child link `{name}` is missing")))
+    }
+
+    /// Adds `root` and everything below it, depth first with the joints in the file's order,
+    /// on a stack of its own (a URDF's depth does not reach the call stack). Every link has
+    /// one parent joint at most (checked before), so each is reached once.
+    fn walk(&mut self, root: &'a urdf_rs::Link) -> Result<(), UrdfError> {
+        let mut stack = vec![Pending {
+            link: root,
+            joint: None,
+            parent: None,
+            at: Isometry3::identity(),
+        }];
+        while let Some(Pending {
+            link,
+            joint,
+            parent,
+            at,
+        }) = stack.pop()
+        {
+            let (body, at) = match joint {
+                Some(joint) => self.place(joint, parent, at)?,
+                None => (parent, at),
+            };
+            if let Some(b) = body {
+                let welded = transform_inertia(&at, &link_inertia(link)?);
+                self.bodies[b].inertia += welded;
+            }
+            let below = self
+                .children
+                .get(link.name.as_str())
+                .map_or(&[][..], Vec::as_slice);
+            // Reversed onto the stack, so that the first joint is walked first.
+            for &joint in below.iter().rev() {
+                stack.push(Pending {
+                    link: self.link(&joint.child.link)?,
+                    joint: Some(joint),
+                    parent: body,
+                    at,
+                });
             }
         }
         Ok(())
+    }
+
+    /// The body that `joint`'s child link belongs to, and the link's pose in its frame: a new
+    /// body for a listed joint, else `parent` (welded) at the joint's pose.
+    fn place(
+        &mut self,
+        joint: &urdf_rs::Joint,
+        parent: Option<usize>,
+        at: Isometry3<f64>,
+    ) -> Result<(Option<usize>, Isometry3<f64>), UrdfError> {
+        let origin = at * pose(&joint.origin);
+        let Some(&k) = self.listed.get(joint.name.as_str()) else {
+            return Ok((parent, origin));
+        };
+        let axis = Vector3::from(joint.axis.xyz.0);
+        if !(axis.iter().all(|a| a.is_finite()) && axis.norm() > 1e-9) {
+            return Err(UrdfError::BadValue {
+                what: format!("joint `{}` axis norm", joint.name),
+                value: axis.norm(),
+                why: "must be a finite non-zero vector",
+            });
+        }
+        self.bodies.push(Body {
+            parent,
+            origin,
+            axis: Unit::new_normalize(axis),
+            inertia: Inertia::zeros(),
+        });
+        self.body_of[k] = Some(self.bodies.len() - 1);
+        Ok((Some(self.bodies.len() - 1), Isometry3::identity()))
+    }
+}
+
+/// Checks the size of `robot` and that its links form one tree; the root link.
+fn root_of(robot: &urdf_rs::Robot) -> Result<&urdf_rs::Link, UrdfError> {
+    for (what, count) in [("joints", robot.joints.len()), ("links", robot.links.len())] {
+        let limit = MAX_URDF_JOINTS + usize::from(what == "links");
+        if count > limit {
+            return Err(UrdfError::TooLarge { what, count, limit });
+        }
+    }
+    let mut parent_joint: HashMap<&str, &str> = HashMap::new();
+    for j in &robot.joints {
+        if let Some(first) = parent_joint.insert(j.child.link.as_str(), j.name.as_str()) {
+            return Err(UrdfError::NotATree(format!(
+                "link `{}` is the child of two joints, `{first}` and `{}`",
+                j.child.link, j.name
+            )));
+        }
+    }
+    let roots: Vec<&urdf_rs::Link> = robot
+        .links
+        .iter()
+        .filter(|l| !parent_joint.contains_key(l.name.as_str()))
+        .collect();
+    match roots.as_slice() {
+        [root] => Ok(root),
+        _ => {
+            let names: Vec<&str> = roots.iter().map(|l| l.name.as_str()).collect();
+            Err(UrdfError::NotATree(format!(
+                "{} root links ({})",
+                roots.len(),
+                names.join(", ")
+            )))
+        }
     }
 }
 
@@ -284,31 +377,28 @@ impl UrdfArm {
                 return Err(UrdfError::DuplicateJoint(name.to_string()));
             }
         }
+        let root = root_of(&robot)?;
+        let mut links = HashMap::new();
+        for l in &robot.links {
+            if links.insert(l.name.as_str(), l).is_some() {
+                return Err(UrdfError::NotATree(format!(
+                    "link `{}` is defined twice",
+                    l.name
+                )));
+            }
+        }
         let mut children: HashMap<&str, Vec<&urdf_rs::Joint>> = HashMap::new();
         for j in &robot.joints {
             children.entry(j.parent.link.as_str()).or_default().push(j);
         }
-        let roots: Vec<&str> = robot
-            .links
-            .iter()
-            .map(|l| l.name.as_str())
-            .filter(|l| !robot.joints.iter().any(|j| j.child.link == *l))
-            .collect();
-        let [root] = roots.as_slice() else {
-            return Err(UrdfError::NotATree(format!(
-                "{} root links ({})",
-                roots.len(),
-                roots.join(", ")
-            )));
-        };
         let mut builder = Builder {
-            robot: &robot,
+            links,
             children,
             listed,
             bodies: Vec::new(),
             body_of: vec![None; joints.len()],
         };
-        builder.walk(root, None, Isometry3::identity())?;
+        builder.walk(root)?;
         let order = builder
             .body_of
             .iter()

@@ -245,3 +245,83 @@ fn unlisted_movable_joints_are_held_at_zero() {
     assert!((arm.gravity_nm(&q)[0] - full.gravity_nm(&q_full)[2]).abs() < 1e-12);
     assert!((arm.mass_matrix(&q)[(0, 0)] - full.mass_matrix(&q_full)[(2, 2)]).abs() < 1e-12);
 }
+
+/// A chain of `links` links, each `step_m` beyond the last along x, joined by fixed joints
+/// `j1`, `j2`, … except the last, `tip`, a revolute joint about z; the last link a point mass
+/// of `tip_kg` 0.5 m further out along x.
+fn chain_urdf(links: usize, step_m: f64, tip_kg: f64) -> String {
+    let mut text = String::from("<robot name=\"chain\">\n<link name=\"l0\"/>\n");
+    for k in 1..links {
+        let (name, kind) = if k + 1 == links {
+            ("tip".to_string(), "revolute")
+        } else {
+            (format!("j{k}"), "fixed")
+        };
+        let inertial = if k + 1 == links {
+            format!(
+                "<inertial><origin xyz=\"0.5 0 0\"/><mass value=\"{tip_kg}\"/><inertia ixx=\"0\" ixy=\"0\" ixz=\"0\" \
+                 iyy=\"0\" iyz=\"0\" izz=\"0\"/></inertial>"
+            )
+        } else {
+            String::new()
+        };
+        text += &format!(
+            "<link name=\"l{k}\">{inertial}</link>\n<joint name=\"{name}\" type=\"{kind}\">\
+             <origin xyz=\"{step_m} 0 0\"/><parent link=\"l{}\"/><child link=\"l{k}\"/>\
+             <axis xyz=\"0 0 1\"/><limit lower=\"-1\" upper=\"1\" effort=\"1\" velocity=\"1\"/>\
+             </joint>\n",
+            k - 1
+        );
+    }
+    text + "</robot>\n"
+}
+
+#[test]
+fn a_chain_too_long_is_refused_naming_its_size_and_the_limit() {
+    let urdf = chain_urdf(5000, 0.001, 1.0);
+    let e = UrdfArm::from_urdf_str(&urdf, &["tip"], &[0.1], [0.0, -G0, 0.0])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("4999 joints") && e.contains(&canjoint_dynamics::MAX_URDF_JOINTS.to_string()),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_chain_as_long_as_allowed_is_walked_on_a_small_stack() {
+    let joints = canjoint_dynamics::MAX_URDF_JOINTS;
+    let urdf = chain_urdf(joints + 1, 0.001, 2.0);
+    // 256 KiB of stack: a walk that recursed once per link overflowed it.
+    let arm = std::thread::Builder::new()
+        .stack_size(256 * 1024)
+        .spawn(move || UrdfArm::from_urdf_str(&urdf, &["tip"], &[0.1], [0.0, -G0, 0.0]))
+        .unwrap()
+        .join()
+        .expect("the walk does not overflow its stack")
+        .unwrap();
+    // Level, the tip joint carries 2 kg at 0.5 m, however far out it sits.
+    let q = DVector::zeros(1);
+    let g = arm.gravity_nm(&q)[0];
+    assert!((g - 2.0 * G0 * 0.5).abs() < 1e-9, "{g}");
+    let m = arm.mass_matrix(&q)[(0, 0)];
+    assert!((m - 2.0 * 0.25).abs() < 1e-9, "{m}");
+}
+
+#[test]
+fn a_link_with_two_parents_is_not_a_tree() {
+    let diamond = r#"<robot name="diamond">
+  <link name="base"/><link name="a"/><link name="b"/><link name="c"/>
+  <joint name="ja" type="fixed"><parent link="base"/><child link="a"/></joint>
+  <joint name="jb" type="fixed"><parent link="base"/><child link="b"/></joint>
+  <joint name="jc1" type="continuous"><parent link="a"/><child link="c"/></joint>
+  <joint name="jc2" type="fixed"><parent link="b"/><child link="c"/></joint>
+</robot>"#;
+    let e = UrdfArm::from_urdf_str(diamond, &["jc1"], &[0.1], [0.0; 3])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("link `c`") && e.contains("jc1") && e.contains("jc2"),
+        "{e}"
+    );
+}
