@@ -11,6 +11,7 @@ use canjoint_dynamics::{ArmSource, Planar2};
 use canjoint_protocol::{DriveProtocol, ProtocolChoice};
 use serde::Deserialize;
 
+use crate::config_file::read_config_file;
 use crate::node_config::NodeConfig;
 use crate::plant::{ArmJointConfig, ArmPlant, IntegrationConfig, SharedArmPlant};
 use crate::rig::Rig;
@@ -112,10 +113,11 @@ impl JointSpec {
 }
 
 impl ArmFile {
-    /// Reads `path`; a relative URDF path is taken relative to it.
+    /// Reads `path` (a regular file of at most
+    /// [`MAX_CONFIG_FILE_BYTES`](crate::config_file::MAX_CONFIG_FILE_BYTES)); a relative
+    /// URDF path is taken relative to it.
     pub fn load(path: &Path) -> Result<Self, String> {
-        let text =
-            std::fs::read_to_string(path).map_err(|e| format!("--arm {}: {e}", path.display()))?;
+        let text = read_config_file(path).map_err(|e| format!("--arm {}: {e}", path.display()))?;
         let mut file: ArmFile =
             toml::from_str(&text).map_err(|e| format!("--arm {}: {e}", path.display()))?;
         if let Some(urdf) = &file.arm.urdf {

@@ -17,6 +17,7 @@
 //!   (the gateway's `--bus sim` and the tests)
 //! - [`faults`]: fault injection (`--fault` specs)
 //! - [`attach`]: wall-clock runners for the binary — socketcand raw-mode TCP server, SocketCAN
+//! - [`config_file`]: how the files a user names are read (regular, of bounded size)
 //!
 //! # Example
 //!
@@ -43,6 +44,7 @@
 
 pub mod arm_file;
 pub mod attach;
+pub mod config_file;
 pub mod faults;
 pub mod node;
 pub mod node_config;

@@ -39,9 +39,11 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
+use canjoint_dynamics::small_file::SmallFileError;
 use canjoint_protocol::mit::{MitRanges, ReplyId, ReplyVariant};
 use canjoint_protocol::odrive::Profile;
 
+use crate::config_file::read_config_file;
 use crate::plant::{ConfigError, PlantConfig};
 
 /// A sim-node configuration that cannot be used; the message names the key and the value.
@@ -73,8 +75,8 @@ pub enum SimConfigError {
     Io {
         /// The path as given.
         path: String,
-        /// The error from reading it.
-        source: std::io::Error,
+        /// The error from reading it (or why it was not read: not a regular file, too large).
+        source: SmallFileError,
     },
 }
 
@@ -377,9 +379,11 @@ impl SimConfig {
         Ok(config)
     }
 
-    /// Reads, parses and validates a file.
+    /// Reads (a regular file of at most
+    /// [`MAX_CONFIG_FILE_BYTES`](crate::config_file::MAX_CONFIG_FILE_BYTES)), parses and
+    /// validates a file.
     pub fn load(path: &Path) -> Result<Self, SimConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| SimConfigError::Io {
+        let text = read_config_file(path).map_err(|source| SimConfigError::Io {
             path: path.display().to_string(),
             source,
         })?;

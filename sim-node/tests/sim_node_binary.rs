@@ -354,3 +354,156 @@ fn many_flooding_clients_neither_bloat_the_server_nor_delay_the_next_client() {
     let warnings = text.lines().filter(|line| line.contains("WARN")).count();
     assert!(warnings < 40, "rate-limited warnings: {warnings}\n{text}");
 }
+
+/// Longest time sim-node may take to refuse a file at start-up.
+const REFUSAL_LIMIT: Duration = Duration::from_secs(5);
+/// Address space a sim-node that refuses its input may take, bytes: should it read a device
+/// without end instead, it fails here rather than exhausting the machine.
+const REFUSAL_ADDRESS_SPACE_BYTES: u64 = 2 << 30;
+
+/// Runs sim-node with `args`, which must end it within [`REFUSAL_LIMIT`] with exit status 1
+/// and one line on stderr; that line.
+fn refused(args: &[&std::ffi::OsStr]) -> String {
+    use std::os::unix::process::CommandExt;
+
+    let mut command = Command::new(SIM_NODE);
+    command
+        .args(args)
+        .env("RUST_LOG", "warn")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped());
+    // SAFETY: setrlimit is async-signal-safe and touches only the limit struct passed to it.
+    unsafe {
+        command.pre_exec(|| {
+            let limit = libc::rlimit {
+                rlim_cur: REFUSAL_ADDRESS_SPACE_BYTES,
+                rlim_max: REFUSAL_ADDRESS_SPACE_BYTES,
+            };
+            if libc::setrlimit(libc::RLIMIT_AS, &limit) == 0 {
+                Ok(())
+            } else {
+                Err(std::io::Error::last_os_error())
+            }
+        });
+    }
+    let mut child = SimNode(command.spawn().expect("start sim-node"));
+    let end = Instant::now() + REFUSAL_LIMIT;
+    let status = loop {
+        if let Some(status) = child.0.try_wait().unwrap() {
+            break status;
+        }
+        assert!(
+            Instant::now() < end,
+            "sim-node {args:?} still running after {REFUSAL_LIMIT:?}"
+        );
+        thread::sleep(Duration::from_millis(10));
+    };
+    let mut stderr = String::new();
+    child
+        .0
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut stderr)
+        .unwrap();
+    assert_eq!(status.code(), Some(1), "{args:?}: {status}, {stderr}");
+    assert_eq!(stderr.lines().count(), 1, "{args:?}: one line: {stderr:?}");
+    stderr
+}
+
+/// A scratch directory of this test process, removed when dropped.
+struct Scratch(std::path::PathBuf);
+
+impl Scratch {
+    fn new(label: &str) -> Self {
+        let dir = std::env::temp_dir().join(format!("sim-node-{label}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        Scratch(dir)
+    }
+
+    fn fifo(&self, name: &str) -> std::path::PathBuf {
+        let path = self.0.join(name);
+        let c_path = std::ffi::CString::new(path.as_os_str().as_encoded_bytes()).unwrap();
+        // SAFETY: mkfifo reads the NUL-terminated path and nothing else.
+        assert_eq!(unsafe { libc::mkfifo(c_path.as_ptr(), 0o600) }, 0, "mkfifo");
+        path
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+#[test]
+fn a_config_or_arm_file_that_is_no_small_regular_file_is_refused_at_once() {
+    let dir = Scratch::new("files");
+    let zero = std::ffi::OsStr::new("/dev/zero");
+    let e = refused(&["--config".as_ref(), zero]);
+    assert!(
+        e.contains("cannot read sim-node configuration /dev/zero: not a regular file"),
+        "{e}"
+    );
+    let fifo = dir.fifo("config.fifo");
+    let e = refused(&["--config".as_ref(), fifo.as_os_str()]);
+    assert!(
+        e.contains(&format!("{}: not a regular file", fifo.display())),
+        "{e}"
+    );
+    let big = dir.0.join("big.toml");
+    let limit = canjoint_sim::config_file::MAX_CONFIG_FILE_BYTES;
+    std::fs::write(&big, vec![b'\n'; limit as usize + 1]).unwrap();
+    let e = refused(&["--config".as_ref(), big.as_os_str()]);
+    assert!(
+        e.contains(&format!("{} bytes, more than the {limit}", limit + 1)),
+        "{e}"
+    );
+
+    let e = refused(&["--arm".as_ref(), zero]);
+    assert!(e.contains("--arm /dev/zero: not a regular file"), "{e}");
+    // The arm file names a URDF that is a FIFO.
+    let urdf_fifo = dir.fifo("arm.urdf");
+    let arm = dir.0.join("arm.toml");
+    std::fs::write(
+        &arm,
+        "[arm]\nurdf = \"arm.urdf\"\n[[arm.joints]]\nname = \"j\"\nnode = 1\nrotor_inertia_kg_m2 = 0.1\n",
+    )
+    .unwrap();
+    let e = refused(&["--arm".as_ref(), arm.as_os_str()]);
+    assert!(
+        e.contains(&format!(
+            "cannot read URDF {}: not a regular file",
+            urdf_fifo.display()
+        )),
+        "{e}"
+    );
+}
+
+#[test]
+fn an_arm_of_a_5000_link_chain_is_refused_not_a_stack_overflow() {
+    let dir = Scratch::new("chain");
+    let mut urdf = String::from("<robot name=\"chain\"><link name=\"l0\"/>\n");
+    for k in 1..5000 {
+        urdf += &format!(
+            "<link name=\"l{k}\"/><joint name=\"j{k}\" type=\"continuous\"><origin xyz=\"0.01 0 0\"/>\
+             <parent link=\"l{}\"/><child link=\"l{k}\"/><axis xyz=\"0 0 1\"/></joint>\n",
+            k - 1
+        );
+    }
+    urdf += "</robot>\n";
+    std::fs::write(dir.0.join("chain.urdf"), urdf).unwrap();
+    let arm = dir.0.join("chain.toml");
+    std::fs::write(
+        &arm,
+        "[arm]\nurdf = \"chain.urdf\"\n[[arm.joints]]\nname = \"j4999\"\nnode = 1\nrotor_inertia_kg_m2 = 0.1\n",
+    )
+    .unwrap();
+    let e = refused(&["--arm".as_ref(), arm.as_os_str()]);
+    assert!(
+        e.contains("the URDF has 4999 joints, more than the 1000"),
+        "{e}"
+    );
+}

@@ -9,7 +9,8 @@
 //! independent ones side by side ([`BlockDiagonal`]), or any tree of revolute joints read from
 //! URDF ([`UrdfArm`], with the composite-rigid-body and recursive Newton–Euler algorithms).
 //!
-//! This crate is the rigid-body math and nothing else. Two users hold their own parameters:
+//! This crate is the rigid-body math and, for the files that hold it and the configurations
+//! beside them, one rule for reading a file a user names ([`small_file`]); nothing else. Two users hold their own parameters:
 //! the gateway's controller and observer hold a *model* of the joint (what the user believes
 //! about it, from `[model]` in the gateway's configuration), and the simulator's plant holds
 //! the *truth* it integrates (from its `[plant]`). Tests run the two with different
@@ -76,6 +77,7 @@ pub trait RigidBodyModel<const N: usize> {
 mod arm;
 mod planar2;
 mod single_joint;
+pub mod small_file;
 mod source;
 mod tree;
 mod urdf;
@@ -84,4 +86,4 @@ pub use arm::{ArmModel, ArmTerms, BlockDiagonal, Decoupled};
 pub use planar2::Planar2;
 pub use single_joint::SingleJoint;
 pub use source::ArmSource;
-pub use urdf::{MAX_URDF_JOINTS, UrdfArm, UrdfError};
+pub use urdf::{MAX_URDF_BYTES, MAX_URDF_JOINTS, UrdfArm, UrdfError};

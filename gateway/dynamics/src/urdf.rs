@@ -18,6 +18,7 @@ use std::path::Path;
 use nalgebra::{DMatrix, DVector, Isometry3, Matrix3, Translation3, Unit, UnitQuaternion, Vector3};
 
 use crate::arm::{ArmModel, ArmTerms};
+use crate::small_file::{SmallFileError, read_small_file};
 use crate::tree::spatial::{Inertia, inertia, transform_inertia};
 use crate::tree::{Body, KinematicTree};
 
@@ -25,14 +26,14 @@ use crate::tree::{Body, KinematicTree};
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum UrdfError {
-    /// The file could not be read.
+    /// The file could not be read (or is not a regular file of at most [`MAX_URDF_BYTES`]).
     #[error("cannot read URDF {path}: {source}")]
     Read {
         /// The file.
         path: String,
         /// Why.
         #[source]
-        source: std::io::Error,
+        source: SmallFileError,
     },
     /// The XML is not a URDF robot.
     #[error("not a valid URDF: {0}")]
@@ -91,6 +92,10 @@ pub enum UrdfError {
 /// URDF has about a hundred; the cap bounds the work and memory of building a model (its mass
 /// matrix grows with the square of the joints).
 pub const MAX_URDF_JOINTS: usize = 1000;
+
+/// Size of a URDF file, at most, bytes: room for [`MAX_URDF_JOINTS`] joints and their links
+/// with visuals and collisions.
+pub const MAX_URDF_BYTES: u64 = 8 << 20;
 
 /// An arm whose rigid-body model comes from URDF.
 ///
@@ -306,14 +311,15 @@ fn root_of(robot: &urdf_rs::Robot) -> Result<&urdf_rs::Link, UrdfError> {
 }
 
 impl UrdfArm {
-    /// The arm in the URDF file at `path`; see [`from_urdf_str`](Self::from_urdf_str).
+    /// The arm in the URDF file at `path`, a regular file of at most [`MAX_URDF_BYTES`]; see
+    /// [`from_urdf_str`](Self::from_urdf_str).
     pub fn from_urdf_file(
         path: &Path,
         joints: &[&str],
         rotor_inertia_kg_m2: &[f64],
         gravity_m_s2: [f64; 3],
     ) -> Result<Self, UrdfError> {
-        let text = std::fs::read_to_string(path).map_err(|source| UrdfError::Read {
+        let text = read_small_file(path, MAX_URDF_BYTES).map_err(|source| UrdfError::Read {
             path: path.display().to_string(),
             source,
         })?;

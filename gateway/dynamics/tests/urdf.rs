@@ -325,3 +325,48 @@ fn a_link_with_two_parents_is_not_a_tree() {
         "{e}"
     );
 }
+
+/// `from_urdf_file` on `path`, on a thread of its own, bounded: a read that hung would fail the
+/// test instead of holding it.
+fn from_file_bounded(path: std::path::PathBuf) -> Result<UrdfArm, UrdfError> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(UrdfArm::from_urdf_file(&path, &["elbow"], &[0.1], [0.0; 3]));
+    });
+    rx.recv_timeout(std::time::Duration::from_secs(5))
+        .expect("from_urdf_file returned within 5 s")
+}
+
+#[test]
+fn only_a_regular_urdf_file_of_bounded_size_is_read() {
+    let dir = std::env::temp_dir().join(format!("canjoint-urdf-file-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let good = dir.join("arm3.urdf");
+    std::fs::write(&good, ARM3).unwrap();
+    assert_eq!(from_file_bounded(good).unwrap().dof(), 1);
+
+    let e = from_file_bounded("/dev/zero".into())
+        .unwrap_err()
+        .to_string();
+    assert_eq!(e, "cannot read URDF /dev/zero: not a regular file");
+
+    let fifo = dir.join("arm.fifo");
+    let made = std::process::Command::new("mkfifo").arg(&fifo).status();
+    assert!(made.is_ok_and(|s| s.success()), "mkfifo {}", fifo.display());
+    let e = from_file_bounded(fifo.clone()).unwrap_err().to_string();
+    assert!(
+        e.contains(&fifo.display().to_string()) && e.contains("not a regular file"),
+        "{e}"
+    );
+
+    let big = dir.join("big.urdf");
+    let limit = canjoint_dynamics::MAX_URDF_BYTES;
+    std::fs::write(&big, vec![b' '; limit as usize + 1]).unwrap();
+    let e = from_file_bounded(big.clone()).unwrap_err().to_string();
+    assert!(
+        e.contains(&big.display().to_string())
+            && e.contains(&format!("{} bytes, more than the {limit}", limit + 1)),
+        "{e}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

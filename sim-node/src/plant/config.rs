@@ -13,6 +13,9 @@ use super::departures::RippleConfig;
 use super::disturbance::Disturbance;
 
 use canjoint_dynamics::SingleJoint;
+use canjoint_dynamics::small_file::SmallFileError;
+
+use crate::config_file::read_config_file;
 
 /// Standard gravity, m/s²: the payload's weight moment `m_p·g_n·l_p` loads the bearings even
 /// when the joint turns in a horizontal plane (`joint.gravity_m_s2 = 0`).
@@ -47,8 +50,8 @@ pub enum ConfigError {
     Io {
         /// The path as given.
         path: PathBuf,
-        /// The error from reading it.
-        source: std::io::Error,
+        /// The error from reading it (or why it was not read: not a regular file, too large).
+        source: SmallFileError,
     },
 }
 
@@ -347,9 +350,11 @@ impl PlantConfig {
         Self::parse(s, "<string>")
     }
 
-    /// Reads, parses and validates a TOML file.
+    /// Reads (a regular file of at most
+    /// [`MAX_CONFIG_FILE_BYTES`](crate::config_file::MAX_CONFIG_FILE_BYTES)), parses and
+    /// validates a TOML file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+        let text = read_config_file(path).map_err(|source| ConfigError::Io {
             path: path.to_path_buf(),
             source,
         })?;
