@@ -594,6 +594,21 @@ fn bad_values_name_their_key() {
         invalid_key("[integration]\nrate_hz = -1.0"),
         "integration.rate_hz"
     );
+    for rate_hz in ["1e9", "100001.0", "999.0", "nan"] {
+        let message = PlantConfig::from_toml_str(&format!("[integration]\nrate_hz = {rate_hz}"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            message.contains("integration.rate_hz")
+                && message.contains("must be 1000 to 100000 Hz"),
+            "{rate_hz}: {message}"
+        );
+    }
+    for rate_hz in [1e3, 1e5] {
+        let mut config = PlantConfig::default();
+        config.integration.rate_hz = rate_hz;
+        assert!(config.validate().is_ok(), "{rate_hz}");
+    }
     assert_eq!(
         invalid_key("[elastic]\nstiffness_nm_per_rad = 1e9"),
         "elastic.stiffness_nm_per_rad"
@@ -646,5 +661,17 @@ fn planar_config_errors_name_the_joint() {
     config.arm.m2_kg = f64::NAN;
     assert!(
         matches!(config.validate(), Err(ConfigError::Invalid { key, .. }) if key == "arm.m2_kg")
+    );
+    let mut config = Planar2Config::default();
+    config.arm.m1_kg = -0.5;
+    let message = config.validate().unwrap_err().to_string();
+    assert_eq!(
+        message,
+        "invalid arm.m1_kg = -0.5: must be a finite number ≥ 0"
+    );
+    let mut config = Planar2Config::default();
+    config.integration.rate_hz = 1e9;
+    assert!(
+        matches!(config.plant(0), Err(ConfigError::Invalid { key, value, .. }) if key == "integration.rate_hz" && value == "1000000000")
     );
 }

@@ -507,3 +507,37 @@ fn an_arm_of_a_5000_link_chain_is_refused_not_a_stack_overflow() {
         "{e}"
     );
 }
+
+#[test]
+fn plant_values_out_of_range_are_refused_naming_the_key_and_value() {
+    let dir = Scratch::new("ranges");
+    let arm = dir.0.join("planar.toml");
+    std::fs::write(
+        &arm,
+        "[arm]\nplanar2 = { m1_kg = -2.0 }\n\
+         [[arm.joints]]\nname = \"shoulder\"\nnode = 1\nrotor_inertia_kg_m2 = 0.25\n\
+         [[arm.joints]]\nname = \"elbow\"\nnode = 2\nrotor_inertia_kg_m2 = 0.25\n",
+    )
+    .unwrap();
+    let e = refused(&["--arm".as_ref(), arm.as_os_str()]);
+    assert!(
+        e.contains("planar2.m1_kg = -2: must be a finite number ≥ 0"),
+        "{e}"
+    );
+
+    let config = dir.0.join("fast.toml");
+    std::fs::write(&config, "[plant.integration]\nrate_hz = 1e9\n").unwrap();
+    let e = refused(&["--config".as_ref(), config.as_os_str()]);
+    assert!(
+        e.contains("integration.rate_hz = 1000000000: must be 1000 to 100000 Hz"),
+        "{e}"
+    );
+
+    let e = refused(&["--disturbance".as_ref(), "step:1:1e300".as_ref()]);
+    assert!(
+        e.contains("the torque 1e300 N·m is beyond ±10000.0 N·m"),
+        "{e}"
+    );
+    let e = refused(&["--disturbance".as_ref(), "step:1e300:1".as_ref()]);
+    assert!(e.contains("the start time 1e300 s"), "{e}");
+}

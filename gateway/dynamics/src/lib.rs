@@ -83,7 +83,7 @@ mod tree;
 mod urdf;
 
 pub use arm::{ArmModel, ArmTerms, BlockDiagonal, Decoupled};
-pub use planar2::Planar2;
+pub use planar2::{Planar2, Planar2Error};
 pub use single_joint::SingleJoint;
 pub use source::ArmSource;
 pub use urdf::{MAX_URDF_BYTES, MAX_URDF_JOINTS, UrdfArm, UrdfError};

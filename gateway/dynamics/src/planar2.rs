@@ -53,7 +53,68 @@ impl Default for Planar2 {
     }
 }
 
+/// A parameter of a [`Planar2`] out of its range; the message names the field and the value.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{key} = {value}: {reason}")]
+pub struct Planar2Error {
+    /// The field, as the TOML key (`m1_kg`, `rotor_inertia_kg_m2[1]`).
+    pub key: &'static str,
+    /// Its value.
+    pub value: f64,
+    /// What it must be.
+    pub reason: &'static str,
+}
+
 impl Planar2 {
+    /// Checks every parameter: masses, the upper arm's length, inertias and gravity finite and
+    /// ≥ 0, the centres of mass finite (either side of their joint), and `M(q) + B` positive
+    /// definite in every pose. The error names the first field out of range.
+    ///
+    /// ```
+    /// use canjoint_dynamics::Planar2;
+    ///
+    /// assert!(Planar2::default().check().is_ok());
+    /// let light = Planar2 { m1_kg: -2.0, ..Planar2::default() };
+    /// assert_eq!(light.check().unwrap_err().to_string(), "m1_kg = -2: must be a finite number ≥ 0");
+    /// ```
+    pub fn check(&self) -> Result<(), Planar2Error> {
+        for (key, value) in [
+            ("m1_kg", self.m1_kg),
+            ("m2_kg", self.m2_kg),
+            ("l1_m", self.l1_m),
+            ("i1_kg_m2", self.i1_kg_m2),
+            ("i2_kg_m2", self.i2_kg_m2),
+            ("rotor_inertia_kg_m2[0]", self.rotor_inertia_kg_m2[0]),
+            ("rotor_inertia_kg_m2[1]", self.rotor_inertia_kg_m2[1]),
+            ("gravity_m_s2", self.gravity_m_s2),
+        ] {
+            if !(value.is_finite() && value >= 0.0) {
+                let reason = "must be a finite number ≥ 0";
+                return Err(Planar2Error { key, value, reason });
+            }
+        }
+        for (key, value) in [("lc1_m", self.lc1_m), ("lc2_m", self.lc2_m)] {
+            if !value.is_finite() {
+                let reason = "must be a finite number";
+                return Err(Planar2Error { key, value, reason });
+            }
+        }
+        // det(M + B) is concave in cos q₂, so checking q₂ = 0 and π covers every pose.
+        for q2_rad in [0.0, std::f64::consts::PI] {
+            let inertia = self.total_inertia(&SVector::from([0.0, q2_rad]));
+            let det = inertia.determinant();
+            if !(inertia[(0, 0)] > 0.0 && det > 0.0 && det.is_finite()) {
+                return Err(Planar2Error {
+                    key: "i1_kg_m2",
+                    value: self.i1_kg_m2,
+                    reason: "M(q) + B must be finite and positive definite (masses, lengths, \
+                             inertias)",
+                });
+            }
+        }
+        Ok(())
+    }
+
     fn h(&self, q2_rad: f64) -> f64 {
         -self.m2_kg * self.l1_m * self.lc2_m * q2_rad.sin()
     }

@@ -27,19 +27,30 @@ pub struct ArmSource {
 }
 
 impl ArmSource {
-    /// The model; the error says what is wrong with the description.
+    /// The model; the error says what is wrong with the description, naming the value.
     pub fn build(&self) -> Result<Arc<dyn ArmModel>, String> {
         let rotors = &self.rotor_inertia_kg_m2;
+        if !(self.payload_kg.is_finite() && self.payload_kg >= 0.0) {
+            return Err(format!(
+                "payload_kg = {}: must be a finite number ≥ 0",
+                self.payload_kg
+            ));
+        }
         match (&self.urdf, &self.planar2) {
             (None, Some(planar)) => {
                 let [b1, b2] = rotors.as_slice() else {
                     return Err(format!("the planar arm has 2 joints, not {}", rotors.len()));
                 };
-                Ok(Arc::new(Planar2 {
+                planar.check().map_err(|e| format!("planar2.{e}"))?;
+                let arm = Planar2 {
                     rotor_inertia_kg_m2: [*b1, *b2],
                     m2_kg: planar.m2_kg + self.payload_kg,
                     ..*planar
-                }))
+                };
+                // The joints' rotor inertias, and the payload, in place.
+                arm.check()
+                    .map_err(|e| format!("the planar arm with its joints: {e}"))?;
+                Ok(Arc::new(arm))
             }
             (Some(path), None) => {
                 let names: Vec<&str> = self.joints.iter().map(String::as_str).collect();

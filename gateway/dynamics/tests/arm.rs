@@ -1,6 +1,8 @@
 //! Run-time sized models: the fixed-size models seen through `ArmModel`, and side by side.
 
-use canjoint_dynamics::{ArmModel, BlockDiagonal, Planar2, RigidBodyModel, SingleJoint};
+use canjoint_dynamics::{
+    ArmModel, ArmSource, BlockDiagonal, Planar2, Planar2Error, RigidBodyModel, SingleJoint,
+};
 use nalgebra::{DVector, Vector1, Vector2};
 
 fn joint() -> SingleJoint {
@@ -37,4 +39,103 @@ fn side_by_side_models_do_not_couple() {
     let g = RigidBodyModel::<1>::gravity_nm(&joint(), &Vector1::new(0.4))[0];
     assert!((t.gravity_nm[0] - g).abs() < 1e-12);
     assert_eq!(arm.rotor_inertia().as_slice(), &[0.25, 0.25, 0.25]);
+}
+
+#[test]
+fn a_planar_arm_out_of_range_is_refused_naming_the_field_and_value() {
+    let arm = Planar2::default();
+    let refused = |changed: Planar2| changed.check().unwrap_err();
+    for (changed, key) in [
+        (Planar2 { m1_kg: -1.0, ..arm }, "m1_kg"),
+        (
+            Planar2 {
+                m2_kg: f64::NAN,
+                ..arm
+            },
+            "m2_kg",
+        ),
+        (Planar2 { l1_m: -0.4, ..arm }, "l1_m"),
+        (
+            Planar2 {
+                lc2_m: f64::INFINITY,
+                ..arm
+            },
+            "lc2_m",
+        ),
+        (
+            Planar2 {
+                i2_kg_m2: -0.01,
+                ..arm
+            },
+            "i2_kg_m2",
+        ),
+        (
+            Planar2 {
+                rotor_inertia_kg_m2: [0.25, -0.25],
+                ..arm
+            },
+            "rotor_inertia_kg_m2[1]",
+        ),
+        (
+            Planar2 {
+                gravity_m_s2: -9.81,
+                ..arm
+            },
+            "gravity_m_s2",
+        ),
+    ] {
+        assert_eq!(refused(changed).key, key);
+    }
+    assert_eq!(
+        refused(Planar2 { m1_kg: -1.0, ..arm }),
+        Planar2Error {
+            key: "m1_kg",
+            value: -1.0,
+            reason: "must be a finite number ≥ 0"
+        }
+    );
+    // Finite values whose inertia overflows, and an arm with no inertia at all.
+    let e = refused(Planar2 {
+        m2_kg: 1e300,
+        ..arm
+    })
+    .to_string();
+    assert!(e.contains("positive definite"), "{e}");
+    let massless = Planar2 {
+        m1_kg: 0.0,
+        m2_kg: 0.0,
+        i1_kg_m2: 0.0,
+        i2_kg_m2: 0.0,
+        rotor_inertia_kg_m2: [0.0; 2],
+        ..arm
+    };
+    assert!(refused(massless).to_string().contains("positive definite"));
+    // A centre of mass behind its joint (a counterweight) is an arm.
+    assert!(Planar2 { lc1_m: -0.1, ..arm }.check().is_ok());
+}
+
+#[test]
+fn an_arm_source_checks_its_planar_arm_and_payload() {
+    let source = |planar2: Planar2, payload_kg: f64| ArmSource {
+        urdf: None,
+        planar2: Some(planar2),
+        gravity_m_s2: [0.0, 0.0, -9.81],
+        payload_kg,
+        payload_at_m: [0.0; 3],
+        joints: vec!["shoulder".into(), "elbow".into()],
+        rotor_inertia_kg_m2: vec![0.25, 0.25],
+    };
+    let arm = Planar2::default();
+    assert_eq!(source(arm, 1.0).build().unwrap().dof(), 2);
+    let e = source(Planar2 { m1_kg: -2.0, ..arm }, 0.0)
+        .build()
+        .err()
+        .unwrap();
+    assert_eq!(e, "planar2.m1_kg = -2: must be a finite number ≥ 0");
+    let e = source(arm, -1.0).build().err().unwrap();
+    assert_eq!(e, "payload_kg = -1: must be a finite number ≥ 0");
+    let mut negative_rotor = source(arm, 0.0);
+    negative_rotor.rotor_inertia_kg_m2[0] = -0.25;
+    let e = negative_rotor.build().err().unwrap();
+    assert!(e.contains("rotor_inertia_kg_m2[0] = -0.25"), "{e}");
 }

@@ -196,7 +196,7 @@ impl ArmPlant {
         for (i, j) in joints.iter().enumerate() {
             j.validate(&format!("joints[{i}]"))?;
         }
-        positive("integration.rate_hz", integration.rate_hz)?;
+        integration.validate()?;
         let n = model.dof();
         let inertia = model
             .terms(&DVector::zeros(n), &DVector::zeros(n))

@@ -289,13 +289,35 @@ impl Default for ThermalConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct IntegrationConfig {
-    /// Sub-step rate, Hz, > 0. Default 20000 (50 µs).
+    /// Sub-step rate, Hz, 1000 to 100000. Default 20000 (50 µs).
     pub rate_hz: f64,
 }
 
 impl Default for IntegrationConfig {
     fn default() -> Self {
         IntegrationConfig { rate_hz: 20_000.0 }
+    }
+}
+
+impl IntegrationConfig {
+    /// Lowest sub-step rate, Hz (a sub-step of 1 ms).
+    pub const MIN_RATE_HZ: f64 = 1e3;
+    /// Highest sub-step rate, Hz (10 µs): a plant stepped faster cannot keep up with the wall
+    /// clock in sim-node, nor finish a run of the virtual clock in reasonable time.
+    pub const MAX_RATE_HZ: f64 = 1e5;
+
+    /// Checks `rate_hz` against [`MIN_RATE_HZ`](Self::MIN_RATE_HZ) and
+    /// [`MAX_RATE_HZ`](Self::MAX_RATE_HZ).
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if (Self::MIN_RATE_HZ..=Self::MAX_RATE_HZ).contains(&self.rate_hz) {
+            Ok(())
+        } else {
+            Err(invalid(
+                "integration.rate_hz",
+                self.rate_hz,
+                &format!("must be {} to {} Hz", Self::MIN_RATE_HZ, Self::MAX_RATE_HZ),
+            ))
+        }
     }
 }
 
@@ -429,7 +451,7 @@ impl PlantConfig {
             t.fet_thermal_time_constant_s,
         )?;
         non_negative("thermal.start_rise_k", t.start_rise_k)?;
-        positive("integration.rate_hz", self.integration.rate_hz)?;
+        self.integration.validate()?;
         if let Some(e) = &self.elastic {
             self.validate_elastic(e)?;
         }

@@ -7,6 +7,10 @@
 //! | `sine:NM:HZ[:T]` | `NM·sin(2π·HZ·(t − T))` from `T` s on (default 0) |
 //! | `ramp:T:NM_PER_S:MAX_NM` | from `T` s on, rising at `NM_PER_S` until `MAX_NM` (signs alike) |
 //!
+//! Torques (`NM`, `MAX_NM`) are at most [`MAX_TORQUE_NM`] either way, start times at most
+//! [`MAX_START_S`], frequencies at most [`MAX_FREQUENCY_HZ`]: a spec beyond them is refused,
+//! naming the value, before it can drive the plant to infinity.
+//!
 //! ```
 //! use canjoint_sim::plant::Disturbance;
 //!
@@ -23,6 +27,14 @@ use std::fmt;
 use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
+
+/// Largest torque of a component, N·m, either way: ten times what the default plant's drive
+/// can hold against.
+pub const MAX_TORQUE_NM: f64 = 1e4;
+/// Latest start of a component, plant time, s (≈ 11.6 days).
+pub const MAX_START_S: f64 = 1e6;
+/// Highest frequency of a sine, Hz: half the plant's default 20 kHz sub-step rate.
+pub const MAX_FREQUENCY_HZ: f64 = 1e4;
 
 /// One component of the external torque (link side, positive accelerates `q` positively).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -112,23 +124,36 @@ impl FromStr for Disturbance {
             })
             .collect::<Result<Vec<f64>, _>>()?;
         let start = |at_s: f64| {
-            if at_s >= 0.0 {
+            if (0.0..=MAX_START_S).contains(&at_s) {
                 Ok(at_s)
             } else {
-                Err(fail(format!("the start time {at_s} must be ≥ 0")))
+                Err(fail(format!(
+                    "the start time {at_s:?} s must be in [0, {MAX_START_S:?}] s"
+                )))
+            }
+        };
+        let torque = |what: &str, torque_nm: f64| {
+            if torque_nm.abs() <= MAX_TORQUE_NM {
+                Ok(torque_nm)
+            } else {
+                Err(fail(format!(
+                    "the {what} {torque_nm:?} N·m is beyond ±{MAX_TORQUE_NM:?} N·m"
+                )))
             }
         };
         match (kind, numbers.as_slice()) {
             ("step", &[at_s, torque_nm]) => Ok(Disturbance::Step {
                 at_s: start(at_s)?,
-                torque_nm,
+                torque_nm: torque("torque", torque_nm)?,
             }),
             ("sine", &[amplitude_nm, frequency_hz, ref rest @ ..]) if rest.len() <= 1 => {
-                if frequency_hz <= 0.0 {
-                    return Err(fail(format!("the frequency {frequency_hz} must be > 0")));
+                if !(frequency_hz > 0.0 && frequency_hz <= MAX_FREQUENCY_HZ) {
+                    return Err(fail(format!(
+                        "the frequency {frequency_hz:?} Hz must be in (0, {MAX_FREQUENCY_HZ:?}] Hz"
+                    )));
                 }
                 Ok(Disturbance::Sine {
-                    amplitude_nm,
+                    amplitude_nm: torque("amplitude", amplitude_nm)?,
                     frequency_hz,
                     at_s: start(rest.first().copied().unwrap_or(0.0))?,
                 })
@@ -136,13 +161,13 @@ impl FromStr for Disturbance {
             ("ramp", &[at_s, rate_nm_per_s, max_nm]) => {
                 if rate_nm_per_s == 0.0 || rate_nm_per_s.signum() != max_nm.signum() {
                     return Err(fail(format!(
-                        "the rate {rate_nm_per_s} and the end {max_nm} must be non-zero and of one sign"
+                        "the rate {rate_nm_per_s:?} and the end {max_nm:?} must be non-zero and of one sign"
                     )));
                 }
                 Ok(Disturbance::Ramp {
                     at_s: start(at_s)?,
                     rate_nm_per_s,
-                    max_nm,
+                    max_nm: torque("end", max_nm)?,
                 })
             }
             ("step" | "sine" | "ramp", _) => Err(fail("wrong number of values".into())),
@@ -205,6 +230,16 @@ mod tests {
     }
 
     #[test]
+    fn the_largest_specs_allowed_are_taken() {
+        for spec in ["step:1e6:1e4", "sine:-1e4:1e4:0", "ramp:0:-1e9:-1e4"] {
+            assert!(spec.parse::<Disturbance>().is_ok(), "{spec}");
+        }
+        // A fast ramp stops at its end, however late: the torque stays finite.
+        let ramp: Disturbance = "ramp:0:1e300:1e4".parse().unwrap();
+        assert_eq!(ramp.torque_nm(1e300), 1e4);
+    }
+
+    #[test]
     fn specs_round_trip_through_text() {
         for spec in ["step:1:2.5", "sine:0.5:2:0", "ramp:1:0.5:6"] {
             let d: Disturbance = spec.parse().unwrap();
@@ -222,6 +257,22 @@ mod tests {
             ("sine:1:0", "frequency 0"),
             ("ramp:0:1:-2", "one sign"),
             ("step:1:inf", "`inf`"),
+            (
+                "step:1:1e300",
+                "the torque 1e300 N·m is beyond ±10000.0 N·m",
+            ),
+            ("step:1:-10000.5", "the torque -10000.5 N·m"),
+            ("sine:2e4:1", "the amplitude 20000.0 N·m"),
+            ("ramp:0:1:1e5", "the end 100000.0 N·m"),
+            (
+                "step:1e7:1",
+                "the start time 10000000.0 s must be in [0, 1000000.0] s",
+            ),
+            ("sine:1:0.5:2e6", "the start time 2000000.0 s"),
+            (
+                "sine:1:2e4",
+                "the frequency 20000.0 Hz must be in (0, 10000.0] Hz",
+            ),
         ] {
             let e = spec.parse::<Disturbance>().unwrap_err().to_string();
             assert!(e.contains(needle) && e.contains(spec), "{spec}: {e}");
