@@ -13,6 +13,7 @@ use zenoh::query::Query;
 
 use crate::keys::{Keys, Route, joint_name};
 use crate::publish::{Shared, lock};
+use crate::ros2::RosCommand;
 use crate::watchdog::{Watch, Watchdog};
 
 /// The longest command payload read, bytes.
@@ -31,15 +32,6 @@ pub enum Event {
     Ros(RosCommand, Vec<f64>),
     /// Stop the thread.
     Close,
-}
-
-/// What a ROS 2 command array sets.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum RosCommand {
-    /// Link torques, N·m.
-    Effort,
-    /// Positions, rad.
-    Position,
 }
 
 /// The command thread's state.

@@ -37,7 +37,7 @@ pub mod server;
 pub mod watchdog;
 
 pub use message::{StateMessage, StatusMessage, TimingMessage};
-pub use server::{NetError, NetOptions, NetServer, Ros2Options};
+pub use server::{CommandInput, NetError, NetOptions, NetServer, Ros2Options};
 
 /// The gateway name in keys when none is given.
 pub const DEFAULT_GATEWAY: &str = "canjoint";

@@ -176,6 +176,15 @@ pub fn cdr_decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, CdrError> {
     }
 }
 
+/// What a ROS 2 command topic's `Float64MultiArray` sets, one value per joint.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RosCommand {
+    /// Link torques, N·m.
+    Effort,
+    /// Positions, rad.
+    Position,
+}
+
 /// A ROS 2 topic over Zenoh: its data key and its liveliness token.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Topic {

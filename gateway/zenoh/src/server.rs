@@ -10,14 +10,14 @@ use canjoint_gateway::server::{JointServer, Subscription};
 use serde_json::Value;
 use zenoh::Wait;
 use zenoh::liveliness::LivelinessToken;
-use zenoh::sample::SampleKind;
+use zenoh::sample::{Sample, SampleKind};
 
-use crate::commands::{Commands, Event, RosCommand};
+use crate::commands::{Commands, Event};
 use crate::keys::Keys;
 use crate::publish::{RosStates, Shared, StatePublisher};
 use crate::ros2::{
     FLOAT64_MULTI_ARRAY_HASH, FLOAT64_MULTI_ARRAY_TYPE, Float64MultiArray, JOINT_STATE_HASH,
-    JOINT_STATE_TYPE, Topic, cdr_decode, node_token,
+    JOINT_STATE_TYPE, RosCommand, Topic, cdr_decode, node_token,
 };
 use crate::watchdog::Watchdog;
 
@@ -35,6 +35,25 @@ pub struct Ros2Options {
     pub effort_command: String,
     /// `std_msgs/msg/Float64MultiArray` positions, rad, one per joint.
     pub position_command: String,
+}
+
+impl Ros2Options {
+    /// The command topics the server subscribes to, each with what it sets.
+    pub fn command_topics(&self) -> Result<Vec<(Topic, RosCommand)>, NetError> {
+        let topic = |name: &str| {
+            Topic::new(
+                self.domain,
+                name,
+                FLOAT64_MULTI_ARRAY_TYPE,
+                FLOAT64_MULTI_ARRAY_HASH,
+            )
+            .map_err(NetError::Invalid)
+        };
+        Ok(vec![
+            (topic(&self.effort_command)?, RosCommand::Effort),
+            (topic(&self.position_command)?, RosCommand::Position),
+        ])
+    }
 }
 
 impl Default for Ros2Options {
@@ -63,6 +82,51 @@ pub struct NetOptions {
     pub ros2: Option<Ros2Options>,
 }
 
+/// One way a command reaches the server: the key expression it arrives on and the Zenoh
+/// message that carries it, by the name access control rules give it (`query`, `put`). A
+/// rule that denies a subject commands must deny each of these.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CommandInput {
+    /// The key expression (with `*` where a joint's name goes).
+    pub key_expr: String,
+    /// The Zenoh message kind, as `access_control` names it.
+    pub message: &'static str,
+    /// What it is, for people.
+    pub what: String,
+}
+
+impl NetOptions {
+    /// Every command input of a server with these options: the command queries and each ROS
+    /// 2 command topic. A new way for commands to come in over Zenoh belongs in this list: the
+    /// access-control test (`tests/access_control.rs`) then requires the README's rule to deny
+    /// it to the user who may only read.
+    pub fn command_inputs(&self) -> Result<Vec<CommandInput>, NetError> {
+        let keys = Keys::new(&self.gateway).map_err(NetError::Invalid)?;
+        let mut inputs = vec![
+            CommandInput {
+                key_expr: format!("{}/*/cmd", keys.base()),
+                message: "query",
+                what: "a joint's command query".into(),
+            },
+            CommandInput {
+                key_expr: keys.gateway_cmd(),
+                message: "query",
+                what: "the gateway's command query".into(),
+            },
+        ];
+        if let Some(ros2) = &self.ros2 {
+            for (topic, kind) in ros2.command_topics()? {
+                inputs.push(CommandInput {
+                    key_expr: topic.key,
+                    message: "put",
+                    what: format!("the ROS 2 {kind:?} command topic"),
+                });
+            }
+        }
+        Ok(inputs)
+    }
+}
+
 /// Why the network side could not start.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -80,6 +144,33 @@ pub enum NetError {
 
 fn zenoh_error(e: impl std::fmt::Display) -> NetError {
     NetError::Zenoh(e.to_string())
+}
+
+/// The values of a ROS 2 command sample on the topic `key`, or `None` (said in the log).
+///
+/// Only a put on the topic's own key is a command, as only a query on a command key is one. A
+/// subscriber also gets puts on wildcard keys that intersect its key (`**`, `0/**`), and access
+/// control, which denies a message when a rule's key expression includes the message's key,
+/// cannot deny those short of denying every put.
+fn ros_command(kind: RosCommand, key: &str, sample: &Sample) -> Option<Vec<f64>> {
+    if sample.kind() != SampleKind::Put || sample.key_expr().as_str() != key {
+        tracing::warn!(
+            "ROS 2 {kind:?} command: a {} on `{}`, not a put on the topic's key: ignored",
+            sample.kind(),
+            sample.key_expr()
+        );
+        return None;
+    }
+    match cdr_decode::<Float64MultiArray>(&sample.payload().to_bytes()) {
+        Ok(array) => {
+            let offset = array.layout.data_offset as usize;
+            Some(array.data.get(offset..).unwrap_or_default().to_vec())
+        }
+        Err(e) => {
+            tracing::warn!("ROS 2 {kind:?} command: {e}");
+            None
+        }
+    }
 }
 
 /// The Zenoh side of a running joint server.
@@ -126,22 +217,21 @@ impl NetServer {
                     Topic::new(ros2.domain, name, t, h).map_err(NetError::Invalid)
                 };
                 let states = topic(&ros2.joint_states, JOINT_STATE_TYPE, JOINT_STATE_HASH)?;
-                let effort = topic(
-                    &ros2.effort_command,
-                    FLOAT64_MULTI_ARRAY_TYPE,
-                    FLOAT64_MULTI_ARRAY_HASH,
-                )?;
-                let position = topic(
-                    &ros2.position_command,
-                    FLOAT64_MULTI_ARRAY_TYPE,
-                    FLOAT64_MULTI_ARRAY_HASH,
-                )?;
-                let graph = [
+                let commands = ros2.command_topics()?;
+                let mut graph = vec![
                     node_token(ros2.domain, &zid, ROS_NODE_NAME, 0),
                     states.endpoint_token(ros2.domain, &zid, ROS_NODE_NAME, 0, 1, "MP"),
-                    effort.endpoint_token(ros2.domain, &zid, ROS_NODE_NAME, 0, 2, "MS"),
-                    position.endpoint_token(ros2.domain, &zid, ROS_NODE_NAME, 0, 3, "MS"),
                 ];
+                for (entity, (topic, _)) in (2..).zip(&commands) {
+                    graph.push(topic.endpoint_token(
+                        ros2.domain,
+                        &zid,
+                        ROS_NODE_NAME,
+                        0,
+                        entity,
+                        "MS",
+                    ));
+                }
                 for token in graph {
                     tokens.push(
                         session
@@ -151,21 +241,14 @@ impl NetServer {
                             .map_err(zenoh_error)?,
                     );
                 }
-                for (topic, kind) in [
-                    (effort, RosCommand::Effort),
-                    (position, RosCommand::Position),
-                ] {
+                for (topic, kind) in commands {
                     let events = events.clone();
+                    let key = topic.key.clone();
                     let subscriber = session
                         .declare_subscriber(topic.key.clone())
                         .callback(move |sample| {
-                            match cdr_decode::<Float64MultiArray>(&sample.payload().to_bytes()) {
-                                Ok(array) => {
-                                    let offset = array.layout.data_offset as usize;
-                                    let values = array.data.get(offset..).unwrap_or_default();
-                                    let _ = events.send(Event::Ros(kind, values.to_vec()));
-                                }
-                                Err(e) => tracing::warn!("ROS 2 {kind:?} command: {e}"),
+                            if let Some(values) = ros_command(kind, &key, &sample) {
+                                let _ = events.send(Event::Ros(kind, values));
                             }
                         })
                         .wait()

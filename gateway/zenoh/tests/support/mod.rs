@@ -31,6 +31,17 @@ pub fn free_endpoint() -> String {
     )
 }
 
+/// What [`Served`] serves: gateway [`GATEWAY`], the default ROS 2 topics on domain 0.
+pub fn net_options(state_rate_hz: f64, loop_rate_hz: f64) -> NetOptions {
+    NetOptions {
+        gateway: GATEWAY.into(),
+        state_rate_hz,
+        loop_rate_hz,
+        watchdog_s: WATCHDOG_S,
+        ros2: Some(Ros2Options::default()),
+    }
+}
+
 /// A served joint server.
 pub struct Served {
     pub server: Option<JointServer>,
@@ -73,13 +84,7 @@ impl Served {
         )
         .expect("config");
         let session = zenoh::open(session_config).wait().expect("zenoh session");
-        let options = NetOptions {
-            gateway: GATEWAY.into(),
-            state_rate_hz,
-            loop_rate_hz: config.control.rate_hz,
-            watchdog_s: WATCHDOG_S,
-            ros2: Some(Ros2Options::default()),
-        };
+        let options = net_options(state_rate_hz, config.control.rate_hz);
         let net = NetServer::start(
             session,
             &server,
