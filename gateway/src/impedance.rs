@@ -77,6 +77,24 @@ impl Impedance {
         Ok(())
     }
 
+    /// The bandwidth of the spring–damper on a joint of inertia `J`, Hz: the magnitude of the
+    /// fastest root of `J·s² + D·s + K`, over 2π (`√(K/J)` when it rings, up to `D/J` when
+    /// the damper dominates). The loop that renders it must run well above it.
+    pub fn bandwidth_hz(&self, inertia_kg_m2: f64) -> f64 {
+        let (k, d, j) = (
+            self.stiffness_nm_per_rad,
+            self.damping_nm_s_per_rad,
+            inertia_kg_m2,
+        );
+        let discriminant = d * d - 4.0 * j * k;
+        let omega = if discriminant <= 0.0 {
+            (k / j).sqrt()
+        } else {
+            (d + discriminant.sqrt()) / (2.0 * j)
+        };
+        omega / std::f64::consts::TAU
+    }
+
     /// The spring–damper torque `K·(q₀ − q) − D·q̇`, N·m, at `q_rad`, `qd_rad_s` for the rest
     /// position `rest_rad`.
     pub fn torque_nm(&self, rest_rad: f64, q_rad: f64, qd_rad_s: f64) -> f64 {
@@ -94,6 +112,18 @@ mod tests {
         assert_eq!(law.torque_nm(1.0, 1.0, 0.0), 0.0);
         assert!((law.torque_nm(1.0, 0.8, 0.0) - 2.0).abs() < 1e-12);
         assert!((law.torque_nm(1.0, 1.0, -1.0) - 3.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_bandwidth_is_the_fastest_root() {
+        // Rings: √(K/J).
+        let ringing = Impedance::new(400.0, 0.0).unwrap();
+        assert!((ringing.bandwidth_hz(1.0) - 20.0 / std::f64::consts::TAU).abs() < 1e-9);
+        // Overdamped: the fast root, just under D/J.
+        let damped = Impedance::new(1.0, 100.0).unwrap();
+        let fast = (100.0 + (100.0f64 * 100.0 - 4.0).sqrt()) / 2.0;
+        assert!((damped.bandwidth_hz(1.0) - fast / std::f64::consts::TAU).abs() < 1e-9);
+        assert!(damped.bandwidth_hz(1.0) < 100.0 / std::f64::consts::TAU);
     }
 
     #[test]

@@ -517,3 +517,48 @@ fn a_bus_that_cannot_carry_the_joints_is_named_before_any_motion() {
     let nodes: std::collections::BTreeSet<u8> = r.rows.iter().map(|row| row.node).collect();
     assert_eq!(nodes.len(), 8);
 }
+
+/// The fastest true velocity of a run, rad/s.
+fn true_peak_rad_s(run: &RunResult) -> f64 {
+    run.rows
+        .iter()
+        .map(|r| r.qd_true_rad_s.abs())
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn the_true_velocity_stays_within_one_percent_of_the_limit() {
+    // A sinusoid starts with a velocity jump to 1.885 rad/s, and a step jumps to 1.95: the
+    // tracking overshoot carried the joint to 2.11 rad/s before the supervisor stopped it.
+    // Bounded near the limit, the runs go on, the joint never faster than 2.02 rad/s.
+    let cases = [
+        (
+            ODRIVE,
+            Trajectory::Sine {
+                amplitude_rad: 0.3,
+                frequency_hz: 1.0,
+            },
+        ),
+        (
+            DriveProtocol::Mit,
+            Trajectory::VelocityStep {
+                vel_rad_s: 1.95,
+                ramp_s: 0.0,
+                start_s: 0.0,
+            },
+        ),
+    ];
+    for (protocol, trajectory) in cases {
+        let mut bench = bench(protocol);
+        bench.config.limits.velocity_rad_s = 2.0;
+        let result = run_clean(
+            &bench,
+            &spec("limit", Compensation::Observer, trajectory, 2.0),
+        );
+        let peak = true_peak_rad_s(&result);
+        assert!(
+            peak <= 2.02,
+            "{protocol}: the joint reached {peak:.4} rad/s against a limit of 2"
+        );
+    }
+}

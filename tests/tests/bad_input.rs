@@ -48,7 +48,7 @@ fn absurd_numbers_are_refused_naming_the_value() {
             .copied()
             .collect()
     };
-    let cases: [(Program, Vec<&str>, &[&str]); 10] = [
+    let cases: [(Program, Vec<&str>, &[&str]); 13] = [
         (
             cli::gateway,
             step(&["--duration", "1e9"]),
@@ -89,6 +89,35 @@ fn absurd_numbers_are_refused_naming_the_value() {
             cli::gateway,
             vec!["impedance", "--stiffness=-5", "--damping", "1"],
             &["--stiffness", "stiffness_nm_per_rad -5"],
+        ),
+        // Gains beyond what the loop renders stably on this joint (they chattered at the
+        // torque limit): refused before motion, naming the limits.
+        (
+            cli::gateway,
+            vec!["impedance", "--stiffness", "1000000", "--damping", "0"],
+            &[
+                "stiffness 1000000",
+                "renders at most 50.0 Hz",
+                "stiffness up to",
+            ],
+        ),
+        (
+            cli::gateway,
+            vec![
+                "--protocol",
+                "mit",
+                "impedance",
+                "--stiffness",
+                "100000",
+                "--damping",
+                "0",
+            ],
+            &["stiffness 100000", "renders at most"],
+        ),
+        (
+            cli::gateway,
+            vec!["impedance", "--stiffness", "10", "--damping", "1000"],
+            &["damping 1000", "damping up to"],
         ),
         (
             cli::gateway,

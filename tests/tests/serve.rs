@@ -421,6 +421,11 @@ fn bad_lines() -> Vec<(String, &'static str)> {
         ),
         (r#"{"cmd":"compensation"}"#.into(), "nothing to change"),
         (
+            r#"{"cmd":"impedance","stiffness_nm_per_rad":1e6,"damping_nm_s_per_rad":0,"duration_s":1}"#
+                .into(),
+            "renders at most",
+        ),
+        (
             r#"{"cmd":"step","vel_rad_s":0.1,"ramp_s":2,"duration_s":1}"#.into(),
             "ramp_s 2 s",
         ),

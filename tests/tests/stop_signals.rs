@@ -94,13 +94,14 @@ fn sigalrm_gives_the_safe_stop_and_exit_130() {
 
 /// The axis state `gateway status` reads from the node.
 fn axis_state(bus: &str, scratch: &Scratch) -> String {
+    let node = NODE.to_string();
     let args = [
         "--bus",
         bus,
         "--protocol",
         "odrive",
         "--node",
-        "1",
+        &node,
         "status",
         "--json",
     ];

@@ -35,7 +35,7 @@ pub struct CalibrateArgs {
 /// Calibrate and report.
 pub fn run(cli: &Cli, args: &CalibrateArgs) -> anyhow::Result<()> {
     check_duration("--timeout", args.timeout, 600.0)?;
-    let bench = plain_bench(cli)?;
+    let bench = plain_bench(cli, canjoint_gateway::experiment::Sends::Commands)?;
     let (mut bus, _probe) = bench.open_bus(None)?;
     let mut failed = Vec::new();
     for &node in &bench.node_ids {

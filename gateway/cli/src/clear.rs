@@ -28,7 +28,7 @@ pub struct ClearArgs {
 /// Clear and report.
 pub fn run(cli: &Cli, args: &ClearArgs) -> anyhow::Result<()> {
     check_duration("--timeout", args.timeout, 60.0)?;
-    let bench = plain_bench(cli)?;
+    let bench = plain_bench(cli, canjoint_gateway::experiment::Sends::Commands)?;
     let (mut bus, _probe) = bench.open_bus(None)?;
     let mut persisting = Vec::new();
     for &node in &bench.node_ids {

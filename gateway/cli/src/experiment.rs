@@ -9,7 +9,7 @@ use anyhow::{Context, bail};
 use canjoint_gateway::controller::{Compensation, Gains};
 use canjoint_gateway::experiment::{
     Bench, DEFAULT_DWELL_S, DEFAULT_PLATEAUS_RAD_S, LoopOwner, MAX_EXPERIMENT_S, RunResult,
-    RunSpec, create_output, identify,
+    RunSpec, Sends, create_output, identify,
 };
 use canjoint_gateway::record::{CycleRecord, CycleRow, RecordWriter, csv_writer, mcap_writer};
 use canjoint_gateway::server::rt::Realtime;
@@ -258,6 +258,7 @@ pub fn bench(cli: &Cli, args: &ExperimentArgs, candump_per_run: bool) -> anyhow:
             );
         }
     }
+    bench.refuse_other_master(cli.protocol, Sends::Commands)?;
     bench.detect_firmware(cli.protocol)?;
     if !bench.is_sim() {
         warn_unarmed_watchdog(&bench);
@@ -301,10 +302,11 @@ fn arm_protocol(
 }
 
 /// A bench for the commands that run no experiment (`status`, `monitor`, `serve`, `clear`,
-/// `reboot`): the global options only, with each ODrive's firmware asked and checked; with
-/// what was found.
-pub fn detected_bench(cli: &Cli) -> anyhow::Result<(Bench, Vec<DetectedDrive>)> {
+/// `reboot`): the global options only, no other master heard for what the command `sends`,
+/// with each ODrive's firmware asked and checked; with what was found.
+pub fn detected_bench(cli: &Cli, sends: Sends) -> anyhow::Result<(Bench, Vec<DetectedDrive>)> {
     let mut bench = undetected_bench(cli)?;
+    bench.refuse_other_master(cli.protocol, sends)?;
     let found = bench.detect_firmware(cli.protocol)?;
     // The watchdog's endpoint ids must be those of the firmware the drives run.
     if let Some(path) = &bench.config.drive.endpoints_file {
@@ -324,8 +326,8 @@ pub fn detected_bench(cli: &Cli) -> anyhow::Result<(Bench, Vec<DetectedDrive>)> 
 }
 
 /// [`detected_bench`] without what was found.
-pub fn plain_bench(cli: &Cli) -> anyhow::Result<Bench> {
-    Ok(detected_bench(cli)?.0)
+pub fn plain_bench(cli: &Cli, sends: Sends) -> anyhow::Result<Bench> {
+    Ok(detected_bench(cli, sends)?.0)
 }
 
 /// The ODrive firmware profile node `node` speaks, for a maintenance `command` that other

@@ -10,7 +10,7 @@ use canjoint_gateway::controller::Compensation;
 #[cfg(feature = "sim")]
 use canjoint_gateway::experiment::{Bench, SimOptions, default_push};
 use canjoint_gateway::experiment::{
-    FrictionLearning, learn_friction, run_impedance, score_impedance,
+    FrictionLearning, impedance_spec, learn_friction, run_impedance, score_impedance,
 };
 use canjoint_gateway::impedance::Impedance;
 use canjoint_gateway::metrics::ImpedanceMetrics;
@@ -79,6 +79,13 @@ pub fn run(cli: &Cli, args: &ImpedanceArgs) -> anyhow::Result<()> {
             bench.bus
         );
     }
+    // Gains the loop cannot render are refused before anything moves, the learning included.
+    bench.check(&impedance_spec(
+        &bench,
+        law,
+        args.duration,
+        Compensation::None,
+    ))?;
     // `model` is identified once, on the plain joint, like a model identified in the past.
     ensure_friction_model(&mut bench, args.exp.compensation)?;
     #[cfg(feature = "sim")]

@@ -38,7 +38,7 @@ pub struct MonitorArgs {
 
 /// Listen and print.
 pub fn run(cli: &Cli, args: &MonitorArgs) -> anyhow::Result<()> {
-    let bench = plain_bench(cli)?;
+    let bench = plain_bench(cli, canjoint_gateway::experiment::Sends::Nothing)?;
     let duration_s = match (args.duration, &bench.bus) {
         (Some(d), _) => {
             check_duration("--duration", d, 1e7)?;

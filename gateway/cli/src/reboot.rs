@@ -27,7 +27,7 @@ pub struct RebootArgs {
 /// Reboot and report.
 pub fn run(cli: &Cli, args: &RebootArgs) -> anyhow::Result<()> {
     check_duration("--timeout", args.timeout, 60.0)?;
-    let bench = plain_bench(cli)?;
+    let bench = plain_bench(cli, canjoint_gateway::experiment::Sends::Commands)?;
     let (mut bus, _probe) = bench.open_bus(None)?;
     for &node in &bench.node_ids {
         let report = reboot(&bench, bus.as_mut(), node, args.timeout)?;

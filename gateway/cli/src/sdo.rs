@@ -43,7 +43,7 @@ impl SdoDrive {
     /// The one node of `--node`, asked for its firmware, which must be fw 0.6, and its
     /// endpoint file, which must be that firmware's.
     pub fn open(cli: &Cli, args: &EndpointArgs, command: &str) -> anyhow::Result<Self> {
-        let (bench, found) = detected_bench(cli)?;
+        let (bench, found) = detected_bench(cli, canjoint_gateway::experiment::Sends::Commands)?;
         let [node] = bench.node_ids[..] else {
             bail!(
                 "{command}: one node at a time (--node N); got {:?}",

@@ -83,7 +83,7 @@ fn line(value: &impl serde::Serialize) -> String {
 
 /// Serve until shut down.
 pub fn run(cli: &Cli, args: &ServeArgs) -> anyhow::Result<()> {
-    let mut bench = plain_bench(cli)?;
+    let mut bench = plain_bench(cli, canjoint_gateway::experiment::Sends::Commands)?;
     let rate_hz = bench.config.control.rate_hz;
     if args.state_rate != 0.0 {
         check_range("--state-rate", args.state_rate, 0.01, rate_hz, "Hz")?;

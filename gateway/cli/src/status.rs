@@ -37,7 +37,7 @@ pub struct StatusArgs {
 /// Ask and print.
 pub fn run(cli: &Cli, args: &StatusArgs) -> anyhow::Result<()> {
     check_duration("--timeout", args.timeout, 60.0)?;
-    let (bench, found) = detected_bench(cli)?;
+    let (bench, found) = detected_bench(cli, canjoint_gateway::experiment::Sends::Requests)?;
     let (mut bus, _probe) = bench.open_bus(None)?;
     let sessions = bench
         .config

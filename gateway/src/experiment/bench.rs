@@ -479,14 +479,17 @@ impl Bench {
         })
     }
 
-    /// Runs `spec` on a fresh server, one joint per `--node`, and collects a row per cycle
-    /// and joint. Rows also go to `csv` as they come; `progress` hears the elapsed time.
-    pub fn run(
+    /// Checks `spec` as its run will, without opening a bus: a refusal before anything moves
+    /// (for an experiment that does something else first, such as learning the friction).
+    pub fn check(&self, spec: &RunSpec) -> Result<(), RigError> {
+        self.plan(spec).map(|_| ())
+    }
+
+    /// The server configuration and the checked commands of `spec`'s run.
+    fn plan(
         &self,
         spec: &RunSpec,
-        csv: Option<&RecordWriter<CycleRecord>>,
-        progress: &mut dyn FnMut(f64),
-    ) -> Result<RunResult, RigError> {
+    ) -> Result<(crate::server::ServerConfig, Vec<Command>), RigError> {
         if !(spec.duration_s > 0.0 && spec.duration_s <= MAX_EXPERIMENT_S) {
             return Err(RigError::Refused(format!(
                 "duration {} s: an experiment lasts at most {MAX_EXPERIMENT_S} s (run `gateway serve` for longer)",
@@ -547,6 +550,19 @@ impl Bench {
             )
             .map_err(|e| RigError::Refused(format!("{}: {e}", spec.label)))?;
         }
+        Ok((config, commands))
+    }
+
+    /// Runs `spec` on a fresh server, one joint per `--node`, and collects a row per cycle
+    /// and joint. Rows also go to `csv` as they come; `progress` hears the elapsed time.
+    pub fn run(
+        &self,
+        spec: &RunSpec,
+        csv: Option<&RecordWriter<CycleRecord>>,
+        progress: &mut dyn FnMut(f64),
+    ) -> Result<RunResult, RigError> {
+        let (config, commands) = self.plan(spec)?;
+        let drive_closes_loop = spec.owner == LoopOwner::Drive;
         let opened = self.open(drive_closes_loop, &spec.label, spec.payload_kg)?;
         // Queued before the first cycle: every joint's motion starts on the same cycle, with
         // the ids 1, 2, … in order.

@@ -128,7 +128,21 @@ pub fn run_impedance(
     csv: Option<&RecordWriter<CycleRecord>>,
     progress: &mut dyn FnMut(f64),
 ) -> Result<RunResult, RigError> {
-    let spec = RunSpec {
+    bench.run(
+        &impedance_spec(bench, law, duration_s, compensation),
+        csv,
+        progress,
+    )
+}
+
+/// The run of [`run_impedance`], for [`Bench::check`] before anything else moves the joint.
+pub fn impedance_spec(
+    bench: &Bench,
+    law: Impedance,
+    duration_s: f64,
+    compensation: Compensation,
+) -> RunSpec {
+    RunSpec {
         label: "impedance".to_owned(),
         owner: LoopOwner::Gateway(compensation),
         k_mu_per_s: bench.config.control.k_mu_per_s,
@@ -138,8 +152,7 @@ pub fn run_impedance(
         duration_s,
         per_joint: Vec::new(),
         impedance: Some(law),
-    };
-    bench.run(&spec, csv, progress)
+    }
 }
 
 /// One joint's rows as an impedance series: displacement from the rest position (the rows'

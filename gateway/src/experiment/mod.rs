@@ -12,6 +12,7 @@ mod firmware;
 mod identify;
 mod impedance;
 mod limits;
+mod masters;
 mod mismatch;
 mod tune;
 
@@ -36,10 +37,11 @@ pub use identify::{
 #[cfg(feature = "sim")]
 pub use impedance::default_push;
 pub use impedance::{
-    FrictionLearning, LearnedFriction, impedance_series, learn_friction, run_impedance,
-    score_impedance,
+    FrictionLearning, LearnedFriction, impedance_series, impedance_spec, learn_friction,
+    run_impedance, score_impedance,
 };
 pub use limits::MAX_EXPERIMENT_S;
+pub use masters::Sends;
 pub use mismatch::{
     KtErrorSite, MISMATCHES, MismatchReport, MismatchRow, ModelMismatch, compare_mismatch,
 };

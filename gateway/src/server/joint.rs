@@ -21,8 +21,10 @@ use crate::trajectory::{Peaks, Trajectory};
 use super::arm::{ArmInput, JointTerms};
 use super::command::{Command, IdleBehaviour, Point};
 use super::motion::{Active, Demand, Ended, Motion, check_points};
+use super::saturation::SaturationWatch;
 use super::sent_torques::SentTorques;
 use super::supervisor::{Freshness, Limits, MotionRefused, Supervisor};
+use super::velocity_limit::VelocityLimit;
 
 /// Reference speeds below this count as rest for K_μ scheduling, rad/s.
 const VEL_ZERO_RAD_S: f64 = 1e-9;
@@ -164,6 +166,10 @@ pub(crate) struct JointController {
     idle: IdleBehaviour,
     last_ref: Option<Reference<1>>,
     last_sample: Option<JointFeedback>,
+    /// The recent torque commands at the limit (an unstable loop is a fault).
+    saturation: SaturationWatch,
+    /// The torque bound near the velocity limit.
+    velocity_limit: VelocityLimit,
     /// The torques sent, with when (torque control only).
     sent_torques: SentTorques<TRACKED_COMMANDS>,
     nominal_dt_s: f64,
@@ -209,6 +215,12 @@ impl JointController {
             last_sample: None,
             nominal_dt_s: 1.0 / rate_hz,
             k_mu_per_s: config.k_mu_per_s,
+            saturation: SaturationWatch::new(rate_hz),
+            velocity_limit: VelocityLimit::new(
+                config.limits.velocity_rad_s,
+                config.model.total_inertia_kg_m2(),
+                rate_hz,
+            ),
             config,
         })
     }
@@ -241,6 +253,7 @@ impl JointController {
         self.last_sample = None;
         self.last_ref = None;
         self.sent_torques.clear();
+        self.saturation.clear();
         self.enter_idle();
     }
 
@@ -458,6 +471,7 @@ impl JointController {
                     ));
                 }
                 check_impedance_compensation(self.config.compensation)?;
+                self.supervisor.check_impedance(&law)?;
                 self.supervisor
                     .check_motion(&Peaks::default(), *duration_s, 0.0)?;
                 Motion::Impedance {
@@ -778,12 +792,26 @@ impl JointController {
                 }
             }
         };
+        // Near the velocity limit, no torque that would carry the joint past it.
+        let friction_nm = self.controller.total_friction_estimate_nm(&estimate, &qd)[0];
+        let (command, torque_out_nm) = match command {
+            DriveCommand::Torque { torque_nm } => {
+                let last_nm = self.sent_torques.last_nm().unwrap_or(0.0);
+                let bounded =
+                    self.velocity_limit
+                        .bound_nm(torque_nm, fb.qd_rad_s, friction_nm, last_nm);
+                (DriveCommand::Torque { torque_nm: bounded }, bounded)
+            }
+            position => (position, torque_out_nm),
+        };
         if !command.is_finite() {
             return Err(Fault::NonFinite {
                 what: "drive command",
                 value: f64::NAN,
             });
         }
+        self.saturation
+            .check(self.config.node_id, torque_out_nm, saturated)?;
         self.last_sample = Some(fb);
         match command {
             DriveCommand::Torque { torque_nm } => self.sent_torques.push(p.now_s, torque_nm),
@@ -805,7 +833,7 @@ impl JointController {
             tau_cmd_nm,
             torque_out_nm,
             saturated,
-            friction_est_nm: self.controller.total_friction_estimate_nm(&estimate, &qd)[0],
+            friction_est_nm: friction_nm,
             friction_comp_nm: comp_nm,
             friction_model_nm: self.config.friction_model.map(|m| m.torque_nm(fb.qd_rad_s)),
             compensation: self.config.compensation,

@@ -44,10 +44,12 @@ mod mounting;
 mod pacing;
 pub mod rt;
 mod run;
+mod saturation;
 mod sent_torques;
 mod snapshot;
 pub mod supervisor;
 mod timing;
+mod velocity_limit;
 
 pub use arm::SharedArm;
 pub use bus_load::{BusLoad, plan as plan_bus_loads};
@@ -57,9 +59,11 @@ pub use motion::MAX_STREAM_POINTS;
 pub use mounting::Mounting;
 pub use pacing::{PHASE_GAIN, PacingConfig};
 pub use rt::Realtime;
+pub use saturation::SaturationWatch;
 pub use snapshot::{CycleTiming, Phase, Snapshot, Subscription};
 pub use supervisor::{Limits, MotionRefused};
 pub use timing::{Distribution, Percentiles, TimingRecorder, TimingReport};
+pub use velocity_limit::VelocityLimit;
 
 use std::sync::Arc;
 use std::sync::mpsc::{self, Receiver, SyncSender, TrySendError};

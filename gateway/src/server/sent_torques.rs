@@ -43,6 +43,11 @@ impl<const N: usize> SentTorques<N> {
         }
     }
 
+    /// The newest command, N·m.
+    pub(crate) fn last_nm(&self) -> Option<f64> {
+        self.sent.back().map(|&(_, torque_nm)| torque_nm)
+    }
+
     /// Forgets every command (position control, or a restart).
     pub(crate) fn clear(&mut self) {
         self.sent.clear();

@@ -35,6 +35,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::impedance::Impedance;
 use crate::model::SingleJoint;
 use crate::session::{Fault, JointFeedback};
 use crate::trajectory::Peaks;
@@ -103,10 +104,10 @@ fn min_max<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<[f64; 2]>, D
     let values = Vec::<f64>::deserialize(d)?;
     match values[..] {
         [min, max] => Ok(Some([min, max])),
-        _ => Err(serde::de::Error::invalid_length(
-            values.len(),
-            &"two values, [min, max]",
-        )),
+        _ => Err(serde::de::Error::custom(format!(
+            "position_rad must be [min, max], two values, not {}",
+            values.len()
+        ))),
     }
 }
 
@@ -138,6 +139,8 @@ pub struct Supervisor {
     max_accel_rad_s2: f64,
     torque_limit_nm: f64,
     inertia_kg_m2: f64,
+    rate_hz: f64,
+    period_s: f64,
     gravity_nm: f64,
     grace_s: f64,
     prev: Option<JointFeedback>,
@@ -180,6 +183,8 @@ impl Supervisor {
             max_accel_rad_s2,
             torque_limit_nm,
             inertia_kg_m2,
+            rate_hz,
+            period_s: 1.0 / rate_hz,
             gravity_nm: model.gravity_moment_nm().abs(),
             grace_s: GRACE_OMEGA_TIMES / (std::f64::consts::TAU * bandwidth_hz),
             prev: None,
@@ -272,30 +277,36 @@ impl Supervisor {
             return Err(self.implausible("motor torque", fb.tau_m_nm, torque_bound, "N·m"));
         }
         if let Some(prev) = self.prev {
-            let dt_s = fb.t_s - prev.t_s;
-            if dt_s > 0.0 {
-                let accel_rad_s2 = self.accel_bound_rad_s2(fb, &prev, friction_est_nm);
-                let dv = (fb.qd_rad_s - prev.qd_rad_s).abs();
-                let dv_allowed = accel_rad_s2 * dt_s
-                    + self.limits.velocity_noise_rad_s
-                    + 2.0 * fb.vel_resolution_rad_s;
-                if dv > dv_allowed {
-                    return Err(self.implausible(
-                        "velocity change (limits.velocity_noise_rad_s allows for a noisy estimate)",
-                        dv,
-                        dv_allowed,
-                        "rad/s",
-                    ));
-                }
-                let explained = 0.5 * (fb.qd_rad_s + prev.qd_rad_s) * dt_s;
-                let jump = (fb.q_rad - prev.q_rad - explained).abs();
-                let allowed = 0.5 * accel_rad_s2 * dt_s * dt_s
-                    + self.limits.velocity_noise_rad_s * dt_s
-                    + fb.qd_rad_s.abs().max(prev.qd_rad_s.abs()) * STAMP_UNCERTAINTY_S
-                    + POSITION_NOISE_RAD;
-                if jump > allowed {
-                    return Err(self.implausible("position jump", jump, allowed, "rad"));
-                }
+            // Receive stamps are not sampling times: frames held up on the way (a busy host, a
+            // socketcand server, a USB adapter) arrive late, then in a burst, each still one
+            // drive period of motion after the one before. So the time between two samples is
+            // taken to lie between the stamps' gap and one loop period, whichever is shorter,
+            // and the other; motion that fits some time in that span is plausible.
+            let dt_s = (fb.t_s - prev.t_s).max(0.0);
+            let (h_lo_s, h_hi_s) = (dt_s.min(self.period_s), dt_s.max(self.period_s));
+            let accel_rad_s2 = self.accel_bound_rad_s2(fb, &prev, friction_est_nm);
+            let dv = (fb.qd_rad_s - prev.qd_rad_s).abs();
+            let dv_allowed = accel_rad_s2 * h_hi_s
+                + self.limits.velocity_noise_rad_s
+                + 2.0 * fb.vel_resolution_rad_s;
+            if dv > dv_allowed {
+                return Err(self.implausible(
+                    "velocity change (limits.velocity_noise_rad_s allows for a noisy estimate)",
+                    dv,
+                    dv_allowed,
+                    "rad/s",
+                ));
+            }
+            let mean_rad_s = 0.5 * (fb.qd_rad_s + prev.qd_rad_s);
+            let (a, b) = (mean_rad_s * h_lo_s, mean_rad_s * h_hi_s);
+            let moved = fb.q_rad - prev.q_rad;
+            let jump = (a.min(b) - moved).max(moved - a.max(b)).max(0.0);
+            let allowed = 0.5 * accel_rad_s2 * h_hi_s * h_hi_s
+                + self.limits.velocity_noise_rad_s * h_hi_s
+                + fb.qd_rad_s.abs().max(prev.qd_rad_s.abs()) * STAMP_UNCERTAINTY_S
+                + POSITION_NOISE_RAD;
+            if jump > allowed {
+                return Err(self.implausible("position jump", jump, allowed, "rad"));
             }
         }
         if fb.qd_rad_s.abs() > self.limits.velocity_rad_s {
@@ -432,6 +443,27 @@ impl Supervisor {
         Ok(())
     }
 
+    /// Checks that the loop can render a spring–damper on this joint: the rule that holds for
+    /// every law of the gateway, rate ≥ [`MIN_RATE_PER_BANDWIDTH`] × bandwidth, with the
+    /// joint's inertia. Beyond it the sampled loop goes unstable and chatters at the limit.
+    pub fn check_impedance(&self, law: &Impedance) -> Result<(), MotionRefused> {
+        let bandwidth_hz = law.bandwidth_hz(self.inertia_kg_m2);
+        let max_hz = self.rate_hz / MIN_RATE_PER_BANDWIDTH;
+        if bandwidth_hz <= max_hz {
+            return Ok(());
+        }
+        let omega = std::f64::consts::TAU * max_hz;
+        Err(MotionRefused(format!(
+            "stiffness {} N·m/rad with damping {} N·m·s/rad is a {bandwidth_hz:.1} Hz spring on this joint (inertia {:.4} kg·m²); a {} Hz loop renders at most {max_hz:.1} Hz (rate ≥ {MIN_RATE_PER_BANDWIDTH} × bandwidth): stiffness up to {:.0} N·m/rad, damping up to {:.1} N·m·s/rad",
+            law.stiffness_nm_per_rad,
+            law.damping_nm_s_per_rad,
+            self.inertia_kg_m2,
+            self.rate_hz,
+            self.inertia_kg_m2 * omega * omega,
+            self.inertia_kg_m2 * omega,
+        )))
+    }
+
     /// Checks a torque setpoint.
     pub fn check_torque(&self, torque_nm: f64) -> Result<(), MotionRefused> {
         if torque_nm.is_finite() && torque_nm.abs() <= self.torque_limit_nm {
@@ -558,6 +590,42 @@ mod tests {
                 err,
                 Fault::Implausible {
                     what: "motor torque",
+                    ..
+                }
+            ),
+            "{err}"
+        );
+    }
+
+    /// Drive samples 1 ms apart at 0.58 rad/s, stamped as they arrived: on time, then held up
+    /// for 4.9 ms and delivered as a burst 0.35, 0.16 and 0.16 ms apart (as a socketcand
+    /// server in a VM delivered them). `jump` is added to the position of the burst's second
+    /// sample.
+    fn burst_after_a_gap(jump_rad: f64) -> Result<(), Fault> {
+        let mut s = supervisor();
+        let v = 0.58;
+        let stamps_s = [
+            0.001, 0.002, 0.003, 0.0079, 0.00825, 0.00841, 0.00857, 0.0096,
+        ];
+        for (k, t_s) in stamps_s.into_iter().enumerate() {
+            let mut q_rad = v * 1e-3 * (k as f64 + 1.0);
+            if k == 4 {
+                q_rad += jump_rad;
+            }
+            s.check_sample(&sample(t_s, q_rad, v), 2.0)?;
+        }
+        Ok(())
+    }
+
+    #[test]
+    fn a_burst_after_a_gap_is_no_fault_but_a_real_jump_in_it_is() {
+        burst_after_a_gap(0.0).unwrap();
+        let err = burst_after_a_gap(0.005).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                Fault::Implausible {
+                    what: "position jump",
                     ..
                 }
             ),

@@ -39,6 +39,7 @@ mod detect;
 mod fault;
 mod mit;
 mod odrive;
+mod other_master;
 mod plan;
 mod reboot;
 mod sdo;
@@ -57,6 +58,7 @@ pub use odrive::{
     KT_AGREEMENT, Mismatch, OdriveSession, OdriveSessionConfig, PlannedWrite, PositionGains,
     UnitsError, ValueType, kt_disagreement,
 };
+pub use other_master::{LISTEN_S as OTHER_MASTER_LISTEN_S, OtherMaster, Watched};
 pub use plan::{Step, Wait};
 pub use reboot::{DriveReboot, GAP_PERIODS, IGNORED_PERIODS, RebootReport};
 pub use sdo::{ANSWER_TIMEOUT_S, READ_TRIES, SdoAccess, SdoAnswer, SdoExchange, WRITE_CONFIRM_S};
