@@ -75,7 +75,6 @@ mod rate_limit;
 pub mod record;
 pub mod server;
 pub mod session;
-mod small_file;
 pub mod trajectory;
 
 pub use interrupt::{Interrupt, terminating_signals};

@@ -44,7 +44,7 @@ use crate::session::{
     DriveSession, DriveUnits, EndpointError, Endpoints, FeedbackMode, MitSession, MitSessionConfig,
     OdriveSession, OdriveSessionConfig, PositionGains,
 };
-use crate::small_file::read_small_file;
+use canjoint_dynamics::small_file::read_small_file;
 
 pub mod arm;
 mod mit;
@@ -283,9 +283,9 @@ impl GatewayConfig {
     /// Reads and checks `path`, which must be a regular file of at most 1 MiB.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let shown = path.display().to_string();
-        let text = read_small_file(path, MAX_FILE_BYTES).map_err(|reason| ConfigError::Io {
+        let text = read_small_file(path, MAX_FILE_BYTES).map_err(|e| ConfigError::Io {
             path: shown.clone(),
-            reason,
+            reason: e.to_string(),
         })?;
         Self::parse(&text, &shown, path.parent().unwrap_or(Path::new(".")))
     }
@@ -311,9 +311,9 @@ impl GatewayConfig {
     /// Replaces `[arm]` with the one in the arm file `path` (`--arm FILE`), checked.
     pub fn set_arm_file(&mut self, path: &Path) -> Result<(), ConfigError> {
         let shown = path.display().to_string();
-        let text = read_small_file(path, MAX_FILE_BYTES).map_err(|reason| ConfigError::Io {
+        let text = read_small_file(path, MAX_FILE_BYTES).map_err(|e| ConfigError::Io {
             path: shown.clone(),
-            reason,
+            reason: e.to_string(),
         })?;
         let mut file: ArmFile = toml::from_str(&text).map_err(|e| ConfigError::Parse {
             path: shown.clone(),

@@ -797,9 +797,13 @@ impl JointController {
         let (command, torque_out_nm) = match command {
             DriveCommand::Torque { torque_nm } => {
                 let last_nm = self.sent_torques.last_nm().unwrap_or(0.0);
-                let bounded =
-                    self.velocity_limit
-                        .bound_nm(torque_nm, fb.qd_rad_s, friction_nm, last_nm);
+                let bounded = self.velocity_limit.bound_nm(
+                    torque_nm,
+                    fb.qd_rad_s,
+                    fb.vel_resolution_rad_s,
+                    friction_nm,
+                    last_nm,
+                );
                 (DriveCommand::Torque { torque_nm: bounded }, bounded)
             }
             position => (position, torque_out_nm),

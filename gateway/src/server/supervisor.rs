@@ -309,7 +309,8 @@ impl Supervisor {
                 return Err(self.implausible("position jump", jump, allowed, "rad"));
             }
         }
-        if fb.qd_rad_s.abs() > self.limits.velocity_rad_s {
+        // A reading one step of the protocol's resolution above the limit may be a joint at it.
+        if fb.qd_rad_s.abs() > self.limits.velocity_rad_s + fb.vel_resolution_rad_s {
             return Err(self.limit(
                 "velocity",
                 fb.qd_rad_s,

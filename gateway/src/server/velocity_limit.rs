@@ -19,13 +19,13 @@
 //!
 //! let limit = VelocityLimit::new(2.0, 0.3, 1000.0);
 //! // At 1 rad/s, coasting, the bound is 0.3·1/0.003 = 100 N·m beyond the friction.
-//! assert_eq!(limit.bound_nm(50.0, 1.0, 2.0, 2.0), 50.0);
+//! assert_eq!(limit.bound_nm(50.0, 1.0, 0.0, 2.0, 2.0), 50.0);
 //! // At 1.99 rad/s only 1 N·m beyond the 2 N·m of friction is left; braking is untouched.
-//! assert!((limit.bound_nm(50.0, 1.99, 2.0, 2.0) - 3.0).abs() < 1e-9);
-//! assert_eq!(limit.bound_nm(-50.0, 1.99, 2.0, 2.0), -50.0);
+//! assert!((limit.bound_nm(50.0, 1.99, 0.0, 2.0, 2.0) - 3.0).abs() < 1e-9);
+//! assert_eq!(limit.bound_nm(-50.0, 1.99, 0.0, 2.0, 2.0), -50.0);
 //! // After 47 N·m beyond the friction the joint is 0.47 rad/s ahead of its measurement,
 //! // past the limit already: no more push.
-//! assert_eq!(limit.bound_nm(50.0, 1.7, 2.0, 49.0), 0.0);
+//! assert_eq!(limit.bound_nm(50.0, 1.7, 0.0, 2.0, 49.0), 0.0);
 //! ```
 
 /// Loop periods over which the joint may reach the limit: the drive's velocity estimate lags
@@ -59,14 +59,22 @@ impl VelocityLimit {
 
     /// `torque_nm` bounded at the measured velocity `qd_rad_s`, with the friction estimate
     /// `friction_nm` (positive along the motion when it opposes it, as the observer estimates
-    /// it) and the previous command `last_nm`.
-    pub fn bound_nm(&self, torque_nm: f64, qd_rad_s: f64, friction_nm: f64, last_nm: f64) -> f64 {
+    /// it) and the previous command `last_nm`. `resolution_rad_s` is the measurement's step
+    /// (a MIT reply's 12 bits): the joint may be that much faster than it reads.
+    pub fn bound_nm(
+        &self,
+        torque_nm: f64,
+        qd_rad_s: f64,
+        resolution_rad_s: f64,
+        friction_nm: f64,
+        last_nm: f64,
+    ) -> f64 {
         if qd_rad_s == 0.0 || !qd_rad_s.is_finite() {
             return torque_nm;
         }
         let s = qd_rad_s.signum();
         let gained_rad_s = (s * (last_nm - friction_nm) * self.lag_s / self.inertia_kg_m2).max(0.0);
-        let headroom_rad_s = self.limit_rad_s - qd_rad_s.abs() - gained_rad_s;
+        let headroom_rad_s = self.limit_rad_s - qd_rad_s.abs() - resolution_rad_s - gained_rad_s;
         let most_nm = ((friction_nm * s).max(0.0)
             + self.inertia_kg_m2 * headroom_rad_s / self.lookahead_s)
             .max(0.0);

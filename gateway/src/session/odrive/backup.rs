@@ -63,7 +63,8 @@ impl ConfigBackup {
             path: path.display().to_string(),
             reason,
         };
-        let text = crate::small_file::read_small_file(path, MAX_BACKUP_BYTES).map_err(error)?;
+        let text = canjoint_dynamics::small_file::read_small_file(path, MAX_BACKUP_BYTES)
+            .map_err(|e| error(e.to_string()))?;
         serde_json::from_str(&text)
             .map_err(|e| error(format!("not a backup of `gateway config backup`: {e}")))
     }

@@ -21,7 +21,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use crate::small_file::read_small_file;
+use canjoint_dynamics::small_file::read_small_file;
 
 use serde::Deserialize;
 
@@ -132,9 +132,9 @@ impl Endpoints {
     /// Reads `path`, which must be a regular file of at most 16 MiB.
     pub fn load(path: &Path) -> Result<Self, EndpointError> {
         let shown = path.display().to_string();
-        let text = read_small_file(path, MAX_FILE_BYTES).map_err(|reason| EndpointError::Read {
+        let text = read_small_file(path, MAX_FILE_BYTES).map_err(|e| EndpointError::Read {
             path: shown.clone(),
-            reason,
+            reason: e.to_string(),
         })?;
         Self::from_json(&text, &shown)
     }
