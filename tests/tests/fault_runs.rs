@@ -34,3 +34,8 @@ fn ctrl_c_stops_safely_with_exit_130() {
 fn a_bus_off_ends_the_run_by_name_and_the_next_run_goes_after_clear() {
     faults::bus_off_is_named_and_recovered(&Transport::Socketcand);
 }
+
+#[test]
+fn jittered_feedback_is_late_not_implausible() {
+    faults::jittered_feedback_is_no_implausible_sample(&Transport::Socketcand);
+}

@@ -470,8 +470,8 @@ impl JointController {
                             .into(),
                     ));
                 }
-                check_impedance_compensation(self.config.compensation)?;
                 self.supervisor.check_impedance(&law)?;
+                check_impedance_compensation(self.config.compensation)?;
                 self.supervisor
                     .check_motion(&Peaks::default(), *duration_s, 0.0)?;
                 Motion::Impedance {
@@ -615,7 +615,11 @@ impl JointController {
             self.last_sample = None;
         }
         let friction_est_nm = self.observer.estimate_nm()[0];
-        self.supervisor.check_sample(fb, friction_est_nm)?;
+        let commanded_nm = self.last_sample.map_or(0.0, |prev| {
+            self.sent_torques.peak_between_nm(prev.t_s, fb.t_s)
+        });
+        self.supervisor
+            .check_sample(fb, friction_est_nm, commanded_nm)?;
         if let Some(commands) = self.sent_torques.in_effect(fb.t_s) {
             self.supervisor
                 .check_torque_tracking(fb.tau_m_nm, &commands)?;

@@ -89,6 +89,7 @@ mod tests {
             iq_measured_a: Some(3.0),
             tau_m_nm: 4.0,
             vel_resolution_rad_s: 0.0,
+            samples_since: 1,
             pinned: None,
         }
     }

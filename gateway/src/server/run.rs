@@ -57,6 +57,8 @@ pub(crate) struct Loop {
     refused: Option<String>,
     wake_up: bool,
     pending: Vec<Option<JointFeedback>>,
+    /// Per joint, the samples heard since the last one taken into a cycle.
+    heard_since: Vec<u32>,
     states: Vec<Option<JointState>>,
     frames: Vec<Frame>,
     start_s: f64,
@@ -174,6 +176,7 @@ impl Loop {
             refused: None,
             wake_up: false,
             pending: vec![None; n],
+            heard_since: vec![0; n],
             states: vec![None; n],
             frames: Vec::new(),
             start_s: now_s,
@@ -520,6 +523,7 @@ impl Loop {
         for (j, session) in self.sessions.iter_mut().enumerate() {
             if let Some(fb) = session.on_frame(frame)? {
                 let fb = self.config.joints[j].mounting.joint_side(fb);
+                self.heard_since[j] += fb.samples_since.max(1);
                 self.pacer.heard(j, fb.t_s);
                 if collect && self.pacer.usable(j, fb.t_s) {
                     self.pending[j] = Some(fb);
@@ -642,10 +646,11 @@ impl Loop {
         let mut dt_s = 0.0;
         let mut prepared = Vec::with_capacity(n);
         for j in 0..n {
-            let Some(fb) = self.pending[j].take() else {
+            let Some(mut fb) = self.pending[j].take() else {
                 prepared.push(None);
                 continue;
             };
+            fb.samples_since = std::mem::take(&mut self.heard_since[j]);
             let node_id = self.node_ids[j];
             let probe = self
                 .probe

@@ -43,6 +43,15 @@ impl<const N: usize> SentTorques<N> {
         }
     }
 
+    /// The largest |command| that may have acted on the joint between bus times `from_s` and
+    /// `to_s`: those sent before `to_s`, back to a horizon before `from_s`, N·m (0 if none).
+    pub(crate) fn peak_between_nm(&self, from_s: f64, to_s: f64) -> f64 {
+        self.sent
+            .iter()
+            .filter(|(sent_s, _)| *sent_s <= to_s && *sent_s >= from_s - self.horizon_s)
+            .fold(0.0, |peak, (_, torque_nm)| peak.max(torque_nm.abs()))
+    }
+
     /// The newest command, N·m.
     pub(crate) fn last_nm(&self) -> Option<f64> {
         self.sent.back().map(|&(_, torque_nm)| torque_nm)

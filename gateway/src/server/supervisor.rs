@@ -232,8 +232,9 @@ impl Supervisor {
         fb: &JointFeedback,
         prev: &JointFeedback,
         friction_est_nm: f64,
+        commanded_nm: f64,
     ) -> f64 {
-        let torque_nm = fb.tau_m_nm.abs().max(prev.tau_m_nm.abs())
+        let torque_nm = fb.tau_m_nm.abs().max(prev.tau_m_nm.abs()).max(commanded_nm)
             + friction_est_nm.abs()
             + FRICTION_CHANGE_NM
             + self.gravity_nm;
@@ -242,8 +243,14 @@ impl Supervisor {
     }
 
     /// Checks one sample against the previous one (with the friction the observer estimated
-    /// last); remembers it when good.
-    pub fn check_sample(&mut self, fb: &JointFeedback, friction_est_nm: f64) -> Result<(), Fault> {
+    /// last, and the largest torque commanded that may have acted between them, which a
+    /// sample taken only at the ends of a burst does not show); remembers it when good.
+    pub fn check_sample(
+        &mut self,
+        fb: &JointFeedback,
+        friction_est_nm: f64,
+        commanded_nm: f64,
+    ) -> Result<(), Fault> {
         for (what, value) in [
             ("feedback position", fb.q_rad),
             ("feedback velocity", fb.qd_rad_s),
@@ -279,12 +286,14 @@ impl Supervisor {
         if let Some(prev) = self.prev {
             // Receive stamps are not sampling times: frames held up on the way (a busy host, a
             // socketcand server, a USB adapter) arrive late, then in a burst, each still one
-            // drive period of motion after the one before. So the time between two samples is
-            // taken to lie between the stamps' gap and one loop period, whichever is shorter,
-            // and the other; motion that fits some time in that span is plausible.
+            // drive period of motion after the one before, and the loop takes the newest. So
+            // the time between two samples is taken to lie between the stamps' gap and the
+            // drive periods of the samples since the previous one, whichever is shorter, and
+            // the other; motion that fits some time in that span is plausible.
             let dt_s = (fb.t_s - prev.t_s).max(0.0);
-            let (h_lo_s, h_hi_s) = (dt_s.min(self.period_s), dt_s.max(self.period_s));
-            let accel_rad_s2 = self.accel_bound_rad_s2(fb, &prev, friction_est_nm);
+            let drive_s = f64::from(fb.samples_since.max(1)) * self.period_s;
+            let (h_lo_s, h_hi_s) = (dt_s.min(drive_s), dt_s.max(drive_s));
+            let accel_rad_s2 = self.accel_bound_rad_s2(fb, &prev, friction_est_nm, commanded_nm);
             let dv = (fb.qd_rad_s - prev.qd_rad_s).abs();
             let dv_allowed = accel_rad_s2 * h_hi_s
                 + self.limits.velocity_noise_rad_s
@@ -530,6 +539,13 @@ mod tests {
         )
     }
 
+    fn assert_implausible(err: &Fault, wanted: &str) {
+        assert!(
+            matches!(err, Fault::Implausible { what, .. } if *what == wanted),
+            "{err}"
+        );
+    }
+
     fn sample(t_s: f64, q_rad: f64, qd_rad_s: f64) -> JointFeedback {
         JointFeedback {
             t_s,
@@ -553,22 +569,17 @@ mod tests {
         let mut s = supervisor();
         for k in 0..100 {
             let t = f64::from(k) * 1e-3;
-            s.check_sample(&sample(t, 0.5 * t, 0.5), 2.0).unwrap();
+            s.check_sample(&sample(t, 0.5 * t, 0.5), 2.0, 0.0).unwrap();
         }
-        let err = s.check_sample(&sample(0.1, 3.9e9, 0.5), 2.0).unwrap_err();
-        assert!(
-            matches!(
-                err,
-                Fault::Implausible {
-                    what: "position jump",
-                    ..
-                }
-            ),
-            "{err}"
-        );
+        let err = s
+            .check_sample(&sample(0.1, 3.9e9, 0.5), 2.0, 0.0)
+            .unwrap_err();
+        assert_implausible(&err, "position jump");
         // 2 N·m of motor torque and 2 N·m of friction (+3 of margin) move 0.7 × 0.3 kg·m² by
         // at most 33 rad/s²: 0.033 rad/s in 1 ms, plus 0.02 of noise.
-        let err = s.check_sample(&sample(0.1, 0.05, 0.56), 2.0).unwrap_err();
+        let err = s
+            .check_sample(&sample(0.1, 0.05, 0.56), 2.0, 0.0)
+            .unwrap_err();
         assert!(
             matches!(
                 err,
@@ -582,20 +593,11 @@ mod tests {
         // 20 N·m can do it.
         let mut pushed = sample(0.1, 0.05, 0.56);
         pushed.tau_m_nm = 20.0;
-        s.check_sample(&pushed, 2.0).unwrap();
+        s.check_sample(&pushed, 2.0, 0.0).unwrap();
         let mut torque = sample(0.101, 0.0503, 0.56);
         torque.tau_m_nm = 1e6;
-        let err = s.check_sample(&torque, 2.0).unwrap_err();
-        assert!(
-            matches!(
-                err,
-                Fault::Implausible {
-                    what: "motor torque",
-                    ..
-                }
-            ),
-            "{err}"
-        );
+        let err = s.check_sample(&torque, 2.0, 0.0).unwrap_err();
+        assert_implausible(&err, "motor torque");
     }
 
     /// Drive samples 1 ms apart at 0.58 rad/s, stamped as they arrived: on time, then held up
@@ -613,7 +615,7 @@ mod tests {
             if k == 4 {
                 q_rad += jump_rad;
             }
-            s.check_sample(&sample(t_s, q_rad, v), 2.0)?;
+            s.check_sample(&sample(t_s, q_rad, v), 2.0, 0.0)?;
         }
         Ok(())
     }
@@ -622,16 +624,7 @@ mod tests {
     fn a_burst_after_a_gap_is_no_fault_but_a_real_jump_in_it_is() {
         burst_after_a_gap(0.0).unwrap();
         let err = burst_after_a_gap(0.005).unwrap_err();
-        assert!(
-            matches!(
-                err,
-                Fault::Implausible {
-                    what: "position jump",
-                    ..
-                }
-            ),
-            "{err}"
-        );
+        assert_implausible(&err, "position jump");
     }
 
     #[test]
@@ -656,7 +649,9 @@ mod tests {
     #[test]
     fn limits_age_and_following_error_name_their_bound() {
         let mut s = supervisor();
-        let err = s.check_sample(&sample(0.0, 0.0, 12.0), 0.0).unwrap_err();
+        let err = s
+            .check_sample(&sample(0.0, 0.0, 12.0), 0.0, 0.0)
+            .unwrap_err();
         assert!(
             err.to_string().contains("velocity = 12.0000 rad/s"),
             "{err}"

@@ -244,6 +244,7 @@ impl DriveSession for MitSession {
             iq_measured_a: None,
             tau_m_nm: f64::from(reply.torque_nm),
             vel_resolution_rad_s: 2.0 * f64::from(self.config.ranges.v_max_rad_s) / 4095.0,
+            samples_since: 1,
             pinned: self.pinned(reply.pos_rad, reply.vel_rad_s),
         }))
     }

@@ -90,6 +90,10 @@ pub struct JointFeedback {
     pub tau_m_nm: f64,
     /// The protocol's velocity resolution, rad/s (0 where it carries a float).
     pub vel_resolution_rad_s: f64,
+    /// How many samples the drive sent since the joint's previous checked sample, this one
+    /// included (ODrive: encoder estimates): more than 1 when frames were lost or the loop
+    /// took only the newest of a burst (frames held up on the way, then delivered together).
+    pub samples_since: u32,
     /// A value stuck at the end of the protocol's wire range (MIT), by name: the drive is
     /// beyond what the protocol can report, so the sample is not a measurement.
     pub pinned: Option<&'static str>,

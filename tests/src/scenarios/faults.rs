@@ -165,6 +165,31 @@ pub fn frames_dropped(transport: &Transport) {
     }
 }
 
+/// Every frame of the drive held up a further 0..4 ms (in order, so that they arrive late and
+/// then in bursts, each still a period of motion after the one before, as a loaded host or a
+/// socketcand server in a VM delivers them). Feedback from such a link is late, not wrong: the
+/// run may end on the lateness (an overrun) or complete, but no sample is implausible. Before,
+/// 3 of 3 runs stopped on "implausible feedback: velocity change".
+pub fn jittered_feedback_is_no_implausible_sample(transport: &Transport) {
+    let _slot = exclusive();
+    for k in 0..3 {
+        let label = format!("jitter-{k}");
+        let (run, _scratch) = run_with_fault(transport, "jitter=4ms", &label);
+        eprintln!(
+            "jitter 4 ms over {transport:?}: exit {}: {}",
+            run.code,
+            run.reason()
+        );
+        assert!(
+            !run.reason().contains("implausible"),
+            "a burst after a gap is no implausible sample: {}",
+            run.reason()
+        );
+        let records = assert_records_complete(&run, PROTOCOL);
+        assert_safe_stop(&records.events);
+    }
+}
+
 /// The drive raises MOTOR_OVER_TEMP 1 s into the sim-node's life, i.e. mid-run. Like the
 /// firmware, it disarms at once (its current setpoint drops to zero) and names the error in
 /// its next heartbeat, up to a heartbeat period later. The gateway may see the symptom first

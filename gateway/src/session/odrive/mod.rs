@@ -136,6 +136,8 @@ pub struct OdriveSession {
     config: OdriveSessionConfig,
     heartbeat: Option<(f64, Heartbeat)>,
     encoder: Option<(f64, f32, f32)>,
+    /// Encoder estimates received since the last sample returned.
+    estimates_since: u32,
     iq_measured: Option<(f64, f32)>,
     last_feedback_s: f64,
     /// Receive time of the first closed-loop request; a heartbeat confirms it only after it.
@@ -156,6 +158,7 @@ impl OdriveSession {
             config,
             heartbeat: None,
             encoder: None,
+            estimates_since: 0,
             iq_measured: None,
             last_feedback_s: f64::NEG_INFINITY,
             closed_loop_requested_s: None,
@@ -245,6 +248,7 @@ impl OdriveSession {
             iq_measured_a: Some(iq_a),
             tau_m_nm: units.link_torque_from_current_nm(iq_a),
             vel_resolution_rad_s: 0.0,
+            samples_since: std::mem::take(&mut self.estimates_since),
             pinned: None,
         })
     }
@@ -412,6 +416,7 @@ impl DriveSession for OdriveSession {
                 vel_turn_s,
             } => {
                 self.encoder = Some((frame.t_s, pos_turn, vel_turn_s));
+                self.estimates_since += 1;
                 Ok(self.complete_feedback(frame))
             }
             Message::Iq { measured_a, .. } => {
