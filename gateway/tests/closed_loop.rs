@@ -562,3 +562,34 @@ fn the_true_velocity_stays_within_one_percent_of_the_limit() {
         );
     }
 }
+
+#[test]
+fn a_loop_that_chatters_at_the_torque_limit_stops_within_a_fifth_of_a_second() {
+    // The controller's model 33 times the joint's inertia: its PD acts 33 times too hard and
+    // the loop goes unstable, full torque one way and the other each few cycles, while every
+    // sample stays plausible (the velocity-noise allowance opened wide, so that nothing but the
+    // chatter stops it).
+    let mut bench = bench(ODRIVE);
+    bench.config.model.link_inertia_kg_m2 = 10.0;
+    bench.config.limits.velocity_noise_rad_s = 100.0;
+    let result = bench
+        .run(
+            &spec("chatter", Compensation::Observer, LOW_SINE, 3.0),
+            None,
+            &mut |_| {},
+        )
+        .expect("the run starts");
+    let fault = result
+        .fault
+        .expect("the chatter must stop the run")
+        .to_string();
+    assert!(
+        fault.contains("oscillates at the drive's limit"),
+        "stopped for another reason: {fault}"
+    );
+    assert!(
+        result.rows.len() <= 300,
+        "{} cycles of chatter before the stop",
+        result.rows.len()
+    );
+}

@@ -38,6 +38,19 @@ fn a_node_named_twice_is_refused_naming_it() {
 }
 
 #[test]
+fn an_arm_with_a_negative_mass_is_refused_naming_it() {
+    build_binaries();
+    let scratch = Scratch::new("negative-mass");
+    let shipped = concat!(env!("CARGO_MANIFEST_DIR"), "/../gateway/arms/planar2.toml");
+    let text = std::fs::read_to_string(shipped).expect("the shipped planar arm");
+    assert!(text.contains("m1_kg = 2.0"), "the shipped arm changed");
+    let path = scratch.path("negative.toml");
+    std::fs::write(&path, text.replace("m1_kg = 2.0", "m1_kg = -2.0")).unwrap();
+    let args = ["--arm", path.to_str().unwrap(), "step", "--velocity", "0.1"];
+    refused(cli::gateway, &args, &scratch).assert_one_line_naming(&["planar2.m1_kg = -2"]);
+}
+
+#[test]
 fn absurd_numbers_are_refused_naming_the_value() {
     build_binaries();
     let scratch = Scratch::new("absurd");
@@ -262,4 +275,64 @@ fn an_unwritable_record_or_candump_fails_the_run_with_the_reason() {
             ended.stderr
         );
     }
+}
+
+#[test]
+fn decode_reads_an_endless_line_in_bounded_memory_and_goes_on() {
+    use std::io::Write;
+    use std::process::{Command, Stdio};
+    build_binaries();
+    let mut child = canjoint_system_tests::Child(
+        Command::new(canjoint_system_tests::binary(
+            "canjoint-gateway-cli",
+            "gateway",
+        ))
+        .arg("decode")
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("start gateway decode"),
+    );
+    let mut input = child.0.stdin.take().expect("stdin");
+    let writer = std::thread::spawn(move || {
+        // 64 MB without a newline, then a good line.
+        let chunk = vec![b'x'; 1 << 20];
+        for _ in 0..64 {
+            input.write_all(&chunk).expect("decode reads on");
+        }
+        input
+            .write_all(b"\n(1436509052.249713) can0 029#0000A03F000060C0\n")
+            .unwrap();
+    });
+    let pid = child.0.id();
+    let mut peak_kb = 0u64;
+    while !writer.is_finished() {
+        let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
+        if let Some(kb) = status
+            .lines()
+            .find_map(|l| l.strip_prefix("VmRSS:"))
+            .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+        {
+            peak_kb = peak_kb.max(kb);
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    writer.join().unwrap();
+    let mut stdout = child.0.stdout.take().expect("stdout");
+    let (status, _) = canjoint_system_tests::process::wait_bounded(&mut child, LIMIT, "decode");
+    let mut out = String::new();
+    std::io::Read::read_to_string(&mut stdout, &mut out).unwrap();
+    assert!(status.success(), "decode: {status:?}");
+    let lines: Vec<&str> = out.lines().collect();
+    assert_eq!(lines.len(), 2, "{out}");
+    assert!(
+        lines[0].contains("\"line\":1") && lines[0].contains("longer than"),
+        "{out}"
+    );
+    assert!(lines[1].contains("Get_Encoder_Estimates"), "{out}");
+    assert!(
+        peak_kb < 32 * 1024,
+        "decode held {peak_kb} kB of a 64 MB line"
+    );
 }
