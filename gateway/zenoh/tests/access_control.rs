@@ -22,7 +22,7 @@ use zenoh::Wait;
 use zenoh::key_expr::KeyExpr;
 
 const NODE: u8 = 1;
-const README: &str = include_str!("../../../README.md");
+const README: &str = include_str!("../../../docs/network.md");
 /// The README's user who may only read, and the one who may command.
 const VIEWER: &str = "dashboard";
 const OPERATOR: &str = "planner";
