@@ -119,7 +119,12 @@ fn backup(drive: &mut SdoDrive, file: &PathBuf) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn restore(drive: &mut SdoDrive, file: &std::path::Path, save: bool, timeout_s: f64) -> anyhow::Result<()> {
+fn restore(
+    drive: &mut SdoDrive,
+    file: &std::path::Path,
+    save: bool,
+    timeout_s: f64,
+) -> anyhow::Result<()> {
     let backup = ConfigBackup::from_file(file)?;
     let node = drive.node;
     if backup.fw_version != drive.drive.firmware {
