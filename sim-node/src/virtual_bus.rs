@@ -5,9 +5,9 @@
 //! The bus is one wire: every frame, in either direction, occupies it for its transmission
 //! time at the bitrate ([`frame_time_s`]: 123 µs for 8 data bytes at 1 Mbit/s), one after the
 //! other, so a bus loaded near its capacity delivers late. At most [`WIRE_QUEUE_FRAMES`] frames
-//! of the host and as many of the nodes wait for the wire: a bus loaded beyond its capacity
-//! falls that far behind and then loses the frames that find their side's queue full, as a
-//! real controller refuses a frame when its transmit queue is full; they are counted
+//! of the host and [`NODE_QUEUE_FRAMES`] of the nodes wait for the wire: a bus loaded beyond
+//! its capacity falls that far behind and then loses the frames that find their side's queue
+//! full, as a real controller refuses a frame when its transmit queue is full; they are counted
 //! ([`VirtualBus::dropped`]) and warned about at most once a second of bus time. Host frames
 //! ([`VirtualBus::send`]) reach the nodes when their transmission ends (plus injected
 //! latency); node frames come out of [`VirtualBus::recv`] in order with the time they reached
@@ -68,17 +68,24 @@ pub fn frame_time_s(dlc: u8, bitrate_bit_s: f64) -> f64 {
     frame_bits(dlc, Stuffing::Typical) / bitrate_bit_s
 }
 
-/// Frames waiting for the wire, at most, per side: the host's (its controller's transmit queue,
-/// SocketCAN's `txqueuelen`) and the nodes' (their mailboxes). A frame that finds its side's
-/// queue full is dropped, as a controller refuses a frame then (`ENOBUFS`): a bus offered more
-/// than it carries delivers late by at most twice this many frame times (≈ 32 ms at
-/// 1 Mbit/s) and loses the rest.
+/// Host frames waiting for the wire, at most (its controller's transmit queue, SocketCAN's
+/// `txqueuelen`). A frame that finds the queue full is dropped, as a controller refuses a
+/// frame then (`ENOBUFS`): a host that offers more than the bus carries (a flood of clients)
+/// is that many frame times ahead (≈ 16 ms at 1 Mbit/s) and loses the rest.
 pub const WIRE_QUEUE_FRAMES: usize = 128;
+
+/// The emulated drives' frames waiting for the wire, at most, all of them together. Drives
+/// configured to stream more than the bus carries deliver later and later, as their frames
+/// queue up (up to about a second at 1 Mbit/s), and only then lose frames. The bound keeps the
+/// memory finite; that the lateness shows first is what lets a gateway measure the overload
+/// and name it. (A real bus would instead starve the drives with the highest ids, which lose
+/// arbitration.)
+pub const NODE_QUEUE_FRAMES: usize = 8192;
 
 /// Bus time between two warnings of dropped frames, at least, s.
 const DROP_WARN_INTERVAL_S: f64 = 1.0;
 
-/// Frames dropped because [`WIRE_QUEUE_FRAMES`] of their side were waiting for the wire.
+/// Frames dropped because their side's queue for the wire was full.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct WireDrops {
     /// Sent by the host.
@@ -117,13 +124,18 @@ impl Wire {
     }
 
     /// Puts a frame of `side` on the wire at `now_s` (or when it is free); returns when it has
-    /// been sent, or `None` if [`WIRE_QUEUE_FRAMES`] of that side are waiting already.
+    /// been sent, or `None` if that side's queue ([`WIRE_QUEUE_FRAMES`], [`NODE_QUEUE_FRAMES`])
+    /// is full.
     fn transmit(&mut self, now_s: f64, dlc: u8, side: Side) -> Option<f64> {
         let waiting = &mut self.waiting_end_s[side as usize];
         while waiting.front().is_some_and(|end_s| *end_s <= now_s) {
             waiting.pop_front();
         }
-        if waiting.len() >= WIRE_QUEUE_FRAMES {
+        let most = match side {
+            Side::Host => WIRE_QUEUE_FRAMES,
+            Side::Nodes => NODE_QUEUE_FRAMES,
+        };
+        if waiting.len() >= most {
             return None;
         }
         let end_s = now_s.max(self.free_at_s) + frame_time_s(dlc, self.bitrate_bit_s);
@@ -350,7 +362,7 @@ impl VirtualBus {
             t_s = self.now_s,
             host_frames = self.drops.host_frames - warned.host_frames,
             node_frames = self.drops.node_frames - warned.node_frames,
-            "bus overloaded: frames dropped, {WIRE_QUEUE_FRAMES} of their side waiting for the wire"
+            "bus overloaded: frames dropped, their side's queue for the wire full"
         );
         self.drops_warned = (self.drops, Some(self.now_s));
     }

@@ -52,20 +52,20 @@ impl Motor {
         let thread = std::thread::spawn(move || {
             listener.set_nonblocking(true).unwrap();
             let start = Instant::now();
-            let mut stream = loop {
+            // One connection after the other, as socketcand serves each client: the gateway
+            // listens for another master on one before it runs on the next.
+            while start.elapsed() < LIFE && !flag.load(Ordering::Relaxed) {
                 match listener.accept() {
-                    Ok((stream, _)) => break stream,
-                    Err(_) if start.elapsed() < LIFE && !flag.load(Ordering::Relaxed) => {
-                        std::thread::sleep(Duration::from_millis(5));
+                    Ok((mut stream, _)) => {
+                        stream.set_nonblocking(false).unwrap();
+                        stream
+                            .set_read_timeout(Some(Duration::from_millis(20)))
+                            .unwrap();
+                        serve(&mut stream, answers_exit, &count, &flag, start);
                     }
-                    Err(_) => return,
+                    Err(_) => std::thread::sleep(Duration::from_millis(5)),
                 }
-            };
-            stream.set_nonblocking(false).unwrap();
-            stream
-                .set_read_timeout(Some(Duration::from_millis(20)))
-                .unwrap();
-            serve(&mut stream, answers_exit, &count, &flag, start);
+            }
         });
         Motor {
             port,

@@ -1,5 +1,6 @@
 //! Two real gateways on the same node over one sim-node. The newcomer listens before it sends
-//! anything, hears the running one's commands, and refuses with exit 1 having sent nothing:
+//! any command (after asking the firmware, a request no drive obeys and no master minds),
+//! hears the running one's commands, and refuses with exit 1 having commanded nothing:
 //! a run, a reboot or an error clearing of the second must not reach a drive that another
 //! host is running. The running gateway never hears it and runs to the end.
 
@@ -13,7 +14,7 @@ use canjoint_system_tests::sim_node::{SimNode, Transport};
 use canjoint_system_tests::{ODRIVE, build_binaries};
 
 #[test]
-fn a_second_gateway_on_the_same_node_is_refused_before_it_sends_anything() {
+fn a_second_gateway_on_the_same_node_is_refused_before_it_sends_a_command() {
     let _slot = exclusive();
     build_binaries();
     let scratch = Scratch::new("second-master");
@@ -46,7 +47,8 @@ fn a_second_gateway_on_the_same_node_is_refused_before_it_sends_anything() {
         );
         second.assert_exit(1, Duration::from_secs(10));
         assert!(
-            second.stderr.contains("another master") && second.stderr.contains("nothing was sent"),
+            second.stderr.contains("another master")
+                && second.stderr.contains("no command was sent"),
             "{command:?}: the refusal should name the running master: {:?}",
             second.stderr
         );

@@ -19,7 +19,10 @@ const LIMIT: Duration = Duration::from_secs(30);
 /// The gateway with `args`, standard output `stdout` (None: closed), standard input `stdin`
 /// written then held open for `hold`; its exit code and standard error.
 fn gateway(args: &[&str], stdout: Option<File>, stdin: &str, hold: Duration) -> (i32, String) {
-    let scratch = Scratch::new("stdout");
+    // Each run its own directory: the tests run in parallel.
+    static RUNS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let run = RUNS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let scratch = Scratch::new(&format!("stdout-{run}"));
     let err_path = scratch.path("stderr");
     let mut command = Command::new(binary("canjoint-gateway-cli", "gateway"));
     command

@@ -258,8 +258,8 @@ pub fn bench(cli: &Cli, args: &ExperimentArgs, candump_per_run: bool) -> anyhow:
             );
         }
     }
-    bench.refuse_other_master(cli.protocol, Sends::Commands)?;
     bench.detect_firmware(cli.protocol)?;
+    bench.refuse_other_master(Sends::Commands)?;
     if !bench.is_sim() {
         warn_unarmed_watchdog(&bench);
     }
@@ -302,12 +302,12 @@ fn arm_protocol(
 }
 
 /// A bench for the commands that run no experiment (`status`, `monitor`, `serve`, `clear`,
-/// `reboot`): the global options only, no other master heard for what the command `sends`,
-/// with each ODrive's firmware asked and checked; with what was found.
+/// `reboot`): the global options only, with each ODrive's firmware asked and checked and no
+/// other master heard for what the command `sends`; with what was found.
 pub fn detected_bench(cli: &Cli, sends: Sends) -> anyhow::Result<(Bench, Vec<DetectedDrive>)> {
     let mut bench = undetected_bench(cli)?;
-    bench.refuse_other_master(cli.protocol, sends)?;
     let found = bench.detect_firmware(cli.protocol)?;
+    bench.refuse_other_master(sends)?;
     // The watchdog's endpoint ids must be those of the firmware the drives run.
     if let Some(path) = &bench.config.drive.endpoints_file {
         let endpoints =

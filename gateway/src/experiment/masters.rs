@@ -1,7 +1,7 @@
 //! Before a command sends anything: the bench's joints have no other master (see
 //! [`OtherMaster`]), and no two of them would answer alike.
 
-use canjoint_protocol::{DriveProtocol, ProtocolChoice};
+use canjoint_protocol::DriveProtocol;
 
 use super::bench::{Bench, RigError};
 use crate::bus::listen_on;
@@ -20,22 +20,17 @@ pub enum Sends {
 }
 
 impl Bench {
-    /// Listens for [`OTHER_MASTER_LISTEN_S`] before anything is sent, and refuses, naming what
-    /// it heard, when another host commands one of the bench's drives. Refuses too a bench
-    /// whose Damiao motors could not be told apart (their replies carry the id's low four
-    /// bits only). The embedded sim has no other host: nothing is listened for there.
-    pub fn refuse_other_master(
-        &self,
-        choice: ProtocolChoice,
-        sends: Sends,
-    ) -> Result<(), RigError> {
+    /// Listens for [`OTHER_MASTER_LISTEN_S`] before any command is sent (after the firmware
+    /// detection, whose Get_Version requests no drive obeys and no master minds), and refuses,
+    /// naming what it heard, when another host commands one of the bench's drives. Refuses
+    /// too a bench whose Damiao motors could not be told apart (their replies carry the id's
+    /// low four bits only). The embedded sim has no other host: nothing is listened for there.
+    pub fn refuse_other_master(&self, sends: Sends) -> Result<(), RigError> {
         let mut joints = Vec::with_capacity(self.node_ids.len());
         for &node in &self.node_ids {
-            let choice = self.config.protocol_choice_of(choice, node);
-            let watched = match choice.assumed() {
-                DriveProtocol::Odrive(profile) => {
-                    Watched::Odrive((choice != ProtocolChoice::DetectOdrive).then_some(profile))
-                }
+            // After the detection the bench knows each ODrive's firmware.
+            let watched = match self.config.protocol_of(self.protocol, node) {
+                DriveProtocol::Odrive(profile) => Watched::Odrive(profile),
                 protocol => Watched::Mit(
                     self.config
                         .mit_dialect_of(protocol, node)
@@ -63,7 +58,7 @@ impl Bench {
         match heard {
             None => Ok(()),
             Some(evidence) => Err(RigError::Refused(format!(
-                "another master is on {}: {evidence}; nothing was sent (stop the other host first)",
+                "another master is on {}: {evidence}; no command was sent (stop the other host first)",
                 bus.describe()
             ))),
         }

@@ -3,8 +3,7 @@
 //! first one runs takes the axis from under it. So every command that would command a drive
 //! first listens ([`LISTEN_S`]) for frames that only a commanding host makes, and refuses to
 //! start when it hears one:
-//! - ODrive: a command message (not a Get_* request) to one of our nodes; when the firmware
-//!   is not known yet, one that both firmwares read as a host's command;
+//! - ODrive: a command message (not a Get_* request) to one of our nodes;
 //! - MIT: a command frame to one of our motors, or a reply from one (a MIT motor speaks only
 //!   when commanded).
 //!
@@ -14,7 +13,7 @@
 //! use canjoint_gateway::session::{OtherMaster, Watched};
 //! use canjoint_protocol::odrive::{self, Message, Profile};
 //!
-//! let watch = OtherMaster::new(vec![(3, Watched::Odrive(None))]);
+//! let watch = OtherMaster::new(vec![(3, Watched::Odrive(Profile::Fw06))]);
 //! let torque = odrive::encode(Profile::Fw06, 3, &Message::SetInputTorque { torque_nm: 0.5 }).unwrap();
 //! assert!(watch.heard(&torque).unwrap().contains("Set_Input_Torque"));
 //! let other_node = odrive::encode(Profile::Fw06, 4, &Message::SetInputTorque { torque_nm: 0.5 }).unwrap();
@@ -34,8 +33,8 @@ pub const LISTEN_S: f64 = 0.2;
 /// What a joint's drive speaks, as far as it is known before anything is sent.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Watched {
-    /// An ODrive, of this firmware (`None`: not known yet).
-    Odrive(Option<Profile>),
+    /// An ODrive of this firmware.
+    Odrive(Profile),
     /// A MIT motor of this dialect.
     Mit(MitDialect),
 }
@@ -63,26 +62,18 @@ impl OtherMaster {
     }
 }
 
-/// An ODrive command message to `node`, by the name `profile` gives it (unknown profile:
-/// a command in both firmwares).
-fn odrive_command(frame: &Frame, node: u8, profile: Option<Profile>) -> Option<String> {
-    let profiles: &[Profile] = match profile {
-        Some(Profile::Fw06) => &[Profile::Fw06],
-        Some(Profile::Fw05) => &[Profile::Fw05],
-        None => &[Profile::Fw06, Profile::Fw05],
-    };
-    let mut name = None;
-    for &p in profiles {
-        let decoded = odrive::decode(p, frame).ok()?;
-        let command = decoded.node_id == node
-            && matches!(decoded.body, Body::Message(_))
-            && decoded.cmd.sent_by_host(p);
-        if !command {
-            return None;
-        }
-        name.get_or_insert(decoded.cmd.name(p));
-    }
-    name.map(|name| format!("node {node}: {name} from another host"))
+/// An ODrive command message to `node`, by the name `profile` gives it.
+fn odrive_command(frame: &Frame, node: u8, profile: Profile) -> Option<String> {
+    let decoded = odrive::decode(profile, frame).ok()?;
+    let command = decoded.node_id == node
+        && matches!(decoded.body, Body::Message(_))
+        && decoded.cmd.sent_by_host(profile);
+    command.then(|| {
+        format!(
+            "node {node}: {} from another host",
+            decoded.cmd.name(profile)
+        )
+    })
 }
 
 /// A command to MIT motor `node`, or a reply from it.
@@ -112,7 +103,7 @@ mod tests {
 
     #[test]
     fn odrive_requests_and_drive_frames_are_no_master_commands_are() {
-        let watch = OtherMaster::new(vec![(3, Watched::Odrive(Some(Profile::Fw06)))]);
+        let watch = OtherMaster::new(vec![(3, Watched::Odrive(Profile::Fw06))]);
         let heartbeat = odrive::encode(
             Profile::Fw06,
             3,
