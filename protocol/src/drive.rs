@@ -108,6 +108,15 @@ impl ProtocolChoice {
     /// The name for an ODrive of either firmware.
     pub const DETECT_NAME: &'static str = "odrive";
 
+    /// Every name `--protocol` takes: [`Self::DETECT_NAME`], each protocol's own, and fw 0.5's
+    /// alias.
+    pub fn names() -> Vec<&'static str> {
+        let mut names = vec![Self::DETECT_NAME];
+        names.extend(DriveProtocol::ALL.iter().map(|p| p.cli_name()));
+        names.push(Profile::FW05_ALIAS);
+        names
+    }
+
     /// The protocol to assume where there is no drive to ask (encoding and decoding frames,
     /// emulating a drive): fw 0.6 for `odrive`.
     pub const fn assumed(self) -> DriveProtocol {

@@ -569,3 +569,35 @@ fn remote_impedance_is_scored_from_the_published_state_and_feels_the_compensatio
     let ended = serve.finish(Duration::from_secs(15));
     assert_eq!(ended.code, 0, "serve: {}", ended.stderr);
 }
+
+/// `gateway serve --zenoh` and `gateway remote status` with their defaults: the remote talks
+/// to the server's only joint (node 0), where it used to ask for a `node1` the server lacks.
+#[test]
+fn remote_without_a_joint_talks_to_the_servers_only_joint() {
+    let _slot = exclusive();
+    build_binaries();
+    let scratch = Scratch::new("zenoh-default-joint");
+    let endpoint = free_endpoint();
+    let mut serve = zenoh_serve("sim", 0, &test_config("", ""), &endpoint, &scratch).spawn();
+    serve.until_running(&[0]);
+    let status = Command::new(binary("canjoint-gateway-cli", "gateway"))
+        .args([
+            "remote",
+            "--connect",
+            &endpoint,
+            "--name",
+            GATEWAY,
+            "--json",
+        ])
+        .arg("status")
+        .output()
+        .expect("gateway remote status");
+    let stderr = String::from_utf8_lossy(&status.stderr);
+    assert!(status.status.success(), "remote status: {stderr}");
+    let status: Value =
+        serde_json::from_slice(&status.stdout).unwrap_or_else(|e| panic!("status {e}: {stderr}"));
+    assert_eq!(status["joint"], "node0", "{status}");
+    serve.write_line(r#"{"cmd":"shutdown"}"#);
+    let ended = serve.finish(Duration::from_secs(15));
+    assert_eq!(ended.code, 0, "serve: {}", ended.stderr);
+}

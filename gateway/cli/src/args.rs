@@ -7,6 +7,7 @@ use canjoint_gateway::bus::BusSpec;
 use canjoint_gateway::config::GatewayConfig;
 use canjoint_protocol::ProtocolChoice;
 use canjoint_protocol::odrive::UNADDRESSED_NODE;
+use clap::builder::TypedValueParser;
 use clap::{Parser, Subcommand};
 
 use crate::{
@@ -22,9 +23,9 @@ pub struct Cli {
     #[arg(long, global = true, default_value = "sim")]
     pub bus: BusSpec,
     /// Drive protocol: odrive (an ODrive; its firmware is asked before anything else is
-    /// sent), odrive-0.6, odrive-0.5 (alias odrive-v3; both checked against the drive) or mit.
-    /// `encode` and `decode` have no drive to ask: odrive is fw 0.6 there.
-    #[arg(long, global = true, default_value = "odrive")]
+    /// sent), an ODrive firmware (checked against the drive), mit or damiao. `encode` and
+    /// `decode` have no drive to ask: odrive is fw 0.6 there.
+    #[arg(long, global = true, default_value = "odrive", value_parser = protocol_parser())]
     pub protocol: ProtocolChoice,
     /// Node id (ODrive axis node id, or MIT motor id); experiments, `serve`, `status` and
     /// `monitor` take several, comma separated, for several joints on one bus [default: 0, or
@@ -161,4 +162,10 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Monitor(args) => monitor::run(&cli, args),
         Command::Remote(args) => remote::run(args),
     }
+}
+
+/// `--protocol`: every name [`ProtocolChoice::names`] lists, shown by `--help`.
+fn protocol_parser() -> impl clap::builder::TypedValueParser<Value = ProtocolChoice> {
+    clap::builder::PossibleValuesParser::new(ProtocolChoice::names())
+        .try_map(|name| name.parse::<ProtocolChoice>())
 }

@@ -39,9 +39,9 @@ pub struct RemoteArgs {
     /// The gateway's name (`serve --name`).
     #[arg(long, default_value = DEFAULT_GATEWAY, global = true)]
     pub name: String,
-    /// The joint: `node<N>` or `N`.
-    #[arg(long, default_value = "node1", global = true)]
-    pub joint: String,
+    /// The joint: `node<N>` or `N` (default: the server's joint, when it has one).
+    #[arg(long, global = true)]
+    pub joint: Option<String>,
     /// A Zenoh JSON5 configuration file (TLS, user name and password).
     #[arg(long, value_name = "FILE", global = true)]
     pub zenoh_config: Option<PathBuf>,
@@ -124,7 +124,12 @@ pub struct Tuning {
 
 /// Runs one remote command.
 pub fn run(args: &RemoteArgs) -> anyhow::Result<()> {
-    let node = parse_joint(&args.joint).map_err(anyhow::Error::msg)?;
+    let named = args
+        .joint
+        .as_deref()
+        .map(parse_joint)
+        .transpose()
+        .map_err(anyhow::Error::msg)?;
     let config = session_config(
         Mode::Client,
         args.zenoh_config.as_deref(),
@@ -133,6 +138,10 @@ pub fn run(args: &RemoteArgs) -> anyhow::Result<()> {
     )?;
     let remote = Remote::connect(config, &args.name)
         .with_context(|| format!("--connect {}", args.connect.join(", ")))?;
+    let node = match named {
+        Some(node) => node,
+        None => remote.only_joint()?,
+    };
     let outcome = match &args.what {
         RemoteCommand::Step {
             velocity,
@@ -340,7 +349,7 @@ fn report<M: serde::Serialize>(
         let out = json!({
             "command": command,
             "via": "zenoh",
-            "joint": args.joint,
+            "joint": run.rows.first().map(|r| joint_name(r.node)),
             "parameters": parameters,
             "k_mu_per_s": k_mu_per_s,
             "metrics": metrics.as_ref().ok(),

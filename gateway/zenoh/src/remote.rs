@@ -160,6 +160,30 @@ impl Remote {
         self.query(&self.keys.config(), None)
     }
 
+    /// The node ids of the server's joints, from its configuration.
+    pub fn joints(&self) -> Result<Vec<u8>, NetError> {
+        let config = self.config()?;
+        serde_json::from_value(config["nodes"].clone())
+            .map_err(|e| NetError::Invalid(format!("the server's `nodes`: {e}")))
+    }
+
+    /// The joint a client means when it names none: the server's only joint; refused,
+    /// naming them, when it has several.
+    pub fn only_joint(&self) -> Result<u8, NetError> {
+        match self.joints()?.as_slice() {
+            [node] => Ok(*node),
+            nodes => Err(NetError::Invalid(format!(
+                "the gateway has {} joints ({}): name one with --joint",
+                nodes.len(),
+                nodes
+                    .iter()
+                    .map(|&n| joint_name(n))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ))),
+        }
+    }
+
     /// Subscribes to joint `node`'s state.
     pub fn states(&self, node: u8) -> Result<StateStream, NetError> {
         let subscriber = self
