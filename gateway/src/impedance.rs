@@ -42,7 +42,7 @@ pub struct Impedance {
 
 /// An impedance parameter out of range; the message names it.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("impedance: {key} {value}: must be a finite number >= 0")]
+#[error("impedance: {key} {}: must be a finite number >= 0", canjoint_protocol::Shortest(*value))]
 pub struct ImpedanceError {
     /// `stiffness_nm_per_rad` or `damping_nm_s_per_rad`.
     pub key: &'static str,

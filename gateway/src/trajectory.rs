@@ -93,7 +93,7 @@ pub struct Peaks {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum TrajectoryError {
     /// A parameter is out of its range.
-    #[error("trajectory: `{key}` must be {expected}, got {value}")]
+    #[error("trajectory: `{key}` must be {expected}, got {}", canjoint_protocol::Shortest(*value))]
     OutOfRange {
         /// Parameter name.
         key: &'static str,

@@ -36,6 +36,7 @@ pub mod error;
 mod finite;
 pub mod frame;
 pub mod mit;
+mod number;
 pub mod odrive;
 #[cfg(feature = "socketcan")]
 mod socketcan_frame;
@@ -45,3 +46,4 @@ pub mod wire;
 pub use drive::{DriveProtocol, ProtocolChoice};
 pub use error::ProtocolError;
 pub use frame::{CanId, Frame, TimedFrame};
+pub use number::Shortest;

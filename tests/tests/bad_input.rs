@@ -336,3 +336,27 @@ fn decode_reads_an_endless_line_in_bounded_memory_and_goes_on() {
         "decode held {peak_kb} kB of a 64 MB line"
     );
 }
+
+#[test]
+fn huge_and_tiny_values_are_echoed_short() {
+    build_binaries();
+    let scratch = Scratch::new("short-numbers");
+    for (args, shown) in [
+        (
+            vec!["step", "--velocity", "0.1", "--duration", "1e300"],
+            "1e300",
+        ),
+        (
+            vec!["sine", "--amplitude=-1e-300", "--frequency", "1"],
+            "-1e-300",
+        ),
+    ] {
+        let ended = refused(cli::gateway, &args, &scratch);
+        ended.assert_one_line_naming(&[shown]);
+        assert!(
+            ended.stderr.len() < 200,
+            "{args:?}: the value echoed at length: {}",
+            ended.stderr
+        );
+    }
+}

@@ -549,11 +549,18 @@ fn stop_with_idle_behaviour_idle_releases_the_drive_and_a_motion_brings_it_back(
 
     assert_eq!(serve.ok(&json!({"cmd":"stop"})), None);
     serve.until(secs(3.0), "phase idle after stop", |s| s.phase() == "idle");
-    // Idle: no cycle runs, so no running state comes until the next motion.
+    // Idle: no cycle runs, so no running state comes until the next motion; the idle server
+    // is still heard, at the state rate (its 50 ms waits at most).
     let quiet = serve.watch(secs(0.3));
     assert!(
         quiet.iter().all(|s| s.phase() != "running"),
         "running states while idle: {:?}",
+        quiet.iter().map(|s| s.phase()).collect::<Vec<_>>()
+    );
+    assert!(
+        quiet.len() >= 3 && quiet.iter().all(|s| s.phase() == "idle"),
+        "{} state lines in 0.3 s of idle: {:?}",
+        quiet.len(),
         quiet.iter().map(|s| s.phase()).collect::<Vec<_>>()
     );
 

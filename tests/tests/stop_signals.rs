@@ -20,8 +20,9 @@ use canjoint_system_tests::scenarios::{NODE, assert_records_complete};
 use canjoint_system_tests::sim_node::{Options, SimNode, Transport};
 use canjoint_system_tests::{ODRIVE, build_binaries};
 
-/// How long the run streams before the signal.
-const STREAM: Duration = Duration::from_millis(1000);
+/// How long after its start the signal comes (the start-up, with the firmware detection and
+/// the 0.2 s listen for another master, takes about 0.45 s of it).
+const STREAM: Duration = Duration::from_millis(1500);
 /// Bound on the exit after the signal (the stop waits for a heartbeat: ≤ 100 ms).
 const STOP_WITHIN: Duration = Duration::from_secs(1);
 

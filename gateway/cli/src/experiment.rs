@@ -16,6 +16,7 @@ use canjoint_gateway::server::rt::Realtime;
 use canjoint_gateway::server::supervisor::MAX_DURATION_S;
 use canjoint_gateway::session::{DetectedDrive, Endpoints};
 use canjoint_gateway::trajectory::Trajectory;
+use canjoint_protocol::Shortest;
 use canjoint_protocol::odrive::Profile;
 use clap::Args;
 use serde_json::json;
@@ -163,7 +164,12 @@ fn distinct_outputs(outputs: &[(&str, Option<&Path>)]) -> anyhow::Result<()> {
 /// A number option in a range, or an error naming it.
 pub fn check_range(option: &str, value: f64, lo: f64, hi: f64, unit: &str) -> anyhow::Result<()> {
     if !(value.is_finite() && value >= lo && value <= hi) {
-        bail!("{option} {value}: must be in [{lo}, {hi}] {unit}");
+        bail!(
+            "{option} {}: must be in [{}, {}] {unit}",
+            Shortest(value),
+            Shortest(lo),
+            Shortest(hi)
+        );
     }
     Ok(())
 }
@@ -171,7 +177,11 @@ pub fn check_range(option: &str, value: f64, lo: f64, hi: f64, unit: &str) -> an
 /// A duration option: in (0, `max_s`].
 pub fn check_duration(option: &str, value: f64, max_s: f64) -> anyhow::Result<()> {
     if !(value.is_finite() && value > 0.0 && value <= max_s) {
-        bail!("{option} {value}: must be a time in s in (0, {max_s}]");
+        bail!(
+            "{option} {}: must be a time in s in (0, {}]",
+            Shortest(value),
+            Shortest(max_s)
+        );
     }
     Ok(())
 }

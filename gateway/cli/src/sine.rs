@@ -5,6 +5,7 @@ use anyhow::bail;
 use canjoint_gateway::experiment::{RunMetrics, tracking_metrics};
 use canjoint_gateway::metrics::TrackingMetrics;
 use canjoint_gateway::trajectory::Trajectory;
+use canjoint_protocol::Shortest;
 use clap::Args;
 use serde_json::json;
 
@@ -38,20 +39,20 @@ pub fn run(cli: &Cli, args: &SineArgs) -> anyhow::Result<()> {
     if !(args.amplitude.is_finite() && args.amplitude > 0.0) {
         bail!(
             "--amplitude {}: must be an angle in rad > 0",
-            args.amplitude
+            Shortest(args.amplitude)
         );
     }
     if !(args.frequency.is_finite() && args.frequency > 0.0) {
         bail!(
             "--frequency {}: must be a frequency in Hz > 0",
-            args.frequency
+            Shortest(args.frequency)
         );
     }
     check_experiment_duration(args.duration)?;
     if args.duration <= SKIP_S {
         bail!(
             "--duration {}: must be longer than the {SKIP_S} s the metrics skip",
-            args.duration
+            Shortest(args.duration)
         );
     }
     let Single {

@@ -5,6 +5,7 @@ use anyhow::bail;
 use canjoint_gateway::experiment::{RunMetrics, step_metrics};
 use canjoint_gateway::metrics::StepMetrics;
 use canjoint_gateway::trajectory::Trajectory;
+use canjoint_protocol::Shortest;
 use clap::Args;
 use serde_json::json;
 
@@ -35,14 +36,14 @@ pub fn run(cli: &Cli, args: &StepArgs) -> anyhow::Result<()> {
     if !args.velocity.is_finite() || args.velocity == 0.0 {
         bail!(
             "--velocity {}: must be a non-zero velocity in rad/s",
-            args.velocity
+            Shortest(args.velocity)
         );
     }
     check_experiment_duration(args.duration)?;
     if !(args.ramp.is_finite() && args.ramp >= 0.0 && args.ramp < args.duration) {
         bail!(
             "--ramp {}: must be a time in s >= 0 and shorter than --duration",
-            args.ramp
+            Shortest(args.ramp)
         );
     }
     let Single {

@@ -52,6 +52,8 @@ pub(crate) struct Loop {
     pacer: Pacer,
     phase: Phase,
     seq: u64,
+    /// While the drives are idle: up to when the subscribers have heard of it.
+    idle_published_s: Option<f64>,
     next_motion_id: u64,
     shutdown: bool,
     refused: Option<String>,
@@ -171,6 +173,7 @@ impl Loop {
             pacer: Pacer::new(config.rate_hz, n, polling, config.pacing, now_s),
             phase: Phase::Starting,
             seq: 0,
+            idle_published_s: None,
             next_motion_id: 1,
             shutdown: false,
             refused: None,
@@ -354,6 +357,7 @@ impl Loop {
 
     fn bring_up(&mut self) -> Result<(), Fault> {
         self.phase = Phase::Starting;
+        self.idle_published_s = None;
         for session in &mut self.sessions {
             session.reset();
         }
@@ -401,6 +405,15 @@ impl Loop {
                 // The drives are stopped: what they report matters again at the next bring-up.
                 let _ = session.on_frame(&frame);
             }
+        }
+        // The subscribers hear the idle server at their rates.
+        let now_s = self.bus.now_s();
+        let since_s = *self.idle_published_s.get_or_insert(now_s);
+        let periods = ((now_s - since_s) * self.config.rate_hz).floor();
+        if periods >= 1.0 {
+            self.idle_published_s = Some(since_s + periods / self.config.rate_hz);
+            let snapshot = self.snapshot(CycleTiming::default(), None, false);
+            self.publisher.publish_idle(snapshot, periods as u64);
         }
         Ok(())
     }

@@ -125,6 +125,8 @@ pub(crate) struct Publisher {
     /// Whether lossless subscribers may make the loop wait (a virtual clock).
     may_wait: bool,
     dropped: u64,
+    /// Loop periods the server has spent idle, over its life (see [`Self::publish_idle`]).
+    idle_periods: u64,
 }
 
 impl Publisher {
@@ -133,6 +135,7 @@ impl Publisher {
             subscribers: Vec::new(),
             may_wait,
             dropped: 0,
+            idle_periods: 0,
         }
     }
 
@@ -148,6 +151,21 @@ impl Publisher {
     /// Sends `snapshot` to each subscriber it is due for; a change of phase (`always`) goes
     /// to every one. Subscribers that went away are forgotten.
     pub(crate) fn publish(&mut self, snapshot: Snapshot, always: bool) {
+        let seq = snapshot.seq;
+        self.publish_where(snapshot, |every| always || seq % every == 0);
+    }
+
+    /// Sends `snapshot` of a server whose drives are idle, `periods` loop periods after the
+    /// last such one: no cycle runs then, yet each subscriber hears the server at its own
+    /// rate, as if the periods were cycles.
+    pub(crate) fn publish_idle(&mut self, snapshot: Snapshot, periods: u64) {
+        let (from, to) = (self.idle_periods, self.idle_periods + periods);
+        self.idle_periods = to;
+        self.publish_where(snapshot, |every| to / every > from / every);
+    }
+
+    /// Sends `snapshot` to each subscriber whose decimation (`every`) `due` accepts.
+    fn publish_where(&mut self, snapshot: Snapshot, due: impl Fn(u64) -> bool) {
         if self.subscribers.is_empty() {
             return;
         }
@@ -155,7 +173,7 @@ impl Publisher {
         let may_wait = self.may_wait;
         let mut dropped = 0;
         self.subscribers.retain_mut(|s| {
-            if !always && shared.seq % s.subscription.every != 0 {
+            if !due(s.subscription.every) {
                 return true;
             }
             let snapshot = if s.missed > 0 {

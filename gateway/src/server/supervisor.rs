@@ -33,6 +33,7 @@
 //! at least [`MIN_RATE_PER_BANDWIDTH`] times the bandwidth, so that sampling takes at most
 //! 40 % of that budget.
 
+use canjoint_protocol::Shortest;
 use serde::{Deserialize, Serialize};
 
 use crate::impedance::Impedance;
@@ -434,7 +435,8 @@ impl Supervisor {
         let l = &self.limits;
         if !(duration_s.is_finite() && duration_s > 0.0 && duration_s <= MAX_DURATION_S) {
             return Err(MotionRefused(format!(
-                "duration {duration_s} s: must be a time in s in (0, {MAX_DURATION_S}]"
+                "duration {} s: must be a time in s in (0, {MAX_DURATION_S}]",
+                Shortest(duration_s)
             )));
         }
         if !(peaks.vel_rad_s.is_finite() && peaks.vel_rad_s <= l.velocity_rad_s) {
@@ -480,7 +482,8 @@ impl Supervisor {
             Ok(())
         } else {
             Err(MotionRefused(format!(
-                "torque {torque_nm} N·m: must be within ±{:.2} N·m, the drive's torque limit",
+                "torque {} N·m: must be within ±{:.2} N·m, the drive's torque limit",
+                Shortest(torque_nm),
                 self.torque_limit_nm
             )))
         }
@@ -490,20 +493,24 @@ impl Supervisor {
     pub fn check_position_step(&self, from_rad: f64, to_rad: f64) -> Result<(), MotionRefused> {
         if !to_rad.is_finite() {
             return Err(MotionRefused(format!(
-                "position {to_rad} rad: not a number"
+                "position {} rad: not a number",
+                Shortest(to_rad)
             )));
         }
         if let Some([lo, hi]) = self.limits.position_rad {
             if !(lo..=hi).contains(&to_rad) {
                 return Err(MotionRefused(format!(
-                    "position {to_rad} rad is outside the joint's range [{lo}, {hi}] rad"
+                    "position {} rad is outside the joint's range [{lo}, {hi}] rad",
+                    Shortest(to_rad)
                 )));
             }
         }
         let step = (to_rad - from_rad).abs();
         if step > self.limits.following_error_rad {
             return Err(MotionRefused(format!(
-                "position {to_rad} rad is {step:.4} rad from the present one, more than the following-error bound {} rad; use `ramp` to go there",
+                "position {} rad is {} rad from the present one, more than the following-error bound {} rad; use `ramp` to go there",
+                Shortest(to_rad),
+                Shortest(step),
                 self.limits.following_error_rad
             )));
         }

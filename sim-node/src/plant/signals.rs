@@ -2,6 +2,7 @@
 
 use std::io::{self, Write};
 
+use canjoint_protocol::Shortest;
 use serde::Serialize;
 
 /// The drive's measurements, sampled at the last sub-step.
@@ -32,7 +33,7 @@ pub struct Sensors {
 }
 
 /// Ground truth, link side, at the last sub-step.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
 pub struct Truth {
     /// Plant time, s.
     pub t_s: f64,
@@ -64,21 +65,45 @@ impl Truth {
     /// Header of the `--truth FILE.csv` table (no line end); [`Truth::write_csv_row`] writes its rows.
     pub const CSV_HEADER: &'static str = "t_s,q_rad,qd_rad_s,theta_dot_rad_s,iq_a,tau_m_nm,tau_f_motor_nm,tau_f_link_nm,tau_f_total_nm,payload_kg";
 
-    /// Writes one row matching [`Truth::CSV_HEADER`], ending in `\n` (shortest round-trip floats).
+    /// Writes one row matching [`Truth::CSV_HEADER`], ending in `\n` (shortest round-trip floats,
+    /// scientific beyond everyday magnitudes: [`Shortest`]).
     pub fn write_csv_row(&self, out: &mut impl Write) -> io::Result<()> {
         writeln!(
             out,
             "{},{},{},{},{},{},{},{},{},{}",
-            self.t_s,
-            self.q_rad,
-            self.qd_rad_s,
-            self.theta_dot_rad_s,
-            self.iq_a,
-            self.tau_m_nm,
-            self.tau_f_motor_nm,
-            self.tau_f_link_nm,
-            self.tau_f_total_nm,
-            self.payload_kg
+            Shortest(self.t_s),
+            Shortest(self.q_rad),
+            Shortest(self.qd_rad_s),
+            Shortest(self.theta_dot_rad_s),
+            Shortest(self.iq_a),
+            Shortest(self.tau_m_nm),
+            Shortest(self.tau_f_motor_nm),
+            Shortest(self.tau_f_link_nm),
+            Shortest(self.tau_f_total_nm),
+            Shortest(self.payload_kg)
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_truth_row_of_tiny_and_huge_values_stays_short_and_reads_back() {
+        let truth = Truth {
+            t_s: 1.5,
+            tau_f_total_nm: 4.4e-300,
+            qd_rad_s: -1e300,
+            ..Truth::default()
+        };
+        let mut row = Vec::new();
+        truth.write_csv_row(&mut row).unwrap();
+        let row = String::from_utf8(row).unwrap();
+        assert!(row.len() < 80, "{row}");
+        let values: Vec<f64> = row.trim().split(',').map(|v| v.parse().unwrap()).collect();
+        assert_eq!(values[0], 1.5);
+        assert_eq!(values[2], -1e300);
+        assert_eq!(values[8], 4.4e-300);
     }
 }
