@@ -65,10 +65,22 @@ fn planar_arm_coupled_observer_compensates_and_beats_per_joint_observers() {
     }
 }
 
+/// The shipped 3-joint arm with its three joints on one bus: its file without the `bus` keys.
+fn arm3_on_one_bus(rate_hz: f64) -> Bench {
+    let buses = [
+        ("bus = \"sim/can0\"\n", ""),
+        ("bus = \"sim/can1\"\n", ""),
+        ("bus = \"sim/can2\"\n", ""),
+    ];
+    let bench = edited_arm_bench("arm3.toml", &buses, rate_hz);
+    assert_eq!(bench.bus_names(), "sim", "the shipped arm3's buses changed");
+    bench
+}
+
 #[test]
 fn urdf_arm_under_gravity_tracks_better_with_the_observer() {
     // Three ODrive axes share one 1 Mbit/s bus: 600 Hz is what it carries.
-    let bench = arm_bench("arm3.toml", 600.0);
+    let bench = arm3_on_one_bus(600.0);
     let report = compare_arm(&bench, &ArmMotion::default_for(3), 100.0, &mut |_, _| {}).unwrap();
     let names: Vec<&str> = report.joints.iter().map(|j| j.name.as_str()).collect();
     assert_eq!(names, ["base_yaw", "shoulder", "elbow"]);
@@ -104,7 +116,7 @@ fn urdf_arm_under_gravity_tracks_better_with_the_observer() {
 
 #[test]
 fn a_bus_that_cannot_carry_the_arm_is_refused_before_it_moves() {
-    let bench = arm_bench("arm3.toml", 1000.0);
+    let bench = arm3_on_one_bus(1000.0);
     let err = compare_arm(&bench, &ArmMotion::default_for(3), 100.0, &mut |_, _| {}).unwrap_err();
     let RigError::Server(e) = &err else {
         panic!("expected a refusal, got {err}");
@@ -187,22 +199,9 @@ fn edited_arm_bench(file: &str, edits: &[(&str, &str)], rate_hz: f64) -> Bench {
 #[test]
 fn an_arm_on_three_simulated_buses_runs_at_the_rate_one_bus_refuses() {
     // The same 1 kHz that one bus cannot carry for three ODrive axes (the test above) fits a
-    // bus per joint; the embedded sim moves one arm under all three.
-    let bench = edited_arm_bench(
-        "arm3.toml",
-        &[
-            (
-                "name = \"base_yaw\"",
-                "name = \"base_yaw\"\nbus = \"sim/can0\"",
-            ),
-            (
-                "name = \"shoulder\"",
-                "name = \"shoulder\"\nbus = \"sim/can1\"",
-            ),
-            ("name = \"elbow\"", "name = \"elbow\"\nbus = \"sim/can2\""),
-        ],
-        1000.0,
-    );
+    // bus per joint, as the shipped file has them; the embedded sim moves one arm under all
+    // three.
+    let bench = arm_bench("arm3.toml", 1000.0);
     assert_eq!(bench.bus_names(), "sim/can0 + sim/can1 + sim/can2");
     let report = compare_arm(&bench, &ArmMotion::default_for(3), 100.0, &mut |_, _| {}).unwrap();
     for j in &report.joints {

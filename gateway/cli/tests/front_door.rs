@@ -1,5 +1,6 @@
 //! What a newcomer meets first, held to what the README says: the quick start prints exactly
-//! the output the README shows, and `--help` names every protocol `--protocol` takes.
+//! the output the README shows, `--help` names every protocol `--protocol` takes, and every
+//! example arm the repository ships runs as shipped.
 
 use std::process::Command;
 
@@ -64,6 +65,32 @@ fn help_names_every_protocol() {
         assert!(
             name.parse::<ProtocolChoice>().is_ok(),
             "{name} is listed but not taken"
+        );
+    }
+}
+
+#[test]
+fn every_shipped_arm_runs_as_shipped() {
+    let arms = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../arms");
+    let mut files: Vec<_> = std::fs::read_dir(&arms)
+        .expect("gateway/arms")
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    files.sort();
+    assert!(files.len() >= 3, "{files:?}");
+    for file in files {
+        let out = Command::new(env!("CARGO_BIN_EXE_gateway"))
+            .arg("--arm")
+            .arg(&file)
+            .args(["step", "--velocity", "0.1", "--duration", "0.5", "--quiet"])
+            .output()
+            .expect("gateway runs");
+        assert!(
+            out.status.success(),
+            "{} does not run as shipped: {}",
+            file.display(),
+            String::from_utf8_lossy(&out.stderr)
         );
     }
 }
