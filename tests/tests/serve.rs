@@ -591,3 +591,48 @@ fn stop_with_idle_behaviour_idle_releases_the_drive_and_a_motion_brings_it_back(
         "the second motion must bring the drive up again after the IDLE request"
     );
 }
+
+/// A MIT joint given the drive's full torque through `serve` turns no faster than 1 % over its
+/// velocity limit (10 rad/s): the torque is bounded as the joint nears it. Before, it reached
+/// 10.33 rad/s and the run stopped on the limit.
+#[test]
+fn a_full_torque_setpoint_keeps_the_true_velocity_within_one_percent_of_the_limit() {
+    let _slot = exclusive();
+    let scratch = Scratch::new("serve-mit-torque");
+    let mut serve = ServeCommand::new(
+        "sim",
+        canjoint_system_tests::MIT,
+        &[NODE],
+        &test_config("", ""),
+        500.0,
+        &scratch,
+        "mit-torque",
+    )
+    .spawn();
+    serve.until_running(&[NODE]);
+    let id = serve.motion(&json!({"cmd":"torque","torque_nm":90.0}));
+    // At full torque the joint reaches 10 rad/s within 40 ms; 0.6 s of it stays well inside
+    // the MIT position range (±12.5 rad).
+    let states = serve.watch(secs(0.6));
+    assert_eq!(serve.ok(&json!({"cmd":"stop"})), None);
+    let of_torque: Vec<&State> = states
+        .iter()
+        .filter(|s| s.try_joint(NODE).is_some_and(|j| j.motion_id == id))
+        .collect();
+    assert!(of_torque.len() > 100, "{} states", of_torque.len());
+    assert!(
+        of_torque.iter().all(|s| s.fault().is_none()),
+        "the run stopped"
+    );
+    let true_peak = of_torque
+        .iter()
+        .filter_map(|s| s.value["joints"][0]["probe"]["vel_rad_s"].as_f64())
+        .fold(0.0, |peak: f64, v| peak.max(v.abs()));
+    assert!(
+        (9.0..=10.1).contains(&true_peak),
+        "the joint's true velocity peaked at {true_peak:.3} rad/s against a limit of 10"
+    );
+    serve.write_line(r#"{"cmd":"shutdown"}"#);
+    let ended = serve.finish(Duration::from_secs(15));
+    assert_eq!(ended.code, 0, "serve: {}", ended.stderr);
+}
