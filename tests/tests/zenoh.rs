@@ -213,6 +213,19 @@ fn monitor(endpoint: &str, scratch: &Scratch, duration_s: f64, label: &str) -> L
     LineChild::spawn(command, "gateway remote monitor", &stderr)
 }
 
+/// `gateway remote --json status` against the server at `endpoint`, with no `--joint`: its
+/// one JSON object (the command must succeed).
+fn remote_status(endpoint: &str) -> Value {
+    let out = Command::new(binary("canjoint-gateway-cli", "gateway"))
+        .args(["remote", "--connect", endpoint, "--name", GATEWAY, "--json"])
+        .arg("status")
+        .output()
+        .expect("gateway remote status");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "remote status: {stderr}");
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("status {e}: {stderr}"))
+}
+
 fn state(line: &str) -> Value {
     serde_json::from_str(line).unwrap_or_else(|e| panic!("monitor line {line:?}: {e}"))
 }
@@ -450,20 +463,7 @@ fn a_python_client_steps_and_sines_a_joint_served_over_zenoh_like_the_in_process
         fallen_s - killed_at_s
     );
     assert_eq!(fallen["motion"], "hold", "the idle behaviour: {fallen}");
-    let status = Command::new(binary("canjoint-gateway-cli", "gateway"))
-        .args([
-            "remote",
-            "--connect",
-            &endpoint,
-            "--name",
-            GATEWAY,
-            "--json",
-        ])
-        .arg("status")
-        .output()
-        .expect("gateway remote status");
-    let status: Value = serde_json::from_slice(&status.stdout)
-        .unwrap_or_else(|e| panic!("status {e}: {}", String::from_utf8_lossy(&status.stderr)));
+    let status = remote_status(&endpoint);
     let event = status["event"].as_str().unwrap_or_default();
     assert!(
         event.contains("is gone") && event.contains("fell back"),
@@ -580,22 +580,7 @@ fn remote_without_a_joint_talks_to_the_servers_only_joint() {
     let endpoint = free_endpoint();
     let mut serve = zenoh_serve("sim", 0, &test_config("", ""), &endpoint, &scratch).spawn();
     serve.until_running(&[0]);
-    let status = Command::new(binary("canjoint-gateway-cli", "gateway"))
-        .args([
-            "remote",
-            "--connect",
-            &endpoint,
-            "--name",
-            GATEWAY,
-            "--json",
-        ])
-        .arg("status")
-        .output()
-        .expect("gateway remote status");
-    let stderr = String::from_utf8_lossy(&status.stderr);
-    assert!(status.status.success(), "remote status: {stderr}");
-    let status: Value =
-        serde_json::from_slice(&status.stdout).unwrap_or_else(|e| panic!("status {e}: {stderr}"));
+    let status = remote_status(&endpoint);
     assert_eq!(status["joint"], "node0", "{status}");
     serve.write_line(r#"{"cmd":"shutdown"}"#);
     let ended = serve.finish(Duration::from_secs(15));
