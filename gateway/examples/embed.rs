@@ -6,11 +6,13 @@
 //! cargo run -p canjoint-gateway --example embed -- socketcand://127.0.0.1:29536/vcan0
 //! ```
 //!
-//! The program opens the bus, builds the drive sessions and the server configuration from a
-//! [`GatewayConfig`] (here the defaults: one ODrive fw 0.6 axis, node 0, the reference bench
-//! joint; `GatewayConfig::load` reads a file instead), starts the server, holds the joint,
-//! runs a velocity step and prints the observer's friction estimate from the state snapshots
-//! every 0.2 s, then shuts the server down. Shutting down is the server's safe stop: zero
+//! The program opens its run as the `gateway` command does, through the library's composition
+//! root ([`canjoint_gateway::rig`]): from a [`GatewayConfig`] (here the defaults: one ODrive
+//! axis, node 0, the reference bench joint; `GatewayConfig::load` reads a file instead) and
+//! the bus, it asks the drive which firmware it runs before anything else is sent, listens
+//! for another master, builds the drive session and the server, and starts it. It then holds
+//! the joint, runs a velocity step and prints the observer's friction estimate from the state
+//! snapshots every 0.2 s, and shuts the server down. Shutting down is the server's safe stop: zero
 //! torque, then the drive IDLE, confirmed by the drive. SIGINT (Ctrl-C), SIGTERM, SIGHUP and
 //! SIGQUIT lead to the same safe stop at any point.
 //!
@@ -25,17 +27,15 @@ use std::sync::mpsc::{Receiver, RecvTimeoutError};
 use std::time::Duration;
 
 use canjoint_gateway::Interrupt;
-use canjoint_gateway::bus::{self, Bus, BusSpec};
+use canjoint_gateway::bus::BusSpec;
 use canjoint_gateway::config::GatewayConfig;
-use canjoint_gateway::probe::Probe;
+use canjoint_gateway::rig::{Sends, Setup};
 use canjoint_gateway::server::{
     Command, JointServer, JointState, Outcome, Reply, Snapshot, Subscription, Then,
 };
-use canjoint_protocol::DriveProtocol;
-use canjoint_protocol::odrive::Profile;
+use canjoint_protocol::ProtocolChoice;
 
-/// The joint's drive protocol and node id.
-const PROTOCOL: DriveProtocol = DriveProtocol::Odrive(Profile::Fw06);
+/// The joint's node id; its drive is an ODrive whose firmware is asked.
 const NODE_ID: u8 = 0;
 /// How long the joint holds before the step, s.
 const HOLD_S: f64 = 0.5;
@@ -48,8 +48,6 @@ const PRINT_EVERY_S: f64 = 0.2;
 const STEADY_FROM_S: f64 = 1.0;
 
 type AnyError = Box<dyn Error>;
-/// An open bus and, on the simulated joint, its probe.
-type BusAndProbe = (Box<dyn Bus>, Option<Box<dyn Probe>>);
 
 fn main() -> ExitCode {
     match run() {
@@ -67,65 +65,40 @@ fn run() -> Result<(), AnyError> {
         .as_deref()
         .unwrap_or("sim")
         .parse()?;
-    let interrupt = Interrupt::on_signals()?;
-    let config = GatewayConfig::default();
-    let nodes = [NODE_ID];
-
-    let (bus, probe) = open_bus(&spec, &config, &interrupt)?;
-    if !spec.is_sim() {
-        if let Some(note) = config.watchdog_note(PROTOCOL, NODE_ID) {
-            eprintln!("embed: {note}");
-        }
+    let setup = Setup::new(
+        spec,
+        ProtocolChoice::DetectOdrive,
+        vec![NODE_ID],
+        GatewayConfig::default(),
+        Interrupt::on_signals()?,
+    );
+    // The simulated joint runs at real-time pace, as a real joint would.
+    #[cfg(feature = "sim")]
+    let setup = Setup {
+        sim: canjoint_gateway::rig::SimOptions {
+            real_time: true,
+            ..Default::default()
+        },
+        ..setup
+    };
+    let bench = setup.prepare(Sends::Commands)?;
+    for note in bench.watchdog_notes() {
+        eprintln!("embed: {note}");
     }
-    let sessions = config.sessions(PROTOCOL, &nodes, bus.as_ref(), false)?;
-    let mut builder = JointServer::builder(config.server(&nodes, false));
-    let every = (config.control.rate_hz * PRINT_EVERY_S).round() as u64;
+    let mut builder = bench.server_builder(false);
+    let every = (bench.config.control.rate_hz * PRINT_EVERY_S).round() as u64;
     let states = builder.subscribe(Subscription::decimated(every));
-    let server = builder.start(bus, probe, sessions, interrupt)?;
-    println!("serving node {NODE_ID} on {spec} ({PROTOCOL})");
+    let server = bench.serve(builder)?;
+    println!(
+        "serving node {NODE_ID} on {} ({})",
+        bench.bus, bench.protocol
+    );
 
     // Whatever happens in the session, the server ends in its safe stop, and its outcome
     // says why it ended.
     let session = hold_and_step(&server, &states);
     let outcome = server.shutdown();
     report(session, &outcome)
-}
-
-/// Opens `spec`: the embedded simulated joint (with its probe: the plant's true friction), or
-/// a wall-clock bus.
-fn open_bus(
-    spec: &BusSpec,
-    config: &GatewayConfig,
-    interrupt: &Interrupt,
-) -> Result<BusAndProbe, AnyError> {
-    if spec.is_sim() {
-        open_sim(config)
-    } else {
-        Ok((bus::open_wall_clock(spec, interrupt)?, None))
-    }
-}
-
-#[cfg(feature = "sim")]
-fn open_sim(config: &GatewayConfig) -> Result<BusAndProbe, AnyError> {
-    use canjoint_gateway::bus::sim::{Pace, SimBus, SimSection};
-    let section = match &config.sim {
-        Some(table) => SimSection::from_table(table)?,
-        None => SimSection::default(),
-    };
-    let (bus, probe) = SimBus::new(
-        &section,
-        PROTOCOL,
-        &[NODE_ID],
-        &[],
-        Pace::RealTime,
-        config.control.bitrate_bit_s,
-    )?;
-    Ok((Box::new(bus), Some(Box::new(probe))))
-}
-
-#[cfg(not(feature = "sim"))]
-fn open_sim(_config: &GatewayConfig) -> Result<BusAndProbe, AnyError> {
-    Err("this build has no embedded simulated joint (the `sim` feature): name a bus".into())
 }
 
 /// What the session measured.

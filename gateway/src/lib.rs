@@ -16,6 +16,9 @@
 //! - at the edge, thin adapters: [`bus`] (SocketCAN, socketcand, and with the `sim` feature
 //!   the embedded simulated joint), [`record`] (CSV and candump writers off the control
 //!   thread), [`probe`] (measurements no drive protocol carries);
+//! - [`rig`], the composition root: from a resolved configuration and a bus spec to a
+//!   running joint server (the bus opened, the firmware detected, the sessions and the
+//!   server built); every front end opens its runs through it;
 //! - clients: [`experiment`] (the paper's experiments on any bus).
 //!
 //! The `sim` feature (on by default) adds the embedded simulated joint (`--bus sim`); without
@@ -56,7 +59,7 @@
 //! assert!((observer.estimate_nm()[0] - 2.0).abs() < 1e-3);
 //! ```
 //!
-//! Embedding the joint server: see `examples/embed.rs` and [`server`].
+//! Embedding the joint server: see [`rig`], `examples/embed.rs` and [`server`].
 
 #![deny(missing_docs)]
 
@@ -73,6 +76,7 @@ pub mod observer;
 pub mod probe;
 mod rate_limit;
 pub mod record;
+pub mod rig;
 pub mod server;
 pub mod session;
 pub mod trajectory;

@@ -8,35 +8,38 @@ use canjoint_gateway::Interrupt;
 use canjoint_gateway::bus::BusSpec;
 use canjoint_gateway::config::GatewayConfig;
 use canjoint_gateway::experiment::{
-    ArmMotion, Bench, PLANAR2_AMPLITUDE_RAD, PLANAR2_FREQUENCY_HZ, RigError, SimOptions,
-    compare_arm,
+    ArmMotion, PLANAR2_AMPLITUDE_RAD, PLANAR2_FREQUENCY_HZ, compare_arm,
 };
+use canjoint_gateway::rig::{Bench, RigError, Sends, Setup};
+use canjoint_protocol::DriveProtocol;
 use canjoint_protocol::odrive::Profile;
-use canjoint_protocol::{DriveProtocol, ProtocolChoice};
 
 const ODRIVE: DriveProtocol = DriveProtocol::Odrive(Profile::Fw06);
 
+/// The shipped arm `file` on the embedded sim at `rate_hz`.
 fn arm_bench(file: &str, rate_hz: f64) -> Bench {
+    try_arm_bench(
+        &Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("arms")
+            .join(file),
+        rate_hz,
+    )
+    .unwrap()
+}
+
+/// The arm file at `path` on the embedded sim at `rate_hz`, prepared as every run is.
+fn try_arm_bench(path: &Path, rate_hz: f64) -> Result<Bench, RigError> {
     let mut config = GatewayConfig::default();
     config.control.rate_hz = rate_hz;
-    config
-        .set_arm_file(
-            &Path::new(env!("CARGO_MANIFEST_DIR"))
-                .join("arms")
-                .join(file),
-        )
-        .unwrap();
-    Bench {
-        bus: BusSpec::Sim,
-        protocol: ODRIVE,
-        node_ids: config.arm.as_ref().unwrap().node_ids(),
+    config.set_arm_file(path).unwrap();
+    Setup::new(
+        BusSpec::Sim,
+        ODRIVE.into(),
+        Vec::new(),
         config,
-        sim: SimOptions::default(),
-        candump: None,
-        candump_per_run: false,
-        interrupt: Interrupt::new(),
-        realtime: canjoint_gateway::server::rt::Realtime::Off,
-    }
+        Interrupt::new(),
+    )
+    .prepare(Sends::Commands)
 }
 
 #[test]
@@ -156,8 +159,7 @@ fn a_reversed_drive_with_a_zero_offset_is_mounted_not_mistaken() {
         &mut |_, _| {},
     )
     .unwrap();
-    let mut bench = arm_bench("planar2.toml", 1000.0);
-    bench.config.set_arm_file(&mounted).unwrap();
+    let mut bench = try_arm_bench(&mounted, 1000.0).unwrap();
     let reversed = compare_arm(&bench, &motion, 100.0, &mut |_, _| {}).unwrap();
     for (s, r) in straight.joints.iter().zip(&reversed.joints) {
         for (a, b) in [
@@ -179,6 +181,11 @@ fn a_reversed_drive_with_a_zero_offset_is_mounted_not_mistaken() {
 
 /// A shipped arm file with `edits` (text replacements) applied, as a bench at `rate_hz`.
 fn edited_arm_bench(file: &str, edits: &[(&str, &str)], rate_hz: f64) -> Bench {
+    try_arm_bench(&edited_arm_file(file, edits), rate_hz).unwrap()
+}
+
+/// A copy of the shipped arm file with `edits` (text replacements) applied.
+fn edited_arm_file(file: &str, edits: &[(&str, &str)]) -> std::path::PathBuf {
     let arms = Path::new(env!("CARGO_MANIFEST_DIR")).join("arms");
     let mut text = std::fs::read_to_string(arms.join(file)).unwrap();
     // The copy lives elsewhere: its URDF is the shipped one.
@@ -191,9 +198,7 @@ fn edited_arm_bench(file: &str, edits: &[(&str, &str)], rate_hz: f64) -> Bench {
     }
     let path = tempdir().join(format!("edited-{}-{file}", text.len()));
     std::fs::write(&path, text).unwrap();
-    let mut bench = arm_bench(file, rate_hz);
-    bench.config.set_arm_file(&path).unwrap();
-    bench
+    path
 }
 
 #[test]
@@ -219,9 +224,9 @@ fn an_arm_on_three_simulated_buses_runs_at_the_rate_one_bus_refuses() {
 fn an_odrive_and_a_mit_motor_on_two_buses_make_one_coupled_arm() {
     // Different protocols on different buses: a MIT motor's replies and an ODrive's frames
     // can share CAN ids, and each session hears its own bus only.
-    let mut bench = arm_bench("planar2-mixed.toml", 1000.0);
+    let bench = arm_bench("planar2-mixed.toml", 1000.0);
     // The arm's `protocol = "odrive"`: the shoulder's firmware is asked, the MIT elbow not.
-    let found = bench.detect_firmware(ProtocolChoice::DetectOdrive).unwrap();
+    let found = bench.detected();
     assert_eq!(found.len(), 1, "{found:?}");
     assert_eq!((found[0].node, found[0].protocol), (1, "odrive-0.6"));
     assert_eq!(
@@ -244,12 +249,12 @@ fn an_odrive_and_a_mit_motor_on_two_buses_make_one_coupled_arm() {
     }
 
     // Both on one bus, the two protocols are refused before anything moves.
-    let mixed = edited_arm_bench(
+    let mixed = edited_arm_file(
         "planar2.toml",
         &[("name = \"elbow\"", "name = \"elbow\"\nprotocol = \"mit\"")],
-        1000.0,
     );
-    let err = compare_arm(&mixed, &motion, 100.0, &mut |_, _| {})
+    let err = try_arm_bench(&mixed, 1000.0)
+        .and_then(|bench| compare_arm(&bench, &motion, 100.0, &mut |_, _| {}))
         .unwrap_err()
         .to_string();
     assert!(

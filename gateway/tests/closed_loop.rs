@@ -4,10 +4,11 @@
 use canjoint_gateway::config::GatewayConfig;
 use canjoint_gateway::controller::Compensation;
 use canjoint_gateway::experiment::{
-    Bench, DEFAULT_REVERSAL_K_MU_PER_S, LoopOwner, RunMetrics, RunResult, RunSpec, step_metrics,
+    DEFAULT_REVERSAL_K_MU_PER_S, LoopOwner, RunMetrics, RunResult, RunSpec, step_metrics,
     tracking_metrics,
 };
 use canjoint_gateway::metrics::{StepMetrics, TrackingMetrics};
+use canjoint_gateway::rig::Bench;
 use canjoint_gateway::trajectory::Trajectory;
 use canjoint_protocol::DriveProtocol;
 use canjoint_protocol::odrive::Profile;

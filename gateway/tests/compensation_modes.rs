@@ -8,11 +8,12 @@ mod sim_bench;
 use canjoint_gateway::config::GatewayConfig;
 use canjoint_gateway::controller::Compensation;
 use canjoint_gateway::experiment::{
-    Bench, DEFAULT_REVERSAL_K_MU_PER_S, KtErrorSite, LoopOwner, MISMATCHES, PAYLOAD_KG, RunSpec,
+    DEFAULT_REVERSAL_K_MU_PER_S, KtErrorSite, LoopOwner, MISMATCHES, PAYLOAD_KG, RunSpec,
     compare_mismatch, default_cases, tracking_metrics,
 };
 use canjoint_gateway::friction_model::CoulombViscous;
 use canjoint_gateway::metrics::improvement_pct;
+use canjoint_gateway::rig::Bench;
 use canjoint_gateway::trajectory::Trajectory;
 use canjoint_sim::plant::PlantConfig;
 use sim_bench::{HIGH_SINE, LOW_SINE, ODRIVE};

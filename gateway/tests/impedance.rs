@@ -7,11 +7,12 @@ mod sim_bench;
 
 use canjoint_gateway::controller::Compensation;
 use canjoint_gateway::experiment::{
-    Bench, FrictionLearning, default_push, learn_friction, run_impedance, score_impedance,
+    FrictionLearning, default_push, learn_friction, run_impedance, score_impedance,
 };
 use canjoint_gateway::friction_model::CoulombViscous;
 use canjoint_gateway::impedance::Impedance;
 use canjoint_gateway::metrics::ImpedanceMetrics;
+use canjoint_gateway::rig::Bench;
 use canjoint_gateway::server::{Command, JointConfig, check_command};
 use sim_bench::ODRIVE;
 
@@ -114,7 +115,7 @@ fn impedance_refuses_the_raw_observer_which_would_hold_the_push() {
         duration_s: 5.0,
         then: Default::default(),
     };
-    let server = bench(false).config.server(&[1], false);
+    let server = canjoint_gateway::rig::server_config(&bench(false).config, &[1], false);
     let joint = |compensation| JointConfig {
         compensation,
         ..server.joints[0]

@@ -24,8 +24,9 @@ fn serve(
     config: &GatewayConfig,
     commands: Vec<Command>,
 ) -> (Outcome, Vec<Arc<Snapshot>>) {
-    let sessions = config.sessions(ODRIVE, &[NODE], bus, false).unwrap();
-    let mut builder = JointServer::builder(config.server(&[NODE], false));
+    let sessions = canjoint_gateway::rig::sessions(config, ODRIVE, &[NODE], bus, false).unwrap();
+    let mut builder =
+        JointServer::builder(canjoint_gateway::rig::server_config(config, &[NODE], false));
     for command in commands {
         builder = builder.queue(command);
     }

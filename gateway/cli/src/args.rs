@@ -2,11 +2,9 @@
 
 use std::path::PathBuf;
 
-use anyhow::bail;
 use canjoint_gateway::bus::BusSpec;
 use canjoint_gateway::config::GatewayConfig;
 use canjoint_protocol::ProtocolChoice;
-use canjoint_protocol::odrive::UNADDRESSED_NODE;
 use clap::builder::TypedValueParser;
 use clap::{Parser, Subcommand};
 
@@ -98,45 +96,6 @@ impl Cli {
         }
         Ok(config)
     }
-
-    /// `--node`, checked: no id twice (one drive, one master), and in range for the protocol.
-    /// Without it: node 0, or an arm's joints; with an arm, it must name the arm's joints.
-    pub fn nodes(&self) -> anyhow::Result<Vec<u8>> {
-        if let Some(arm) = self.config()?.arm {
-            let arm_nodes = arm.node_ids();
-            if !self.node.is_empty() && self.node != arm_nodes {
-                bail!(
-                    "--node {}: the arm's joints are nodes {} (in this order); leave --node out",
-                    join(&self.node),
-                    join(&arm_nodes)
-                );
-            }
-            return Ok(arm_nodes);
-        }
-        if self.node.is_empty() {
-            return Ok(vec![0]);
-        }
-        for (i, &node) in self.node.iter().enumerate() {
-            if self.node[..i].contains(&node) {
-                bail!(
-                    "--node {}: node {node} is named twice; one drive can have one master only",
-                    join(&self.node)
-                );
-            }
-            if self.protocol.is_odrive() && node > UNADDRESSED_NODE {
-                bail!("--node {node}: an ODrive node id is 0..={UNADDRESSED_NODE}");
-            }
-        }
-        Ok(self.node.clone())
-    }
-}
-
-fn join(nodes: &[u8]) -> String {
-    nodes
-        .iter()
-        .map(u8::to_string)
-        .collect::<Vec<_>>()
-        .join(",")
 }
 
 /// Runs the chosen command.

@@ -5,14 +5,14 @@
 //! calibration exits 2. Ctrl-C or `--timeout` ends the procedure with an IDLE request.
 
 use canjoint_gateway::bus::{Bus, listen};
-use canjoint_gateway::experiment::Bench;
+use canjoint_gateway::rig::Bench;
 use canjoint_gateway::session::{CalibrationReport, DriveCalibration};
 use canjoint_protocol::odrive::AxisState;
 use clap::Args;
 
 use crate::args::Cli;
 use crate::exit::ExitError;
-use crate::experiment::{check_duration, odrive_profile_of, plain_bench};
+use crate::experiment::{check_duration, odrive_profile_of, prepared_bench};
 
 /// Arguments of `calibrate`.
 #[derive(Debug, Clone, Args)]
@@ -35,7 +35,7 @@ pub struct CalibrateArgs {
 /// Calibrate and report.
 pub fn run(cli: &Cli, args: &CalibrateArgs) -> anyhow::Result<()> {
     check_duration("--timeout", args.timeout, 600.0)?;
-    let bench = plain_bench(cli, canjoint_gateway::experiment::Sends::Commands)?;
+    let bench = prepared_bench(cli, canjoint_gateway::rig::Sends::Commands)?;
     let (mut bus, _probe) = bench.open_bus(None)?;
     let mut failed = Vec::new();
     for &node in &bench.node_ids {

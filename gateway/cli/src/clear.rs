@@ -3,14 +3,14 @@
 //! was disarmed stays IDLE until a run or `serve` brings it up. Exits 2 while errors remain.
 
 use canjoint_gateway::bus::Bus;
-use canjoint_gateway::experiment::Bench;
+use canjoint_gateway::rig::Bench;
 use canjoint_gateway::session::{ClearReport, DamiaoClearing, ErrorClearing, MitDialect};
 use canjoint_protocol::DriveProtocol;
 use clap::Args;
 
 use crate::args::Cli;
 use crate::exit::ExitError;
-use crate::experiment::{check_duration, odrive_profile_of, plain_bench};
+use crate::experiment::{check_duration, odrive_profile_of, prepared_bench};
 use canjoint_gateway::bus::listen;
 
 /// Arguments of `clear`.
@@ -28,7 +28,7 @@ pub struct ClearArgs {
 /// Clear and report.
 pub fn run(cli: &Cli, args: &ClearArgs) -> anyhow::Result<()> {
     check_duration("--timeout", args.timeout, 60.0)?;
-    let bench = plain_bench(cli, canjoint_gateway::experiment::Sends::Commands)?;
+    let bench = prepared_bench(cli, canjoint_gateway::rig::Sends::Commands)?;
     let (mut bus, _probe) = bench.open_bus(None)?;
     let mut persisting = Vec::new();
     for &node in &bench.node_ids {

@@ -7,17 +7,18 @@ use anyhow::bail;
 use canjoint_gateway::config::ArmSection;
 use canjoint_gateway::controller::Compensation;
 use canjoint_gateway::experiment::{
-    ARM_SKIP_S, ArmMotion, Bench, CompareReport, DEFAULT_REVERSAL_K_MU_PER_S, PAYLOAD_KG,
+    ARM_SKIP_S, ArmMotion, CompareReport, DEFAULT_REVERSAL_K_MU_PER_S, PAYLOAD_KG,
     PLANAR2_AMPLITUDE_RAD, PLANAR2_FREQUENCY_HZ, PLANAR2_LADDER_PER_S, compare, compare_arm,
     compare_mismatch, default_cases, k_mu_ladder,
 };
+use canjoint_gateway::rig::Bench;
 use clap::{Args, ValueEnum};
 use serde_json::json;
 
 use crate::args::Cli;
 use crate::exit::ExitError;
 use crate::experiment::{
-    ExperimentArgs, bench, ensure_friction_model, multi_run_checks, parameters_json,
+    ExperimentArgs, bench_with, ensure_friction_model, multi_run_checks, one_joint, parameters_json,
 };
 
 /// Which model `compare` runs.
@@ -63,8 +64,13 @@ pub struct CompareArgs {
 
 /// Run the comparison and print the table.
 pub fn run(cli: &Cli, args: &CompareArgs) -> anyhow::Result<()> {
-    multi_run_checks(cli, &args.exp, "compare")?;
-    let mut bench = bench(cli, &args.exp, true)?;
+    multi_run_checks(&args.exp, "compare")?;
+    let mut config = cli.config()?;
+    if args.model == CompareModel::Planar2 {
+        config.arm = Some(ArmSection::planar2());
+    }
+    one_joint(cli, &config, "compare")?;
+    let mut bench = bench_with(cli, &args.exp, config, true)?;
     if args.model == CompareModel::Planar2 {
         return planar2(&mut bench, args);
     }
@@ -234,13 +240,6 @@ fn arm(bench: &Bench, args: &CompareArgs) -> anyhow::Result<()> {
 
 /// `compare --model planar2`: the paper's 2-DOF study, the K_μ ladder on the planar arm.
 fn planar2(bench: &mut Bench, args: &CompareArgs) -> anyhow::Result<()> {
-    bench.config.arm = Some(ArmSection::planar2());
-    bench.node_ids = bench
-        .config
-        .arm
-        .as_ref()
-        .map(ArmSection::node_ids)
-        .unwrap_or_default();
     let mut motion = arm_motion(2, args)?;
     if args.arm_amplitude.is_empty() {
         motion.amplitude_rad = PLANAR2_AMPLITUDE_RAD.to_vec();

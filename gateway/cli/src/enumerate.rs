@@ -15,7 +15,7 @@ use clap::Args;
 
 use crate::args::Cli;
 use crate::exit::ExitError;
-use crate::experiment::{check_duration, undetected_bench};
+use crate::experiment::{check_duration, setup};
 use canjoint_gateway::bus::listen_on;
 
 /// Arguments of `enumerate`.
@@ -44,12 +44,12 @@ pub fn run(cli: &Cli, args: &EnumerateArgs) -> anyhow::Result<()> {
             cli.protocol
         );
     }
-    let bench = undetected_bench(cli)?;
-    let (mut bus, _probe) = bench.open_bus(None)?;
+    let setup = setup(cli, cli.config()?)?;
+    let (mut bus, _probe) = setup.open_unprepared()?;
     let bus = bus.as_mut();
     let mut found: BTreeMap<u8, FirmwareDetection> = BTreeMap::new();
     let listen_until_s = bus.now_s() + args.listen;
-    listen_on(bus, &bench.interrupt, None, listen_until_s, |_, timed| {
+    listen_on(bus, &setup.interrupt, None, listen_until_s, |_, timed| {
         if let Some(node) = heartbeat_node(&timed.frame) {
             found
                 .entry(node)
@@ -73,7 +73,7 @@ pub fn run(cli: &Cli, args: &EnumerateArgs) -> anyhow::Result<()> {
         bus.send(&detection.request(rtr)?)?;
     }
     let deadline_s = bus.now_s() + args.timeout;
-    listen_on(bus, &bench.interrupt, None, deadline_s, |bus, timed| {
+    listen_on(bus, &setup.interrupt, None, deadline_s, |bus, timed| {
         for detection in found.values_mut() {
             detection.on_frame(&timed.frame);
             if let Some(follow_up) = detection.follow_up() {

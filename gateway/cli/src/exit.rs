@@ -2,7 +2,8 @@
 //! stopped on a fault or a drive that did not answer, 3 a bus error, 130 a signal.
 
 use canjoint_gateway::bus::BusError;
-use canjoint_gateway::experiment::{IdentifyError, RigError};
+use canjoint_gateway::experiment::IdentifyError;
+use canjoint_gateway::rig::RigError;
 use canjoint_gateway::session::Fault;
 
 /// A failure with its own exit code, made from a fault.
@@ -68,7 +69,7 @@ pub fn code_of(error: &anyhow::Error) -> u8 {
             return match rig {
                 RigError::Bus(bus) => bus_code(bus),
                 RigError::Stopped { fault, .. } => fault_code(fault),
-                RigError::NoAnswer(_) => 2,
+                rig if rig.is_no_answer() => 2,
                 _ => 1,
             };
         }

@@ -6,18 +6,21 @@ use std::os::unix::fs::{FileTypeExt, MetadataExt};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
+use canjoint_gateway::Interrupt;
+use canjoint_gateway::config::GatewayConfig;
 use canjoint_gateway::controller::{Compensation, Gains};
 use canjoint_gateway::experiment::{
-    Bench, DEFAULT_DWELL_S, DEFAULT_PLATEAUS_RAD_S, LoopOwner, MAX_EXPERIMENT_S, RunResult,
-    RunSpec, Sends, create_output, identify,
+    DEFAULT_DWELL_S, DEFAULT_PLATEAUS_RAD_S, LoopOwner, MAX_EXPERIMENT_S, RunResult, RunSpec,
+    identify,
 };
 use canjoint_gateway::record::{CycleRecord, CycleRow, RecordWriter, csv_writer, mcap_writer};
+#[cfg(feature = "sim")]
+use canjoint_gateway::rig::SimOptions;
+use canjoint_gateway::rig::{Bench, Sends, Setup, create_output};
 use canjoint_gateway::server::rt::Realtime;
 use canjoint_gateway::server::supervisor::MAX_DURATION_S;
-use canjoint_gateway::session::{DetectedDrive, Endpoints};
 use canjoint_gateway::trajectory::Trajectory;
 use canjoint_protocol::Shortest;
-use canjoint_protocol::odrive::Profile;
 use clap::Args;
 use serde_json::json;
 
@@ -191,9 +194,19 @@ pub fn check_experiment_duration(value: f64) -> anyhow::Result<()> {
     check_duration("--duration", value, MAX_EXPERIMENT_S.min(MAX_DURATION_S))
 }
 
-/// The bench of the global options and the experiment options, every override checked.
+/// The bench of the global options and the experiment options, every override checked,
+/// with the configuration read once.
 pub fn bench(cli: &Cli, args: &ExperimentArgs, candump_per_run: bool) -> anyhow::Result<Bench> {
-    let mut config = cli.config()?;
+    bench_with(cli, args, cli.config()?, candump_per_run)
+}
+
+/// [`bench`] on `config` (the configuration file's, changed by the command).
+pub fn bench_with(
+    cli: &Cli,
+    args: &ExperimentArgs,
+    mut config: GatewayConfig,
+    candump_per_run: bool,
+) -> anyhow::Result<Bench> {
     if let Some(payload_kg) = args.payload {
         check_range("--payload", payload_kg, 0.0, 100.0, "kg")?;
     }
@@ -217,14 +230,10 @@ pub fn bench(cli: &Cli, args: &ExperimentArgs, candump_per_run: bool) -> anyhow:
             canjoint_gateway::server::supervisor::MIN_RATE_PER_BANDWIDTH
         );
     }
-    let node_ids = cli.nodes()?;
-    let mut bench = Bench {
-        bus: cli.bus.clone(),
-        protocol: arm_protocol(&config, cli),
-        node_ids,
-        config,
-        #[cfg(feature = "sim")]
-        sim: canjoint_gateway::experiment::SimOptions {
+    let mut setup = setup(cli, config)?;
+    #[cfg(feature = "sim")]
+    {
+        setup.sim = SimOptions {
             faults: args
                 .fault
                 .iter()
@@ -232,57 +241,59 @@ pub fn bench(cli: &Cli, args: &ExperimentArgs, candump_per_run: bool) -> anyhow:
                 .collect::<anyhow::Result<_>>()?,
             payload_kg: args.payload,
             seed: args.seed,
-            real_time: false,
-            realistic: false,
             disturbance: args.disturbance.clone(),
-            kt_true_factor: None,
-        },
-        candump: args.candump.clone(),
-        candump_per_run,
-        interrupt: canjoint_gateway::Interrupt::on_signals()?,
-        realtime: args.rt,
-    };
-    #[cfg(feature = "sim")]
-    if bench.config.arm.is_some() && !args.disturbance.is_empty() {
-        bail!("--disturbance acts on the single simulated joint, not on an arm");
+            ..SimOptions::default()
+        };
+        if setup.config.arm.is_some() && !args.disturbance.is_empty() {
+            bail!("--disturbance acts on the single simulated joint, not on an arm");
+        }
     }
+    setup.candump = args.candump.clone();
+    setup.candump_per_run = candump_per_run;
+    setup.realtime = args.rt;
     // An arm's joints may name buses of their own: the run is simulated only if all are.
-    if !bench.is_sim() {
+    if !setup.is_sim() {
         if let Some(payload_kg) = args.payload {
             bail!(
                 "--payload {payload_kg} sets the embedded simulated joint's payload; it needs the embedded sim, not {} (give it to sim-node for other buses)",
-                bench.bus_names()
+                setup.bus_names()
             );
         }
         #[cfg(feature = "sim")]
         if !args.disturbance.is_empty() {
             bail!(
                 "--disturbance works on the embedded sim only; for {} give it to sim-node",
-                bench.bus_names()
+                setup.bus_names()
             );
         }
         if !args.fault.is_empty() {
             bail!(
                 "--fault works on the embedded sim only; for {} give the faults to sim-node",
-                bench.bus_names()
+                setup.bus_names()
             );
         }
     }
-    bench.detect_firmware(cli.protocol)?;
-    bench.refuse_other_master(Sends::Commands)?;
-    if !bench.is_sim() {
-        warn_unarmed_watchdog(&bench);
-    }
+    let bench = setup.prepare(Sends::Commands)?;
+    warn_unarmed_watchdog(&bench);
     Ok(bench)
 }
 
+/// The run's request from the global options, on `config` (read once, by the caller).
+pub fn setup(cli: &Cli, config: GatewayConfig) -> anyhow::Result<Setup> {
+    Ok(Setup::new(
+        cli.bus.clone(),
+        cli.protocol,
+        cli.node.clone(),
+        config,
+        Interrupt::on_signals()?,
+    ))
+}
+
 /// Says, before any motion, where the drives' own watchdogs cannot be armed and how to arm
-/// them (a real drive only: the embedded sim needs none).
+/// them.
 pub fn warn_unarmed_watchdog(bench: &Bench) {
-    for &node in &bench.node_ids {
-        if let Some(note) = bench.config.watchdog_note(bench.protocol, node) {
-            eprintln!("gateway: {note}");
-        }
+    for note in bench.watchdog_notes() {
+        eprintln!("gateway: {note}");
     }
 }
 
@@ -298,46 +309,11 @@ pub fn heading_tail(bench: &Bench, exp: &ExperimentArgs, k_mu_per_s: f64) -> Str
     )
 }
 
-/// `--protocol`, or the arm's `[arm] protocol`, as far as it is known before the drives are
-/// asked (see [`Bench::detect_firmware`]).
-fn arm_protocol(
-    config: &canjoint_gateway::config::GatewayConfig,
-    cli: &Cli,
-) -> canjoint_protocol::DriveProtocol {
-    config
-        .arm
-        .as_ref()
-        .map_or(cli.protocol, |arm| arm.protocol(cli.protocol))
-        .assumed()
-}
-
-/// A bench for the commands that run no experiment (`status`, `monitor`, `serve`, `clear`,
-/// `reboot`): the global options only, with each ODrive's firmware asked and checked and no
-/// other master heard for what the command `sends`; with what was found.
-pub fn detected_bench(cli: &Cli, sends: Sends) -> anyhow::Result<(Bench, Vec<DetectedDrive>)> {
-    let mut bench = undetected_bench(cli)?;
-    let found = bench.detect_firmware(cli.protocol)?;
-    bench.refuse_other_master(sends)?;
-    // The watchdog's endpoint ids must be those of the firmware the drives run.
-    if let Some(path) = &bench.config.drive.endpoints_file {
-        let endpoints =
-            Endpoints::load(path).map_err(|e| anyhow::anyhow!("[drive] endpoints_file: {e}"))?;
-        for drive in found.iter().filter(|d| d.profile() == Profile::Fw06) {
-            endpoints
-                .check_drive(
-                    drive.node,
-                    &drive.firmware,
-                    drive.hardware_version.as_deref(),
-                )
-                .map_err(|e| anyhow::anyhow!("[drive] endpoints_file: {e}"))?;
-        }
-    }
-    Ok((bench, found))
-}
-
-/// [`detected_bench`] without what was found.
-pub fn plain_bench(cli: &Cli, sends: Sends) -> anyhow::Result<Bench> {
-    Ok(detected_bench(cli, sends)?.0)
+/// The bench for the commands that run no experiment (`status`, `monitor`, `serve`,
+/// `clear`, `reboot`, `param`, `config`): the global options only, each ODrive's firmware
+/// asked and checked, and no other master heard for what the command `sends`.
+pub fn prepared_bench(cli: &Cli, sends: Sends) -> anyhow::Result<Bench> {
+    Ok(setup(cli, cli.config()?)?.prepare(sends)?)
 }
 
 /// The ODrive firmware profile node `node` speaks, for a maintenance `command` that other
@@ -352,24 +328,6 @@ pub fn odrive_profile_of(
         canjoint_protocol::DriveProtocol::Odrive(profile) => Ok(profile),
         other => bail!("{command}: node {node} speaks {other}, which has {what}"),
     }
-}
-
-/// The bench of the global options, its drives not asked (`enumerate` asks every drive on
-/// the bus itself).
-pub fn undetected_bench(cli: &Cli) -> anyhow::Result<Bench> {
-    let config = cli.config()?;
-    Ok(Bench {
-        bus: cli.bus.clone(),
-        protocol: arm_protocol(&config, cli),
-        node_ids: cli.nodes()?,
-        config,
-        #[cfg(feature = "sim")]
-        sim: canjoint_gateway::experiment::SimOptions::default(),
-        candump: None,
-        candump_per_run: false,
-        interrupt: canjoint_gateway::Interrupt::on_signals()?,
-        realtime: Realtime::Off,
-    })
 }
 
 /// A single gateway-run experiment (`step`, `sine`): its bench, the gain it ran with, the
@@ -511,9 +469,9 @@ pub fn finish(result: &RunResult) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Multi-run commands (`tune`, `identify`, `compare`) take one joint and write no per-cycle
-/// record or plot (run `step` or `sine` for those); their `--candump` gets one file per run.
-pub fn multi_run_checks(cli: &Cli, args: &ExperimentArgs, command: &str) -> anyhow::Result<()> {
+/// Multi-run commands (`tune`, `identify`, `compare`) write no per-cycle record or plot (run
+/// `step` or `sine` for those); their `--candump` gets one file per run.
+pub fn multi_run_checks(args: &ExperimentArgs, command: &str) -> anyhow::Result<()> {
     for (flag, given) in [
         ("--record", args.record.is_some()),
         ("--plot", args.plot.is_some()),
@@ -524,8 +482,13 @@ pub fn multi_run_checks(cli: &Cli, args: &ExperimentArgs, command: &str) -> anyh
             );
         }
     }
-    let nodes = cli.nodes()?;
-    if nodes.len() != 1 && cli.config()?.arm.is_none() {
+    Ok(())
+}
+
+/// Multi-run commands but those on an arm take one joint (checked before any bus is opened).
+pub fn one_joint(cli: &Cli, config: &GatewayConfig, command: &str) -> anyhow::Result<()> {
+    let nodes = &cli.node;
+    if nodes.len() > 1 && config.arm.is_none() {
         bail!(
             "{command} runs one joint; --node {:?} names {}",
             nodes,

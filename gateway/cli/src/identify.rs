@@ -8,11 +8,12 @@ use canjoint_gateway::experiment::{DEFAULT_DWELL_S, DEFAULT_PLATEAUS_RAD_S, iden
 use clap::Args;
 use serde_json::json;
 
-use canjoint_gateway::experiment::create_output;
+use canjoint_gateway::rig::create_output;
 
 use crate::args::Cli;
 use crate::experiment::{
-    ExperimentArgs, bench, check_duration, check_range, multi_run_checks, parameters_json,
+    ExperimentArgs, bench_with, check_duration, check_range, multi_run_checks, one_joint,
+    parameters_json,
 };
 
 /// Arguments of `identify`.
@@ -33,7 +34,7 @@ pub struct IdentifyArgs {
 
 /// Identify and report.
 pub fn run(cli: &Cli, args: &IdentifyArgs) -> anyhow::Result<()> {
-    multi_run_checks(cli, &args.exp, "identify")?;
+    multi_run_checks(&args.exp, "identify")?;
     if args.plateaus.is_empty() || args.plateaus.len() > 50 {
         bail!("--plateaus: give 1 to 50 speeds");
     }
@@ -44,7 +45,9 @@ pub fn run(cli: &Cli, args: &IdentifyArgs) -> anyhow::Result<()> {
     if args.dwell <= 0.2 {
         bail!("--dwell {}: must be longer than 0.2 s", args.dwell);
     }
-    let bench = bench(cli, &args.exp, false)?;
+    let config = cli.config()?;
+    one_joint(cli, &config, "identify")?;
+    let bench = bench_with(cli, &args.exp, config, false)?;
     // Opened before the motion, so that a bad path cannot lose the run.
     let output = match &args.output {
         Some(path) => Some((path, create_output("--output", path)?)),

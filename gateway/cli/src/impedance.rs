@@ -8,7 +8,7 @@
 use anyhow::bail;
 use canjoint_gateway::controller::Compensation;
 #[cfg(feature = "sim")]
-use canjoint_gateway::experiment::{Bench, SimOptions, default_push};
+use canjoint_gateway::experiment::default_push;
 use canjoint_gateway::experiment::{
     FrictionLearning, impedance_spec, learn_friction, run_impedance, score_impedance,
 };
@@ -101,16 +101,10 @@ pub fn run(cli: &Cli, args: &ImpedanceArgs) -> anyhow::Result<()> {
             ..FrictionLearning::default()
         };
         // Nothing pushes while the observer learns.
+        #[cfg_attr(not(feature = "sim"), allow(unused_mut))]
+        let mut free = bench.clone();
         #[cfg(feature = "sim")]
-        let free = Bench {
-            sim: SimOptions {
-                disturbance: Vec::new(),
-                ..bench.sim.clone()
-            },
-            ..bench.clone()
-        };
-        #[cfg(not(feature = "sim"))]
-        let free = bench.clone();
+        free.sim.disturbance.clear();
         let mut progress = Progress::new("learn", learning.duration_s, !args.exp.quiet);
         let found = learn_friction(&free, &learning, k_mu_per_s, &mut |t| progress.update(t))?;
         progress.finish("done");

@@ -17,7 +17,7 @@ use serde_json::{Value, json};
 use crate::args::Cli;
 use crate::decode::{Decoder, frame_json};
 use crate::exit::ExitError;
-use crate::experiment::{check_duration, plain_bench};
+use crate::experiment::{check_duration, prepared_bench};
 
 /// Lines waiting for stdout.
 const QUEUE_LINES: usize = 4096;
@@ -38,7 +38,7 @@ pub struct MonitorArgs {
 
 /// Listen and print.
 pub fn run(cli: &Cli, args: &MonitorArgs) -> anyhow::Result<()> {
-    let bench = plain_bench(cli, canjoint_gateway::experiment::Sends::Nothing)?;
+    let bench = prepared_bench(cli, canjoint_gateway::rig::Sends::Nothing)?;
     let duration_s = match (args.duration, &bench.bus) {
         (Some(d), _) => {
             check_duration("--duration", d, 1e7)?;

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use canjoint_gateway::experiment::Bench;
+use canjoint_gateway::rig::Bench;
 use canjoint_gateway::server::JointServer;
 use canjoint_zenoh::config::{DEFAULT_LISTEN, Mode, session_config};
 use canjoint_zenoh::{DEFAULT_GATEWAY, NetOptions, NetServer, Ros2Options};

@@ -4,13 +4,13 @@
 //! whose heartbeats go on without a gap for ten periods did not reboot (exit 2).
 
 use canjoint_gateway::bus::Bus;
-use canjoint_gateway::experiment::Bench;
+use canjoint_gateway::rig::Bench;
 use canjoint_gateway::session::{DriveReboot, RebootReport};
 use clap::Args;
 
 use crate::args::Cli;
 use crate::exit::ExitError;
-use crate::experiment::{check_duration, odrive_profile_of, plain_bench};
+use crate::experiment::{check_duration, odrive_profile_of, prepared_bench};
 use canjoint_gateway::bus::listen;
 
 /// Arguments of `reboot`.
@@ -27,7 +27,7 @@ pub struct RebootArgs {
 /// Reboot and report.
 pub fn run(cli: &Cli, args: &RebootArgs) -> anyhow::Result<()> {
     check_duration("--timeout", args.timeout, 60.0)?;
-    let bench = plain_bench(cli, canjoint_gateway::experiment::Sends::Commands)?;
+    let bench = prepared_bench(cli, canjoint_gateway::rig::Sends::Commands)?;
     let (mut bus, _probe) = bench.open_bus(None)?;
     for &node in &bench.node_ids {
         let report = reboot(&bench, bus.as_mut(), node, args.timeout)?;

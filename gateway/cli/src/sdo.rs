@@ -8,13 +8,13 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, bail};
 use canjoint_gateway::Interrupt;
 use canjoint_gateway::bus::{Bus, listen};
-use canjoint_gateway::experiment::Bench;
+use canjoint_gateway::rig::Bench;
 use canjoint_gateway::session::{DetectedDrive, Endpoints, SdoAccess, SdoAnswer, SdoExchange};
 use canjoint_protocol::odrive::Profile;
 use clap::Args;
 
 use crate::args::Cli;
-use crate::experiment::{detected_bench, odrive_profile_of};
+use crate::experiment::{odrive_profile_of, prepared_bench};
 
 /// The endpoint file option.
 #[derive(Debug, Clone, Args)]
@@ -43,7 +43,7 @@ impl SdoDrive {
     /// The one node of `--node`, asked for its firmware, which must be fw 0.6, and its
     /// endpoint file, which must be that firmware's.
     pub fn open(cli: &Cli, args: &EndpointArgs, command: &str) -> anyhow::Result<Self> {
-        let (bench, found) = detected_bench(cli, canjoint_gateway::experiment::Sends::Commands)?;
+        let bench = prepared_bench(cli, canjoint_gateway::rig::Sends::Commands)?;
         let [node] = bench.node_ids[..] else {
             bail!(
                 "{command}: one node at a time (--node N); got {:?}",
@@ -56,9 +56,11 @@ impl SdoDrive {
                 "{command}: node {node} runs ODrive fw 0.5, which has no SDO over CAN (0x004/0x005 are Get_Encoder_Error and Get_Sensorless_Error there); use odrivetool over USB"
             );
         }
-        let drive = found
-            .into_iter()
+        let drive = bench
+            .detected()
+            .iter()
             .find(|d| d.node == node)
+            .cloned()
             .context("the drive's firmware was not detected")?;
         let path = args
             .endpoints

@@ -23,14 +23,15 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use canjoint_gateway::server::rt::Realtime;
-use canjoint_gateway::server::{Command, IdleBehaviour, JointServer, Reply, Subscription};
+use canjoint_gateway::server::{Command, IdleBehaviour, Reply, Subscription};
 use clap::Args;
 use serde_json::json;
 
 use crate::args::Cli;
 use crate::exit::{ExitError, from_fault};
-use crate::experiment::{check_range, plain_bench, warn_unarmed_watchdog};
+use crate::experiment::{check_range, setup, warn_unarmed_watchdog};
 use crate::lines::{Line, read_line};
+use canjoint_gateway::rig::Sends;
 
 /// Longest command line read, bytes; a longer one is an error reply.
 const MAX_LINE_BYTES: u64 = 64 * 1024;
@@ -83,43 +84,41 @@ fn line(value: &impl serde::Serialize) -> String {
 
 /// Serve until shut down.
 pub fn run(cli: &Cli, args: &ServeArgs) -> anyhow::Result<()> {
-    let mut bench = plain_bench(cli, canjoint_gateway::experiment::Sends::Commands)?;
-    let rate_hz = bench.config.control.rate_hz;
+    let mut config = cli.config()?;
+    let rate_hz = config.control.rate_hz;
     if args.state_rate != 0.0 {
         check_range("--state-rate", args.state_rate, 0.01, rate_hz, "Hz")?;
     }
     if let Some(idle) = args.idle {
-        bench.config.server.idle = idle;
+        config.server.idle = idle;
     }
     if let Some(kg) = args.payload {
         check_range("--payload", kg, 0.0, 100.0, "kg")?;
     }
-    bench.candump = args.candump.clone();
+    let mut setup = setup(cli, config)?;
+    setup.candump = args.candump.clone();
+    setup.realtime = args.rt;
     #[cfg(feature = "sim")]
     {
-        bench.sim.faults = args
+        setup.sim.faults = args
             .fault
             .iter()
             .map(|f| f.parse().map_err(|e| anyhow::anyhow!("--fault {f}: {e}")))
             .collect::<anyhow::Result<_>>()?;
-        bench.sim.payload_kg = args.payload;
-        bench.sim.real_time = true;
+        setup.sim.payload_kg = args.payload;
+        setup.sim.real_time = true;
     }
-    if !bench.is_sim() && (!args.fault.is_empty() || args.payload.is_some()) {
+    if !setup.is_sim() && (!args.fault.is_empty() || args.payload.is_some()) {
         anyhow::bail!("--fault and --payload set up the embedded sim; they need --bus sim");
     }
-    if !bench.is_sim() {
-        warn_unarmed_watchdog(&bench);
-    }
-    let opened = bench.open(false, "", None)?;
-    let candump = opened.candump.clone();
-    let config = bench.config.server(&bench.node_ids, false);
-    let mut builder = JointServer::builder(config);
+    let bench = setup.prepare(Sends::Commands)?;
+    warn_unarmed_watchdog(&bench);
+    let mut builder = bench.server_builder(false);
     let states = (args.state_rate > 0.0).then(|| {
         let every = (rate_hz / args.state_rate).round().max(1.0) as u64;
         builder.subscribe(Subscription::decimated(every))
     });
-    let server = opened.start(builder, args.rt, &bench.interrupt)?;
+    let (server, candump) = bench.serve_recorded(builder)?;
     let net = match args.net.start(&server, &bench, rate_hz) {
         Ok(net) => net,
         Err(e) => {

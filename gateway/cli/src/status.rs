@@ -7,7 +7,7 @@
 
 use anyhow::bail;
 use canjoint_gateway::bus::Bus;
-use canjoint_gateway::experiment::Bench;
+use canjoint_gateway::rig::Bench;
 use canjoint_gateway::server::plan_bus_loads;
 use canjoint_gateway::session::{
     Endpoints, KT_AGREEMENT, OdriveStatus, SdoAccess, SdoAnswer, StatusReport, kt_disagreement,
@@ -19,7 +19,7 @@ use clap::Args;
 
 use crate::args::Cli;
 use crate::exit::ExitError;
-use crate::experiment::{check_duration, detected_bench};
+use crate::experiment::{check_duration, prepared_bench};
 use crate::sdo::run_accesses;
 use canjoint_gateway::bus::listen;
 
@@ -37,11 +37,9 @@ pub struct StatusArgs {
 /// Ask and print.
 pub fn run(cli: &Cli, args: &StatusArgs) -> anyhow::Result<()> {
     check_duration("--timeout", args.timeout, 60.0)?;
-    let (bench, found) = detected_bench(cli, canjoint_gateway::experiment::Sends::Requests)?;
+    let bench = prepared_bench(cli, canjoint_gateway::rig::Sends::Requests)?;
     let (mut bus, _probe) = bench.open_bus(None)?;
-    let sessions = bench
-        .config
-        .sessions(bench.protocol, &bench.node_ids, bus.as_ref(), false)?;
+    let sessions = bench.sessions(bus.as_ref(), false)?;
     let control = &bench.config.control;
     let loads = plan_bus_loads(
         bus.as_ref(),
@@ -53,7 +51,7 @@ pub fn run(cli: &Cli, args: &StatusArgs) -> anyhow::Result<()> {
     for (session, &node) in sessions.iter().zip(&bench.node_ids) {
         let mut report = status_of(&bench, bus.as_mut(), node, args.timeout)?;
         report.protocol = Some(bench.config.protocol_of(bench.protocol, node).cli_name());
-        if let Some(drive) = found.iter().find(|d| d.node == node) {
+        if let Some(drive) = bench.detected().iter().find(|d| d.node == node) {
             report
                 .firmware_version
                 .get_or_insert_with(|| drive.firmware.clone());

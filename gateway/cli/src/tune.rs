@@ -7,7 +7,8 @@ use serde_json::json;
 
 use crate::args::Cli;
 use crate::experiment::{
-    ExperimentArgs, bench, check_duration, check_range, multi_run_checks, parameters_json,
+    ExperimentArgs, bench_with, check_duration, check_range, multi_run_checks, one_joint,
+    parameters_json,
 };
 
 /// Arguments of `tune`.
@@ -28,7 +29,7 @@ pub struct TuneArgs {
 
 /// Run the ladder and report the choice.
 pub fn run(cli: &Cli, args: &TuneArgs) -> anyhow::Result<()> {
-    multi_run_checks(cli, &args.exp, "tune")?;
+    multi_run_checks(&args.exp, "tune")?;
     if !args.velocity.is_finite() || args.velocity == 0.0 {
         bail!(
             "--velocity {}: must be a non-zero velocity in rad/s",
@@ -48,7 +49,9 @@ pub fn run(cli: &Cli, args: &TuneArgs) -> anyhow::Result<()> {
     if args.ladder.windows(2).any(|w| w[1] <= w[0]) {
         bail!("--ladder {:?}: must be strictly ascending", args.ladder);
     }
-    let bench = bench(cli, &args.exp, true)?;
+    let config = cli.config()?;
+    one_joint(cli, &config, "tune")?;
+    let bench = bench_with(cli, &args.exp, config, true)?;
     let quiet = args.exp.quiet;
     let report = tune(
         &bench,

@@ -41,6 +41,9 @@ use canjoint_protocol::{Frame, TimedFrame};
 
 use crate::Interrupt;
 
+/// An open bus and, on the embedded sim, its probe.
+pub type BusAndProbe = (Box<dyn Bus>, Option<Box<dyn crate::probe::Probe>>);
+
 /// The most buses one server joins (an arm on `can0` … `can15`).
 pub const MAX_BUSES: usize = 16;
 
@@ -243,48 +246,83 @@ pub trait Bus: Send {
     }
 }
 
-impl<B: Bus + ?Sized> Bus for Box<B> {
+/// A bus that wraps another (a recorder, a tap) and changes only what it sends or receives:
+/// every other question goes to the bus inside. Implement this, not [`Bus`], for a wrapper:
+/// every `Decorator` is a [`Bus`].
+pub trait Decorator: Send {
+    /// The bus inside.
+    type Inner: Bus + ?Sized;
+
+    /// The bus inside.
+    fn inner(&self) -> &Self::Inner;
+
+    /// The bus inside, to send and receive on.
+    fn inner_mut(&mut self) -> &mut Self::Inner;
+
+    /// [`Bus::send`]: the inner bus's, unless the wrapper adds to it.
+    fn send_frame(&mut self, frame: &Frame) -> Result<(), BusError> {
+        self.inner_mut().send(frame)
+    }
+
+    /// [`Bus::recv_until`]: the inner bus's, unless the wrapper adds to it.
+    fn recv_frame_until(&mut self, deadline_s: f64) -> Result<Option<TimedFrame>, BusError> {
+        self.inner_mut().recv_until(deadline_s)
+    }
+}
+
+impl<D: Decorator> Bus for D {
     fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
-        (**self).send(frame)
+        self.send_frame(frame)
     }
     fn recv_until(&mut self, deadline_s: f64) -> Result<Option<TimedFrame>, BusError> {
-        (**self).recv_until(deadline_s)
+        self.recv_frame_until(deadline_s)
     }
     fn now_s(&self) -> f64 {
-        (**self).now_s()
+        self.inner().now_s()
     }
     fn clock(&self) -> ClockKind {
-        (**self).clock()
+        self.inner().clock()
     }
     fn unix_epoch_s(&self) -> f64 {
-        (**self).unix_epoch_s()
+        self.inner().unix_epoch_s()
     }
     fn carries_remote_frames(&self) -> bool {
-        (**self).carries_remote_frames()
+        self.inner().carries_remote_frames()
     }
     fn describe(&self) -> String {
-        (**self).describe()
+        self.inner().describe()
     }
     fn stats(&self) -> BusStats {
-        (**self).stats()
+        self.inner().stats()
     }
     fn wait_fd(&self) -> Option<BorrowedFd<'_>> {
-        (**self).wait_fd()
+        self.inner().wait_fd()
     }
     fn bus_of(&self, node_id: u8) -> String {
-        (**self).bus_of(node_id)
+        self.inner().bus_of(node_id)
     }
     fn make_io_realtime(&self, priority: i32) -> std::io::Result<()> {
-        (**self).make_io_realtime(priority)
+        self.inner().make_io_realtime(priority)
     }
     fn bus_index_of(&self, node_id: u8) -> u8 {
-        (**self).bus_index_of(node_id)
+        self.inner().bus_index_of(node_id)
     }
     fn bus_index_of_frame(&self, frame: &Frame) -> u8 {
-        (**self).bus_index_of_frame(frame)
+        self.inner().bus_index_of_frame(frame)
     }
     fn close(&mut self, timeout_s: f64) -> Result<(), BusError> {
-        (**self).close(timeout_s)
+        self.inner_mut().close(timeout_s)
+    }
+}
+
+/// A boxed bus is the bus in the box.
+impl<B: Bus + ?Sized> Decorator for Box<B> {
+    type Inner = B;
+    fn inner(&self) -> &B {
+        self
+    }
+    fn inner_mut(&mut self) -> &mut B {
+        self
     }
 }
 

@@ -17,13 +17,14 @@ use std::sync::Arc;
 use nalgebra::{DVector, Vector1};
 use serde::Serialize;
 
-use super::bench::{Bench, LoopOwner, RigError, RunResult, RunSpec};
 use super::evaluate::tracking_metrics;
+use super::run::{LoopOwner, RunResult, RunSpec};
 use crate::controller::Compensation;
 use crate::metrics::{self, FrictionScore};
 use crate::model::{ArmModel, Decoupled};
 use crate::observer::MomentumObserver;
 use crate::record::CycleRow;
+use crate::rig::{Bench, RigError};
 use crate::server::TimingReport;
 use crate::trajectory::Trajectory;
 
@@ -162,8 +163,7 @@ fn replay(
     let cycles = rows.first().map_or(0, Vec::len);
     let mut observers = (0..n)
         .map(|_| MomentumObserver::new(Vector1::new(k_mu_per_s)))
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| RigError::Refused(e.to_string()))?;
+        .collect::<Result<Vec<_>, _>>()?;
     let mut estimates = vec![Vec::with_capacity(cycles); n];
     for k in 0..cycles {
         let q = DVector::from_fn(n, |i, _| rows[i][k].q_rad + origins_rad[i]);
@@ -207,12 +207,8 @@ fn score(rows: &[CycleRow], estimate_nm: &[f64], skip_s: f64) -> Option<Friction
 
 /// The arm's model and joint names from the bench's `[arm]`.
 fn arm_of(bench: &Bench) -> Result<(Arc<dyn ArmModel>, Vec<String>), RigError> {
-    let arm = bench.config.arm.as_ref().ok_or_else(|| {
-        RigError::Refused("an arm experiment needs an arm: give --arm FILE".into())
-    })?;
-    let model = arm
-        .model()
-        .map_err(|e| RigError::Refused(format!("the arm: {e}")))?;
+    let arm = bench.config.arm.as_ref().ok_or(RigError::NeedsArm)?;
+    let model = arm.model().map_err(RigError::Arm)?;
     Ok((model, arm.joints.iter().map(|j| j.name.clone()).collect()))
 }
 
@@ -226,10 +222,9 @@ pub fn compare_arm(
 ) -> Result<ArmReport, RigError> {
     let (model, names) = arm_of(bench)?;
     if motion.amplitude_rad.len() != names.len() || motion.frequency_hz.len() != names.len() {
-        return Err(RigError::Refused(format!(
-            "the arm has {} joints: give as many amplitudes and frequencies",
-            names.len()
-        )));
+        return Err(RigError::ArmMotionLength {
+            joints: names.len(),
+        });
     }
     let none = run_clean(
         bench,

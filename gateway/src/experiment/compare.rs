@@ -14,9 +14,10 @@ use crate::friction_model::CoulombViscous;
 use crate::metrics;
 use crate::trajectory::Trajectory;
 
-use super::bench::{Bench, LoopOwner, RigError, RunSpec};
 use super::evaluate::{RunMetrics, step_metrics, tracking_metrics};
+use super::run::{LoopOwner, RunSpec};
 use crate::metrics::FrictionScore;
+use crate::rig::{Bench, RigError};
 
 /// Payload of the paper's payload runs, kg (at the plant's payload arm, 0.3 m by default).
 pub const PAYLOAD_KG: f64 = 2.0;

@@ -8,7 +8,8 @@ use crate::controller::Compensation;
 use crate::friction_model::{CoulombViscous, fit_coulomb_viscous};
 use crate::trajectory::Trajectory;
 
-use super::bench::{Bench, LoopOwner, RigError, RunResult, RunSpec};
+use super::run::{LoopOwner, RunResult, RunSpec};
+use crate::rig::{Bench, RigError};
 use crate::session::Fault;
 
 /// Plateau velocities used by default, rad/s (each visited in both directions).

@@ -20,8 +20,9 @@ use crate::model::RigidBodyModel;
 use crate::record::{CycleRecord, CycleRow, RecordWriter};
 use crate::trajectory::Trajectory;
 
-use super::bench::{Bench, LoopOwner, RigError, RunResult, RunSpec};
 use super::identify::IdentifyError;
+use super::run::{LoopOwner, RunResult, RunSpec};
+use crate::rig::{Bench, RigError};
 
 /// The free motion the observer learns the friction on.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -192,7 +193,7 @@ pub fn score_impedance(
     rows: &[CycleRow],
     law: Impedance,
 ) -> Result<ImpedanceMetrics, ImpedanceMetricsError> {
-    let config = bench.config.server(&bench.node_ids, false);
+    let config = crate::rig::server_config(&bench.config, &bench.node_ids, false);
     let inertia_kg_m2 = config
         .joints
         .iter()

@@ -23,8 +23,8 @@ use serde::Serialize;
 
 use crate::friction_model::CoulombViscous;
 
-use super::bench::{Bench, RigError};
 use super::compare::{CompareCase, CompareReport, compare};
+use crate::rig::{Bench, RigError};
 
 /// Where a `K_t` error sits.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -115,9 +115,9 @@ impl ModelMismatch {
             }
             KtErrorSite::Motor => {
                 if !bench.is_sim() {
-                    return Err(RigError::Refused(format!(
-                        "{self}: only the embedded sim's motor can be given another K_t"
-                    )));
+                    return Err(RigError::MismatchNeedsSim {
+                        mismatch: self.to_string(),
+                    });
                 }
                 #[cfg(feature = "sim")]
                 {
@@ -202,10 +202,9 @@ pub fn compare_mismatch(
     on_run: &mut dyn FnMut(usize, usize, &str),
 ) -> Result<MismatchReport, RigError> {
     if !bench.is_sim() && bench.config.drive.endpoints_file.is_some() {
-        return Err(RigError::Refused(format!(
-            "compare --mismatch on {}: with [drive] endpoints_file a fw 0.6 start-up reads the drive's K_t back and refuses the gateway K_t errors these runs make; run it with a configuration without the endpoint file (which also leaves the drive's watchdog unarmed)",
-            bench.bus
-        )));
+        return Err(RigError::MismatchWithEndpoints {
+            bus: bench.bus.to_string(),
+        });
     }
     let mismatches: Vec<ModelMismatch> = MISMATCHES
         .into_iter()

@@ -1,36 +1,29 @@
-//! The experiments of the paper, as clients of the joint server, on any bus: velocity steps,
+//! The experiments of the paper, as clients of the joint server, on any bench
+//! ([`crate::rig::Bench`]): velocity steps,
 //! position sinusoids, K_μ tuning, Coulomb + viscous identification, the comparison table, and
 //! an arm's joint-space experiments, and impedance control scored against a push.
 //! On the embedded sim they run in virtual time (fast, deterministic, scored against the
 //! plant's ground truth through the simulator's probe).
 
 mod arm;
-mod bench;
 mod compare;
 mod evaluate;
-mod firmware;
 mod identify;
 mod impedance;
 mod limits;
-mod masters;
 mod mismatch;
+mod run;
 mod tune;
 
 pub use arm::{
     ARM_SKIP_S, ArmJointResult, ArmMotion, ArmReport, ArmTiming, LadderReport, LadderRung,
     PLANAR2_AMPLITUDE_RAD, PLANAR2_FREQUENCY_HZ, PLANAR2_LADDER_PER_S, compare_arm, k_mu_ladder,
 };
-#[cfg(feature = "sim")]
-pub use bench::SimOptions;
-pub use bench::{
-    Bench, LoopOwner, Opened, RigError, RunResult, RunSpec, create_output, labelled_path,
-};
 pub use compare::{
     CompareCase, CompareReport, CompareRow, DEFAULT_REVERSAL_K_MU_PER_S, MODES, Motion, PAYLOAD_KG,
     compare, default_cases,
 };
 pub use evaluate::{RunMetrics, step_metrics, tracking_metrics};
-pub use firmware::DETECT_TIMEOUT_S;
 pub use identify::{
     DEFAULT_DWELL_S, DEFAULT_PLATEAUS_RAD_S, IdentifyError, IdentifyReport, PlateauSample, identify,
 };
@@ -41,8 +34,8 @@ pub use impedance::{
     run_impedance, score_impedance,
 };
 pub use limits::MAX_EXPERIMENT_S;
-pub use masters::Sends;
 pub use mismatch::{
     KtErrorSite, MISMATCHES, MismatchReport, MismatchRow, ModelMismatch, compare_mismatch,
 };
+pub use run::{LoopOwner, RunResult, RunSpec};
 pub use tune::{DEFAULT_LADDER_PER_S, TuneReport, TuneRung, choose, tune};

@@ -9,8 +9,9 @@ use serde::Serialize;
 use crate::controller::Compensation;
 use crate::trajectory::Trajectory;
 
-use super::bench::{Bench, LoopOwner, RigError, RunSpec};
 use super::evaluate::step_metrics;
+use super::run::{LoopOwner, RunSpec};
+use crate::rig::{Bench, RigError};
 
 /// The default ladder of K_μ, 1/s.
 pub const DEFAULT_LADDER_PER_S: [f64; 7] = [10.0, 20.0, 50.0, 100.0, 150.0, 200.0, 300.0];

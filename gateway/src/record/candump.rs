@@ -14,7 +14,7 @@ use canjoint_protocol::candump::{Entry, LogLine, Timestamp};
 use canjoint_protocol::{Frame, TimedFrame};
 
 use super::writer::{Health, RecordWriter, Sink};
-use crate::bus::{Bus, BusError, BusStats, ClockKind};
+use crate::bus::{Bus, BusError, ClockKind, Decorator};
 
 struct CandumpSink {
     out: BufWriter<File>,
@@ -78,67 +78,29 @@ impl<B: Bus> RecordingBus<B> {
     }
 }
 
-impl<B: Bus> Bus for RecordingBus<B> {
-    fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
+impl<B: Bus> Decorator for RecordingBus<B> {
+    type Inner = B;
+
+    fn inner(&self) -> &B {
+        &self.inner
+    }
+
+    fn inner_mut(&mut self) -> &mut B {
+        &mut self.inner
+    }
+
+    fn send_frame(&mut self, frame: &Frame) -> Result<(), BusError> {
         self.inner.send(frame)?;
         let bus = self.inner.bus_index_of_frame(frame);
         self.writer.push((self.inner.now_s(), bus, *frame));
         Ok(())
     }
 
-    fn recv_until(&mut self, deadline_s: f64) -> Result<Option<TimedFrame>, BusError> {
+    fn recv_frame_until(&mut self, deadline_s: f64) -> Result<Option<TimedFrame>, BusError> {
         let received = self.inner.recv_until(deadline_s)?;
         if let Some(timed) = &received {
             self.writer.push((timed.rx_s, timed.bus, timed.frame));
         }
         Ok(received)
-    }
-
-    fn now_s(&self) -> f64 {
-        self.inner.now_s()
-    }
-
-    fn clock(&self) -> ClockKind {
-        self.inner.clock()
-    }
-
-    fn unix_epoch_s(&self) -> f64 {
-        self.inner.unix_epoch_s()
-    }
-
-    fn carries_remote_frames(&self) -> bool {
-        self.inner.carries_remote_frames()
-    }
-
-    fn describe(&self) -> String {
-        self.inner.describe()
-    }
-
-    fn stats(&self) -> BusStats {
-        self.inner.stats()
-    }
-
-    fn wait_fd(&self) -> Option<std::os::fd::BorrowedFd<'_>> {
-        self.inner.wait_fd()
-    }
-
-    fn bus_of(&self, node_id: u8) -> String {
-        self.inner.bus_of(node_id)
-    }
-
-    fn bus_index_of(&self, node_id: u8) -> u8 {
-        self.inner.bus_index_of(node_id)
-    }
-
-    fn bus_index_of_frame(&self, frame: &Frame) -> u8 {
-        self.inner.bus_index_of_frame(frame)
-    }
-
-    fn make_io_realtime(&self, priority: i32) -> std::io::Result<()> {
-        self.inner.make_io_realtime(priority)
-    }
-
-    fn close(&mut self, timeout_s: f64) -> Result<(), BusError> {
-        self.inner.close(timeout_s)
     }
 }

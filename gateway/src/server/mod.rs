@@ -9,6 +9,9 @@
 //! - Every way out — shutdown, fault, signal, panic in a cycle, the handle dropped — ends in
 //!   the safe stop of every drive, confirmed by the drives.
 //!
+//! A front end opens its server through [`crate::rig`], which detects the drives' firmware
+//! first; below, the server on its own, on a bus and sessions made by hand.
+//!
 //! ```
 //! # #[cfg(feature = "sim")] {
 //! use canjoint_gateway::bus::sim::{Pace, SimBus, SimSection};
@@ -19,8 +22,9 @@
 //! let config = GatewayConfig::default();
 //! let (bus, probe) =
 //!     SimBus::new(&SimSection::default(), DriveProtocol::default(), &[0], &[], Pace::Fast, 1e6).unwrap();
-//! let sessions = config.sessions(DriveProtocol::default(), &[0], &bus, false).unwrap();
-//! let server_config = config.server(&[0], false);
+//! let sessions =
+//!     canjoint_gateway::rig::sessions(&config, DriveProtocol::default(), &[0], &bus, false).unwrap();
+//! let server_config = canjoint_gateway::rig::server_config(&config, &[0], false);
 //! let step = Command::Step { joint: None, vel_rad_s: 0.1, ramp_s: 0.0, duration_s: 0.5, then: Then::Shutdown };
 //! let mut builder = JointServer::builder(server_config).queue(step);
 //! let states = builder.subscribe(Subscription::record());

@@ -5,7 +5,7 @@
 use canjoint_gateway::Interrupt;
 use canjoint_gateway::bus::BusSpec;
 use canjoint_gateway::config::GatewayConfig;
-use canjoint_gateway::experiment::{Bench, SimOptions};
+use canjoint_gateway::rig::{Bench, Sends, Setup};
 use canjoint_gateway::trajectory::Trajectory;
 use canjoint_protocol::DriveProtocol;
 use canjoint_protocol::odrive::Profile;
@@ -14,17 +14,21 @@ pub const ODRIVE: DriveProtocol = DriveProtocol::Odrive(Profile::Fw06);
 
 /// Node 1 speaking `protocol` on the embedded sim, default configuration, virtual time.
 pub fn bench(protocol: DriveProtocol) -> Bench {
-    Bench {
-        bus: BusSpec::Sim,
-        protocol,
-        node_ids: vec![1],
-        config: GatewayConfig::default(),
-        sim: SimOptions::default(),
-        candump: None,
-        candump_per_run: false,
-        interrupt: Interrupt::new(),
-        realtime: canjoint_gateway::server::rt::Realtime::Off,
-    }
+    sim_bench(vec![1], protocol, GatewayConfig::default())
+}
+
+/// `nodes` speaking `protocol` (an arm's joints: their own) on the embedded sim with
+/// `config`, virtual time, prepared as every run is.
+pub fn sim_bench(nodes: Vec<u8>, protocol: DriveProtocol, config: GatewayConfig) -> Bench {
+    Setup::new(
+        BusSpec::Sim,
+        protocol.into(),
+        nodes,
+        config,
+        Interrupt::new(),
+    )
+    .prepare(Sends::Commands)
+    .expect("the embedded sim's bench")
 }
 
 /// The paper's low-velocity sinusoid (peak 0.31 rad/s).

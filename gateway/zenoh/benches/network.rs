@@ -31,11 +31,11 @@ use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 
 use canjoint_gateway::Interrupt;
-use canjoint_gateway::bus::{Bus, BusError, BusStats, ClockKind, SocketcandBus};
+use canjoint_gateway::bus::{Bus, BusError, Decorator, SocketcandBus};
 use canjoint_gateway::config::GatewayConfig;
 use canjoint_gateway::server::rt::Realtime;
 use canjoint_gateway::server::{Distribution, JointServer, Phase, Snapshot, Subscription};
-use canjoint_protocol::{DriveProtocol, Frame, TimedFrame};
+use canjoint_protocol::{DriveProtocol, Frame};
 use canjoint_zenoh::config::{Mode, session_config};
 use canjoint_zenoh::remote::Remote;
 use canjoint_zenoh::ros2::{JointStateMsg, cdr_encode};
@@ -69,8 +69,15 @@ struct TapBus {
     sent: Sent,
 }
 
-impl Bus for TapBus {
-    fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
+impl Decorator for TapBus {
+    type Inner = SocketcandBus;
+    fn inner(&self) -> &SocketcandBus {
+        &self.inner
+    }
+    fn inner_mut(&mut self) -> &mut SocketcandBus {
+        &mut self.inner
+    }
+    fn send_frame(&mut self, frame: &Frame) -> Result<(), BusError> {
         let result = self.inner.send(frame);
         if frame.id().raw() == TORQUE_FRAME_ID && frame.payload().len() >= 4 {
             let mut value = [0; 4];
@@ -82,24 +89,6 @@ impl Bus for TapBus {
             sent.push_back((Instant::now(), value));
         }
         result
-    }
-    fn recv_until(&mut self, deadline_s: f64) -> Result<Option<TimedFrame>, BusError> {
-        self.inner.recv_until(deadline_s)
-    }
-    fn now_s(&self) -> f64 {
-        self.inner.now_s()
-    }
-    fn clock(&self) -> ClockKind {
-        self.inner.clock()
-    }
-    fn unix_epoch_s(&self) -> f64 {
-        self.inner.unix_epoch_s()
-    }
-    fn describe(&self) -> String {
-        self.inner.describe()
-    }
-    fn stats(&self) -> BusStats {
-        self.inner.stats()
     }
 }
 
@@ -192,11 +181,15 @@ fn start() -> Bench {
     );
     let bus = SocketcandBus::connect("127.0.0.1", port, "vcan0", &Interrupt::new())
         .expect("connect to sim-node");
-    let sessions = config
-        .sessions(protocol, &[NODE], &bus, false)
-        .expect("sessions");
+    let sessions =
+        canjoint_gateway::rig::sessions(&config, protocol, &[NODE], &bus, false).expect("sessions");
     let sent = Sent::default();
-    let mut builder = JointServer::builder(config.server(&[NODE], false)).realtime(Realtime::Auto);
+    let mut builder = JointServer::builder(canjoint_gateway::rig::server_config(
+        &config,
+        &[NODE],
+        false,
+    ))
+    .realtime(Realtime::Auto);
     let cycles = builder.subscribe(Subscription {
         every: 1,
         queue: 8192,

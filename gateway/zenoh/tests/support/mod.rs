@@ -7,10 +7,11 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use canjoint_gateway::Interrupt;
-use canjoint_gateway::bus::sim::{Pace, SimBus, SimSection};
+use canjoint_gateway::bus::BusSpec;
 use canjoint_gateway::config::GatewayConfig;
+use canjoint_gateway::rig::{Sends, Setup};
 use canjoint_gateway::server::{JointServer, Outcome};
-use canjoint_protocol::DriveProtocol;
+use canjoint_protocol::ProtocolChoice;
 use canjoint_zenoh::config::{Mode, session_config};
 use canjoint_zenoh::remote::Remote;
 use canjoint_zenoh::{NetOptions, NetServer, Ros2Options, StateMessage};
@@ -53,28 +54,17 @@ impl Served {
     /// Nodes `nodes` on the embedded sim, served at `state_rate_hz` with `zenoh_config` (a
     /// JSON5 file) if given.
     pub fn start(nodes: &[u8], state_rate_hz: f64, zenoh_config: Option<&Path>) -> Self {
-        let config = GatewayConfig::default();
-        let protocol = DriveProtocol::default();
-        let (bus, probe) = SimBus::new(
-            &SimSection::default(),
-            protocol,
-            nodes,
-            &[],
-            Pace::RealTime,
-            1e6,
-        )
-        .expect("sim bus");
-        let sessions = config
-            .sessions(protocol, nodes, &bus, false)
-            .expect("sessions");
-        let server = JointServer::builder(config.server(nodes, false))
-            .start(
-                Box::new(bus),
-                Some(Box::new(probe)),
-                sessions,
-                Interrupt::new(),
-            )
-            .expect("server");
+        let mut setup = Setup::new(
+            BusSpec::Sim,
+            ProtocolChoice::DetectOdrive,
+            nodes.to_vec(),
+            GatewayConfig::default(),
+            Interrupt::new(),
+        );
+        setup.sim.real_time = true;
+        let bench = setup.prepare(Sends::Commands).expect("bench");
+        let server = bench.serve(bench.server_builder(false)).expect("server");
+        let config = &bench.config;
         let endpoint = free_endpoint();
         let session_config = session_config(
             Mode::Router,

@@ -3,7 +3,7 @@
 
 use canjoint_protocol::DriveProtocol;
 
-use super::bench::{Bench, RigError};
+use super::{Bench, RigError};
 use crate::bus::listen_on;
 use crate::session::{MitDialect, OTHER_MASTER_LISTEN_S, OtherMaster, Watched};
 
@@ -31,11 +31,7 @@ impl Bench {
             // After the detection the bench knows each ODrive's firmware.
             let watched = match self.config.protocol_of(self.protocol, node) {
                 DriveProtocol::Odrive(profile) => Watched::Odrive(profile),
-                protocol => Watched::Mit(
-                    self.config
-                        .mit_dialect_of(protocol, node)
-                        .map_err(|e| RigError::Refused(e.to_string()))?,
-                ),
+                protocol => Watched::Mit(self.config.mit_dialect_of(protocol, node)?),
             };
             joints.push((node, watched));
         }
@@ -57,10 +53,10 @@ impl Bench {
         })?;
         match heard {
             None => Ok(()),
-            Some(evidence) => Err(RigError::Refused(format!(
-                "another master is on {}: {evidence}; no command was sent (stop the other host first)",
-                bus.describe()
-            ))),
+            Some(evidence) => Err(RigError::OtherMaster {
+                bus: bus.describe(),
+                evidence,
+            }),
         }
     }
 }
@@ -74,9 +70,7 @@ fn refuse_damiao_aliases(joints: &[(u8, Watched)]) -> Result<(), RigError> {
         .collect();
     for (i, &a) in damiao.iter().enumerate() {
         if let Some(&b) = damiao[i + 1..].iter().find(|&&b| b & 0xF == a & 0xF) {
-            return Err(RigError::Refused(format!(
-                "Damiao motors {a} and {b}: a Damiao reply carries only the low four bits of the motor's id, so their replies could not be told apart; give them ids that differ in those bits"
-            )));
+            return Err(RigError::DamiaoAlias { a, b });
         }
     }
     Ok(())

@@ -8,7 +8,7 @@
 use canjoint_protocol::odrive::Profile;
 use canjoint_protocol::{DriveProtocol, ProtocolChoice};
 
-use super::bench::{Bench, RigError};
+use super::{Bench, RigError};
 use crate::bus::{Bus, listen_on};
 use crate::session::{DetectedDrive, FirmwareDetection, SILENT_HEARTBEATS};
 
@@ -30,10 +30,7 @@ impl Bench {
     /// it runs, and returns what was found. A named profile that a drive contradicts, and a
     /// drive that cannot be told, are refused before any motion. MIT joints are left as
     /// they are.
-    pub fn detect_firmware(
-        &mut self,
-        choice: ProtocolChoice,
-    ) -> Result<Vec<DetectedDrive>, RigError> {
+    pub(super) fn detect_firmware(&mut self, choice: ProtocolChoice) -> Result<(), RigError> {
         self.protocol = choice.assumed();
         let choices: Vec<(u8, ProtocolChoice)> = self
             .node_ids
@@ -42,7 +39,7 @@ impl Bench {
             .filter(|(_, c)| c.is_odrive())
             .collect();
         if choices.is_empty() {
-            return Ok(Vec::new());
+            return Ok(());
         }
         let (mut bus, _probe) = self.open_bus(None)?;
         let bus = bus.as_mut();
@@ -57,7 +54,7 @@ impl Bench {
             .collect();
         let rtr = bus.carries_remote_frames();
         for a in &mut asked {
-            let request = a.detection.request(rtr).map_err(refused)?;
+            let request = a.detection.request(rtr)?;
             bus.send(&request)?;
         }
         let deadline_s = bus.now_s() + DETECT_TIMEOUT_S;
@@ -65,7 +62,7 @@ impl Bench {
             for a in asked.iter_mut().filter(|a| a.bus == timed.bus) {
                 a.detection.on_frame(&timed.frame);
                 if let Some(again) = a.detection.follow_up() {
-                    bus.send(&again.map_err(refused)?)?;
+                    bus.send(&again?)?;
                 }
             }
             Ok::<_, RigError>(
@@ -87,17 +84,17 @@ impl Bench {
         }
         if self.config.arm.is_none() {
             if let Some(other) = found.iter().find(|d| d.profile() != found[0].profile()) {
-                return Err(RigError::Refused(format!(
-                    "nodes {} ({}) and {} ({}) are both on {}: the drives on one bus must speak one protocol",
-                    found[0].node,
-                    found[0].protocol,
-                    other.node,
-                    other.protocol,
-                    bus.describe()
-                )));
+                return Err(RigError::MixedFirmware {
+                    node: found[0].node,
+                    protocol: found[0].protocol,
+                    other: other.node,
+                    other_protocol: other.protocol,
+                    bus: bus.describe(),
+                });
             }
         }
-        Ok(found)
+        self.detected = found;
+        Ok(())
     }
 }
 
@@ -114,43 +111,40 @@ fn finding(a: &Asked, bus: &dyn Bus) -> Result<DetectedDrive, RigError> {
             DetectedDrive::fw05(a.node)
         }
         (None, _) if a.detection.heartbeats_after() == 0 => {
-            return Err(RigError::NoAnswer(format!(
-                "node {} silent on {on}: no Get_Version reply and no heartbeat within {DETECT_TIMEOUT_S} s (is it powered, and on this bus as node {}?)",
-                a.node, a.node
-            )));
+            return Err(RigError::DriveSilent {
+                node: a.node,
+                bus: on,
+            });
         }
         (None, _) => {
-            return Err(RigError::NoAnswer(format!(
-                "node {} on {on}: firmware unknown: no Get_Version reply, and {} of the {SILENT_HEARTBEATS} heartbeats that tell fw 0.5 within {DETECT_TIMEOUT_S} s; a fw 0.5 drive with a slow heartbeat needs --protocol odrive-0.5",
-                a.node,
-                a.detection.heartbeats_after()
-            )));
+            return Err(RigError::FirmwareUnknown {
+                node: a.node,
+                bus: on,
+                heartbeats: a.detection.heartbeats_after(),
+            });
         }
     };
     match named {
         Some(profile) if a.choice != ProtocolChoice::DetectOdrive && profile != drive.profile() => {
-            Err(RigError::Refused(format!(
-                "--protocol {profile}: node {} on {on} runs fw {} ({}), which {profile} would misread; use --protocol {}, or odrive to detect it",
-                a.node,
-                drive.firmware,
-                evidence(&drive),
-                drive.protocol
-            )))
+            Err(RigError::FirmwareContradicted {
+                named: profile,
+                node: a.node,
+                bus: on,
+                runs: drive.profile(),
+                firmware: drive.firmware,
+                found: drive.protocol,
+            })
         }
         _ => Ok(drive),
     }
 }
 
-/// How a finding was made, for a refusal.
-fn evidence(drive: &DetectedDrive) -> String {
-    match drive.profile() {
+/// How a drive running `profile` was found to, for a refusal.
+pub(super) fn evidence(profile: Profile) -> String {
+    match profile {
         Profile::Fw06 => "it answered Get_Version".into(),
         Profile::Fw05 => {
             format!("it sent {SILENT_HEARTBEATS} heartbeats and no answer to Get_Version")
         }
     }
-}
-
-fn refused(e: canjoint_protocol::ProtocolError) -> RigError {
-    RigError::Refused(e.to_string())
 }

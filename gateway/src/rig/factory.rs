@@ -1,0 +1,210 @@
+//! The factories of a run: the drive sessions and the joint server's configuration, from a
+//! resolved configuration, the joints' protocol and their nodes.
+
+use canjoint_protocol::DriveProtocol;
+use canjoint_protocol::odrive::Profile;
+
+use crate::bus::Bus;
+use crate::config::{ArmJoint, ArmSection, ConfigError, GatewayConfig};
+use crate::controller::Compensation;
+use crate::model::SingleJoint;
+use crate::server::{JointConfig, PacingConfig, ServerConfig, SharedArm};
+use crate::session::{
+    DriveSession, EndpointError, Endpoints, FeedbackMode, MitSession, MitSessionConfig,
+    OdriveSession, OdriveSessionConfig, PositionGains,
+};
+
+/// ODrive encoder and Iq frames further apart than this many loop periods are of different
+/// drive cycles: one of a cycle's frames lost pairs the other with its next-cycle partner
+/// (about a period apart), while delivery jitter of a few tenths of a period still pairs.
+const PAIR_WINDOW_PERIODS: f64 = 0.75;
+
+/// Each node's single-joint model: `[model]`, or, in an arm, the joint seen alone (its own
+/// inertia at the zero pose and its rotor, with its largest gravity torque), which the
+/// supervisor's bounds and the drives' own position gains use.
+fn joint_models(config: &GatewayConfig, node_ids: &[u8]) -> Vec<SingleJoint> {
+    let arm_models = config.arm.as_ref().and_then(|arm| {
+        arm.model()
+            .ok()
+            .map(|m| (arm.node_ids(), ArmSection::joint_equivalents(m.as_ref())))
+    });
+    node_ids
+        .iter()
+        .map(|node| {
+            arm_models
+                .as_ref()
+                .and_then(|(ids, models)| ids.iter().position(|n| n == node).map(|i| models[i]))
+                .unwrap_or(config.model)
+        })
+        .collect()
+}
+
+/// One drive session per node for `protocol` on `bus`. `drive_closes_loop` sets the
+/// drives' own position controllers up (ODrive POSITION mode, MIT kp/kd) instead of
+/// torque passthrough.
+pub fn sessions(
+    config: &GatewayConfig,
+    protocol: DriveProtocol,
+    node_ids: &[u8],
+    bus: &dyn Bus,
+    drive_closes_loop: bool,
+) -> Result<Vec<Box<dyn DriveSession>>, ConfigError> {
+    let invalid = |key: &str, value: String, reason: String| ConfigError::Invalid {
+        path: "command line".into(),
+        key: key.into(),
+        value,
+        reason,
+    };
+    let gains = config.gains();
+    let models = joint_models(config, node_ids);
+    // fw 0.6 ODrives arm their watchdog, and have their torque constant checked, over the
+    // endpoints of this file.
+    let uses_fw06 = node_ids
+        .iter()
+        .any(|&n| config.protocol_of(protocol, n) == DriveProtocol::Odrive(Profile::Fw06));
+    let (watchdog, kt_endpoint_id) = match (&config.drive.endpoints_file, uses_fw06) {
+        (Some(path), true) => {
+            let refused = |e: EndpointError| {
+                invalid(
+                    "drive.endpoints_file",
+                    path.display().to_string(),
+                    e.to_string(),
+                )
+            };
+            let endpoints = Endpoints::load(path).map_err(refused)?;
+            let ids = endpoints.watchdog().map_err(refused)?;
+            let kt_id = endpoints.torque_constant_id();
+            if kt_id.is_none() {
+                tracing::warn!(
+                    file = %path.display(),
+                    "the endpoint file has no float axis0.config.motor.torque_constant: the drive's K_t is not checked against [drive] kt_nm_per_a"
+                );
+            }
+            (Some((ids, config.drive.watchdog_timeout_s)), kt_id)
+        }
+        _ => (None, None),
+    };
+    node_ids
+        .iter()
+        .zip(&models)
+        .map(|(&node_id, model)| -> Result<Box<dyn DriveSession>, ConfigError> {
+            let inertia_kg_m2 = model.total_inertia_kg_m2();
+            let drive = config.drive_of(node_id);
+            match config.protocol_of(protocol, node_id) {
+                DriveProtocol::Odrive(profile) => {
+                    let feedback = match (config.drive.poll_feedback, bus.carries_remote_frames(), profile) {
+                        (false, _, _) => FeedbackMode::Cyclic,
+                        (true, true, _) => FeedbackMode::PollRtr,
+                        (true, false, Profile::Fw05) => FeedbackMode::PollEmptyData,
+                        (true, false, Profile::Fw06) => {
+                            return Err(invalid(
+                                "drive.poll_feedback",
+                                "true".into(),
+                                format!("{} carries no remote frames and fw 0.6 takes an empty data frame as a request for Get_Version only; use the drive's cyclic messages", bus.describe()),
+                            ));
+                        }
+                    };
+                    let config = OdriveSessionConfig {
+                        profile,
+                        node_id,
+                        bus: bus.bus_index_of(node_id),
+                        units: drive.units,
+                        current_limit_a: drive.current_limit_a,
+                        vel_limit_rad_s: config.drive.vel_limit_rad_s,
+                        heartbeat_timeout_s: config.drive.heartbeat_timeout_s,
+                        feedback,
+                        position_gains: drive_closes_loop.then_some(PositionGains {
+                            kp_per_s2: gains.kp_per_s2,
+                            kd_per_s: gains.kd_per_s,
+                            inertia_kg_m2,
+                            bandwidth_hz: config.control.bandwidth_hz,
+                        }),
+                        watchdog: watchdog.filter(|_| profile == Profile::Fw06),
+                        kt_endpoint_id: kt_endpoint_id.filter(|_| profile == Profile::Fw06),
+                        pair_window_s: PAIR_WINDOW_PERIODS / config.control.rate_hz,
+                    };
+                    Ok(Box::new(OdriveSession::new(config).map_err(|e| {
+                        invalid("node id", node_id.to_string(), e.to_string())
+                    })?))
+                }
+                protocol @ (DriveProtocol::Mit | DriveProtocol::Damiao) => {
+                    let dialect = config.mit_dialect_of(protocol, node_id)?;
+                    let config = MitSessionConfig {
+                        motor_id: node_id,
+                        bus: bus.bus_index_of(node_id),
+                        ranges: config.mit_ranges_of(node_id)?,
+                        position_gains: (
+                            (inertia_kg_m2 * gains.kp_per_s2) as f32,
+                            (inertia_kg_m2 * gains.kd_per_s) as f32,
+                        ),
+                        zero_on_start: config.mit.zero_on_start,
+                        reply_timeout_s: config.drive.heartbeat_timeout_s,
+                        dialect,
+                    };
+                    Ok(Box::new(MitSession::new(config).map_err(|e| {
+                        invalid("node id", node_id.to_string(), e.to_string())
+                    })?))
+                }
+                other => Err(invalid(
+                    "protocol",
+                    other.to_string(),
+                    "no session for this protocol".into(),
+                )),
+            }
+        })
+        .collect()
+}
+
+/// The joint server's configuration for `node_ids`, with the compensation and K_μ of
+/// `[control]` (observer compensation by default).
+pub fn server_config(
+    config: &GatewayConfig,
+    node_ids: &[u8],
+    drive_closes_loop: bool,
+) -> ServerConfig {
+    let arm_joint = |node_id: u8| {
+        config
+            .arm
+            .as_ref()
+            .and_then(|arm| arm.joints.iter().find(|j| j.node == node_id))
+    };
+    let joint = |(node_id, model): (u8, SingleJoint)| JointConfig {
+        node_id,
+        model,
+        gains: config.gains(),
+        compensation: Compensation::Observer,
+        k_mu_per_s: config.control.k_mu_per_s,
+        reversal_k_mu_per_s: config.control.k_mu_reversal_per_s,
+        reversal_window_s: config.control.reversal_window_s,
+        friction_model: config.friction_model,
+        dual_encoder: config.control.dual_encoder,
+        drive_closes_loop,
+        // Checked on load: a joint's own keys over `[limits]` always make bounds.
+        limits: arm_joint(node_id)
+            .and_then(|j| j.limits(&config.limits).ok())
+            .unwrap_or(config.limits),
+        mounting: arm_joint(node_id)
+            .map(ArmJoint::mounting)
+            .unwrap_or_default(),
+    };
+    let models = joint_models(config, node_ids);
+    ServerConfig {
+        rate_hz: config.control.rate_hz,
+        bandwidth_hz: config.control.bandwidth_hz,
+        idle: config.server.idle,
+        pacing: PacingConfig {
+            max_missed_cycles: config.control.max_missed_cycles,
+            overrun_window_cycles: config.control.overrun_window_cycles,
+            overrun_max_fraction: config.control.overrun_max_fraction,
+        },
+        bitrate_bit_s: config.control.bitrate_bit_s,
+        stop_timeout_s: config.control.stop_timeout_s,
+        joints: node_ids.iter().copied().zip(models).map(joint).collect(),
+        arm: config
+            .arm
+            .as_ref()
+            .filter(|arm| arm.node_ids() == node_ids)
+            .and_then(|arm| arm.model().ok())
+            .map(SharedArm),
+    }
+}
