@@ -29,6 +29,8 @@ use std::time::Duration;
 use canjoint_gateway::Interrupt;
 use canjoint_gateway::bus::BusSpec;
 use canjoint_gateway::config::GatewayConfig;
+#[cfg(feature = "sim")]
+use canjoint_gateway::rig::{RunOptions, SimOptions};
 use canjoint_gateway::rig::{Sends, Setup};
 use canjoint_gateway::server::{
     Command, JointServer, JointState, Outcome, Reply, Snapshot, Subscription, Then,
@@ -75,9 +77,12 @@ fn run() -> Result<(), AnyError> {
     // The simulated joint runs at real-time pace, as a real joint would.
     #[cfg(feature = "sim")]
     let setup = Setup {
-        sim: canjoint_gateway::rig::SimOptions {
-            real_time: true,
-            ..Default::default()
+        options: RunOptions {
+            sim: SimOptions {
+                real_time: true,
+                ..SimOptions::default()
+            },
+            ..setup.options
         },
         ..setup
     };

@@ -191,25 +191,11 @@ impl Trajectory {
             Trajectory::Sine {
                 amplitude_rad,
                 frequency_hz,
-            } => {
-                let w = TAU * frequency_hz;
-                Peaks {
-                    vel_rad_s: amplitude_rad.abs() * w,
-                    accel_rad_s2: amplitude_rad.abs() * w * w,
-                    vel_jump_rad_s: amplitude_rad.abs() * w,
-                }
-            }
+            } => sine_peaks(*amplitude_rad, *frequency_hz, true),
             Trajectory::SineFromRest {
                 amplitude_rad,
                 frequency_hz,
-            } => {
-                let w = TAU * frequency_hz;
-                Peaks {
-                    vel_rad_s: amplitude_rad.abs() * w,
-                    accel_rad_s2: amplitude_rad.abs() * w * w,
-                    vel_jump_rad_s: 0.0,
-                }
-            }
+            } => sine_peaks(*amplitude_rad, *frequency_hz, false),
             Trajectory::Plateaus {
                 velocities_rad_s,
                 ramp_s,
@@ -443,6 +429,17 @@ fn check(
             expected,
             value,
         })
+    }
+}
+
+/// A sinusoid's peaks; `jumps` when it starts at its peak velocity rather than from rest.
+fn sine_peaks(amplitude_rad: f64, frequency_hz: f64, jumps: bool) -> Peaks {
+    let w = TAU * frequency_hz;
+    let vel_rad_s = amplitude_rad.abs() * w;
+    Peaks {
+        vel_rad_s,
+        accel_rad_s2: vel_rad_s * w,
+        vel_jump_rad_s: if jumps { vel_rad_s } else { 0.0 },
     }
 }
 

@@ -194,7 +194,7 @@ fn faulted_run(fault: &str) -> RunResult {
 fn faulted_run_with(fault: &str, config: GatewayConfig) -> RunResult {
     let mut b = bench(ODRIVE);
     b.config = config;
-    b.sim.faults = vec![fault.parse().unwrap()];
+    b.options.sim.faults = vec![fault.parse().unwrap()];
     let spec = spec("fault", Compensation::Observer, LOW_SINE, 3.0);
     b.run(&spec, None, &mut |_| {}).unwrap()
 }
@@ -211,7 +211,7 @@ fn a_drive_error_in_the_heartbeat_stops_the_run() {
 #[test]
 fn a_damiao_motor_in_an_error_state_stops_the_run_naming_it() {
     let mut b = bench(DriveProtocol::Damiao);
-    b.sim.faults = vec!["drive-error=over-current@1s".parse().unwrap()];
+    b.options.sim.faults = vec!["drive-error=over-current@1s".parse().unwrap()];
     let spec = spec("fault", Compensation::Observer, LOW_SINE, 3.0);
     let r = b.run(&spec, None, &mut |_| {}).unwrap();
     let fault = r.fault.expect("the run must stop").to_string();
@@ -431,9 +431,9 @@ fn corrupted_feedback_never_drives_more_than_one_cycle_of_wrong_torque() {
     let mut stopped = 0;
     for (seed, fault) in (1..=10).zip(["corrupt-feedback=0.05", "corrupt=0.05"].iter().cycle()) {
         let mut b = bench(ODRIVE);
-        b.sim.seed = Some(seed);
+        b.options.sim.seed = Some(seed);
         let clean = run(&b, Compensation::Observer, LOW_STEP, 2.0, 0.0);
-        b.sim.faults = vec![fault.parse().unwrap()];
+        b.options.sim.faults = vec![fault.parse().unwrap()];
         let spec = spec("corrupt", Compensation::Observer, LOW_STEP, 2.0);
         let corrupt = b.run(&spec, None, &mut |_| {}).unwrap();
         if let Some(fault) = &corrupt.fault {

@@ -8,8 +8,8 @@ mod sim_bench;
 use canjoint_gateway::config::GatewayConfig;
 use canjoint_gateway::controller::Compensation;
 use canjoint_gateway::experiment::{
-    DEFAULT_REVERSAL_K_MU_PER_S, KtErrorSite, LoopOwner, MISMATCHES, PAYLOAD_KG, RunSpec,
-    compare_mismatch, default_cases, tracking_metrics,
+    Comparison, DEFAULT_REVERSAL_K_MU_PER_S, KtErrorSite, LoopOwner, MISMATCHES, PAYLOAD_KG,
+    RunSpec, default_cases, tracking_metrics,
 };
 use canjoint_gateway::friction_model::CoulombViscous;
 use canjoint_gateway::metrics::improvement_pct;
@@ -45,7 +45,7 @@ fn warm_exact_model() -> CoulombViscous {
 fn bench(realistic: bool) -> Bench {
     let mut bench = sim_bench::bench(ODRIVE);
     bench.config.friction_model = Some(IDENTIFIED_COLD);
-    bench.sim.realistic = realistic;
+    bench.options.sim.realistic = realistic;
     bench
 }
 
@@ -202,14 +202,14 @@ fn observer_modes_keep_most_of_their_improvement_with_a_wrong_model() {
         .into_iter()
         .filter(|c| c.label.starts_with("sine"))
         .collect();
-    let report = compare_mismatch(
-        &b,
-        &cases,
-        100.0,
-        DEFAULT_REVERSAL_K_MU_PER_S,
-        IDENTIFIED_COLD,
-        &mut |_, _, _| {},
-    )
+    let report = Comparison {
+        bench: &b,
+        cases: &cases,
+        k_mu_per_s: 100.0,
+        reversal_k_mu_per_s: DEFAULT_REVERSAL_K_MU_PER_S,
+        friction_model: IDENTIFIED_COLD,
+    }
+    .run_mismatch(&mut |_, _, _| {})
     .expect("the runs start");
     // Every mode that compensates has a row per corner and case, and no run of an observer
     // mode stops.
@@ -321,7 +321,7 @@ fn a_push_on_the_link_lands_in_the_estimate_and_the_observer_holds_against_it() 
     let push_nm = 3.0;
     let hold_error_rad = |compensation| {
         let mut b = sim_bench::bench(ODRIVE);
-        b.sim.disturbance = vec![format!("step:1.5:{push_nm}").parse().unwrap()];
+        b.options.sim.disturbance = vec![format!("step:1.5:{push_nm}").parse().unwrap()];
         let spec = RunSpec {
             label: format!("push-{compensation}"),
             owner: LoopOwner::Gateway(compensation),

@@ -31,7 +31,7 @@ const LAW: Impedance = Impedance {
 fn bench(realistic: bool) -> Bench {
     let mut bench = sim_bench::bench(ODRIVE);
     bench.config.friction_model = Some(IDENTIFIED_COLD);
-    bench.sim.realistic = realistic;
+    bench.options.sim.realistic = realistic;
     bench
 }
 
@@ -39,7 +39,7 @@ fn bench(realistic: bool) -> Bench {
 /// the bench's model).
 fn hold(bench: &Bench, compensation: Compensation) -> ImpedanceMetrics {
     let mut pushed = bench.clone();
-    pushed.sim.disturbance = default_push();
+    pushed.options.sim.disturbance = default_push();
     let result =
         run_impedance(&pushed, LAW, 12.0, compensation, None, &mut |_| {}).expect("the run starts");
     assert!(result.fault.is_none(), "run stopped: {:?}", result.fault);

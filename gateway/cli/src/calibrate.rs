@@ -77,15 +77,21 @@ fn calibrate(
     }
     let rtr = bus.carries_remote_frames();
     let deadline_s = start_s + args.timeout;
-    let ended = listen(bus, &bench.interrupt, node, deadline_s, |bus, timed| {
-        if let Some(phase) = calibration.on_frame(&timed.frame, timed.t_s) {
-            eprintln!("node {node}: {phase} ({:.1} s)", timed.t_s - start_s);
-        }
-        if let Some(ask) = calibration.follow_up(rtr) {
-            bus.send(&ask?)?;
-        }
-        Ok::<_, anyhow::Error>(calibration.outcome())
-    });
+    let ended = listen(
+        bus,
+        &bench.options.interrupt,
+        node,
+        deadline_s,
+        |bus, timed| {
+            if let Some(phase) = calibration.on_frame(&timed.frame, timed.t_s) {
+                eprintln!("node {node}: {phase} ({:.1} s)", timed.t_s - start_s);
+            }
+            if let Some(ask) = calibration.follow_up(rtr) {
+                bus.send(&ask?)?;
+            }
+            Ok::<_, anyhow::Error>(calibration.outcome())
+        },
+    );
     match ended {
         Ok(Some(report)) => Ok(report),
         Ok(None) => {

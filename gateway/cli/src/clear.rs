@@ -69,14 +69,20 @@ fn clear(
     let deadline_s = bus.now_s() + timeout_s;
     let mut clearing = ErrorClearing::new(profile, node);
     let mut sent = false;
-    let report = listen(bus, &bench.interrupt, node, deadline_s, |bus, timed| {
-        clearing.on_frame(&timed.frame);
-        if !sent && clearing.ready_to_clear() {
-            bus.send(&clearing.clear_frame()?)?;
-            sent = true;
-        }
-        Ok::<_, anyhow::Error>(clearing.report())
-    })?;
+    let report = listen(
+        bus,
+        &bench.options.interrupt,
+        node,
+        deadline_s,
+        |bus, timed| {
+            clearing.on_frame(&timed.frame);
+            if !sent && clearing.ready_to_clear() {
+                bus.send(&clearing.clear_frame()?)?;
+                sent = true;
+            }
+            Ok::<_, anyhow::Error>(clearing.report())
+        },
+    )?;
     report.ok_or_else(|| {
         let when = if sent {
             "after Clear_Errors"
@@ -110,12 +116,18 @@ fn clear_damiao(
     let mut clearing = DamiaoClearing::new(node, master_id, bench.config.mit_ranges_of(node)?);
     let deadline_s = bus.now_s() + timeout_s;
     bus.send(&clearing.state_request()?)?;
-    let report = listen(bus, &bench.interrupt, node, deadline_s, |bus, timed| {
-        if let Some(clear) = clearing.on_frame(&timed.frame) {
-            bus.send(&clear?)?;
-        }
-        Ok::<_, anyhow::Error>(clearing.report())
-    })?;
+    let report = listen(
+        bus,
+        &bench.options.interrupt,
+        node,
+        deadline_s,
+        |bus, timed| {
+            if let Some(clear) = clearing.on_frame(&timed.frame) {
+                bus.send(&clear?)?;
+            }
+            Ok::<_, anyhow::Error>(clearing.report())
+        },
+    )?;
     report.ok_or_else(|| {
         ExitError {
             code: 2,

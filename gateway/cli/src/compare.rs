@@ -7,9 +7,9 @@ use anyhow::bail;
 use canjoint_gateway::config::ArmSection;
 use canjoint_gateway::controller::Compensation;
 use canjoint_gateway::experiment::{
-    ARM_SKIP_S, ArmMotion, CompareReport, DEFAULT_REVERSAL_K_MU_PER_S, PAYLOAD_KG,
-    PLANAR2_AMPLITUDE_RAD, PLANAR2_FREQUENCY_HZ, PLANAR2_LADDER_PER_S, compare, compare_arm,
-    compare_mismatch, default_cases, k_mu_ladder,
+    ARM_SKIP_S, ArmMotion, CompareReport, Comparison, DEFAULT_REVERSAL_K_MU_PER_S, PAYLOAD_KG,
+    PLANAR2_AMPLITUDE_RAD, PLANAR2_FREQUENCY_HZ, PLANAR2_LADDER_PER_S, compare_arm, default_cases,
+    k_mu_ladder,
 };
 use canjoint_gateway::rig::Bench;
 use clap::{Args, ValueEnum};
@@ -93,7 +93,7 @@ pub fn run(cli: &Cli, args: &CompareArgs) -> anyhow::Result<()> {
     let friction_model = bench.config.friction_model.expect("ensured above");
     #[cfg(feature = "sim")]
     {
-        bench.sim.realistic = args.realistic;
+        bench.options.sim.realistic = args.realistic;
     }
     let payloads: &[f64] = if args.no_payload {
         &[0.0]
@@ -113,15 +113,15 @@ pub fn run(cli: &Cli, args: &CompareArgs) -> anyhow::Result<()> {
             eprintln!("compare {i}/{n}: {label}");
         }
     };
+    let comparison = Comparison {
+        bench: &bench,
+        cases: &cases,
+        k_mu_per_s,
+        reversal_k_mu_per_s,
+        friction_model,
+    };
     if args.mismatch {
-        let report = compare_mismatch(
-            &bench,
-            &cases,
-            k_mu_per_s,
-            reversal_k_mu_per_s,
-            friction_model,
-            &mut on_run,
-        )?;
+        let report = comparison.run_mismatch(&mut on_run)?;
         if args.exp.json {
             outln!(
                 "{}",
@@ -132,14 +132,7 @@ pub fn run(cli: &Cli, args: &CompareArgs) -> anyhow::Result<()> {
         }
         return stopped_runs(&report.matched);
     }
-    let report = compare(
-        &bench,
-        &cases,
-        k_mu_per_s,
-        reversal_k_mu_per_s,
-        friction_model,
-        &mut on_run,
-    )?;
+    let report = comparison.run(&mut on_run)?;
     if args.exp.json {
         outln!(
             "{}",

@@ -49,14 +49,20 @@ pub fn run(cli: &Cli, args: &EnumerateArgs) -> anyhow::Result<()> {
     let bus = bus.as_mut();
     let mut found: BTreeMap<u8, FirmwareDetection> = BTreeMap::new();
     let listen_until_s = bus.now_s() + args.listen;
-    listen_on(bus, &setup.interrupt, None, listen_until_s, |_, timed| {
-        if let Some(node) = heartbeat_node(&timed.frame) {
-            found
-                .entry(node)
-                .or_insert_with(|| FirmwareDetection::new(node));
-        }
-        Ok::<_, anyhow::Error>(None::<()>)
-    })?;
+    listen_on(
+        bus,
+        &setup.options.interrupt,
+        None,
+        listen_until_s,
+        |_, timed| {
+            if let Some(node) = heartbeat_node(&timed.frame) {
+                found
+                    .entry(node)
+                    .or_insert_with(|| FirmwareDetection::new(node));
+            }
+            Ok::<_, anyhow::Error>(None::<()>)
+        },
+    )?;
     if found.is_empty() {
         return Err(ExitError {
             code: 2,
@@ -73,15 +79,21 @@ pub fn run(cli: &Cli, args: &EnumerateArgs) -> anyhow::Result<()> {
         bus.send(&detection.request(rtr)?)?;
     }
     let deadline_s = bus.now_s() + args.timeout;
-    listen_on(bus, &setup.interrupt, None, deadline_s, |bus, timed| {
-        for detection in found.values_mut() {
-            detection.on_frame(&timed.frame);
-            if let Some(follow_up) = detection.follow_up() {
-                bus.send(&follow_up?)?;
+    listen_on(
+        bus,
+        &setup.options.interrupt,
+        None,
+        deadline_s,
+        |bus, timed| {
+            for detection in found.values_mut() {
+                detection.on_frame(&timed.frame);
+                if let Some(follow_up) = detection.follow_up() {
+                    bus.send(&follow_up?)?;
+                }
             }
-        }
-        Ok::<_, anyhow::Error>(found.values().all(|d| d.outcome().is_some()).then_some(()))
-    })?;
+            Ok::<_, anyhow::Error>(found.values().all(|d| d.outcome().is_some()).then_some(()))
+        },
+    )?;
     for (&node, detection) in &found {
         match detection.outcome() {
             Some(drive) if args.json => outln!("{}", serde_json::to_string(&drive)?),

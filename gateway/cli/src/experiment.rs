@@ -233,7 +233,7 @@ pub fn bench_with(
     let mut setup = setup(cli, config)?;
     #[cfg(feature = "sim")]
     {
-        setup.sim = SimOptions {
+        setup.options.sim = SimOptions {
             faults: args
                 .fault
                 .iter()
@@ -248,9 +248,9 @@ pub fn bench_with(
             bail!("--disturbance acts on the single simulated joint, not on an arm");
         }
     }
-    setup.candump = args.candump.clone();
-    setup.candump_per_run = candump_per_run;
-    setup.realtime = args.rt;
+    setup.options.candump = args.candump.clone();
+    setup.options.candump_per_run = candump_per_run;
+    setup.options.realtime = args.rt;
     // An arm's joints may name buses of their own: the run is simulated only if all are.
     if !setup.is_sim() {
         if let Some(payload_kg) = args.payload {
@@ -510,7 +510,7 @@ pub fn ensure_friction_model(bench: &mut Bench, compensation: Compensation) -> a
         );
     }
     let mut plain = bench.clone();
-    plain.candump = None;
+    plain.options.candump = None;
     let report = identify(&plain, &DEFAULT_PLATEAUS_RAD_S, DEFAULT_DWELL_S)?;
     eprintln!(
         "no [friction_model] configured: identified Coulomb + viscous on the embedded sim first: F_c = {:.3} N·m, F_v = {:.3} N·m·s/rad",

@@ -90,7 +90,7 @@ pub fn run(cli: &Cli, args: &ImpedanceArgs) -> anyhow::Result<()> {
     ensure_friction_model(&mut bench, args.exp.compensation)?;
     #[cfg(feature = "sim")]
     {
-        bench.sim.realistic = args.realistic;
+        bench.options.sim.realistic = args.realistic;
     }
     let k_mu_per_s = bench.config.control.k_mu_per_s;
     let mut learned = None;
@@ -104,7 +104,7 @@ pub fn run(cli: &Cli, args: &ImpedanceArgs) -> anyhow::Result<()> {
         #[cfg_attr(not(feature = "sim"), allow(unused_mut))]
         let mut free = bench.clone();
         #[cfg(feature = "sim")]
-        free.sim.disturbance.clear();
+        free.options.sim.disturbance.clear();
         let mut progress = Progress::new("learn", learning.duration_s, !args.exp.quiet);
         let found = learn_friction(&free, &learning, k_mu_per_s, &mut |t| progress.update(t))?;
         progress.finish("done");
@@ -116,8 +116,8 @@ pub fn run(cli: &Cli, args: &ImpedanceArgs) -> anyhow::Result<()> {
         learned = Some(found);
     }
     #[cfg(feature = "sim")]
-    if bench.is_sim() && bench.sim.disturbance.is_empty() {
-        bench.sim.disturbance = default_push();
+    if bench.is_sim() && bench.options.sim.disturbance.is_empty() {
+        bench.options.sim.disturbance = default_push();
     }
     let applied = match args.exp.compensation {
         Compensation::None => Compensation::None,
@@ -159,7 +159,7 @@ pub fn run(cli: &Cli, args: &ImpedanceArgs) -> anyhow::Result<()> {
         params["learned_friction"] = json!(learned);
         #[cfg(feature = "sim")]
         {
-            params["disturbance"] = json!(bench.sim.disturbance);
+            params["disturbance"] = json!(bench.options.sim.disturbance);
         }
         print_run_json("impedance", params, &metrics, &result);
     } else {

@@ -73,7 +73,7 @@ pub fn run(cli: &Cli, args: &MonitorArgs) -> anyhow::Result<()> {
     let mut error_frames_seen = bus.stats().error_events;
     let end_s = bus.now_s() + duration_s;
     while bus.now_s() < end_s {
-        if let Some(signal) = bench.interrupt.raised() {
+        if let Some(signal) = bench.options.interrupt.raised() {
             // Whatever is still queued may never be printed (stdout may be blocked).
             return Err(ExitError {
                 code: 130,
@@ -146,7 +146,7 @@ pub fn run(cli: &Cli, args: &MonitorArgs) -> anyhow::Result<()> {
     drop(lines);
     // Let the printer write what is queued, but never wait on a blocked stdout for long.
     let give_up = std::time::Instant::now() + std::time::Duration::from_secs(2);
-    while !printer.is_finished() && bench.interrupt.raised().is_none() {
+    while !printer.is_finished() && bench.options.interrupt.raised().is_none() {
         if std::time::Instant::now() >= give_up {
             eprintln!("gateway: monitor: stdout is blocked; lines still queued are not printed");
             break;

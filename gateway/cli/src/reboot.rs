@@ -75,15 +75,23 @@ pub fn wait_reboot(
     let node = rebooting.node_id();
     let deadline_s = bus.now_s() + timeout_s;
     let mut sent = false;
-    listen(bus, &bench.interrupt, node, deadline_s, |bus, timed| {
-        rebooting.on_frame(&timed.frame, timed.t_s);
-        if !sent && rebooting.ready() {
-            let frame = rebooting.reboot_frame(bus.now_s())?;
-            bus.send(&frame)?;
-            sent = true;
-        }
-        Ok::<_, anyhow::Error>((rebooting.outcome().is_some() || rebooting.ignored()).then_some(()))
-    })?;
+    listen(
+        bus,
+        &bench.options.interrupt,
+        node,
+        deadline_s,
+        |bus, timed| {
+            rebooting.on_frame(&timed.frame, timed.t_s);
+            if !sent && rebooting.ready() {
+                let frame = rebooting.reboot_frame(bus.now_s())?;
+                bus.send(&frame)?;
+                sent = true;
+            }
+            Ok::<_, anyhow::Error>(
+                (rebooting.outcome().is_some() || rebooting.ignored()).then_some(()),
+            )
+        },
+    )?;
     if let Some(report) = rebooting.outcome() {
         return Ok(report.clone());
     }

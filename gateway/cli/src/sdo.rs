@@ -89,7 +89,7 @@ impl SdoDrive {
     pub fn run(&mut self, accesses: Vec<SdoAccess>, label: &str) -> anyhow::Result<Vec<SdoAnswer>> {
         run_accesses(
             self.bus.as_mut(),
-            &self.bench.interrupt,
+            &self.bench.options.interrupt,
             self.node,
             accesses,
             label,

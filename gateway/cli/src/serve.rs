@@ -96,17 +96,17 @@ pub fn run(cli: &Cli, args: &ServeArgs) -> anyhow::Result<()> {
         check_range("--payload", kg, 0.0, 100.0, "kg")?;
     }
     let mut setup = setup(cli, config)?;
-    setup.candump = args.candump.clone();
-    setup.realtime = args.rt;
+    setup.options.candump = args.candump.clone();
+    setup.options.realtime = args.rt;
     #[cfg(feature = "sim")]
     {
-        setup.sim.faults = args
+        setup.options.sim.faults = args
             .fault
             .iter()
             .map(|f| f.parse().map_err(|e| anyhow::anyhow!("--fault {f}: {e}")))
             .collect::<anyhow::Result<_>>()?;
-        setup.sim.payload_kg = args.payload;
-        setup.sim.real_time = true;
+        setup.options.sim.payload_kg = args.payload;
+        setup.options.sim.real_time = true;
     }
     if !setup.is_sim() && (!args.fault.is_empty() || args.payload.is_some()) {
         anyhow::bail!("--fault and --payload set up the embedded sim; they need --bus sim");

@@ -122,7 +122,7 @@ fn kt_check(
     };
     let answers = run_accesses(
         bus,
-        &bench.interrupt,
+        &bench.options.interrupt,
         node,
         vec![SdoAccess::read(id)],
         "K_t",
@@ -165,10 +165,16 @@ fn status_of(
             for frame in status.requests(bus.carries_remote_frames())? {
                 bus.send(&frame)?;
             }
-            listen(bus, &bench.interrupt, node, deadline_s, |_, timed| {
-                status.on_frame(&timed.frame);
-                Ok::<_, anyhow::Error>(status.is_complete().then_some(()))
-            })?;
+            listen(
+                bus,
+                &bench.options.interrupt,
+                node,
+                deadline_s,
+                |_, timed| {
+                    status.on_frame(&timed.frame);
+                    Ok::<_, anyhow::Error>(status.is_complete().then_some(()))
+                },
+            )?;
             if !status.heard() {
                 return Err(silent().into());
             }
@@ -185,9 +191,13 @@ fn status_of(
                 bus.send(&enter)?;
             }
             bus.send(&zero)?;
-            let report = listen(bus, &bench.interrupt, node, deadline_s, |_, timed| {
-                Ok::<_, anyhow::Error>(mit_status(&timed.frame, node, &ranges, dialect))
-            })?;
+            let report = listen(
+                bus,
+                &bench.options.interrupt,
+                node,
+                deadline_s,
+                |_, timed| Ok::<_, anyhow::Error>(mit_status(&timed.frame, node, &ranges, dialect)),
+            )?;
             if mit {
                 bus.send(&exit)?;
             }

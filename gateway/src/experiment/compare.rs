@@ -228,101 +228,121 @@ pub fn default_cases(payloads: &[f64]) -> Vec<CompareCase> {
         .collect()
 }
 
-/// Run every case in every mode on fresh servers. `friction_model` feeds the `model` mode;
-/// `on_run` hears each run's number, the total and its label before it starts. A run that
-/// stops on a fault is reported in its row and the table goes on.
-pub fn compare(
-    bench: &Bench,
-    cases: &[CompareCase],
-    k_mu_per_s: f64,
-    reversal_k_mu_per_s: f64,
-    friction_model: CoulombViscous,
-    on_run: &mut dyn FnMut(usize, usize, &str),
-) -> Result<CompareReport, RigError> {
-    let mut bench = bench.clone();
-    bench.config.friction_model = Some(friction_model);
-    let total = cases.len() * MODES.len();
-    let mut rows = Vec::with_capacity(total);
-    for (i, case) in cases.iter().enumerate() {
-        let mut baseline: Option<(f64, f64, Option<f64>)> = None;
-        for (j, &(mode, owner, scheduled)) in MODES.iter().enumerate() {
-            on_run(
-                i * MODES.len() + j + 1,
-                total,
-                &format!("{} {mode}", case.label),
-            );
-            let (trajectory, duration_s) = match case.motion {
-                Motion::Step { vel_rad_s } => (
-                    Trajectory::VelocityStep {
-                        vel_rad_s,
-                        ramp_s: 0.0,
-                        start_s: 0.0,
-                    },
-                    STEP_DURATION_S,
-                ),
-                Motion::Sine {
-                    amplitude_rad,
-                    frequency_hz,
-                } => (
-                    Trajectory::Sine {
+/// One comparison: the bench, its cases, and what every run of it shares.
+#[derive(Debug, Clone, Copy)]
+pub struct Comparison<'a> {
+    /// Where the runs are made.
+    pub bench: &'a Bench,
+    /// The motions and payloads, each run in every mode.
+    pub cases: &'a [CompareCase],
+    /// Observer gain, 1/s.
+    pub k_mu_per_s: f64,
+    /// The scheduled gain of the `observer+` mode near reversals, 1/s.
+    pub reversal_k_mu_per_s: f64,
+    /// What the `model` modes compensate with.
+    pub friction_model: CoulombViscous,
+}
+
+impl Comparison<'_> {
+    /// Runs every case in every mode on fresh servers. `on_run` hears each run's number, the
+    /// total and its label before it starts. A run that stops on a fault is reported in its
+    /// row and the table goes on.
+    pub fn run(
+        &self,
+        on_run: &mut dyn FnMut(usize, usize, &str),
+    ) -> Result<CompareReport, RigError> {
+        let Comparison {
+            bench,
+            cases,
+            k_mu_per_s,
+            reversal_k_mu_per_s,
+            friction_model,
+        } = *self;
+        let mut bench = bench.clone();
+        bench.config.friction_model = Some(friction_model);
+        let total = cases.len() * MODES.len();
+        let mut rows = Vec::with_capacity(total);
+        for (i, case) in cases.iter().enumerate() {
+            let mut baseline: Option<(f64, f64, Option<f64>)> = None;
+            for (j, &(mode, owner, scheduled)) in MODES.iter().enumerate() {
+                on_run(
+                    i * MODES.len() + j + 1,
+                    total,
+                    &format!("{} {mode}", case.label),
+                );
+                let (trajectory, duration_s) = match case.motion {
+                    Motion::Step { vel_rad_s } => (
+                        Trajectory::VelocityStep {
+                            vel_rad_s,
+                            ramp_s: 0.0,
+                            start_s: 0.0,
+                        },
+                        STEP_DURATION_S,
+                    ),
+                    Motion::Sine {
                         amplitude_rad,
                         frequency_hz,
-                    },
-                    SINE_DURATION_S,
-                ),
-            };
-            let spec = RunSpec {
-                label: format!("{}-{mode}", case.label),
-                owner,
-                k_mu_per_s,
-                reversal_k_mu_per_s: scheduled.then_some(reversal_k_mu_per_s),
-                payload_kg: Some(case.payload_kg),
-                trajectory,
-                duration_s,
-                per_joint: Vec::new(),
-                impedance: None,
-            };
-            let result = bench.run(&spec, None, &mut |_| {})?;
-            let s = match case.motion {
-                Motion::Step { vel_rad_s } => {
-                    Summary::of(step_metrics(&result.rows, vel_rad_s, k_mu_per_s), |m| {
-                        (m.rise_time_s, m.rms_vel_error_rad_s, m.rms_pos_error_rad)
-                    })
-                }
-                Motion::Sine { .. } => Summary::of(
-                    tracking_metrics(&result.rows, SINE_SKIP_S, k_mu_per_s),
-                    |m| (None, m.rms_vel_error_rad_s, m.rms_pos_error_rad),
-                ),
-            };
-            let (rise_time_s, rms_vel, rms_pos) = (s.rise_time_s, s.rms_vel, s.rms_pos);
-            let (base_vel, base_pos, base_rise) =
-                *baseline.get_or_insert((rms_vel, rms_pos, rise_time_s));
-            let compensates = owner.compensates();
-            rows.push(CompareRow {
-                case: case.label.clone(),
-                band: case.band,
-                payload_kg: case.payload_kg,
-                mode,
-                rise_time_s,
-                rise_time_gain_ms: base_rise.zip(rise_time_s).map(|(b, r)| (b - r) * 1e3),
-                rms_vel_error_rad_s: rms_vel,
-                rms_pos_error_rad: rms_pos,
-                vel_improvement_pct: metrics::improvement_pct(base_vel, rms_vel),
-                pos_improvement_pct: metrics::improvement_pct(base_pos, rms_pos),
-                compensation_rmse_nm: s.applied.filter(|_| compensates).map(|f| f.rmse_nm),
-                observer_rmse_nm: s.observer.map(|f| f.rmse_nm),
-                model_estimate_rmse_nm: s.model.map(|f| f.rmse_nm),
-                fault: result.fault.map(|f| f.to_string()),
-            });
+                    } => (
+                        Trajectory::Sine {
+                            amplitude_rad,
+                            frequency_hz,
+                        },
+                        SINE_DURATION_S,
+                    ),
+                };
+                let spec = RunSpec {
+                    label: format!("{}-{mode}", case.label),
+                    owner,
+                    k_mu_per_s,
+                    reversal_k_mu_per_s: scheduled.then_some(reversal_k_mu_per_s),
+                    payload_kg: Some(case.payload_kg),
+                    trajectory,
+                    duration_s,
+                    per_joint: Vec::new(),
+                    impedance: None,
+                };
+                let result = bench.run(&spec, None, &mut |_| {})?;
+                let s = match case.motion {
+                    Motion::Step { vel_rad_s } => {
+                        Summary::of(step_metrics(&result.rows, vel_rad_s, k_mu_per_s), |m| {
+                            (m.rise_time_s, m.rms_vel_error_rad_s, m.rms_pos_error_rad)
+                        })
+                    }
+                    Motion::Sine { .. } => Summary::of(
+                        tracking_metrics(&result.rows, SINE_SKIP_S, k_mu_per_s),
+                        |m| (None, m.rms_vel_error_rad_s, m.rms_pos_error_rad),
+                    ),
+                };
+                let (rise_time_s, rms_vel, rms_pos) = (s.rise_time_s, s.rms_vel, s.rms_pos);
+                let (base_vel, base_pos, base_rise) =
+                    *baseline.get_or_insert((rms_vel, rms_pos, rise_time_s));
+                let compensates = owner.compensates();
+                rows.push(CompareRow {
+                    case: case.label.clone(),
+                    band: case.band,
+                    payload_kg: case.payload_kg,
+                    mode,
+                    rise_time_s,
+                    rise_time_gain_ms: base_rise.zip(rise_time_s).map(|(b, r)| (b - r) * 1e3),
+                    rms_vel_error_rad_s: rms_vel,
+                    rms_pos_error_rad: rms_pos,
+                    vel_improvement_pct: metrics::improvement_pct(base_vel, rms_vel),
+                    pos_improvement_pct: metrics::improvement_pct(base_pos, rms_pos),
+                    compensation_rmse_nm: s.applied.filter(|_| compensates).map(|f| f.rmse_nm),
+                    observer_rmse_nm: s.observer.map(|f| f.rmse_nm),
+                    model_estimate_rmse_nm: s.model.map(|f| f.rmse_nm),
+                    fault: result.fault.map(|f| f.to_string()),
+                });
+            }
         }
+        Ok(CompareReport {
+            k_mu_per_s,
+            reversal_k_mu_per_s,
+            friction_model,
+            realistic: bench.sim_is_realistic(),
+            rows,
+        })
     }
-    Ok(CompareReport {
-        k_mu_per_s,
-        reversal_k_mu_per_s,
-        friction_model,
-        realistic: bench.sim_is_realistic(),
-        rows,
-    })
 }
 
 impl CompareReport {

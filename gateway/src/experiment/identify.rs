@@ -5,8 +5,8 @@
 use serde::Serialize;
 
 use crate::controller::Compensation;
-use crate::friction_model::{CoulombViscous, fit_coulomb_viscous};
-use crate::trajectory::Trajectory;
+use crate::friction_model::{CoulombViscous, FitError, fit_coulomb_viscous};
+use crate::trajectory::{Trajectory, TrajectoryError};
 
 use super::run::{LoopOwner, RunResult, RunSpec};
 use crate::rig::{Bench, RigError};
@@ -50,9 +50,12 @@ pub enum IdentifyError {
     /// The run stopped early.
     #[error("identification run stopped: {0}")]
     Stopped(Fault),
-    /// Too few usable plateaus.
+    /// The plateaus make no trajectory.
     #[error("identification: {0}")]
-    Fit(String),
+    Trajectory(TrajectoryError),
+    /// The plateaus' samples fit no model.
+    #[error("identification: {0}")]
+    Fit(FitError),
 }
 
 /// Run the plateau trajectory (`+v, −v` for each speed) with the plain controller (no
@@ -63,9 +66,7 @@ pub fn identify(
     dwell_s: f64,
 ) -> Result<IdentifyReport, IdentifyError> {
     let trajectory = Trajectory::identification(plateaus_rad_s, dwell_s, RAMP_S, 0.5 * dwell_s);
-    trajectory
-        .validate()
-        .map_err(|e| IdentifyError::Fit(e.to_string()))?;
+    trajectory.validate().map_err(IdentifyError::Trajectory)?;
     let duration_s = trajectory.duration_hint_s();
     let windows = trajectory.plateau_windows();
     let spec = RunSpec {
@@ -99,7 +100,7 @@ pub fn identify(
         })
         .collect();
     let pairs: Vec<(f64, f64)> = samples.iter().map(|s| (s.vel_rad_s, s.torque_nm)).collect();
-    let model = fit_coulomb_viscous(&pairs).map_err(|e| IdentifyError::Fit(e.to_string()))?;
+    let model = fit_coulomb_viscous(&pairs).map_err(IdentifyError::Fit)?;
     let residual_rms_nm = (pairs
         .iter()
         .map(|&(v, tau)| {

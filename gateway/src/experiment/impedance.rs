@@ -112,7 +112,7 @@ pub fn learn_friction(
         .filter(|r| r.t_s >= LEARN_SKIP_S && r.qd_rad_s.abs() >= LEARN_MIN_SPEED_RAD_S)
         .map(|r| (r.qd_rad_s, r.friction_est_nm))
         .collect();
-    let model = fit_coulomb_viscous(&pairs).map_err(|e| IdentifyError::Fit(e.to_string()))?;
+    let model = fit_coulomb_viscous(&pairs).map_err(IdentifyError::Fit)?;
     Ok(LearnedFriction {
         model,
         samples: pairs.len(),

@@ -23,7 +23,7 @@ use serde::Serialize;
 
 use crate::friction_model::CoulombViscous;
 
-use super::compare::{CompareCase, CompareReport, compare};
+use super::compare::{CompareReport, Comparison};
 use crate::rig::{Bench, RigError};
 
 /// Where a `K_t` error sits.
@@ -121,7 +121,7 @@ impl ModelMismatch {
                 }
                 #[cfg(feature = "sim")]
                 {
-                    wrong.sim.kt_true_factor = Some(1.0 / self.kt_factor);
+                    wrong.options.sim.kt_true_factor = Some(1.0 / self.kt_factor);
                 }
             }
         }
@@ -189,81 +189,83 @@ pub struct MismatchReport {
     pub stopped: Vec<String>,
 }
 
-/// Runs `cases` with the right model, then with each of [`MISMATCHES`] (off the embedded sim,
-/// only those with the `K_t` error in the gateway, and refused with an endpoint file, whose
-/// start-up check refuses that error). `on_run` hears each run's number, the total and its
-/// label.
-pub fn compare_mismatch(
-    bench: &Bench,
-    cases: &[CompareCase],
-    k_mu_per_s: f64,
-    reversal_k_mu_per_s: f64,
-    friction_model: CoulombViscous,
-    on_run: &mut dyn FnMut(usize, usize, &str),
-) -> Result<MismatchReport, RigError> {
-    if !bench.is_sim() && bench.config.drive.endpoints_file.is_some() {
-        return Err(RigError::MismatchWithEndpoints {
-            bus: bench.bus.to_string(),
-        });
-    }
-    let mismatches: Vec<ModelMismatch> = MISMATCHES
-        .into_iter()
-        .filter(|m| m.kt_error == KtErrorSite::Gateway || bench.is_sim())
-        .collect();
-    let per_table = cases.len() * super::compare::MODES.len();
-    let total = per_table * (mismatches.len() + 1);
-    let mut table = |bench: &Bench, model: CoulombViscous, offset: usize, prefix: String| {
-        compare(
+impl Comparison<'_> {
+    /// Runs the cases with the right model, then with each of [`MISMATCHES`] (off the embedded
+    /// sim, only those with the `K_t` error in the gateway, and refused with an endpoint file,
+    /// whose start-up check refuses that error). `on_run` hears each run's number, the total and
+    /// its label.
+    pub fn run_mismatch(
+        &self,
+        on_run: &mut dyn FnMut(usize, usize, &str),
+    ) -> Result<MismatchReport, RigError> {
+        let Comparison {
             bench,
             cases,
-            k_mu_per_s,
-            reversal_k_mu_per_s,
-            model,
-            &mut |i, _, label| on_run(offset + i, total, &format!("{prefix}{label}")),
-        )
-    };
-    let matched = table(bench, friction_model, 0, String::new())?;
-    let (mut rows, mut stopped) = (Vec::new(), Vec::new());
-    for (n, mismatch) in mismatches.iter().enumerate() {
-        let prefix = format!("{mismatch}: ");
-        let report = table(
-            &mismatch.apply(bench, friction_model)?,
-            mismatch.identified_through(friction_model),
-            per_table * (n + 1),
-            prefix.clone(),
-        )?;
-        for row in report.rows.iter().filter(|r| r.fault.is_some()) {
-            stopped.push(format!(
-                "{prefix}{} {}: {}",
-                row.case,
-                row.mode,
-                row.fault.as_deref().unwrap_or_default()
-            ));
-        }
-        for (right, row) in matched.rows.iter().zip(&report.rows) {
-            if !compensates(row.mode) {
-                continue;
-            }
-            let none_ratio = rms_vel_error_of("none", &row.case, &report)
-                / rms_vel_error_of("none", &row.case, &matched);
-            rows.push(MismatchRow {
-                mismatch: *mismatch,
-                case: row.case.clone(),
-                mode: row.mode,
-                matched_vel_improvement_pct: right.vel_improvement_pct,
-                vel_improvement_pct: row.vel_improvement_pct,
-                kept_pct: 100.0 * row.vel_improvement_pct / right.vel_improvement_pct,
-                rms_vel_error_ratio: row.rms_vel_error_rad_s / right.rms_vel_error_rad_s,
-                none_rms_vel_error_ratio: none_ratio,
-                fault: row.fault.clone(),
+            friction_model,
+            ..
+        } = *self;
+        if !bench.is_sim() && bench.config.drive.endpoints_file.is_some() {
+            return Err(RigError::MismatchWithEndpoints {
+                bus: bench.bus.to_string(),
             });
         }
+        let mismatches: Vec<ModelMismatch> = MISMATCHES
+            .into_iter()
+            .filter(|m| m.kt_error == KtErrorSite::Gateway || bench.is_sim())
+            .collect();
+        let per_table = cases.len() * super::compare::MODES.len();
+        let total = per_table * (mismatches.len() + 1);
+        let mut table = |bench: &Bench, model: CoulombViscous, offset: usize, prefix: String| {
+            Comparison {
+                bench,
+                friction_model: model,
+                ..*self
+            }
+            .run(&mut |i, _, label| on_run(offset + i, total, &format!("{prefix}{label}")))
+        };
+        let matched = table(bench, friction_model, 0, String::new())?;
+        let (mut rows, mut stopped) = (Vec::new(), Vec::new());
+        for (n, mismatch) in mismatches.iter().enumerate() {
+            let prefix = format!("{mismatch}: ");
+            let report = table(
+                &mismatch.apply(bench, friction_model)?,
+                mismatch.identified_through(friction_model),
+                per_table * (n + 1),
+                prefix.clone(),
+            )?;
+            for row in report.rows.iter().filter(|r| r.fault.is_some()) {
+                stopped.push(format!(
+                    "{prefix}{} {}: {}",
+                    row.case,
+                    row.mode,
+                    row.fault.as_deref().unwrap_or_default()
+                ));
+            }
+            for (right, row) in matched.rows.iter().zip(&report.rows) {
+                if !compensates(row.mode) {
+                    continue;
+                }
+                let none_ratio = rms_vel_error_of("none", &row.case, &report)
+                    / rms_vel_error_of("none", &row.case, &matched);
+                rows.push(MismatchRow {
+                    mismatch: *mismatch,
+                    case: row.case.clone(),
+                    mode: row.mode,
+                    matched_vel_improvement_pct: right.vel_improvement_pct,
+                    vel_improvement_pct: row.vel_improvement_pct,
+                    kept_pct: 100.0 * row.vel_improvement_pct / right.vel_improvement_pct,
+                    rms_vel_error_ratio: row.rms_vel_error_rad_s / right.rms_vel_error_rad_s,
+                    none_rms_vel_error_ratio: none_ratio,
+                    fault: row.fault.clone(),
+                });
+            }
+        }
+        Ok(MismatchReport {
+            matched,
+            rows,
+            stopped,
+        })
     }
-    Ok(MismatchReport {
-        matched,
-        rows,
-        stopped,
-    })
 }
 
 /// The RMS velocity error of `mode` on `case` in `report` (NaN if the table has no such row).

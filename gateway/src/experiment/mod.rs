@@ -20,8 +20,8 @@ pub use arm::{
     PLANAR2_AMPLITUDE_RAD, PLANAR2_FREQUENCY_HZ, PLANAR2_LADDER_PER_S, compare_arm, k_mu_ladder,
 };
 pub use compare::{
-    CompareCase, CompareReport, CompareRow, DEFAULT_REVERSAL_K_MU_PER_S, MODES, Motion, PAYLOAD_KG,
-    compare, default_cases,
+    CompareCase, CompareReport, CompareRow, Comparison, DEFAULT_REVERSAL_K_MU_PER_S, MODES, Motion,
+    PAYLOAD_KG, default_cases,
 };
 pub use evaluate::{RunMetrics, step_metrics, tracking_metrics};
 pub use identify::{
@@ -34,8 +34,6 @@ pub use impedance::{
     run_impedance, score_impedance,
 };
 pub use limits::MAX_EXPERIMENT_S;
-pub use mismatch::{
-    KtErrorSite, MISMATCHES, MismatchReport, MismatchRow, ModelMismatch, compare_mismatch,
-};
+pub use mismatch::{KtErrorSite, MISMATCHES, MismatchReport, MismatchRow, ModelMismatch};
 pub use run::{LoopOwner, RunResult, RunSpec};
 pub use tune::{DEFAULT_LADDER_PER_S, TuneReport, TuneRung, choose, tune};

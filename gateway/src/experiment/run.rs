@@ -167,7 +167,7 @@ impl Bench {
         // Queued before the first cycle: every joint's motion starts on the same cycle, with
         // the ids 1, 2, … in order.
         let motion_ids = 1..=commands.len() as u64;
-        let mut builder = JointServer::builder(config).realtime(self.realtime);
+        let mut builder = JointServer::builder(config).realtime(self.options.realtime);
         for command in commands {
             builder = builder.queue(command);
         }

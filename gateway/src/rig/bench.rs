@@ -36,6 +36,38 @@ pub struct SimOptions {
     pub kt_true_factor: Option<f64>,
 }
 
+/// How a run is made, beside where and on which drives: the embedded sim's settings, the
+/// candump record, the stop request and the control thread's scheduling.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// The embedded simulator's settings.
+    #[cfg(feature = "sim")]
+    pub sim: SimOptions,
+    /// A candump record of every frame (`--candump FILE`).
+    pub candump: Option<PathBuf>,
+    /// Multi-run commands write one candump file per run, the run's label added to the name.
+    pub candump_per_run: bool,
+    /// The stop request: Ctrl-C and every other terminating signal
+    /// ([`crate::terminating_signals`]), or a caller's own.
+    pub interrupt: Interrupt,
+    /// How the control thread is scheduled (`--rt`).
+    pub realtime: Realtime,
+}
+
+impl RunOptions {
+    /// No candump, no real-time scheduling, the embedded sim's own defaults.
+    pub fn new(interrupt: Interrupt) -> Self {
+        RunOptions {
+            #[cfg(feature = "sim")]
+            sim: SimOptions::default(),
+            candump: None,
+            candump_per_run: false,
+            interrupt,
+            realtime: Realtime::Off,
+        }
+    }
+}
+
 /// Everything needed to open a bus and its drives, every ODrive's firmware known.
 #[derive(Debug, Clone)]
 pub struct Bench {
@@ -47,17 +79,8 @@ pub struct Bench {
     pub node_ids: Vec<u8>,
     /// The configuration, resolved once for the run.
     pub config: GatewayConfig,
-    /// The embedded simulator's settings.
-    #[cfg(feature = "sim")]
-    pub sim: SimOptions,
-    /// `--candump FILE`.
-    pub candump: Option<PathBuf>,
-    /// Multi-run commands write one candump file per run, the run's label added to the name.
-    pub candump_per_run: bool,
-    /// Set by Ctrl-C and every other terminating signal ([`crate::terminating_signals`]).
-    pub interrupt: Interrupt,
-    /// How the control thread is scheduled (`--rt`).
-    pub realtime: Realtime,
+    /// How the runs are made.
+    pub options: RunOptions,
     /// What the firmware detection found (ODrive joints only).
     pub(super) detected: Vec<DetectedDrive>,
 }
@@ -77,7 +100,7 @@ impl Bench {
     pub fn sim_is_realistic(&self) -> bool {
         #[cfg(feature = "sim")]
         {
-            self.is_sim() && self.sim.realistic
+            self.is_sim() && self.options.sim.realistic
         }
         #[cfg(not(feature = "sim"))]
         {

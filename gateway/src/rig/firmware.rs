@@ -58,20 +58,26 @@ impl Bench {
             bus.send(&request)?;
         }
         let deadline_s = bus.now_s() + DETECT_TIMEOUT_S;
-        listen_on(bus, &self.interrupt, None, deadline_s, |bus, timed| {
-            for a in asked.iter_mut().filter(|a| a.bus == timed.bus) {
-                a.detection.on_frame(&timed.frame);
-                if let Some(again) = a.detection.follow_up() {
-                    bus.send(&again?)?;
+        listen_on(
+            bus,
+            &self.options.interrupt,
+            None,
+            deadline_s,
+            |bus, timed| {
+                for a in asked.iter_mut().filter(|a| a.bus == timed.bus) {
+                    a.detection.on_frame(&timed.frame);
+                    if let Some(again) = a.detection.follow_up() {
+                        bus.send(&again?)?;
+                    }
                 }
-            }
-            Ok::<_, RigError>(
-                asked
-                    .iter()
-                    .all(|a| a.detection.outcome().is_some())
-                    .then_some(()),
-            )
-        })?;
+                Ok::<_, RigError>(
+                    asked
+                        .iter()
+                        .all(|a| a.detection.outcome().is_some())
+                        .then_some(()),
+                )
+            },
+        )?;
         let mut found = Vec::with_capacity(asked.len());
         for a in &asked {
             let drive = finding(a, bus)?;

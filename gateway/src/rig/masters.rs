@@ -48,9 +48,13 @@ impl Bench {
         let (mut bus, _probe) = self.open_bus(None)?;
         let bus = bus.as_mut();
         let deadline_s = bus.now_s() + OTHER_MASTER_LISTEN_S;
-        let heard = listen_on(bus, &self.interrupt, None, deadline_s, |_, timed| {
-            Ok::<_, RigError>(watch.heard(&timed.frame))
-        })?;
+        let heard = listen_on(
+            bus,
+            &self.options.interrupt,
+            None,
+            deadline_s,
+            |_, timed| Ok::<_, RigError>(watch.heard(&timed.frame)),
+        )?;
         match heard {
             None => Ok(()),
             Some(evidence) => Err(RigError::OtherMaster {

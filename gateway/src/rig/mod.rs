@@ -58,9 +58,9 @@ use crate::observer::ObserverError;
 use crate::server::{MotionRefused, ServerError};
 use crate::session::{EndpointError, Fault};
 
-pub use bench::Bench;
 #[cfg(feature = "sim")]
 pub use bench::SimOptions;
+pub use bench::{Bench, RunOptions};
 pub use factory::{server_config, sessions};
 pub use firmware::DETECT_TIMEOUT_S;
 pub use masters::Sends;

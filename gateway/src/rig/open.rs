@@ -53,7 +53,7 @@ impl Bench {
             return self.open_sim(payload_kg);
         }
         if let [(spec, ..)] = buses.as_slice() {
-            return Ok((bus::open_wall_clock(spec, &self.interrupt)?, None));
+            return Ok((bus::open_wall_clock(spec, &self.options.interrupt)?, None));
         }
         if buses.iter().any(|(spec, ..)| spec.is_sim()) {
             return Err(RigError::Bus(BusError::Invalid(
@@ -64,7 +64,7 @@ impl Bench {
             .into_iter()
             .map(|(spec, nodes, protocol)| {
                 Ok(bus::Member {
-                    bus: bus::open_wall_clock(&spec, &self.interrupt)?,
+                    bus: bus::open_wall_clock(&spec, &self.options.interrupt)?,
                     nodes,
                     protocol,
                 })
@@ -87,23 +87,23 @@ impl Bench {
             })?,
             None => SimSection::default(),
         };
-        if let Some(kg) = payload_kg.or(self.sim.payload_kg) {
+        if let Some(kg) = payload_kg.or(self.options.sim.payload_kg) {
             section.plant.joint.payload_kg = kg;
         }
-        if let Some(seed) = self.sim.seed {
+        if let Some(seed) = self.options.sim.seed {
             section.seed = seed;
         }
-        if self.sim.realistic {
+        if self.options.sim.realistic {
             section.plant = section.plant.with_realistic_departures();
         }
-        if let Some(factor) = self.sim.kt_true_factor {
+        if let Some(factor) = self.options.sim.kt_true_factor {
             section.plant.motor.kt_true_factor *= factor;
         }
         section
             .plant
             .disturbance
-            .extend(self.sim.disturbance.iter().copied());
-        let pace = if self.sim.real_time {
+            .extend(self.options.sim.disturbance.iter().copied());
+        let pace = if self.options.sim.real_time {
             Pace::RealTime
         } else {
             Pace::Fast
@@ -114,14 +114,14 @@ impl Bench {
                 &section,
                 self.protocol,
                 &self.node_ids,
-                &self.sim.faults,
+                &self.options.sim.faults,
                 pace,
                 bitrate_bit_s,
             )?,
             Some(arm) => SimBus::with_arm(
                 &section,
-                self.sim_arm(arm, payload_kg.or(self.sim.payload_kg))?,
-                &self.sim.faults,
+                self.sim_arm(arm, payload_kg.or(self.options.sim.payload_kg))?,
+                &self.options.sim.faults,
                 pace,
                 bitrate_bit_s,
             )?,
@@ -195,7 +195,7 @@ impl Bench {
             &self.node_ids,
             drive_closes_loop,
         ))
-        .realtime(self.realtime)
+        .realtime(self.options.realtime)
     }
 
     /// One drive session per joint on `bus` (see [`super::sessions`]).
@@ -248,7 +248,7 @@ impl Bench {
             opened.bus,
             opened.probe,
             opened.sessions,
-            self.interrupt.clone(),
+            self.options.interrupt.clone(),
         )?;
         Ok((server, opened.candump))
     }
@@ -262,8 +262,15 @@ impl Bench {
     ) -> Result<Opened, RigError> {
         let (mut bus, probe) = self.open_bus(payload_kg)?;
         let mut candump = None;
-        if let Some(path) = &self.candump {
-            let path = labelled_path(path, if self.candump_per_run { label } else { "" });
+        if let Some(path) = &self.options.candump {
+            let path = labelled_path(
+                path,
+                if self.options.candump_per_run {
+                    label
+                } else {
+                    ""
+                },
+            );
             let what = format!("--candump {}", path.display());
             let file = create_output("--candump", &path)?;
             let interfaces: Vec<String> = self

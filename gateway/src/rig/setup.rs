@@ -2,20 +2,15 @@
 //! nodes and the resolved configuration. [`Setup::prepare`] makes it a [`Bench`]: it asks
 //! the drives for their firmware and listens for another master first.
 
-use std::path::PathBuf;
-
 use canjoint_protocol::ProtocolChoice;
 use canjoint_protocol::odrive::{Profile, UNADDRESSED_NODE};
 
 use crate::Interrupt;
 use crate::bus::{BusAndProbe, BusSpec};
 use crate::config::GatewayConfig;
-use crate::server::rt::Realtime;
 use crate::session::Endpoints;
 
-#[cfg(feature = "sim")]
-use super::SimOptions;
-use super::{Bench, RigError, Sends};
+use super::{Bench, RigError, RunOptions, Sends};
 
 /// A run's request: where, which drives, with which configuration.
 #[derive(Debug, Clone)]
@@ -28,22 +23,12 @@ pub struct Setup {
     pub nodes: Vec<u8>,
     /// The configuration, read once (file, arm file and command-line overrides applied).
     pub config: GatewayConfig,
-    /// The embedded simulator's settings.
-    #[cfg(feature = "sim")]
-    pub sim: SimOptions,
-    /// A candump record of every frame (`--candump FILE`).
-    pub candump: Option<PathBuf>,
-    /// Multi-run commands write one candump file per run, the run's label added to the name.
-    pub candump_per_run: bool,
-    /// The stop request (signals, a caller's own).
-    pub interrupt: Interrupt,
-    /// How the control thread is scheduled.
-    pub realtime: Realtime,
+    /// How the runs are made.
+    pub options: RunOptions,
 }
 
 impl Setup {
-    /// A setup with the defaults around these four: no candump, no real-time scheduling, the
-    /// embedded sim's own defaults.
+    /// A setup with the defaults of [`RunOptions::new`] around these four.
     pub fn new(
         bus: BusSpec,
         protocol: ProtocolChoice,
@@ -56,12 +41,7 @@ impl Setup {
             protocol,
             nodes,
             config,
-            #[cfg(feature = "sim")]
-            sim: SimOptions::default(),
-            candump: None,
-            candump_per_run: false,
-            interrupt,
-            realtime: Realtime::Off,
+            options: RunOptions::new(interrupt),
         }
     }
 
@@ -156,12 +136,7 @@ impl Setup {
             protocol,
             node_ids,
             config: self.config.clone(),
-            #[cfg(feature = "sim")]
-            sim: self.sim.clone(),
-            candump: self.candump.clone(),
-            candump_per_run: self.candump_per_run,
-            interrupt: self.interrupt.clone(),
-            realtime: self.realtime,
+            options: self.options.clone(),
             detected: Vec::new(),
         })
     }

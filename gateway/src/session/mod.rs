@@ -56,7 +56,7 @@ pub use mit::{MitDialect, MitSession, MitSessionConfig};
 pub use odrive::{
     BackupFileError, ConfigBackup, DriveUnits, Endpoint, EndpointError, Endpoints, FeedbackMode,
     KT_AGREEMENT, Mismatch, OdriveSession, OdriveSessionConfig, PlannedWrite, PositionGains,
-    UnitsError, ValueType, kt_disagreement,
+    UnitsError, ValueError, ValueType, kt_disagreement,
 };
 pub use other_master::{LISTEN_S as OTHER_MASTER_LISTEN_S, OtherMaster, Watched};
 pub use plan::{Step, Wait};

@@ -229,6 +229,16 @@ mod tests {
         .unwrap()
     }
 
+    /// A fw 0.6.10 backup of node 1 with these values.
+    fn backup_of<const N: usize>(values: [(&str, serde_json::Value); N]) -> ConfigBackup {
+        ConfigBackup {
+            fw_version: "0.6.10".into(),
+            hw_version: None,
+            node: 1,
+            values: values.map(|(path, v)| (path.to_owned(), v)).into(),
+        }
+    }
+
     #[test]
     fn the_configuration_is_the_writable_config_values() {
         let e = endpoints();
@@ -238,17 +248,12 @@ mod tests {
 
     #[test]
     fn a_bad_backup_is_refused_with_every_reason_before_anything_is_written() {
-        let backup = ConfigBackup {
-            fw_version: "0.6.10".into(),
-            hw_version: None,
-            node: 1,
-            values: BTreeMap::from([
-                ("axis0.controller.config.vel_limit".into(), json!(2.5)),
-                ("axis0.config.can.heartbeat_msg_rate_ms".into(), json!(-1)),
-                ("vbus_voltage".into(), json!(24.0)),
-                ("axis0.config.gone".into(), json!(1)),
-            ]),
-        };
+        let backup = backup_of([
+            ("axis0.controller.config.vel_limit", json!(2.5)),
+            ("axis0.config.can.heartbeat_msg_rate_ms", json!(-1)),
+            ("vbus_voltage", json!(24.0)),
+            ("axis0.config.gone", json!(1)),
+        ]);
         let problems = backup.plan(&endpoints()).unwrap_err();
         assert_eq!(problems.len(), 3, "{problems:?}");
         let all = problems.join("\n");
@@ -265,19 +270,11 @@ mod tests {
 
     #[test]
     fn the_read_back_is_compared_value_by_value() {
-        let backup = ConfigBackup {
-            fw_version: "0.6.10".into(),
-            hw_version: None,
-            node: 1,
-            values: BTreeMap::from([
-                ("axis0.controller.config.vel_limit".into(), json!(2.5)),
-                ("axis0.config.can.heartbeat_msg_rate_ms".into(), json!(50)),
-                (
-                    "axis0.config.startup_closed_loop_control".into(),
-                    json!(false),
-                ),
-            ]),
-        };
+        let backup = backup_of([
+            ("axis0.controller.config.vel_limit", json!(2.5)),
+            ("axis0.config.can.heartbeat_msg_rate_ms", json!(50)),
+            ("axis0.config.startup_closed_loop_control", json!(false)),
+        ]);
         let writes = backup.plan(&endpoints()).unwrap();
         let read = [Some(60), Some(0), None];
         let m = ConfigBackup::mismatches(&writes, &read);

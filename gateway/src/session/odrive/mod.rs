@@ -30,7 +30,7 @@ pub use endpoints::{Endpoint, EndpointError, Endpoints, WatchdogEndpoints};
 
 use endpoints::TORQUE_CONSTANT;
 pub use units::{DriveUnits, UnitsError};
-pub use value::ValueType;
+pub use value::{ValueError, ValueType};
 
 use super::plan::{Step, Wait};
 use super::{

@@ -14,6 +14,62 @@
 
 use serde_json::Value;
 
+/// Why a value is not one of its endpoint's type.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ValueError {
+    /// Text that is not `true`/`false` (or 1/0) for a bool.
+    #[error("{text:?} is not a bool (true or false)")]
+    NotABool {
+        /// The text.
+        text: String,
+    },
+    /// Text that is not a number, for a float.
+    #[error("{text:?} is not a number")]
+    NotANumber {
+        /// The text.
+        text: String,
+    },
+    /// Text that is not a decimal integer, for an integer type.
+    #[error("{text:?} is not an integer")]
+    NotAnInteger {
+        /// The text.
+        text: String,
+    },
+    /// A JSON number with a fraction (or beyond 64 bits), for an integer type.
+    #[error("{number} is not an integer")]
+    FractionalNumber {
+        /// The number as JSON writes it.
+        number: serde_json::Number,
+    },
+    /// A JSON value of another kind than the type's.
+    #[error("{value} is not a {type_name}")]
+    WrongKind {
+        /// The value.
+        value: Value,
+        /// The endpoint type.
+        type_name: &'static str,
+    },
+    /// An integer outside its type's range.
+    #[error("{value} is out of range for {type_name} ({lo}..={hi})")]
+    OutOfRange {
+        /// The value.
+        value: i64,
+        /// The endpoint type.
+        type_name: &'static str,
+        /// Its smallest value.
+        lo: i64,
+        /// Its largest.
+        hi: i64,
+    },
+    /// A finite number beyond a float's range.
+    #[error("{} is out of range for float", canjoint_protocol::Shortest(*.value))]
+    FloatOutOfRange {
+        /// The value.
+        value: f64,
+    },
+}
+
 /// The endpoint types whose values fit an SDO frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ValueType {
@@ -110,48 +166,53 @@ impl ValueType {
 
     /// The raw SDO value of a JSON value (as [`Self::to_json`] writes them; integers also as
     /// 0/1 for a bool), or why it cannot be one.
-    pub fn from_json(self, value: &Value) -> Result<u32, String> {
+    pub fn from_json(self, value: &Value) -> Result<u32, ValueError> {
         match (self, value) {
             (ValueType::Bool, Value::Bool(b)) => Ok(u32::from(*b)),
             (_, Value::String(s)) if self == ValueType::Float => self.parse(s),
             (ValueType::Float, Value::Number(n)) => float_raw(n.as_f64().unwrap_or(f64::NAN)),
             (_, Value::Number(n)) => match n.as_i64() {
                 Some(i) => self.integer_raw(i),
-                None => Err(format!("{n} is not an integer")),
+                None => Err(ValueError::FractionalNumber { number: n.clone() }),
             },
-            (_, other) => Err(format!("{other} is not a {}", self.name())),
+            (_, other) => Err(ValueError::WrongKind {
+                value: other.clone(),
+                type_name: self.name(),
+            }),
         }
     }
 
     /// The raw SDO value of text: `true`/`false` (or 1/0) for a bool, a decimal integer, a
     /// float (also `nan`, `inf`, `-inf`).
-    pub fn parse(self, text: &str) -> Result<u32, String> {
+    pub fn parse(self, text: &str) -> Result<u32, ValueError> {
         let t = text.trim();
         match self {
             ValueType::Bool => match t.to_ascii_lowercase().as_str() {
                 "true" | "1" => Ok(1),
                 "false" | "0" => Ok(0),
-                _ => Err(format!("{text:?} is not a bool (true or false)")),
+                _ => Err(ValueError::NotABool { text: text.into() }),
             },
             ValueType::Float => match t.parse::<f64>() {
                 Ok(x) if x.is_finite() => float_raw(x),
                 Ok(x) => Ok((x as f32).to_bits()),
-                Err(_) => Err(format!("{text:?} is not a number")),
+                Err(_) => Err(ValueError::NotANumber { text: text.into() }),
             },
             _ => match t.parse::<i64>() {
                 Ok(i) => self.integer_raw(i),
-                Err(_) => Err(format!("{text:?} is not an integer")),
+                Err(_) => Err(ValueError::NotAnInteger { text: text.into() }),
             },
         }
     }
 
-    fn integer_raw(self, i: i64) -> Result<u32, String> {
+    fn integer_raw(self, i: i64) -> Result<u32, ValueError> {
         let (lo, hi) = self.range().expect("an integer type");
         if !(lo..=hi).contains(&i) {
-            return Err(format!(
-                "{i} is out of range for {} ({lo}..={hi})",
-                self.name()
-            ));
+            return Err(ValueError::OutOfRange {
+                value: i,
+                type_name: self.name(),
+                lo,
+                hi,
+            });
         }
         // Two's complement in the type's width, then zero-extended to the four bytes.
         let bits = match self {
@@ -189,9 +250,9 @@ impl ValueType {
     }
 }
 
-fn float_raw(x: f64) -> Result<u32, String> {
+fn float_raw(x: f64) -> Result<u32, ValueError> {
     if x.is_finite() && x.abs() > f64::from(f32::MAX) {
-        return Err(format!("{x} is out of range for float"));
+        return Err(ValueError::FloatOutOfRange { value: x });
     }
     Ok((x as f32).to_bits())
 }
@@ -236,15 +297,17 @@ mod tests {
     #[test]
     fn values_a_type_cannot_hold_are_named() {
         let err = ValueType::U8.parse("256").unwrap_err();
+        assert!(matches!(err, ValueError::OutOfRange { value: 256, .. }));
+        let err = err.to_string();
         assert!(err.contains("256") && err.contains("uint8"), "{err}");
-        assert!(ValueType::I32.parse("1.5").unwrap_err().contains("1.5"));
-        assert!(ValueType::Bool.parse("yes").unwrap_err().contains("yes"));
-        assert!(
-            ValueType::Float
-                .parse("1e39")
-                .unwrap_err()
-                .contains("out of range")
-        );
+        let err = ValueType::I32.parse("1.5").unwrap_err();
+        assert!(matches!(err, ValueError::NotAnInteger { .. }));
+        assert!(err.to_string().contains("1.5"));
+        let err = ValueType::Bool.parse("yes").unwrap_err();
+        assert!(matches!(err, ValueError::NotABool { .. }));
+        assert!(err.to_string().contains("yes"));
+        let err = ValueType::Float.parse("1e39").unwrap_err();
+        assert_eq!(err.to_string(), "1e39 is out of range for float");
         assert!(ValueType::U32.from_json(&json!("7")).is_err());
         assert!(ValueType::Float.from_json(&json!(true)).is_err());
     }

@@ -61,7 +61,7 @@ impl Served {
             GatewayConfig::default(),
             Interrupt::new(),
         );
-        setup.sim.real_time = true;
+        setup.options.sim.real_time = true;
         let bench = setup.prepare(Sends::Commands).expect("bench");
         let server = bench.serve(bench.server_builder(false)).expect("server");
         let config = &bench.config;
