@@ -27,6 +27,7 @@ mod socketcan;
 mod socketcand;
 mod spec;
 mod wait;
+mod wall;
 
 pub use listen::{listen, listen_on};
 pub use multi::{Member, MultiBus};

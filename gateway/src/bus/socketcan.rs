@@ -12,16 +12,14 @@
 //! SocketCAN the open fails with [`BusError::NoSocketCan`], which says so in plain words.
 
 use std::io;
-use std::os::fd::{AsFd, AsRawFd, BorrowedFd};
-use std::time::{Duration, Instant, UNIX_EPOCH};
+use std::os::fd::{AsRawFd, BorrowedFd};
+use std::time::{Duration, UNIX_EPOCH};
 
-use canjoint_protocol::{Frame, TimedFrame};
+use canjoint_protocol::Frame;
 use socketcan::{CanError, CanErrorFrame, CanFrame, CanSocket, ErrorCause, Socket, SocketOptions};
 
-use super::clock::WallClock;
-use super::wait::readable;
-use super::{Bus, BusError, BusStats, ClockKind};
-use crate::rate_limit::RateLimited;
+use super::BusError;
+use super::wall::{Link, Port, WallBus};
 
 /// How often a write is retried when the transmit queue is full (ENOBUFS / EAGAIN).
 const MAX_TX_RETRIES: u32 = 20;
@@ -30,32 +28,34 @@ const MAX_TX_RETRIES: u32 = 20;
 const TX_RETRY_BACKOFF: Duration = Duration::from_micros(50);
 
 /// A SocketCAN interface such as `can0` or `vcan0`.
-pub struct SocketCanBus {
-    name: String,
+pub type SocketCanBus = WallBus<SocketCanLink>;
+
+/// A SocketCAN socket, the transport of a [`SocketCanBus`].
+pub struct SocketCanLink {
+    port: Port,
     socket: CanSocket,
-    clock: WallClock,
-    stats: BusStats,
-    events: RateLimited,
 }
 
 impl SocketCanBus {
     /// Opens `interface` with error frames and kernel receive timestamps enabled.
     pub fn open(interface: &str) -> Result<Self, BusError> {
         let socket = CanSocket::open(interface).map_err(|e| open_error(interface, e))?;
-        let io_error = |error| BusError::Io {
-            bus: interface.to_owned(),
-            error,
-        };
+        let port = Port::new(interface.to_owned());
+        let io_error = |error| port.io_error(error);
         socket.set_error_filter_accept_all().map_err(io_error)?;
         socket.set_recv_timestamp(true).map_err(io_error)?;
         socket.set_nonblocking(true).map_err(io_error)?;
-        Ok(SocketCanBus {
-            name: interface.to_owned(),
-            socket,
-            clock: WallClock::start(),
-            stats: BusStats::default(),
-            events: RateLimited::new(1.0),
-        })
+        Ok(WallBus::new(SocketCanLink { port, socket }))
+    }
+}
+
+impl Link for SocketCanLink {
+    fn port(&self) -> &Port {
+        &self.port
+    }
+
+    fn port_mut(&mut self) -> &mut Port {
+        &mut self.port
     }
 
     fn fd(&self) -> BorrowedFd<'_> {
@@ -63,16 +63,7 @@ impl SocketCanBus {
         unsafe { BorrowedFd::borrow_raw(self.socket.as_raw_fd()) }
     }
 
-    fn error_event(&mut self, what: String) {
-        self.stats.error_events += 1;
-        if let Some(suppressed) = self.events.allow(self.clock.now_s()) {
-            tracing::warn!(bus = %self.name, "{what} ({suppressed} more not shown)");
-        }
-    }
-}
-
-impl Bus for SocketCanBus {
-    fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
+    fn send_frame(&mut self, frame: &Frame) -> Result<(), BusError> {
         let can_frame =
             CanFrame::try_from(frame).map_err(|e| BusError::Invalid(format!("{frame:?}: {e}")))?;
         let queue_full = |e: &io::Error| {
@@ -81,13 +72,10 @@ impl Bus for SocketCanBus {
         let mut retries = 0;
         loop {
             match self.socket.write_frame(&can_frame) {
-                Ok(()) => {
-                    self.stats.tx_frames += 1;
-                    return Ok(());
-                }
+                Ok(()) => return Ok(()),
                 Err(e) if retries < MAX_TX_RETRIES && queue_full(&e) => {
                     retries += 1;
-                    self.stats.tx_retries += 1;
+                    self.port.stats_mut().tx_retries += 1;
                     std::thread::sleep(TX_RETRY_BACKOFF);
                 }
                 Err(e) => {
@@ -101,99 +89,42 @@ impl Bus for SocketCanBus {
                     } else {
                         e
                     };
-                    return Err(BusError::Io {
-                        bus: self.name.clone(),
-                        error,
-                    });
+                    return Err(self.port.io_error(error));
                 }
             }
         }
     }
 
-    fn recv_until(&mut self, deadline_s: f64) -> Result<Option<TimedFrame>, BusError> {
-        let deadline: Instant = self.clock.instant_at(deadline_s);
+    fn poll_frame(&mut self) -> Result<Option<(Frame, f64)>, BusError> {
         loop {
             match self.socket.read_frame_with_timestamp() {
                 Ok((CanFrame::Error(error_frame), _)) => {
                     let mut data = [0u8; 8];
                     let bytes = socketcan::EmbeddedFrame::data(&error_frame);
                     data[..bytes.len()].copy_from_slice(bytes);
-                    self.stats.last_error = Some(super::CanErrorReport {
+                    self.port.stats_mut().last_error = Some(super::CanErrorReport {
                         class: error_frame.error_bits(),
                         data,
                     });
-                    let names = decode_error_frame(&self.name, error_frame)?;
-                    self.error_event(format!("CAN error frame: {names}"));
+                    let names = decode_error_frame(self.port.name(), error_frame)?;
+                    self.port.error_event(&format!("CAN error frame: {names}"));
                 }
                 Ok((can_frame, stamp)) => {
-                    let rx_s = self.clock.now_s();
                     let unix_s = stamp
                         .duration_since(UNIX_EPOCH)
                         .map_or(f64::NAN, |d| d.as_secs_f64());
                     match Frame::try_from(&can_frame) {
-                        Ok(frame) => {
-                            self.stats.rx_frames += 1;
-                            return Ok(Some(TimedFrame {
-                                t_s: self.clock.stamp(unix_s, rx_s),
-                                rx_s,
-                                bus: 0,
-                                frame,
-                            }));
-                        }
-                        Err(error) => self.error_event(format!("undecodable frame: {error}")),
+                        Ok(frame) => return Ok(Some((frame, unix_s))),
+                        Err(error) => self
+                            .port
+                            .error_event(&format!("undecodable frame: {error}")),
                     }
                 }
-                Err(e) if e.kind() == io::ErrorKind::WouldBlock => {
-                    if Instant::now() >= deadline {
-                        return Ok(None);
-                    }
-                    let ready = readable(self.fd(), deadline).map_err(|error| BusError::Io {
-                        bus: self.name.clone(),
-                        error,
-                    })?;
-                    if !ready {
-                        return Ok(None);
-                    }
-                }
+                Err(e) if e.kind() == io::ErrorKind::WouldBlock => return Ok(None),
                 Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
-                Err(error) => {
-                    return Err(BusError::Io {
-                        bus: self.name.clone(),
-                        error,
-                    });
-                }
+                Err(error) => return Err(self.port.io_error(error)),
             }
         }
-    }
-
-    fn now_s(&self) -> f64 {
-        self.clock.now_s()
-    }
-
-    fn clock(&self) -> ClockKind {
-        ClockKind::Wall
-    }
-
-    fn unix_epoch_s(&self) -> f64 {
-        self.clock.unix_epoch_s()
-    }
-
-    fn describe(&self) -> String {
-        self.name.clone()
-    }
-
-    fn stats(&self) -> BusStats {
-        self.stats
-    }
-
-    fn wait_fd(&self) -> Option<BorrowedFd<'_>> {
-        Some(self.fd())
-    }
-}
-
-impl AsFd for SocketCanBus {
-    fn as_fd(&self) -> BorrowedFd<'_> {
-        self.fd()
     }
 }
 
@@ -272,6 +203,7 @@ pub(super) fn error_names(error: &CanError) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::bus::Bus;
     use canjoint_protocol::CanId;
 
     fn error_frame(class: u32, data: &[u8]) -> CanErrorFrame {

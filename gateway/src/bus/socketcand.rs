@@ -27,18 +27,18 @@
 
 use std::io::{self, Read, Write as _};
 use std::net::{Shutdown, SocketAddr, TcpStream, ToSocketAddrs};
-use std::os::fd::AsFd;
+use std::os::fd::{AsFd, BorrowedFd};
 use std::time::{Duration, Instant};
 
+use canjoint_protocol::Frame;
 use canjoint_protocol::socketcand::{Message, Splitter};
-use canjoint_protocol::{Frame, TimedFrame};
 use socket2::{Domain, Protocol, SockAddr, Socket, Type};
 use socketcan::CanErrorFrame;
 
-use super::clock::WallClock;
+use super::BusError;
 use super::socketcan::decode_error_frame;
 use super::wait::readable;
-use super::{Bus, BusError, BusStats, ClockKind};
+use super::wall::{Link, Port, WallBus};
 use crate::Interrupt;
 use crate::rate_limit::RateLimited;
 
@@ -52,19 +52,19 @@ const READ_CHUNK: usize = 16 * 1024;
 const WRITE_WAIT_S: f64 = 0.002;
 
 /// A connection to a socketcand server in raw mode.
-pub struct SocketcandBus {
-    name: String,
+pub type SocketcandBus = WallBus<SocketcandLink>;
+
+/// A TCP connection in socketcand's raw mode, the transport of a [`SocketcandBus`].
+pub struct SocketcandLink {
+    port: Port,
     stream: TcpStream,
     splitter: Splitter,
-    clock: WallClock,
-    stats: BusStats,
     /// The message being sent, reused so that sending does not allocate.
     line: String,
     buf: Vec<u8>,
     /// Why reading stopped, once the server has closed.
     closed: Option<String>,
     malformed: RateLimited,
-    events: RateLimited,
 }
 
 impl SocketcandBus {
@@ -76,27 +76,20 @@ impl SocketcandBus {
         interrupt: &Interrupt,
     ) -> Result<Self, BusError> {
         let name = format!("socketcand://{host}:{port}/{channel}");
-        let clock = WallClock::start();
         let deadline = Instant::now() + Duration::from_secs_f64(HANDSHAKE_LIMIT_S);
-        let io_error = |error: io::Error| BusError::Io {
-            bus: name.clone(),
-            error,
-        };
         let stream = connect(&name, host, port, deadline, interrupt)?;
-        stream.set_nodelay(true).map_err(io_error)?;
-        let mut bus = SocketcandBus {
-            name: name.clone(),
+        let port = Port::new(name);
+        stream.set_nodelay(true).map_err(|e| port.io_error(e))?;
+        stream.set_nonblocking(true).map_err(|e| port.io_error(e))?;
+        let mut bus = SocketcandLink {
+            port,
             stream,
             splitter: Splitter::new(),
-            clock,
-            stats: BusStats::default(),
             line: String::with_capacity(64),
             buf: vec![0; READ_CHUNK],
             closed: None,
             malformed: RateLimited::new(1.0),
-            events: RateLimited::new(1.0),
         };
-        bus.stream.set_nonblocking(true).map_err(io_error)?;
         bus.expect(Message::Hi, "connecting", deadline, interrupt)?;
         let open = Message::Open(channel.to_owned());
         bus.say(&open)?;
@@ -108,12 +101,14 @@ impl SocketcandBus {
             deadline,
             interrupt,
         )?;
-        Ok(bus)
+        Ok(WallBus::new(bus))
     }
+}
 
+impl SocketcandLink {
     fn gone(&self) -> BusError {
         BusError::Closed {
-            bus: self.name.clone(),
+            bus: self.port.name().to_owned(),
             reason: self
                 .closed
                 .clone()
@@ -144,14 +139,14 @@ impl SocketcandBus {
                 Err(e) if e.kind() == io::ErrorKind::WouldBlock => {
                     if Instant::now() >= give_up {
                         return Err(BusError::Io {
-                            bus: self.name.clone(),
+                            bus: self.port.name().to_owned(),
                             error: io::Error::new(
                                 e.kind(),
                                 "send buffer still full after 2 ms: the server is not reading",
                             ),
                         });
                     }
-                    self.stats.tx_retries += 1;
+                    self.port.stats_mut().tx_retries += 1;
                     std::thread::sleep(Duration::from_micros(50));
                 }
                 Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
@@ -166,11 +161,11 @@ impl SocketcandBus {
             io::ErrorKind::BrokenPipe
             | io::ErrorKind::ConnectionReset
             | io::ErrorKind::ConnectionAborted => BusError::Closed {
-                bus: self.name.clone(),
+                bus: self.port.name().to_owned(),
                 reason: format!("the socketcand server closed the connection ({error})"),
             },
             _ => BusError::Io {
-                bus: self.name.clone(),
+                bus: self.port.name().to_owned(),
                 error,
             },
         }
@@ -198,7 +193,7 @@ impl SocketcandBus {
                 Err(self.gone())
             }
             Err(error) => Err(BusError::Io {
-                bus: self.name.clone(),
+                bus: self.port.name().to_owned(),
                 error,
             }),
         }
@@ -210,10 +205,10 @@ impl SocketcandBus {
             match next.and_then(|text| Message::parse(&text)) {
                 Ok(message) => return Some(message),
                 Err(error) => {
-                    self.stats.stream_errors += 1;
-                    if let Some(suppressed) = self.malformed.allow(self.clock.now_s()) {
+                    self.port.stats_mut().stream_errors += 1;
+                    if let Some(suppressed) = self.malformed.allow(self.port.now_s()) {
                         tracing::warn!(
-                            bus = %self.name,
+                            bus = %self.port.name(),
                             "malformed socketcand message: {error} ({suppressed} more not shown)"
                         );
                     }
@@ -239,17 +234,17 @@ impl SocketcandBus {
             };
             if let Some(got) = next {
                 let got = got.map_err(|e| BusError::Handshake {
-                    bus: self.name.clone(),
+                    bus: self.port.name().to_owned(),
                     reason: format!("bad answer to {after} ({e}): is this a socketcand server?"),
                 })?;
                 return match got {
                     got if got == wanted => Ok(()),
                     Message::Error(text) => Err(BusError::Closed {
-                        bus: self.name.clone(),
+                        bus: self.port.name().to_owned(),
                         reason: format!("the server refused {after}: {text}"),
                     }),
                     other => Err(BusError::Handshake {
-                        bus: self.name.clone(),
+                        bus: self.port.name().to_owned(),
                         reason: format!("expected {wanted} after {after}, got {other}"),
                     }),
                 };
@@ -257,13 +252,13 @@ impl SocketcandBus {
             if let Some(signal) = interrupt.raised() {
                 return Err(BusError::Interrupted {
                     signal,
-                    what: format!("waiting for {wanted} from {}", self.name),
+                    what: format!("waiting for {wanted} from {}", self.port.name()),
                 });
             }
             let now = Instant::now();
             if now >= deadline {
                 return Err(BusError::Timeout {
-                    bus: self.name.clone(),
+                    bus: self.port.name().to_owned(),
                     what: format!(
                         "the socketcand handshake (no {wanted} after {after}: is this a socketcand server?)"
                     ),
@@ -272,7 +267,7 @@ impl SocketcandBus {
             }
             let slice = deadline.min(now + Duration::from_secs_f64(Interrupt::SLICE_S));
             let ready = readable(self.stream.as_fd(), slice).map_err(|error| BusError::Io {
-                bus: self.name.clone(),
+                bus: self.port.name().to_owned(),
                 error,
             })?;
             if ready {
@@ -302,9 +297,9 @@ impl SocketcandBus {
             }
             _ => None,
         };
-        self.stats.error_events += 1;
+        self.port.stats_mut().error_events += 1;
         if let Some(class) = class {
-            self.stats.last_error = Some(super::CanErrorReport {
+            self.port.stats_mut().last_error = Some(super::CanErrorReport {
                 class,
                 data: [0; 8],
             });
@@ -312,13 +307,11 @@ impl SocketcandBus {
         let what = match class.and_then(|class| CanErrorFrame::new_error(class, &[]).ok()) {
             Some(error_frame) => format!(
                 "CAN error reported by the socketcand server: {}",
-                decode_error_frame(&self.name, error_frame)?
+                decode_error_frame(self.port.name(), error_frame)?
             ),
             None => format!("socketcand server error: {text}"),
         };
-        if let Some(suppressed) = self.events.allow(self.clock.now_s()) {
-            tracing::warn!(bus = %self.name, "{what} ({suppressed} more not shown)");
-        }
+        self.port.warn(&what);
         Ok(())
     }
 }
@@ -403,92 +396,60 @@ fn writable(socket: &Socket, deadline: Instant) -> io::Result<bool> {
     }
 }
 
-impl Bus for SocketcandBus {
-    fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
+impl Link for SocketcandLink {
+    fn port(&self) -> &Port {
+        &self.port
+    }
+
+    fn port_mut(&mut self) -> &mut Port {
+        &mut self.port
+    }
+
+    fn fd(&self) -> BorrowedFd<'_> {
+        self.stream.as_fd()
+    }
+
+    fn send_frame(&mut self, frame: &Frame) -> Result<(), BusError> {
         if frame.is_remote() {
             return Err(BusError::Invalid(format!(
                 "{}: socketcand raw mode has no remote (RTR) frames, so the request for id 0x{} cannot be \
                  sent; use the drive's cyclic feedback or, on fw 0.5 drives, a zero-length data frame",
-                self.name,
+                self.port.name(),
                 frame.id()
             )));
         }
-        self.say(&Message::Send(*frame))?;
-        self.stats.tx_frames += 1;
-        Ok(())
+        self.say(&Message::Send(*frame))
     }
 
-    fn recv_until(&mut self, deadline_s: f64) -> Result<Option<TimedFrame>, BusError> {
-        let deadline = self.clock.instant_at(deadline_s);
+    fn poll_frame(&mut self) -> Result<Option<(Frame, f64)>, BusError> {
         loop {
             while let Some(message) = self.next_buffered() {
                 match message {
                     Message::Frame(frame, stamp) => {
-                        let rx_s = self.clock.now_s();
                         let unix_s = stamp.secs as f64 + f64::from(stamp.micros) * 1e-6;
-                        self.stats.rx_frames += 1;
-                        return Ok(Some(TimedFrame {
-                            t_s: self.clock.stamp(unix_s, rx_s),
-                            rx_s,
-                            bus: 0,
-                            frame,
-                        }));
+                        return Ok(Some((frame, unix_s)));
                     }
                     Message::Error(text) => self.server_error(&text)?,
                     Message::Echo | Message::Ok => {}
                     other => {
-                        self.stats.stream_errors += 1;
-                        if let Some(suppressed) = self.malformed.allow(self.clock.now_s()) {
+                        self.port.stats_mut().stream_errors += 1;
+                        if let Some(suppressed) = self.malformed.allow(self.port.now_s()) {
                             tracing::warn!(
-                                bus = %self.name,
+                                bus = %self.port.name(),
                                 "unexpected socketcand message {other} ({suppressed} more not shown)"
                             );
                         }
                     }
                 }
             }
-            if self.read_some()? {
-                continue;
-            }
-            if Instant::now() >= deadline {
-                return Ok(None);
-            }
-            let ready = readable(self.stream.as_fd(), deadline).map_err(|error| BusError::Io {
-                bus: self.name.clone(),
-                error,
-            })?;
-            if !ready {
+            if !self.read_some()? {
                 return Ok(None);
             }
         }
     }
 
-    fn now_s(&self) -> f64 {
-        self.clock.now_s()
-    }
-
-    fn clock(&self) -> ClockKind {
-        ClockKind::Wall
-    }
-
-    fn unix_epoch_s(&self) -> f64 {
-        self.clock.unix_epoch_s()
-    }
-
     fn carries_remote_frames(&self) -> bool {
         false
-    }
-
-    fn describe(&self) -> String {
-        self.name.clone()
-    }
-
-    fn stats(&self) -> BusStats {
-        self.stats
-    }
-
-    fn wait_fd(&self) -> Option<std::os::fd::BorrowedFd<'_>> {
-        Some(self.stream.as_fd())
     }
 
     fn close(&mut self, timeout_s: f64) -> Result<(), BusError> {
@@ -509,15 +470,12 @@ impl Bus for SocketcandBus {
             }
             if Instant::now() >= deadline {
                 return Err(BusError::Timeout {
-                    bus: self.name.clone(),
+                    bus: self.port.name().to_owned(),
                     what: "closing (the server did not close its side after ours)".into(),
                     limit_s: timeout_s,
                 });
             }
-            readable(self.stream.as_fd(), deadline).map_err(|error| BusError::Io {
-                bus: self.name.clone(),
-                error,
-            })?;
+            readable(self.stream.as_fd(), deadline).map_err(|error| self.port.io_error(error))?;
         }
     }
 }
