@@ -9,6 +9,7 @@ use anyhow::{Context, bail};
 use canjoint_gateway::Interrupt;
 use canjoint_gateway::config::GatewayConfig;
 use canjoint_gateway::controller::{Compensation, Gains};
+use canjoint_gateway::experiment::RunMetrics;
 use canjoint_gateway::experiment::{
     DEFAULT_DWELL_S, DEFAULT_PLATEAUS_RAD_S, LoopOwner, MAX_EXPERIMENT_S, RunResult, RunSpec,
     identify,
@@ -19,7 +20,7 @@ use canjoint_gateway::rig::SimOptions;
 use canjoint_gateway::rig::{Bench, Sends, Setup, create_output};
 use canjoint_gateway::server::rt::Realtime;
 use canjoint_gateway::server::supervisor::MAX_DURATION_S;
-use canjoint_gateway::trajectory::Trajectory;
+use canjoint_gateway::trajectory::{Trajectory, TrajectoryError};
 use canjoint_protocol::Shortest;
 use clap::Args;
 use serde_json::json;
@@ -327,6 +328,78 @@ pub fn odrive_profile_of(
     match bench.config.protocol_of(bench.protocol, node) {
         canjoint_protocol::DriveProtocol::Odrive(profile) => Ok(profile),
         other => bail!("{command}: node {node} speaks {other}, which has {what}"),
+    }
+}
+
+/// The command-line option of each trajectory parameter, for a refusal that names it.
+pub type Flags = &'static [(&'static str, &'static str)];
+
+/// Refuses `trajectory` where a parameter is out of the range the library checks, naming
+/// its option in `flags`.
+pub fn check_trajectory(trajectory: &Trajectory, flags: Flags) -> anyhow::Result<()> {
+    match trajectory.validate() {
+        Err(TrajectoryError::OutOfRange {
+            key,
+            expected,
+            value,
+        }) => {
+            let flag = flags
+                .iter()
+                .find(|(k, _)| *k == key)
+                .map_or(key, |&(_, flag)| flag);
+            bail!("{flag} {}: must be {expected}", Shortest(value))
+        }
+        other => Ok(other?),
+    }
+}
+
+/// How a single run is reported.
+pub struct Report<M> {
+    /// The command, as the JSON names it.
+    pub command: &'static str,
+    /// The plot's title.
+    pub title: String,
+    /// The text heading, before where it ran.
+    pub heading: String,
+    /// The run's own parameters in the JSON, beside the common ones.
+    pub params: Vec<(&'static str, serde_json::Value)>,
+    /// The text lines of one joint's metrics.
+    pub print: fn(&RunMetrics<M>),
+}
+
+impl Single {
+    /// Scores each joint with `score` (its rows and K_μ), draws the plot, prints the report
+    /// (JSON or text) and ends as the run did.
+    pub fn report<M: serde::Serialize>(
+        self,
+        exp: &ExperimentArgs,
+        score: impl Fn(&[CycleRow], f64) -> Option<RunMetrics<M>>,
+        report: Report<M>,
+    ) -> anyhow::Result<()> {
+        let Single {
+            bench,
+            k_mu_per_s,
+            result,
+            outputs,
+        } = self;
+        let metrics = per_node(&bench, &result, |rows| score(rows, k_mu_per_s));
+        outputs.finish(&report.title, &result.rows)?;
+        if exp.json {
+            let mut params = parameters_json(&bench, exp);
+            for (key, value) in report.params {
+                params[key] = value;
+            }
+            print_run_json(report.command, params, &metrics, &result);
+        } else {
+            outln!(
+                "{} {}",
+                report.heading,
+                heading_tail(&bench, exp, k_mu_per_s)
+            );
+            print_per_node(&metrics, report.print);
+            outln!("  {}", timing_line(&result));
+        }
+        finish(&result)
     }
 }
 

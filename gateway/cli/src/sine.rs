@@ -11,8 +11,7 @@ use serde_json::json;
 
 use crate::args::Cli;
 use crate::experiment::{
-    ExperimentArgs, Single, check_experiment_duration, finish, heading_tail, parameters_json,
-    per_node, print_per_node, print_run_json, run_single, timing_line,
+    ExperimentArgs, Report, check_experiment_duration, check_trajectory, run_single,
 };
 
 /// Start of the run the metrics skip, s (the paper's sinusoid experiments).
@@ -36,18 +35,17 @@ pub struct SineArgs {
 
 /// Run the sinusoid and report.
 pub fn run(cli: &Cli, args: &SineArgs) -> anyhow::Result<()> {
-    if !(args.amplitude.is_finite() && args.amplitude > 0.0) {
-        bail!(
-            "--amplitude {}: must be an angle in rad > 0",
-            Shortest(args.amplitude)
-        );
-    }
-    if !(args.frequency.is_finite() && args.frequency > 0.0) {
-        bail!(
-            "--frequency {}: must be a frequency in Hz > 0",
-            Shortest(args.frequency)
-        );
-    }
+    let trajectory = Trajectory::Sine {
+        amplitude_rad: args.amplitude,
+        frequency_hz: args.frequency,
+    };
+    check_trajectory(
+        &trajectory,
+        &[
+            ("amplitude_rad", "--amplitude"),
+            ("frequency_hz", "--frequency"),
+        ],
+    )?;
     check_experiment_duration(args.duration)?;
     if args.duration <= SKIP_S {
         bail!(
@@ -55,52 +53,32 @@ pub fn run(cli: &Cli, args: &SineArgs) -> anyhow::Result<()> {
             Shortest(args.duration)
         );
     }
-    let Single {
-        bench,
-        k_mu_per_s,
-        result,
-        outputs,
-    } = run_single(
-        cli,
+    let peak_vel_rad_s = trajectory.peaks().vel_rad_s;
+    let label = format!("sine {} rad at {} Hz", args.amplitude, args.frequency);
+    run_single(cli, &args.exp, label, trajectory, args.duration)?.report(
         &args.exp,
-        format!("sine {} rad at {} Hz", args.amplitude, args.frequency),
-        Trajectory::Sine {
-            amplitude_rad: args.amplitude,
-            frequency_hz: args.frequency,
+        |rows, k_mu_per_s| tracking_metrics(rows, SKIP_S, k_mu_per_s),
+        Report {
+            command: "sine",
+            title: format!(
+                "sinusoid {} rad at {} Hz, compensation {}",
+                args.amplitude,
+                args.frequency,
+                args.exp.compensation.as_str()
+            ),
+            heading: format!(
+                "sine {} rad at {} Hz (peak {peak_vel_rad_s:.3} rad/s) for {} s",
+                args.amplitude, args.frequency, args.duration
+            ),
+            params: vec![
+                ("amplitude_rad", json!(args.amplitude)),
+                ("frequency_hz", json!(args.frequency)),
+                ("peak_velocity_rad_s", json!(peak_vel_rad_s)),
+                ("duration_s", json!(args.duration)),
+            ],
+            print: print_tracking_metrics,
         },
-        args.duration,
-    )?;
-    let metrics = per_node(&bench, &result, |rows| {
-        tracking_metrics(rows, SKIP_S, k_mu_per_s)
-    });
-    let title = format!(
-        "sinusoid {} rad at {} Hz, compensation {}",
-        args.amplitude,
-        args.frequency,
-        args.exp.compensation.as_str()
-    );
-    outputs.finish(&title, &result.rows)?;
-    if args.exp.json {
-        let mut params = parameters_json(&bench, &args.exp);
-        params["amplitude_rad"] = json!(args.amplitude);
-        params["frequency_hz"] = json!(args.frequency);
-        params["peak_velocity_rad_s"] =
-            json!(2.0 * std::f64::consts::PI * args.frequency * args.amplitude);
-        params["duration_s"] = json!(args.duration);
-        print_run_json("sine", params, &metrics, &result);
-    } else {
-        outln!(
-            "sine {} rad at {} Hz (peak {:.3} rad/s) for {} s {}",
-            args.amplitude,
-            args.frequency,
-            2.0 * std::f64::consts::PI * args.frequency * args.amplitude,
-            args.duration,
-            heading_tail(&bench, &args.exp, k_mu_per_s)
-        );
-        print_per_node(&metrics, print_tracking_metrics);
-        outln!("  {}", timing_line(&result));
-    }
-    finish(&result)
+    )
 }
 
 /// The text lines of a sinusoid's metrics (one joint).

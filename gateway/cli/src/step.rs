@@ -11,8 +11,7 @@ use serde_json::json;
 
 use crate::args::Cli;
 use crate::experiment::{
-    ExperimentArgs, Single, check_experiment_duration, finish, heading_tail, parameters_json,
-    per_node, print_per_node, print_run_json, run_single, timing_line,
+    ExperimentArgs, Report, check_experiment_duration, check_trajectory, run_single,
 };
 
 /// Arguments of `step`.
@@ -33,61 +32,42 @@ pub struct StepArgs {
 
 /// Run the step and report.
 pub fn run(cli: &Cli, args: &StepArgs) -> anyhow::Result<()> {
-    if !args.velocity.is_finite() || args.velocity == 0.0 {
-        bail!(
-            "--velocity {}: must be a non-zero velocity in rad/s",
-            Shortest(args.velocity)
-        );
-    }
+    let trajectory = Trajectory::VelocityStep {
+        vel_rad_s: args.velocity,
+        ramp_s: args.ramp,
+        start_s: 0.0,
+    };
+    check_trajectory(
+        &trajectory,
+        &[("vel_rad_s", "--velocity"), ("ramp_s", "--ramp")],
+    )?;
     check_experiment_duration(args.duration)?;
-    if !(args.ramp.is_finite() && args.ramp >= 0.0 && args.ramp < args.duration) {
+    if args.ramp >= args.duration {
         bail!(
-            "--ramp {}: must be a time in s >= 0 and shorter than --duration",
+            "--ramp {}: must be shorter than --duration",
             Shortest(args.ramp)
         );
     }
-    let Single {
-        bench,
-        k_mu_per_s,
-        result,
-        outputs,
-    } = run_single(
-        cli,
+    let label = format!("step {} rad/s", args.velocity);
+    run_single(cli, &args.exp, label, trajectory, args.duration)?.report(
         &args.exp,
-        format!("step {} rad/s", args.velocity),
-        Trajectory::VelocityStep {
-            vel_rad_s: args.velocity,
-            ramp_s: args.ramp,
-            start_s: 0.0,
+        |rows, k_mu_per_s| step_metrics(rows, args.velocity, k_mu_per_s),
+        Report {
+            command: "step",
+            title: format!(
+                "velocity step {} rad/s, compensation {}",
+                args.velocity,
+                args.exp.compensation.as_str()
+            ),
+            heading: format!("step {} rad/s for {} s", args.velocity, args.duration),
+            params: vec![
+                ("velocity_rad_s", json!(args.velocity)),
+                ("duration_s", json!(args.duration)),
+                ("ramp_s", json!(args.ramp)),
+            ],
+            print: print_step_metrics,
         },
-        args.duration,
-    )?;
-    let metrics = per_node(&bench, &result, |rows| {
-        step_metrics(rows, args.velocity, k_mu_per_s)
-    });
-    let title = format!(
-        "velocity step {} rad/s, compensation {}",
-        args.velocity,
-        args.exp.compensation.as_str()
-    );
-    outputs.finish(&title, &result.rows)?;
-    if args.exp.json {
-        let mut params = parameters_json(&bench, &args.exp);
-        params["velocity_rad_s"] = json!(args.velocity);
-        params["duration_s"] = json!(args.duration);
-        params["ramp_s"] = json!(args.ramp);
-        print_run_json("step", params, &metrics, &result);
-    } else {
-        outln!(
-            "step {} rad/s for {} s {}",
-            args.velocity,
-            args.duration,
-            heading_tail(&bench, &args.exp, k_mu_per_s)
-        );
-        print_per_node(&metrics, print_step_metrics);
-        outln!("  {}", timing_line(&result));
-    }
-    finish(&result)
+    )
 }
 
 /// The text lines of a step's metrics (one joint).
