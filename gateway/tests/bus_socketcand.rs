@@ -287,7 +287,7 @@ fn remote_frames_are_refused_and_nothing_is_sent() {
     let err = bus
         .send(&Frame::remote(std_id(0x029), 8).unwrap())
         .unwrap_err();
-    assert!(matches!(err, BusError::Invalid(_)), "{err}");
+    assert!(matches!(err, BusError::NoRemoteFrames { .. }), "{err}");
     assert!(
         err.to_string()
             .contains("raw mode has no remote (RTR) frames"),

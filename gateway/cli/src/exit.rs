@@ -48,7 +48,16 @@ pub fn from_fault(fault: &Fault) -> anyhow::Error {
 fn bus_code(e: &BusError) -> u8 {
     match e {
         BusError::Interrupted { .. } => 130,
-        BusError::Invalid(_) => 1,
+        // What was asked of the bus cannot be: bad input, not a bus failure.
+        BusError::BadSpec { .. }
+        | BusError::UnknownSpec { .. }
+        | BusError::NotWallClock
+        | BusError::NoSim
+        | BusError::Unencodable { .. }
+        | BusError::NoRemoteFrames { .. }
+        | BusError::Join(_)
+        | BusError::NoRoute { .. }
+        | BusError::Invalid(_) => 1,
         _ => 3,
     }
 }

@@ -175,9 +175,125 @@ pub enum BusError {
         /// Shown in the message, so deliberately not the error's `source` (no repeat in chains).
         error: std::io::Error,
     },
-    /// A malformed bus specification, or a frame the transport cannot carry.
+    /// A malformed bus specification.
+    #[error("--bus `{spec}`: {problem}")]
+    BadSpec {
+        /// The specification as given.
+        spec: String,
+        /// What is wrong with it.
+        problem: SpecProblem,
+    },
+    /// A bus specification of no known kind.
+    #[error(
+        "--bus `{spec}` is neither `sim` (or `sim/CHANNEL`), a SocketCAN interface name (can0, vcan0) nor socketcand://HOST:PORT/CHANNEL"
+    )]
+    UnknownSpec {
+        /// The specification as given.
+        spec: String,
+    },
+    /// The embedded sim asked for as a wall-clock bus.
+    #[error("`sim` is the embedded simulator, not a wall-clock bus")]
+    NotWallClock,
+    /// The embedded sim asked for of a gateway built without it.
+    #[error(
+        "--bus sim: this gateway was built without the embedded simulated joint (the `sim` feature)"
+    )]
+    NoSim,
+    /// A frame the transport cannot encode.
+    #[error("{frame:?}: {error}")]
+    Unencodable {
+        /// The frame.
+        frame: Frame,
+        /// Why.
+        error: canjoint_protocol::ProtocolError,
+    },
+    /// A remote (RTR) frame on a transport without them.
+    #[error(
+        "{bus}: socketcand raw mode has no remote (RTR) frames, so the request for id 0x{id} cannot be sent; use the drive's cyclic feedback or, on fw 0.5 drives, a zero-length data frame"
+    )]
+    NoRemoteFrames {
+        /// The bus.
+        bus: String,
+        /// The request's CAN id.
+        id: canjoint_protocol::CanId,
+    },
+    /// Buses joined into one that cannot be.
+    #[error("{0}")]
+    Join(JoinProblem),
+    /// A frame addressed to no drive of the joined buses.
+    #[error("{frame:?} is for no drive on {bus}: nothing to send it on")]
+    NoRoute {
+        /// The frame.
+        frame: Frame,
+        /// The joined buses.
+        bus: String,
+    },
+    /// The embedded simulator could not be set up.
     #[error("{0}")]
     Invalid(String),
+}
+
+/// What is wrong with a `--bus` specification.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum SpecProblem {
+    /// `sim/CHANNEL` with a channel that is no interface name.
+    #[error("channel `{0}` is not an interface name; expected sim/CHANNEL, e.g. sim/can1")]
+    SimChannel(String),
+    /// A socketcand address without its channel.
+    #[error("no /CHANNEL; {SOCKETCAND_FORM}")]
+    NoChannel,
+    /// A socketcand address without its port.
+    #[error("no :PORT; {SOCKETCAND_FORM}")]
+    NoPort,
+    /// A port that is no number in range.
+    #[error("port `{0}` is not a number in 1..=65535; {SOCKETCAND_FORM}")]
+    BadPort(String),
+    /// Port 0.
+    #[error("port 0; {SOCKETCAND_FORM}")]
+    PortZero,
+    /// No host.
+    #[error("empty host; {SOCKETCAND_FORM}")]
+    EmptyHost,
+    /// A socketcand channel that is no interface name.
+    #[error("channel `{0}` is not an interface name; {SOCKETCAND_FORM}")]
+    SocketcandChannel(String),
+}
+
+/// The form of a socketcand specification, for a refusal.
+const SOCKETCAND_FORM: &str =
+    "expected socketcand://HOST:PORT/CHANNEL, e.g. socketcand://127.0.0.1:29536/vcan0";
+
+/// Why buses cannot be joined into one.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum JoinProblem {
+    /// No bus at all.
+    #[error("no bus to join")]
+    NoBuses,
+    /// A bus that cannot be waited on beside others.
+    #[error("{0} cannot be joined with other buses: only SocketCAN and socketcand buses can")]
+    NotJoinable(String),
+    /// One node on two buses.
+    #[error(
+        "node {node} is on both {first} and {second}: node ids must differ across the buses of one server"
+    )]
+    NodeOnTwoBuses {
+        /// The node.
+        node: u8,
+        /// One bus.
+        first: String,
+        /// The other.
+        second: String,
+    },
+    /// More buses than one server joins.
+    #[error("{0} buses: one server joins at most {MAX_BUSES}")]
+    TooMany(usize),
+    /// The embedded sim beside other buses.
+    #[error(
+        "the embedded sim (`sim`, `sim/CHANNEL`) cannot share an arm with other buses: put every joint on it, or none"
+    )]
+    SimAndOthers,
 }
 
 /// A CAN transport as the control loop sees it.
@@ -333,9 +449,7 @@ impl<B: Bus + ?Sized> Decorator for Box<B> {
 pub fn open_wall_clock(spec: &BusSpec, interrupt: &Interrupt) -> Result<Box<dyn Bus>, BusError> {
     Ok(match spec {
         BusSpec::Sim | BusSpec::SimChannel { .. } => {
-            return Err(BusError::Invalid(
-                "`sim` is the embedded simulator, not a wall-clock bus".into(),
-            ));
+            return Err(BusError::NotWallClock);
         }
         BusSpec::SocketCan { interface } => Box::new(SocketCanBus::open(interface)?),
         BusSpec::Socketcand {

@@ -12,7 +12,7 @@ use canjoint_protocol::{DriveProtocol, Frame, TimedFrame};
 
 use super::clock::read_with_instant;
 use super::io_thread::{CLOSE_MARGIN, Event, IoThread};
-use super::{Bus, BusError, BusStats, ClockKind, MAX_BUSES};
+use super::{Bus, BusError, BusStats, ClockKind, JoinProblem, MAX_BUSES};
 
 /// One bus and the drives on it.
 pub struct Member {
@@ -46,24 +46,21 @@ impl MultiBus {
     /// Every member must run on the wall clock and say which socket to wait on.
     pub fn new(members: Vec<Member>) -> Result<Self, BusError> {
         if members.is_empty() {
-            return Err(BusError::Invalid("no bus to join".into()));
+            return Err(BusError::Join(JoinProblem::NoBuses));
         }
         for m in &members {
             if m.bus.clock() != ClockKind::Wall || m.bus.wait_fd().is_none() {
-                return Err(BusError::Invalid(format!(
-                    "{} cannot be joined with other buses: only SocketCAN and socketcand buses can",
-                    m.bus.describe()
-                )));
+                return Err(BusError::Join(JoinProblem::NotJoinable(m.bus.describe())));
             }
         }
         for (i, m) in members.iter().enumerate() {
             for n in &m.nodes {
                 if let Some(other) = members[..i].iter().find(|o| o.nodes.contains(n)) {
-                    return Err(BusError::Invalid(format!(
-                        "node {n} is on both {} and {}: node ids must differ across the buses of one server",
-                        other.bus.describe(),
-                        m.bus.describe()
-                    )));
+                    return Err(BusError::Join(JoinProblem::NodeOnTwoBuses {
+                        node: *n,
+                        first: other.bus.describe(),
+                        second: m.bus.describe(),
+                    }));
                 }
             }
         }
@@ -75,10 +72,7 @@ impl MultiBus {
         let remote_frames = members.iter().all(|m| m.bus.carries_remote_frames());
         let (events_tx, events) = mpsc::channel();
         if members.len() > MAX_BUSES {
-            return Err(BusError::Invalid(format!(
-                "{} buses: one server joins at most {MAX_BUSES}",
-                members.len()
-            )));
+            return Err(BusError::Join(JoinProblem::TooMany(members.len())));
         }
         let routes = members
             .into_iter()
@@ -125,12 +119,12 @@ impl MultiBus {
 
 impl Bus for MultiBus {
     fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
-        let route = self.route_of_frame(frame).ok_or_else(|| {
-            BusError::Invalid(format!(
-                "{frame:?} is for no drive on {}: nothing to send it on",
-                self.describe()
-            ))
-        })?;
+        let route = self
+            .route_of_frame(frame)
+            .ok_or_else(|| BusError::NoRoute {
+                frame: *frame,
+                bus: self.describe(),
+            })?;
         self.routes[route].io.send(frame)
     }
 

@@ -64,8 +64,10 @@ impl Link for SocketCanLink {
     }
 
     fn send_frame(&mut self, frame: &Frame) -> Result<(), BusError> {
-        let can_frame =
-            CanFrame::try_from(frame).map_err(|e| BusError::Invalid(format!("{frame:?}: {e}")))?;
+        let can_frame = CanFrame::try_from(frame).map_err(|error| BusError::Unencodable {
+            frame: *frame,
+            error,
+        })?;
         let queue_full = |e: &io::Error| {
             e.raw_os_error() == Some(libc::ENOBUFS) || e.kind() == io::ErrorKind::WouldBlock
         };

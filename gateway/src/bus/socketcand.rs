@@ -411,12 +411,10 @@ impl Link for SocketcandLink {
 
     fn send_frame(&mut self, frame: &Frame) -> Result<(), BusError> {
         if frame.is_remote() {
-            return Err(BusError::Invalid(format!(
-                "{}: socketcand raw mode has no remote (RTR) frames, so the request for id 0x{} cannot be \
-                 sent; use the drive's cyclic feedback or, on fw 0.5 drives, a zero-length data frame",
-                self.port.name(),
-                frame.id()
-            )));
+            return Err(BusError::NoRemoteFrames {
+                bus: self.port.name().to_owned(),
+                id: frame.id(),
+            });
         }
         self.say(&Message::Send(*frame))
     }

@@ -3,7 +3,7 @@
 use std::fmt;
 use std::str::FromStr;
 
-use super::BusError;
+use super::{BusError, SpecProblem};
 
 /// Which transport `--bus` names.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -69,35 +69,37 @@ impl FromStr for BusSpec {
         }
         if let Some(channel) = s.strip_prefix("sim/") {
             if !valid_ifname(channel) {
-                return Err(BusError::Invalid(format!(
-                    "--bus `{s}`: channel `{channel}` is not an interface name; expected sim/CHANNEL, e.g. sim/can1"
-                )));
+                return Err(BusError::BadSpec {
+                    spec: s.to_owned(),
+                    problem: SpecProblem::SimChannel(channel.to_owned()),
+                });
             }
             return Ok(BusSpec::SimChannel {
                 channel: channel.to_owned(),
             });
         }
         if let Some(rest) = s.strip_prefix("socketcand://") {
-            let bad = |why: &str| {
-                BusError::Invalid(format!(
-                    "--bus `{s}`: {why}; expected socketcand://HOST:PORT/CHANNEL, e.g. socketcand://127.0.0.1:29536/vcan0"
-                ))
+            let bad = |problem| BusError::BadSpec {
+                spec: s.to_owned(),
+                problem,
             };
-            let (addr, channel) = rest.split_once('/').ok_or_else(|| bad("no /CHANNEL"))?;
-            let (host, port) = addr.rsplit_once(':').ok_or_else(|| bad("no :PORT"))?;
+            let (addr, channel) = rest
+                .split_once('/')
+                .ok_or_else(|| bad(SpecProblem::NoChannel))?;
+            let (host, port) = addr
+                .rsplit_once(':')
+                .ok_or_else(|| bad(SpecProblem::NoPort))?;
             let port: u16 = port
                 .parse()
-                .map_err(|_| bad(&format!("port `{port}` is not a number in 1..=65535")))?;
+                .map_err(|_| bad(SpecProblem::BadPort(port.to_owned())))?;
             if port == 0 {
-                return Err(bad("port 0"));
+                return Err(bad(SpecProblem::PortZero));
             }
             if host.is_empty() {
-                return Err(bad("empty host"));
+                return Err(bad(SpecProblem::EmptyHost));
             }
             if !valid_ifname(channel) {
-                return Err(bad(&format!(
-                    "channel `{channel}` is not an interface name"
-                )));
+                return Err(bad(SpecProblem::SocketcandChannel(channel.to_owned())));
             }
             return Ok(BusSpec::Socketcand {
                 host: host.to_owned(),
@@ -110,9 +112,7 @@ impl FromStr for BusSpec {
                 interface: s.to_owned(),
             });
         }
-        Err(BusError::Invalid(format!(
-            "--bus `{s}` is neither `sim` (or `sim/CHANNEL`), a SocketCAN interface name (can0, vcan0) nor socketcand://HOST:PORT/CHANNEL"
-        )))
+        Err(BusError::UnknownSpec { spec: s.to_owned() })
     }
 }
 

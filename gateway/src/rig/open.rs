@@ -4,7 +4,7 @@
 use std::fs::File;
 use std::path::{Path, PathBuf};
 
-use crate::bus::{self, BusAndProbe, BusError};
+use crate::bus::{self, BusAndProbe, BusError, JoinProblem};
 #[cfg(feature = "sim")]
 use crate::config::ConfigError;
 use crate::record::{Health, RecordingBus};
@@ -56,9 +56,7 @@ impl Bench {
             return Ok((bus::open_wall_clock(spec, &self.options.interrupt)?, None));
         }
         if buses.iter().any(|(spec, ..)| spec.is_sim()) {
-            return Err(RigError::Bus(BusError::Invalid(
-                "the embedded sim (`sim`, `sim/CHANNEL`) cannot share an arm with other buses: put every joint on it, or none".into(),
-            )));
+            return Err(RigError::Bus(BusError::Join(JoinProblem::SimAndOthers)));
         }
         let members = buses
             .into_iter()
@@ -181,9 +179,7 @@ impl Bench {
 
     #[cfg(not(feature = "sim"))]
     fn open_sim(&self, _payload_kg: Option<f64>) -> Result<BusAndProbe, RigError> {
-        Err(RigError::Bus(BusError::Invalid(
-            "--bus sim: this gateway was built without the embedded simulated joint (the `sim` feature)".into(),
-        )))
+        Err(RigError::Bus(BusError::NoSim))
     }
 
     /// The joint server's builder for this bench, with the compensation and K_μ of
