@@ -12,7 +12,7 @@ use canjoint_gateway::experiment::{
 use canjoint_gateway::friction_model::CoulombViscous;
 use canjoint_gateway::impedance::Impedance;
 use canjoint_gateway::metrics::ImpedanceMetrics;
-use canjoint_gateway::server::{Command, JointConfig, check_command};
+use canjoint_gateway::server::{Command, JointConfig, MotionRefused, check_command};
 use sim_bench::ODRIVE;
 
 /// What `gateway identify` finds on the plain (cold) simulated joint.
@@ -121,7 +121,11 @@ fn impedance_refuses_the_raw_observer_which_would_hold_the_push() {
     };
     for mode in [Compensation::Observer, Compensation::ModelObserver] {
         let e = check_command(&joint(mode), 90.0, 1000.0, 10.0, &command).unwrap_err();
-        assert!(e.0.contains("rigid"), "{mode}: {}", e.0);
+        assert!(
+            matches!(e, MotionRefused::ImpedanceWithObserver { mode: m } if m == mode),
+            "{mode}: {e}"
+        );
+        assert!(e.to_string().contains("rigid"), "{mode}: {e}");
     }
     check_command(&joint(Compensation::Model), 90.0, 1000.0, 10.0, &command).unwrap();
     let bad = Command::Impedance {
@@ -132,5 +136,6 @@ fn impedance_refuses_the_raw_observer_which_would_hold_the_push() {
         then: Default::default(),
     };
     let e = check_command(&joint(Compensation::None), 90.0, 1000.0, 10.0, &bad).unwrap_err();
-    assert!(e.0.contains("stiffness_nm_per_rad -1"), "{}", e.0);
+    assert!(matches!(e, MotionRefused::Impedance(_)), "{e}");
+    assert!(e.to_string().contains("stiffness_nm_per_rad -1"), "{e}");
 }

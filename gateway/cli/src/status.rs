@@ -69,8 +69,8 @@ pub fn run(cli: &Cli, args: &StatusArgs) -> anyhow::Result<()> {
                 Ok(load) if load.nodes.contains(&node) => {
                     report.can_bus_planned_load_pct = Some(load.planned_load_pct);
                 }
-                Err(reason) if reason.starts_with(&format!("{}:", bus.bus_of(node))) => {
-                    report.can_bus_refusal = Some(reason.clone());
+                Err(refused) if refused.bus() == bus.bus_of(node) => {
+                    report.can_bus_refusal = Some(refused.to_string());
                 }
                 _ => {}
             }

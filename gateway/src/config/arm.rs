@@ -330,7 +330,7 @@ impl ArmSection {
                 .map_err(|e| invalid(format!("arm.joints[{i}].limits"), j.name.clone(), &e))?;
             j.mounting()
                 .validate()
-                .map_err(|e| invalid(format!("arm.joints[{i}]"), j.name.clone(), &e))?;
+                .map_err(|e| invalid(format!("arm.joints[{i}]"), j.name.clone(), &e.to_string()))?;
             if !(j.rotor_inertia_kg_m2.is_finite() && j.rotor_inertia_kg_m2 >= 0.0) {
                 return Err(invalid(
                     format!("arm.joints[{i}].rotor_inertia_kg_m2"),

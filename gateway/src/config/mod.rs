@@ -376,8 +376,8 @@ impl GatewayConfig {
         c.range(
             "control.stop_timeout_s",
             k.stop_timeout_s,
-            0.05,
-            60.0,
+            *ServerConfig::STOP_TIMEOUT_RANGE_S.start(),
+            *ServerConfig::STOP_TIMEOUT_RANGE_S.end(),
             false,
         )?;
         let m = &self.model;

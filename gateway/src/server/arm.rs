@@ -11,6 +11,7 @@ use nalgebra::DVector;
 
 use crate::model::{ArmModel, BlockDiagonal};
 
+use super::ServerError;
 use super::joint::JointConfig;
 
 /// An arm model shared by a server's joints, in their order (equal when it is the same model).
@@ -63,15 +64,17 @@ pub(crate) struct Arm {
 
 impl Arm {
     /// `arm` when given (it must have one entry per joint), else each joint's own model.
-    pub(crate) fn new(arm: Option<&SharedArm>, joints: &[JointConfig]) -> Result<Self, String> {
+    pub(crate) fn new(
+        arm: Option<&SharedArm>,
+        joints: &[JointConfig],
+    ) -> Result<Self, ServerError> {
         let model = match arm {
             Some(SharedArm(model)) => {
                 if model.dof() != joints.len() {
-                    return Err(format!(
-                        "the arm model has {} joints and the server {}: give one joint per model joint",
-                        model.dof(),
-                        joints.len()
-                    ));
+                    return Err(ServerError::ArmJoints {
+                        model_joints: model.dof(),
+                        joints: joints.len(),
+                    });
                 }
                 Arc::clone(model)
             }

@@ -47,8 +47,8 @@ pub fn plan(
     rate_hz: f64,
     bandwidth_hz: f64,
     bitrate_bit_s: f64,
-) -> Vec<Result<BusLoad, String>> {
-    let mut planned: Vec<(String, Result<BusLoad, String>)> = Vec::new();
+) -> Vec<Result<BusLoad, BusLoadRefused>> {
+    let mut planned: Vec<(String, Result<BusLoad, BusLoadRefused>)> = Vec::new();
     for session in sessions {
         let name = bus.bus_of(session.node_id());
         if planned.iter().any(|(b, _)| *b == name) {
@@ -72,6 +72,77 @@ pub fn plan(
     planned.into_iter().map(|(_, load)| load).collect()
 }
 
+/// Why a bus cannot carry its joints' cycle; the message names the figures and what to change.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum BusLoadRefused {
+    /// The cycle's frames need more than the bitrate.
+    #[error(
+        "{bus}: {joints} joints at {rate_hz} Hz need {:.0} kbit/s on the bus (typical bit stuffing, {:.0} % of it), more than its {:.0} kbit/s: lower `[control] rate_hz` to at most {rate_fit_hz:.0} Hz{}, or spread the joints over more buses",
+        .need_bit_s / 1e3,
+        100.0 * .need_bit_s / .bitrate_bit_s,
+        .bitrate_bit_s / 1e3,
+        and_bandwidth(*.bandwidth_fit_hz)
+    )]
+    Bitrate {
+        /// The bus.
+        bus: String,
+        /// The joints on it.
+        joints: usize,
+        /// The loop rate, Hz.
+        rate_hz: f64,
+        /// What the cycle's frames need at the rate with typical bit stuffing, bit/s.
+        need_bit_s: f64,
+        /// The bus's bitrate, bit/s.
+        bitrate_bit_s: f64,
+        /// The highest rate that keeps them under [`WARN_PCT`] at worst-case stuffing, Hz.
+        rate_fit_hz: f64,
+        /// The bandwidth whose delay budget that rate keeps, Hz, where the configured one is
+        /// too high for it.
+        bandwidth_fit_hz: Option<f64>,
+    },
+    /// The cycle's wire time leaves the loop without phase margin.
+    #[error(
+        "{bus}: {joints} joints at {rate_hz} Hz: the cycle's frames take up to {:.2} ms on the wire, each way; with half a period of sampling the loop's delay reaches {:.2} ms, more than the {:.2} ms that {bandwidth_hz} Hz of control bandwidth tolerates: lower `[control] bandwidth_hz` to at most {bandwidth_fit_hz:.1} Hz, raise the rate, or spread the joints over more buses",
+        .wire_s * 1e3,
+        .delay_s * 1e3,
+        .budget_s * 1e3
+    )]
+    WireDelay {
+        /// The bus.
+        bus: String,
+        /// The joints on it.
+        joints: usize,
+        /// The loop rate, Hz.
+        rate_hz: f64,
+        /// The cycle's frames on the wire at worst-case stuffing, s.
+        wire_s: f64,
+        /// The loop's delay with them, s.
+        delay_s: f64,
+        /// The delay budget of the bandwidth, s.
+        budget_s: f64,
+        /// The control bandwidth, Hz.
+        bandwidth_hz: f64,
+        /// The bandwidth whose delay budget holds that delay, Hz.
+        bandwidth_fit_hz: f64,
+    },
+}
+
+impl BusLoadRefused {
+    /// The bus that cannot carry its joints.
+    pub fn bus(&self) -> &str {
+        match self {
+            BusLoadRefused::Bitrate { bus, .. } | BusLoadRefused::WireDelay { bus, .. } => bus,
+        }
+    }
+}
+
+fn and_bandwidth(bandwidth_fit_hz: Option<f64>) -> String {
+    bandwidth_fit_hz.map_or_else(String::new, |hz| {
+        format!(" and `[control] bandwidth_hz` to at most {hz:.1} Hz")
+    })
+}
+
 /// Bus load above which the loop warns, % (worst-case stuffing).
 pub const WARN_PCT: f64 = 90.0;
 /// How long the gateway listens to the bus before a bring-up, s.
@@ -86,7 +157,7 @@ fn check_loop(
     rate_hz: f64,
     bandwidth_hz: f64,
     bitrate_bit_s: f64,
-) -> Result<f64, String> {
+) -> Result<f64, BusLoadRefused> {
     let lengths: Vec<u8> = sessions
         .iter()
         .flat_map(|s| s.cycle_frame_lengths())
@@ -102,30 +173,28 @@ fn check_loop(
         |rate_hz: f64| (bandwidth_hz * budget_s / delay_at(rate_hz) * 10.0).floor() / 10.0;
     if typical_bits * rate_hz > bitrate_bit_s {
         let rate_fit = (WARN_PCT / 100.0 * bitrate_bit_s / worst_bits).floor();
-        let and_bandwidth = if delay_at(rate_fit) > budget_s {
-            format!(
-                " and `[control] bandwidth_hz` to at most {:.1} Hz",
-                bandwidth_fit(rate_fit)
-            )
-        } else {
-            String::new()
-        };
-        return Err(format!(
-            "{bus}: {joints} joints at {rate_hz} Hz need {:.0} kbit/s on the bus (typical bit stuffing, {:.0} % of it), more than its {:.0} kbit/s: lower `[control] rate_hz` to at most {rate_fit:.0} Hz{and_bandwidth}, or spread the joints over more buses",
-            typical_bits * rate_hz / 1e3,
-            100.0 * typical_bits * rate_hz / bitrate_bit_s,
-            bitrate_bit_s / 1e3,
-        ));
+        return Err(BusLoadRefused::Bitrate {
+            bus: bus.to_owned(),
+            joints,
+            rate_hz,
+            need_bit_s: typical_bits * rate_hz,
+            bitrate_bit_s,
+            rate_fit_hz: rate_fit,
+            bandwidth_fit_hz: (delay_at(rate_fit) > budget_s).then(|| bandwidth_fit(rate_fit)),
+        });
     }
     let delay_s = delay_at(rate_hz);
     if delay_s > budget_s {
-        return Err(format!(
-            "{bus}: {joints} joints at {rate_hz} Hz: the cycle's frames take up to {:.2} ms on the wire, each way; with half a period of sampling the loop's delay reaches {:.2} ms, more than the {:.2} ms that {bandwidth_hz} Hz of control bandwidth tolerates: lower `[control] bandwidth_hz` to at most {:.1} Hz, raise the rate, or spread the joints over more buses",
-            wire_s * 1e3,
-            delay_s * 1e3,
-            budget_s * 1e3,
-            bandwidth_fit(rate_hz)
-        ));
+        return Err(BusLoadRefused::WireDelay {
+            bus: bus.to_owned(),
+            joints,
+            rate_hz,
+            wire_s,
+            delay_s,
+            budget_s,
+            bandwidth_hz,
+            bandwidth_fit_hz: bandwidth_fit(rate_hz),
+        });
     }
     let load_pct = 100.0 * worst_bits * rate_hz / bitrate_bit_s;
     if load_pct > WARN_PCT {

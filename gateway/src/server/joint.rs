@@ -3,27 +3,24 @@
 //! it takes a sample and its measured time step and returns the command and the joint's
 //! state for the snapshot.
 
-use nalgebra::Vector1;
 use serde::{Deserialize, Serialize};
 
-use crate::controller::{
-    Compensation, ControllerError, Demand as Acceleration, Gains, InverseDynamicsController,
-    Reference,
-};
+use crate::controller::{Compensation, ControllerError, Gains};
 use crate::friction_model::CoulombViscous;
 use crate::impedance::Impedance;
 use crate::model::SingleJoint;
-use crate::observer::{MomentumObserver, ObserverError};
+use crate::observer::ObserverError;
 use crate::probe::ProbeSample;
 use crate::session::{DriveCommand, Fault, JointFeedback};
 use crate::trajectory::{Peaks, Trajectory};
 
 use super::arm::{ArmInput, JointTerms};
 use super::command::{Command, IdleBehaviour, Point};
+use super::law::{Acceleration, JointLaw, LawTorque};
 use super::motion::{Active, Demand, Ended, Motion, check_points};
 use super::saturation::SaturationWatch;
 use super::sent_torques::SentTorques;
-use super::supervisor::{Freshness, Limits, MotionRefused, Supervisor};
+use super::supervisor::{Freshness, Limits, MotionRefused, SampleStep, Supervisor};
 use super::velocity_limit::VelocityLimit;
 
 /// Reference speeds below this count as rest for K_μ scheduling, rad/s.
@@ -48,7 +45,7 @@ pub struct JointConfig {
     pub gains: Gains,
     /// Friction compensation.
     pub compensation: Compensation,
-    /// Observer gain K_μ, 1/s.
+    /// Observer gain K_μ, 1/s: the base of the scheduling (the gain in use is the observer's).
     pub k_mu_per_s: f64,
     /// K_μ scheduling: this larger gain within `reversal_window_s` of a reversal or start of
     /// a trajectory's reference velocity, where friction jumps and a low-pass estimate lags.
@@ -70,7 +67,7 @@ pub struct JointConfig {
 }
 
 /// Why a joint cannot be built.
-#[derive(Debug, thiserror::Error)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum JointError {
     /// Invalid observer settings.
@@ -155,16 +152,17 @@ pub(crate) struct CycleOut {
     pub ended: Option<Ended>,
 }
 
-/// One joint of the server.
+/// One joint of the server, in scalars (an arm is one per joint and the coupling in its model).
 #[derive(Debug, Clone)]
 pub(crate) struct JointController {
     config: JointConfig,
-    observer: MomentumObserver<1>,
-    controller: InverseDynamicsController<1>,
+    law: JointLaw,
     supervisor: Supervisor,
     active: Active,
     idle: IdleBehaviour,
-    last_ref: Option<Reference<1>>,
+    last_ref: Option<ReferenceState>,
+    /// The last sample taken into a cycle (the one copy of it: the time step to the next one,
+    /// [`SampleStep`], is computed from it).
     last_sample: Option<JointFeedback>,
     /// The recent torque commands at the limit (an unstable loop is a fault).
     saturation: SaturationWatch,
@@ -172,8 +170,8 @@ pub(crate) struct JointController {
     velocity_limit: VelocityLimit,
     /// The torques sent, with when (torque control only).
     sent_torques: SentTorques<TRACKED_COMMANDS>,
+    /// The time step of a first sample, s: the loop's period.
     nominal_dt_s: f64,
-    k_mu_per_s: f64,
 }
 
 impl JointController {
@@ -186,16 +184,6 @@ impl JointController {
         bandwidth_hz: f64,
         idle: IdleBehaviour,
     ) -> Result<Self, JointError> {
-        let controller = InverseDynamicsController::new(
-            [config.gains],
-            Vector1::new(torque_limit_nm),
-            if config.drive_closes_loop {
-                Compensation::None
-            } else {
-                config.compensation
-            },
-            config.friction_model.map(|m| [m]),
-        )?;
         let supervisor = Supervisor::new(
             config.node_id,
             config.limits,
@@ -205,8 +193,7 @@ impl JointController {
             &config.model,
         );
         Ok(JointController {
-            observer: MomentumObserver::new(Vector1::new(config.k_mu_per_s))?,
-            controller,
+            law: JointLaw::new(&config, torque_limit_nm)?,
             sent_torques: SentTorques::new(supervisor.max_feedback_age_s()),
             supervisor,
             active: Active::new(idle_motion(idle), 0),
@@ -214,7 +201,6 @@ impl JointController {
             last_ref: None,
             last_sample: None,
             nominal_dt_s: 1.0 / rate_hz,
-            k_mu_per_s: config.k_mu_per_s,
             saturation: SaturationWatch::new(rate_hz),
             velocity_limit: VelocityLimit::new(
                 config.limits.velocity_rad_s,
@@ -248,7 +234,7 @@ impl JointController {
 
     /// Forget the samples (after the drives were idle): the next cycle starts afresh.
     pub(crate) fn restart(&mut self) {
-        self.observer.restart();
+        self.law.restart();
         self.supervisor.restart();
         self.last_sample = None;
         self.last_ref = None;
@@ -259,7 +245,7 @@ impl JointController {
 
     fn present_rad(&self) -> Option<f64> {
         self.last_ref
-            .map(|r| r.q_rad[0])
+            .map(|r| r.q_rad)
             .or(self.last_sample.map(|s| s.q_rad))
     }
 
@@ -270,14 +256,10 @@ impl JointController {
     }
 
     fn check_run(&self, trajectory: &Trajectory, duration_s: f64) -> Result<(), MotionRefused> {
-        trajectory
-            .validate()
-            .map_err(|e| MotionRefused(e.to_string()))?;
-        if let Trajectory::VelocityStep { ramp_s, .. } = trajectory {
-            if *ramp_s >= duration_s {
-                return Err(MotionRefused(format!(
-                    "ramp_s {ramp_s} s: must be shorter than the step's duration {duration_s} s"
-                )));
+        trajectory.validate()?;
+        if let Trajectory::VelocityStep { ramp_s, .. } = *trajectory {
+            if ramp_s >= duration_s {
+                return Err(MotionRefused::RampTooLong { ramp_s, duration_s });
             }
         }
         let peaks = trajectory.peaks();
@@ -290,9 +272,10 @@ impl JointController {
             let steps = 1000;
             let (mut lo, mut hi) = (0.0f64, 0.0f64);
             for k in 0..=steps {
-                let q = trajectory
-                    .reference(duration_s * f64::from(k) / f64::from(steps))
-                    .q_rad[0];
+                let q = ReferenceState::from(
+                    trajectory.reference(duration_s * f64::from(k) / f64::from(steps)),
+                )
+                .q_rad;
                 lo = lo.min(q);
                 hi = hi.max(q);
             }
@@ -307,20 +290,20 @@ impl JointController {
     /// (the reference goes there when its time comes), and the last within the longest motion.
     fn check_stream(&self, points: &[Point]) -> Result<(), MotionRefused> {
         let Some(last) = points.last() else {
-            return Err(MotionRefused("points: the list is empty".into()));
+            return Err(MotionRefused::NoPoints);
         };
         let queued = match &self.active.motion {
             Motion::Stream(queue) => queue.back().copied(),
             _ => None,
         };
-        check_points(queued.map(|p| p.t_s), points).map_err(MotionRefused)?;
+        check_points(queued.map(|p| p.t_s), points)?;
         let now_s = self.last_sample.map_or(0.0, |s| s.t_s);
         let from = match queued {
             Some(p) => p,
             None => {
-                let q_rad = self.present_rad().ok_or_else(|| {
-                    MotionRefused("no feedback from the joint yet: nothing to stream from".into())
-                })?;
+                let q_rad = self
+                    .present_rad()
+                    .ok_or(MotionRefused::NoFeedback { motion: "stream" })?;
                 self.supervisor
                     .check_position_step(q_rad, points[0].q_rad)?;
                 Point {
@@ -360,7 +343,7 @@ impl JointController {
                 let peaks = Peaks {
                     vel_rad_s: v.abs(),
                     accel_rad_s2: 0.0,
-                    vel_jump_rad_s: (v - self.last_ref.map_or(0.0, |r| r.qd_rad_s[0])).abs(),
+                    vel_jump_rad_s: (v - self.last_ref.map_or(0.0, |r| r.qd_rad_s)).abs(),
                 };
                 self.supervisor.check_motion(
                     &peaks,
@@ -370,9 +353,9 @@ impl JointController {
                 Motion::Velocity(v)
             }
             Command::Position { q_rad, .. } => {
-                let from = self.present_rad().ok_or_else(|| {
-                    MotionRefused("no feedback from the joint yet: nothing to step from".into())
-                })?;
+                let from = self
+                    .present_rad()
+                    .ok_or(MotionRefused::NoFeedback { motion: "step" })?;
                 self.supervisor.check_position_step(from, *q_rad)?;
                 Motion::Position(*q_rad)
             }
@@ -432,11 +415,11 @@ impl JointController {
                 then,
                 ..
             } => {
-                let from = self.present_rad().ok_or_else(|| {
-                    MotionRefused("no feedback from the joint yet: nothing to ramp from".into())
-                })?;
+                let from = self
+                    .present_rad()
+                    .ok_or(MotionRefused::NoFeedback { motion: "ramp" })?;
                 if !to_rad.is_finite() {
-                    return Err(MotionRefused(format!("to_rad {to_rad}: not a number")));
+                    return Err(MotionRefused::TargetNotANumber { to_rad: *to_rad });
                 }
                 self.check_run(
                     &Trajectory::Move {
@@ -462,13 +445,9 @@ impl JointController {
                 then,
                 ..
             } => {
-                let law = Impedance::new(*stiffness_nm_per_rad, *damping_nm_s_per_rad)
-                    .map_err(|e| MotionRefused(e.to_string()))?;
+                let law = Impedance::new(*stiffness_nm_per_rad, *damping_nm_s_per_rad)?;
                 if self.config.drive_closes_loop {
-                    return Err(MotionRefused(
-                        "impedance needs the gateway's torque law; the drive closes the loop here"
-                            .into(),
-                    ));
+                    return Err(MotionRefused::ImpedanceNeedsTorqueLaw);
                 }
                 self.supervisor.check_impedance(&law)?;
                 check_impedance_compensation(self.config.compensation)?;
@@ -484,15 +463,11 @@ impl JointController {
                 mode, k_mu_per_s, ..
             } => {
                 if mode.is_none() && k_mu_per_s.is_none() {
-                    return Err(MotionRefused(
-                        "nothing to change: give `mode`, `k_mu_per_s` or both".into(),
-                    ));
+                    return Err(MotionRefused::NothingToChange);
                 }
-                if let Some(k) = k_mu_per_s {
-                    if !(k.is_finite() && *k > 0.0 && *k <= 1e6) {
-                        return Err(MotionRefused(format!(
-                            "k_mu_per_s {k}: must be in (0, 1e6] 1/s"
-                        )));
+                if let Some(k) = *k_mu_per_s {
+                    if !(k.is_finite() && k > 0.0 && k <= 1e6) {
+                        return Err(MotionRefused::KMuOutOfRange { k_mu_per_s: k });
                     }
                 }
                 if let (Some(mode), Motion::Impedance { .. }) = (mode, &self.active.motion) {
@@ -500,9 +475,7 @@ impl JointController {
                 }
                 if let Some(mode) = mode.filter(|m| m.needs_friction_model()) {
                     if self.config.friction_model.is_none() {
-                        return Err(MotionRefused(format!(
-                            "compensation `{mode}` needs a [friction_model] (run `gateway identify`)"
-                        )));
+                        return Err(MotionRefused::NeedsFrictionModel { mode });
                     }
                 }
                 return Ok(None);
@@ -516,7 +489,7 @@ impl JointController {
     pub(crate) fn start(&mut self, motion: Motion, id: u64) -> Result<u64, MotionRefused> {
         if let (Motion::Stream(points), Motion::Stream(_)) = (&motion, &self.active.motion) {
             let points: Vec<_> = points.iter().copied().collect();
-            self.active.extend(&points).map_err(MotionRefused)?;
+            self.active.extend(&points)?;
             return Ok(self.active.id);
         }
         self.active = Active::new(motion, id);
@@ -531,24 +504,19 @@ impl JointController {
     ) -> Result<(), MotionRefused> {
         if let Some(mode) = mode {
             if !self.config.drive_closes_loop {
-                // The estimate keeps standing for the same friction across the switch.
-                let qd = Vector1::new(self.last_sample.map_or(0.0, |s| s.qd_rad_s));
-                let residual = self.observer.estimate_nm();
-                let total = self.controller.total_friction_estimate_nm(&residual, &qd);
-                self.controller
-                    .set_compensation(mode, self.config.friction_model.map(|m| [m]))
-                    .map_err(|e| MotionRefused(e.to_string()))?;
-                let shift = self.controller.observer_torque_nm(&total, &qd) - residual;
-                self.observer.shift_estimate(&shift);
+                self.law
+                    .set_compensation(
+                        mode,
+                        self.config.friction_model,
+                        self.last_sample.map_or(0.0, |s| s.qd_rad_s),
+                    )
+                    .map_err(JointError::from)?;
             }
             self.config.compensation = mode;
         }
         if let Some(k) = k_mu_per_s {
-            self.observer
-                .set_k_mu(Vector1::new(k))
-                .map_err(|e| MotionRefused(e.to_string()))?;
+            self.law.set_k_mu(k).map_err(JointError::from)?;
             self.config.k_mu_per_s = k;
-            self.k_mu_per_s = k;
         }
         Ok(())
     }
@@ -562,7 +530,7 @@ impl JointController {
         };
         let w = self.config.reversal_window_s;
         let sign = |t: f64| {
-            let v = trajectory.reference(t).qd_rad_s[0];
+            let v = ReferenceState::from(trajectory.reference(t)).qd_rad_s;
             if v > VEL_ZERO_RAD_S {
                 1
             } else if v < -VEL_ZERO_RAD_S {
@@ -594,6 +562,14 @@ impl JointController {
         }
     }
 
+    /// The step from the last sample taken into a cycle to `fb`, unless there is none or it
+    /// is too long to difference across.
+    fn step(&self, fb: &JointFeedback) -> Option<SampleStep> {
+        self.last_sample
+            .map(|prev| SampleStep::new(prev, fb))
+            .filter(|step| step.dt_s <= MAX_SAMPLE_GAP_S)
+    }
+
     /// The first half of a cycle with a new sample `fb`, used at `now_s`: the supervisor's
     /// checks, the motion's reference and the commanded acceleration. `None`: the sample is
     /// too old to act on. [`finish`](Self::finish) completes it with the model's terms.
@@ -606,27 +582,25 @@ impl JointController {
         if self.supervisor.check_age(fb, now_s)? == Freshness::Stale {
             return Ok(None);
         }
-        if self
-            .last_sample
-            .is_some_and(|prev| fb.t_s - prev.t_s > MAX_SAMPLE_GAP_S)
-        {
-            self.observer.restart();
+        let step = self.step(fb);
+        if step.is_none() && self.last_sample.is_some() {
+            // A gap: the observer and the following checks start again.
+            self.law.restart();
             self.supervisor.restart();
             self.last_sample = None;
         }
-        let friction_est_nm = self.observer.estimate_nm()[0];
-        let commanded_nm = self.last_sample.map_or(0.0, |prev| {
-            self.sent_torques.peak_between_nm(prev.t_s, fb.t_s)
+        let friction_est_nm = self.law.estimate_nm();
+        let commanded_nm = step.map_or(0.0, |step| {
+            self.sent_torques.peak_between_nm(step.prev.t_s, fb.t_s)
         });
         self.supervisor
-            .check_sample(fb, friction_est_nm, commanded_nm)?;
+            .check_sample(fb, step.as_ref(), friction_est_nm, commanded_nm)?;
         if let Some(commands) = self.sent_torques.in_effect(fb.t_s) {
             self.supervisor
                 .check_torque_tracking(fb.tau_m_nm, &commands)?;
         }
-        let dt_s = self
-            .last_sample
-            .map_or(self.nominal_dt_s, |prev| fb.t_s - prev.t_s)
+        let dt_s = step
+            .map_or(self.nominal_dt_s, |step| step.dt_s)
             .max(f64::MIN_POSITIVE);
         let from_rad = self.present_rad().unwrap_or(fb.q_rad);
         let first_cycle = self.active.start.is_none();
@@ -637,13 +611,10 @@ impl JointController {
             Motion::Run { trajectory, .. } => self.scheduled_k_mu(trajectory, elapsed_s),
             _ => self.config.k_mu_per_s,
         };
-        if k_mu_per_s != self.k_mu_per_s {
-            self.observer
-                .set_k_mu(Vector1::new(k_mu_per_s))
-                .map_err(|e| Fault::Control {
-                    reason: e.to_string(),
-                })?;
-            self.k_mu_per_s = k_mu_per_s;
+        if k_mu_per_s != self.law.k_mu_per_s() {
+            self.law.set_k_mu(k_mu_per_s).map_err(|e| Fault::Control {
+                reason: e.to_string(),
+            })?;
         }
         let (observed_rad, observed_rad_s, theta_dot_rad_s) =
             match probe.link_encoder.filter(|_| self.config.dual_encoder) {
@@ -654,28 +625,23 @@ impl JointController {
             // A spring–damper asks for no acceleration: the model adds gravity and Coriolis.
             Demand::Torque(_) | Demand::Impedance { .. } => (None, 0.0),
             Demand::Track(reference) => {
-                let jump = self.last_ref.map_or(reference.qd_rad_s[0].abs(), |r| {
-                    (reference.qd_rad_s[0] - r.qd_rad_s[0]).abs()
+                let jump = self.last_ref.map_or(reference.qd_rad_s.abs(), |r| {
+                    (reference.qd_rad_s - r.qd_rad_s).abs()
                 });
                 if first_cycle || jump > 0.5 * self.config.limits.following_error_rad_s.min(1.0) {
                     self.supervisor.reference_jumped(fb.t_s);
                 }
                 self.supervisor
-                    .check_following(fb, reference.q_rad[0], reference.qd_rad_s[0])?;
+                    .check_following(fb, reference.q_rad, reference.qd_rad_s)?;
                 if self.config.drive_closes_loop {
                     // The drive's own loop gives the feedback; the model gives the feed-forward.
-                    (None, reference.qdd_rad_s2[0])
+                    (None, reference.qdd_rad_s2)
                 } else {
                     let control = self
-                        .controller
-                        .demand(
-                            &reference,
-                            &Vector1::new(fb.q_rad),
-                            &Vector1::new(fb.qd_rad_s),
-                            dt_s,
-                        )
+                        .law
+                        .demand(&reference, fb.q_rad, fb.qd_rad_s, dt_s)
                         .map_err(|e| self.control_error(e))?;
-                    (Some(control), control.accel_rad_s2[0])
+                    (Some(control), control.rad_s2())
                 }
             }
         };
@@ -709,24 +675,25 @@ impl JointController {
     /// torque, and the command adds the friction term to the model torque.
     pub(crate) fn finish(&mut self, p: Prepared, terms: &JointTerms) -> Result<CycleOut, Fault> {
         let fb = p.fb;
-        let qd = Vector1::new(fb.qd_rad_s);
-        let estimate = self.observer.update_terms(
-            &Vector1::new(terms.momentum_nm_s),
-            &Vector1::new(terms.model_torque_nm),
-            &self
-                .controller
-                .observer_torque_nm(&Vector1::new(fb.tau_m_nm), &qd),
+        let estimate_nm = self.law.observe(
+            terms.momentum_nm_s,
+            terms.model_torque_nm,
+            fb.tau_m_nm,
+            fb.qd_rad_s,
             p.dt_s,
         );
-        let (command, reference, tau_cmd_nm, torque_out_nm, saturated, comp_nm) = match p.demand {
+        let unclamped = |torque_nm| LawTorque {
+            tau_cmd_nm: torque_nm,
+            torque_nm,
+            saturated: false,
+        };
+        let (command, reference, law, comp_nm) = match p.demand {
             Demand::Torque(torque_nm) => {
                 self.last_ref = None;
                 (
                     DriveCommand::Torque { torque_nm },
                     None,
-                    torque_nm,
-                    torque_nm,
-                    false,
+                    unclamped(torque_nm),
                     0.0,
                 )
             }
@@ -740,18 +707,16 @@ impl JointController {
                 let tau_cmd_nm = terms.command_torque_nm
                     + law.torque_nm(rest_rad, fb.q_rad, fb.qd_rad_s)
                     + compensation_nm;
-                let (torque_nm, saturated) = self
-                    .controller
-                    .clamp(&Vector1::new(tau_cmd_nm))
+                let out = self
+                    .law
+                    .clamp(tau_cmd_nm)
                     .map_err(|e| self.control_error(e))?;
                 (
                     DriveCommand::Torque {
-                        torque_nm: torque_nm[0],
+                        torque_nm: out.torque_nm,
                     },
-                    Some(Reference::hold(Vector1::new(rest_rad))),
-                    tau_cmd_nm,
-                    torque_nm[0],
-                    saturated[0],
+                    Some(ReferenceState::hold(rest_rad)),
+                    out,
                     compensation_nm,
                 )
             }
@@ -760,44 +725,35 @@ impl JointController {
                 match p.control {
                     None => (
                         DriveCommand::Position {
-                            q_rad: reference.q_rad[0],
-                            qd_rad_s: reference.qd_rad_s[0],
+                            q_rad: reference.q_rad,
+                            qd_rad_s: reference.qd_rad_s,
                             torque_ff_nm: terms.command_torque_nm,
                         },
                         Some(reference),
-                        f64::NAN,
-                        f64::NAN,
-                        false,
+                        unclamped(f64::NAN),
                         0.0,
                     ),
                     Some(control) => {
-                        let compensation = self
-                            .controller
-                            .friction_compensation_nm(&estimate, &reference);
+                        let compensation_nm =
+                            self.law.friction_compensation_nm(estimate_nm, &reference);
                         let out = self
-                            .controller
-                            .apply(
-                                &control,
-                                &Vector1::new(terms.command_torque_nm),
-                                &compensation,
-                            )
+                            .law
+                            .apply(&control, terms.command_torque_nm, compensation_nm)
                             .map_err(|e| self.control_error(e))?;
                         (
                             DriveCommand::Torque {
-                                torque_nm: out.torque_nm[0],
+                                torque_nm: out.torque_nm,
                             },
                             Some(reference),
-                            out.tau_cmd_nm[0],
-                            out.torque_nm[0],
-                            out.saturated[0],
-                            compensation[0],
+                            out,
+                            compensation_nm,
                         )
                     }
                 }
             }
         };
         // Near the velocity limit, no torque that would carry the joint past it.
-        let friction_nm = self.controller.total_friction_estimate_nm(&estimate, &qd)[0];
+        let friction_nm = self.law.total_friction_nm(estimate_nm, fb.qd_rad_s);
         let (command, torque_out_nm) = match command {
             DriveCommand::Torque { torque_nm } => {
                 let last_nm = self.sent_torques.last_nm().unwrap_or(0.0);
@@ -810,7 +766,7 @@ impl JointController {
                 );
                 (DriveCommand::Torque { torque_nm: bounded }, bounded)
             }
-            position => (position, torque_out_nm),
+            position => (position, law.torque_nm),
         };
         if !command.is_finite() {
             return Err(Fault::NonFinite {
@@ -819,7 +775,7 @@ impl JointController {
             });
         }
         self.saturation
-            .check(self.config.node_id, torque_out_nm, saturated)?;
+            .check(self.config.node_id, torque_out_nm, law.saturated)?;
         self.last_sample = Some(fb);
         match command {
             DriveCommand::Torque { torque_nm } => self.sent_torques.push(p.now_s, torque_nm),
@@ -833,19 +789,15 @@ impl JointController {
             qd_rad_s: fb.qd_rad_s,
             iq_measured_a: fb.iq_measured_a,
             tau_m_nm: fb.tau_m_nm,
-            reference: reference.map(|r| ReferenceState {
-                q_rad: r.q_rad[0],
-                qd_rad_s: r.qd_rad_s[0],
-                qdd_rad_s2: r.qdd_rad_s2[0],
-            }),
-            tau_cmd_nm,
+            reference,
+            tau_cmd_nm: law.tau_cmd_nm,
             torque_out_nm,
-            saturated,
+            saturated: law.saturated,
             friction_est_nm: friction_nm,
             friction_comp_nm: comp_nm,
             friction_model_nm: self.config.friction_model.map(|m| m.torque_nm(fb.qd_rad_s)),
             compensation: self.config.compensation,
-            k_mu_per_s: self.k_mu_per_s,
+            k_mu_per_s: self.law.k_mu_per_s(),
             motion: MotionState {
                 id: self.active.id,
                 kind: self.active.motion.kind(),
@@ -874,7 +826,7 @@ pub(crate) struct Prepared {
     ended: Option<Ended>,
     elapsed_s: f64,
     /// The gateway's own law's acceleration (`None`: a torque motion, or the drive closes the loop).
-    control: Option<Acceleration<1>>,
+    control: Option<Acceleration>,
     /// What the joint brings to the model evaluation.
     pub input: ArmInput,
 }
@@ -937,9 +889,9 @@ fn stream_peaks(path: &[Point]) -> Peaks {
 fn check_impedance_compensation(mode: Compensation) -> Result<(), MotionRefused> {
     match mode {
         Compensation::None | Compensation::Model => Ok(()),
-        Compensation::Observer | Compensation::ModelObserver => Err(MotionRefused(format!(
-            "impedance with compensation `{mode}`: the observer's estimate holds the push as well as the friction and would make the joint rigid; use none or model (`gateway impedance --compensation observer` fits the model to the observer first)"
-        ))),
+        Compensation::Observer | Compensation::ModelObserver => {
+            Err(MotionRefused::ImpedanceWithObserver { mode })
+        }
     }
 }
 

@@ -39,32 +39,39 @@ mod bringup;
 mod bus_load;
 mod command;
 mod joint;
+mod law;
 mod motion;
 mod mounting;
 mod pacing;
+mod publisher;
+mod refused;
+mod requests;
 pub mod rt;
 mod run;
+mod samples;
 mod saturation;
 mod sent_torques;
 mod snapshot;
 pub mod supervisor;
 mod timing;
+mod traffic;
 mod velocity_limit;
 
 pub use arm::SharedArm;
-pub use bus_load::{BusLoad, plan as plan_bus_loads};
+pub use bus_load::{BusLoad, BusLoadRefused, plan as plan_bus_loads};
 pub use command::{Command, IdleBehaviour, Point, Reply, Then};
 pub use joint::{JointConfig, JointError, JointState, MotionState, ReferenceState};
 pub use motion::MAX_STREAM_POINTS;
-pub use mounting::Mounting;
+pub use mounting::{Mounting, MountingError};
 pub use pacing::{PHASE_GAIN, PacingConfig};
 pub use rt::Realtime;
 pub use saturation::SaturationWatch;
 pub use snapshot::{CycleTiming, Phase, Snapshot, Subscription};
-pub use supervisor::{Limits, MotionRefused};
+pub use supervisor::{Limits, MotionRefused, RateTooLow};
 pub use timing::{Distribution, Percentiles, TimingRecorder, TimingReport};
 pub use velocity_limit::VelocityLimit;
 
+use std::ops::RangeInclusive;
 use std::sync::Arc;
 use std::sync::mpsc::{self, Receiver, SyncSender, TrySendError};
 use std::thread::JoinHandle;
@@ -92,8 +99,7 @@ pub fn check_command(
         rate_hz,
         bandwidth_hz,
         IdleBehaviour::Hold,
-    )
-    .map_err(|e| MotionRefused(e.to_string()))?;
+    )?;
     controller.motion_for(command).map(|_| ())
 }
 
@@ -122,13 +128,106 @@ pub struct ServerConfig {
     pub arm: Option<SharedArm>,
 }
 
-/// Why a server cannot start.
+impl ServerConfig {
+    /// The loop rates the server runs at, Hz.
+    pub const RATE_RANGE_HZ: RangeInclusive<f64> = 1.0..=20_000.0;
+    /// The times the drives may be given to confirm the safe stop, s (the stop is resent
+    /// halfway through).
+    pub const STOP_TIMEOUT_RANGE_S: RangeInclusive<f64> = 0.05..=60.0;
+
+    /// Checks the values that need no bus or sessions: the rate, the bandwidth and the rule
+    /// between them ([`supervisor::check_rate`]), and the stop timeout.
+    pub fn check(&self) -> Result<(), ServerError> {
+        if !Self::RATE_RANGE_HZ.contains(&self.rate_hz) {
+            return Err(ServerError::RateOutOfRange {
+                rate_hz: self.rate_hz,
+            });
+        }
+        if !(self.bandwidth_hz.is_finite() && self.bandwidth_hz > 0.0) {
+            return Err(ServerError::BandwidthNotPositive {
+                bandwidth_hz: self.bandwidth_hz,
+            });
+        }
+        supervisor::check_rate(self.rate_hz, self.bandwidth_hz)?;
+        if !Self::STOP_TIMEOUT_RANGE_S.contains(&self.stop_timeout_s) {
+            return Err(ServerError::StopTimeoutOutOfRange {
+                stop_timeout_s: self.stop_timeout_s,
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Why a server cannot start; the message names the value.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum ServerError {
-    /// The configuration does not fit together; the message names the value.
-    #[error("{0}")]
-    Invalid(String),
+    /// The loop rate is outside [`ServerConfig::RATE_RANGE_HZ`].
+    #[error(
+        "rate {rate_hz} Hz: must be in [{}, {}] Hz",
+        ServerConfig::RATE_RANGE_HZ.start(),
+        ServerConfig::RATE_RANGE_HZ.end()
+    )]
+    RateOutOfRange {
+        /// The rate given, Hz.
+        rate_hz: f64,
+    },
+    /// The control bandwidth is not a number > 0.
+    #[error("bandwidth {bandwidth_hz} Hz: must be a number > 0")]
+    BandwidthNotPositive {
+        /// The bandwidth given, Hz.
+        bandwidth_hz: f64,
+    },
+    /// The rate is too low for the bandwidth.
+    #[error(transparent)]
+    RateTooLow(#[from] RateTooLow),
+    /// The stop timeout is outside [`ServerConfig::STOP_TIMEOUT_RANGE_S`].
+    #[error(
+        "stop timeout {stop_timeout_s} s: must be in [{}, {}] s",
+        ServerConfig::STOP_TIMEOUT_RANGE_S.start(),
+        ServerConfig::STOP_TIMEOUT_RANGE_S.end()
+    )]
+    StopTimeoutOutOfRange {
+        /// The timeout given, s.
+        stop_timeout_s: f64,
+    },
+    /// Not one session per joint.
+    #[error("{sessions} sessions for {joints} joints: give one session per joint")]
+    SessionCount {
+        /// The sessions given.
+        sessions: usize,
+        /// The joints configured.
+        joints: usize,
+    },
+    /// A session for another node than its joint's.
+    #[error("session {index} is for node {session_node} but joint {index} is node {joint_node}")]
+    SessionNode {
+        /// The session's and joint's index.
+        index: usize,
+        /// The session's node.
+        session_node: u8,
+        /// The joint's node.
+        joint_node: u8,
+    },
+    /// Two joints with the same node.
+    #[error("node {node_id} is configured twice: one drive can have one master only")]
+    NodeTwice {
+        /// The node.
+        node_id: u8,
+    },
+    /// A bus cannot carry its joints' cycle.
+    #[error(transparent)]
+    BusLoad(#[from] BusLoadRefused),
+    /// The arm model has another number of joints than the server.
+    #[error(
+        "the arm model has {model_joints} joints and the server {joints}: give one joint per model joint"
+    )]
+    ArmJoints {
+        /// The model's joints.
+        model_joints: usize,
+        /// The server's joints.
+        joints: usize,
+    },
     /// A joint's controller or observer settings are invalid.
     #[error("node {node_id}: {source}")]
     Joint {
@@ -159,7 +258,7 @@ pub struct Outcome {
 
 pub(crate) enum Request {
     Command(Command, Option<SyncSender<Reply>>),
-    Subscribe(snapshot::Subscriber),
+    Subscribe(publisher::Subscriber),
 }
 
 /// Builds a [`JointServer`]: commands queued here take effect at the first cycle, before any
@@ -180,7 +279,7 @@ impl ServerBuilder {
 
     /// Subscribes to snapshots from the first cycle on (see [`JointServer::subscribe`]).
     pub fn subscribe(&mut self, subscription: Subscription) -> Receiver<Arc<Snapshot>> {
-        let (subscriber, rx) = snapshot::Subscriber::new(subscription);
+        let (subscriber, rx) = publisher::Subscriber::new(subscription);
         self.queued.push(Request::Subscribe(subscriber));
         rx
     }
@@ -206,8 +305,14 @@ impl ServerBuilder {
         sessions: Vec<Box<dyn DriveSession>>,
         interrupt: Interrupt,
     ) -> Result<JointServer, ServerError> {
-        let loop_state =
-            run::Loop::new(self.config, bus, probe, sessions, self.records, interrupt)?;
+        let io = run::LoopIo {
+            bus,
+            probe,
+            sessions,
+            records: self.records,
+            interrupt,
+        };
+        let loop_state = run::Loop::new(self.config, io)?;
         let bus_loads = loop_state.bus_loads().to_vec();
         let (tx, rx) = mpsc::sync_channel(COMMAND_QUEUE_LEN.max(self.queued.len()));
         for request in self.queued {
@@ -271,7 +376,7 @@ impl JointServer {
     /// Subscribes to snapshots. The receiver sees every phase change and, per the
     /// subscription, every n-th cycle; it ends when the server ends.
     pub fn subscribe(&self, subscription: Subscription) -> Receiver<Arc<Snapshot>> {
-        let (subscriber, rx) = snapshot::Subscriber::new(subscription);
+        let (subscriber, rx) = publisher::Subscriber::new(subscription);
         let _ = self.requests.send(Request::Subscribe(subscriber));
         rx
     }

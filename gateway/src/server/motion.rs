@@ -3,11 +3,12 @@
 
 use std::collections::VecDeque;
 
-use crate::controller::Reference;
 use crate::impedance::Impedance;
 use crate::trajectory::Trajectory;
 
 use super::command::{Point, Then};
+use super::joint::ReferenceState;
+use super::refused::MotionRefused;
 
 /// Most points a joint's stream holds at once.
 pub const MAX_STREAM_POINTS: usize = 4096;
@@ -67,7 +68,7 @@ impl Motion {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) enum Demand {
     /// Track this reference (with the compensation).
-    Track(Reference<1>),
+    Track(ReferenceState),
     /// Send this torque.
     Torque(f64),
     /// Hold this spring–damper around `rest_rad` (with the compensation at the measured
@@ -131,7 +132,7 @@ impl Active {
                 then,
             };
         }
-        let hold = |q: f64| Demand::Track(Reference::hold(nalgebra::Vector1::new(q)));
+        let hold = |q: f64| Demand::Track(ReferenceState::hold(q));
         match &mut self.motion {
             Motion::Hold => (hold(q0), None),
             Motion::ZeroTorque => (Demand::Torque(0.0), None),
@@ -140,10 +141,10 @@ impl Active {
             Motion::Velocity(vel_rad_s) => {
                 let v = *vel_rad_s;
                 (
-                    Demand::Track(Reference {
-                        q_rad: nalgebra::Vector1::new(q0 + v * t_rel),
-                        qd_rad_s: nalgebra::Vector1::new(v),
-                        qdd_rad_s2: nalgebra::Vector1::new(0.0),
+                    Demand::Track(ReferenceState {
+                        q_rad: q0 + v * t_rel,
+                        qd_rad_s: v,
+                        qdd_rad_s2: 0.0,
                     }),
                     None,
                 )
@@ -157,11 +158,12 @@ impl Active {
                     id: self.id,
                     then: *then,
                 });
-                let mut reference = trajectory.reference(t_rel.min(*duration_s));
-                reference.q_rad[0] += q0;
+                let mut reference =
+                    ReferenceState::from(trajectory.reference(t_rel.min(*duration_s)));
+                reference.q_rad += q0;
                 if ended.is_some() {
-                    reference.qd_rad_s[0] = 0.0;
-                    reference.qdd_rad_s2[0] = 0.0;
+                    reference.qd_rad_s = 0.0;
+                    reference.qdd_rad_s2 = 0.0;
                 }
                 (Demand::Track(reference), ended)
             }
@@ -201,15 +203,14 @@ impl Active {
     }
 
     /// Appends streamed points; the motion must be a stream.
-    pub(crate) fn extend(&mut self, points: &[Point]) -> Result<(), String> {
+    pub(crate) fn extend(&mut self, points: &[Point]) -> Result<(), MotionRefused> {
         let Motion::Stream(queue) = &mut self.motion else {
-            return Err("the joint is not following streamed points".into());
+            return Err(MotionRefused::NotStreaming);
         };
         if queue.len() + points.len() > MAX_STREAM_POINTS {
-            return Err(format!(
-                "{} points would be queued, more than the {MAX_STREAM_POINTS} a joint holds; send them closer to their time",
-                queue.len() + points.len()
-            ));
+            return Err(MotionRefused::StreamFull {
+                points: queue.len() + points.len(),
+            });
         }
         check_points(queue.back().map(|p| p.t_s), points)?;
         queue.extend(points.iter().copied());
@@ -218,17 +219,18 @@ impl Active {
 }
 
 /// Points must be finite and in strictly increasing time after `after_s`.
-pub(crate) fn check_points(after_s: Option<f64>, points: &[Point]) -> Result<(), String> {
+pub(crate) fn check_points(after_s: Option<f64>, points: &[Point]) -> Result<(), MotionRefused> {
     let mut last = after_s.unwrap_or(f64::NEG_INFINITY);
-    for (i, p) in points.iter().enumerate() {
+    for (index, p) in points.iter().enumerate() {
         if !(p.t_s.is_finite() && p.q_rad.is_finite() && p.qd_rad_s.is_none_or(f64::is_finite)) {
-            return Err(format!("point {i}: every value must be a finite number"));
+            return Err(MotionRefused::PointNotFinite { index });
         }
         if p.t_s <= last {
-            return Err(format!(
-                "point {i}: t_s = {} s is not after the point before it ({last} s)",
-                p.t_s
-            ));
+            return Err(MotionRefused::PointNotAfter {
+                index,
+                t_s: p.t_s,
+                after_s: last,
+            });
         }
         last = p.t_s;
     }
@@ -238,14 +240,14 @@ pub(crate) fn check_points(after_s: Option<f64>, points: &[Point]) -> Result<(),
 /// The reference between streamed points: cubic Hermite on position and velocity (velocity
 /// from the slope where a point gives none); before the first point it holds the start, after
 /// the last it holds the last point. Points that are behind are dropped.
-fn stream_reference(points: &mut VecDeque<Point>, t_s: f64, start_rad: f64) -> Reference<1> {
+fn stream_reference(points: &mut VecDeque<Point>, t_s: f64, start_rad: f64) -> ReferenceState {
     while points.len() >= 2 && points[1].t_s <= t_s {
         points.pop_front();
     }
-    let reference = |q: f64, qd: f64, qdd: f64| Reference {
-        q_rad: nalgebra::Vector1::new(q),
-        qd_rad_s: nalgebra::Vector1::new(qd),
-        qdd_rad_s2: nalgebra::Vector1::new(qdd),
+    let reference = |q_rad, qd_rad_s, qdd_rad_s2| ReferenceState {
+        q_rad,
+        qd_rad_s,
+        qdd_rad_s2,
     };
     match (points.front(), points.get(1)) {
         (None, _) => reference(start_rad, 0.0, 0.0),
@@ -280,7 +282,7 @@ fn stream_reference(points: &mut VecDeque<Point>, t_s: f64, start_rad: f64) -> R
 mod tests {
     use super::*;
 
-    fn track(d: Demand) -> Reference<1> {
+    fn track(d: Demand) -> ReferenceState {
         match d {
             Demand::Track(r) => r,
             Demand::Torque(_) | Demand::Impedance { .. } => panic!("expected a reference"),
@@ -302,10 +304,10 @@ mod tests {
             7,
         );
         let (d, ended) = run.demand(10.0, 2.0);
-        assert_eq!(track(d).q_rad[0], 2.0);
+        assert_eq!(track(d).q_rad, 2.0);
         assert!(ended.is_none());
         let (d, _) = run.demand(10.5, 99.0);
-        assert!((track(d).q_rad[0] - 2.5).abs() < 1e-12);
+        assert!((track(d).q_rad - 2.5).abs() < 1e-12);
         let (d, ended) = run.demand(11.0, 99.0);
         assert_eq!(
             ended,
@@ -314,7 +316,7 @@ mod tests {
                 then: Then::Shutdown
             })
         );
-        assert_eq!(track(d).qd_rad_s[0], 0.0);
+        assert_eq!(track(d).qd_rad_s, 0.0);
     }
 
     #[test]
@@ -329,7 +331,7 @@ mod tests {
         );
         ramp.demand(0.0, 0.4);
         let (d, ended) = ramp.demand(2.0, 0.0);
-        assert!((track(d).q_rad[0] - 1.0).abs() < 1e-12);
+        assert!((track(d).q_rad - 1.0).abs() < 1e-12);
         assert!(ended.is_some());
     }
 
@@ -346,12 +348,12 @@ mod tests {
             .unwrap();
         assert!(stream.extend(&[p(2.5, 0.0)]).is_err());
         let (d, _) = stream.demand(0.5, 0.0);
-        assert_eq!(track(d).q_rad[0], 0.0);
+        assert_eq!(track(d).q_rad, 0.0);
         let (d, _) = stream.demand(1.5, 0.0);
-        assert!((track(d).q_rad[0] - 0.5).abs() < 1e-12);
+        assert!((track(d).q_rad - 0.5).abs() < 1e-12);
         let (d, _) = stream.demand(2.0, 0.0);
-        assert!((track(d).q_rad[0] - 1.0).abs() < 1e-12);
+        assert!((track(d).q_rad - 1.0).abs() < 1e-12);
         let (d, _) = stream.demand(9.0, 0.0);
-        assert_eq!(track(d).q_rad[0], 1.0);
+        assert_eq!(track(d).q_rad, 1.0);
     }
 }

@@ -9,6 +9,18 @@ use serde::{Deserialize, Serialize};
 
 use crate::session::{DriveCommand, JointFeedback};
 
+/// A mounting value out of range; the message names the key.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum MountingError {
+    /// The direction is neither 1 nor -1.
+    #[error("direction {0}: must be 1 or -1")]
+    Direction(f64),
+    /// The zero offset is not a finite angle.
+    #[error("zero_offset_rad {0}: must be a finite angle, rad")]
+    ZeroOffset(f64),
+}
+
 /// A drive's mounting on its joint.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -31,15 +43,12 @@ impl Default for Mounting {
 
 impl Mounting {
     /// Checks the values; the message names the key.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), MountingError> {
         if self.direction != 1.0 && self.direction != -1.0 {
-            return Err(format!("direction {}: must be 1 or -1", self.direction));
+            return Err(MountingError::Direction(self.direction));
         }
         if !self.zero_offset_rad.is_finite() {
-            return Err(format!(
-                "zero_offset_rad {}: must be a finite angle, rad",
-                self.zero_offset_rad
-            ));
+            return Err(MountingError::ZeroOffset(self.zero_offset_rad));
         }
         Ok(())
     }

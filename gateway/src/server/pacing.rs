@@ -61,6 +61,10 @@ pub(crate) struct Pacer {
     used_s: Vec<Option<f64>>,
     /// Per joint: bus time of the last new sample (for silence).
     heard_s: Vec<f64>,
+    /// The newest sample time of the last cycle that had one.
+    cycle_sample_s: Option<f64>,
+    /// From the newest sample of the cycle before that to it, s.
+    cycle_period_s: f64,
     window: Vec<bool>,
     pos: usize,
     bad: u32,
@@ -92,6 +96,8 @@ impl Pacer {
             next_sample_s: vec![None; joints],
             used_s: vec![None; joints],
             heard_s: vec![now_s; joints],
+            cycle_sample_s: None,
+            cycle_period_s: 0.0,
             window: vec![false; config.overrun_window_cycles.max(1) as usize],
             pos: 0,
             bad: 0,
@@ -212,6 +218,11 @@ impl Pacer {
                 }
             }
         }
+        if newest_s.is_finite() {
+            if let Some(before_s) = self.cycle_sample_s.replace(newest_s) {
+                self.cycle_period_s = newest_s - before_s;
+            }
+        }
         // Late against the later of the slot it was due in and its own sample: a sample after
         // a gap is due at its own time, not in the slot of the samples that were lost.
         verdict.late = due_s.is_some_and(|due| run_s > due.max(newest_s) + 0.5 * self.period_s);
@@ -233,6 +244,13 @@ impl Pacer {
             });
         }
         Ok(verdict)
+    }
+
+    /// The cycle's period as its samples measure it: from the newest sample of the cycle
+    /// before the last one that had samples to the last one's, s (0 until two have run since
+    /// the start or the last restart).
+    pub(crate) fn cycle_period_s(&self) -> f64 {
+        self.cycle_period_s
     }
 
     /// When a stream whose sample was expected at `expected_s` and came at `t_s` is
@@ -258,6 +276,8 @@ impl Pacer {
         self.next_sample_s.iter_mut().for_each(|t| *t = None);
         self.used_s.iter_mut().for_each(|u| *u = None);
         self.heard_s.iter_mut().for_each(|h| *h = now_s);
+        self.cycle_sample_s = None;
+        self.cycle_period_s = 0.0;
     }
 }
 
@@ -282,6 +302,22 @@ mod tests {
         let v = p.cycle(&[Some(t)], t + 20e-6).unwrap();
         assert_eq!(v.lost, 2);
         assert!(!v.late);
+    }
+
+    #[test]
+    fn the_cycle_period_is_between_the_newest_samples_of_two_cycles() {
+        let mut p = Pacer::new(1000.0, 2, false, PacingConfig::default(), 0.0);
+        p.cycle(&[Some(0.010), Some(0.0104)], 0.0105).unwrap();
+        assert_eq!(p.cycle_period_s(), 0.0);
+        p.cycle(&[Some(0.011), Some(0.0115)], 0.0116).unwrap();
+        assert!((p.cycle_period_s() - 1.1e-3).abs() < 1e-12);
+        // A cycle without samples measures nothing: the next one spans it.
+        p.cycle(&[None, None], 0.0126).unwrap();
+        assert!((p.cycle_period_s() - 1.1e-3).abs() < 1e-12);
+        p.cycle(&[None, Some(0.0135)], 0.0136).unwrap();
+        assert!((p.cycle_period_s() - 2e-3).abs() < 1e-12);
+        p.restart(0.02);
+        assert_eq!(p.cycle_period_s(), 0.0);
     }
 
     #[test]

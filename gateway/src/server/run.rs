@@ -9,144 +9,110 @@ use canjoint_protocol::{Frame, TimedFrame};
 use super::arm::Arm;
 use super::bringup::{self, CLOSE_TIMEOUT_S};
 use super::bus_load::{self, BusLoad};
-use super::command::{Command, IdleBehaviour, Reply, Then};
+use super::command::IdleBehaviour;
 use super::joint::{JointController, JointState};
 use super::pacing::Pacer;
+use super::publisher::Publisher;
+use super::requests::RequestHandler;
 use super::rt::{self, Realtime};
-use super::snapshot::{CycleTiming, Phase, Publisher, Snapshot};
-use super::supervisor::MIN_RATE_PER_BANDWIDTH;
+use super::samples::CycleSamples;
+use super::snapshot::{CycleTiming, Phase, Snapshot};
 use super::timing::TimingRecorder;
+use super::traffic::Traffic;
 use super::{Outcome, Request, ServerConfig, ServerError};
 use crate::Interrupt;
 use crate::bus::{Bus, ClockKind, set_fine_timer_slack};
 use crate::probe::Probe;
 use crate::record::Health;
-use crate::session::{DriveSession, Fault, JointFeedback};
+use crate::session::{DriveSession, Fault};
 
 /// Requests handled between two cycles at most (a flood of commands cannot stall a cycle).
 const MAX_REQUESTS_PER_CYCLE: usize = 16;
 
-/// How often the bus's traffic is checked for a flood and for malformed messages, s.
-const HEALTH_WINDOW_S: f64 = 1.0;
 /// Frames read at most, without waiting, before a cycle acts (about 10 ms of a full 1 Mbit/s bus).
 const MAX_DRAINED_FRAMES: usize = 100;
 
-/// Malformed transport messages per health window before the run stops.
-const MAX_STREAM_ERRORS: u32 = 100;
-
-/// Shortest classic frame on the wire, bits (no data, no stuffing, with the inter-frame space).
-const MIN_FRAME_BITS: f64 = 47.0;
+/// What the loop drives and watches.
+pub(crate) struct LoopIo {
+    /// The bus (all of the server's buses).
+    pub bus: Box<dyn Bus>,
+    /// The independent measurements, where there are any (the simulator's truth).
+    pub probe: Option<Box<dyn Probe>>,
+    /// One session per joint, in the order of the configuration's joints.
+    pub sessions: Vec<Box<dyn DriveSession>>,
+    /// The records whose write failure stops the run.
+    pub records: Vec<Health>,
+    /// The signals that stop the run.
+    pub interrupt: Interrupt,
+}
 
 pub(crate) struct Loop {
     config: ServerConfig,
-    bus: Box<dyn Bus>,
-    probe: Option<Box<dyn Probe>>,
-    sessions: Vec<Box<dyn DriveSession>>,
+    io: LoopIo,
     joints: Vec<JointController>,
     arm: Arm,
     node_ids: Vec<u8>,
-    records: Vec<Health>,
-    interrupt: Interrupt,
-    publisher: Publisher,
     timing: TimingRecorder,
-    pacer: Pacer,
+    samples: CycleSamples,
+    requests: RequestHandler,
+    traffic: Traffic,
+    publisher: Publisher,
     phase: Phase,
-    seq: u64,
-    /// While the drives are idle: up to when the subscribers have heard of it.
-    idle_published_s: Option<f64>,
-    next_motion_id: u64,
-    shutdown: bool,
-    refused: Option<String>,
-    wake_up: bool,
-    pending: Vec<Option<JointFeedback>>,
-    /// Per joint, the samples heard since the last one taken into a cycle.
-    heard_since: Vec<u32>,
     states: Vec<Option<JointState>>,
     frames: Vec<Frame>,
     start_s: f64,
-    health_since_s: f64,
-    health_rx: u64,
-    health_stream_errors: u64,
     realtime: bool,
-    warned_bus_load: bool,
-    bus_loads: Vec<BusLoad>,
+}
+
+/// Checks that `sessions` are one per joint of `config`, each for its joint's node, and no
+/// node twice.
+fn check_sessions(
+    config: &ServerConfig,
+    sessions: &[Box<dyn DriveSession>],
+) -> Result<(), ServerError> {
+    if sessions.len() != config.joints.len() || sessions.is_empty() {
+        return Err(ServerError::SessionCount {
+            sessions: sessions.len(),
+            joints: config.joints.len(),
+        });
+    }
+    for (index, (session, joint)) in sessions.iter().zip(&config.joints).enumerate() {
+        if session.node_id() != joint.node_id {
+            return Err(ServerError::SessionNode {
+                index,
+                session_node: session.node_id(),
+                joint_node: joint.node_id,
+            });
+        }
+        if config.joints[..index]
+            .iter()
+            .any(|j| j.node_id == joint.node_id)
+        {
+            return Err(ServerError::NodeTwice {
+                node_id: joint.node_id,
+            });
+        }
+    }
+    Ok(())
 }
 
 impl Loop {
-    pub(crate) fn new(
-        config: ServerConfig,
-        bus: Box<dyn Bus>,
-        probe: Option<Box<dyn Probe>>,
-        sessions: Vec<Box<dyn DriveSession>>,
-        records: Vec<Health>,
-        interrupt: Interrupt,
-    ) -> Result<Self, ServerError> {
-        let invalid = |s: String| Err(ServerError::Invalid(s));
-        if !(config.rate_hz.is_finite() && (1.0..=20_000.0).contains(&config.rate_hz)) {
-            return invalid(format!(
-                "rate {} Hz: must be in [1, 20000] Hz",
-                config.rate_hz
-            ));
-        }
-        if !(config.bandwidth_hz.is_finite() && config.bandwidth_hz > 0.0) {
-            return invalid(format!(
-                "bandwidth {} Hz: must be a number > 0",
-                config.bandwidth_hz
-            ));
-        }
-        if config.rate_hz < MIN_RATE_PER_BANDWIDTH * config.bandwidth_hz {
-            return invalid(format!(
-                "rate {} Hz is too low for the control bandwidth {} Hz: the sampled loop needs at least {} × the bandwidth = {} Hz to stay stable",
-                config.rate_hz,
-                config.bandwidth_hz,
-                MIN_RATE_PER_BANDWIDTH,
-                MIN_RATE_PER_BANDWIDTH * config.bandwidth_hz
-            ));
-        }
-        if !(config.stop_timeout_s.is_finite() && (0.01..=60.0).contains(&config.stop_timeout_s)) {
-            return invalid(format!(
-                "stop timeout {} s: must be in [0.01, 60] s",
-                config.stop_timeout_s
-            ));
-        }
-        if sessions.len() != config.joints.len() || sessions.is_empty() {
-            return invalid(format!(
-                "{} sessions for {} joints: give one session per joint",
-                sessions.len(),
-                config.joints.len()
-            ));
-        }
+    pub(crate) fn new(config: ServerConfig, io: LoopIo) -> Result<Self, ServerError> {
+        config.check()?;
+        check_sessions(&config, &io.sessions)?;
         // Each bus carries its own joints' frames.
-        let bus_loads = match bus_load::plan(
-            bus.as_ref(),
-            &sessions,
+        let bus_loads = bus_load::plan(
+            io.bus.as_ref(),
+            &io.sessions,
             config.rate_hz,
             config.bandwidth_hz,
             config.bitrate_bit_s,
         )
         .into_iter()
-        .collect::<Result<Vec<BusLoad>, String>>()
-        {
-            Ok(loads) => loads,
-            Err(reason) => return invalid(reason),
-        };
-        let node_ids: Vec<u8> = sessions.iter().map(|s| s.node_id()).collect();
-        for (i, (session, joint)) in sessions.iter().zip(&config.joints).enumerate() {
-            if session.node_id() != joint.node_id {
-                return invalid(format!(
-                    "session {i} is for node {} but joint {i} is node {}",
-                    session.node_id(),
-                    joint.node_id
-                ));
-            }
-            if node_ids[..i].contains(&joint.node_id) {
-                return invalid(format!(
-                    "node {} is configured twice: one drive can have one master only",
-                    joint.node_id
-                ));
-            }
-        }
-        let joints = sessions
+        .collect::<Result<Vec<BusLoad>, _>>()?;
+        let node_ids: Vec<u8> = io.sessions.iter().map(|s| s.node_id()).collect();
+        let joints = io
+            .sessions
             .iter()
             .zip(&config.joints)
             .map(|(session, joint)| {
@@ -163,53 +129,39 @@ impl Loop {
                 })
             })
             .collect::<Result<Vec<_>, _>>()?;
-        let arm = Arm::new(config.arm.as_ref(), &config.joints).map_err(ServerError::Invalid)?;
-        let polling = sessions.iter().any(|s| s.needs_polling());
-        let now_s = bus.now_s();
+        let arm = Arm::new(config.arm.as_ref(), &config.joints)?;
+        let polling = io.sessions.iter().any(|s| s.needs_polling());
+        let now_s = io.bus.now_s();
         let n = joints.len();
+        let pacer = Pacer::new(config.rate_hz, n, polling, config.pacing, now_s);
         Ok(Loop {
-            publisher: Publisher::new(bus.clock() == ClockKind::Virtual),
+            publisher: Publisher::new(io.bus.clock() == ClockKind::Virtual, config.rate_hz),
             timing: TimingRecorder::new(config.rate_hz),
-            pacer: Pacer::new(config.rate_hz, n, polling, config.pacing, now_s),
+            samples: CycleSamples::new(pacer, n),
+            requests: RequestHandler::new(),
+            traffic: Traffic::new(bus_loads, config.bitrate_bit_s, now_s, &io.bus.stats()),
             phase: Phase::Starting,
-            seq: 0,
-            idle_published_s: None,
-            next_motion_id: 1,
-            shutdown: false,
-            refused: None,
-            wake_up: false,
-            pending: vec![None; n],
-            heard_since: vec![0; n],
             states: vec![None; n],
             frames: Vec::new(),
             start_s: now_s,
-            health_since_s: now_s,
-            health_rx: 0,
-            health_stream_errors: 0,
             realtime: false,
-            warned_bus_load: false,
-            bus_loads,
             config,
-            bus,
-            probe,
-            sessions,
+            io,
             joints,
             arm,
             node_ids,
-            records,
-            interrupt,
         })
     }
 
     /// Each bus's planned load, as checked.
     pub(crate) fn bus_loads(&self) -> &[BusLoad] {
-        &self.bus_loads
+        self.traffic.bus_loads()
     }
 
     /// The thread's body: the server's whole life, always ending in the safe stop.
     pub(crate) fn run(mut self, requests: Receiver<Request>, realtime: Realtime) -> Outcome {
         set_fine_timer_slack();
-        let life = match rt::setup(realtime, self.bus.as_ref()) {
+        let life = match rt::setup(realtime, self.io.bus.as_ref()) {
             Err(e) => Err(Fault::Control {
                 reason: e.to_string(),
             }),
@@ -230,8 +182,8 @@ impl Loop {
             tracing::error!("stopping: {f}");
         }
         let stopped = bringup::safe_stop(
-            self.bus.as_mut(),
-            &mut self.sessions,
+            self.io.bus.as_mut(),
+            &mut self.io.sessions,
             self.config.stop_timeout_s,
         );
         if let Some(reported) = stopped.reported {
@@ -240,7 +192,7 @@ impl Loop {
                 fault = Some(reported);
             }
         }
-        let closed = self.bus.close(CLOSE_TIMEOUT_S).map_err(Fault::Bus);
+        let closed = self.io.bus.close(CLOSE_TIMEOUT_S).map_err(Fault::Bus);
         let mut stop_error = stopped.result.err().or(closed.err());
         if let Some(e) = &stop_error {
             tracing::error!("safe stop: {e}");
@@ -249,22 +201,23 @@ impl Loop {
             fault = stop_error.take();
         }
         self.phase = Phase::Stopped;
-        let elapsed_s = self.bus.now_s() - self.start_s;
-        let clock = match self.bus.clock() {
+        let elapsed_s = self.io.bus.now_s() - self.start_s;
+        let clock = match self.io.bus.clock() {
             ClockKind::Virtual => "virtual",
             _ => "wall",
         };
         let mut timing = self
             .timing
-            .report(clock, elapsed_s, self.total_bitrate_bit_s());
-        let stats = self.bus.stats();
+            .report(clock, elapsed_s, self.traffic.total_bitrate_bit_s());
+        let stats = self.io.bus.stats();
         timing.stream_errors = stats.stream_errors;
         timing.can_error_frames = stats.error_events;
         timing.last_can_error = stats.last_error.map(|e| e.names());
         timing.realtime = self.realtime;
         timing.snapshots_dropped = self.publisher.dropped();
         timing.buses = self
-            .bus_loads
+            .traffic
+            .bus_loads()
             .iter()
             .map(|b| BusLoad {
                 measured_load_pct: Some(self.timing.bus_load_pct_of(
@@ -300,18 +253,18 @@ impl Loop {
         }
         loop {
             self.handle_requests(requests);
-            if let Some(reason) = self.refused.take() {
+            if let Some(reason) = self.requests.take_refusal() {
                 return Err(Fault::Control { reason });
             }
-            if self.shutdown {
+            if self.requests.shutting_down() {
                 return Ok(());
             }
-            if let Some(signal) = self.interrupt.raised() {
+            if let Some(signal) = self.io.interrupt.raised() {
                 return Err(Fault::Interrupted { signal });
             }
             self.check_records()?;
             if self.phase == Phase::Idle {
-                if self.wake_up {
+                if self.requests.wants_wake_up() {
                     self.bring_up()?;
                 } else {
                     self.idle_wait()?;
@@ -320,7 +273,7 @@ impl Loop {
             }
             self.cycle(requests)?;
             if self.config.idle == IdleBehaviour::Idle
-                && !self.shutdown
+                && !self.requests.shutting_down()
                 && self.joints.iter().all(JointController::is_idle)
             {
                 self.go_idle()?;
@@ -337,8 +290,8 @@ impl Loop {
     /// or a change of phase (nothing in it is new).
     fn snapshot(&self, timing: CycleTiming, fault: Option<String>, cycle: bool) -> Snapshot {
         Snapshot {
-            seq: self.seq,
-            t_s: self.bus.now_s(),
+            seq: self.publisher.seq(),
+            t_s: self.io.bus.now_s(),
             phase: self.phase,
             joints: self
                 .states
@@ -357,23 +310,25 @@ impl Loop {
 
     fn bring_up(&mut self) -> Result<(), Fault> {
         self.phase = Phase::Starting;
-        self.idle_published_s = None;
-        for session in &mut self.sessions {
+        self.publisher.not_idle();
+        for session in &mut self.io.sessions {
             session.reset();
         }
         self.listen_to_the_drives()?;
-        bringup::bring_up(self.bus.as_mut(), &mut self.sessions, &self.interrupt)?;
-        for session in &self.sessions {
+        bringup::bring_up(
+            self.io.bus.as_mut(),
+            &mut self.io.sessions,
+            &self.io.interrupt,
+        )?;
+        for session in &self.io.sessions {
             if let Err(why) = session.watchdog_frames(true) {
                 tracing::info!("{why}");
             }
         }
-        let now_s = self.bus.now_s();
-        self.pacer.restart(now_s);
-        self.health_since_s = now_s;
-        self.health_rx = self.bus.stats().rx_frames;
-        self.health_stream_errors = self.bus.stats().stream_errors;
-        self.wake_up = false;
+        let now_s = self.io.bus.now_s();
+        self.samples.pacer_mut().restart(now_s);
+        self.traffic.restart(now_s, &self.io.bus.stats());
+        self.requests.woke_up();
         self.phase = Phase::Running;
         self.publish_phase();
         Ok(())
@@ -381,8 +336,8 @@ impl Loop {
 
     fn go_idle(&mut self) -> Result<(), Fault> {
         let stopped = bringup::safe_stop(
-            self.bus.as_mut(),
-            &mut self.sessions,
+            self.io.bus.as_mut(),
+            &mut self.io.sessions,
             self.config.stop_timeout_s,
         );
         if let Some(reported) = stopped.reported {
@@ -392,34 +347,32 @@ impl Loop {
         for joint in &mut self.joints {
             joint.restart();
         }
-        self.pending.iter_mut().for_each(|p| *p = None);
+        self.samples.drop_pending();
         self.phase = Phase::Idle;
         self.publish_phase();
         Ok(())
     }
 
     fn idle_wait(&mut self) -> Result<(), Fault> {
-        let wake_s = self.bus.now_s() + Interrupt::SLICE_S;
-        if let Some(frame) = self.bus.recv_until(wake_s)? {
-            for session in &mut self.sessions {
+        let wake_s = self.io.bus.now_s() + Interrupt::SLICE_S;
+        if let Some(frame) = self.io.bus.recv_until(wake_s)? {
+            for session in &mut self.io.sessions {
                 // The drives are stopped: what they report matters again at the next bring-up.
                 let _ = session.on_frame(&frame);
             }
         }
         // The subscribers hear the idle server at their rates.
-        let now_s = self.bus.now_s();
-        let since_s = *self.idle_published_s.get_or_insert(now_s);
-        let periods = ((now_s - since_s) * self.config.rate_hz).floor();
-        if periods >= 1.0 {
-            self.idle_published_s = Some(since_s + periods / self.config.rate_hz);
+        let periods = self.publisher.idle_periods_due(self.io.bus.now_s());
+        if periods > 0 {
             let snapshot = self.snapshot(CycleTiming::default(), None, false);
-            self.publisher.publish_idle(snapshot, periods as u64);
+            self.publisher.publish_idle(snapshot, periods);
         }
         Ok(())
     }
 
     fn check_records(&self) -> Result<(), Fault> {
         match self
+            .io
             .records
             .iter()
             .find_map(|h| h.failure().map(|f| (h, f)))
@@ -436,146 +389,73 @@ impl Loop {
         for _ in 0..MAX_REQUESTS_PER_CYCLE {
             match requests.try_recv() {
                 Ok(Request::Command(command, reply_to)) => {
-                    let reply = self.handle(command);
-                    match (reply_to, &reply) {
-                        (Some(tx), _) => {
+                    let idle = self.phase == Phase::Idle;
+                    let reply =
+                        self.requests
+                            .handle(command, &mut self.joints, &self.node_ids, idle);
+                    match reply_to {
+                        Some(tx) => {
                             let _ = tx.try_send(reply);
                         }
-                        // Queued at start-up with nobody to tell: a refusal ends the run.
-                        (None, Reply::Error { cmd, error, .. }) => {
-                            self.refused
-                                .get_or_insert(format!("the queued `{cmd}` was refused: {error}"));
-                        }
-                        (None, _) => {}
+                        // Queued at start-up with nobody to tell.
+                        None => self.requests.unanswered(&reply),
                     }
                 }
                 Ok(Request::Subscribe(subscriber)) => self.publisher.add(subscriber),
                 Err(TryRecvError::Empty) => break,
                 Err(TryRecvError::Disconnected) => {
                     // Every handle is gone: nobody can ever ask for anything again.
-                    self.shutdown = true;
+                    self.requests.shut_down();
                     break;
                 }
             }
         }
     }
 
-    fn handle(&mut self, command: Command) -> Reply {
-        let name = command.name();
-        let targets: Vec<usize> = match command.joint() {
-            None => (0..self.joints.len()).collect(),
-            Some(node) => match self.node_ids.iter().position(|&n| n == node) {
-                Some(j) => vec![j],
-                None => {
-                    return Reply::error(
-                        name,
-                        format!(
-                            "no joint with node id {node} (the joints are {:?})",
-                            self.node_ids
-                        ),
-                    );
-                }
-            },
-        };
-        match &command {
-            Command::Shutdown => {
-                self.shutdown = true;
-                return Reply::ok(name, None);
-            }
-            Command::Stop { .. } => {
-                for &j in &targets {
-                    self.joints[j].enter_idle();
-                }
-                return Reply::ok(name, None);
-            }
-            _ => {}
-        }
-        let mut motions = Vec::with_capacity(targets.len());
-        for &j in &targets {
-            match self.joints[j].motion_for(&command) {
-                Ok(motion) => motions.push(motion),
-                Err(refused) => {
-                    return Reply::error(name, format!("node {}: {refused}", self.node_ids[j]));
-                }
-            }
-        }
-        if let Command::Compensation {
-            mode, k_mu_per_s, ..
-        } = command
-        {
-            for &j in &targets {
-                if let Err(refused) = self.joints[j].set_compensation(mode, k_mu_per_s) {
-                    return Reply::error(name, format!("node {}: {refused}", self.node_ids[j]));
-                }
-            }
-            return Reply::ok(name, None);
-        }
-        let id = self.next_motion_id;
-        self.next_motion_id += 1;
-        let mut reply_id = id;
-        for (&j, motion) in targets.iter().zip(motions) {
-            if let Some(motion) = motion {
-                match self.joints[j].start(motion, id) {
-                    Ok(started) => reply_id = started,
-                    Err(refused) => {
-                        return Reply::error(name, format!("node {}: {refused}", self.node_ids[j]));
-                    }
-                }
-            }
-        }
-        if self.phase == Phase::Idle {
-            self.wake_up = true;
-        }
-        Reply::ok(name, Some(reply_id))
-    }
-
     /// Hands one received frame to every session; with `collect`, new samples become the
     /// coming cycle's.
     fn dispatch(&mut self, frame: &TimedFrame, collect: bool) -> Result<(), Fault> {
         self.timing.frame_on_bus(frame.bus, frame.frame.dlc());
-        for (j, session) in self.sessions.iter_mut().enumerate() {
+        for (j, session) in self.io.sessions.iter_mut().enumerate() {
             if let Some(fb) = session.on_frame(frame)? {
                 let fb = self.config.joints[j].mounting.joint_side(fb);
-                self.heard_since[j] += fb.samples_since.max(1);
-                self.pacer.heard(j, fb.t_s);
-                if collect && self.pacer.usable(j, fb.t_s) {
-                    self.pending[j] = Some(fb);
-                }
+                self.samples.heard(j, fb, collect);
             }
         }
         Ok(())
     }
 
     fn send(&mut self, j: usize, frame: &Frame) -> Result<(), Fault> {
-        bringup::send(self.bus.as_mut(), self.sessions[j].as_mut(), frame)?;
-        let bus = self.bus.bus_index_of(self.sessions[j].node_id());
+        bringup::send(self.io.bus.as_mut(), self.io.sessions[j].as_mut(), frame)?;
+        let bus = self.io.bus.bus_index_of(self.io.sessions[j].node_id());
         self.timing.frame_on_bus(bus, frame.dlc());
         Ok(())
     }
 
     fn poll(&mut self) -> Result<(), Fault> {
-        let poll_s = self.pacer.next_poll_s(self.bus.now_s());
+        let poll_s = self.samples.pacer().next_poll_s(self.io.bus.now_s());
         // Until the poll, frames are replies to the last commands, not this cycle's samples.
-        while self.bus.now_s() < poll_s {
-            if self.interrupt.raised().is_some() {
+        while self.io.bus.now_s() < poll_s {
+            if self.io.interrupt.raised().is_some() {
                 return Ok(());
             }
-            let wake_s = poll_s.min(self.bus.now_s() + Interrupt::SLICE_S);
-            if let Some(frame) = self.bus.recv_until(wake_s)? {
+            let wake_s = poll_s.min(self.io.bus.now_s() + Interrupt::SLICE_S);
+            if let Some(frame) = self.io.bus.recv_until(wake_s)? {
                 self.dispatch(&frame, false)?;
             }
         }
-        for j in 0..self.sessions.len() {
+        for j in 0..self.io.sessions.len() {
             let mut frames = std::mem::take(&mut self.frames);
             frames.clear();
-            self.sessions[j].poll_frames(&mut frames);
+            self.io.sessions[j].poll_frames(&mut frames);
             for frame in &frames {
                 self.send(j, frame)?;
             }
             self.frames = frames;
         }
-        self.pacer.polled(self.bus.now_s());
-        self.pending.iter_mut().for_each(|p| *p = None);
+        let now_s = self.io.bus.now_s();
+        self.samples.pacer_mut().polled(now_s);
+        self.samples.drop_pending();
         Ok(())
     }
 
@@ -583,15 +463,16 @@ impl Loop {
     /// nothing to run (a polled cycle lost, or a stop request).
     fn wait_for_samples(&mut self) -> Result<bool, Fault> {
         loop {
-            if self.pending.iter().all(Option::is_some) {
+            if self.samples.complete() {
                 self.take_what_is_waiting()?;
                 return Ok(true);
             }
-            let now_s = self.bus.now_s();
-            let any = self.pending.iter().any(Option::is_some);
-            let silence_s = self.pacer.silence_deadline_s();
-            let deadline_s = if any || self.pacer.polling() {
-                self.pacer.soft_deadline_s(now_s).min(silence_s)
+            let now_s = self.io.bus.now_s();
+            let any = self.samples.any();
+            let pacer = self.samples.pacer();
+            let silence_s = pacer.silence_deadline_s();
+            let deadline_s = if any || pacer.polling() {
+                pacer.soft_deadline_s(now_s).min(silence_s)
             } else {
                 silence_s
             };
@@ -599,20 +480,20 @@ impl Loop {
                 if any {
                     return Ok(true);
                 }
-                if let Some(fault) = self.pacer.silence(now_s, &self.node_ids) {
+                if let Some(fault) = pacer.silence(now_s, &self.node_ids) {
                     return Err(fault);
                 }
                 // A polled cycle without a reply: lost; the next cycle polls again.
                 let none = vec![None; self.joints.len()];
-                self.pacer.cycle(&none, now_s)?;
+                self.samples.pacer_mut().cycle(&none, now_s)?;
                 self.timing.lost(1);
                 return Ok(false);
             }
-            if self.interrupt.raised().is_some() {
+            if self.io.interrupt.raised().is_some() {
                 return Ok(false);
             }
             let wake_s = deadline_s.min(now_s + Interrupt::SLICE_S);
-            if let Some(frame) = self.bus.recv_until(wake_s)? {
+            if let Some(frame) = self.io.bus.recv_until(wake_s)? {
                 self.dispatch(&frame, true)?;
             }
         }
@@ -622,8 +503,8 @@ impl Loop {
     /// a stall of this thread or of a drive, several may be waiting), at most a bus's worth.
     fn take_what_is_waiting(&mut self) -> Result<(), Fault> {
         for _ in 0..MAX_DRAINED_FRAMES {
-            let now_s = self.bus.now_s();
-            match self.bus.recv_until(now_s)? {
+            let now_s = self.io.bus.now_s();
+            match self.io.bus.recv_until(now_s)? {
                 Some(frame) => self.dispatch(&frame, true)?,
                 None => break,
             }
@@ -632,7 +513,7 @@ impl Loop {
     }
 
     fn cycle(&mut self, requests: &Receiver<Request>) -> Result<(), Fault> {
-        if self.pacer.polling() {
+        if self.samples.pacer().polling() {
             self.poll()?;
         }
         if !self.wait_for_samples()? {
@@ -645,34 +526,30 @@ impl Loop {
         let ends = self
             .joints
             .iter()
-            .zip(&self.pending)
+            .zip(self.samples.pending())
             .any(|(joint, fb)| fb.is_some_and(|fb| joint.shuts_down_by(fb.t_s)));
         if ends {
-            self.shutdown = true;
+            self.requests.shut_down();
             return Ok(());
         }
-        let now_s = self.bus.now_s();
+        let now_s = self.io.bus.now_s();
         let n = self.joints.len();
         let mut samples = vec![None; n];
         let (mut sample_s, mut rx_s) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
         let mut ended = Vec::new();
-        let mut dt_s = 0.0;
         let mut prepared = Vec::with_capacity(n);
         for j in 0..n {
-            let Some(mut fb) = self.pending[j].take() else {
+            let Some(fb) = self.samples.take(j) else {
                 prepared.push(None);
                 continue;
             };
-            fb.samples_since = std::mem::take(&mut self.heard_since[j]);
             let node_id = self.node_ids[j];
             let probe = self
+                .io
                 .probe
                 .as_mut()
                 .map(|p| p.sample(node_id))
                 .unwrap_or_default();
-            if let Some(prev) = &self.states[j] {
-                dt_s = fb.t_s - prev.t_s;
-            }
             let ready = self.joints[j].prepare(&fb, probe, now_s)?;
             if ready.is_none() {
                 // Too old to act on: no command this cycle (the drive holds the last one).
@@ -701,7 +578,7 @@ impl Loop {
             let fb_rx_s = ready.input_rx_s();
             let out = self.joints[j].finish(ready, &terms[j])?;
             let command = self.config.joints[j].mounting.drive_side(&out.command);
-            let frame = self.sessions[j].command_frame(&command)?;
+            let frame = self.io.sessions[j].command_frame(&command)?;
             self.send(j, &frame)?;
             self.states[j] = Some(out.state);
             samples[j] = Some(fb_t_s);
@@ -709,42 +586,43 @@ impl Loop {
             rx_s = rx_s.max(fb_rx_s);
             ended.extend(out.ended);
         }
-        let send_s = self.bus.now_s();
-        let verdict = self.pacer.cycle(&samples, send_s)?;
+        let send_s = self.io.bus.now_s();
+        let verdict = self.samples.pacer_mut().cycle(&samples, send_s)?;
         self.timing.lost(verdict.lost);
         if samples.iter().any(Option::is_some) {
             // At least one command went out (a sample too old to act on sends none).
-            self.record_cycle(sample_s, rx_s, send_s, dt_s, verdict.late);
+            self.record_cycle(sample_s, rx_s, send_s, verdict.late);
         }
         for end in ended {
-            match end.then {
-                Then::Shutdown => self.shutdown = true,
-                _ => {
-                    for joint in &mut self.joints {
-                        if joint.motion_id() == end.id {
-                            joint.enter_idle();
-                        }
-                    }
-                }
-            }
+            self.requests.ended(end, &mut self.joints);
         }
-        for session in &self.sessions {
+        for session in &self.io.sessions {
             session.check(now_s)?;
         }
-        self.check_traffic(now_s)
+        let stats = self.io.bus.stats();
+        let total_bitrate_bit_s = self.traffic.total_bitrate_bit_s();
+        self.traffic.check(
+            now_s,
+            &stats,
+            || self.io.bus.describe(),
+            || {
+                self.timing
+                    .bus_load_pct(now_s - self.start_s, total_bitrate_bit_s)
+            },
+        )
     }
 
     /// Records and publishes a cycle that sent commands computed from samples stamped up to
     /// `sample_s` and received up to `rx_s`.
-    fn record_cycle(&mut self, sample_s: f64, rx_s: f64, send_s: f64, dt_s: f64, late: bool) {
+    fn record_cycle(&mut self, sample_s: f64, rx_s: f64, send_s: f64, late: bool) {
         self.timing.command_sent(sample_s, rx_s, send_s);
         if late {
             self.timing.late();
         }
-        self.seq += 1;
+        self.publisher.next_cycle();
         let (late_cycles, lost_cycles) = self.timing.late_and_lost();
         let timing = CycleTiming {
-            dt_s,
+            dt_s: self.samples.pacer().cycle_period_s(),
             latency_s: send_s - rx_s,
             age_s: send_s - sample_s,
             late,
@@ -752,7 +630,7 @@ impl Loop {
             lost_cycles,
             bus_load_pct: self
                 .timing
-                .bus_load_pct(send_s - self.start_s, self.total_bitrate_bit_s()),
+                .bus_load_pct(send_s - self.start_s, self.traffic.total_bitrate_bit_s()),
         };
         let snapshot = self.snapshot(timing, None, true);
         self.publisher.publish(snapshot, false);
@@ -761,20 +639,20 @@ impl Loop {
     /// Before a bring-up: listens for [`bus_load::LISTEN_S`] (the sessions take what they
     /// hear, e.g. heartbeats) and checks that the drives' own traffic leaves room for the loop.
     fn listen_to_the_drives(&mut self) -> Result<(), Fault> {
-        let until_s = self.bus.now_s() + bus_load::LISTEN_S;
+        let until_s = self.io.bus.now_s() + bus_load::LISTEN_S;
         // Counted over the frames' own bus stamps: a drive (or an emulation) that runs late
         // still shows the rate it keeps on its bus.
         let (mut frames, mut first_s, mut last_s) = (0_u32, f64::INFINITY, f64::NEG_INFINITY);
-        while self.bus.now_s() < until_s {
-            if let Some(signal) = self.interrupt.raised() {
+        while self.io.bus.now_s() < until_s {
+            if let Some(signal) = self.io.interrupt.raised() {
                 return Err(Fault::Interrupted { signal });
             }
-            let wake_s = until_s.min(self.bus.now_s() + Interrupt::SLICE_S);
-            if let Some(frame) = self.bus.recv_until(wake_s)? {
+            let wake_s = until_s.min(self.io.bus.now_s() + Interrupt::SLICE_S);
+            if let Some(frame) = self.io.bus.recv_until(wake_s)? {
                 frames += 1;
                 first_s = first_s.min(frame.t_s);
                 last_s = last_s.max(frame.t_s);
-                for session in &mut self.sessions {
+                for session in &mut self.io.sessions {
                     // Not up yet: what they report matters at the bring-up's own checks.
                     let _ = session.on_frame(&frame);
                 }
@@ -787,57 +665,10 @@ impl Loop {
         // Counted over every bus together, against their joint capacity.
         bus_load::check_measured(
             drive_frames_per_s,
-            self.sessions.len(),
+            self.io.sessions.len(),
             self.config.rate_hz,
-            self.total_bitrate_bit_s(),
+            self.traffic.total_bitrate_bit_s(),
         )
-    }
-
-    /// The bitrate of all the server's buses together, bit/s: the measured load figures and
-    /// the flood limit are over all of them (each bus's own planned load is in `bus_loads`).
-    fn total_bitrate_bit_s(&self) -> f64 {
-        self.config.bitrate_bit_s * self.bus_loads.len().max(1) as f64
-    }
-
-    /// Once a health window: a flood of frames, or a stream of malformed messages, stops the
-    /// run; a bus load above [`bus_load::WARN_PCT`] is warned about once.
-    fn check_traffic(&mut self, now_s: f64) -> Result<(), Fault> {
-        let span_s = now_s - self.health_since_s;
-        if span_s < HEALTH_WINDOW_S {
-            return Ok(());
-        }
-        let stats = self.bus.stats();
-        let frames_per_s = (stats.rx_frames - self.health_rx) as f64 / span_s;
-        let limit_per_s = 1.5 * self.total_bitrate_bit_s() / MIN_FRAME_BITS;
-        if frames_per_s > limit_per_s {
-            return Err(Fault::Flood {
-                frames_per_s,
-                limit_per_s,
-            });
-        }
-        let errors = stats.stream_errors - self.health_stream_errors;
-        if errors > u64::from(MAX_STREAM_ERRORS) {
-            return Err(Fault::StreamErrors {
-                what: self.bus.describe(),
-                count: u32::try_from(errors).unwrap_or(u32::MAX),
-                limit: MAX_STREAM_ERRORS,
-                last: "see the log".into(),
-            });
-        }
-        let load_pct = self
-            .timing
-            .bus_load_pct(now_s - self.start_s, self.total_bitrate_bit_s());
-        if load_pct > bus_load::WARN_PCT && !self.warned_bus_load {
-            self.warned_bus_load = true;
-            tracing::warn!(
-                "bus load {load_pct:.0} % of {:.0} kbit/s (worst-case stuffing): frames queue on the wire and feedback arrives late; lower `[control] rate_hz` or spread the joints over more buses",
-                self.config.bitrate_bit_s / 1e3
-            );
-        }
-        self.health_since_s = now_s;
-        self.health_rx = stats.rx_frames;
-        self.health_stream_errors = stats.stream_errors;
-        Ok(())
     }
 }
 

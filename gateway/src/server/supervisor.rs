@@ -33,7 +33,6 @@
 //! at least [`MIN_RATE_PER_BANDWIDTH`] times the bandwidth, so that sampling takes at most
 //! 40 % of that budget.
 
-use canjoint_protocol::Shortest;
 use serde::{Deserialize, Serialize};
 
 use crate::impedance::Impedance;
@@ -126,12 +125,60 @@ impl Default for Limits {
     }
 }
 
-/// A motion refused before it starts; the message names the value and its bound.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{0}")]
-pub struct MotionRefused(pub String);
+pub use super::refused::MotionRefused;
 
-/// The resolved bounds of one joint, with what the checks remember between cycles.
+/// A loop rate below [`MIN_RATE_PER_BANDWIDTH`] × its control bandwidth (see [`check_rate`]).
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[error(
+    "rate {rate_hz} Hz is too low for the control bandwidth {bandwidth_hz} Hz: the sampled loop needs at least {min} × the bandwidth = {min_rate_hz} Hz to stay stable",
+    min = MIN_RATE_PER_BANDWIDTH
+)]
+pub struct RateTooLow {
+    /// The loop rate, Hz.
+    pub rate_hz: f64,
+    /// The control bandwidth, Hz.
+    pub bandwidth_hz: f64,
+    /// The lowest rate for that bandwidth, Hz.
+    pub min_rate_hz: f64,
+}
+
+/// Checks the rule every law of the gateway keeps: a loop at `rate_hz` renders at most
+/// `rate_hz /` [`MIN_RATE_PER_BANDWIDTH`] of control bandwidth. A rate or bandwidth that is
+/// not a number fails too.
+pub fn check_rate(rate_hz: f64, bandwidth_hz: f64) -> Result<(), RateTooLow> {
+    let min_rate_hz = MIN_RATE_PER_BANDWIDTH * bandwidth_hz;
+    if rate_hz >= min_rate_hz {
+        Ok(())
+    } else {
+        Err(RateTooLow {
+            rate_hz,
+            bandwidth_hz,
+            min_rate_hz,
+        })
+    }
+}
+
+/// A joint's sample and the one before it: the one place a joint's time step is computed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SampleStep {
+    /// The sample before.
+    pub prev: JointFeedback,
+    /// The time from its stamp to the new sample's, s.
+    pub dt_s: f64,
+}
+
+impl SampleStep {
+    /// The step from `prev` to `fb`.
+    pub fn new(prev: JointFeedback, fb: &JointFeedback) -> Self {
+        SampleStep {
+            prev,
+            dt_s: fb.t_s - prev.t_s,
+        }
+    }
+}
+
+/// The resolved bounds of one joint, with the stale samples in a row (the one thing the checks
+/// remember between cycles; the previous sample is the caller's, see [`SampleStep`]).
 #[derive(Debug, Clone)]
 pub struct Supervisor {
     node_id: u8,
@@ -144,7 +191,6 @@ pub struct Supervisor {
     period_s: f64,
     gravity_nm: f64,
     grace_s: f64,
-    prev: Option<JointFeedback>,
     grace_until_s: f64,
     stale_in_a_row: u32,
 }
@@ -188,7 +234,6 @@ impl Supervisor {
             period_s: 1.0 / rate_hz,
             gravity_nm: model.gravity_moment_nm().abs(),
             grace_s: GRACE_OMEGA_TIMES / (std::f64::consts::TAU * bandwidth_hz),
-            prev: None,
             grace_until_s: f64::NEG_INFINITY,
             stale_in_a_row: 0,
         }
@@ -199,9 +244,8 @@ impl Supervisor {
         self.max_age_s
     }
 
-    /// Forget the previous sample (after a gap, e.g. the drives were idle).
+    /// Start the count of stale samples again (after a gap, e.g. the drives were idle).
     pub fn restart(&mut self) {
-        self.prev = None;
         self.stale_in_a_row = 0;
     }
 
@@ -243,12 +287,13 @@ impl Supervisor {
         self.max_accel_rad_s2.min(model_rad_s2)
     }
 
-    /// Checks one sample against the previous one (with the friction the observer estimated
-    /// last, and the largest torque commanded that may have acted between them, which a
-    /// sample taken only at the ends of a burst does not show); remembers it when good.
+    /// Checks one sample, and against the previous one where `step` gives it (with the
+    /// friction the observer estimated last, and the largest torque commanded that may have
+    /// acted between them, which a sample taken only at the ends of a burst does not show).
     pub fn check_sample(
-        &mut self,
+        &self,
         fb: &JointFeedback,
+        step: Option<&SampleStep>,
         friction_est_nm: f64,
         commanded_nm: f64,
     ) -> Result<(), Fault> {
@@ -284,14 +329,14 @@ impl Supervisor {
         if fb.tau_m_nm.abs() > torque_bound {
             return Err(self.implausible("motor torque", fb.tau_m_nm, torque_bound, "N·m"));
         }
-        if let Some(prev) = self.prev {
+        if let Some(&SampleStep { prev, dt_s }) = step {
             // Receive stamps are not sampling times: frames held up on the way (a busy host, a
             // socketcand server, a USB adapter) arrive late, then in a burst, each still one
             // drive period of motion after the one before, and the loop takes the newest. So
             // the time between two samples is taken to lie between the stamps' gap and the
             // drive periods of the samples since the previous one, whichever is shorter, and
             // the other; motion that fits some time in that span is plausible.
-            let dt_s = (fb.t_s - prev.t_s).max(0.0);
+            let dt_s = dt_s.max(0.0);
             let drive_s = f64::from(fb.samples_since.max(1)) * self.period_s;
             let (h_lo_s, h_hi_s) = (dt_s.min(drive_s), dt_s.max(drive_s));
             let accel_rad_s2 = self.accel_bound_rad_s2(fb, &prev, friction_est_nm, commanded_nm);
@@ -336,7 +381,6 @@ impl Supervisor {
                 return Err(self.limit("position", fb.q_rad, hi, "rad"));
             }
         }
-        self.prev = Some(*fb);
         Ok(())
     }
 
@@ -434,46 +478,45 @@ impl Supervisor {
     ) -> Result<(), MotionRefused> {
         let l = &self.limits;
         if !(duration_s.is_finite() && duration_s > 0.0 && duration_s <= MAX_DURATION_S) {
-            return Err(MotionRefused(format!(
-                "duration {} s: must be a time in s in (0, {MAX_DURATION_S}]",
-                Shortest(duration_s)
-            )));
+            return Err(MotionRefused::DurationOutOfRange { duration_s });
         }
         if !(peaks.vel_rad_s.is_finite() && peaks.vel_rad_s <= l.velocity_rad_s) {
-            return Err(MotionRefused(format!(
-                "the motion's peak velocity {:.4} rad/s exceeds the joint's velocity limit {} rad/s (`[limits] velocity_rad_s`)",
-                peaks.vel_rad_s, l.velocity_rad_s
-            )));
+            return Err(MotionRefused::VelocityOverLimit {
+                vel_rad_s: peaks.vel_rad_s,
+                limit_rad_s: l.velocity_rad_s,
+            });
         }
         let torque_nm = self.inertia_kg_m2 * peaks.accel_rad_s2 + friction_nm + self.gravity_nm;
         if !(torque_nm.is_finite() && torque_nm <= self.torque_limit_nm) {
-            return Err(MotionRefused(format!(
-                "the motion needs a peak torque of {torque_nm:.2} N·m (inertia × peak acceleration {:.1} rad/s² + friction + gravity), more than the drive's torque limit {:.2} N·m",
-                peaks.accel_rad_s2, self.torque_limit_nm
-            )));
+            return Err(MotionRefused::PeakTorqueOverLimit {
+                torque_nm,
+                accel_rad_s2: peaks.accel_rad_s2,
+                limit_nm: self.torque_limit_nm,
+            });
         }
         Ok(())
     }
 
     /// Checks that the loop can render a spring–damper on this joint: the rule that holds for
-    /// every law of the gateway, rate ≥ [`MIN_RATE_PER_BANDWIDTH`] × bandwidth, with the
+    /// every law of the gateway ([`check_rate`]), with the spring–damper's bandwidth on the
     /// joint's inertia. Beyond it the sampled loop goes unstable and chatters at the limit.
     pub fn check_impedance(&self, law: &Impedance) -> Result<(), MotionRefused> {
         let bandwidth_hz = law.bandwidth_hz(self.inertia_kg_m2);
-        let max_hz = self.rate_hz / MIN_RATE_PER_BANDWIDTH;
-        if bandwidth_hz <= max_hz {
+        if check_rate(self.rate_hz, bandwidth_hz).is_ok() {
             return Ok(());
         }
-        let omega = std::f64::consts::TAU * max_hz;
-        Err(MotionRefused(format!(
-            "stiffness {} N·m/rad with damping {} N·m·s/rad is a {bandwidth_hz:.1} Hz spring on this joint (inertia {:.4} kg·m²); a {} Hz loop renders at most {max_hz:.1} Hz (rate ≥ {MIN_RATE_PER_BANDWIDTH} × bandwidth): stiffness up to {:.0} N·m/rad, damping up to {:.1} N·m·s/rad",
-            law.stiffness_nm_per_rad,
-            law.damping_nm_s_per_rad,
-            self.inertia_kg_m2,
-            self.rate_hz,
-            self.inertia_kg_m2 * omega * omega,
-            self.inertia_kg_m2 * omega,
-        )))
+        let max_bandwidth_hz = self.rate_hz / MIN_RATE_PER_BANDWIDTH;
+        let omega = std::f64::consts::TAU * max_bandwidth_hz;
+        Err(MotionRefused::ImpedanceTooStiff {
+            stiffness_nm_per_rad: law.stiffness_nm_per_rad,
+            damping_nm_s_per_rad: law.damping_nm_s_per_rad,
+            bandwidth_hz,
+            inertia_kg_m2: self.inertia_kg_m2,
+            rate_hz: self.rate_hz,
+            max_bandwidth_hz,
+            max_stiffness_nm_per_rad: self.inertia_kg_m2 * omega * omega,
+            max_damping_nm_s_per_rad: self.inertia_kg_m2 * omega,
+        })
     }
 
     /// Checks a torque setpoint.
@@ -481,38 +524,34 @@ impl Supervisor {
         if torque_nm.is_finite() && torque_nm.abs() <= self.torque_limit_nm {
             Ok(())
         } else {
-            Err(MotionRefused(format!(
-                "torque {} N·m: must be within ±{:.2} N·m, the drive's torque limit",
-                Shortest(torque_nm),
-                self.torque_limit_nm
-            )))
+            Err(MotionRefused::TorqueOverLimit {
+                torque_nm,
+                limit_nm: self.torque_limit_nm,
+            })
         }
     }
 
     /// Checks a position setpoint against the present reference (or position).
     pub fn check_position_step(&self, from_rad: f64, to_rad: f64) -> Result<(), MotionRefused> {
         if !to_rad.is_finite() {
-            return Err(MotionRefused(format!(
-                "position {} rad: not a number",
-                Shortest(to_rad)
-            )));
+            return Err(MotionRefused::PositionNotANumber { q_rad: to_rad });
         }
         if let Some([lo, hi]) = self.limits.position_rad {
             if !(lo..=hi).contains(&to_rad) {
-                return Err(MotionRefused(format!(
-                    "position {} rad is outside the joint's range [{lo}, {hi}] rad",
-                    Shortest(to_rad)
-                )));
+                return Err(MotionRefused::PositionOutOfRange {
+                    q_rad: to_rad,
+                    min_rad: lo,
+                    max_rad: hi,
+                });
             }
         }
         let step = (to_rad - from_rad).abs();
         if step > self.limits.following_error_rad {
-            return Err(MotionRefused(format!(
-                "position {} rad is {} rad from the present one, more than the following-error bound {} rad; use `ramp` to go there",
-                Shortest(to_rad),
-                Shortest(step),
-                self.limits.following_error_rad
-            )));
+            return Err(MotionRefused::PositionStepTooLarge {
+                q_rad: to_rad,
+                step_rad: step,
+                limit_rad: self.limits.following_error_rad,
+            });
         }
         Ok(())
     }
@@ -522,9 +561,12 @@ impl Supervisor {
         if let Some([lo, hi]) = self.limits.position_rad {
             let (min, max) = (from_rad + span.0, from_rad + span.1);
             if min < lo || max > hi {
-                return Err(MotionRefused(format!(
-                    "the motion would reach [{min:.4}, {max:.4}] rad, outside the joint's range [{lo}, {hi}] rad"
-                )));
+                return Err(MotionRefused::OutsideRange {
+                    reach_min_rad: min,
+                    reach_max_rad: max,
+                    min_rad: lo,
+                    max_rad: hi,
+                });
             }
         }
         Ok(())
@@ -544,6 +586,48 @@ mod tests {
             90.0,
             &crate::model::bench_joint(),
         )
+    }
+
+    /// A supervisor fed samples in a row, as a joint feeds it: each good sample is the next
+    /// one's previous.
+    struct InARow {
+        supervisor: Supervisor,
+        prev: Option<JointFeedback>,
+    }
+
+    impl InARow {
+        fn check_sample(
+            &mut self,
+            fb: &JointFeedback,
+            friction_est_nm: f64,
+            commanded_nm: f64,
+        ) -> Result<(), Fault> {
+            let step = self.prev.map(|prev| SampleStep::new(prev, fb));
+            self.supervisor
+                .check_sample(fb, step.as_ref(), friction_est_nm, commanded_nm)?;
+            self.prev = Some(*fb);
+            Ok(())
+        }
+    }
+
+    impl std::ops::Deref for InARow {
+        type Target = Supervisor;
+        fn deref(&self) -> &Supervisor {
+            &self.supervisor
+        }
+    }
+
+    impl std::ops::DerefMut for InARow {
+        fn deref_mut(&mut self) -> &mut Supervisor {
+            &mut self.supervisor
+        }
+    }
+
+    fn in_a_row() -> InARow {
+        InARow {
+            supervisor: supervisor(),
+            prev: None,
+        }
     }
 
     fn assert_implausible(err: &Fault, wanted: &str) {
@@ -573,7 +657,7 @@ mod tests {
 
     #[test]
     fn a_smooth_motion_passes_and_a_corrupted_sample_does_not() {
-        let mut s = supervisor();
+        let mut s = in_a_row();
         for k in 0..100 {
             let t = f64::from(k) * 1e-3;
             s.check_sample(&sample(t, 0.5 * t, 0.5), 2.0, 0.0).unwrap();
@@ -612,7 +696,7 @@ mod tests {
     /// server in a VM delivered them). `jump` is added to the position of the burst's second
     /// sample.
     fn burst_after_a_gap(jump_rad: f64) -> Result<(), Fault> {
-        let mut s = supervisor();
+        let mut s = in_a_row();
         let v = 0.58;
         let stamps_s = [
             0.001, 0.002, 0.003, 0.0079, 0.00825, 0.00841, 0.00857, 0.0096,
@@ -655,7 +739,7 @@ mod tests {
 
     #[test]
     fn limits_age_and_following_error_name_their_bound() {
-        let mut s = supervisor();
+        let mut s = in_a_row();
         let err = s
             .check_sample(&sample(0.0, 0.0, 12.0), 0.0, 0.0)
             .unwrap_err();
