@@ -32,17 +32,20 @@ pub enum IdleBehaviour {
     Idle,
 }
 
+/// A name that is not an [`IdleBehaviour`].
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown idle behaviour `{0}` (expected hold, zero-torque or idle)")]
+pub struct UnknownIdleBehaviour(pub String);
+
 impl std::str::FromStr for IdleBehaviour {
-    type Err = String;
+    type Err = UnknownIdleBehaviour;
 
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s {
             "hold" => Ok(IdleBehaviour::Hold),
             "zero-torque" => Ok(IdleBehaviour::ZeroTorque),
             "idle" => Ok(IdleBehaviour::Idle),
-            other => Err(format!(
-                "unknown idle behaviour `{other}` (expected hold, zero-torque or idle)"
-            )),
+            other => Err(UnknownIdleBehaviour(other.to_owned())),
         }
     }
 }

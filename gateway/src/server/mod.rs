@@ -59,7 +59,7 @@ mod velocity_limit;
 
 pub use arm::SharedArm;
 pub use bus_load::{BusLoad, BusLoadRefused, plan as plan_bus_loads};
-pub use command::{Command, IdleBehaviour, Point, Reply, Then};
+pub use command::{Command, IdleBehaviour, Point, Reply, Then, UnknownIdleBehaviour};
 pub use joint::{JointConfig, JointError, JointState, MotionState, ReferenceState};
 pub use motion::MAX_STREAM_POINTS;
 pub use mounting::{Mounting, MountingError};

@@ -23,15 +23,20 @@ pub enum Realtime {
     On,
 }
 
+/// A name that is not a [`Realtime`] choice.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("'{0}': expected off, auto or on")]
+pub struct UnknownRealtime(pub String);
+
 impl FromStr for Realtime {
-    type Err = String;
+    type Err = UnknownRealtime;
 
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s {
             "off" => Ok(Realtime::Off),
             "auto" => Ok(Realtime::Auto),
             "on" => Ok(Realtime::On),
-            other => Err(format!("'{other}': expected off, auto or on")),
+            other => Err(UnknownRealtime(other.to_owned())),
         }
     }
 }
