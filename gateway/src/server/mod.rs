@@ -440,3 +440,38 @@ impl Client {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn config(rate_hz: f64, bandwidth_hz: f64, stop_timeout_s: f64) -> ServerConfig {
+        ServerConfig {
+            rate_hz,
+            bandwidth_hz,
+            idle: IdleBehaviour::Hold,
+            pacing: PacingConfig::default(),
+            bitrate_bit_s: 1e6,
+            stop_timeout_s,
+            joints: Vec::new(),
+            arm: None,
+        }
+    }
+
+    #[test]
+    fn the_rate_bandwidth_and_stop_timeout_are_checked_naming_their_range() {
+        config(1000.0, 10.0, 0.5).check().unwrap();
+        let e = config(30_000.0, 10.0, 0.5).check().unwrap_err();
+        assert!(matches!(e, ServerError::RateOutOfRange { .. }), "{e}");
+        assert_eq!(e.to_string(), "rate 30000 Hz: must be in [1, 20000] Hz");
+        let e = config(1000.0, f64::NAN, 0.5).check().unwrap_err();
+        assert!(matches!(e, ServerError::BandwidthNotPositive { .. }), "{e}");
+        let e = config(100.0, 10.0, 0.5).check().unwrap_err();
+        assert!(matches!(e, ServerError::RateTooLow(_)), "{e}");
+        let e = config(1000.0, 10.0, 0.01).check().unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "stop timeout 0.01 s: must be in [0.05, 60] s"
+        );
+    }
+}

@@ -46,6 +46,8 @@ pub(crate) struct LoopIo {
     pub interrupt: Interrupt,
 }
 
+/// The control thread's state: what it drives, the joints, and the loop's parts (the cycle's
+/// samples, the clients' commands, the buses' health, the publishing), each sans-IO.
 pub(crate) struct Loop {
     config: ServerConfig,
     io: LoopIo,
@@ -58,9 +60,13 @@ pub(crate) struct Loop {
     traffic: Traffic,
     publisher: Publisher,
     phase: Phase,
+    /// Per joint, its state after its last cycle (for the snapshots).
     states: Vec<Option<JointState>>,
+    /// The polled sessions' request frames of a cycle (kept to reuse its allocation).
     frames: Vec<Frame>,
+    /// When the loop started, bus time, s.
     start_s: f64,
+    /// Whether the thread runs under SCHED_FIFO.
     realtime: bool,
 }
 

@@ -130,7 +130,7 @@ pub use super::refused::MotionRefused;
 /// A loop rate below [`MIN_RATE_PER_BANDWIDTH`] × its control bandwidth (see [`check_rate`]).
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 #[error(
-    "rate {rate_hz} Hz is too low for the control bandwidth {bandwidth_hz} Hz: the sampled loop needs at least {min} × the bandwidth = {min_rate_hz} Hz to stay stable",
+    "rate {rate_hz} Hz is too low for the {bandwidth_hz} Hz control bandwidth: a sampled loop needs at least {min} × the bandwidth = {min_rate_hz} Hz to stay stable",
     min = MIN_RATE_PER_BANDWIDTH
 )]
 pub struct RateTooLow {
@@ -144,7 +144,8 @@ pub struct RateTooLow {
 
 /// Checks the rule every law of the gateway keeps: a loop at `rate_hz` renders at most
 /// `rate_hz /` [`MIN_RATE_PER_BANDWIDTH`] of control bandwidth. A rate or bandwidth that is
-/// not a number fails too.
+/// not a number fails too. The message starts with `rate …`: a command line prefixes its
+/// option's dashes (`--rate 10 Hz is too low for the 10 Hz control bandwidth: …`).
 pub fn check_rate(rate_hz: f64, bandwidth_hz: f64) -> Result<(), RateTooLow> {
     let min_rate_hz = MIN_RATE_PER_BANDWIDTH * bandwidth_hz;
     if rate_hz >= min_rate_hz {
@@ -646,6 +647,26 @@ mod tests {
             tau_m_nm: 2.0,
             ..JointFeedback::default()
         }
+    }
+
+    #[test]
+    fn a_rate_below_twenty_times_the_bandwidth_is_refused_naming_both_and_the_minimum() {
+        check_rate(200.0, 10.0).unwrap();
+        let e = check_rate(100.0, 10.0).unwrap_err();
+        assert_eq!(
+            e,
+            RateTooLow {
+                rate_hz: 100.0,
+                bandwidth_hz: 10.0,
+                min_rate_hz: 200.0
+            }
+        );
+        assert_eq!(
+            e.to_string(),
+            "rate 100 Hz is too low for the 10 Hz control bandwidth: a sampled loop needs at least 20 × the bandwidth = 200 Hz to stay stable"
+        );
+        assert!(check_rate(f64::NAN, 10.0).is_err());
+        assert!(check_rate(1000.0, f64::NAN).is_err());
     }
 
     #[test]

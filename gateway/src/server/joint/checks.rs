@@ -6,10 +6,10 @@ use crate::controller::Compensation;
 use crate::impedance::Impedance;
 use crate::trajectory::{Peaks, Trajectory};
 
-use super::super::command::{Command, Point};
-use super::super::motion::{Motion, check_points};
-use super::super::supervisor::{MAX_DURATION_S, MotionRefused};
 use super::{JointController, ReferenceState};
+use crate::server::command::{Command, Point};
+use crate::server::motion::{Motion, check_points};
+use crate::server::supervisor::{MAX_DURATION_S, MotionRefused};
 
 impl JointController {
     fn friction_reserve_nm(&self, vel_rad_s: f64) -> f64 {
