@@ -221,16 +221,6 @@ pub fn bench_with(
         config.control.rate_hz = rate_hz;
     }
     config.validate("command line (--k-mu, --k-mu-reversal, --rate)")?;
-    let min_rate_hz =
-        canjoint_gateway::server::supervisor::MIN_RATE_PER_BANDWIDTH * config.control.bandwidth_hz;
-    if config.control.rate_hz < min_rate_hz {
-        bail!(
-            "--rate {} Hz is too low for the {} Hz control bandwidth: a sampled loop needs at least {} × the bandwidth = {min_rate_hz} Hz to stay stable",
-            config.control.rate_hz,
-            config.control.bandwidth_hz,
-            canjoint_gateway::server::supervisor::MIN_RATE_PER_BANDWIDTH
-        );
-    }
     let mut setup = setup(cli, config)?;
     #[cfg(feature = "sim")]
     {

@@ -31,13 +31,13 @@
 use std::path::{Path, PathBuf};
 
 use canjoint_protocol::mit::MitRanges;
-use canjoint_protocol::{DriveProtocol, ProtocolChoice};
+use canjoint_protocol::{DriveProtocol, ProtocolChoice, Shortest};
 use serde::{Deserialize, Serialize};
 
 use crate::controller::Gains;
 use crate::friction_model::CoulombViscous;
 use crate::model::{SingleJoint, bench_joint};
-use crate::server::{IdleBehaviour, Limits, PacingConfig};
+use crate::server::{IdleBehaviour, Limits, PacingConfig, ServerConfig};
 use crate::session::DriveUnits;
 use canjoint_dynamics::small_file::read_small_file;
 
@@ -342,8 +342,16 @@ impl GatewayConfig {
             false,
         )?;
         let k = &self.control;
-        c.range("control.rate_hz", k.rate_hz, 1.0, 20_000.0, false)?;
+        c.range(
+            "control.rate_hz",
+            k.rate_hz,
+            *ServerConfig::RATE_RANGE_HZ.start(),
+            *ServerConfig::RATE_RANGE_HZ.end(),
+            false,
+        )?;
         c.positive("control.bandwidth_hz", k.bandwidth_hz, 1000.0)?;
+        crate::server::supervisor::check_rate(k.rate_hz, k.bandwidth_hz)
+            .map_err(|e| c.invalid("control.rate_hz", Shortest(k.rate_hz), e.to_string()))?;
         c.range("control.ki_per_s3", k.ki_per_s3, 0.0, 1e9, false)?;
         c.positive("control.k_mu_per_s", k.k_mu_per_s, 1e6)?;
         if let Some(kr) = k.k_mu_reversal_per_s {
@@ -367,8 +375,8 @@ impl GatewayConfig {
         c.range(
             "control.stop_timeout_s",
             k.stop_timeout_s,
-            0.05,
-            60.0,
+            *ServerConfig::STOP_TIMEOUT_RANGE_S.start(),
+            *ServerConfig::STOP_TIMEOUT_RANGE_S.end(),
             false,
         )?;
         let m = &self.model;
