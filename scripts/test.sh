@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Runs every test of the workspace: unit, golden, property, CLI, closed-loop and multi-process
 # tests, with two CPU-bound processes beside them (a timing test that only passes on an idle
-# machine fails here, not on a user's busy laptop). This is the command README.md gives and
-# .ci/run calls.
+# machine fails here, not on a user's busy laptop), and checks the docs' generated tables
+# against the code. This is the command README.md gives and .ci/run calls.
 #
 #   scripts/test.sh            everything, hogs on
 #   CANJOINT_HOGS=0 scripts/test.sh   without the CPU hogs (to tell load problems apart)
@@ -39,6 +39,10 @@ cargo test --workspace --no-run
 # unification differs from a workspace build, and a build under the hogs would be slow).
 cargo build -p canjoint-gateway-cli --bin gateway
 cargo build -p canjoint-sim --bin sim-node
+
+# Virtual time: the same numbers on every machine, so a table that differs is a stale doc.
+echo "== the docs' generated tables are what the code produces (scripts/docs/tables.py --check)"
+GATEWAY="${CARGO_TARGET_DIR:-target}/debug/gateway" python3 scripts/docs/tables.py --check
 
 hogs=()
 stop_hogs() {
