@@ -22,7 +22,7 @@ import sys
 import tempfile
 import threading
 import time
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -38,11 +38,11 @@ def table(doc, name):
 
 
 class Gateway:
-    """Runs `gateway … --json --quiet`, each distinct command once, and parses its output."""
+    """Runs `gateway … --json --quiet`, `jobs` at a time and each distinct command once."""
 
-    def __init__(self, binary, scratch):
+    def __init__(self, binary, scratch, jobs):
         self.binary, self.scratch = binary, Path(scratch)
-        self.runs, self.lock = {}, threading.Lock()
+        self.pool, self.runs, self.lock = ThreadPoolExecutor(jobs), {}, threading.Lock()
 
     def config(self, name, text):
         """A configuration file in the scratch directory, for `--config`."""
@@ -50,21 +50,26 @@ class Gateway:
         path.write_text(text)
         return str(path)
 
-    def __call__(self, *args):
+    def start(self, *args):
         with self.lock:
-            run = self.runs.get(args)
-            mine = run is None
-            if mine:
-                run = self.runs[args] = Future()
-        if mine:
-            command = [self.binary, *args, "--json", "--quiet"]
-            done = subprocess.run(command, capture_output=True, text=True, cwd=ROOT)
-            # compare exits 2 when a run with the right model stopped; its JSON says which.
-            if done.returncode not in (0, 2) or not done.stdout.strip():
-                run.set_exception(RuntimeError(f"{' '.join(command)}: exit {done.returncode}\n{done.stderr}"))
-            else:
-                run.set_result(json.loads(done.stdout))
-        return run.result()
+            if args not in self.runs:
+                self.runs[args] = self.pool.submit(self.run, args)
+            return self.runs[args]
+
+    def __call__(self, *args):
+        return self.start(*args).result()
+
+    def all(self, *commands):
+        """Several commands' outputs, the commands run side by side."""
+        return [run.result() for run in [self.start(*c) for c in commands]]
+
+    def run(self, args):
+        command = [self.binary, *args, "--json", "--quiet"]
+        done = subprocess.run(command, capture_output=True, text=True, cwd=ROOT)
+        # compare exits 2 when a run with the right model stopped; its JSON says which.
+        if done.returncode not in (0, 2) or not done.stdout.strip():
+            raise RuntimeError(f"{' '.join(command)}: exit {done.returncode}\n{done.stderr}")
+        return json.loads(done.stdout)
 
 
 def num(x, digits):
@@ -116,6 +121,11 @@ def _(gw):
     report = gw("compare")["result"]
     return compare_table(report, ["step-0.1", "step-1.0", "sine-low", "sine-high"],
                          ["none", "model", "model+observer", "observer", "observer+", "drive"])
+
+
+def gap(a, b):
+    """`a − b` as the difference of the values shown (to one decimal)."""
+    return round(a, 1) - round(b, 1)
 
 
 def points(x):
@@ -178,8 +188,8 @@ def _(gw):
              num(r["estimate_noise_nm"], 3), num(r["friction_level_nm"], 3),
              "yes" if r["admissible"] else "no"] for r in report["ladder"]]
     header = ["K_μ, s⁻¹", "K_μ·T", "rise ms", "noise, N·m", "friction level, N·m", "admissible"]
-    chosen = (f"Chosen on the {num(report['step_velocity_rad_s'], 2)} rad/s step: "
-              f"K_μ = {num(report['chosen_k_mu_per_s'], 0)} s⁻¹ ({report['reason']}).")
+    chosen = (f"On the {num(report['step_velocity_rad_s'], 1)} rad/s step it chooses "
+              f"K_μ = {num(report['chosen_k_mu_per_s'], 0)} s⁻¹: {report['reason']}.")
     return markdown(header, rows) + "\n\n" + chosen
 
 
@@ -208,30 +218,31 @@ def _(gw):
     plain = gw("compare")["result"]
     pll320 = gw("compare", "--config", gw.config("pll320.toml", pll(320)))["result"]
     warm = gw("compare", "--realistic", "--config", gw.config("warm.toml", WARM))["result"]
-    floor_run = gw("compare", "--config", gw.config("frictionless.toml", FRICTIONLESS))["result"]
+    floor = floors(gw)
 
     def v(case, mode="model+observer", report=real, field="vel_improvement_pct"):
         return row(report, case, mode)[field]
 
     def lead(case):
-        return v(case) - v(case, "model")
+        return gap(v(case), v(case, "model"))
 
     def rmse(case, mode="model+observer", report=real):
         return v(case, mode, report, "compensation_rmse_nm")
 
-    def ceiling(case):
-        none = v(case, "none", real, "rms_vel_error_rad_s")
-        floor = min(r["rms_vel_error_rad_s"] for r in floor_run["rows"] if r["case"] == case)
-        return 100 * (none - floor) / none
-
     def span(values):
         return f"{num(min(values), 3)}–{num(max(values), 3)}"
 
+    def verdict(cases):
+        """Whether `model+observer` leads the model by 20 points on all of `cases`; if not, the
+        ceilings of those where the target lies above what removing all friction would give."""
+        short = [c for c in cases if lead(c) < 20]
+        above = [f"{pct(ceiling(real, floor, c))} on {c}" for c in short
+                 if v(c, "model") + 20 > ceiling(real, floor, c)]
+        why = f" (above what removing all friction would give: {', '.join(above)}; see below)"
+        return met(not short) + (why if above else "")
+
     steps = ["step-0.05", "step-0.1", "step-0.05-payload", "step-0.1-payload"]
     step_leads = [lead(c) for c in steps]
-    fast = ["sine-high", "sine-high-payload", "step-1.0"]
-    fast_ok = all(lead(c) >= 20 for c in fast)
-    above = [c for c in ("sine-high", "step-1.0") if v(c, "model") + 20 > ceiling(c)]
     low_rmse_ok = all(rmse(c) <= rmse(c, "model") / 2 for c in ["sine-low", "sine-low-payload", *steps])
     ratio = rmse("sine-high") / rmse("sine-high", "model")
     default_ratio = rmse("sine-high", report=plain) / rmse("sine-high", "model", plain)
@@ -245,14 +256,12 @@ def _(gw):
          f"({num(v('sine-low-payload'), 1)} vs {pct(v('sine-low-payload', 'model'))}); steps (whose RMS "
          f"error is mostly the step itself): {points(min(step_leads))} to {points(max(step_leads))} "
          "at 0.05 and 0.1 rad/s",
-         f"sinusoid {met(min(lead('sine-low'), lead('sine-low-payload')) >= 20)}, steps "
-         f"{met(min(step_leads) >= 20)}"],
+         f"sinusoid {verdict(['sine-low', 'sine-low-payload'])}, steps {verdict(steps)}"],
         ["the same at high velocity",
          f"sine-high {points(lead('sine-high'))} ({num(v('sine-high'), 1)} vs "
          f"{pct(v('sine-high', 'model'))}), with payload {points(lead('sine-high-payload'))}; "
          f"step-1.0 {points(lead('step-1.0'))}",
-         met(fast_ok) + ("" if fast_ok or not above else " (above what removing all friction would give: "
-                         + ", ".join(f"{pct(ceiling(c))} on {c}" for c in above) + "; see below)")],
+         verdict(["sine-high", "sine-high-payload", "step-1.0"])],
         ["friction RMSE ≤ ½ the model's, low velocity",
          f"sinusoid {num(rmse('sine-low'), 3)} vs {num(rmse('sine-low', 'model'), 3)} N·m, with payload "
          f"{num(rmse('sine-low-payload'), 3)} vs {num(rmse('sine-low-payload', 'model'), 3)} N·m; steps "
@@ -264,8 +273,9 @@ def _(gw):
          f"{num(rmse('sine-high', 'model', warm), 3)} N·m; see below)"],
         ["default plant: best variant's friction RMSE ≤ the model's at high velocity",
          f"{num(rmse('sine-high', report=plain), 3)} vs {num(rmse('sine-high', 'model', plain), 3)} N·m "
-         f"({num(default_ratio, 2)}×; plain observer {num(rmse('sine-high', 'observer', plain), 3)}); with the "
-         f"drive's velocity estimate at 320 Hz instead of 160 Hz, {num(rmse('sine-high', report=pll320), 3)} vs "
+         f"({num(default_ratio, 2)}×; plain observer {num(rmse('sine-high', 'observer', plain), 3)}); "
+         f"with the drive's velocity estimate at 320 Hz instead of 160 Hz, "
+         f"{num(rmse('sine-high', report=pll320), 3)} vs "
          f"{num(rmse('sine-high', 'model', pll320), 3)} N·m",
          f"{met(default_ratio <= 1)} with the default drive; {met(fast_320)} with the faster velocity "
          "estimate (see \"What the drive's velocity estimate costs\")"],
@@ -294,18 +304,34 @@ viscous_nm_s_per_rad = 0.01
 """
 
 
+def floors(gw):
+    """Per case, the least RMS velocity error of the gateway's loop at K_μ = 100 s⁻¹ on the
+    frictionless joint (not `drive`, the drive's own loop, nor `observer+`, which raises K_μ)."""
+    run = gw("compare", "--config", gw.config("frictionless.toml", FRICTIONLESS))["result"]
+    modes = ("none", "model", "model+observer", "observer")
+    floor = {}
+    for r in run["rows"]:
+        if r["mode"] in modes:
+            floor[r["case"]] = min(r["rms_vel_error_rad_s"], floor.get(r["case"], float("inf")))
+    return floor
+
+
+def ceiling(real, floor, case):
+    """The improvement over the realistic joint's `none` that reaching the floor would give, %."""
+    none = row(real, case, "none")["rms_vel_error_rad_s"]
+    return 100 * (none - floor[case]) / none
+
+
 @table("docs/results.md", "floor")
 def _(gw):
-    floor_run = gw("compare", "--config", gw.config("frictionless.toml", FRICTIONLESS))["result"]
-    real = gw("compare", "--realistic")["result"]
+    floor, real = floors(gw), gw("compare", "--realistic")["result"]
     rows = []
-    for case in dict.fromkeys(r["case"] for r in real["rows"]):
-        none = row(real, case, "none")["rms_vel_error_rad_s"]
-        floor = min(r["rms_vel_error_rad_s"] for r in floor_run["rows"] if r["case"] == case)
+    for case in floor:
         model = row(real, case, "model")["vel_improvement_pct"]
         both = row(real, case, "model+observer")["vel_improvement_pct"]
-        rows.append([case, num(none, 5), num(floor, 5), pct(100 * (none - floor) / none), pct(model),
-                     pct(both), pct(model + 20) + (" (met)" if both >= model + 20 else "")])
+        rows.append([case, num(row(real, case, "none")["rms_vel_error_rad_s"], 5), num(floor[case], 5),
+                     pct(ceiling(real, floor, case)), pct(model), pct(both),
+                     pct(model + 20) + (" (met)" if both >= model + 20 else "")])
     return markdown(["case", "`none`, rad/s", "floor, rad/s", "ceiling", "model", "`model+observer`",
                      "target"], rows)
 
@@ -330,7 +356,7 @@ def _(gw):
         return out
 
     def improvement(gain):
-        return lambda m, b: f"{num(m, 1)} / {num(b, 1)} %" + (f" (+{num(b - m, 1)})" if gain else "")
+        return lambda m, b: f"{num(m, 1)} / {num(b, 1)} %" + (f" ({points(gap(b, m))})" if gain else "")
 
     def rmse(m, b):
         return f"{num(m, 3)} / {'**' + num(b, 3) + '**' if b < m else num(b, 3)} N·m"
@@ -412,22 +438,26 @@ viscous_nm_s_per_rad = {model['viscous_nm_s_per_rad'] * kt!r}
 
 @table("docs/results.md", "kt-gateway-corners")
 def _(gw):
-    rows = []
-    for inertia, kt in [(1.0, 1.0), (1.0, 1.1), (1.0, 0.9), (1.2, 1.0), (1.2, 1.1), (0.8, 1.1)]:
-        config = corner(gw, inertia, kt)
-        errors = [gw("sine", "--amplitude", "0.5", "--frequency", "1", "--payload", "2",
-                     "--compensation", mode, "--config", config)["metrics"]["motion"]["rms_vel_error_rad_s"]
-                  for mode in ("none", "model", "observer", "model+observer")]
-        rows.append([f"×{inertia}, ×{kt}", *(num(e, 5) for e in errors)])
-    return markdown(["inertia, gateway K_t", "`none`", "`model`", "`observer`", "`model+observer`"], rows)
+    corners = [(1.0, 1.0), (1.0, 1.1), (1.0, 0.9), (1.2, 1.0), (1.2, 1.1), (0.8, 1.1)]
+    modes = ("none", "model", "observer", "model+observer")
+    runs = gw.all(*(("sine", "--amplitude", "0.5", "--frequency", "1", "--payload", "2",
+                     "--compensation", mode, "--config", corner(gw, inertia, kt))
+                    for inertia, kt in corners for mode in modes))
+    errors = [num(run["metrics"]["rms_vel_error_rad_s"], 5) for run in runs]
+    rows = [[f"×{inertia}, ×{kt}", *errors[i * len(modes):(i + 1) * len(modes)]]
+            for i, (inertia, kt) in enumerate(corners)]
+    return markdown(["inertia, gateway K_t", *(f"`{m}`" for m in modes)], rows)
 
 
 @table("docs/results.md", "kmu-ladder")
 def _(gw):
+    ladder = (500, 400, 350, 300, 250, 200)
+    # 200 s⁻¹ is compare's own: its runs are those of the other tables.
+    flags = [[] if k == 200 else ["--k-mu-reversal", str(k)] for k in ladder]
+    runs = gw.all(*(c for f in flags for c in (("compare", *f), ("compare", "--mismatch", *f))))
     rows = []
-    for k in (500, 400, 350, 300, 250, 200):
-        matched = gw("compare", "--k-mu-reversal", str(k))["result"]
-        mismatch = gw("compare", "--mismatch", "--k-mu-reversal", str(k))["result"]
+    for k, matched, mismatch in zip(ladder, runs[::2], runs[1::2]):
+        matched, mismatch = matched["result"], mismatch["result"]
         stopped = sum(1 for r in mismatch["rows"] if r["mode"] == "observer+" and r["fault"])
 
         def kept(site, cases):
@@ -468,12 +498,15 @@ def _(gw):
 @table("docs/results.md", "planar2")
 def _(gw):
     report = gw("compare", "--model", "planar2")["result"]
-    n = len(report["motion"]["amplitude_rad"])
-    header = ["K_μ, s⁻¹", *(f"{h}{i}" for i in range(1, n + 1) for h in ("RMSE, N·m, joint ", "normalised, joint ")),
-              *(f"RMS position error, rad, joint {i}" for i in range(1, n + 1))]
-    rows = [[num(r["k_mu_per_s"], 0),
-             *(x for f in r["friction"] for x in ((num(f["rmse_nm"], 4), num(f["normalised"], 3)) if f else ("-", "-"))),
-             *(num(e, 6) for e in r["rms_pos_error_rad"])] for r in report["ladder"]]
+    joints = range(1, len(report["motion"]["amplitude_rad"]) + 1)
+    header = ["K_μ, s⁻¹", *(f"{what}, joint {i}" for i in joints for what in ("RMSE, N·m", "normalised")),
+              *(f"RMS position error, rad, joint {i}" for i in joints)]
+    rows = []
+    for rung in report["ladder"]:
+        friction = [(num(f["rmse_nm"], 4), num(f["normalised"], 3)) if f else ("-", "-")
+                    for f in rung["friction"]]
+        rows.append([num(rung["k_mu_per_s"], 0), *(x for pair in friction for x in pair),
+                     *(num(e, 6) for e in rung["rms_pos_error_rad"])])
     return markdown(header, rows)
 
 
@@ -481,19 +514,18 @@ def _(gw):
 
 
 def arm_tables(report):
-    motion = report["motion"]
-    caption = (f"Joint-space sine, A = {motion['amplitude_rad']} rad at f = {motion['frequency_hz']} Hz, "
-               f"{motion['duration_s']} s per run (the first second not scored), K_μ {num(report['k_mu_per_s'], 0)} s⁻¹:")
-    joints = report["joints"]
-    out = caption + "\n\n" + markdown(
-        ["joint", "node", "RMS vel none, rad/s", "RMS vel observer, rad/s", "improvement"],
-        [[j["name"], str(j["node"]), num(j["rms_vel_none_rad_s"], 5), num(j["rms_vel_observer_rad_s"], 5),
-          pct(j["improvement_pct"])] for j in joints])
+    motion, joints = report["motion"], report["joints"]
+    out = (f"Joint-space sine, A = {motion['amplitude_rad']} rad at f = {motion['frequency_hz']} Hz, "
+           f"{motion['duration_s']} s per run (the first second not scored), "
+           f"K_μ {num(report['k_mu_per_s'], 0)} s⁻¹:\n\n")
+    out += markdown(["joint", "node", "RMS vel none, rad/s", "RMS vel observer, rad/s", "improvement"],
+                    [[j["name"], str(j["node"]), num(j["rms_vel_none_rad_s"], 5),
+                      num(j["rms_vel_observer_rad_s"], 5), pct(j["improvement_pct"])] for j in joints])
     if all(j["coupled"] for j in joints):
-        out += "\n\nFriction estimate against the plant's, RMSE on the observer run's samples:\n\n" + markdown(
-            ["joint", "coupled, N·m", "per-joint, N·m", "ratio"],
-            [[j["name"], num(j["coupled"]["rmse_nm"], 4), num(j["per_joint"]["rmse_nm"], 4),
-              f"{num(j['per_joint']['rmse_nm'] / j['coupled']['rmse_nm'], 2)}×"] for j in joints])
+        out += "\n\nFriction estimate against the plant's, RMSE on the observer run's samples:\n\n"
+        out += markdown(["joint", "coupled, N·m", "per-joint, N·m", "ratio"],
+                        [[j["name"], num(j["coupled"]["rmse_nm"], 4), num(j["per_joint"]["rmse_nm"], 4),
+                          f"{num(j['per_joint']['rmse_nm'] / j['coupled']['rmse_nm'], 2)}×"] for j in joints])
     return out
 
 
@@ -563,9 +595,10 @@ def main():
     target = Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target"))
     binary = os.environ.get("GATEWAY", str(target / "release" / "gateway"))
     start = time.monotonic()
-    with tempfile.TemporaryDirectory() as scratch, ThreadPoolExecutor(args.jobs) as pool:
-        gw = Gateway(binary, scratch)
-        bodies = list(pool.map(lambda t: t[2](gw).strip(), TABLES))
+    with tempfile.TemporaryDirectory() as scratch, ThreadPoolExecutor(len(TABLES)) as tables:
+        gw = Gateway(binary, scratch, args.jobs)
+        bodies = list(tables.map(lambda t: t[2](gw).strip(), TABLES))
+        gw.pool.shutdown()
     docs = {doc: (ROOT / doc).read_text() for doc, _, _ in TABLES}
     new = dict(docs)
     for (doc, name, _), body in zip(TABLES, bodies):
