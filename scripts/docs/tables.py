@@ -201,6 +201,7 @@ def _(gw):
                          ["none", "model", "model+observer", "observer"])
 
 
+# The configuration files docs/results.md gives, as it gives them.
 WARM = """\
 [friction_model]
 coulomb_nm = 2.76
@@ -286,6 +287,7 @@ def _(gw):
     return markdown(["target (`compare --realistic` unless named)", "reached", ""], rows)
 
 
+# docs/results.md's frictionless.toml (its comment left out).
 FRICTIONLESS = """\
 [sim.plant.friction.motor]
 coulomb_nm = 0.0
@@ -337,6 +339,7 @@ def _(gw):
 
 
 def pll(hz):
+    """docs/results.md's pll320.toml, at `hz`."""
     return f"[sim.plant.sensors]\nvelocity_filter_bandwidth_hz = {hz:.1f}\n"
 
 
