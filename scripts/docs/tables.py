@@ -201,7 +201,7 @@ def _(gw):
                          ["none", "model", "model+observer", "observer"])
 
 
-# The configuration files docs/results.md gives, as it gives them.
+# docs/results.md's warm.toml.
 WARM = """\
 [friction_model]
 coulomb_nm = 2.76
