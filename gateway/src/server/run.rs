@@ -684,6 +684,6 @@ impl Loop {
 fn is_symptom(fault: &Fault) -> bool {
     matches!(
         fault,
-        Fault::Implausible { .. } | Fault::FollowingError { .. } | Fault::LeftClosedLoop { .. }
+        Fault::Implausible(_) | Fault::FollowingError(_) | Fault::LeftClosedLoop { .. }
     )
 }

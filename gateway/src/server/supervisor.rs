@@ -37,7 +37,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::impedance::Impedance;
 use crate::model::SingleJoint;
-use crate::session::{Fault, JointFeedback};
+use crate::session::{Excess, Fault, JointFeedback};
 use crate::trajectory::Peaks;
 
 /// Stale samples in a row that end the run: a delay that persists, not a scheduling hiccup.
@@ -251,23 +251,23 @@ impl Supervisor {
     }
 
     fn implausible(&self, what: &'static str, value: f64, limit: f64, unit: &'static str) -> Fault {
-        Fault::Implausible {
+        Fault::Implausible(Excess {
             node_id: self.node_id,
             what,
             value,
             limit,
             unit,
-        }
+        })
     }
 
     fn limit(&self, what: &'static str, value: f64, limit: f64, unit: &'static str) -> Fault {
-        Fault::Limit {
+        Fault::Limit(Excess {
             node_id: self.node_id,
             what,
             value,
             limit,
             unit,
-        }
+        })
     }
 
     /// The largest acceleration the joint can make between `prev` and `fb`: what the larger
@@ -448,23 +448,23 @@ impl Supervisor {
     ) -> Result<(), Fault> {
         let e_rad = (q_ref_rad - fb.q_rad).abs();
         if e_rad > self.limits.following_error_rad {
-            return Err(Fault::FollowingError {
+            return Err(Fault::FollowingError(Excess {
                 node_id: self.node_id,
                 what: "position",
                 value: e_rad,
                 limit: self.limits.following_error_rad,
                 unit: "rad",
-            });
+            }));
         }
         let e_rad_s = (qd_ref_rad_s - fb.qd_rad_s).abs();
         if fb.t_s >= self.grace_until_s && e_rad_s > self.limits.following_error_rad_s {
-            return Err(Fault::FollowingError {
+            return Err(Fault::FollowingError(Excess {
                 node_id: self.node_id,
                 what: "velocity",
                 value: e_rad_s,
                 limit: self.limits.following_error_rad_s,
                 unit: "rad/s",
-            });
+            }));
         }
         Ok(())
     }
@@ -633,7 +633,7 @@ mod tests {
 
     fn assert_implausible(err: &Fault, wanted: &str) {
         assert!(
-            matches!(err, Fault::Implausible { what, .. } if *what == wanted),
+            matches!(err, Fault::Implausible(Excess { what, .. }) if *what == wanted),
             "{err}"
         );
     }
@@ -695,7 +695,7 @@ mod tests {
         assert!(
             matches!(
                 err,
-                Fault::Implausible { what, value, limit, .. }
+                Fault::Implausible(Excess { what, value, limit, .. })
                     if what.starts_with("velocity change")
                         && (value - 0.06).abs() < 1e-9
                         && (limit - 0.0533).abs() < 1e-3
@@ -748,7 +748,7 @@ mod tests {
         // A drive that disarmed shows zero against four commands of 6 N·m: 6 away, 4.2 allowed.
         let err = s.check_torque_tracking(0.0, &[6.0; 4]).unwrap_err();
         assert!(
-            matches!(err, Fault::Implausible { value, limit, .. } if value == 6.0 && (limit - 4.2).abs() < 1e-12),
+            matches!(err, Fault::Implausible(Excess { value, limit, .. }) if value == 6.0 && (limit - 4.2).abs() < 1e-12),
             "{err}"
         );
         assert!(

@@ -1,5 +1,7 @@
 //! Why a run stopped. Every fault ends in the safe stop: zero torque, then the drive idle.
 
+use canjoint_protocol::Shortest;
+
 use crate::bus::BusError;
 
 /// A condition that ends a run with the safe stop. Each names the quantity, its value and
@@ -109,49 +111,15 @@ pub enum Fault {
         value: f64,
     },
     /// A joint's position, velocity or torque is outside its configured limit.
-    #[error("node {node_id}: {what} = {value:.4} {unit} is outside the limit {limit:.4} {unit}")]
-    Limit {
-        /// The node.
-        node_id: u8,
-        /// The quantity, e.g. `velocity`.
-        what: &'static str,
-        /// Its value.
-        value: f64,
-        /// The bound it crossed.
-        limit: f64,
-        /// The unit of both.
-        unit: &'static str,
-    },
-    /// The joint does not follow its reference within the following-error bound.
-    #[error("node {node_id}: {what} following error {value:.4} {unit} exceeds {limit:.4} {unit}")]
-    FollowingError {
-        /// The node.
-        node_id: u8,
-        /// `position` or `velocity`.
-        what: &'static str,
-        /// |reference − measured|.
-        value: f64,
-        /// The bound.
-        limit: f64,
-        /// The unit of both.
-        unit: &'static str,
-    },
+    #[error("node {}: {} = {} {} is outside the limit {} {}", .0.node_id, .0.what, Shortest(.0.value), .0.unit, Shortest(.0.limit), .0.unit)]
+    Limit(Excess),
+    /// The joint does not follow its reference within the following-error bound
+    /// (`value` is |reference − measured|).
+    #[error("node {}: {} following error {} {} exceeds {} {}", .0.node_id, .0.what, Shortest(.0.value), .0.unit, Shortest(.0.limit), .0.unit)]
+    FollowingError(Excess),
     /// A feedback the joint cannot physically produce: a measurement error, not motion.
-    #[error(
-        "node {node_id}: implausible feedback: {what} = {value:.4} {unit} (plausible up to {limit:.4} {unit})"
-    )]
-    Implausible {
-        /// The node.
-        node_id: u8,
-        /// What is implausible, e.g. `position jump`.
-        what: &'static str,
-        /// Its value.
-        value: f64,
-        /// The largest plausible value.
-        limit: f64,
-        /// The unit of both.
-        unit: &'static str,
-    },
+    #[error("node {}: implausible feedback: {} = {} {} (plausible up to {} {})", .0.node_id, .0.what, Shortest(.0.value), .0.unit, Shortest(.0.limit), .0.unit)]
+    Implausible(Excess),
     /// The feedback is older than the loop's bandwidth tolerates.
     #[error(
         "node {node_id}: feedback {age_ms:.2} ms old (limit {limit_ms:.2} ms for the control bandwidth, `[limits] max_feedback_age_s`)"
@@ -224,4 +192,19 @@ pub enum Fault {
         /// Which signal.
         signal: &'static str,
     },
+}
+
+/// A quantity of a joint beyond its bound, as a fault names it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Excess {
+    /// The node.
+    pub node_id: u8,
+    /// The quantity, e.g. `velocity` or `position jump`.
+    pub what: &'static str,
+    /// Its value.
+    pub value: f64,
+    /// The bound it crossed.
+    pub limit: f64,
+    /// The unit of both.
+    pub unit: &'static str,
 }

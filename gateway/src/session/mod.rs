@@ -51,7 +51,7 @@ pub use calibrate::{
 pub use clear::{ClearReport, DamiaoClearing, ErrorClearing};
 pub use command::DriveCommand;
 pub use detect::{DetectedDrive, FirmwareDetection, SILENT_HEARTBEATS, heartbeat_node};
-pub use fault::Fault;
+pub use fault::{Excess, Fault};
 pub use mit::{MitDialect, MitSession, MitSessionConfig};
 pub use odrive::{
     BackupFileError, ConfigBackup, DriveUnits, Endpoint, EndpointError, Endpoints, FeedbackMode,
