@@ -110,7 +110,7 @@ fn absurd_numbers_are_refused_naming_the_value() {
             vec!["impedance", "--stiffness", "1000000", "--damping", "0"],
             &[
                 "stiffness 1000000",
-                "renders at most 50.0 Hz",
+                "renders at most 50 Hz",
                 "stiffness up to",
             ],
         ),

@@ -24,8 +24,8 @@ pub enum MotionRefused {
     },
     /// The motion's peak velocity (a jump included) exceeds the velocity limit.
     #[error(
-        "the motion's peak velocity {vel_rad_s:.4} rad/s exceeds the joint's velocity limit {limit_rad_s} rad/s (`[limits] velocity_rad_s`)"
-    )]
+        "the motion's peak velocity {shown_vel_rad_s} rad/s exceeds the joint's velocity limit {limit_rad_s} rad/s (`[limits] velocity_rad_s`)",
+        shown_vel_rad_s = Shortest(*.vel_rad_s))]
     VelocityOverLimit {
         /// The motion's peak velocity, rad/s.
         vel_rad_s: f64,
@@ -35,8 +35,8 @@ pub enum MotionRefused {
     /// The motion's peak torque (inertia × acceleration, friction, gravity) exceeds the
     /// drive's torque limit.
     #[error(
-        "the motion needs a peak torque of {torque_nm:.2} N·m (inertia × peak acceleration {accel_rad_s2:.1} rad/s² + friction + gravity), more than the drive's torque limit {limit_nm:.2} N·m"
-    )]
+        "the motion needs a peak torque of {shown_torque_nm} N·m (inertia × peak acceleration {shown_accel_rad_s2} rad/s² + friction + gravity), more than the drive's torque limit {shown_limit_nm} N·m",
+        shown_torque_nm = Shortest(*.torque_nm), shown_accel_rad_s2 = Shortest(*.accel_rad_s2), shown_limit_nm = Shortest(*.limit_nm))]
     PeakTorqueOverLimit {
         /// The torque the motion needs at its peak, N·m.
         torque_nm: f64,
@@ -47,9 +47,9 @@ pub enum MotionRefused {
     },
     /// A spring–damper faster than the loop can render on this joint.
     #[error(
-        "stiffness {stiffness_nm_per_rad} N·m/rad with damping {damping_nm_s_per_rad} N·m·s/rad is a {bandwidth_hz:.1} Hz spring on this joint (inertia {inertia_kg_m2:.4} kg·m²); a {rate_hz} Hz loop renders at most {max_bandwidth_hz:.1} Hz (rate ≥ {min} × bandwidth): stiffness up to {max_stiffness_nm_per_rad:.0} N·m/rad, damping up to {max_damping_nm_s_per_rad:.1} N·m·s/rad",
+        "stiffness {stiffness_nm_per_rad} N·m/rad with damping {damping_nm_s_per_rad} N·m·s/rad is a {shown_bandwidth_hz} Hz spring on this joint (inertia {shown_inertia_kg_m2} kg·m²); a {rate_hz} Hz loop renders at most {shown_max_bandwidth_hz} Hz (rate ≥ {min} × bandwidth): stiffness up to {shown_max_stiffness_nm_per_rad} N·m/rad, damping up to {shown_max_damping_nm_s_per_rad} N·m·s/rad",
         min = MIN_RATE_PER_BANDWIDTH
-    )]
+    , shown_bandwidth_hz = Shortest(*.bandwidth_hz), shown_inertia_kg_m2 = Shortest(*.inertia_kg_m2), shown_max_bandwidth_hz = Shortest(*.max_bandwidth_hz), shown_max_stiffness_nm_per_rad = Shortest(*.max_stiffness_nm_per_rad), shown_max_damping_nm_s_per_rad = Shortest(*.max_damping_nm_s_per_rad))]
     ImpedanceTooStiff {
         /// The stiffness asked for, N·m/rad.
         stiffness_nm_per_rad: f64,
@@ -69,7 +69,7 @@ pub enum MotionRefused {
         max_damping_nm_s_per_rad: f64,
     },
     /// A torque setpoint beyond the drive's torque limit (or not a number).
-    #[error("torque {} N·m: must be within ±{limit_nm:.2} N·m, the drive's torque limit", Shortest(*.torque_nm))]
+    #[error("torque {} N·m: must be within ±{shown_limit_nm} N·m, the drive's torque limit", Shortest(*.torque_nm), shown_limit_nm = Shortest(*.limit_nm))]
     TorqueOverLimit {
         /// The torque asked for, N·m.
         torque_nm: f64,
@@ -108,8 +108,8 @@ pub enum MotionRefused {
     },
     /// The motion would leave the joint's range.
     #[error(
-        "the motion would reach [{reach_min_rad:.4}, {reach_max_rad:.4}] rad, outside the joint's range [{min_rad}, {max_rad}] rad"
-    )]
+        "the motion would reach [{shown_reach_min_rad}, {shown_reach_max_rad}] rad, outside the joint's range [{min_rad}, {max_rad}] rad",
+        shown_reach_min_rad = Shortest(*.reach_min_rad), shown_reach_max_rad = Shortest(*.reach_max_rad))]
     OutsideRange {
         /// The lowest position the motion reaches, rad.
         reach_min_rad: f64,

@@ -230,7 +230,7 @@ mod tests {
             panic!("{reply:?}")
         };
         assert!(
-            error.starts_with("node 1: torque 100 N·m: must be within ±10.00 N·m"),
+            error.starts_with("node 1: torque 100 N·m: must be within ±10 N·m"),
             "{error}"
         );
         assert!(joints.iter().all(JointController::is_idle));

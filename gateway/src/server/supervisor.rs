@@ -764,9 +764,9 @@ mod tests {
         let err = s
             .check_sample(&sample(0.0, 0.0, 12.0), 0.0, 0.0)
             .unwrap_err();
-        assert!(
-            err.to_string().contains("velocity = 12.0000 rad/s"),
-            "{err}"
+        assert_eq!(
+            err.to_string(),
+            "node 3: velocity = 12 rad/s is outside the limit 10 rad/s"
         );
         // A sample 10 ms old (5.55 ms allowed) is skipped; three in a row are a fault, and a
         // fresh one in between starts the count again.
@@ -795,9 +795,16 @@ mod tests {
         };
         let err = s.check_motion(&fast, 3.0, 2.5).unwrap_err().to_string();
         assert!(
-            err.contains("100.0000 rad/s") && err.contains("10 rad/s"),
+            err.contains("peak velocity 100 rad/s") && err.contains("limit 10 rad/s"),
             "{err}"
         );
+        // A value far out of range reads in its shortest form, not as 300 digits.
+        let absurd = Peaks {
+            vel_rad_s: 1e300,
+            ..Peaks::default()
+        };
+        let err = s.check_motion(&absurd, 3.0, 2.5).unwrap_err().to_string();
+        assert!(err.contains("peak velocity 1e300 rad/s"), "{err}");
         let hard = Peaks {
             vel_rad_s: 1.0,
             accel_rad_s2: 1000.0,

@@ -11,7 +11,7 @@ use crate::bus::BusError;
 pub enum Fault {
     /// Nothing (or no feedback) heard from the node for too long, while the loop was awake
     /// to hear it.
-    #[error("node {node_id} silent: no {what} for {silent_for_ms:.0} ms (limit {limit_ms:.0} ms)")]
+    #[error("node {node_id} silent: no {what} for {shown_silent_for_ms} ms (limit {shown_limit_ms} ms)", shown_silent_for_ms = Shortest(*.silent_for_ms), shown_limit_ms = Shortest(*.limit_ms))]
     NodeSilent {
         /// The silent node.
         node_id: u8,
@@ -37,8 +37,8 @@ pub enum Fault {
     /// The control thread itself did not run for longer than allowed (the host is
     /// overloaded): the drive held its last command all that time.
     #[error(
-        "control loop stalled: the control thread did not run for {stalled_ms:.1} ms (limit {limit_ms:.1} ms, `[control] max_stall_s`)"
-    )]
+        "control loop stalled: the control thread did not run for {shown_stalled_ms} ms (limit {shown_limit_ms} ms, `[control] max_stall_s`)",
+        shown_stalled_ms = Shortest(*.stalled_ms), shown_limit_ms = Shortest(*.limit_ms))]
     LoopStalled {
         /// How long it did not run, ms.
         stalled_ms: f64,
@@ -80,8 +80,8 @@ pub enum Fault {
     },
     /// More frames arrived than the bus can carry: the loop would spend its time on them.
     #[error(
-        "frame flood: {frames_per_s:.0} frames/s received (limit {limit_per_s:.0}, the bus's capacity)"
-    )]
+        "frame flood: {shown_frames_per_s} frames/s received (limit {shown_limit_per_s}, the bus's capacity)",
+        shown_frames_per_s = Shortest(*.frames_per_s), shown_limit_per_s = Shortest(*.limit_per_s))]
     Flood {
         /// Frames per second received over the last second.
         frames_per_s: f64,
@@ -90,8 +90,8 @@ pub enum Fault {
     },
     /// The drives' own traffic plus the loop's would exceed what the bus carries.
     #[error(
-        "bus overloaded: the drives send {drive_frames_per_s:.0} frames/s and the loop adds {loop_frames_per_s:.0}, {load_pct:.0} % of {bitrate_kbit_s:.0} kbit/s with typical bit stuffing; lower the drives' cyclic message rates (ODrive: encoder_msg_rate_ms, iq_msg_rate_ms) or `[control] rate_hz`, or spread the joints over more buses"
-    )]
+        "bus overloaded: the drives send {shown_drive_frames_per_s} frames/s and the loop adds {shown_loop_frames_per_s}, {shown_load_pct} % of {shown_bitrate_kbit_s} kbit/s with typical bit stuffing; lower the drives' cyclic message rates (ODrive: encoder_msg_rate_ms, iq_msg_rate_ms) or `[control] rate_hz`, or spread the joints over more buses",
+        shown_drive_frames_per_s = Shortest(*.drive_frames_per_s), shown_loop_frames_per_s = Shortest(*.loop_frames_per_s), shown_load_pct = Shortest(*.load_pct), shown_bitrate_kbit_s = Shortest(*.bitrate_kbit_s))]
     BusOverloaded {
         /// Frames per second the drives sent during the bring-up.
         drive_frames_per_s: f64,
@@ -122,8 +122,8 @@ pub enum Fault {
     Implausible(Excess),
     /// The feedback is older than the loop's bandwidth tolerates.
     #[error(
-        "node {node_id}: feedback {age_ms:.2} ms old (limit {limit_ms:.2} ms for the control bandwidth, `[limits] max_feedback_age_s`)"
-    )]
+        "node {node_id}: feedback {shown_age_ms} ms old (limit {shown_limit_ms} ms for the control bandwidth, `[limits] max_feedback_age_s`)",
+        shown_age_ms = Shortest(*.age_ms), shown_limit_ms = Shortest(*.limit_ms))]
     FeedbackAge {
         /// The node.
         node_id: u8,
