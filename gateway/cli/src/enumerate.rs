@@ -76,7 +76,7 @@ pub fn run(cli: &Cli, args: &EnumerateArgs) -> anyhow::Result<()> {
     }
     let rtr = bus.carries_remote_frames();
     for detection in found.values_mut() {
-        bus.send(&detection.request(rtr)?)?;
+        bus.send(&detection.request(rtr, bus.now_s())?)?;
     }
     let deadline_s = bus.now_s() + args.timeout;
     listen_on(
@@ -86,7 +86,7 @@ pub fn run(cli: &Cli, args: &EnumerateArgs) -> anyhow::Result<()> {
         deadline_s,
         |bus, timed| {
             for detection in found.values_mut() {
-                detection.on_frame(&timed.frame);
+                detection.on_frame(&timed.frame, timed.rx_s);
                 if let Some(follow_up) = detection.follow_up() {
                     bus.send(&follow_up?)?;
                 }

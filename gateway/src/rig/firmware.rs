@@ -54,7 +54,7 @@ impl Bench {
             .collect();
         let rtr = bus.carries_remote_frames();
         for a in &mut asked {
-            let request = a.detection.request(rtr)?;
+            let request = a.detection.request(rtr, bus.now_s())?;
             bus.send(&request)?;
         }
         let deadline_s = bus.now_s() + DETECT_TIMEOUT_S;
@@ -65,7 +65,7 @@ impl Bench {
             deadline_s,
             |bus, timed| {
                 for a in asked.iter_mut().filter(|a| a.bus == timed.bus) {
-                    a.detection.on_frame(&timed.frame);
+                    a.detection.on_frame(&timed.frame, timed.rx_s);
                     if let Some(again) = a.detection.follow_up() {
                         bus.send(&again?)?;
                     }

@@ -4,9 +4,10 @@
 //!
 //! The request goes out as a remote frame where the bus carries them and as an empty data
 //! frame otherwise (socketcand), which fw 0.6 takes for `Get_Version` too. A version reply
-//! says fw 0.6; [`SILENT_HEARTBEATS`] heartbeats after the request without one say fw 0.5
-//! (the drive was listening, and did not answer). The request is repeated after each of
-//! those heartbeats, so that one lost frame does not make a fw 0.6 drive look like fw 0.5. With remote frames, a drive that answered
+//! says fw 0.6; [`SILENT_HEARTBEATS`] heartbeats after the request, and [`SILENT_MIN_S`],
+//! without one say fw 0.5 (the drive was listening, and did not answer). The request is
+//! repeated after each of those heartbeats, so that one lost frame does not make a fw 0.6
+//! drive look like fw 0.5. With remote frames, a drive that answered
 //! is then asked for its serial number (`Address`, 0x06). Never before: under fw 0.5, 0x06 is
 //! `Set_Axis_Node_ID`, which a drive may act on with whatever the frame carries.
 //!
@@ -15,11 +16,12 @@
 //! use canjoint_protocol::odrive::{self, AxisState, Heartbeat, Message, Profile};
 //!
 //! let mut detection = FirmwareDetection::new(4);
-//! let request = detection.request(false).unwrap();
+//! let request = detection.request(false, 0.0).unwrap();
 //! assert_eq!((request.id().raw(), request.dlc()), (4 << 5, 0)); // Get_Version, empty
 //! let heartbeat = Message::Heartbeat(Heartbeat::new(AxisState::Idle));
-//! for _ in 0..3 {
-//!     detection.on_frame(&odrive::encode(Profile::Fw05, 4, &heartbeat).unwrap());
+//! for k in 1..=3 {
+//!     // At fw 0.5's default 10 Hz.
+//!     detection.on_frame(&odrive::encode(Profile::Fw05, 4, &heartbeat).unwrap(), 0.1 * k as f64);
 //! }
 //! let found = detection.outcome().unwrap();
 //! assert_eq!((found.profile(), found.firmware.as_str()), (Profile::Fw05, "0.5"));
@@ -31,6 +33,11 @@ use serde::Serialize;
 
 /// Heartbeats after the request without a version reply that make a drive fw 0.5.
 pub const SILENT_HEARTBEATS: u32 = 3;
+
+/// …and at least this long since the request, s: a fw 0.6 drive with a fast heartbeat
+/// (20 ms) on a busy host can take longer than three of its heartbeats to answer, while a
+/// fw 0.5 drive at its default 10 Hz sends its three in 0.3 s anyway.
+pub const SILENT_MIN_S: f64 = 0.25;
 
 /// What a drive turned out to be.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
@@ -78,6 +85,9 @@ pub struct FirmwareDetection {
     asked_serial: bool,
     want_serial: bool,
     heartbeats_after: u32,
+    /// When it was first asked, and when it was last heard, s of bus time.
+    asked_s: f64,
+    heard_s: f64,
     repeat_due: bool,
     version: Option<Version>,
     serial_number: Option<u64>,
@@ -93,6 +103,8 @@ impl FirmwareDetection {
             asked_serial: false,
             want_serial: true,
             heartbeats_after: 0,
+            asked_s: f64::INFINITY,
+            heard_s: f64::NEG_INFINITY,
             repeat_due: false,
             version: None,
             serial_number: None,
@@ -111,9 +123,11 @@ impl FirmwareDetection {
         self.heartbeats_after
     }
 
-    /// The `Get_Version` request to send now; heartbeats from here on count.
-    pub fn request(&mut self, bus_carries_rtr: bool) -> Result<Frame, ProtocolError> {
+    /// The `Get_Version` request to send now, at `now_s` on the bus clock; heartbeats from
+    /// here on count.
+    pub fn request(&mut self, bus_carries_rtr: bool, now_s: f64) -> Result<Frame, ProtocolError> {
         self.requested = true;
+        self.asked_s = now_s;
         self.rtr = bus_carries_rtr;
         self.get_version()
     }
@@ -146,14 +160,15 @@ impl FirmwareDetection {
         Some(odrive::request(Profile::Fw06, self.node_id, CmdId::Address))
     }
 
-    /// Takes one received frame.
-    pub fn on_frame(&mut self, frame: &Frame) {
+    /// Takes one frame, received at `rx_s` on the bus clock.
+    pub fn on_frame(&mut self, frame: &Frame, rx_s: f64) {
         let Some(raw) = frame.id().as_standard() else {
             return;
         };
         if (raw >> 5) as u8 != self.node_id || frame.is_remote() {
             return;
         }
+        self.heard_s = self.heard_s.max(rx_s);
         let cmd = CmdId::from_u8((raw & 0x1F) as u8);
         if cmd == Some(CmdId::Heartbeat) {
             self.heartbeats_after += u32::from(self.requested);
@@ -173,11 +188,13 @@ impl FirmwareDetection {
         }
     }
 
-    /// The finding, once the drive answered or let [`SILENT_HEARTBEATS`] heartbeats pass.
+    /// The finding, once the drive answered, or let [`SILENT_HEARTBEATS`] heartbeats and
+    /// [`SILENT_MIN_S`] pass without an answer (fw 0.5).
     pub fn outcome(&self) -> Option<DetectedDrive> {
         let waited = self.heartbeats_after >= SILENT_HEARTBEATS;
         let Some(v) = &self.version else {
-            return waited.then(|| DetectedDrive::fw05(self.node_id));
+            let silent = waited && self.heard_s - self.asked_s >= SILENT_MIN_S;
+            return silent.then(|| DetectedDrive::fw05(self.node_id));
         };
         let serial_due = self.rtr && self.want_serial && self.serial_number.is_none();
         if serial_due && !(self.asked_serial && waited) {
@@ -217,13 +234,13 @@ mod tests {
     #[test]
     fn a_version_reply_is_fw_0_6_with_its_serial_where_asked() {
         let mut d = FirmwareDetection::new(2);
-        assert!(d.request(true).unwrap().is_remote());
+        assert!(d.request(true, 0.0).unwrap().is_remote());
         assert!(
             d.follow_up().is_none(),
             "no Address request before fw 0.6 is known"
         );
         let reply = odrive::encode(Profile::Fw06, 2, &Message::Version(version())).unwrap();
-        d.on_frame(&reply);
+        d.on_frame(&reply, 1.0);
         assert!(d.outcome().is_none(), "the serial is still to come");
         let address = d.follow_up().unwrap().unwrap();
         assert_eq!(
@@ -235,7 +252,7 @@ mod tests {
             node_id: 2,
             serial_number: 0x3861_3435_3137,
         };
-        d.on_frame(&odrive::encode(Profile::Fw06, 2, &address).unwrap());
+        d.on_frame(&odrive::encode(Profile::Fw06, 2, &address).unwrap(), 1.0);
         let found = d.outcome().unwrap();
         assert_eq!(found.protocol, "odrive-0.6");
         assert_eq!(found.firmware, "0.6.11");
@@ -248,21 +265,21 @@ mod tests {
     fn heartbeats_before_the_request_or_from_others_do_not_make_fw_0_5() {
         let mut d = FirmwareDetection::new(2);
         for _ in 0..5 {
-            d.on_frame(&heartbeat(2));
+            d.on_frame(&heartbeat(2), 1.0);
         }
-        d.request(false).unwrap();
+        d.request(false, 0.0).unwrap();
         for _ in 0..5 {
-            d.on_frame(&heartbeat(3));
+            d.on_frame(&heartbeat(3), 1.0);
         }
         assert!(d.follow_up().is_none(), "no heartbeat of its own yet");
         for _ in 1..SILENT_HEARTBEATS {
-            d.on_frame(&heartbeat(2));
+            d.on_frame(&heartbeat(2), 1.0);
             let again = d.follow_up().expect("asked again").unwrap();
             assert_eq!((again.id().raw(), again.dlc()), (2 << 5, 0), "Get_Version");
             assert!(d.follow_up().is_none(), "once per heartbeat");
         }
         assert!(d.outcome().is_none());
-        d.on_frame(&heartbeat(2));
+        d.on_frame(&heartbeat(2), 1.0);
         assert_eq!(d.outcome().unwrap().firmware, "0.5");
         assert!(
             d.follow_up().is_none(),
@@ -273,8 +290,11 @@ mod tests {
     #[test]
     fn firmware_only_is_done_at_the_version_reply() {
         let mut d = FirmwareDetection::new(2).firmware_only();
-        d.request(true).unwrap();
-        d.on_frame(&odrive::encode(Profile::Fw06, 2, &Message::Version(version())).unwrap());
+        d.request(true, 0.0).unwrap();
+        d.on_frame(
+            &odrive::encode(Profile::Fw06, 2, &Message::Version(version())).unwrap(),
+            1.0,
+        );
         assert!(d.follow_up().is_none(), "no serial asked");
         assert_eq!(d.outcome().unwrap().serial_number, None);
     }
@@ -282,12 +302,15 @@ mod tests {
     #[test]
     fn a_lost_request_is_made_good_by_the_next_one() {
         let mut d = FirmwareDetection::new(2);
-        d.request(true).unwrap(); // lost
-        d.on_frame(&heartbeat(2));
+        d.request(true, 0.0).unwrap(); // lost
+        d.on_frame(&heartbeat(2), 1.0);
         assert!(d.follow_up().unwrap().unwrap().is_remote());
-        d.on_frame(&odrive::encode(Profile::Fw06, 2, &Message::Version(version())).unwrap());
-        d.on_frame(&heartbeat(2));
-        d.on_frame(&heartbeat(2));
+        d.on_frame(
+            &odrive::encode(Profile::Fw06, 2, &Message::Version(version())).unwrap(),
+            1.0,
+        );
+        d.on_frame(&heartbeat(2), 1.0);
+        d.on_frame(&heartbeat(2), 1.0);
         let address = d.follow_up().unwrap().unwrap();
         assert_eq!(
             address.id().raw() & 0x1F,
@@ -299,18 +322,46 @@ mod tests {
     #[test]
     fn a_fw_0_6_drive_that_keeps_its_serial_is_reported_without_it() {
         let mut d = FirmwareDetection::new(2);
-        d.request(true).unwrap();
-        d.on_frame(&odrive::encode(Profile::Fw06, 2, &Message::Version(version())).unwrap());
+        d.request(true, 0.0).unwrap();
+        d.on_frame(
+            &odrive::encode(Profile::Fw06, 2, &Message::Version(version())).unwrap(),
+            1.0,
+        );
         d.follow_up().unwrap().unwrap();
         for _ in 0..SILENT_HEARTBEATS {
             assert!(d.outcome().is_none());
-            d.on_frame(&heartbeat(2));
+            d.on_frame(&heartbeat(2), 1.0);
         }
         let found = d.outcome().unwrap();
         assert_eq!(
             (found.firmware.as_str(), found.serial_number),
             ("0.6.11", None)
         );
+    }
+
+    #[test]
+    fn a_fast_heartbeat_does_not_outrun_a_slow_answer() {
+        // A fw 0.6 drive at a 20 ms heartbeat on a busy host: three heartbeats come before
+        // its answer, which is not taken for silence.
+        let mut d = FirmwareDetection::new(2).firmware_only();
+        d.request(true, 10.0).unwrap();
+        for k in 1..=SILENT_HEARTBEATS {
+            d.on_frame(&heartbeat(2), 10.0 + 0.02 * f64::from(k));
+            assert!(d.follow_up().is_some(), "asked again");
+        }
+        assert!(d.outcome().is_none(), "0.06 s is not silence");
+        d.on_frame(
+            &odrive::encode(Profile::Fw06, 2, &Message::Version(version())).unwrap(),
+            10.1,
+        );
+        assert_eq!(d.outcome().unwrap().profile(), Profile::Fw06);
+        // A drive that stays silent that long is fw 0.5.
+        let mut d = FirmwareDetection::new(2).firmware_only();
+        d.request(true, 10.0).unwrap();
+        for k in 1..=20 {
+            d.on_frame(&heartbeat(2), 10.0 + 0.02 * f64::from(k));
+        }
+        assert_eq!(d.outcome().unwrap().profile(), Profile::Fw05);
     }
 
     #[test]

@@ -50,7 +50,9 @@ pub use calibrate::{
 };
 pub use clear::{ClearReport, DamiaoClearing, ErrorClearing};
 pub use command::DriveCommand;
-pub use detect::{DetectedDrive, FirmwareDetection, SILENT_HEARTBEATS, heartbeat_node};
+pub use detect::{
+    DetectedDrive, FirmwareDetection, SILENT_HEARTBEATS, SILENT_MIN_S, heartbeat_node,
+};
 pub use fault::{Excess, Fault};
 pub use mit::{MitDialect, MitSession, MitSessionConfig};
 pub use odrive::{
