@@ -59,6 +59,12 @@ impl DriveErrorKind {
             DriveErrorKind::OverCurrent => "over-current",
         }
     }
+
+    /// Every kind's name, comma-separated.
+    fn names() -> String {
+        let names: Vec<_> = DriveErrorKind::ALL.iter().map(|k| k.name()).collect();
+        names.join(", ")
+    }
 }
 
 impl fmt::Display for DriveErrorKind {
@@ -129,14 +135,47 @@ pub struct FaultParseError {
     /// The offending text.
     pub spec: String,
     /// What is wrong with it.
-    pub reason: String,
+    pub reason: FaultReason,
+}
+
+/// What is wrong with a `--fault` string.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum FaultReason {
+    /// Neither `KEY=VALUE` nor one of the faults without a value.
+    #[error(
+        "expected KEY=VALUE, no-heartbeat, calibration-fails or bus-off@T (keys: drop, delay, jitter, corrupt, corrupt-feedback, \
+         silent-after, reboot-at, drive-error)"
+    )]
+    NotKeyValue,
+    /// A key that names no fault.
+    #[error(
+        "unknown fault '{0}' (expected drop, delay, jitter, corrupt, corrupt-feedback, silent-after, reboot-at, \
+         drive-error, no-heartbeat, calibration-fails, bus-off@T)"
+    )]
+    UnknownFault(String),
+    /// A `drive-error=KIND` whose kind is none of [`DriveErrorKind`]'s names.
+    #[error("unknown drive error '{name}' (expected one of: {})", DriveErrorKind::names())]
+    UnknownDriveError {
+        /// The kind given.
+        name: String,
+    },
+    /// A probability outside 0..=1 or no number.
+    #[error("probability '{0}' must be a number in 0..=1")]
+    Probability(String),
+    /// A duration that is negative, no number or has an unknown unit.
+    #[error("duration '{0}' must be a non-negative number with unit us, ms or s")]
+    Duration(String),
+    /// A `delay` or `jitter` longer than [`MAX_LATENCY_S`].
+    #[error("latency '{0}' is more than the {MAX_LATENCY_S} s a frame may be delayed")]
+    Latency(String),
 }
 
 impl FromStr for FaultSpec {
     type Err = FaultParseError;
 
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let fail = |reason: String| FaultParseError {
+        let fail = |reason: FaultReason| FaultParseError {
             spec: s.to_owned(),
             reason,
         };
@@ -153,11 +192,7 @@ impl FromStr for FaultSpec {
             });
         }
         let Some((key, value)) = text.split_once('=') else {
-            return Err(fail(
-                "expected KEY=VALUE, no-heartbeat, calibration-fails or bus-off@T (keys: drop, delay, jitter, corrupt, corrupt-feedback, \
-                 silent-after, reboot-at, drive-error)"
-                    .into(),
-            ));
+            return Err(fail(FaultReason::NotKeyValue));
         };
         match key {
             "drop" => Ok(FaultSpec::Drop {
@@ -185,34 +220,29 @@ impl FromStr for FaultSpec {
                     .into_iter()
                     .find(|k| k.name() == name)
                     .ok_or_else(|| {
-                        let names: Vec<_> = DriveErrorKind::ALL.iter().map(|k| k.name()).collect();
-                        fail(format!(
-                            "unknown drive error '{name}' (expected one of: {})",
-                            names.join(", ")
-                        ))
+                        fail(FaultReason::UnknownDriveError {
+                            name: name.to_owned(),
+                        })
                     })?;
                 Ok(FaultSpec::DriveError {
                     kind,
                     at_s: parse_duration_s(at).map_err(fail)?,
                 })
             }
-            other => Err(fail(format!(
-                "unknown fault '{other}' (expected drop, delay, jitter, corrupt, corrupt-feedback, silent-after, reboot-at, \
-                 drive-error, no-heartbeat, calibration-fails, bus-off@T)"
-            ))),
+            other => Err(fail(FaultReason::UnknownFault(other.to_owned()))),
         }
     }
 }
 
-fn parse_probability(value: &str) -> Result<f64, String> {
+fn parse_probability(value: &str) -> Result<f64, FaultReason> {
     match value.parse::<f64>() {
         Ok(p) if (0.0..=1.0).contains(&p) => Ok(p),
-        _ => Err(format!("probability '{value}' must be a number in 0..=1")),
+        _ => Err(FaultReason::Probability(value.to_owned())),
     }
 }
 
 /// A non-negative duration: `2ms`, `500us`, `1.5s`, or a bare number of seconds.
-fn parse_duration_s(value: &str) -> Result<f64, String> {
+fn parse_duration_s(value: &str) -> Result<f64, FaultReason> {
     let (number, scale) = if let Some(n) = value.strip_suffix("us") {
         (n, 1e-6)
     } else if let Some(n) = value.strip_suffix("ms") {
@@ -224,9 +254,7 @@ fn parse_duration_s(value: &str) -> Result<f64, String> {
     };
     match number.parse::<f64>() {
         Ok(x) if x.is_finite() && x >= 0.0 => Ok(x * scale),
-        _ => Err(format!(
-            "duration '{value}' must be a non-negative number with unit us, ms or s"
-        )),
+        _ => Err(FaultReason::Duration(value.to_owned())),
     }
 }
 
@@ -235,14 +263,12 @@ fn parse_duration_s(value: &str) -> Result<f64, String> {
 pub const MAX_LATENCY_S: f64 = 1.0;
 
 /// A `delay` or `jitter`: a duration of at most [`MAX_LATENCY_S`].
-fn parse_latency_s(value: &str) -> Result<f64, String> {
+fn parse_latency_s(value: &str) -> Result<f64, FaultReason> {
     let latency_s = parse_duration_s(value)?;
     if latency_s <= MAX_LATENCY_S {
         Ok(latency_s)
     } else {
-        Err(format!(
-            "latency '{value}' is more than the {MAX_LATENCY_S} s a frame may be delayed"
-        ))
+        Err(FaultReason::Latency(value.to_owned()))
     }
 }
 

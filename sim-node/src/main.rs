@@ -16,7 +16,7 @@ use std::time::Duration;
 
 use anyhow::{Context, bail};
 use canjoint_protocol::{DriveProtocol, ProtocolChoice, ProtocolError};
-use canjoint_sim::arm_file::ArmFile;
+use canjoint_sim::arm_file;
 use canjoint_sim::attach::realtime::{Runner, RunnerOptions, TruthSink};
 use canjoint_sim::attach::{BusEvent, BusLink, Quirk, socketcan, socketcand};
 use canjoint_sim::faults::FaultSpec;
@@ -96,13 +96,11 @@ const BUS_OFF_RESTART_S: f64 = 0.1;
 /// Longest `--duration`, s (≈ 116 days).
 const MAX_DURATION_S: f64 = 1e7;
 
-fn parse_duration_s(text: &str) -> Result<f64, String> {
+fn parse_duration_s(text: &str) -> anyhow::Result<f64> {
     match text.parse::<f64>() {
         Ok(s) if s > 0.0 && s <= MAX_DURATION_S => Ok(s),
-        Ok(_) => Err(format!(
-            "must be a number of seconds in (0, {MAX_DURATION_S:e}]"
-        )),
-        Err(err) => Err(format!("not a number of seconds: {err}")),
+        Ok(_) => bail!("must be a number of seconds in (0, {MAX_DURATION_S:e}]"),
+        Err(err) => bail!("not a number of seconds: {err}"),
     }
 }
 
@@ -114,7 +112,7 @@ fn build_rig(args: &Args) -> anyhow::Result<(Rig, Vec<String>)> {
     };
     let mut rig = match &args.arm {
         Some(path) => {
-            let file = ArmFile::load(path).map_err(|e| anyhow::anyhow!(e))?;
+            let arm = arm_file::load(path)?;
             if !args.disturbance.is_empty() {
                 bail!("--disturbance acts on the single-joint plant, not on an --arm");
             }
@@ -122,7 +120,7 @@ fn build_rig(args: &Args) -> anyhow::Result<(Rig, Vec<String>)> {
             if !(payload_kg.is_finite() && payload_kg >= 0.0) {
                 bail!("--payload {payload_kg}: must be a mass >= 0 kg");
             }
-            let channels = file.channels();
+            let channels = arm_file::channels(&arm);
             if args.bus.is_some() && channels.len() > 1 {
                 bail!(
                     "--arm {}: its joints are on {} channels ({}); a SocketCAN interface is one bus, serve them over socketcand",
@@ -131,8 +129,7 @@ fn build_rig(args: &Args) -> anyhow::Result<(Rig, Vec<String>)> {
                     channels.join(", ")
                 );
             }
-            let rig = file
-                .rig(args.protocol, &config.node, payload_kg, args.seed)
+            let rig = arm_file::rig(&arm, args.protocol, &config.node, payload_kg, args.seed)
                 .map_err(|e| anyhow::anyhow!("--arm {}: {e}", path.display()))?;
             (rig, channels)
         }

@@ -4,7 +4,7 @@
 //! without and with the coupled observer's compensation.
 
 use anyhow::bail;
-use canjoint_gateway::config::ArmSection;
+use canjoint_gateway::config::{ArmSection, GatewayArm};
 use canjoint_gateway::controller::Compensation;
 use canjoint_gateway::experiment::{
     ARM_SKIP_S, ArmMotion, Bench, CompareReport, DEFAULT_REVERSAL_K_MU_PER_S, PAYLOAD_KG,

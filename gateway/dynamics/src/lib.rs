@@ -10,7 +10,8 @@
 //! URDF ([`UrdfArm`], with the composite-rigid-body and recursive Newton–Euler algorithms).
 //!
 //! This crate is the rigid-body math and, for the files that hold it and the configurations
-//! beside them, one rule for reading a file a user names ([`small_file`]); nothing else. Two users hold their own parameters:
+//! beside them, one rule for reading a file a user names ([`small_file`]) and the schema of the
+//! arm file both users read ([`arm_file`]); nothing else. Two users hold their own parameters:
 //! the gateway's controller and observer hold a *model* of the joint (what the user believes
 //! about it, from `[model]` in the gateway's configuration), and the simulator's plant holds
 //! the *truth* it integrates (from its `[plant]`). Tests run the two with different
@@ -75,6 +76,7 @@ pub trait RigidBodyModel<const N: usize> {
 }
 
 mod arm;
+pub mod arm_file;
 mod planar2;
 mod single_joint;
 pub mod small_file;
@@ -85,5 +87,5 @@ mod urdf;
 pub use arm::{ArmModel, ArmTerms, BlockDiagonal, Decoupled};
 pub use planar2::{Planar2, Planar2Error};
 pub use single_joint::SingleJoint;
-pub use source::ArmSource;
+pub use source::{ArmSource, ArmSourceError};
 pub use urdf::{MAX_URDF_BYTES, MAX_URDF_JOINTS, UrdfArm, UrdfError};

@@ -37,7 +37,7 @@ pub enum UrdfError {
     },
     /// The XML is not a URDF robot.
     #[error("not a valid URDF: {0}")]
-    Parse(String),
+    Parse(#[source] urdf_rs::UrdfError),
     /// A listed joint is not in the file.
     #[error("joint `{0}` is not in the URDF (it has: {1})")]
     UnknownJoint(String, String),
@@ -334,7 +334,7 @@ impl UrdfArm {
         rotor_inertia_kg_m2: &[f64],
         gravity_m_s2: [f64; 3],
     ) -> Result<Self, UrdfError> {
-        let robot = urdf_rs::read_from_string(urdf).map_err(|e| UrdfError::Parse(e.to_string()))?;
+        let robot = urdf_rs::read_from_string(urdf).map_err(UrdfError::Parse)?;
         if joints.is_empty() {
             return Err(UrdfError::NoJoints);
         }

@@ -1,7 +1,8 @@
 //! Run-time sized models: the fixed-size models seen through `ArmModel`, and side by side.
 
 use canjoint_dynamics::{
-    ArmModel, ArmSource, BlockDiagonal, Planar2, Planar2Error, RigidBodyModel, SingleJoint,
+    ArmModel, ArmSource, ArmSourceError, BlockDiagonal, Planar2, Planar2Error, RigidBodyModel,
+    SingleJoint,
 };
 use nalgebra::{DVector, Vector1, Vector2};
 
@@ -131,11 +132,23 @@ fn an_arm_source_checks_its_planar_arm_and_payload() {
         .build()
         .err()
         .unwrap();
-    assert_eq!(e, "planar2.m1_kg = -2: must be a finite number ≥ 0");
+    assert!(matches!(e, ArmSourceError::Planar(_)), "{e:?}");
+    assert_eq!(
+        e.to_string(),
+        "planar2.m1_kg = -2: must be a finite number ≥ 0"
+    );
     let e = source(arm, -1.0).build().err().unwrap();
-    assert_eq!(e, "payload_kg = -1: must be a finite number ≥ 0");
+    assert!(matches!(e, ArmSourceError::Payload { .. }), "{e:?}");
+    assert_eq!(
+        e.to_string(),
+        "payload_kg = -1: must be a finite number ≥ 0"
+    );
     let mut negative_rotor = source(arm, 0.0);
     negative_rotor.rotor_inertia_kg_m2[0] = -0.25;
     let e = negative_rotor.build().err().unwrap();
-    assert!(e.contains("rotor_inertia_kg_m2[0] = -0.25"), "{e}");
+    assert!(matches!(e, ArmSourceError::PlanarWithJoints(_)), "{e:?}");
+    assert!(
+        e.to_string().contains("rotor_inertia_kg_m2[0] = -0.25"),
+        "{e}"
+    );
 }

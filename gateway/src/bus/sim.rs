@@ -71,15 +71,30 @@ impl Default for SimSection {
     }
 }
 
+/// Why a `[sim]` table is refused.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum SimSectionError {
+    /// An unknown key, or a value of the wrong type.
+    #[error("{}", .0.message())]
+    Parse(#[source] toml::de::Error),
+    /// `[sim.plant]` is out of range.
+    #[error(transparent)]
+    Plant(#[from] canjoint_sim::plant::ConfigError),
+    /// `[sim.node]` is out of range.
+    #[error(transparent)]
+    Node(#[from] canjoint_sim::node_config::SimConfigError),
+}
+
 impl SimSection {
     /// Parses and checks the `[sim]` table of a configuration file.
-    pub fn from_table(table: &toml::Table) -> Result<Self, String> {
+    pub fn from_table(table: &toml::Table) -> Result<Self, SimSectionError> {
         let section: SimSection = table
             .clone()
             .try_into()
-            .map_err(|e: toml::de::Error| e.message().to_owned())?;
-        section.plant.validate().map_err(|e| e.to_string())?;
-        section.node.validate().map_err(|e| e.to_string())?;
+            .map_err(SimSectionError::Parse)?;
+        section.plant.validate()?;
+        section.node.validate()?;
         Ok(section)
     }
 }

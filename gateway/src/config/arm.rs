@@ -3,146 +3,72 @@
 //! runs the coupled observer and inverse dynamics; without it every joint is its own
 //! `[model]`, side by side.
 //!
-//! ```toml
-//! [arm]
-//! urdf = "arm3.urdf"             # relative to this file; or a [arm.planar2] table
-//! gravity_m_s2 = [0, 0, -9.81]   # in the URDF's root frame
-//! payload_kg = 0.0               # what the model assumes the last link carries,
-//! payload_at_m = [0.27, 0, 0]    # and where, in that link's frame
-//! protocol = "mit"               # the drives' protocol, if not --protocol's
-//! sim_start_rad = [0, -1.57, 0]  # where the embedded simulator starts it
-//!
-//! [[arm.joints]]
-//! name = "shoulder"              # the URDF joint
-//! node = 2                       # ODrive node id / MIT motor id
-//! bus = "can1"                   # its bus, if not --bus's (sim/can1: the embedded sim's)
-//! protocol = "odrive"            # its drive's protocol (firmware detected), if not the arm's
-//! mit_preset = "ak70-10"         # a MIT motor's ranges, if not [mit] preset's
-//! reply_id = 0x12                # the CAN id its replies come under, if not [mit]'s
-//! gear_ratio = 50                # and kt_nm_per_a, efficiency, current_limit_a: the drive
-//! rotor_inertia_kg_m2 = 0.25     # N²·J_m, link side
-//! direction = -1                 # the drive turns the joint the other way
-//! zero_offset_rad = -1.5708      # the joint angle at the drive's zero
-//! limits = { position_rad = [-1.6, 1.6] }   # else [limits]
-//! ```
-
-use std::path::{Path, PathBuf};
-use std::sync::Arc;
+//! The section's schema is the arm file's, [`canjoint_dynamics::arm_file`], which the
+//! simulator reads too (its keys are listed there). What the gateway does with it is here:
+//! [`GatewayArm`] checks it against the configuration and groups its joints by bus,
+//! [`GatewayArmJoint`] gives a joint's bounds and mounting.
 
 use canjoint_protocol::{DriveProtocol, ProtocolChoice};
 use nalgebra::DVector;
-use serde::{Deserialize, Serialize};
+
+pub use canjoint_dynamics::arm_file::{ArmFile, ArmJoint, ArmSection};
 
 use super::ConfigError;
-use crate::model::{ArmModel, ArmSource, Planar2, SingleJoint};
+use crate::bus::BusSpec;
+use crate::model::{ArmModel, SingleJoint};
 use crate::server::{Limits, Mounting};
 use crate::session::DriveUnits;
 
-/// The arm.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ArmSection {
-    /// The URDF file of the arm (relative paths are relative to the file that names it).
-    #[serde(default)]
-    pub urdf: Option<PathBuf>,
-    /// Or the closed-form 2-DOF planar arm (its rotor inertias come from the joints).
-    #[serde(default)]
-    pub planar2: Option<Planar2>,
-    /// Gravity in the URDF's root frame, m/s² (the planar arm's is `planar2.gravity_m_s2`).
-    #[serde(default = "down")]
-    pub gravity_m_s2: [f64; 3],
-    /// The payload the model assumes at the end effector, kg.
-    #[serde(default)]
-    pub payload_kg: f64,
-    /// Where the payload sits, in the frame of the last joint's link, m.
-    #[serde(default)]
-    pub payload_at_m: [f64; 3],
-    /// The drives' protocol: `odrive` (firmware detected), `odrive-0.6`, `odrive-0.5` or `mit`; default
-    /// `--protocol`. A joint may name its own; the joints on one bus share one protocol,
-    /// since drives of different protocols can use the same CAN ids.
-    #[serde(default)]
-    pub protocol: Option<String>,
-    /// Where the embedded simulator starts the arm, rad per joint (default: all zero); a
-    /// real arm is wherever it is.
-    #[serde(default)]
-    pub sim_start_rad: Option<Vec<f64>>,
-    /// The joints, in the server's order.
-    pub joints: Vec<ArmJoint>,
+/// Why a joint's `limits` do not make bounds.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum JointLimitsError {
+    /// `[limits]` could not be written as a table to merge the joint's keys into.
+    #[error("{0}")]
+    Base(#[source] toml::ser::Error),
+    /// The merged table is no set of bounds (an unknown key, a value of the wrong type).
+    #[error("{}", .0.message())]
+    Invalid(#[source] toml::de::Error),
 }
 
-fn down() -> [f64; 3] {
-    [0.0, 0.0, -9.81]
+/// Two joints on one bus whose drives speak different protocols.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "nodes {first_node} ({first}) and {other_node} ({other}) are both on {bus}: the joints on one bus must speak one protocol"
+)]
+pub struct MixedProtocols {
+    /// The bus.
+    pub bus: BusSpec,
+    /// The bus's first node.
+    pub first_node: u8,
+    /// Its protocol.
+    pub first: DriveProtocol,
+    /// The first node on the bus that speaks another.
+    pub other_node: u8,
+    /// That one.
+    pub other: DriveProtocol,
 }
 
-fn forward() -> f64 {
-    1.0
-}
-
-/// One joint of the arm and its drive.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ArmJoint {
-    /// The joint's name in the URDF (for the planar arm: any name, in shoulder, elbow order).
-    pub name: String,
-    /// The drive's node id (ODrive) or motor id (MIT); unique over all the arm's buses.
-    pub node: u8,
-    /// The bus the drive is on (`can1`, `socketcand://HOST:PORT/CHANNEL`, `sim/can1`);
-    /// default `--bus`.
-    #[serde(default)]
-    pub bus: Option<String>,
-    /// The drive's protocol, if not the arm's (every joint on its bus must speak the same).
-    #[serde(default)]
-    pub protocol: Option<String>,
-    /// A MIT motor's range preset (`ak80-9`, …), if not `[mit] preset`: the arm's motors
-    /// may differ joint by joint.
-    #[serde(default)]
-    pub mit_preset: Option<String>,
-
-    /// The CAN id a MIT motor's replies come under, if not `[mit] reply_id`: a Damiao arm's
-    /// motors often have a master id each.
-    #[serde(default)]
-    pub reply_id: Option<canjoint_protocol::mit::ReplyId>,
-
-    /// Gear ratio, motor turns per link turn (default `[drive]`'s).
-    #[serde(default)]
-    pub gear_ratio: Option<f64>,
-    /// Motor torque constant, N·m/A (default `[drive]`'s).
-    #[serde(default)]
-    pub kt_nm_per_a: Option<f64>,
-    /// Gear efficiency (default `[drive]`'s).
-    #[serde(default)]
-    pub efficiency: Option<f64>,
-    /// The drive's current limit, A (default `[drive]`'s).
-    #[serde(default)]
-    pub current_limit_a: Option<f64>,
-    /// Reflected rotor inertia `N²·J_m`, link side, kg·m².
-    pub rotor_inertia_kg_m2: f64,
-    /// `1`, or `-1` for a drive whose positive turns move the joint the other way.
-    #[serde(default = "forward")]
-    pub direction: f64,
-    /// The joint angle (the URDF's) when the drive reads zero, rad.
-    #[serde(default)]
-    pub zero_offset_rad: f64,
-    /// The supervisor's bounds for this joint: the keys given replace `[limits]`'s.
-    #[serde(default)]
-    pub limits: Option<toml::Table>,
-}
-
-impl ArmJoint {
+/// One joint's bounds and mounting, as the gateway reads them.
+pub trait GatewayArmJoint {
     /// The joint's bounds: `base` (`[limits]`) with the keys this joint gives replaced.
-    pub fn limits(&self, base: &Limits) -> Result<Limits, String> {
+    fn limits(&self, base: &Limits) -> Result<Limits, JointLimitsError>;
+
+    /// How the drive sits on the joint.
+    fn mounting(&self) -> Mounting;
+}
+
+impl GatewayArmJoint for ArmJoint {
+    fn limits(&self, base: &Limits) -> Result<Limits, JointLimitsError> {
         let Some(own) = &self.limits else {
             return Ok(*base);
         };
-        let mut table = toml::Table::try_from(base).map_err(|e| e.to_string())?;
+        let mut table = toml::Table::try_from(base).map_err(JointLimitsError::Base)?;
         table.extend(own.clone());
-        table
-            .try_into()
-            .map_err(|e: toml::de::Error| e.message().to_owned())
+        table.try_into().map_err(JointLimitsError::Invalid)
     }
 
-    /// How the drive sits on the joint.
-    pub fn mounting(&self) -> Mounting {
+    fn mounting(&self) -> Mounting {
         Mounting {
             direction: self.direction,
             zero_offset_rad: self.zero_offset_rad,
@@ -150,35 +76,52 @@ impl ArmJoint {
     }
 }
 
-/// A file that holds an `[arm]` only (`--arm FILE`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ArmFile {
-    /// The arm.
-    pub arm: ArmSection,
+/// What the gateway does with `[arm]`: the shipped planar arm, the joints' buses and drive
+/// units, the check against the configuration, and the joints' single-joint equivalents.
+pub trait GatewayArm {
+    /// The paper's 2-DOF planar arm (`gateway/arms/planar2.toml`), nodes 1 and 2.
+    fn planar2() -> ArmSection;
+
+    /// The joints' buses, each with its nodes in joint order: a joint without a bus of its
+    /// own is on `default`.
+    fn buses(&self, default: &BusSpec) -> Vec<(BusSpec, Vec<u8>)>;
+
+    /// Each bus with the protocol its joints share (see [`GatewayArm::buses`]), or why they
+    /// share none: the first two joints on one bus that differ.
+    fn bus_protocols(
+        &self,
+        default_bus: &BusSpec,
+        default: DriveProtocol,
+    ) -> Result<Vec<(BusSpec, Vec<u8>, DriveProtocol)>, MixedProtocols>;
+
+    /// A joint's drive units, `[drive]`'s where the joint does not say.
+    fn units(&self, joint: usize, drive: &DriveUnits) -> DriveUnits;
+
+    /// Checks the section; `origin` names the file in errors.
+    fn validate(
+        &self,
+        origin: &str,
+        drive: &DriveUnits,
+        current_limit_a: f64,
+    ) -> Result<(), ConfigError>;
+
+    /// Per joint, the single-joint equivalent the supervisor and the drive's own position
+    /// gains use, over a fixed, dense sample of poses: the smallest inertia the joint shows
+    /// when every joint's drive pushes as hard as its own, `1/max Σ_j |(M+B)⁻¹_ij|` (the others'
+    /// torques move it too), and the largest gravity torque it meets (its bound on what gravity
+    /// can do), as a pendulum of that moment.
+    fn joint_equivalents(model: &dyn ArmModel) -> Vec<SingleJoint>;
 }
 
-impl ArmSection {
-    /// The paper's 2-DOF planar arm (`gateway/arms/planar2.toml`), nodes 1 and 2.
-    pub fn planar2() -> ArmSection {
+impl GatewayArm for ArmSection {
+    fn planar2() -> ArmSection {
         let file: ArmFile = toml::from_str(include_str!("../../arms/planar2.toml"))
             .expect("the shipped planar arm file parses");
         file.arm
     }
 
-    /// Makes a relative `urdf` path relative to `dir` (the directory of the file that names it).
-    pub fn resolve_paths(&mut self, dir: &Path) {
-        if let Some(urdf) = &self.urdf {
-            if urdf.is_relative() {
-                self.urdf = Some(dir.join(urdf));
-            }
-        }
-    }
-
-    /// The joints' buses, each with its nodes in joint order: a joint without a bus of its
-    /// own is on `default`.
-    pub fn buses(&self, default: &crate::bus::BusSpec) -> Vec<(crate::bus::BusSpec, Vec<u8>)> {
-        let mut buses: Vec<(crate::bus::BusSpec, Vec<u8>)> = Vec::new();
+    fn buses(&self, default: &BusSpec) -> Vec<(BusSpec, Vec<u8>)> {
+        let mut buses: Vec<(BusSpec, Vec<u8>)> = Vec::new();
         for j in &self.joints {
             let spec = j
                 .bus
@@ -193,36 +136,11 @@ impl ArmSection {
         buses
     }
 
-    /// The arm's protocol (`[arm] protocol`), `default` (`--protocol`) where it names none.
-    pub fn protocol(&self, default: ProtocolChoice) -> ProtocolChoice {
-        self.protocol
-            .as_ref()
-            .and_then(|p| p.parse().ok())
-            .unwrap_or(default)
-    }
-
-    /// The protocol of the drive of node `node_id`: its joint's, else the arm's (see
-    /// [`ArmSection::protocol`]); `None` where the node is no joint of the arm.
-    pub fn joint_protocol(&self, node_id: u8, default: ProtocolChoice) -> Option<ProtocolChoice> {
-        let joint = self.joints.iter().find(|j| j.node == node_id)?;
-        let own = joint.protocol.as_ref().and_then(|p| p.parse().ok());
-        Some(own.unwrap_or_else(|| self.protocol(default)))
-    }
-
-    /// Fixes node `node_id`'s protocol (to what its drive turned out to speak).
-    pub fn set_joint_protocol(&mut self, node_id: u8, protocol: DriveProtocol) {
-        if let Some(joint) = self.joints.iter_mut().find(|j| j.node == node_id) {
-            joint.protocol = Some(protocol.cli_name().to_owned());
-        }
-    }
-
-    /// Each bus with the protocol its joints share (see [`ArmSection::buses`]), or why they
-    /// share none: the first two joints on one bus that differ.
-    pub fn bus_protocols(
+    fn bus_protocols(
         &self,
-        default_bus: &crate::bus::BusSpec,
+        default_bus: &BusSpec,
         default: DriveProtocol,
-    ) -> Result<Vec<(crate::bus::BusSpec, Vec<u8>, DriveProtocol)>, String> {
+    ) -> Result<Vec<(BusSpec, Vec<u8>, DriveProtocol)>, MixedProtocols> {
         self.buses(default_bus)
             .into_iter()
             .map(|(spec, nodes)| {
@@ -232,24 +150,20 @@ impl ArmSection {
                 };
                 let first = of(nodes[0]);
                 match nodes.iter().find(|&&n| of(n) != first) {
-                    Some(&other) => Err(format!(
-                        "nodes {} ({first}) and {other} ({}) are both on {spec}: the joints on one bus must speak one protocol",
-                        nodes[0],
-                        of(other)
-                    )),
+                    Some(&other) => Err(MixedProtocols {
+                        first_node: nodes[0],
+                        first,
+                        other_node: other,
+                        other: of(other),
+                        bus: spec,
+                    }),
                     None => Ok((spec, nodes, first)),
                 }
             })
             .collect()
     }
 
-    /// The node ids, in joint order.
-    pub fn node_ids(&self) -> Vec<u8> {
-        self.joints.iter().map(|j| j.node).collect()
-    }
-
-    /// A joint's drive units, `[drive]`'s where the joint does not say.
-    pub fn units(&self, joint: usize, drive: &DriveUnits) -> DriveUnits {
+    fn units(&self, joint: usize, drive: &DriveUnits) -> DriveUnits {
         let j = &self.joints[joint];
         DriveUnits {
             gear_ratio: j.gear_ratio.unwrap_or(drive.gear_ratio),
@@ -258,8 +172,7 @@ impl ArmSection {
         }
     }
 
-    /// Checks the section; `origin` names the file in errors.
-    pub(super) fn validate(
+    fn validate(
         &self,
         origin: &str,
         drive: &DriveUnits,
@@ -292,7 +205,7 @@ impl ArmSection {
                 ));
             }
             if let Some(bus) = &j.bus {
-                bus.parse::<crate::bus::BusSpec>().map_err(|e| {
+                bus.parse::<BusSpec>().map_err(|e| {
                     invalid(format!("arm.joints[{i}].bus"), bus.clone(), &e.to_string())
                 })?;
             }
@@ -326,8 +239,13 @@ impl ArmSection {
                     "must be a number in (0, 1000] A",
                 ));
             }
-            j.limits(&Limits::default())
-                .map_err(|e| invalid(format!("arm.joints[{i}].limits"), j.name.clone(), &e))?;
+            j.limits(&Limits::default()).map_err(|e| {
+                invalid(
+                    format!("arm.joints[{i}].limits"),
+                    j.name.clone(),
+                    &e.to_string(),
+                )
+            })?;
             j.mounting()
                 .validate()
                 .map_err(|e| invalid(format!("arm.joints[{i}]"), j.name.clone(), &e))?;
@@ -350,29 +268,10 @@ impl ArmSection {
         }
         self.model()
             .map(|_| ())
-            .map_err(|e| invalid("arm".into(), String::new(), &e))
+            .map_err(|e| invalid("arm".into(), String::new(), &e.to_string()))
     }
 
-    /// The rigid-body model of the whole arm, in joint order.
-    pub fn model(&self) -> Result<Arc<dyn ArmModel>, String> {
-        ArmSource {
-            urdf: self.urdf.clone(),
-            planar2: self.planar2,
-            gravity_m_s2: self.gravity_m_s2,
-            payload_kg: self.payload_kg,
-            payload_at_m: self.payload_at_m,
-            joints: self.joints.iter().map(|j| j.name.clone()).collect(),
-            rotor_inertia_kg_m2: self.joints.iter().map(|j| j.rotor_inertia_kg_m2).collect(),
-        }
-        .build()
-    }
-
-    /// Per joint, the single-joint equivalent the supervisor and the drive's own position
-    /// gains use, over a fixed, dense sample of poses: the smallest inertia the joint shows
-    /// when every joint's drive pushes as hard as its own, `1/max Σ_j |(M+B)⁻¹_ij|` (the others'
-    /// torques move it too), and the largest gravity torque it meets (its bound on what gravity
-    /// can do), as a pendulum of that moment.
-    pub fn joint_equivalents(model: &dyn ArmModel) -> Vec<SingleJoint> {
+    fn joint_equivalents(model: &dyn ArmModel) -> Vec<SingleJoint> {
         let n = model.dof();
         let rotor = model.rotor_inertia();
         let mut gravity_max = vec![0.0f64; n];

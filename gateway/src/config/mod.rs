@@ -49,7 +49,7 @@ use canjoint_dynamics::small_file::read_small_file;
 pub mod arm;
 mod mit;
 
-pub use arm::{ArmFile, ArmJoint, ArmSection};
+pub use arm::{ArmFile, ArmJoint, ArmSection, GatewayArm, GatewayArmJoint};
 pub use mit::MitHostConfig;
 
 /// Largest configuration file read, bytes.
@@ -687,7 +687,9 @@ impl GatewayConfig {
 
 #[cfg(feature = "sim")]
 fn check_sim_section(table: &toml::Table) -> Result<(), String> {
-    crate::bus::sim::SimSection::from_table(table).map(|_| ())
+    crate::bus::sim::SimSection::from_table(table)
+        .map(|_| ())
+        .map_err(|e| e.to_string())
 }
 
 #[cfg(not(feature = "sim"))]

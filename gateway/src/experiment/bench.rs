@@ -10,7 +10,7 @@ use canjoint_protocol::DriveProtocol;
 
 use crate::Interrupt;
 use crate::bus::{self, Bus, BusError, BusSpec};
-use crate::config::{ConfigError, GatewayConfig};
+use crate::config::{ConfigError, GatewayArm, GatewayConfig};
 use crate::controller::Compensation;
 use crate::impedance::Impedance;
 use crate::probe::Probe;
@@ -332,7 +332,7 @@ impl Bench {
                     path: "configuration".into(),
                     key: "sim".into(),
                     value: String::new(),
-                    reason,
+                    reason: reason.to_string(),
                 })
             })?,
             None => SimSection::default(),

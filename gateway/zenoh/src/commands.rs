@@ -134,7 +134,7 @@ impl Commands {
         let reply = match self.keys.route(&key) {
             Some(Route::Status(node)) => match lock(&self.shared).status.get(&node) {
                 Some(status) => serde_json::to_value(status).unwrap_or(Value::Null),
-                None => refusal("status", self.unknown_joint(node)),
+                None => refusal("status", self.unknown_joint(node).to_string()),
             },
             Some(Route::Config) => self.config.clone(),
             Some(Route::JointCmd(node)) => self.command(query, Some(node), now_s),
@@ -147,13 +147,11 @@ impl Commands {
         }
     }
 
-    fn unknown_joint(&self, node: u8) -> String {
-        let names: Vec<String> = self.nodes.iter().map(|&n| joint_name(n)).collect();
-        format!(
-            "no joint {} on this gateway (the joints are {})",
-            joint_name(node),
-            names.join(", ")
-        )
+    fn unknown_joint(&self, node: u8) -> Refused {
+        Refused::UnknownJoint {
+            node,
+            joints: self.nodes.clone(),
+        }
     }
 
     /// Checks and runs one command; the reply as JSON.
@@ -164,7 +162,7 @@ impl Commands {
             .map(|s| s.into_owned());
         let command = match self.parse(query, node) {
             Ok(command) => command,
-            Err(reason) => return refusal("?", reason),
+            Err(reason) => return refusal("?", reason.to_string()),
         };
         let name = command.name();
         let reply = match self.client.send(command.clone()) {
@@ -195,33 +193,28 @@ impl Commands {
     }
 
     /// The command in a query's payload, for `node` (from the key) or for every joint.
-    fn parse(&self, query: &Query, node: Option<u8>) -> Result<Command, String> {
-        let payload = query
-            .payload()
-            .ok_or("no payload: send the command as a JSON object, e.g. {\"cmd\":\"hold\"}")?;
+    fn parse(&self, query: &Query, node: Option<u8>) -> Result<Command, Refused> {
+        let payload = query.payload().ok_or(Refused::NoPayload)?;
         if payload.len() > MAX_COMMAND_BYTES {
-            return Err(format!(
-                "the command is {} bytes, longer than {MAX_COMMAND_BYTES}",
-                payload.len()
-            ));
+            return Err(Refused::TooLong {
+                length_bytes: payload.len(),
+            });
         }
-        let text = payload
-            .try_to_string()
-            .map_err(|_| "the command is not UTF-8 text".to_owned())?;
-        let mut value: Value =
-            serde_json::from_str(&text).map_err(|e| format!("the command is not JSON: {e}"))?;
+        let text = payload.try_to_string().map_err(Refused::NotUtf8)?;
+        let mut value: Value = serde_json::from_str(&text).map_err(Refused::NotJson)?;
         let Some(object) = value.as_object_mut() else {
-            return Err(format!("the command must be a JSON object, not `{text}`"));
+            return Err(Refused::NotAnObject {
+                text: text.into_owned(),
+            });
         };
         if let Some(node) = node {
             if !self.nodes.contains(&node) {
                 return Err(self.unknown_joint(node));
             }
             if object.get("cmd").and_then(Value::as_str) == Some("shutdown") {
-                return Err(format!(
-                    "shutdown is for the whole gateway: send it to {}",
-                    self.keys.gateway_cmd()
-                ));
+                return Err(Refused::ShutdownOfAJoint {
+                    gateway_key: self.keys.gateway_cmd(),
+                });
             }
             match object.get("joint") {
                 None | Some(Value::Null) => {
@@ -229,14 +222,14 @@ impl Commands {
                 }
                 Some(other) if other == &json!(node) => {}
                 Some(other) => {
-                    return Err(format!(
-                        "the key names {} but the command names joint {other}",
-                        joint_name(node)
-                    ));
+                    return Err(Refused::JointMismatch {
+                        node,
+                        named: other.clone(),
+                    });
                 }
             }
         }
-        let command: Command = serde_json::from_value(value).map_err(|e| e.to_string())?;
+        let command: Command = serde_json::from_value(value).map_err(Refused::NoCommand)?;
         if let Some(node) = command.joint()
             && !self.nodes.contains(&node)
         {
@@ -280,6 +273,42 @@ impl Commands {
             }
         }
     }
+}
+
+/// Why a command query is refused (the reply's `error` says it).
+#[derive(Debug, thiserror::Error)]
+enum Refused {
+    /// The query has no payload.
+    #[error("no payload: send the command as a JSON object, e.g. {{\"cmd\":\"hold\"}}")]
+    NoPayload,
+    /// The payload is longer than [`MAX_COMMAND_BYTES`].
+    #[error("the command is {length_bytes} bytes, longer than {MAX_COMMAND_BYTES}")]
+    TooLong { length_bytes: usize },
+    /// The payload is not UTF-8.
+    #[error("the command is not UTF-8 text")]
+    NotUtf8(#[source] std::str::Utf8Error),
+    /// The payload is not JSON.
+    #[error("the command is not JSON: {0}")]
+    NotJson(#[source] serde_json::Error),
+    /// The payload is JSON but no object.
+    #[error("the command must be a JSON object, not `{text}`")]
+    NotAnObject { text: String },
+    /// The command names a joint the gateway does not serve.
+    #[error(
+        "no joint {} on this gateway (the joints are {})",
+        joint_name(*node),
+        joints.iter().map(|&n| joint_name(n)).collect::<Vec<_>>().join(", ")
+    )]
+    UnknownJoint { node: u8, joints: Vec<u8> },
+    /// `shutdown` sent to one joint's key.
+    #[error("shutdown is for the whole gateway: send it to {gateway_key}")]
+    ShutdownOfAJoint { gateway_key: String },
+    /// The key names one joint and the command another.
+    #[error("the key names {} but the command names joint {named}", joint_name(*node))]
+    JointMismatch { node: u8, named: Value },
+    /// The object is no command.
+    #[error(transparent)]
+    NoCommand(serde_json::Error),
 }
 
 fn refusal(cmd: &'static str, error: impl Into<String>) -> Value {

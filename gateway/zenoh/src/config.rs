@@ -17,7 +17,7 @@
 //! assert!(text.contains("tcp/127.0.0.1:7450"));
 //! ```
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use zenoh::Config;
 
@@ -40,8 +40,41 @@ pub enum Mode {
 
 /// Why a configuration could not be made.
 #[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct ConfigError(String);
+#[non_exhaustive]
+pub enum ConfigError {
+    /// The configuration file could not be read.
+    #[error("--zenoh-config {}: {source}", path.display())]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The configuration file is no Zenoh configuration.
+    #[error("--zenoh-config {}: {source}", path.display())]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// Zenoh's error.
+        #[source]
+        source: zenoh::Error,
+    },
+    /// Zenoh refused a setting.
+    #[error("zenoh setting {key} = {value}: {source}")]
+    Setting {
+        /// The setting's key.
+        key: String,
+        /// The value, JSON5.
+        value: String,
+        /// Zenoh's error.
+        #[source]
+        source: zenoh::Error,
+    },
+    /// The endpoints could not be written as JSON.
+    #[error("endpoints: {0}")]
+    Endpoints(#[source] serde_json::Error),
+}
 
 /// The session's configuration: the file `file` (or the defaults), in `mode` unless the file
 /// sets it, multicast scouting off, gossip off unless the file sets it, then `listen` and
@@ -54,10 +87,14 @@ pub fn session_config(
 ) -> Result<Config, ConfigError> {
     let (mut config, text) = match file {
         Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .map_err(|e| ConfigError(format!("--zenoh-config {}: {e}", path.display())))?;
-            let config = Config::from_json5(&text)
-                .map_err(|e| ConfigError(format!("--zenoh-config {}: {e}", path.display())))?;
+            let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+                path: path.to_owned(),
+                source,
+            })?;
+            let config = Config::from_json5(&text).map_err(|source| ConfigError::Parse {
+                path: path.to_owned(),
+                source,
+            })?;
             (config, text)
         }
         None => (Config::default(), String::new()),
@@ -65,7 +102,11 @@ pub fn session_config(
     let set = |config: &mut Config, key: &str, value: &str| {
         config
             .insert_json5(key, value)
-            .map_err(|e| ConfigError(format!("zenoh setting {key} = {value}: {e}")))
+            .map_err(|source| ConfigError::Setting {
+                key: key.to_owned(),
+                value: value.to_owned(),
+                source,
+            })
     };
     if !text.contains("mode") {
         let mode = match mode {
@@ -87,7 +128,7 @@ pub fn session_config(
         set(&mut config, "scouting/gossip/enabled", "false")?;
     }
     let endpoints = |list: &[String]| {
-        serde_json::to_string(list).map_err(|e| ConfigError(format!("endpoints: {e}")))
+        serde_json::to_string(list).map_err(ConfigError::Endpoints)
     };
     if !listen.is_empty() {
         set(&mut config, "listen/endpoints", &endpoints(listen)?)?;

@@ -19,7 +19,7 @@
 //! let keys = Keys::new("arm").unwrap();
 //! assert_eq!(keys.state(3), "canjoint/arm/node3/state");
 //! assert_eq!(keys.route("canjoint/arm/node3/cmd"), Some(canjoint_zenoh::keys::Route::JointCmd(3)));
-//! assert!(Keys::new("a/b").unwrap_err().contains("`a/b`"));
+//! assert!(Keys::new("a/b").unwrap_err().to_string().contains("`a/b`"));
 //! ```
 
 /// The first chunks of every key.
@@ -49,25 +49,37 @@ pub fn joint_name(node: u8) -> String {
     format!("node{node}")
 }
 
+/// A name that cannot be a chunk of the gateway's keys.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum NameError {
+    /// A joint's name that is neither `node<N>` nor `N`.
+    #[error("joint `{0}`: expected node<N> or N, with N a node id 0-255")]
+    Joint(String),
+    /// A gateway's name with characters other than letters, digits, `-` and `_`, or empty.
+    #[error(
+        "gateway name `{0}`: use letters, digits, `-` and `_` (it is a chunk of every key)"
+    )]
+    Gateway(String),
+}
+
 /// The node id in a joint's name: `node3` or `3`.
-pub fn parse_joint(name: &str) -> Result<u8, String> {
+pub fn parse_joint(name: &str) -> Result<u8, NameError> {
     name.strip_prefix("node")
         .unwrap_or(name)
         .parse()
-        .map_err(|_| format!("joint `{name}`: expected node<N> or N, with N a node id 0-255"))
+        .map_err(|_| NameError::Joint(name.to_owned()))
 }
 
 impl Keys {
     /// Keys for the gateway `name` (letters, digits, `-` and `_`).
-    pub fn new(name: &str) -> Result<Self, String> {
+    pub fn new(name: &str) -> Result<Self, NameError> {
         if name.is_empty()
             || !name
                 .chars()
                 .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
         {
-            return Err(format!(
-                "gateway name `{name}`: use letters, digits, `-` and `_` (it is a chunk of every key)"
-            ));
+            return Err(NameError::Gateway(name.to_owned()));
         }
         Ok(Keys {
             base: format!("{PREFIX}/{name}"),
@@ -178,7 +190,7 @@ mod tests {
     fn joint_names_parse_both_ways() {
         assert_eq!(parse_joint("node7"), Ok(7));
         assert_eq!(parse_joint("7"), Ok(7));
-        assert!(parse_joint("node").unwrap_err().contains("`node`"));
+        assert!(parse_joint("node").unwrap_err().to_string().contains("`node`"));
         assert!(parse_joint("300").is_err());
     }
 

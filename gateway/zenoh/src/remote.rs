@@ -44,14 +44,17 @@ impl StateStream {
         let Some(sample) = self
             .subscriber
             .recv_timeout(timeout)
-            .map_err(|e| NetError::Zenoh(e.to_string()))?
+            .map_err(NetError::Zenoh)?
         else {
             return Ok(None);
         };
         let bytes = sample.payload().to_bytes();
         serde_json::from_slice(&bytes)
             .map(Some)
-            .map_err(|e| NetError::Invalid(format!("state on {}: {e}", sample.key_expr())))
+            .map_err(|source| NetError::Payload {
+                what: format!("state on {}", sample.key_expr()),
+                source,
+            })
     }
 }
 
@@ -72,21 +75,22 @@ pub struct MotionRun {
 impl Remote {
     /// Opens a session with `config` to the gateway named `gateway`, and announces it.
     pub fn connect(config: zenoh::Config, gateway: &str) -> Result<Self, NetError> {
-        let keys = Keys::new(gateway).map_err(NetError::Invalid)?;
-        let session = zenoh::open(config).wait().map_err(|e| {
+        let keys = Keys::new(gateway)?;
+        let session = zenoh::open(config).wait().map_err(|source| {
             // Zenoh's message ends with where in its source it was raised: not for users.
-            let text = e.to_string();
+            let text = source.to_string();
             let what = text.split(" at /").next().unwrap_or(&text).trim_end();
-            NetError::Zenoh(format!(
-                "connecting: {what} (is `gateway serve --zenoh` running there?)"
-            ))
+            NetError::Connect {
+                what: what.to_owned(),
+                source,
+            }
         })?;
         let id = session.zid().to_string();
         let token = session
             .liveliness()
             .declare_token(keys.client(&id))
             .wait()
-            .map_err(|e| NetError::Zenoh(e.to_string()))?;
+            .map_err(NetError::Zenoh)?;
         Ok(Remote {
             session,
             keys,
@@ -115,21 +119,33 @@ impl Remote {
         if let Some(payload) = payload {
             get = get.payload(payload);
         }
-        let replies = get.wait().map_err(|e| NetError::Zenoh(e.to_string()))?;
+        let replies = get.wait().map_err(NetError::Zenoh)?;
         match replies.recv() {
             Ok(reply) => match reply.result() {
-                Ok(sample) => serde_json::from_slice(&sample.payload().to_bytes())
-                    .map_err(|e| NetError::Invalid(format!("reply on {key}: {e}"))),
-                Err(e) => Err(NetError::Zenoh(format!(
-                    "{key}: {}",
-                    e.payload().try_to_string().unwrap_or_default()
-                ))),
+                Ok(sample) => {
+                    serde_json::from_slice(&sample.payload().to_bytes()).map_err(|source| {
+                        NetError::Payload {
+                            what: format!("reply on {key}"),
+                            source,
+                        }
+                    })
+                }
+                Err(e) => Err(NetError::ErrorReply {
+                    key: key.to_owned(),
+                    reply: e.payload().try_to_string().unwrap_or_default().into_owned(),
+                }),
             },
-            Err(_) => Err(NetError::Zenoh(format!(
-                "no reply on {key} within {} s: is `gateway serve --zenoh` running as gateway `{}` on the endpoint, and does its access control allow this client?",
-                QUERY_TIMEOUT.as_secs(),
-                self.keys.base().rsplit('/').next().unwrap_or_default()
-            ))),
+            Err(_) => Err(NetError::NoReply {
+                key: key.to_owned(),
+                timeout_s: QUERY_TIMEOUT.as_secs(),
+                gateway: self
+                    .keys
+                    .base()
+                    .rsplit('/')
+                    .next()
+                    .unwrap_or_default()
+                    .to_owned(),
+            }),
         }
     }
 
@@ -147,12 +163,14 @@ impl Remote {
     pub fn status(&self, node: u8) -> Result<StatusMessage, NetError> {
         let value = self.query(&self.keys.status(node), None)?;
         if value.get("ok") == Some(&Value::Bool(false)) {
-            return Err(NetError::Invalid(
+            return Err(NetError::Refused(
                 value["error"].as_str().unwrap_or_default().to_owned(),
             ));
         }
-        serde_json::from_value(value)
-            .map_err(|e| NetError::Invalid(format!("status of {}: {e}", joint_name(node))))
+        serde_json::from_value(value).map_err(|source| NetError::Payload {
+            what: format!("status of {}", joint_name(node)),
+            source,
+        })
     }
 
     /// The server's effective configuration.
@@ -163,8 +181,10 @@ impl Remote {
     /// The node ids of the server's joints, from its configuration.
     pub fn joints(&self) -> Result<Vec<u8>, NetError> {
         let config = self.config()?;
-        serde_json::from_value(config["nodes"].clone())
-            .map_err(|e| NetError::Invalid(format!("the server's `nodes`: {e}")))
+        serde_json::from_value(config["nodes"].clone()).map_err(|source| NetError::Payload {
+            what: "the server's `nodes`".to_owned(),
+            source,
+        })
     }
 
     /// The joint a client means when it names none: the server's only joint; refused,
@@ -172,15 +192,7 @@ impl Remote {
     pub fn only_joint(&self) -> Result<u8, NetError> {
         match self.joints()?.as_slice() {
             [node] => Ok(*node),
-            nodes => Err(NetError::Invalid(format!(
-                "the gateway has {} joints ({}): name one with --joint",
-                nodes.len(),
-                nodes
-                    .iter()
-                    .map(|&n| joint_name(n))
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            ))),
+            nodes => Err(NetError::SeveralJoints(nodes.to_vec())),
         }
     }
 
@@ -191,7 +203,7 @@ impl Remote {
             .declare_subscriber(self.keys.state(node))
             .with(zenoh::handlers::FifoChannel::new(STATE_BUFFER))
             .wait()
-            .map_err(|e| NetError::Zenoh(e.to_string()))?;
+            .map_err(NetError::Zenoh)?;
         Ok(StateStream { subscriber })
     }
 
@@ -247,10 +259,11 @@ impl Remote {
             }
         }
         if rows.is_empty() && fault.is_none() {
-            return Err(NetError::Zenoh(format!(
-                "no state of motion {motion} on {} within {timeout_s} s",
-                self.keys.state(node)
-            )));
+            return Err(NetError::NoMotionState {
+                motion,
+                key: self.keys.state(node),
+                timeout_s,
+            });
         }
         let span = first_seq.map_or(0, |first| last_seq - first + 1);
         Ok(MotionRun {

@@ -48,8 +48,38 @@ const ENCAPSULATION: [u8; 4] = [0, 1, 0, 0];
 
 /// Why a CDR payload could not be read or written.
 #[derive(Debug, thiserror::Error)]
-#[error("CDR: {0}")]
-pub struct CdrError(String);
+#[non_exhaustive]
+pub enum CdrError {
+    /// The message could not be written as CDR.
+    #[error("CDR: {0}")]
+    Encode(#[source] cdr_encoding::Error),
+    /// The payload's body is not the message.
+    #[error("CDR: {0}")]
+    Decode(#[source] cdr_encoding::Error),
+    /// The payload is CDR of another kind than little-endian plain CDR.
+    #[error(
+        "CDR: encapsulation {first:02x} {second:02x}: only little-endian plain CDR (00 01) is read"
+    )]
+    Encapsulation {
+        /// The encapsulation header's first byte.
+        first: u8,
+        /// Its second byte.
+        second: u8,
+    },
+    /// The payload is shorter than the encapsulation header.
+    #[error("CDR: {length_bytes} bytes: shorter than the encapsulation header")]
+    Short {
+        /// The payload's length, bytes.
+        length_bytes: usize,
+    },
+}
+
+/// A ROS 2 topic name that is not absolute, or has characters a topic cannot have.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "ROS 2 topic `{0}`: expected an absolute name of letters, digits and `_` between `/`"
+)]
+pub struct TopicNameError(pub String);
 
 /// `builtin_interfaces/msg/Time`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -153,7 +183,7 @@ pub struct Float64MultiArray {
 /// A message as a CDR payload, with its encapsulation header.
 pub fn cdr_encode<T: Serialize>(message: &T) -> Result<Vec<u8>, CdrError> {
     let body = cdr_encoding::to_vec::<T, byteorder::LittleEndian>(message)
-        .map_err(|e| CdrError(e.to_string()))?;
+        .map_err(CdrError::Encode)?;
     let mut bytes = Vec::with_capacity(ENCAPSULATION.len() + body.len());
     bytes.extend_from_slice(&ENCAPSULATION);
     bytes.extend_from_slice(&body);
@@ -165,14 +195,14 @@ pub fn cdr_decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, CdrError> {
     match bytes {
         [0, 1, _, _, body @ ..] => cdr_encoding::from_bytes::<T, byteorder::LittleEndian>(body)
             .map(|(message, _)| message)
-            .map_err(|e| CdrError(e.to_string())),
-        [a, b, ..] => Err(CdrError(format!(
-            "encapsulation {a:02x} {b:02x}: only little-endian plain CDR (00 01) is read"
-        ))),
-        _ => Err(CdrError(format!(
-            "{} bytes: shorter than the encapsulation header",
-            bytes.len()
-        ))),
+            .map_err(CdrError::Decode),
+        [first, second, ..] => Err(CdrError::Encapsulation {
+            first: *first,
+            second: *second,
+        }),
+        _ => Err(CdrError::Short {
+            length_bytes: bytes.len(),
+        }),
     }
 }
 
@@ -202,7 +232,7 @@ impl Topic {
         name: &str,
         type_name: &'static str,
         type_hash: &'static str,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, TopicNameError> {
         let stripped = name.trim_matches('/');
         if !name.starts_with('/')
             || stripped.is_empty()
@@ -210,9 +240,7 @@ impl Topic {
                 .split('/')
                 .any(|c| c.is_empty() || !c.chars().all(|c| c.is_ascii_alphanumeric() || c == '_'))
         {
-            return Err(format!(
-                "ROS 2 topic `{name}`: expected an absolute name of letters, digits and `_` between `/`"
-            ));
+            return Err(TopicNameError(name.to_owned()));
         }
         Ok(Topic {
             key: format!("{domain}/{stripped}/{type_name}/{type_hash}"),

@@ -13,11 +13,11 @@ use zenoh::liveliness::LivelinessToken;
 use zenoh::sample::{Sample, SampleKind};
 
 use crate::commands::{Commands, Event};
-use crate::keys::Keys;
+use crate::keys::{Keys, NameError, joint_name};
 use crate::publish::{RosStates, Shared, StatePublisher};
 use crate::ros2::{
     FLOAT64_MULTI_ARRAY_HASH, FLOAT64_MULTI_ARRAY_TYPE, Float64MultiArray, JOINT_STATE_HASH,
-    JOINT_STATE_TYPE, RosCommand, Topic, cdr_decode, node_token,
+    JOINT_STATE_TYPE, RosCommand, Topic, TopicNameError, cdr_decode, node_token,
 };
 use crate::watchdog::Watchdog;
 
@@ -47,7 +47,7 @@ impl Ros2Options {
                 FLOAT64_MULTI_ARRAY_TYPE,
                 FLOAT64_MULTI_ARRAY_HASH,
             )
-            .map_err(NetError::Invalid)
+            .map_err(NetError::Topic)
         };
         Ok(vec![
             (topic(&self.effort_command)?, RosCommand::Effort),
@@ -101,7 +101,7 @@ impl NetOptions {
     /// access-control test (`tests/access_control.rs`) then requires the README's rule to deny
     /// it to the user who may only read.
     pub fn command_inputs(&self) -> Result<Vec<CommandInput>, NetError> {
-        let keys = Keys::new(&self.gateway).map_err(NetError::Invalid)?;
+        let keys = Keys::new(&self.gateway)?;
         let mut inputs = vec![
             CommandInput {
                 key_expr: format!("{}/*/cmd", keys.base()),
@@ -127,23 +127,94 @@ impl NetOptions {
     }
 }
 
-/// Why the network side could not start.
+/// Why the network side could not start, or a remote client's request failed.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum NetError {
-    /// A setting is out of range; the message names it.
-    #[error("{0}")]
-    Invalid(String),
-    /// Zenoh refused (a port in use, a bad configuration).
+    /// A gateway's or joint's name that cannot be a chunk of a key.
+    #[error(transparent)]
+    Name(#[from] NameError),
+    /// A ROS 2 topic name that cannot be one.
+    #[error(transparent)]
+    Topic(#[from] TopicNameError),
+    /// The state publication rate is out of range.
+    #[error("state rate {state_rate_hz} Hz: must be in (0, {loop_rate_hz}] Hz (the loop rate)")]
+    StateRate {
+        /// The rate asked for, Hz.
+        state_rate_hz: f64,
+        /// The loop rate, Hz.
+        loop_rate_hz: f64,
+    },
+    /// The watchdog's time is no time > 0.
+    #[error("watchdog {watchdog_s} s: must be a time in s > 0")]
+    Watchdog {
+        /// The time given, s.
+        watchdog_s: f64,
+    },
+    /// Zenoh refused (a port in use, a bad configuration, a closed session).
     #[error("zenoh: {0}")]
-    Zenoh(String),
+    Zenoh(#[source] zenoh::Error),
+    /// A remote client could not open its session.
+    #[error("zenoh: connecting: {what} (is `gateway serve --zenoh` running there?)")]
+    Connect {
+        /// Zenoh's message, without where in its source it was raised.
+        what: String,
+        /// Zenoh's error.
+        #[source]
+        source: zenoh::Error,
+    },
+    /// The server answered a query with an error reply (its access control, a closed key).
+    #[error("zenoh: {key}: {reply}")]
+    ErrorReply {
+        /// The query's key.
+        key: String,
+        /// The error reply's text.
+        reply: String,
+    },
+    /// No reply to a query in time.
+    #[error(
+        "zenoh: no reply on {key} within {timeout_s} s: is `gateway serve --zenoh` running as gateway `{gateway}` on the endpoint, and does its access control allow this client?"
+    )]
+    NoReply {
+        /// The query's key.
+        key: String,
+        /// How long the client waited, s.
+        timeout_s: u64,
+        /// The gateway's name.
+        gateway: String,
+    },
+    /// No state of a motion arrived in time.
+    #[error("zenoh: no state of motion {motion} on {key} within {timeout_s} s")]
+    NoMotionState {
+        /// The motion's id.
+        motion: u64,
+        /// The state key.
+        key: String,
+        /// How long the client waited, s.
+        timeout_s: f64,
+    },
+    /// A payload the server sent is not what its key carries.
+    #[error("{what}: {source}")]
+    Payload {
+        /// Which payload (`state on KEY`, `reply on KEY`, `status of node1`, …).
+        what: String,
+        /// The decoder's error.
+        #[source]
+        source: serde_json::Error,
+    },
+    /// The server refused a request; its reply's `error`.
+    #[error("{0}")]
+    Refused(String),
+    /// The gateway has several joints and the client named none.
+    #[error(
+        "the gateway has {} joints ({}): name one with --joint",
+        .0.len(),
+        .0.iter().map(|&n| joint_name(n)).collect::<Vec<_>>().join(", ")
+    )]
+    SeveralJoints(Vec<u8>),
     /// A thread could not start.
     #[error("starting a thread: {0}")]
     Thread(#[from] std::io::Error),
-}
-
-fn zenoh_error(e: impl std::fmt::Display) -> NetError {
-    NetError::Zenoh(e.to_string())
 }
 
 /// The values of a ROS 2 command sample on the topic `key`, or `None` (said in the log).
@@ -192,18 +263,17 @@ impl NetServer {
         config: Value,
         options: &NetOptions,
     ) -> Result<Self, NetError> {
-        let keys = Keys::new(&options.gateway).map_err(NetError::Invalid)?;
+        let keys = Keys::new(&options.gateway)?;
         if !(options.state_rate_hz > 0.0 && options.state_rate_hz <= options.loop_rate_hz) {
-            return Err(NetError::Invalid(format!(
-                "state rate {} Hz: must be in (0, {}] Hz (the loop rate)",
-                options.state_rate_hz, options.loop_rate_hz
-            )));
+            return Err(NetError::StateRate {
+                state_rate_hz: options.state_rate_hz,
+                loop_rate_hz: options.loop_rate_hz,
+            });
         }
         if !(options.watchdog_s.is_finite() && options.watchdog_s > 0.0) {
-            return Err(NetError::Invalid(format!(
-                "watchdog {} s: must be a time in s > 0",
-                options.watchdog_s
-            )));
+            return Err(NetError::Watchdog {
+                watchdog_s: options.watchdog_s,
+            });
         }
         let shared = Arc::new(Mutex::new(Shared::default()));
         let (events, rx) = mpsc::channel::<Event>();
@@ -214,7 +284,7 @@ impl NetServer {
         let ros = match &options.ros2 {
             Some(ros2) => {
                 let topic = |name: &str, t, h| {
-                    Topic::new(ros2.domain, name, t, h).map_err(NetError::Invalid)
+                    Topic::new(ros2.domain, name, t, h).map_err(NetError::Topic)
                 };
                 let states = topic(&ros2.joint_states, JOINT_STATE_TYPE, JOINT_STATE_HASH)?;
                 let commands = ros2.command_topics()?;
@@ -238,7 +308,7 @@ impl NetServer {
                             .liveliness()
                             .declare_token(token)
                             .wait()
-                            .map_err(zenoh_error)?,
+                            .map_err(NetError::Zenoh)?,
                     );
                 }
                 for (topic, kind) in commands {
@@ -252,11 +322,11 @@ impl NetServer {
                             }
                         })
                         .wait()
-                        .map_err(zenoh_error)?;
+                        .map_err(NetError::Zenoh)?;
                     declared.push(Box::new(subscriber));
                 }
                 let gid = session.zid().to_le_bytes();
-                Some(RosStates::declare(&session, &states, gid).map_err(zenoh_error)?)
+                Some(RosStates::declare(&session, &states, gid).map_err(NetError::Zenoh)?)
             }
             None => None,
         };
@@ -270,7 +340,7 @@ impl NetServer {
             ros,
             shared.clone(),
         )
-        .map_err(zenoh_error)?;
+        .map_err(NetError::Zenoh)?;
         let every = (options.loop_rate_hz / options.state_rate_hz)
             .round()
             .max(1.0) as u64;
@@ -287,7 +357,7 @@ impl NetServer {
                     let _ = events.send(Event::Query(query));
                 })
                 .wait()
-                .map_err(zenoh_error)?
+                .map_err(NetError::Zenoh)?
         };
         declared.push(Box::new(queries));
         let clients = {
@@ -304,7 +374,7 @@ impl NetServer {
                     }
                 })
                 .wait()
-                .map_err(zenoh_error)?
+                .map_err(NetError::Zenoh)?
         };
         declared.push(Box::new(clients));
         for &node in nodes {
@@ -313,7 +383,7 @@ impl NetServer {
                     .liveliness()
                     .declare_token(keys.joint(node))
                     .wait()
-                    .map_err(zenoh_error)?,
+                    .map_err(NetError::Zenoh)?,
             );
         }
 

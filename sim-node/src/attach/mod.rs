@@ -89,6 +89,16 @@ pub(crate) enum SendError {
     Gone,
 }
 
+/// A client opened a channel this server does not have.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("no channel {name}: this server has {channels}")]
+pub(crate) struct NoChannel {
+    /// The channel the client named.
+    name: String,
+    /// The server's channels, comma-separated.
+    channels: String,
+}
+
 /// The transports' end of the plumbing.
 #[derive(Debug, Clone)]
 pub struct BusLink {
@@ -136,16 +146,17 @@ impl BusLink {
     }
 
     /// The bus of the channel a client opened; the error names the channels there are.
-    pub(crate) fn channel(&self, name: &str) -> Result<usize, String> {
+    pub(crate) fn channel(&self, name: &str) -> Result<usize, NoChannel> {
         if self.channels.is_empty() {
             return Ok(0);
         }
-        self.channels.iter().position(|c| c == name).ok_or_else(|| {
-            format!(
-                "no channel {name}: this server has {}",
-                self.channels.join(", ")
-            )
-        })
+        self.channels
+            .iter()
+            .position(|c| c == name)
+            .ok_or_else(|| NoChannel {
+                name: name.to_owned(),
+                channels: self.channels.join(", "),
+            })
     }
 
     /// Puts a host frame on channel `channel`'s bus (at the runner's next step), without waiting.

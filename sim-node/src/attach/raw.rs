@@ -196,17 +196,17 @@ impl RawClient {
         quirk: Option<Quirk>,
         buf: &mut [u8],
         host: &mut Vec<(Frame, u64, usize)>,
-    ) -> Result<(), String> {
+    ) -> Result<(), Gone> {
         if quirk == Some(Quirk::ResetOnClose) {
             // The daemon notices a reset when it writes, before it reads what is left.
             if let Ok(Some(err)) | Err(err) = self.stream.take_error() {
-                return Err(format!("reset ({err}); unread input lost"));
+                return Err(Gone::Reset(err));
             }
         }
         match self.read_once(buf, host) {
             Ok(Input::Data | Input::Idle) => Ok(()),
-            Ok(Input::End) => Err("closed by the client".into()),
-            Err(err) => Err(err.to_string()),
+            Ok(Input::End) => Err(Gone::Closed),
+            Err(err) => Err(Gone::Read(err)),
         }
     }
 
@@ -340,19 +340,39 @@ impl Clients {
         self.list.retain_mut(|client| match client.flush() {
             Ok(()) => true,
             Err(err) if quirk.is_some() => {
-                gone(client, &format!("{err}; unread input lost"));
+                gone(client, &Gone::WriteLostInput(err));
                 false
             }
             Err(err) => {
                 client.salvage(buf, host);
-                gone(client, &err.to_string());
+                gone(client, &Gone::Write(err));
                 false
             }
         });
     }
 }
 
-fn gone(client: &RawClient, why: &str) {
+/// Why a raw-mode client's connection was dropped.
+#[derive(Debug, thiserror::Error)]
+enum Gone {
+    /// The client reset the connection (`--quirk reset-on-close`).
+    #[error("reset ({0}); unread input lost")]
+    Reset(#[source] io::Error),
+    /// The client closed its end.
+    #[error("closed by the client")]
+    Closed,
+    /// A read failed.
+    #[error(transparent)]
+    Read(io::Error),
+    /// A write failed (in quirk mode): what the client sent last is not read.
+    #[error("{0}; unread input lost")]
+    WriteLostInput(#[source] io::Error),
+    /// A write failed; what the client sent last was read first.
+    #[error(transparent)]
+    Write(io::Error),
+}
+
+fn gone(client: &RawClient, why: &Gone) {
     tracing::info!(
         client = client.id(),
         dropped_full = client.dropped_full,

@@ -26,14 +26,14 @@
 use std::net::SocketAddr;
 use std::time::{Duration, Instant};
 
-use canjoint_protocol::socketcand::{Message, Splitter};
+use canjoint_protocol::socketcand::{Message, SocketcandError, Splitter};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::{TcpListener, TcpStream};
 
 use super::credit::{Credit, READ_CHUNK};
 use super::raw::RawClient;
 use super::stats::{RateLimited, Slot};
-use super::{BusLink, Origin, SendError};
+use super::{BusLink, NoChannel, Origin, SendError};
 
 pub use super::stats::ServerStats;
 
@@ -181,7 +181,7 @@ async fn handshake(
             }
             let reply = match next.and_then(|text| Message::parse(&text)) {
                 Ok(message) => handle(message, &mut stage, id, link),
-                Err(err) => Err(err.to_string()),
+                Err(err) => Err(Refused::Malformed(err)),
             };
             match reply {
                 Ok(Some(reply)) => stream.write_all(reply.as_bytes()).await?,
@@ -189,7 +189,9 @@ async fn handshake(
                 Err(why) => {
                     link.stats().note_malformed(id, &why);
                     if stage == Stage::Greeted {
-                        stream.write_all(error_message(&why).as_bytes()).await?;
+                        stream
+                            .write_all(error_message(&why.to_string()).as_bytes())
+                            .await?;
                     }
                 }
             }
@@ -201,13 +203,30 @@ async fn handshake(
     }
 }
 
+/// Why a handshake message was not taken.
+#[derive(Debug, thiserror::Error)]
+enum Refused {
+    /// It is no socketcand message.
+    #[error(transparent)]
+    Malformed(#[from] SocketcandError),
+    /// `< open CHANNEL >` of a channel the server does not have.
+    #[error(transparent)]
+    NoChannel(#[from] NoChannel),
+    /// `< send … >` before `< open … >`.
+    #[error("send before open")]
+    SendBeforeOpen,
+    /// A message out of place at this stage.
+    #[error("unexpected {0} here")]
+    Unexpected(Message),
+}
+
 /// The reply to one well-formed message, if any; `Err` for an out-of-place one.
 fn handle(
     message: Message,
     stage: &mut Stage,
     id: u64,
     link: &BusLink,
-) -> Result<Option<String>, String> {
+) -> Result<Option<String>, Refused> {
     match (message, *stage) {
         (Message::Echo, _) => Ok(Some(Message::Echo.to_string())),
         (Message::Open(channel), Stage::Greeted) => {
@@ -228,7 +247,7 @@ fn handle(
             }
             Ok(None)
         }
-        (Message::Send(_), Stage::Greeted) => Err("send before open".into()),
-        (other, _) => Err(format!("unexpected {other} here")),
+        (Message::Send(_), Stage::Greeted) => Err(Refused::SendBeforeOpen),
+        (other, _) => Err(Refused::Unexpected(other)),
     }
 }
