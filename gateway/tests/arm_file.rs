@@ -13,8 +13,7 @@ use canjoint_sim::node_config::NodeConfig;
 
 /// A scratch directory of this test process.
 fn scratch() -> PathBuf {
-    let dir =
-        std::env::temp_dir().join(format!("canjoint-arm-file-test-{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("canjoint-arm-file-test-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     dir
 }
@@ -142,7 +141,11 @@ fn a_key_the_schema_does_not_know_is_refused_by_both_with_one_message() {
             "reply_id = 0x12",
             "reply_id = 0x12\nreply_to = 0x13",
         ),
-        ("an arm's key", "payload_kg = 0.5", "payload_kg = 0.5\npayload = 1.0"),
+        (
+            "an arm's key",
+            "payload_kg = 0.5",
+            "payload_kg = 0.5\npayload = 1.0",
+        ),
     ] {
         let text = every_key();
         assert!(text.contains(from), "{what}");

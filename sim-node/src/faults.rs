@@ -155,7 +155,10 @@ pub enum FaultReason {
     )]
     UnknownFault(String),
     /// A `drive-error=KIND` whose kind is none of [`DriveErrorKind`]'s names.
-    #[error("unknown drive error '{name}' (expected one of: {})", DriveErrorKind::names())]
+    #[error(
+        "unknown drive error '{name}' (expected one of: {})",
+        DriveErrorKind::names()
+    )]
     UnknownDriveError {
         /// The kind given.
         name: String,

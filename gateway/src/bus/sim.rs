@@ -89,10 +89,7 @@ pub enum SimSectionError {
 impl SimSection {
     /// Parses and checks the `[sim]` table of a configuration file.
     pub fn from_table(table: &toml::Table) -> Result<Self, SimSectionError> {
-        let section: SimSection = table
-            .clone()
-            .try_into()
-            .map_err(SimSectionError::Parse)?;
+        let section: SimSection = table.clone().try_into().map_err(SimSectionError::Parse)?;
         section.plant.validate()?;
         section.node.validate()?;
         Ok(section)

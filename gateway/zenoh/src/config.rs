@@ -127,9 +127,7 @@ pub fn session_config(
     if !text.contains("gossip") {
         set(&mut config, "scouting/gossip/enabled", "false")?;
     }
-    let endpoints = |list: &[String]| {
-        serde_json::to_string(list).map_err(ConfigError::Endpoints)
-    };
+    let endpoints = |list: &[String]| serde_json::to_string(list).map_err(ConfigError::Endpoints);
     if !listen.is_empty() {
         set(&mut config, "listen/endpoints", &endpoints(listen)?)?;
     }

@@ -57,9 +57,7 @@ pub enum NameError {
     #[error("joint `{0}`: expected node<N> or N, with N a node id 0-255")]
     Joint(String),
     /// A gateway's name with characters other than letters, digits, `-` and `_`, or empty.
-    #[error(
-        "gateway name `{0}`: use letters, digits, `-` and `_` (it is a chunk of every key)"
-    )]
+    #[error("gateway name `{0}`: use letters, digits, `-` and `_` (it is a chunk of every key)")]
     Gateway(String),
 }
 
@@ -190,7 +188,12 @@ mod tests {
     fn joint_names_parse_both_ways() {
         assert_eq!(parse_joint("node7"), Ok(7));
         assert_eq!(parse_joint("7"), Ok(7));
-        assert!(parse_joint("node").unwrap_err().to_string().contains("`node`"));
+        assert!(
+            parse_joint("node")
+                .unwrap_err()
+                .to_string()
+                .contains("`node`")
+        );
         assert!(parse_joint("300").is_err());
     }
 

@@ -76,9 +76,7 @@ pub enum CdrError {
 
 /// A ROS 2 topic name that is not absolute, or has characters a topic cannot have.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error(
-    "ROS 2 topic `{0}`: expected an absolute name of letters, digits and `_` between `/`"
-)]
+#[error("ROS 2 topic `{0}`: expected an absolute name of letters, digits and `_` between `/`")]
 pub struct TopicNameError(pub String);
 
 /// `builtin_interfaces/msg/Time`.
@@ -182,8 +180,8 @@ pub struct Float64MultiArray {
 
 /// A message as a CDR payload, with its encapsulation header.
 pub fn cdr_encode<T: Serialize>(message: &T) -> Result<Vec<u8>, CdrError> {
-    let body = cdr_encoding::to_vec::<T, byteorder::LittleEndian>(message)
-        .map_err(CdrError::Encode)?;
+    let body =
+        cdr_encoding::to_vec::<T, byteorder::LittleEndian>(message).map_err(CdrError::Encode)?;
     let mut bytes = Vec::with_capacity(ENCAPSULATION.len() + body.len());
     bytes.extend_from_slice(&ENCAPSULATION);
     bytes.extend_from_slice(&body);

@@ -283,9 +283,8 @@ impl NetServer {
 
         let ros = match &options.ros2 {
             Some(ros2) => {
-                let topic = |name: &str, t, h| {
-                    Topic::new(ros2.domain, name, t, h).map_err(NetError::Topic)
-                };
+                let topic =
+                    |name: &str, t, h| Topic::new(ros2.domain, name, t, h).map_err(NetError::Topic);
                 let states = topic(&ros2.joint_states, JOINT_STATE_TYPE, JOINT_STATE_HASH)?;
                 let commands = ros2.command_topics()?;
                 let mut graph = vec![
