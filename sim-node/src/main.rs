@@ -112,7 +112,8 @@ fn build_rig(args: &Args) -> anyhow::Result<(Rig, Vec<String>)> {
     };
     let mut rig = match &args.arm {
         Some(path) => {
-            let arm = arm_file::load(path)?;
+            // The message names its cause already: printed as a chain, it would say it twice.
+            let arm = arm_file::load(path).map_err(|e| anyhow::anyhow!("{e}"))?;
             if !args.disturbance.is_empty() {
                 bail!("--disturbance acts on the single-joint plant, not on an --arm");
             }
