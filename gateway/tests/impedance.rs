@@ -7,12 +7,13 @@ mod sim_bench;
 
 use canjoint_gateway::controller::Compensation;
 use canjoint_gateway::experiment::{
-    Bench, FrictionLearning, default_push, learn_friction, run_impedance, score_impedance,
+    FrictionLearning, default_push, learn_friction, run_impedance, score_impedance,
 };
 use canjoint_gateway::friction_model::CoulombViscous;
 use canjoint_gateway::impedance::Impedance;
 use canjoint_gateway::metrics::ImpedanceMetrics;
-use canjoint_gateway::server::{Command, JointConfig, check_command};
+use canjoint_gateway::rig::Bench;
+use canjoint_gateway::server::{Command, JointConfig, MotionRefused, check_command};
 use sim_bench::ODRIVE;
 
 /// What `gateway identify` finds on the plain (cold) simulated joint.
@@ -30,7 +31,7 @@ const LAW: Impedance = Impedance {
 fn bench(realistic: bool) -> Bench {
     let mut bench = sim_bench::bench(ODRIVE);
     bench.config.friction_model = Some(IDENTIFIED_COLD);
-    bench.sim.realistic = realistic;
+    bench.options.sim.realistic = realistic;
     bench
 }
 
@@ -38,7 +39,7 @@ fn bench(realistic: bool) -> Bench {
 /// the bench's model).
 fn hold(bench: &Bench, compensation: Compensation) -> ImpedanceMetrics {
     let mut pushed = bench.clone();
-    pushed.sim.disturbance = default_push();
+    pushed.options.sim.disturbance = default_push();
     let result =
         run_impedance(&pushed, LAW, 12.0, compensation, None, &mut |_| {}).expect("the run starts");
     assert!(result.fault.is_none(), "run stopped: {:?}", result.fault);
@@ -114,14 +115,18 @@ fn impedance_refuses_the_raw_observer_which_would_hold_the_push() {
         duration_s: 5.0,
         then: Default::default(),
     };
-    let server = bench(false).config.server(&[1], false);
+    let server = canjoint_gateway::rig::server_config(&bench(false).config, &[1], false);
     let joint = |compensation| JointConfig {
         compensation,
         ..server.joints[0]
     };
     for mode in [Compensation::Observer, Compensation::ModelObserver] {
         let e = check_command(&joint(mode), 90.0, 1000.0, 10.0, &command).unwrap_err();
-        assert!(e.0.contains("rigid"), "{mode}: {}", e.0);
+        assert!(
+            matches!(e, MotionRefused::ImpedanceWithObserver { mode: m } if m == mode),
+            "{mode}: {e}"
+        );
+        assert!(e.to_string().contains("rigid"), "{mode}: {e}");
     }
     check_command(&joint(Compensation::Model), 90.0, 1000.0, 10.0, &command).unwrap();
     let bad = Command::Impedance {
@@ -132,5 +137,6 @@ fn impedance_refuses_the_raw_observer_which_would_hold_the_push() {
         then: Default::default(),
     };
     let e = check_command(&joint(Compensation::None), 90.0, 1000.0, 10.0, &bad).unwrap_err();
-    assert!(e.0.contains("stiffness_nm_per_rad -1"), "{}", e.0);
+    assert!(matches!(e, MotionRefused::Impedance(_)), "{e}");
+    assert!(e.to_string().contains("stiffness_nm_per_rad -1"), "{e}");
 }

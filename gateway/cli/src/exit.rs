@@ -2,7 +2,8 @@
 //! stopped on a fault or a drive that did not answer, 3 a bus error, 130 a signal.
 
 use canjoint_gateway::bus::BusError;
-use canjoint_gateway::experiment::{IdentifyError, RigError};
+use canjoint_gateway::experiment::IdentifyError;
+use canjoint_gateway::rig::RigError;
 use canjoint_gateway::session::Fault;
 
 /// A failure with its own exit code, made from a fault.
@@ -47,9 +48,33 @@ pub fn from_fault(fault: &Fault) -> anyhow::Error {
 fn bus_code(e: &BusError) -> u8 {
     match e {
         BusError::Interrupted { .. } => 130,
-        BusError::Invalid(_) => 1,
+        // What was asked of the bus cannot be: bad input, not a bus failure.
+        BusError::BadSpec { .. }
+        | BusError::UnknownSpec { .. }
+        | BusError::NotWallClock
+        | BusError::NoSim
+        | BusError::Unencodable { .. }
+        | BusError::NoRemoteFrames { .. }
+        | BusError::Join(_)
+        | BusError::NoRoute { .. } => 1,
+        #[cfg(feature = "sim")]
+        BusError::Sim(_) => 1,
         _ => 3,
     }
+}
+
+/// An error and its causes on one line, each cause once: a cause whose text its error's
+/// message already shows is not repeated.
+pub fn one_line(error: &anyhow::Error) -> String {
+    let mut line = error.to_string();
+    for cause in error.chain().skip(1) {
+        let text = cause.to_string();
+        if !line.contains(&text) {
+            line.push_str(": ");
+            line.push_str(&text);
+        }
+    }
+    line
 }
 
 /// The exit code of any error a command returns.
@@ -68,7 +93,7 @@ pub fn code_of(error: &anyhow::Error) -> u8 {
             return match rig {
                 RigError::Bus(bus) => bus_code(bus),
                 RigError::Stopped { fault, .. } => fault_code(fault),
-                RigError::NoAnswer(_) => 2,
+                rig if rig.is_no_answer() => 2,
                 _ => 1,
             };
         }
@@ -77,4 +102,17 @@ pub fn code_of(error: &anyhow::Error) -> u8 {
         }
     }
     1
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_cause_its_message_shows_is_not_repeated() {
+        let shown = anyhow::Error::new(std::io::Error::other("No such file"))
+            .context("--zenoh-config x: No such file");
+        assert_eq!(super::one_line(&shown), "--zenoh-config x: No such file");
+        let hidden =
+            anyhow::Error::new(std::io::Error::other("No such file")).context("--zenoh-config x");
+        assert_eq!(super::one_line(&hidden), "--zenoh-config x: No such file");
+    }
 }

@@ -8,7 +8,7 @@
 use anyhow::bail;
 use canjoint_gateway::controller::Compensation;
 #[cfg(feature = "sim")]
-use canjoint_gateway::experiment::{Bench, SimOptions, default_push};
+use canjoint_gateway::experiment::default_push;
 use canjoint_gateway::experiment::{
     FrictionLearning, impedance_spec, learn_friction, run_impedance, score_impedance,
 };
@@ -90,7 +90,7 @@ pub fn run(cli: &Cli, args: &ImpedanceArgs) -> anyhow::Result<()> {
     ensure_friction_model(&mut bench, args.exp.compensation)?;
     #[cfg(feature = "sim")]
     {
-        bench.sim.realistic = args.realistic;
+        bench.options.sim.realistic = args.realistic;
     }
     let k_mu_per_s = bench.config.control.k_mu_per_s;
     let mut learned = None;
@@ -101,16 +101,10 @@ pub fn run(cli: &Cli, args: &ImpedanceArgs) -> anyhow::Result<()> {
             ..FrictionLearning::default()
         };
         // Nothing pushes while the observer learns.
+        #[cfg_attr(not(feature = "sim"), allow(unused_mut))]
+        let mut free = bench.clone();
         #[cfg(feature = "sim")]
-        let free = Bench {
-            sim: SimOptions {
-                disturbance: Vec::new(),
-                ..bench.sim.clone()
-            },
-            ..bench.clone()
-        };
-        #[cfg(not(feature = "sim"))]
-        let free = bench.clone();
+        free.options.sim.disturbance.clear();
         let mut progress = Progress::new("learn", learning.duration_s, !args.exp.quiet);
         let found = learn_friction(&free, &learning, k_mu_per_s, &mut |t| progress.update(t))?;
         progress.finish("done");
@@ -122,8 +116,8 @@ pub fn run(cli: &Cli, args: &ImpedanceArgs) -> anyhow::Result<()> {
         learned = Some(found);
     }
     #[cfg(feature = "sim")]
-    if bench.is_sim() && bench.sim.disturbance.is_empty() {
-        bench.sim.disturbance = default_push();
+    if bench.is_sim() && bench.options.sim.disturbance.is_empty() {
+        bench.options.sim.disturbance = default_push();
     }
     let applied = match args.exp.compensation {
         Compensation::None => Compensation::None,
@@ -165,7 +159,7 @@ pub fn run(cli: &Cli, args: &ImpedanceArgs) -> anyhow::Result<()> {
         params["learned_friction"] = json!(learned);
         #[cfg(feature = "sim")]
         {
-            params["disturbance"] = json!(bench.sim.disturbance);
+            params["disturbance"] = json!(bench.options.sim.disturbance);
         }
         print_run_json("impedance", params, &metrics, &result);
     } else {

@@ -17,7 +17,7 @@ use serde_json::{Value, json};
 use crate::args::Cli;
 use crate::decode::{Decoder, frame_json};
 use crate::exit::ExitError;
-use crate::experiment::{check_duration, plain_bench};
+use crate::experiment::{check_duration, prepared_bench};
 
 /// Lines waiting for stdout.
 const QUEUE_LINES: usize = 4096;
@@ -38,7 +38,7 @@ pub struct MonitorArgs {
 
 /// Listen and print.
 pub fn run(cli: &Cli, args: &MonitorArgs) -> anyhow::Result<()> {
-    let bench = plain_bench(cli, canjoint_gateway::experiment::Sends::Nothing)?;
+    let bench = prepared_bench(cli, canjoint_gateway::rig::Sends::Nothing)?;
     let duration_s = match (args.duration, &bench.bus) {
         (Some(d), _) => {
             check_duration("--duration", d, 1e7)?;
@@ -73,7 +73,7 @@ pub fn run(cli: &Cli, args: &MonitorArgs) -> anyhow::Result<()> {
     let mut error_frames_seen = bus.stats().error_events;
     let end_s = bus.now_s() + duration_s;
     while bus.now_s() < end_s {
-        if let Some(signal) = bench.interrupt.raised() {
+        if let Some(signal) = bench.options.interrupt.raised() {
             // Whatever is still queued may never be printed (stdout may be blocked).
             return Err(ExitError {
                 code: 130,
@@ -146,7 +146,7 @@ pub fn run(cli: &Cli, args: &MonitorArgs) -> anyhow::Result<()> {
     drop(lines);
     // Let the printer write what is queued, but never wait on a blocked stdout for long.
     let give_up = std::time::Instant::now() + std::time::Duration::from_secs(2);
-    while !printer.is_finished() && bench.interrupt.raised().is_none() {
+    while !printer.is_finished() && bench.options.interrupt.raised().is_none() {
         if std::time::Instant::now() >= give_up {
             eprintln!("gateway: monitor: stdout is blocked; lines still queued are not printed");
             break;

@@ -7,7 +7,7 @@
 
 use anyhow::bail;
 use canjoint_gateway::bus::Bus;
-use canjoint_gateway::experiment::Bench;
+use canjoint_gateway::rig::Bench;
 use canjoint_gateway::server::plan_bus_loads;
 use canjoint_gateway::session::{
     Endpoints, KT_AGREEMENT, OdriveStatus, SdoAccess, SdoAnswer, StatusReport, kt_disagreement,
@@ -19,7 +19,7 @@ use clap::Args;
 
 use crate::args::Cli;
 use crate::exit::ExitError;
-use crate::experiment::{check_duration, detected_bench};
+use crate::experiment::{check_duration, prepared_bench};
 use crate::sdo::run_accesses;
 use canjoint_gateway::bus::listen;
 
@@ -37,11 +37,9 @@ pub struct StatusArgs {
 /// Ask and print.
 pub fn run(cli: &Cli, args: &StatusArgs) -> anyhow::Result<()> {
     check_duration("--timeout", args.timeout, 60.0)?;
-    let (bench, found) = detected_bench(cli, canjoint_gateway::experiment::Sends::Requests)?;
+    let bench = prepared_bench(cli, canjoint_gateway::rig::Sends::Requests)?;
     let (mut bus, _probe) = bench.open_bus(None)?;
-    let sessions = bench
-        .config
-        .sessions(bench.protocol, &bench.node_ids, bus.as_ref(), false)?;
+    let sessions = bench.sessions(bus.as_ref(), false)?;
     let control = &bench.config.control;
     let loads = plan_bus_loads(
         bus.as_ref(),
@@ -53,7 +51,7 @@ pub fn run(cli: &Cli, args: &StatusArgs) -> anyhow::Result<()> {
     for (session, &node) in sessions.iter().zip(&bench.node_ids) {
         let mut report = status_of(&bench, bus.as_mut(), node, args.timeout)?;
         report.protocol = Some(bench.config.protocol_of(bench.protocol, node).cli_name());
-        if let Some(drive) = found.iter().find(|d| d.node == node) {
+        if let Some(drive) = bench.detected().iter().find(|d| d.node == node) {
             report
                 .firmware_version
                 .get_or_insert_with(|| drive.firmware.clone());
@@ -69,8 +67,8 @@ pub fn run(cli: &Cli, args: &StatusArgs) -> anyhow::Result<()> {
                 Ok(load) if load.nodes.contains(&node) => {
                     report.can_bus_planned_load_pct = Some(load.planned_load_pct);
                 }
-                Err(reason) if reason.starts_with(&format!("{}:", bus.bus_of(node))) => {
-                    report.can_bus_refusal = Some(reason.clone());
+                Err(refused) if refused.bus() == bus.bus_of(node) => {
+                    report.can_bus_refusal = Some(refused.to_string());
                 }
                 _ => {}
             }
@@ -124,7 +122,7 @@ fn kt_check(
     };
     let answers = run_accesses(
         bus,
-        &bench.interrupt,
+        &bench.options.interrupt,
         node,
         vec![SdoAccess::read(id)],
         "K_t",
@@ -167,10 +165,16 @@ fn status_of(
             for frame in status.requests(bus.carries_remote_frames())? {
                 bus.send(&frame)?;
             }
-            listen(bus, &bench.interrupt, node, deadline_s, |_, timed| {
-                status.on_frame(&timed.frame);
-                Ok::<_, anyhow::Error>(status.is_complete().then_some(()))
-            })?;
+            listen(
+                bus,
+                &bench.options.interrupt,
+                node,
+                deadline_s,
+                |_, timed| {
+                    status.on_frame(&timed.frame);
+                    Ok::<_, anyhow::Error>(status.is_complete().then_some(()))
+                },
+            )?;
             if !status.heard() {
                 return Err(silent().into());
             }
@@ -187,9 +191,13 @@ fn status_of(
                 bus.send(&enter)?;
             }
             bus.send(&zero)?;
-            let report = listen(bus, &bench.interrupt, node, deadline_s, |_, timed| {
-                Ok::<_, anyhow::Error>(mit_status(&timed.frame, node, &ranges, dialect))
-            })?;
+            let report = listen(
+                bus,
+                &bench.options.interrupt,
+                node,
+                deadline_s,
+                |_, timed| Ok::<_, anyhow::Error>(mit_status(&timed.frame, node, &ranges, dialect)),
+            )?;
             if mit {
                 bus.send(&exit)?;
             }

@@ -27,6 +27,7 @@ mod socketcan;
 mod socketcand;
 mod spec;
 mod wait;
+mod wall;
 
 pub use listen::{listen, listen_on};
 pub use multi::{Member, MultiBus};
@@ -40,6 +41,9 @@ use std::os::fd::BorrowedFd;
 use canjoint_protocol::{Frame, TimedFrame};
 
 use crate::Interrupt;
+
+/// An open bus and, on the embedded sim, its probe.
+pub type BusAndProbe = (Box<dyn Bus>, Option<Box<dyn crate::probe::Probe>>);
 
 /// The most buses one server joins (an arm on `can0` … `can15`).
 pub const MAX_BUSES: usize = 16;
@@ -171,9 +175,126 @@ pub enum BusError {
         /// Shown in the message, so deliberately not the error's `source` (no repeat in chains).
         error: std::io::Error,
     },
-    /// A malformed bus specification, or a frame the transport cannot carry.
+    /// A malformed bus specification.
+    #[error("--bus `{spec}`: {problem}")]
+    BadSpec {
+        /// The specification as given.
+        spec: String,
+        /// What is wrong with it.
+        problem: SpecProblem,
+    },
+    /// A bus specification of no known kind.
+    #[error(
+        "--bus `{spec}` is neither `sim` (or `sim/CHANNEL`), a SocketCAN interface name (can0, vcan0) nor socketcand://HOST:PORT/CHANNEL"
+    )]
+    UnknownSpec {
+        /// The specification as given.
+        spec: String,
+    },
+    /// The embedded sim asked for as a wall-clock bus.
+    #[error("`sim` is the embedded simulator, not a wall-clock bus")]
+    NotWallClock,
+    /// The embedded sim asked for of a gateway built without it.
+    #[error(
+        "--bus sim: this gateway was built without the embedded simulated joint (the `sim` feature)"
+    )]
+    NoSim,
+    /// A frame the transport cannot encode.
+    #[error("{frame:?}: {error}")]
+    Unencodable {
+        /// The frame.
+        frame: Frame,
+        /// Why.
+        error: canjoint_protocol::ProtocolError,
+    },
+    /// A remote (RTR) frame on a transport without them.
+    #[error(
+        "{bus}: socketcand raw mode has no remote (RTR) frames, so the request for id 0x{id} cannot be sent; use the drive's cyclic feedback or, on fw 0.5 drives, a zero-length data frame"
+    )]
+    NoRemoteFrames {
+        /// The bus.
+        bus: String,
+        /// The request's CAN id.
+        id: canjoint_protocol::CanId,
+    },
+    /// Buses joined into one that cannot be.
     #[error("{0}")]
-    Invalid(String),
+    Join(JoinProblem),
+    /// A frame addressed to no drive of the joined buses.
+    #[error("{frame:?} is for no drive on {bus}: nothing to send it on")]
+    NoRoute {
+        /// The frame.
+        frame: Frame,
+        /// The joined buses.
+        bus: String,
+    },
+    /// The embedded simulator could not be set up.
+    #[cfg(feature = "sim")]
+    #[error(transparent)]
+    Sim(#[from] sim::SimSetupError),
+}
+
+/// What is wrong with a `--bus` specification.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum SpecProblem {
+    /// `sim/CHANNEL` with a channel that is no interface name.
+    #[error("channel `{0}` is not an interface name; expected sim/CHANNEL, e.g. sim/can1")]
+    SimChannel(String),
+    /// A socketcand address without its channel.
+    #[error("no /CHANNEL; {SOCKETCAND_FORM}")]
+    NoChannel,
+    /// A socketcand address without its port.
+    #[error("no :PORT; {SOCKETCAND_FORM}")]
+    NoPort,
+    /// A port that is no number in range.
+    #[error("port `{0}` is not a number in 1..=65535; {SOCKETCAND_FORM}")]
+    BadPort(String),
+    /// Port 0.
+    #[error("port 0; {SOCKETCAND_FORM}")]
+    PortZero,
+    /// No host.
+    #[error("empty host; {SOCKETCAND_FORM}")]
+    EmptyHost,
+    /// A socketcand channel that is no interface name.
+    #[error("channel `{0}` is not an interface name; {SOCKETCAND_FORM}")]
+    SocketcandChannel(String),
+}
+
+/// The form of a socketcand specification, for a refusal.
+const SOCKETCAND_FORM: &str =
+    "expected socketcand://HOST:PORT/CHANNEL, e.g. socketcand://127.0.0.1:29536/vcan0";
+
+/// Why buses cannot be joined into one.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum JoinProblem {
+    /// No bus at all.
+    #[error("no bus to join")]
+    NoBuses,
+    /// A bus that cannot be waited on beside others.
+    #[error("{0} cannot be joined with other buses: only SocketCAN and socketcand buses can")]
+    NotJoinable(String),
+    /// One node on two buses.
+    #[error(
+        "node {node} is on both {first} and {second}: node ids must differ across the buses of one server"
+    )]
+    NodeOnTwoBuses {
+        /// The node.
+        node: u8,
+        /// One bus.
+        first: String,
+        /// The other.
+        second: String,
+    },
+    /// More buses than one server joins.
+    #[error("{0} buses: one server joins at most {MAX_BUSES}")]
+    TooMany(usize),
+    /// The embedded sim beside other buses.
+    #[error(
+        "the embedded sim (`sim`, `sim/CHANNEL`) cannot share an arm with other buses: put every joint on it, or none"
+    )]
+    SimAndOthers,
 }
 
 /// A CAN transport as the control loop sees it.
@@ -243,48 +364,83 @@ pub trait Bus: Send {
     }
 }
 
-impl<B: Bus + ?Sized> Bus for Box<B> {
+/// A bus that wraps another (a recorder, a tap) and changes only what it sends or receives:
+/// every other question goes to the bus inside. Implement this, not [`Bus`], for a wrapper:
+/// every `Decorator` is a [`Bus`].
+pub trait Decorator: Send {
+    /// The bus inside.
+    type Inner: Bus + ?Sized;
+
+    /// The bus inside.
+    fn inner(&self) -> &Self::Inner;
+
+    /// The bus inside, to send and receive on.
+    fn inner_mut(&mut self) -> &mut Self::Inner;
+
+    /// [`Bus::send`]: the inner bus's, unless the wrapper adds to it.
+    fn send_frame(&mut self, frame: &Frame) -> Result<(), BusError> {
+        self.inner_mut().send(frame)
+    }
+
+    /// [`Bus::recv_until`]: the inner bus's, unless the wrapper adds to it.
+    fn recv_frame_until(&mut self, deadline_s: f64) -> Result<Option<TimedFrame>, BusError> {
+        self.inner_mut().recv_until(deadline_s)
+    }
+}
+
+impl<D: Decorator> Bus for D {
     fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
-        (**self).send(frame)
+        self.send_frame(frame)
     }
     fn recv_until(&mut self, deadline_s: f64) -> Result<Option<TimedFrame>, BusError> {
-        (**self).recv_until(deadline_s)
+        self.recv_frame_until(deadline_s)
     }
     fn now_s(&self) -> f64 {
-        (**self).now_s()
+        self.inner().now_s()
     }
     fn clock(&self) -> ClockKind {
-        (**self).clock()
+        self.inner().clock()
     }
     fn unix_epoch_s(&self) -> f64 {
-        (**self).unix_epoch_s()
+        self.inner().unix_epoch_s()
     }
     fn carries_remote_frames(&self) -> bool {
-        (**self).carries_remote_frames()
+        self.inner().carries_remote_frames()
     }
     fn describe(&self) -> String {
-        (**self).describe()
+        self.inner().describe()
     }
     fn stats(&self) -> BusStats {
-        (**self).stats()
+        self.inner().stats()
     }
     fn wait_fd(&self) -> Option<BorrowedFd<'_>> {
-        (**self).wait_fd()
+        self.inner().wait_fd()
     }
     fn bus_of(&self, node_id: u8) -> String {
-        (**self).bus_of(node_id)
+        self.inner().bus_of(node_id)
     }
     fn make_io_realtime(&self, priority: i32) -> std::io::Result<()> {
-        (**self).make_io_realtime(priority)
+        self.inner().make_io_realtime(priority)
     }
     fn bus_index_of(&self, node_id: u8) -> u8 {
-        (**self).bus_index_of(node_id)
+        self.inner().bus_index_of(node_id)
     }
     fn bus_index_of_frame(&self, frame: &Frame) -> u8 {
-        (**self).bus_index_of_frame(frame)
+        self.inner().bus_index_of_frame(frame)
     }
     fn close(&mut self, timeout_s: f64) -> Result<(), BusError> {
-        (**self).close(timeout_s)
+        self.inner_mut().close(timeout_s)
+    }
+}
+
+/// A boxed bus is the bus in the box.
+impl<B: Bus + ?Sized> Decorator for Box<B> {
+    type Inner = B;
+    fn inner(&self) -> &B {
+        self
+    }
+    fn inner_mut(&mut self) -> &mut B {
+        self
     }
 }
 
@@ -294,9 +450,7 @@ impl<B: Bus + ?Sized> Bus for Box<B> {
 pub fn open_wall_clock(spec: &BusSpec, interrupt: &Interrupt) -> Result<Box<dyn Bus>, BusError> {
     Ok(match spec {
         BusSpec::Sim | BusSpec::SimChannel { .. } => {
-            return Err(BusError::Invalid(
-                "`sim` is the embedded simulator, not a wall-clock bus".into(),
-            ));
+            return Err(BusError::NotWallClock);
         }
         BusSpec::SocketCan { interface } => Box::new(SocketCanBus::open(interface)?),
         BusSpec::Socketcand {

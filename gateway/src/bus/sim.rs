@@ -61,6 +61,34 @@ pub struct SimSection {
     pub seed: u64,
 }
 
+/// Why the embedded simulator could not be set up.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum SimSetupError {
+    /// A drive node could not join its virtual bus.
+    #[error("embedded sim node {node}: {error}")]
+    Node {
+        /// The node.
+        node: u8,
+        /// Why.
+        error: canjoint_sim::virtual_bus::VirtualBusError,
+    },
+    /// More buses than one server joins.
+    #[error("embedded sim arm: {0} buses: one server joins at most {max}", max = super::MAX_BUSES)]
+    TooManyBuses(usize),
+    /// The arm's plant refused its configuration.
+    #[error("embedded sim arm: {0}")]
+    Arm(canjoint_sim::plant::ConfigError),
+    /// A joint on a bus the arm does not have.
+    #[error("embedded sim arm: joint {joint} is on bus {bus}, which the arm does not have")]
+    NoSuchBus {
+        /// The joint's index.
+        joint: usize,
+        /// Its bus index.
+        bus: usize,
+    },
+}
+
 impl Default for SimSection {
     fn default() -> Self {
         SimSection {
@@ -179,7 +207,7 @@ impl SimBus {
         let mut bus = VirtualBus::new(section.seed);
         for &id in node_ids {
             bus.add_node(protocol, id, section.plant.clone(), section.node.clone())
-                .map_err(|e| BusError::Invalid(format!("embedded sim node {id}: {e}")))?;
+                .map_err(|error| SimSetupError::Node { node: id, error })?;
         }
         let channel = Channel {
             name: "sim".to_owned(),
@@ -204,21 +232,15 @@ impl SimBus {
         pace: Pace,
         bitrate_bit_s: f64,
     ) -> Result<(Self, SimProbe), BusError> {
-        let invalid =
-            |e: &dyn std::fmt::Display| BusError::Invalid(format!("embedded sim arm: {e}"));
         if arm.buses.len() > super::MAX_BUSES {
-            return Err(invalid(&format!(
-                "{} buses: one server joins at most {}",
-                arm.buses.len(),
-                super::MAX_BUSES
-            )));
+            return Err(SimSetupError::TooManyBuses(arm.buses.len()).into());
         }
         let joints: Vec<_> = arm.joints.iter().map(|j| j.drive.clone()).collect();
         let mut plant = ArmPlant::new(arm.model, &joints, &section.plant.integration, section.seed)
-            .map_err(|e| invalid(&e))?;
+            .map_err(SimSetupError::Arm)?;
         plant
             .set_state(&arm.start_rad, &vec![0.0; joints.len()])
-            .map_err(|e| invalid(&e))?;
+            .map_err(SimSetupError::Arm)?;
         let plant = Arc::new(Mutex::new(plant));
         let mut buses: Vec<VirtualBus> = (0..arm.buses.len() as u64)
             .map(|k| VirtualBus::new(section.seed.wrapping_add(k)))
@@ -232,18 +254,18 @@ impl SimBus {
             })
             .collect();
         for (joint, j) in arm.joints.iter().enumerate() {
-            let bus = buses.get_mut(j.bus).ok_or_else(|| {
-                invalid(&format!(
-                    "joint {joint} is on bus {}, which the arm does not have",
-                    j.bus
-                ))
-            })?;
+            let bus = buses
+                .get_mut(j.bus)
+                .ok_or(SimSetupError::NoSuchBus { joint, bus: j.bus })?;
             let mut node = section.node.clone();
             if let Some(preset) = &j.mit_preset {
                 node.mit.preset = preset.clone();
             }
             bus.add_arm_node(j.protocol, j.node, Arc::clone(&plant), joint, node)
-                .map_err(|e| BusError::Invalid(format!("embedded sim node {}: {e}", j.node)))?;
+                .map_err(|error| SimSetupError::Node {
+                    node: j.node,
+                    error,
+                })?;
             channels[j.bus].nodes.push((j.node, j.protocol));
         }
         Ok(Self::finish(
@@ -297,11 +319,9 @@ impl SimBus {
                     .iter()
                     .any(|&(id, protocol)| protocol.addressee(frame) == Some(id))
             })
-            .ok_or_else(|| {
-                BusError::Invalid(format!(
-                    "{frame:?} is for no drive on {}: nothing to send it on",
-                    self.describe()
-                ))
+            .ok_or_else(|| BusError::NoRoute {
+                frame: *frame,
+                bus: self.describe(),
             })
     }
 

@@ -20,8 +20,9 @@ use crate::model::RigidBodyModel;
 use crate::record::{CycleRecord, CycleRow, RecordWriter};
 use crate::trajectory::Trajectory;
 
-use super::bench::{Bench, LoopOwner, RigError, RunResult, RunSpec};
 use super::identify::IdentifyError;
+use super::run::{LoopOwner, RunResult, RunSpec};
+use crate::rig::{Bench, RigError};
 
 /// The free motion the observer learns the friction on.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -111,7 +112,7 @@ pub fn learn_friction(
         .filter(|r| r.t_s >= LEARN_SKIP_S && r.qd_rad_s.abs() >= LEARN_MIN_SPEED_RAD_S)
         .map(|r| (r.qd_rad_s, r.friction_est_nm))
         .collect();
-    let model = fit_coulomb_viscous(&pairs).map_err(|e| IdentifyError::Fit(e.to_string()))?;
+    let model = fit_coulomb_viscous(&pairs).map_err(IdentifyError::Fit)?;
     Ok(LearnedFriction {
         model,
         samples: pairs.len(),
@@ -192,7 +193,7 @@ pub fn score_impedance(
     rows: &[CycleRow],
     law: Impedance,
 ) -> Result<ImpedanceMetrics, ImpedanceMetricsError> {
-    let config = bench.config.server(&bench.node_ids, false);
+    let config = crate::rig::server_config(&bench.config, &bench.node_ids, false);
     let inertia_kg_m2 = config
         .joints
         .iter()

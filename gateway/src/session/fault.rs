@@ -1,5 +1,7 @@
 //! Why a run stopped. Every fault ends in the safe stop: zero torque, then the drive idle.
 
+use canjoint_protocol::Shortest;
+
 use crate::bus::BusError;
 
 /// A condition that ends a run with the safe stop. Each names the quantity, its value and
@@ -9,7 +11,7 @@ use crate::bus::BusError;
 pub enum Fault {
     /// Nothing (or no feedback) heard from the node for too long, while the loop was awake
     /// to hear it.
-    #[error("node {node_id} silent: no {what} for {silent_for_ms:.0} ms (limit {limit_ms:.0} ms)")]
+    #[error("node {node_id} silent: no {what} for {shown_silent_for_ms} ms (limit {shown_limit_ms} ms)", shown_silent_for_ms = Shortest(*.silent_for_ms), shown_limit_ms = Shortest(*.limit_ms))]
     NodeSilent {
         /// The silent node.
         node_id: u8,
@@ -35,8 +37,8 @@ pub enum Fault {
     /// The control thread itself did not run for longer than allowed (the host is
     /// overloaded): the drive held its last command all that time.
     #[error(
-        "control loop stalled: the control thread did not run for {stalled_ms:.1} ms (limit {limit_ms:.1} ms, `[control] max_stall_s`)"
-    )]
+        "control loop stalled: the control thread did not run for {shown_stalled_ms} ms (limit {shown_limit_ms} ms, `[control] max_stall_s`)",
+        shown_stalled_ms = Shortest(*.stalled_ms), shown_limit_ms = Shortest(*.limit_ms))]
     LoopStalled {
         /// How long it did not run, ms.
         stalled_ms: f64,
@@ -78,8 +80,8 @@ pub enum Fault {
     },
     /// More frames arrived than the bus can carry: the loop would spend its time on them.
     #[error(
-        "frame flood: {frames_per_s:.0} frames/s received (limit {limit_per_s:.0}, the bus's capacity)"
-    )]
+        "frame flood: {shown_frames_per_s} frames/s received (limit {shown_limit_per_s}, the bus's capacity)",
+        shown_frames_per_s = Shortest(*.frames_per_s), shown_limit_per_s = Shortest(*.limit_per_s))]
     Flood {
         /// Frames per second received over the last second.
         frames_per_s: f64,
@@ -88,8 +90,8 @@ pub enum Fault {
     },
     /// The drives' own traffic plus the loop's would exceed what the bus carries.
     #[error(
-        "bus overloaded: the drives send {drive_frames_per_s:.0} frames/s and the loop adds {loop_frames_per_s:.0}, {load_pct:.0} % of {bitrate_kbit_s:.0} kbit/s with typical bit stuffing; lower the drives' cyclic message rates (ODrive: encoder_msg_rate_ms, iq_msg_rate_ms) or `[control] rate_hz`, or spread the joints over more buses"
-    )]
+        "bus overloaded: the drives send {shown_drive_frames_per_s} frames/s and the loop adds {shown_loop_frames_per_s}, {shown_load_pct} % of {shown_bitrate_kbit_s} kbit/s with typical bit stuffing; lower the drives' cyclic message rates (ODrive: encoder_msg_rate_ms, iq_msg_rate_ms) or `[control] rate_hz`, or spread the joints over more buses",
+        shown_drive_frames_per_s = Shortest(*.drive_frames_per_s), shown_loop_frames_per_s = Shortest(*.loop_frames_per_s), shown_load_pct = Shortest(*.load_pct), shown_bitrate_kbit_s = Shortest(*.bitrate_kbit_s))]
     BusOverloaded {
         /// Frames per second the drives sent during the bring-up.
         drive_frames_per_s: f64,
@@ -109,53 +111,19 @@ pub enum Fault {
         value: f64,
     },
     /// A joint's position, velocity or torque is outside its configured limit.
-    #[error("node {node_id}: {what} = {value:.4} {unit} is outside the limit {limit:.4} {unit}")]
-    Limit {
-        /// The node.
-        node_id: u8,
-        /// The quantity, e.g. `velocity`.
-        what: &'static str,
-        /// Its value.
-        value: f64,
-        /// The bound it crossed.
-        limit: f64,
-        /// The unit of both.
-        unit: &'static str,
-    },
-    /// The joint does not follow its reference within the following-error bound.
-    #[error("node {node_id}: {what} following error {value:.4} {unit} exceeds {limit:.4} {unit}")]
-    FollowingError {
-        /// The node.
-        node_id: u8,
-        /// `position` or `velocity`.
-        what: &'static str,
-        /// |reference − measured|.
-        value: f64,
-        /// The bound.
-        limit: f64,
-        /// The unit of both.
-        unit: &'static str,
-    },
+    #[error("node {}: {} = {} {} is outside the limit {} {}", .0.node_id, .0.what, Shortest(.0.value), .0.unit, Shortest(.0.limit), .0.unit)]
+    Limit(Excess),
+    /// The joint does not follow its reference within the following-error bound
+    /// (`value` is |reference − measured|).
+    #[error("node {}: {} following error {} {} exceeds {} {}", .0.node_id, .0.what, Shortest(.0.value), .0.unit, Shortest(.0.limit), .0.unit)]
+    FollowingError(Excess),
     /// A feedback the joint cannot physically produce: a measurement error, not motion.
-    #[error(
-        "node {node_id}: implausible feedback: {what} = {value:.4} {unit} (plausible up to {limit:.4} {unit})"
-    )]
-    Implausible {
-        /// The node.
-        node_id: u8,
-        /// What is implausible, e.g. `position jump`.
-        what: &'static str,
-        /// Its value.
-        value: f64,
-        /// The largest plausible value.
-        limit: f64,
-        /// The unit of both.
-        unit: &'static str,
-    },
+    #[error("node {}: implausible feedback: {} = {} {} (plausible up to {} {})", .0.node_id, .0.what, Shortest(.0.value), .0.unit, Shortest(.0.limit), .0.unit)]
+    Implausible(Excess),
     /// The feedback is older than the loop's bandwidth tolerates.
     #[error(
-        "node {node_id}: feedback {age_ms:.2} ms old (limit {limit_ms:.2} ms for the control bandwidth, `[limits] max_feedback_age_s`)"
-    )]
+        "node {node_id}: feedback {shown_age_ms} ms old (limit {shown_limit_ms} ms for the control bandwidth, `[limits] max_feedback_age_s`)",
+        shown_age_ms = Shortest(*.age_ms), shown_limit_ms = Shortest(*.limit_ms))]
     FeedbackAge {
         /// The node.
         node_id: u8,
@@ -224,4 +192,19 @@ pub enum Fault {
         /// Which signal.
         signal: &'static str,
     },
+}
+
+/// A quantity of a joint beyond its bound, as a fault names it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Excess {
+    /// The node.
+    pub node_id: u8,
+    /// The quantity, e.g. `velocity` or `position jump`.
+    pub what: &'static str,
+    /// Its value.
+    pub value: f64,
+    /// The bound it crossed.
+    pub limit: f64,
+    /// The unit of both.
+    pub unit: &'static str,
 }

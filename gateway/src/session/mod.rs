@@ -51,12 +51,12 @@ pub use calibrate::{
 pub use clear::{ClearReport, DamiaoClearing, ErrorClearing};
 pub use command::DriveCommand;
 pub use detect::{DetectedDrive, FirmwareDetection, SILENT_HEARTBEATS, heartbeat_node};
-pub use fault::Fault;
+pub use fault::{Excess, Fault};
 pub use mit::{MitDialect, MitSession, MitSessionConfig};
 pub use odrive::{
     BackupFileError, ConfigBackup, DriveUnits, Endpoint, EndpointError, Endpoints, FeedbackMode,
     KT_AGREEMENT, Mismatch, OdriveSession, OdriveSessionConfig, PlannedWrite, PositionGains,
-    UnitsError, ValueType, kt_disagreement,
+    UnitsError, ValueError, ValueType, kt_disagreement,
 };
 pub use other_master::{LISTEN_S as OTHER_MASTER_LISTEN_S, OtherMaster, Watched};
 pub use plan::{Step, Wait};
