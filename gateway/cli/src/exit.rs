@@ -56,10 +56,25 @@ fn bus_code(e: &BusError) -> u8 {
         | BusError::Unencodable { .. }
         | BusError::NoRemoteFrames { .. }
         | BusError::Join(_)
-        | BusError::NoRoute { .. }
-        | BusError::Invalid(_) => 1,
+        | BusError::NoRoute { .. } => 1,
+        #[cfg(feature = "sim")]
+        BusError::Sim(_) => 1,
         _ => 3,
     }
+}
+
+/// An error and its causes on one line, each cause once: a cause whose text its error's
+/// message already shows is not repeated.
+pub fn one_line(error: &anyhow::Error) -> String {
+    let mut line = error.to_string();
+    for cause in error.chain().skip(1) {
+        let text = cause.to_string();
+        if !line.contains(&text) {
+            line.push_str(": ");
+            line.push_str(&text);
+        }
+    }
+    line
 }
 
 /// The exit code of any error a command returns.
@@ -87,4 +102,17 @@ pub fn code_of(error: &anyhow::Error) -> u8 {
         }
     }
     1
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_cause_its_message_shows_is_not_repeated() {
+        let shown = anyhow::Error::new(std::io::Error::other("No such file"))
+            .context("--zenoh-config x: No such file");
+        assert_eq!(super::one_line(&shown), "--zenoh-config x: No such file");
+        let hidden =
+            anyhow::Error::new(std::io::Error::other("No such file")).context("--zenoh-config x");
+        assert_eq!(super::one_line(&hidden), "--zenoh-config x: No such file");
+    }
 }

@@ -229,8 +229,9 @@ pub enum BusError {
         bus: String,
     },
     /// The embedded simulator could not be set up.
-    #[error("{0}")]
-    Invalid(String),
+    #[cfg(feature = "sim")]
+    #[error(transparent)]
+    Sim(#[from] sim::SimSetupError),
 }
 
 /// What is wrong with a `--bus` specification.

@@ -44,7 +44,7 @@ use canjoint_dynamics::small_file::read_small_file;
 pub mod arm;
 mod mit;
 
-pub use arm::{ArmFile, ArmJoint, ArmSection};
+pub use arm::{ArmFile, ArmJoint, ArmSection, GatewayArm, GatewayArmJoint};
 pub use mit::MitHostConfig;
 
 /// Largest configuration file read, bytes.
@@ -429,7 +429,7 @@ impl GatewayConfig {
             arm.validate(origin, &self.drive.units, self.drive.current_limit_a)?;
         }
         if let Some(table) = &self.sim {
-            check_sim_section(table).map_err(|reason| c.invalid("sim", "", reason))?;
+            check_sim_section(&c, table)?;
         }
         Ok(())
     }
@@ -500,13 +500,19 @@ impl GatewayConfig {
 }
 
 #[cfg(feature = "sim")]
-fn check_sim_section(table: &toml::Table) -> Result<(), String> {
-    crate::bus::sim::SimSection::from_table(table).map(|_| ())
+fn check_sim_section(c: &Check<'_>, table: &toml::Table) -> Result<(), ConfigError> {
+    crate::bus::sim::SimSection::from_table(table)
+        .map(|_| ())
+        .map_err(|e| c.invalid("sim", "", e.to_string()))
 }
 
 #[cfg(not(feature = "sim"))]
-fn check_sim_section(_table: &toml::Table) -> Result<(), String> {
-    Err("[sim] configures the embedded simulated joint, and this gateway was built without it (the `sim` feature)".into())
+fn check_sim_section(c: &Check<'_>, _table: &toml::Table) -> Result<(), ConfigError> {
+    Err(c.invalid(
+        "sim",
+        "",
+        "[sim] configures the embedded simulated joint, and this gateway was built without it (the `sim` feature)".into(),
+    ))
 }
 
 #[cfg(test)]

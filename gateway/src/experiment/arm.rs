@@ -208,7 +208,7 @@ fn score(rows: &[CycleRow], estimate_nm: &[f64], skip_s: f64) -> Option<Friction
 /// The arm's model and joint names from the bench's `[arm]`.
 fn arm_of(bench: &Bench) -> Result<(Arc<dyn ArmModel>, Vec<String>), RigError> {
     let arm = bench.config.arm.as_ref().ok_or(RigError::NeedsArm)?;
-    let model = arm.model().map_err(RigError::Arm)?;
+    let model = arm.model().map_err(RigError::ArmModel)?;
     Ok((model, arm.joints.iter().map(|j| j.name.clone()).collect()))
 }
 

@@ -8,7 +8,7 @@ use canjoint_protocol::DriveProtocol;
 
 use crate::Interrupt;
 use crate::bus::BusSpec;
-use crate::config::GatewayConfig;
+use crate::config::{GatewayArm, GatewayConfig};
 use crate::server::rt::Realtime;
 use crate::session::DetectedDrive;
 
@@ -147,7 +147,7 @@ impl Bench {
         match &self.config.arm {
             Some(arm) => arm
                 .bus_protocols(&self.bus, self.protocol)
-                .map_err(RigError::Arm),
+                .map_err(RigError::ArmBuses),
             None => Ok(vec![(
                 self.bus.clone(),
                 self.node_ids.clone(),

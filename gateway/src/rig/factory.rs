@@ -5,7 +5,9 @@ use canjoint_protocol::DriveProtocol;
 use canjoint_protocol::odrive::Profile;
 
 use crate::bus::Bus;
-use crate::config::{ArmJoint, ArmSection, ConfigError, GatewayConfig};
+use crate::config::{
+    ArmJoint, ArmSection, ConfigError, GatewayArm, GatewayArmJoint, GatewayConfig,
+};
 use crate::controller::Compensation;
 use crate::model::SingleJoint;
 use crate::server::{JointConfig, PacingConfig, ServerConfig, SharedArm};

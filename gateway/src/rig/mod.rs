@@ -112,9 +112,12 @@ pub enum RigError {
         /// The id.
         node: u8,
     },
-    /// The arm's description cannot make this run.
+    /// The arm's model cannot be built.
     #[error("the arm: {0}")]
-    Arm(String),
+    ArmModel(canjoint_dynamics::ArmSourceError),
+    /// The arm's joints mix protocols on one bus.
+    #[error("the arm: {0}")]
+    ArmBuses(crate::config::arm::MixedProtocols),
     /// A drive answered nothing to the firmware detection.
     #[error(
         "node {node} silent on {bus}: no Get_Version reply and no heartbeat within {DETECT_TIMEOUT_S} s (is it powered, and on this bus as node {node}?)"

@@ -75,12 +75,12 @@ impl Bench {
     fn open_sim(&self, payload_kg: Option<f64>) -> Result<BusAndProbe, RigError> {
         use crate::bus::sim::{Pace, SimBus, SimSection};
         let mut section = match &self.config.sim {
-            Some(table) => SimSection::from_table(table).map_err(|reason| {
+            Some(table) => SimSection::from_table(table).map_err(|e| {
                 RigError::Config(ConfigError::Invalid {
                     path: "configuration".into(),
                     key: "sim".into(),
                     value: String::new(),
-                    reason,
+                    reason: e.to_string(),
                 })
             })?,
             None => SimSection::default(),
@@ -138,7 +138,7 @@ impl Bench {
         use canjoint_sim::plant::ArmJointConfig;
         let mut truth = arm.clone();
         truth.payload_kg += payload_kg.unwrap_or(0.0);
-        let model = truth.model().map_err(RigError::Arm)?;
+        let model = truth.model().map_err(RigError::ArmModel)?;
         let buses = self.buses()?;
         let joints = arm
             .joints
