@@ -46,20 +46,26 @@ bench_forget() {
     bench_pids=("${keep[@]}")
 }
 
-# Sets bench_gateway and bench_sim: builds both (unless GATEWAY and SIM_NODE are set, or
-# BENCH_NO_BUILD=1) and copies them into a private folder, so that another engineer's build
-# replacing target/release mid-benchmark cannot mix two versions in one comparison.
+# Sets bench_gateway and bench_sim (with the argument `floor`, bench_floor too: the wire_floor
+# example): builds them (unless GATEWAY and SIM_NODE, and FLOOR, are set, or BENCH_NO_BUILD=1)
+# into CARGO_TARGET_DIR (default target/) and copies them into a private folder, so that
+# another engineer's build replacing target/release mid-benchmark cannot mix two versions in
+# one comparison.
 bench_binaries() {
     bench_tmp=$(mktemp -d "${TMPDIR:-/tmp}/canjoint-bench.XXXXXX")
-    local gw=${GATEWAY:-} sim=${SIM_NODE:-}
-    if [ -z "$gw" ] || [ -z "$sim" ]; then
+    local gw=${GATEWAY:-} sim=${SIM_NODE:-} floor=${FLOOR:-} want_floor=${1:-}
+    local release=${CARGO_TARGET_DIR:-$bench_root/target}/release
+    if [ -z "$gw" ] || [ -z "$sim" ] || { [ -n "$want_floor" ] && [ -z "$floor" ]; }; then
         if [ "${BENCH_NO_BUILD:-0}" != 1 ]; then
-            bench_log "cargo build --release -p canjoint-gateway-cli -p canjoint-sim"
-            (cd "$bench_root" && cargo build --release --quiet -p canjoint-gateway-cli -p canjoint-sim) ||
-                bench_die "the release build failed (or set GATEWAY= and SIM_NODE= to built binaries)"
+            local what=(-p canjoint-gateway-cli -p canjoint-sim --bins)
+            [ -z "$want_floor" ] || what+=(-p canjoint-gateway --example wire_floor)
+            bench_log "cargo build --release ${what[*]}"
+            (cd "$bench_root" && cargo build --release --quiet "${what[@]}") ||
+                bench_die "the release build failed (or set GATEWAY=, SIM_NODE= and FLOOR= to built binaries)"
         fi
-        gw=${gw:-$bench_root/target/release/gateway}
-        sim=${sim:-$bench_root/target/release/sim-node}
+        gw=${gw:-$release/gateway}
+        sim=${sim:-$release/sim-node}
+        floor=${floor:-$release/examples/wire_floor}
     fi
     [ -x "$gw" ] || bench_die "no gateway binary at $gw"
     [ -x "$sim" ] || bench_die "no sim-node binary at $sim"
@@ -67,6 +73,11 @@ bench_binaries() {
     cp "$sim" "$bench_tmp/sim-node" || bench_die "cannot copy $sim"
     bench_gateway=$bench_tmp/gateway
     bench_sim=$bench_tmp/sim-node
+    if [ -n "$want_floor" ]; then
+        [ -x "$floor" ] || bench_die "no wire_floor example at $floor"
+        cp "$floor" "$bench_tmp/wire_floor" || bench_die "cannot copy $floor"
+        bench_floor=$bench_tmp/wire_floor
+    fi
     if [ -n "${GATEWAY:-}" ]; then
         bench_binaries_info="$("$bench_gateway" --version 2>/dev/null) from GATEWAY=$GATEWAY, SIM_NODE=$sim"
     else

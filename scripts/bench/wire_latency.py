@@ -11,23 +11,25 @@ message with the capture time of the packet that carried its last byte ('>'):
 ODrive fw 0.6, node N: the feedback of a cycle is Get_Encoder_Estimates (cmd 0x009) and
 Get_Iq (cmd 0x014), frame id N<<5 | cmd; the gateway's sample is complete when both have come
 since the last one, so the reaction time of a cycle is from the packet carrying the later of
-the two to the packet carrying the Set_Input_Torque (cmd 0x00E) that answers it: each command
-answers the newest complete cycle not answered yet (a loop that catches up after a stall sends
-one command per buffered cycle). Commands with no such cycle are counted as unpaired, cycles
-never answered as unanswered, cycles missing a frame as incomplete. A command sent between the
+the two to the packet carrying the next Set_Input_Torque (cmd 0x00E). Every complete cycle
+counts: a cycle that got no command before the next cycle completed (the loop skipped it, or
+was late) counts at the time from its completion to the next command, and is also counted as
+unanswered ("unanswered N of M"); answered_p50/p99 are the answered cycles alone, for
+reference only, since leaving the skipped cycles out flatters a loop that skips. Further
+commands before the next cycle (a loop catching up) are counted as unpaired, cycles missing a
+frame as incomplete, cycles after the last command are left out. A command sent between the
 two frames of a cycle ("split") means the loop paired frames of different cycles (the Iq of one
 with the encoder of the next); for those, last_frame_to_command (from the latest feedback frame
 of either kind) is the loop's own reaction time. Exactly-zero torques are
 the start-up and stop commands and are left out.
 
 Usage: wire_latency.py --port PORT [--node N] [--label L] [--json OUT] FILE.pcap [...]
+       wire_latency.py --self-test    (the cycle counting on made-up streams; stdlib only)
 """
 import argparse
 import json
 import struct
 import sys
-
-import dpkt
 
 CMD_ENCODER, CMD_IQ, CMD_TORQUE, CMD_AXIS_STATE = 0x009, 0x014, 0x00E, 0x007
 
@@ -108,6 +110,8 @@ def parse_message(text):
 
 def read_pcap(path, port):
     """{client port: (server->client Stream, client->server Stream)} of connections to `port`."""
+    import dpkt   # here, so that --self-test needs only the standard library
+
     conns = {}
     with open(path, "rb") as f:
         try:
@@ -164,14 +168,15 @@ def analyse(server, client, node, rate_hz=1000.0):
     # half a period of each other; it is complete when the later of the two arrives.
     half_period_s = 0.5 / rate_hz
     pending = {}          # cmd id -> server stamp, of the cycle being assembled
-    done = []             # completion times of complete cycles not answered yet (newest last)
-    latencies, unpaired, zero, incomplete = [], 0, 0, 0
+    waiting = []          # completion times of the cycles since the last command (oldest first)
+    latencies = []        # every cycle: its completion -> the next command, µs
+    answered = []         # the cycles whose command came before the next cycle's completion
+    unanswered, unpaired, zero, incomplete = 0, 0, 0, 0
     split = 0             # commands sent between the two frames of a cycle
     last_frame_t = None   # arrival of the latest encoder or Iq frame
     to_last_frame = []    # command time minus that (whatever the loop paired)
     frames_per_packet = {}
     started = False       # from the first non-zero torque on (start-up excluded)
-    answered_upto = 0     # cycles left in `done` when the last command was answered
     for index, _, t, direction, (kind, can_id, data, stamp) in events:
         if direction == 0 and kind == "frame":
             frames_per_packet[index] = frames_per_packet.get(index, 0) + 1
@@ -182,7 +187,7 @@ def analyse(server, client, node, rate_hz=1000.0):
                 pending[can_id] = stamp
                 last_frame_t = t
                 if len(pending) == 2:
-                    done.append(t)
+                    waiting.append(t)
                     pending = {}
         elif direction == 1 and kind == "send" and can_id == torque_id:
             value = struct.unpack("<f", data[:4])[0] if len(data) >= 4 else 0.0
@@ -190,20 +195,24 @@ def analyse(server, client, node, rate_hz=1000.0):
                 zero += 1                      # the start-up and stop commands
                 continue
             if not started:
-                started, done = True, done[-1:]  # cycles before the loop ran do not count
+                started, waiting = True, waiting[-1:]  # cycles before the loop ran do not count
             if pending:
                 split += 1
             if last_frame_t is not None:
                 to_last_frame.append((t - last_frame_t) * 1e6)
-            if done:
-                # The command answers the newest complete cycle; older ones stay unanswered
-                # unless more commands follow at once (a loop catching up sends one per cycle).
-                latencies.append((t - done.pop()) * 1e6)
-            else:
-                unpaired += 1
-            answered_upto = len(done)
-    unanswered = answered_upto
+            if not waiting:
+                unpaired += 1                  # a second command for one cycle (catching up)
+                continue
+            # Every cycle since the last command counts, at the time from its completion to
+            # this command; all but the newest saw the next cycle complete first: unanswered.
+            for done in waiting:
+                latencies.append((t - done) * 1e6)
+            answered.append(latencies[-1])
+            unanswered += len(waiting) - 1
+            waiting = []
+    # Cycles after the last command (the loop's stop) have no command to time: left out.
     values = sorted(latencies)
+    answered.sort()
     mean = sum(values) / len(values) if values else None
     multi = sum(1 for n in frames_per_packet.values() if n > 1)
     return {
@@ -213,9 +222,11 @@ def analyse(server, client, node, rate_hz=1000.0):
         "p999_us": percentile(values, 0.999),
         "max_us": values[-1] if values else None,
         "mean_us": mean,
+        "unanswered_cycles": unanswered,
+        "answered_p50_us": percentile(answered, 0.50),
+        "answered_p99_us": percentile(answered, 0.99),
         "unpaired_commands": unpaired,
         "zero_torque_commands": zero,
-        "unanswered_cycles": unanswered,
         "commands_between_cycle_frames": split,
         "last_frame_to_command_p50_us": percentile(sorted(to_last_frame), 0.50),
         "last_frame_to_command_p99_us": percentile(sorted(to_last_frame), 0.99),
@@ -225,15 +236,61 @@ def analyse(server, client, node, rate_hz=1000.0):
     }
 
 
+def self_test():
+    """Checks the cycle counting on made-up streams: 1 ms cycles, encoder then Iq 10 µs later."""
+    def run(commands, cycles=5):
+        """`commands`: (time, torque); cycle k's frames come at k ms and k ms + 10 µs."""
+        server, client = Stream(), Stream()
+        events = []
+        for k in range(cycles):
+            t = k * 1e-3
+            events.append((t, 0, f"< frame 009 {t:.6f} 0000000000000000 >"))
+            events.append((t + 10e-6, 0, f"< frame 014 {t + 10e-6:.6f} 0000000000000000 >"))
+        for t, torque in commands:
+            events.append((t, 1, f"< send 00E 4 {' '.join(f'{b:02X}' for b in struct.pack('<f', torque))} >"))
+        for index, (t, direction, text) in enumerate(sorted(events)):
+            (server, client)[direction].messages.append((t, index, text))
+        return analyse(server, client, node=0)
+
+    def check(what, result, **expected):
+        got = {k: (round(result[k], 3) if isinstance(result[k], float) else result[k]) for k in expected}
+        assert got == expected, f"{what}: expected {expected}, got {got}"
+
+    # Every cycle answered 50 µs after its Iq frame; the zero start/stop torques are left out.
+    every = [(0.5e-3, 0.0)] + [(k * 1e-3 + 60e-6, 0.25) for k in range(5)] + [(5.5e-3, 0.0)]
+    check("all answered", run(every), count=5, unanswered_cycles=0, p50_us=50.0, max_us=50.0,
+          zero_torque_commands=2, unpaired_commands=0)
+    # Cycle 2 skipped: it counts at 1050 µs (its Iq -> cycle 3's command), and as unanswered.
+    skip = [c for c in every if c[0] != 2e-3 + 60e-6]
+    r = run(skip)
+    check("one skipped", r, count=5, unanswered_cycles=1, max_us=1050.0, p50_us=50.0,
+          answered_p99_us=50.0)
+    # A loop catching up: cycle 2's command late (after cycle 3), then one for cycle 3.
+    late = [c for c in skip if c[1] == 0.0 or c[0] != 3e-3 + 60e-6]
+    late += [(3e-3 + 100e-6, 0.25), (3e-3 + 120e-6, 0.25)]
+    check("catching up", run(late), count=5, unanswered_cycles=1, max_us=1090.0,
+          unpaired_commands=1)
+    # The cycles before the first non-zero torque do not count, the newest of them does.
+    check("start", run([(k * 1e-3 + 60e-6, 0.25) for k in range(2, 5)]), count=3,
+          unanswered_cycles=0, max_us=50.0)
+    print("wire_latency.py self-test: ok")
+    return 0
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("pcap", nargs="+")
-    ap.add_argument("--port", type=int, required=True, help="the socketcand server's TCP port")
+    ap.add_argument("pcap", nargs="*")
+    ap.add_argument("--port", type=int, help="the socketcand server's TCP port")
     ap.add_argument("--node", type=int, default=0, help="ODrive node id (default 0)")
     ap.add_argument("--rate", type=float, default=1000.0, help="loop rate, Hz (default 1000)")
     ap.add_argument("--label", default="", help="a name for this measurement in the output")
     ap.add_argument("--json", help="write the results here")
+    ap.add_argument("--self-test", action="store_true", help="check the cycle counting and exit")
     args = ap.parse_args()
+    if args.self_test:
+        return self_test()
+    if not args.pcap or args.port is None:
+        ap.error("give --port and at least one pcap")
     results = []
     for path in args.pcap:
         for client, (server, client_stream) in read_pcap(path, args.port).items():
@@ -242,12 +299,14 @@ def main():
                 continue   # a connection without a control loop (status probe, etc.)
             r.update(label=args.label, pcap=path, client_port=client)
             results.append(r)
-    print(f"{'label':<22}{'count':>7}{'p50 µs':>9}{'p99 µs':>9}{'max µs':>9}{'unpaired':>9}{'unanswered':>11}{'split':>7}")
+    print(f"{'label':<22}{'cycles':>7}{'p50 µs':>9}{'p99 µs':>9}{'max µs':>9}  {'unanswered':<16}"
+          f"{'unpaired':>9}{'split':>7}")
     for r in results:
         fmt = lambda v: f"{v:>9.1f}" if v is not None else f"{'-':>9}"  # noqa: E731
         print(f"{r['label'] or r['client_port']:<22}{r['count']:>7}{fmt(r['p50_us'])}{fmt(r['p99_us'])}"
-              f"{fmt(r['max_us'])}{r['unpaired_commands']:>9}{r['unanswered_cycles']:>11}"
-              f"{r['commands_between_cycle_frames']:>7}")
+              f"{fmt(r['max_us'])}  {'%d of %d' % (r['unanswered_cycles'], r['count']):<16}"
+              f"{r['unpaired_commands']:>9}{r['commands_between_cycle_frames']:>7}")
+    print("(every cycle counts: an unanswered one at the time from it to the next command)")
     if args.json:
         with open(args.json, "w", encoding="utf-8") as f:
             json.dump(results, f, indent=2)

@@ -2,8 +2,11 @@
 """Table, p99 ratios and wire_latency.json for scripts/bench/wire_latency.sh.
 
 Reads DIR/runs.jsonl (one line per run) with each run's NAME.wire.json (wire_latency.py) and
-NAME.loop.json (the gateway's --json, or peer_loop.py's --json). Targets: the python loop's
-wire p99 over the gateway's, >= 4 idle and >= 2 with a hog; exits 1 if one is missed.
+NAME.loop.json (the gateway's --json, or the --json of peer_loop.py / the wire_floor example).
+Every cycle counts in the percentiles (an unanswered one at the time to the next command).
+Ratios per scheduling class and load: the python loop's wire p99 over the gateway's, against
+the targets >= 4 idle and >= 2 with a hog (exits 1 if one is missed), and the gateway's wire
+p99 over the floor's (the bare receive->send echo: what the transport alone costs; no target).
 """
 import argparse
 import json
@@ -36,7 +39,8 @@ def summarise(directory, entry):
         rms = loop.get("rms_pos_error_rad")
     return dict(entry, wire_count=wire.get("count", 0), wire_p50_us=wire.get("p50_us"),
                 wire_p99_us=wire.get("p99_us"), wire_p999_us=wire.get("p999_us"),
-                wire_max_us=wire.get("max_us"), unpaired_commands=wire.get("unpaired_commands"),
+                wire_max_us=wire.get("max_us"), answered_p99_us=wire.get("answered_p99_us"),
+                unpaired_commands=wire.get("unpaired_commands"),
                 unanswered_cycles=wire.get("unanswered_cycles"),
                 split_commands=wire.get("commands_between_cycle_frames"),
                 last_frame_p50_us=wire.get("last_frame_to_command_p50_us"),
@@ -59,15 +63,16 @@ def main():
         return f"{'-':>{w}}" if v is None else f"{v:>{w}.{d}f}"
 
     print(args.info)
-    print(f"{'run':<22}{'rc':>3}{'load1':>6}{'count':>7}{'p50':>8}{'p99':>8}{'p99.9':>9}{'max':>9}"
-          f"{'unpair':>7}{'unansw':>7}{'split':>6}{'own p50':>8}{'own p99':>8}{'rms pos':>10}  fault")
-    print(f"{'':<22}{'':>3}{'':>6}{'':>7}{'wire µs':>8}{'wire µs':>8}{'wire µs':>9}{'wire µs':>9}"
-          f"{'':>7}{'':>7}{'':>6}{'µs':>8}{'µs':>8}{'rad':>10}")
+    print(f"{'run':<22}{'rc':>3}{'load1':>6}{'p50':>8}{'p99':>8}{'p99.9':>9}{'max':>9}  {'unanswered':<15}"
+          f"{'answ p99':>9}{'unpair':>7}{'split':>6}{'own p50':>8}{'own p99':>8}{'rms pos':>10}  fault")
+    print(f"{'':<22}{'':>3}{'':>6}{'wire µs':>8}{'wire µs':>8}{'wire µs':>9}{'wire µs':>9}  {'':<15}"
+          f"{'µs':>9}{'':>7}{'':>6}{'µs':>8}{'µs':>8}{'rad':>10}")
     for r in rows:
-        print(f"{r['name']:<22}{r['rc']:>3}{num(r['load1_before'], 6, 2)}{r['wire_count']:>7}"
+        unanswered = "-" if r["unanswered_cycles"] is None else f"{r['unanswered_cycles']} of {r['wire_count']}"
+        print(f"{r['name']:<22}{r['rc']:>3}{num(r['load1_before'], 6, 2)}"
               f"{num(r['wire_p50_us'], 8)}{num(r['wire_p99_us'], 8)}{num(r['wire_p999_us'], 9)}"
-              f"{num(r['wire_max_us'], 9)}{r['unpaired_commands'] if r['unpaired_commands'] is not None else '-':>7}"
-              f"{r['unanswered_cycles'] if r['unanswered_cycles'] is not None else '-':>7}"
+              f"{num(r['wire_max_us'], 9)}  {unanswered:<15}{num(r['answered_p99_us'], 9)}"
+              f"{r['unpaired_commands'] if r['unpaired_commands'] is not None else '-':>7}"
               f"{r['split_commands'] if r['split_commands'] is not None else '-':>6}"
               f"{num(r['own_p50_us'], 8)}{num(r['own_p99_us'], 8)}{num(r['rms_pos_error_rad'], 10, 6)}"
               f"  {r['fault'] or '-'}")
@@ -77,38 +82,52 @@ def main():
                   " cycle's encoder and Iq frames (the loop paired the Iq of one cycle with the encoder"
                   f" of the next); from its latest frame: p50 {r['last_frame_p50_us']:.1f} µs,"
                   f" p99 {r['last_frame_p99_us']:.1f} µs")
-    print("(split: commands sent between a cycle's two feedback frames;"
-          " own: the loop's own receive-to-send figure — the gateway's timing.feedback_to_command_latency,"
-          " peer_loop.py's recv-to-send)")
+    print("(p50/p99/max over every cycle; unanswered: cycles that got no command before the next"
+          " cycle's feedback, counted at the time from their feedback to the next command;"
+          " answ p99: the answered cycles alone, for reference; split: commands sent between a"
+          " cycle's two feedback frames; own: the loop's own receive-to-send figure — the"
+          " gateway's timing.feedback_to_command_latency, the others' recv-to-send)")
 
-    # Ratios python / gateway per scheduling class and load.
+    # Ratios python / gateway (against the targets) and gateway / floor, per class and load.
     ratios, ok = [], True
     by = {(r["sched"], r["load"], r["loop"]): r for r in rows}
     print()
     for sched in dict.fromkeys(r["sched"] for r in rows):
         for load in ("idle", "hog"):
-            g, p = by.get((sched, load, "gateway")), by.get((sched, load, "python"))
-            if not g or not p:
+            g = by.get((sched, load, "gateway"))
+            if not g:
                 continue
-            target = TARGETS[load]
-            if g["wire_p99_us"] and p["wire_p99_us"]:
-                ratio = p["wire_p99_us"] / g["wire_p99_us"]
-                ratio50 = p["wire_p50_us"] / g["wire_p50_us"]
-                passed = ratio >= target
-                detail = (f"python p99 {p['wire_p99_us']:.1f} µs / gateway p99 {g['wire_p99_us']:.1f} µs"
-                          f" = {ratio:.2f} (target >= {target:g}); p50 ratio {ratio50:.2f}")
-            else:
-                ratio, ratio50, passed, detail = None, None, False, "a run has no wire data"
-            for run in (g, p):
-                if run["rc"] != 0:
-                    passed = False
-                    detail += (f"; NOT COMPARABLE: {run['loop']} stopped after {run['wire_count']}"
-                               f" cycles ({run['fault']})")
-            ok &= passed
-            label = f"{sched} {load} (python: {p['python_sched']})"
-            print(f"{'PASS' if passed else 'FAIL'}  {label}: {detail}")
-            ratios.append({"sched": sched, "load": load, "python_sched": p["python_sched"],
-                           "p99_ratio": ratio, "p50_ratio": ratio50, "target": target, "pass": passed})
+            for other in ("python", "floor"):
+                o = by.get((sched, load, other))
+                if not o:
+                    continue
+                # python / gateway: how much lower the gateway is; gateway / floor: how far
+                # above the bare transport it is.
+                slow, fast = (o, g) if other == "python" else (g, o)
+                target = TARGETS[load] if other == "python" else None
+                if slow["wire_p99_us"] and fast["wire_p99_us"]:
+                    ratio = slow["wire_p99_us"] / fast["wire_p99_us"]
+                    ratio50 = slow["wire_p50_us"] / fast["wire_p50_us"]
+                    passed = target is None or ratio >= target
+                    detail = (f"{slow['loop']} p99 {slow['wire_p99_us']:.1f} µs / {fast['loop']} p99"
+                              f" {fast['wire_p99_us']:.1f} µs = {ratio:.2f}"
+                              f"{f' (target >= {target:g})' if target else ''}; p50 ratio {ratio50:.2f};"
+                              f" unanswered {g['unanswered_cycles']} of {g['wire_count']} (gateway),"
+                              f" {o['unanswered_cycles']} of {o['wire_count']} ({other})")
+                else:
+                    ratio, ratio50, passed, detail = None, None, False, "a run has no wire data"
+                for run in (g, o):
+                    if run["rc"] != 0:
+                        passed = False
+                        detail += (f"; NOT COMPARABLE: {run['loop']} stopped after {run['wire_count']}"
+                                   f" cycles ({run['fault']})")
+                ok &= passed
+                verdict = ("PASS" if passed else "FAIL") if target else ("INFO" if passed else "FAIL")
+                label = f"{sched} {load} ({other}: {o['loop_sched']})"
+                print(f"{verdict}  {label}: {detail}")
+                ratios.append({"sched": sched, "load": load, "ratio": f"{slow['loop']}/{fast['loop']}",
+                               "other_sched": o["loop_sched"], "p99_ratio": ratio,
+                               "p50_ratio": ratio50, "target": target, "pass": passed})
     ok &= bool(ratios)
     path = os.path.join(args.dir, "wire_latency.json")
     with open(path, "w", encoding="utf-8") as f:
