@@ -57,11 +57,16 @@ bench_binaries() {
     local release=${CARGO_TARGET_DIR:-$bench_root/target}/release
     if [ -z "$gw" ] || [ -z "$sim" ] || { [ -n "$want_floor" ] && [ -z "$floor" ]; }; then
         if [ "${BENCH_NO_BUILD:-0}" != 1 ]; then
-            local what=(-p canjoint-gateway-cli -p canjoint-sim --bins)
-            [ -z "$want_floor" ] || what+=(-p canjoint-gateway --example wire_floor)
-            bench_log "cargo build --release ${what[*]}"
-            (cd "$bench_root" && cargo build --release --quiet "${what[@]}") ||
-                bench_die "the release build failed (or set GATEWAY=, SIM_NODE= and FLOOR= to built binaries)"
+            # Two builds: one with the example would unify the gateway's dev-dependencies'
+            # features into the binaries' dependencies and rebuild most of them.
+            local builds=("-p canjoint-gateway-cli -p canjoint-sim") what
+            [ -z "$want_floor" ] || builds+=("-p canjoint-gateway --example wire_floor")
+            for what in "${builds[@]}"; do
+                bench_log "cargo build --release $what"
+                # shellcheck disable=SC2086 # $what is the list of cargo arguments
+                (cd "$bench_root" && cargo build --release --quiet $what) ||
+                    bench_die "the release build failed (or set GATEWAY=, SIM_NODE= and FLOOR= to built binaries)"
+            done
         fi
         gw=${gw:-$release/gateway}
         sim=${sim:-$release/sim-node}

@@ -14,7 +14,8 @@ since the last one, so the reaction time of a cycle is from the packet carrying 
 the two to the packet carrying the next Set_Input_Torque (cmd 0x00E). Every complete cycle
 counts: a cycle that got no command before the next cycle completed (the loop skipped it, or
 was late) counts at the time from its completion to the next command, and is also counted as
-unanswered ("unanswered N of M"); answered_p50/p99 are the answered cycles alone, for
+unanswered ("unanswered N of M"; of those, "batched" came in one packet with the next cycle's
+frames: the server sent them late, together, and no loop could have answered in between); answered_p50/p99 are the answered cycles alone, for
 reference only, since leaving the skipped cycles out flatters a loop that skips. Further
 commands before the next cycle (a loop catching up) are counted as unpaired, cycles missing a
 frame as incomplete, cycles after the last command are left out. A command sent between the
@@ -168,10 +169,10 @@ def analyse(server, client, node, rate_hz=1000.0):
     # half a period of each other; it is complete when the later of the two arrives.
     half_period_s = 0.5 / rate_hz
     pending = {}          # cmd id -> server stamp, of the cycle being assembled
-    waiting = []          # completion times of the cycles since the last command (oldest first)
+    waiting = []          # (completion time, packet) of the cycles since the last command, oldest first
     latencies = []        # every cycle: its completion -> the next command, µs
     answered = []         # the cycles whose command came before the next cycle's completion
-    unanswered, unpaired, zero, incomplete = 0, 0, 0, 0
+    unanswered, batched, unpaired, zero, incomplete = 0, 0, 0, 0, 0
     split = 0             # commands sent between the two frames of a cycle
     last_frame_t = None   # arrival of the latest encoder or Iq frame
     to_last_frame = []    # command time minus that (whatever the loop paired)
@@ -187,7 +188,7 @@ def analyse(server, client, node, rate_hz=1000.0):
                 pending[can_id] = stamp
                 last_frame_t = t
                 if len(pending) == 2:
-                    waiting.append(t)
+                    waiting.append((t, index))
                     pending = {}
         elif direction == 1 and kind == "send" and can_id == torque_id:
             value = struct.unpack("<f", data[:4])[0] if len(data) >= 4 else 0.0
@@ -205,10 +206,13 @@ def analyse(server, client, node, rate_hz=1000.0):
                 continue
             # Every cycle since the last command counts, at the time from its completion to
             # this command; all but the newest saw the next cycle complete first: unanswered.
-            for done in waiting:
+            for done, _ in waiting:
                 latencies.append((t - done) * 1e6)
             answered.append(latencies[-1])
             unanswered += len(waiting) - 1
+            # Of those, the ones the server sent in one packet with the next cycle's: it sent
+            # them late, together, and no loop could have answered in between.
+            batched += sum(a[1] == b[1] for a, b in zip(waiting, waiting[1:]))
             waiting = []
     # Cycles after the last command (the loop's stop) have no command to time: left out.
     values = sorted(latencies)
@@ -223,6 +227,7 @@ def analyse(server, client, node, rate_hz=1000.0):
         "max_us": values[-1] if values else None,
         "mean_us": mean,
         "unanswered_cycles": unanswered,
+        "unanswered_batched_by_server": batched,
         "answered_p50_us": percentile(answered, 0.50),
         "answered_p99_us": percentile(answered, 0.99),
         "unpaired_commands": unpaired,
@@ -238,17 +243,24 @@ def analyse(server, client, node, rate_hz=1000.0):
 
 def self_test():
     """Checks the cycle counting on made-up streams: 1 ms cycles, encoder then Iq 10 µs later."""
-    def run(commands, cycles=5):
-        """`commands`: (time, torque); cycle k's frames come at k ms and k ms + 10 µs."""
+    def run(commands, cycles=5, late=()):
+        """`commands`: (time, torque); cycle k's frames come at k ms and k ms + 10 µs, those of
+        a cycle in `late` in one packet with the next cycle's, at its Iq frame's time."""
         server, client = Stream(), Stream()
-        events = []
+        events = []   # (capture time, order, direction, text): one packet per capture time
         for k in range(cycles):
             t = k * 1e-3
-            events.append((t, 0, f"< frame 009 {t:.6f} 0000000000000000 >"))
-            events.append((t + 10e-6, 0, f"< frame 014 {t + 10e-6:.6f} 0000000000000000 >"))
+            arrive = (t, t + 10e-6)
+            if k in late or k - 1 in late:   # both cycles' frames in the later one's packet
+                arrive = ((k + (k in late)) * 1e-3 + 10e-6,) * 2
+            events.append((arrive[0], len(events), 0, f"< frame 009 {t:.6f} 0000000000000000 >"))
+            events.append((arrive[1], len(events), 0, f"< frame 014 {t + 10e-6:.6f} 0000000000000000 >"))
         for t, torque in commands:
-            events.append((t, 1, f"< send 00E 4 {' '.join(f'{b:02X}' for b in struct.pack('<f', torque))} >"))
-        for index, (t, direction, text) in enumerate(sorted(events)):
+            data = " ".join(f"{b:02X}" for b in struct.pack("<f", torque))
+            events.append((t, len(events), 1, f"< send 00E 4 {data} >"))
+        packets = {}
+        for t, _, direction, text in sorted(events):
+            index = packets.setdefault((t, direction), len(packets))
             (server, client)[direction].messages.append((t, index, text))
         return analyse(server, client, node=0)
 
@@ -270,6 +282,10 @@ def self_test():
     late += [(3e-3 + 100e-6, 0.25), (3e-3 + 120e-6, 0.25)]
     check("catching up", run(late), count=5, unanswered_cycles=1, max_us=1090.0,
           unpaired_commands=1)
+    # Cycle 2 sent late by the server, in one packet with cycle 3's Iq: unanswered, batched.
+    check("batched", run(skip, late={2}), count=5, unanswered_cycles=1,
+          unanswered_batched_by_server=1, max_us=50.0)
+    check("not batched", r, unanswered_batched_by_server=0)
     # The cycles before the first non-zero torque do not count, the newest of them does.
     check("start", run([(k * 1e-3 + 60e-6, 0.25) for k in range(2, 5)]), count=3,
           unanswered_cycles=0, max_us=50.0)
@@ -300,13 +316,15 @@ def main():
             r.update(label=args.label, pcap=path, client_port=client)
             results.append(r)
     print(f"{'label':<22}{'cycles':>7}{'p50 µs':>9}{'p99 µs':>9}{'max µs':>9}  {'unanswered':<16}"
-          f"{'unpaired':>9}{'split':>7}")
+          f"{'batched':>8}{'unpaired':>9}{'split':>7}")
     for r in results:
         fmt = lambda v: f"{v:>9.1f}" if v is not None else f"{'-':>9}"  # noqa: E731
         print(f"{r['label'] or r['client_port']:<22}{r['count']:>7}{fmt(r['p50_us'])}{fmt(r['p99_us'])}"
               f"{fmt(r['max_us'])}  {'%d of %d' % (r['unanswered_cycles'], r['count']):<16}"
+              f"{r['unanswered_batched_by_server']:>8}"
               f"{r['unpaired_commands']:>9}{r['commands_between_cycle_frames']:>7}")
-    print("(every cycle counts: an unanswered one at the time from it to the next command)")
+    print("(every cycle counts: an unanswered one at the time from it to the next command;"
+          " batched: unanswered ones the server sent in one packet with the next cycle's)")
     if args.json:
         with open(args.json, "w", encoding="utf-8") as f:
             json.dump(results, f, indent=2)

@@ -71,7 +71,9 @@ done
 bench_need_tcpdump
 python3 "$bench_dir/wire_latency.py" --self-test >/dev/null || bench_die "wire_latency.py --self-test failed"
 bench_trap
-bench_binaries floor
+floor=()
+[[ ,$loops, != *,floor,* ]] || floor=(floor)
+bench_binaries "${floor[@]}"
 bench_python_env
 out=${out:-$bench_root/target/bench/wire-$(date +%Y%m%d-%H%M%S)}
 mkdir -p "$out"

@@ -42,6 +42,7 @@ def summarise(directory, entry):
                 wire_max_us=wire.get("max_us"), answered_p99_us=wire.get("answered_p99_us"),
                 unpaired_commands=wire.get("unpaired_commands"),
                 unanswered_cycles=wire.get("unanswered_cycles"),
+                unanswered_batched=wire.get("unanswered_batched_by_server"),
                 split_commands=wire.get("commands_between_cycle_frames"),
                 last_frame_p50_us=wire.get("last_frame_to_command_p50_us"),
                 last_frame_p99_us=wire.get("last_frame_to_command_p99_us"),
@@ -63,15 +64,16 @@ def main():
         return f"{'-':>{w}}" if v is None else f"{v:>{w}.{d}f}"
 
     print(args.info)
-    print(f"{'run':<22}{'rc':>3}{'load1':>6}{'p50':>8}{'p99':>8}{'p99.9':>9}{'max':>9}  {'unanswered':<15}"
+    print(f"{'run':<22}{'rc':>3}{'load1':>6}{'p50':>8}{'p99':>8}{'p99.9':>9}{'max':>9}  {'unanswered (batched)':<22}"
           f"{'answ p99':>9}{'unpair':>7}{'split':>6}{'own p50':>8}{'own p99':>8}{'rms pos':>10}  fault")
-    print(f"{'':<22}{'':>3}{'':>6}{'wire µs':>8}{'wire µs':>8}{'wire µs':>9}{'wire µs':>9}  {'':<15}"
+    print(f"{'':<22}{'':>3}{'':>6}{'wire µs':>8}{'wire µs':>8}{'wire µs':>9}{'wire µs':>9}  {'':<22}"
           f"{'µs':>9}{'':>7}{'':>6}{'µs':>8}{'µs':>8}{'rad':>10}")
     for r in rows:
-        unanswered = "-" if r["unanswered_cycles"] is None else f"{r['unanswered_cycles']} of {r['wire_count']}"
+        unanswered = ("-" if r["unanswered_cycles"] is None else
+                      f"{r['unanswered_cycles']} of {r['wire_count']} ({r['unanswered_batched']})")
         print(f"{r['name']:<22}{r['rc']:>3}{num(r['load1_before'], 6, 2)}"
               f"{num(r['wire_p50_us'], 8)}{num(r['wire_p99_us'], 8)}{num(r['wire_p999_us'], 9)}"
-              f"{num(r['wire_max_us'], 9)}  {unanswered:<15}{num(r['answered_p99_us'], 9)}"
+              f"{num(r['wire_max_us'], 9)}  {unanswered:<22}{num(r['answered_p99_us'], 9)}"
               f"{r['unpaired_commands'] if r['unpaired_commands'] is not None else '-':>7}"
               f"{r['split_commands'] if r['split_commands'] is not None else '-':>6}"
               f"{num(r['own_p50_us'], 8)}{num(r['own_p99_us'], 8)}{num(r['rms_pos_error_rad'], 10, 6)}"
@@ -84,6 +86,8 @@ def main():
                   f" p99 {r['last_frame_p99_us']:.1f} µs")
     print("(p50/p99/max over every cycle; unanswered: cycles that got no command before the next"
           " cycle's feedback, counted at the time from their feedback to the next command;"
+          " batched: those the server sent in one packet with the next cycle's (no loop could"
+          " answer in between);"
           " answ p99: the answered cycles alone, for reference; split: commands sent between a"
           " cycle's two feedback frames; own: the loop's own receive-to-send figure — the"
           " gateway's timing.feedback_to_command_latency, the others' recv-to-send)")
