@@ -25,10 +25,10 @@ gateway p99 / floor p99; exits 1 if a target is missed or a run gave no data. Wr
 OUT/wire_latency.json (and the pcaps).
 
 Scheduling classes (--sched):
-  rt      gateway --rt (control thread SCHED_FIFO 80 + mlockall), python and floor under
+  rt      gateway --rt on (control thread SCHED_FIFO 80 + mlockall), python and floor under
           `chrt -f 80`,
           sim-node --rt (SCHED_FIFO 50)
-  normal  all four SCHED_OTHER
+  normal  all four SCHED_OTHER (gateway --rt off: its default, auto, is SCHED_FIFO as root)
   both    rt, then normal (default)
 
 Options:
@@ -102,8 +102,10 @@ capture_stop() {
 }
 
 for s in "${scheds[@]}"; do
-    rt=() chrt=()
-    if [ "$s" = rt ]; then rt=(--rt); chrt=(chrt -f 80); fi
+    # The gateway's default is --rt auto (SCHED_FIFO where permitted, so always as root): the
+    # normal class says off.
+    rt=() chrt=() gateway_rt=(--rt off)
+    if [ "$s" = rt ]; then rt=(--rt); chrt=(chrt -f 80); gateway_rt=(--rt on); fi
     # One sim-node for every run of this class.
     bench_start_sim "$out/$s.sim.log" "${rt[@]}"
     for load in idle hog; do
@@ -117,10 +119,10 @@ for s in "${scheds[@]}"; do
             rc=0
             loop_sched=${chrt[*]:-SCHED_OTHER}
             if [ "$loop" = gateway ]; then
-                loop_sched=${rt[*]:-SCHED_OTHER}
+                loop_sched="gateway ${gateway_rt[*]}"
                 "$bench_gateway" --bus "socketcand://127.0.0.1:$bench_port/vcan0" sine \
                     --amplitude "$amplitude" --frequency "$frequency" --duration "$duration" \
-                    --json --quiet "${rt[@]}" "${extra[@]}" >"$out/$name.loop.json" 2>"$out/$name.stderr" || rc=$?
+                    --json --quiet "${gateway_rt[@]}" "${extra[@]}" >"$out/$name.loop.json" 2>"$out/$name.stderr" || rc=$?
             elif [ "$loop" = floor ]; then
                 "${chrt[@]}" "$bench_floor" "$bench_port" "$duration" \
                     >"$out/$name.loop.json" 2>"$out/$name.stderr" || rc=$?
