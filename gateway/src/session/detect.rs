@@ -35,9 +35,9 @@ use serde::Serialize;
 pub const SILENT_HEARTBEATS: u32 = 3;
 
 /// …and at least this long since the request, s: a fw 0.6 drive with a fast heartbeat
-/// (20 ms) on a busy host can take longer than three of its heartbeats to answer, while a
-/// fw 0.5 drive at its default 10 Hz sends its three in 0.3 s anyway.
-pub const SILENT_MIN_S: f64 = 0.25;
+/// (20 ms) on a busy host can take longer than three of its heartbeats to answer, while the
+/// three of a fw 0.5 drive at its default 10 Hz span at least 0.2 s after any request.
+pub const SILENT_MIN_S: f64 = 0.15;
 
 /// What a drive turned out to be.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
