@@ -75,6 +75,7 @@ pub use supervisor::{Limits, MotionRefused, RateTooLow};
 pub use timing::{Distribution, Percentiles, TimingRecorder, TimingReport};
 pub use velocity_limit::VelocityLimit;
 
+use canjoint_protocol::Shortest;
 use std::ops::RangeInclusive;
 use std::sync::Arc;
 use std::sync::mpsc::{self, Receiver, SyncSender, TrySendError};
@@ -168,16 +169,15 @@ impl ServerConfig {
 pub enum ServerError {
     /// The loop rate is outside [`ServerConfig::RATE_RANGE_HZ`].
     #[error(
-        "rate {rate_hz} Hz: must be in [{}, {}] Hz",
+        "rate {shown_rate_hz} Hz: must be in [{}, {}] Hz",
         ServerConfig::RATE_RANGE_HZ.start(),
-        ServerConfig::RATE_RANGE_HZ.end()
-    )]
+        ServerConfig::RATE_RANGE_HZ.end(), shown_rate_hz = Shortest(*.rate_hz))]
     RateOutOfRange {
         /// The rate given, Hz.
         rate_hz: f64,
     },
     /// The control bandwidth is not a number > 0.
-    #[error("bandwidth {bandwidth_hz} Hz: must be a number > 0")]
+    #[error("bandwidth {shown_bandwidth_hz} Hz: must be a number > 0", shown_bandwidth_hz = Shortest(*.bandwidth_hz))]
     BandwidthNotPositive {
         /// The bandwidth given, Hz.
         bandwidth_hz: f64,
@@ -187,10 +187,9 @@ pub enum ServerError {
     RateTooLow(#[from] RateTooLow),
     /// The stop timeout is outside [`ServerConfig::STOP_TIMEOUT_RANGE_S`].
     #[error(
-        "stop timeout {stop_timeout_s} s: must be in [{}, {}] s",
+        "stop timeout {shown_stop_timeout_s} s: must be in [{}, {}] s",
         ServerConfig::STOP_TIMEOUT_RANGE_S.start(),
-        ServerConfig::STOP_TIMEOUT_RANGE_S.end()
-    )]
+        ServerConfig::STOP_TIMEOUT_RANGE_S.end(), shown_stop_timeout_s = Shortest(*.stop_timeout_s))]
     StopTimeoutOutOfRange {
         /// The timeout given, s.
         stop_timeout_s: f64,
@@ -468,6 +467,9 @@ mod tests {
         let e = config(30_000.0, 10.0, 0.5).check().unwrap_err();
         assert!(matches!(e, ServerError::RateOutOfRange { .. }), "{e}");
         assert_eq!(e.to_string(), "rate 30000 Hz: must be in [1, 20000] Hz");
+        // An absurd value reads in its shortest form, not as 300 digits.
+        let e = config(1e300, 10.0, 0.5).check().unwrap_err();
+        assert_eq!(e.to_string(), "rate 1e300 Hz: must be in [1, 20000] Hz");
         let e = config(1000.0, f64::NAN, 0.5).check().unwrap_err();
         assert!(matches!(e, ServerError::BandwidthNotPositive { .. }), "{e}");
         let e = config(100.0, 10.0, 0.5).check().unwrap_err();

@@ -24,8 +24,8 @@ pub enum MotionRefused {
     },
     /// The motion's peak velocity (a jump included) exceeds the velocity limit.
     #[error(
-        "the motion's peak velocity {shown_vel_rad_s} rad/s exceeds the joint's velocity limit {limit_rad_s} rad/s (`[limits] velocity_rad_s`)",
-        shown_vel_rad_s = Shortest(*.vel_rad_s))]
+        "the motion's peak velocity {shown_vel_rad_s} rad/s exceeds the joint's velocity limit {shown_limit_rad_s} rad/s (`[limits] velocity_rad_s`)",
+        shown_vel_rad_s = Shortest(*.vel_rad_s), shown_limit_rad_s = Shortest(*.limit_rad_s))]
     VelocityOverLimit {
         /// The motion's peak velocity, rad/s.
         vel_rad_s: f64,
@@ -47,9 +47,9 @@ pub enum MotionRefused {
     },
     /// A spring–damper faster than the loop can render on this joint.
     #[error(
-        "stiffness {stiffness_nm_per_rad} N·m/rad with damping {damping_nm_s_per_rad} N·m·s/rad is a {shown_bandwidth_hz} Hz spring on this joint (inertia {shown_inertia_kg_m2} kg·m²); a {rate_hz} Hz loop renders at most {shown_max_bandwidth_hz} Hz (rate ≥ {min} × bandwidth): stiffness up to {shown_max_stiffness_nm_per_rad} N·m/rad, damping up to {shown_max_damping_nm_s_per_rad} N·m·s/rad",
+        "stiffness {shown_stiffness_nm_per_rad} N·m/rad with damping {shown_damping_nm_s_per_rad} N·m·s/rad is a {shown_bandwidth_hz} Hz spring on this joint (inertia {shown_inertia_kg_m2} kg·m²); a {shown_rate_hz} Hz loop renders at most {shown_max_bandwidth_hz} Hz (rate ≥ {min} × bandwidth): stiffness up to {shown_max_stiffness_nm_per_rad} N·m/rad, damping up to {shown_max_damping_nm_s_per_rad} N·m·s/rad",
         min = MIN_RATE_PER_BANDWIDTH
-    , shown_bandwidth_hz = Shortest(*.bandwidth_hz), shown_inertia_kg_m2 = Shortest(*.inertia_kg_m2), shown_max_bandwidth_hz = Shortest(*.max_bandwidth_hz), shown_max_stiffness_nm_per_rad = Shortest(*.max_stiffness_nm_per_rad), shown_max_damping_nm_s_per_rad = Shortest(*.max_damping_nm_s_per_rad))]
+    , shown_bandwidth_hz = Shortest(*.bandwidth_hz), shown_inertia_kg_m2 = Shortest(*.inertia_kg_m2), shown_max_bandwidth_hz = Shortest(*.max_bandwidth_hz), shown_max_stiffness_nm_per_rad = Shortest(*.max_stiffness_nm_per_rad), shown_max_damping_nm_s_per_rad = Shortest(*.max_damping_nm_s_per_rad), shown_stiffness_nm_per_rad = Shortest(*.stiffness_nm_per_rad), shown_damping_nm_s_per_rad = Shortest(*.damping_nm_s_per_rad), shown_rate_hz = Shortest(*.rate_hz))]
     ImpedanceTooStiff {
         /// The stiffness asked for, N·m/rad.
         stiffness_nm_per_rad: f64,
@@ -83,7 +83,7 @@ pub enum MotionRefused {
         q_rad: f64,
     },
     /// A position setpoint outside the joint's range.
-    #[error("position {} rad is outside the joint's range [{min_rad}, {max_rad}] rad", Shortest(*.q_rad))]
+    #[error("position {} rad is outside the joint's range [{shown_min_rad}, {shown_max_rad}] rad", Shortest(*.q_rad), shown_min_rad = Shortest(*.min_rad), shown_max_rad = Shortest(*.max_rad))]
     PositionOutOfRange {
         /// The position asked for, rad.
         q_rad: f64,
@@ -94,10 +94,9 @@ pub enum MotionRefused {
     },
     /// A position setpoint further from the present one than the following-error bound.
     #[error(
-        "position {} rad is {} rad from the present one, more than the following-error bound {limit_rad} rad; use `ramp` to go there",
+        "position {} rad is {} rad from the present one, more than the following-error bound {shown_limit_rad} rad; use `ramp` to go there",
         Shortest(*.q_rad),
-        Shortest(*.step_rad)
-    )]
+        Shortest(*.step_rad), shown_limit_rad = Shortest(*.limit_rad))]
     PositionStepTooLarge {
         /// The position asked for, rad.
         q_rad: f64,
@@ -108,8 +107,8 @@ pub enum MotionRefused {
     },
     /// The motion would leave the joint's range.
     #[error(
-        "the motion would reach [{shown_reach_min_rad}, {shown_reach_max_rad}] rad, outside the joint's range [{min_rad}, {max_rad}] rad",
-        shown_reach_min_rad = Shortest(*.reach_min_rad), shown_reach_max_rad = Shortest(*.reach_max_rad))]
+        "the motion would reach [{shown_reach_min_rad}, {shown_reach_max_rad}] rad, outside the joint's range [{shown_min_rad}, {shown_max_rad}] rad",
+        shown_reach_min_rad = Shortest(*.reach_min_rad), shown_reach_max_rad = Shortest(*.reach_max_rad), shown_min_rad = Shortest(*.min_rad), shown_max_rad = Shortest(*.max_rad))]
     OutsideRange {
         /// The lowest position the motion reaches, rad.
         reach_min_rad: f64,
@@ -124,7 +123,7 @@ pub enum MotionRefused {
     #[error(transparent)]
     Trajectory(#[from] TrajectoryError),
     /// A velocity step whose ramp is not shorter than the step.
-    #[error("ramp_s {ramp_s} s: must be shorter than the step's duration {duration_s} s")]
+    #[error("ramp_s {shown_ramp_s} s: must be shorter than the step's duration {shown_duration_s} s", shown_ramp_s = Shortest(*.ramp_s), shown_duration_s = Shortest(*.duration_s))]
     RampTooLong {
         /// The ramp asked for, s.
         ramp_s: f64,
@@ -141,7 +140,7 @@ pub enum MotionRefused {
         index: usize,
     },
     /// A streamed point that is not after the one before it.
-    #[error("point {index}: t_s = {t_s} s is not after the point before it ({after_s} s)")]
+    #[error("point {index}: t_s = {shown_t_s} s is not after the point before it ({shown_after_s} s)", shown_t_s = Shortest(*.t_s), shown_after_s = Shortest(*.after_s))]
     PointNotAfter {
         /// The point's index in the list.
         index: usize,
@@ -169,7 +168,7 @@ pub enum MotionRefused {
         motion: &'static str,
     },
     /// A ramp's target that is not a number.
-    #[error("to_rad {to_rad}: not a number")]
+    #[error("to_rad {shown_to_rad}: not a number", shown_to_rad = Shortest(*.to_rad))]
     TargetNotANumber {
         /// The target asked for, rad.
         to_rad: f64,
@@ -192,7 +191,7 @@ pub enum MotionRefused {
     #[error("nothing to change: give `mode`, `k_mu_per_s` or both")]
     NothingToChange,
     /// An observer gain out of range.
-    #[error("k_mu_per_s {k_mu_per_s}: must be in (0, 1e6] 1/s")]
+    #[error("k_mu_per_s {shown_k_mu_per_s}: must be in (0, 1e6] 1/s", shown_k_mu_per_s = Shortest(*.k_mu_per_s))]
     KMuOutOfRange {
         /// The gain asked for, 1/s.
         k_mu_per_s: f64,

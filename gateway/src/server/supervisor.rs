@@ -33,6 +33,7 @@
 //! at least [`MIN_RATE_PER_BANDWIDTH`] times the bandwidth, so that sampling takes at most
 //! 40 % of that budget.
 
+use canjoint_protocol::Shortest;
 use serde::{Deserialize, Serialize};
 
 use crate::impedance::Impedance;
@@ -130,9 +131,8 @@ pub use super::refused::MotionRefused;
 /// A loop rate below [`MIN_RATE_PER_BANDWIDTH`] × its control bandwidth (see [`check_rate`]).
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 #[error(
-    "rate {rate_hz} Hz is too low for the {bandwidth_hz} Hz control bandwidth: a sampled loop needs at least {min} × the bandwidth = {min_rate_hz} Hz to stay stable",
-    min = MIN_RATE_PER_BANDWIDTH
-)]
+    "rate {shown_rate_hz} Hz is too low for the {shown_bandwidth_hz} Hz control bandwidth: a sampled loop needs at least {min} × the bandwidth = {shown_min_rate_hz} Hz to stay stable",
+    min = MIN_RATE_PER_BANDWIDTH, shown_rate_hz = Shortest(*.rate_hz), shown_bandwidth_hz = Shortest(*.bandwidth_hz), shown_min_rate_hz = Shortest(*.min_rate_hz))]
 pub struct RateTooLow {
     /// The loop rate, Hz.
     pub rate_hz: f64,
