@@ -211,11 +211,11 @@ fn observer_modes_keep_most_of_their_improvement_with_a_wrong_model() {
     }
     .run_mismatch(&mut |_, _, _| {})
     .expect("the runs start");
-    // Every mode that compensates has a row per corner and case, and no run of an observer
-    // mode stops.
-    assert_eq!(report.rows.len(), MISMATCHES.len() * cases.len() * 4);
+    // Every mode that compensates, in the gateway's loop and through the drive's, has a row per
+    // corner and case, and no run of an observer mode stops.
+    assert_eq!(report.rows.len(), MISMATCHES.len() * cases.len() * 8);
     for r in &report.rows {
-        if r.mode != "model" {
+        if !r.mode.ends_with("model") {
             assert!(
                 r.fault.is_none(),
                 "{} {} {}: {:?}",
@@ -233,10 +233,20 @@ fn observer_modes_keep_most_of_their_improvement_with_a_wrong_model() {
         "sine-low-payload",
         "sine-high-payload",
     ];
-    for mode in ["observer", "model+observer", "observer+"] {
+    // Through the drive's own loop the compensation keeps a little less where the K_t error is
+    // the motor's (measured: 83.9–84.6 %) and more where it is the gateway's (86.6–89.3 %):
+    // the drive's position loop takes up what a wrong feed-forward leaves.
+    for (mode, least_motor, least_gateway) in [
+        ("observer", 85.0, 80.0),
+        ("model+observer", 85.0, 80.0),
+        ("observer+", 85.0, 80.0),
+        ("drive+observer", 80.0, 75.0),
+        ("drive+model+observer", 80.0, 75.0),
+        ("drive+observer+", 80.0, 75.0),
+    ] {
         for (site, cases, least) in [
-            (KtErrorSite::Motor, &all_sines[..], 85.0),
-            (KtErrorSite::Gateway, &sines[..], 80.0),
+            (KtErrorSite::Motor, &all_sines[..], least_motor),
+            (KtErrorSite::Gateway, &sines[..], least_gateway),
         ] {
             let kept = report.least_kept_pct(mode, cases, site).unwrap();
             eprintln!("{mode}, {site:?} K_t error: keeps at least {kept:.1} %");

@@ -74,8 +74,10 @@ pub const DEFAULT_REVERSAL_K_MU_PER_S: f64 = 200.0;
 
 /// The modes compared, in table order: name, who closes the loop, whether K_μ is scheduled.
 /// `observer` is the paper's plain method; `observer+` adds K_μ scheduling near reversals;
-/// `model+observer` adds the observer's estimate of what the model misses to the model.
-pub const MODES: [(&str, LoopOwner, bool); 6] = [
+/// `model+observer` adds the observer's estimate of what the model misses to the model. The
+/// `drive` rows run the same compensations through the drive's own position loop: the drive
+/// tracks the reference with its gains, and the compensation goes into its torque feed-forward.
+pub const MODES: [(&str, LoopOwner, bool); 10] = [
     ("none", LoopOwner::Gateway(Compensation::None), false),
     ("model", LoopOwner::Gateway(Compensation::Model), false),
     (
@@ -93,7 +95,23 @@ pub const MODES: [(&str, LoopOwner, bool); 6] = [
         LoopOwner::Gateway(Compensation::Observer),
         true,
     ),
-    ("drive", LoopOwner::Drive, false),
+    ("drive", LoopOwner::Drive(Compensation::None), false),
+    ("drive+model", LoopOwner::Drive(Compensation::Model), false),
+    (
+        "drive+model+observer",
+        LoopOwner::Drive(Compensation::ModelObserver),
+        false,
+    ),
+    (
+        "drive+observer",
+        LoopOwner::Drive(Compensation::Observer),
+        false,
+    ),
+    (
+        "drive+observer+",
+        LoopOwner::Drive(Compensation::Observer),
+        true,
+    ),
 ];
 
 /// One (case, mode) result.
@@ -364,7 +382,7 @@ impl CompareReport {
         );
         let _ = writeln!(
             out,
-            "{:<20} {:<14} {:>9} {:>9} {:>12} {:>8} {:>11} {:>8} {:>10} {:>10} {:>10}",
+            "{:<20} {:<20} {:>9} {:>9} {:>12} {:>8} {:>11} {:>8} {:>10} {:>10} {:>10}",
             "case",
             "mode",
             "rise ms",
@@ -383,7 +401,7 @@ impl CompareReport {
         for r in &self.rows {
             let _ = writeln!(
                 out,
-                "{:<20} {:<14} {:>9} {:>9} {:>12.5} {:>8.1} {:>11.6} {:>8.1} {:>10} {:>10} {:>10}{}",
+                "{:<20} {:<20} {:>9} {:>9} {:>12.5} {:>8.1} {:>11.6} {:>8.1} {:>10} {:>10} {:>10}{}",
                 r.case,
                 r.mode,
                 opt(r.rise_time_s, 1e3, 1),

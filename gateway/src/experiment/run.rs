@@ -19,15 +19,28 @@ use super::limits::MAX_EXPERIMENT_S;
 pub enum LoopOwner {
     /// The gateway: inverse dynamics with the chosen compensation, torque passthrough.
     Gateway(Compensation),
-    /// The drive's own cascaded position controller with velocity and torque feed-forwards
-    /// (what an ODrive user does instead); the observer still runs, for scoring.
-    Drive,
+    /// The drive's own position controller (ODrive's cascade, a MIT motor's PD) tracks the
+    /// reference; the gateway sends it the velocity and the torque feed-forward: the model
+    /// torque plus the chosen compensation.
+    Drive(Compensation),
 }
 
 impl LoopOwner {
-    /// Whether the gateway closes the loop and compensates friction.
+    /// The friction compensation.
+    pub fn compensation(&self) -> Compensation {
+        match *self {
+            LoopOwner::Gateway(c) | LoopOwner::Drive(c) => c,
+        }
+    }
+
+    /// Whether the drive closes the position loop.
+    pub fn is_drive(&self) -> bool {
+        matches!(self, LoopOwner::Drive(_))
+    }
+
+    /// Whether the run compensates friction.
     pub fn compensates(&self) -> bool {
-        matches!(self, LoopOwner::Gateway(c) if c.compensates())
+        self.compensation().compensates()
     }
 }
 
@@ -95,13 +108,10 @@ impl Bench {
                 duration_s: spec.duration_s,
             });
         }
-        let drive_closes_loop = spec.owner == LoopOwner::Drive;
-        let mut config = crate::rig::server_config(&self.config, &self.node_ids, drive_closes_loop);
+        let mut config =
+            crate::rig::server_config(&self.config, &self.node_ids, spec.owner.is_drive());
         for joint in &mut config.joints {
-            joint.compensation = match spec.owner {
-                LoopOwner::Gateway(c) => c,
-                LoopOwner::Drive => Compensation::None,
-            };
+            joint.compensation = spec.owner.compensation();
             joint.k_mu_per_s = spec.k_mu_per_s;
             joint.reversal_k_mu_per_s = spec.reversal_k_mu_per_s;
         }
@@ -163,7 +173,7 @@ impl Bench {
         progress: &mut dyn FnMut(f64),
     ) -> Result<RunResult, RigError> {
         let (config, commands) = self.plan(spec)?;
-        let drive_closes_loop = spec.owner == LoopOwner::Drive;
+        let drive_closes_loop = spec.owner.is_drive();
         // Queued before the first cycle: every joint's motion starts on the same cycle, with
         // the ids 1, 2, … in order.
         let motion_ids = 1..=commands.len() as u64;

@@ -124,7 +124,8 @@ pub struct JointState {
     pub reference: Option<ReferenceState>,
     /// The torque the law asked for, before the clamp, N·m.
     pub tau_cmd_nm: f64,
-    /// The torque sent, after the clamp, N·m (NaN while the drive closes the loop).
+    /// The torque sent, after the clamp, N·m: the torque feed-forward while the drive closes the
+    /// loop.
     pub torque_out_nm: f64,
     /// Whether the torque was clamped.
     pub saturated: bool,
@@ -269,15 +270,13 @@ impl JointController {
         k_mu_per_s: Option<f64>,
     ) -> Result<(), MotionRefused> {
         if let Some(mode) = mode {
-            if !self.config.drive_closes_loop {
-                self.law
-                    .set_compensation(
-                        mode,
-                        self.config.friction_model,
-                        self.last_sample.map_or(0.0, |s| s.qd_rad_s),
-                    )
-                    .map_err(JointError::from)?;
-            }
+            self.law
+                .set_compensation(
+                    mode,
+                    self.config.friction_model,
+                    self.last_sample.map_or(0.0, |s| s.qd_rad_s),
+                )
+                .map_err(JointError::from)?;
             self.config.compensation = mode;
         }
         if let Some(k) = k_mu_per_s {
@@ -488,20 +487,27 @@ impl JointController {
             }
             Demand::Track(reference) => {
                 self.last_ref = Some(reference);
+                let compensation_nm = self.law.friction_compensation_nm(estimate_nm, &reference);
                 match p.control {
-                    None => (
-                        DriveCommand::Position {
-                            q_rad: reference.q_rad,
-                            qd_rad_s: reference.qd_rad_s,
-                            torque_ff_nm: terms.command_torque_nm,
-                        },
-                        Some(reference),
-                        unclamped(f64::NAN),
-                        0.0,
-                    ),
+                    None => {
+                        // The drive's loop gives the feedback; the feed-forward is the model
+                        // torque and the friction compensation, within the torque limit.
+                        let feed_forward = self
+                            .law
+                            .clamp(terms.command_torque_nm + compensation_nm)
+                            .map_err(|e| self.control_error(e))?;
+                        (
+                            DriveCommand::Position {
+                                q_rad: reference.q_rad,
+                                qd_rad_s: reference.qd_rad_s,
+                                torque_ff_nm: feed_forward.torque_nm,
+                            },
+                            Some(reference),
+                            feed_forward,
+                            compensation_nm,
+                        )
+                    }
                     Some(control) => {
-                        let compensation_nm =
-                            self.law.friction_compensation_nm(estimate_nm, &reference);
                         let out = self
                             .law
                             .apply(&control, terms.command_torque_nm, compensation_nm)

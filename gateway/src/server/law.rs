@@ -72,19 +72,14 @@ pub(crate) struct JointLaw {
 }
 
 impl JointLaw {
-    /// The law of a joint with `config` whose drive delivers at most `torque_limit_nm`; a drive
-    /// that closes the loop itself gets no compensation from it.
+    /// The law of a joint with `config` whose drive delivers at most `torque_limit_nm` (a drive
+    /// that closes the loop itself gets the compensation in its torque feed-forward).
     pub(crate) fn new(config: &JointConfig, torque_limit_nm: f64) -> Result<Self, JointError> {
-        let compensation = if config.drive_closes_loop {
-            Compensation::None
-        } else {
-            config.compensation
-        };
         Ok(JointLaw {
             controller: InverseDynamicsController::new(
                 [config.gains],
                 Vector1::new(torque_limit_nm),
-                compensation,
+                config.compensation,
                 config.friction_model.map(|m| [m]),
             )?,
             observer: MomentumObserver::new(Vector1::new(config.k_mu_per_s))?,
