@@ -153,6 +153,45 @@ impl FromStr for Compensation {
     }
 }
 
+/// Who closes a joint's position loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PositionLoop {
+    /// The gateway: its inverse-dynamics law sends a torque each cycle.
+    #[default]
+    Gateway,
+    /// The drive's own position controller (ODrive's cascade, a MIT motor's PD) tracks the
+    /// reference; the gateway sends it the velocity and the torque feed-forward, the model
+    /// torque plus the friction compensation.
+    Drive,
+}
+
+impl PositionLoop {
+    /// The name used in configuration and on the command line.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            PositionLoop::Gateway => "gateway",
+            PositionLoop::Drive => "drive",
+        }
+    }
+}
+
+/// An unknown position-loop name.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown position loop `{0}` (expected gateway or drive)")]
+pub struct ParsePositionLoopError(pub String);
+
+impl FromStr for PositionLoop {
+    type Err = ParsePositionLoopError;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        [PositionLoop::Gateway, PositionLoop::Drive]
+            .into_iter()
+            .find(|l| l.as_str() == s)
+            .ok_or_else(|| ParsePositionLoopError(s.to_owned()))
+    }
+}
+
 /// Feedback gains of one joint, acting on the position error (the PD part is scaled by the
 /// total inertia, so these are in 1/s², 1/s and 1/s³).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use canjoint_gateway::Interrupt;
 use canjoint_gateway::config::GatewayConfig;
-use canjoint_gateway::controller::{Compensation, Gains};
+use canjoint_gateway::controller::{Compensation, Gains, PositionLoop};
 use canjoint_gateway::experiment::RunMetrics;
 use canjoint_gateway::experiment::{
     DEFAULT_DWELL_S, DEFAULT_PLATEAUS_RAD_S, LoopOwner, MAX_EXPERIMENT_S, RunResult, RunSpec,
@@ -73,6 +73,11 @@ pub struct ExperimentArgs {
     /// Control loop rate in Hz (default: `[control] rate_hz`, 1000).
     #[arg(long)]
     pub rate: Option<f64>,
+    /// Who closes the position loop: gateway (torque commands) or drive (the drive's own
+    /// position controller, the compensation in its torque feed-forward) [default:
+    /// `[control] position_loop`, gateway].
+    #[arg(long, value_name = "OWNER")]
+    pub position_loop: Option<PositionLoop>,
     /// Real-time scheduling of the control thread (SCHED_FIFO and mlockall): auto (where
     /// permitted, else a warning), on (or fail), off. `--rt` alone means on.
     #[arg(long, value_name = "MODE", default_value = "auto", num_args = 0..=1, default_missing_value = "on")]
@@ -219,6 +224,9 @@ pub fn bench_with(
     }
     if let Some(rate_hz) = args.rate {
         config.control.rate_hz = rate_hz;
+    }
+    if let Some(position_loop) = args.position_loop {
+        config.control.position_loop = position_loop;
     }
     config.validate("command line (--k-mu, --k-mu-reversal, --rate)")?;
     let mut setup = setup(cli, config)?;
@@ -420,7 +428,7 @@ pub fn run_single(
     let k_mu_per_s = bench.config.control.k_mu_per_s;
     let spec = RunSpec {
         label,
-        owner: LoopOwner::Gateway(args.compensation),
+        owner: LoopOwner::new(bench.config.control.position_loop, args.compensation),
         k_mu_per_s,
         reversal_k_mu_per_s: bench.config.control.k_mu_reversal_per_s,
         payload_kg: None,

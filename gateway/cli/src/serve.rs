@@ -22,6 +22,7 @@ use std::sync::mpsc::{self, SyncSender, TrySendError};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use canjoint_gateway::controller::PositionLoop;
 use canjoint_gateway::server::rt::Realtime;
 use canjoint_gateway::server::{Command, IdleBehaviour, Reply, Subscription};
 use clap::Args;
@@ -58,6 +59,11 @@ pub struct ServeArgs {
     /// What joints do when nothing is asked of them (default: `[server] idle`, hold).
     #[arg(long)]
     pub idle: Option<IdleBehaviour>,
+    /// Who closes the position loop: gateway (torque commands) or drive (the drive's own
+    /// position controller, the compensation in its torque feed-forward) [default:
+    /// `[control] position_loop`, gateway].
+    #[arg(long, value_name = "OWNER")]
+    pub position_loop: Option<PositionLoop>,
     /// Real-time scheduling of the control thread (SCHED_FIFO and mlockall): auto (where
     /// permitted, else a warning), on (or fail), off. `--rt` alone means on.
     #[arg(long, value_name = "MODE", default_value = "auto", num_args = 0..=1, default_missing_value = "on")]
@@ -92,6 +98,9 @@ pub fn run(cli: &Cli, args: &ServeArgs) -> anyhow::Result<()> {
     if let Some(idle) = args.idle {
         config.server.idle = idle;
     }
+    if let Some(position_loop) = args.position_loop {
+        config.control.position_loop = position_loop;
+    }
     if let Some(kg) = args.payload {
         check_range("--payload", kg, 0.0, 100.0, "kg")?;
     }
@@ -113,7 +122,8 @@ pub fn run(cli: &Cli, args: &ServeArgs) -> anyhow::Result<()> {
     }
     let bench = setup.prepare(Sends::Commands)?;
     warn_unarmed_watchdog(&bench);
-    let mut builder = bench.server_builder(false);
+    let mut builder =
+        bench.server_builder(bench.config.control.position_loop == PositionLoop::Drive);
     let states = (args.state_rate > 0.0).then(|| {
         let every = (rate_hz / args.state_rate).round().max(1.0) as u64;
         builder.subscribe(Subscription::decimated(every))

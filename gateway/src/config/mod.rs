@@ -8,7 +8,7 @@
 //!                    # heartbeat_timeout_s, poll_feedback, endpoints_file, watchdog_timeout_s
 //! [control]          # rate_hz, bandwidth_hz, ki_per_s3, k_mu_per_s, k_mu_reversal_per_s,
 //!                    # reversal_window_s, dual_encoder, max_missed_cycles, overrun_window_cycles,
-//!                    # overrun_max_fraction, bitrate_bit_s, stop_timeout_s
+//!                    # overrun_max_fraction, bitrate_bit_s, stop_timeout_s, position_loop
 //! [model]            # the controller's rigid-body model (SingleJoint fields)
 //! [friction_model]   # coulomb_nm, viscous_nm_s_per_rad (written by `gateway identify`)
 //! [mit]              # preset, torque_limit_nm, zero_on_start, reply_id
@@ -34,7 +34,7 @@ use canjoint_protocol::mit::MitRanges;
 use canjoint_protocol::{DriveProtocol, ProtocolChoice, Shortest};
 use serde::{Deserialize, Serialize};
 
-use crate::controller::Gains;
+use crate::controller::{Gains, PositionLoop};
 use crate::friction_model::CoulombViscous;
 use crate::model::{SingleJoint, bench_joint};
 use crate::server::{IdleBehaviour, Limits, PacingConfig, ServerConfig};
@@ -150,6 +150,9 @@ pub struct ControlConfig {
     pub bitrate_bit_s: f64,
     /// How long the drives have to confirm the safe stop, s.
     pub stop_timeout_s: f64,
+    /// Who closes the position loop: `gateway` (torque commands) or `drive` (the drive's own
+    /// position controller, with the compensation in its torque feed-forward).
+    pub position_loop: PositionLoop,
 }
 
 impl Default for ControlConfig {
@@ -168,6 +171,7 @@ impl Default for ControlConfig {
             overrun_max_fraction: pacing.overrun_max_fraction,
             bitrate_bit_s: 1e6,
             stop_timeout_s: 0.5,
+            position_loop: PositionLoop::Gateway,
         }
     }
 }

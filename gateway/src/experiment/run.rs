@@ -2,7 +2,7 @@
 //! moves, and a row per control cycle and joint. Multi-run experiments (`tune`, `compare`)
 //! make one per run: on the embedded sim that is a fresh simulated joint.
 
-use crate::controller::Compensation;
+use crate::controller::{Compensation, PositionLoop};
 use crate::impedance::Impedance;
 use crate::record::{CycleRecord, CycleRow, RecordWriter, TimingRow};
 use crate::rig::{Bench, RigError};
@@ -26,6 +26,14 @@ pub enum LoopOwner {
 }
 
 impl LoopOwner {
+    /// `compensation` in `position_loop`.
+    pub fn new(position_loop: PositionLoop, compensation: Compensation) -> Self {
+        match position_loop {
+            PositionLoop::Gateway => LoopOwner::Gateway(compensation),
+            PositionLoop::Drive => LoopOwner::Drive(compensation),
+        }
+    }
+
     /// The friction compensation.
     pub fn compensation(&self) -> Compensation {
         match *self {
