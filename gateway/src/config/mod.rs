@@ -38,7 +38,7 @@ use crate::controller::{Gains, PositionLoop};
 use crate::friction_model::CoulombViscous;
 use crate::model::{SingleJoint, bench_joint};
 use crate::server::{IdleBehaviour, Limits, PacingConfig, ServerConfig};
-use crate::session::DriveUnits;
+use crate::session::{DriveReach, DriveUnits};
 use canjoint_dynamics::small_file::read_small_file;
 
 pub mod arm;
@@ -438,21 +438,23 @@ impl GatewayConfig {
         Ok(())
     }
 
-    /// The largest link torque node `node_id`'s drive is set up for, N·m: the ODrive current
-    /// limit through the gear, or the MIT torque range.
-    pub fn torque_limit_nm(
+    /// What node `node_id`'s drive can be asked for: the ODrive current limit through the
+    /// gear, or the MIT torque range with the kp and kd ranges.
+    pub fn drive_reach(
         &self,
         protocol: DriveProtocol,
         node_id: u8,
-    ) -> Result<f64, ConfigError> {
+    ) -> Result<DriveReach, ConfigError> {
         let drive = self.drive_of(node_id);
         Ok(match protocol {
             DriveProtocol::Mit | DriveProtocol::Damiao => {
-                f64::from(self.mit_ranges_of(node_id)?.t_max_nm)
+                DriveReach::mit(&self.mit_ranges_of(node_id)?)
             }
-            _ => drive
-                .units
-                .link_torque_from_current_nm(drive.current_limit_a),
+            _ => DriveReach::torque_only(
+                drive
+                    .units
+                    .link_torque_from_current_nm(drive.current_limit_a),
+            ),
         })
     }
 

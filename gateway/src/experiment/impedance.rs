@@ -145,7 +145,7 @@ pub fn impedance_spec(
 ) -> RunSpec {
     RunSpec {
         label: "impedance".to_owned(),
-        owner: LoopOwner::Gateway(compensation),
+        owner: LoopOwner::new(bench.config.control.position_loop, compensation),
         k_mu_per_s: bench.config.control.k_mu_per_s,
         reversal_k_mu_per_s: None,
         payload_kg: None,

@@ -159,7 +159,7 @@ impl Bench {
                 .expect("a command for every joint");
             check_command(
                 joint,
-                self.config.torque_limit_nm(self.protocol, joint.node_id)?,
+                self.config.drive_reach(self.protocol, joint.node_id)?,
                 config.rate_hz,
                 config.bandwidth_hz,
                 command,

@@ -10,7 +10,7 @@ use crate::friction_model::CoulombViscous;
 use crate::model::SingleJoint;
 use crate::observer::ObserverError;
 use crate::probe::ProbeSample;
-use crate::session::{DriveCommand, Fault, JointFeedback};
+use crate::session::{DriveCommand, DriveReach, Fault, JointFeedback, PdGains};
 use crate::trajectory::Trajectory;
 
 use super::arm::{ArmInput, JointTerms};
@@ -174,18 +174,21 @@ pub(crate) struct JointController {
     sent_torques: SentTorques<TRACKED_COMMANDS>,
     /// The time step of a first sample, s: the loop's period.
     nominal_dt_s: f64,
+    /// The largest PD gains the drive takes with a command (`None`: none with a command).
+    max_gains: Option<PdGains>,
 }
 
 impl JointController {
-    /// A joint with `config` whose drive delivers at most `torque_limit_nm`, in a loop at
-    /// `rate_hz` with control bandwidth `bandwidth_hz`; it starts in the idle behaviour.
+    /// A joint with `config` whose drive can be asked for `reach`, in a loop at `rate_hz`
+    /// with control bandwidth `bandwidth_hz`; it starts in the idle behaviour.
     pub(crate) fn new(
         config: JointConfig,
-        torque_limit_nm: f64,
+        reach: DriveReach,
         rate_hz: f64,
         bandwidth_hz: f64,
         idle: IdleBehaviour,
     ) -> Result<Self, JointError> {
+        let torque_limit_nm = reach.torque_limit_nm;
         let supervisor = Supervisor::new(
             config.node_id,
             config.limits,
@@ -196,6 +199,7 @@ impl JointController {
         );
         Ok(JointController {
             law: JointLaw::new(&config, torque_limit_nm)?,
+            max_gains: reach.max_gains,
             sent_torques: SentTorques::new(supervisor.max_feedback_age_s()),
             supervisor,
             active: Active::new(idle_motion(idle), 0),
@@ -469,19 +473,41 @@ impl JointController {
                     (Compensation::Model, Some(model)) => model.torque_nm(fb.qd_rad_s),
                     _ => 0.0,
                 };
-                let tau_cmd_nm = terms.command_torque_nm
-                    + law.torque_nm(rest_rad, fb.q_rad, fb.qd_rad_s)
-                    + compensation_nm;
-                let out = self
-                    .law
-                    .clamp(tau_cmd_nm)
-                    .map_err(|e| self.control_error(e))?;
+                let feed_forward_nm = terms.command_torque_nm + compensation_nm;
+                let command = if self.config.drive_closes_loop {
+                    // The drive's PD is the spring–damper; the feed-forward stays the gateway's.
+                    let out = self
+                        .law
+                        .clamp(feed_forward_nm)
+                        .map_err(|e| self.control_error(e))?;
+                    (
+                        DriveCommand::Position {
+                            q_rad: rest_rad,
+                            qd_rad_s: 0.0,
+                            torque_ff_nm: out.torque_nm,
+                            gains: Some(PdGains {
+                                kp_nm_per_rad: law.stiffness_nm_per_rad,
+                                kd_nm_s_per_rad: law.damping_nm_s_per_rad,
+                            }),
+                        },
+                        out,
+                    )
+                } else {
+                    let out = self
+                        .law
+                        .clamp(feed_forward_nm + law.torque_nm(rest_rad, fb.q_rad, fb.qd_rad_s))
+                        .map_err(|e| self.control_error(e))?;
+                    (
+                        DriveCommand::Torque {
+                            torque_nm: out.torque_nm,
+                        },
+                        out,
+                    )
+                };
                 (
-                    DriveCommand::Torque {
-                        torque_nm: out.torque_nm,
-                    },
+                    command.0,
                     Some(ReferenceState::hold(rest_rad)),
-                    out,
+                    command.1,
                     compensation_nm,
                 )
             }
@@ -501,6 +527,7 @@ impl JointController {
                                 q_rad: reference.q_rad,
                                 qd_rad_s: reference.qd_rad_s,
                                 torque_ff_nm: feed_forward.torque_nm,
+                                gains: None,
                             },
                             Some(reference),
                             feed_forward,
@@ -540,6 +567,12 @@ impl JointController {
             }
             position => (position, law.torque_nm),
         };
+        if let DriveCommand::Position {
+            q_rad, qd_rad_s, ..
+        } = command
+        {
+            self.supervisor.check_setpoint(q_rad, qd_rad_s)?;
+        }
         if !command.is_finite() {
             return Err(Fault::NonFinite {
                 what: "drive command",

@@ -85,26 +85,21 @@ use crate::Interrupt;
 use crate::bus::Bus;
 use crate::probe::Probe;
 use crate::record::Health;
-use crate::session::{DriveSession, Fault};
+use crate::session::{DriveReach, DriveSession, Fault};
 
-/// Checks `command` for a joint with `joint`'s settings, a drive torque limit and a loop at
-/// `rate_hz` with `bandwidth_hz`, as the server will when it gets it, but before any bus is
-/// opened: a motion beyond the limits is refused before anything moves. Checks that need the
-/// joint's position (position limits, setpoints) wait for the server.
+/// Checks `command` for a joint with `joint`'s settings, a drive that can be asked for
+/// `reach` and a loop at `rate_hz` with `bandwidth_hz`, as the server will when it gets it,
+/// but before any bus is opened: a motion beyond the limits is refused before anything moves.
+/// Checks that need the joint's position (position limits, setpoints) wait for the server.
 pub fn check_command(
     joint: &JointConfig,
-    torque_limit_nm: f64,
+    reach: DriveReach,
     rate_hz: f64,
     bandwidth_hz: f64,
     command: &Command,
 ) -> Result<(), MotionRefused> {
-    let controller = joint::JointController::new(
-        *joint,
-        torque_limit_nm,
-        rate_hz,
-        bandwidth_hz,
-        IdleBehaviour::Hold,
-    )?;
+    let controller =
+        joint::JointController::new(*joint, reach, rate_hz, bandwidth_hz, IdleBehaviour::Hold)?;
     controller.motion_for(command).map(|_| ())
 }
 

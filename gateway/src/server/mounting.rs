@@ -76,10 +76,12 @@ impl Mounting {
                 q_rad,
                 qd_rad_s,
                 torque_ff_nm,
+                gains,
             } => DriveCommand::Position {
                 q_rad: d * (q_rad - self.zero_offset_rad),
                 qd_rad_s: d * qd_rad_s,
                 torque_ff_nm: d * torque_ff_nm,
+                gains,
             },
         }
     }
@@ -121,13 +123,15 @@ mod tests {
             q_rad: fb.q_rad,
             qd_rad_s: fb.qd_rad_s,
             torque_ff_nm: 1.0,
+            gains: None,
         });
         assert_eq!(
             back,
             DriveCommand::Position {
                 q_rad: 0.5,
                 qd_rad_s: 2.0,
-                torque_ff_nm: -1.0
+                torque_ff_nm: -1.0,
+                gains: None,
             }
         );
         assert!(

@@ -176,9 +176,23 @@ pub enum MotionRefused {
     /// The spring–damper's parameters are invalid.
     #[error(transparent)]
     Impedance(#[from] ImpedanceError),
-    /// An impedance on a joint whose drive closes the loop.
-    #[error("impedance needs the gateway's torque law; the drive closes the loop here")]
-    ImpedanceNeedsTorqueLaw,
+    /// An impedance through a drive that takes its gains at bring-up only.
+    #[error(
+        "impedance through the drive's loop needs a drive that takes its gains with each command (MIT, Damiao); this one sets them at bring-up: use `position_loop = \"gateway\"`"
+    )]
+    ImpedanceNeedsDriveGains,
+    /// A spring–damper gain beyond what the drive's command can carry.
+    #[error("{what} {shown} {unit}: the drive takes at most {shown_limit} {unit}", shown = Shortest(*.value), shown_limit = Shortest(*.limit))]
+    DriveGainOverRange {
+        /// `stiffness` or `damping`.
+        what: &'static str,
+        /// Asked for.
+        value: f64,
+        /// The drive's range.
+        limit: f64,
+        /// Their unit.
+        unit: &'static str,
+    },
     /// An impedance with a compensation that uses the observer's estimate.
     #[error(
         "impedance with compensation `{mode}`: the observer's estimate holds the push as well as the friction and would make the joint rigid; use none or model (`gateway impedance --compensation observer` fits the model to the observer first)"

@@ -154,6 +154,7 @@ mod tests {
     use crate::server::command::IdleBehaviour;
     use crate::server::joint::JointConfig;
     use crate::server::{Limits, Mounting};
+    use crate::session::DriveReach;
 
     fn joints(nodes: &[u8]) -> Vec<JointController> {
         nodes
@@ -173,7 +174,14 @@ mod tests {
                     limits: Limits::default(),
                     mounting: Mounting::default(),
                 };
-                JointController::new(config, 10.0, 1000.0, 10.0, IdleBehaviour::Hold).unwrap()
+                JointController::new(
+                    config,
+                    DriveReach::torque_only(10.0),
+                    1000.0,
+                    10.0,
+                    IdleBehaviour::Hold,
+                )
+                .unwrap()
             })
             .collect()
     }

@@ -124,7 +124,7 @@ impl Loop {
             .map(|(session, joint)| {
                 JointController::new(
                     *joint,
-                    session.torque_limit_nm(),
+                    session.reach(),
                     config.rate_hz,
                     config.bandwidth_hz,
                     config.idle,

@@ -434,6 +434,29 @@ impl Supervisor {
         Ok(())
     }
 
+    /// A setpoint for the drive's own position loop: the drive drives the joint wherever it
+    /// is sent, so the reference it gets must lie within the position range, its velocity
+    /// within the velocity limit.
+    pub fn check_setpoint(&self, q_rad: f64, qd_rad_s: f64) -> Result<(), Fault> {
+        if qd_rad_s.abs() > self.limits.velocity_rad_s {
+            return Err(self.limit(
+                "velocity setpoint",
+                qd_rad_s,
+                self.limits.velocity_rad_s.copysign(qd_rad_s),
+                "rad/s",
+            ));
+        }
+        if let Some([lo, hi]) = self.limits.position_rad {
+            if q_rad < lo {
+                return Err(self.limit("position setpoint", q_rad, lo, "rad"));
+            }
+            if q_rad > hi {
+                return Err(self.limit("position setpoint", q_rad, hi, "rad"));
+            }
+        }
+        Ok(())
+    }
+
     /// Tells the supervisor that the reference velocity jumped at `t_s`.
     pub fn reference_jumped(&mut self, t_s: f64) {
         self.grace_until_s = t_s + self.grace_s;
@@ -646,6 +669,24 @@ mod tests {
             qd_rad_s,
             tau_m_nm: 2.0,
             ..JointFeedback::default()
+        }
+    }
+
+    #[test]
+    fn a_drive_loop_setpoint_beyond_the_position_range_or_the_velocity_limit_is_a_fault() {
+        let mut s = supervisor();
+        s.limits.position_rad = Some([-1.0, 1.0]);
+        s.check_setpoint(0.9, 9.9).unwrap();
+        for (q_rad, qd_rad_s, what) in [
+            (1.1, 0.0, "position setpoint"),
+            (-1.1, 0.0, "position setpoint"),
+            (0.0, -10.5, "velocity setpoint"),
+        ] {
+            let e = s.check_setpoint(q_rad, qd_rad_s).unwrap_err();
+            assert!(
+                matches!(e, Fault::Limit(Excess { what: w, node_id: 3, .. }) if w == what),
+                "{e}"
+            );
         }
     }
 

@@ -17,7 +17,27 @@ pub enum DriveCommand {
         qd_rad_s: f64,
         /// Torque feed-forward in N·m (link side).
         torque_ff_nm: f64,
+        /// The drive's PD gains for this command (a spring–damper the drive holds); `None`:
+        /// the gains the session set its drive up with.
+        gains: Option<PdGains>,
     },
+}
+
+/// A drive's position-loop gains, link side: `τ = kp·(q_d − q) + kd·(q̇_d − q̇) + τ_ff`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PdGains {
+    /// Stiffness kp, N·m/rad.
+    pub kp_nm_per_rad: f64,
+    /// Damping kd, N·m·s/rad.
+    pub kd_nm_s_per_rad: f64,
+}
+
+impl PdGains {
+    /// Zero gains: the drive adds nothing to the feed-forward.
+    pub const ZERO: PdGains = PdGains {
+        kp_nm_per_rad: 0.0,
+        kd_nm_s_per_rad: 0.0,
+    };
 }
 
 impl DriveCommand {
@@ -32,7 +52,47 @@ impl DriveCommand {
                 q_rad,
                 qd_rad_s,
                 torque_ff_nm,
-            } => q_rad.is_finite() && qd_rad_s.is_finite() && torque_ff_nm.is_finite(),
+                gains,
+            } => {
+                q_rad.is_finite()
+                    && qd_rad_s.is_finite()
+                    && torque_ff_nm.is_finite()
+                    && gains.is_none_or(|g| {
+                        g.kp_nm_per_rad.is_finite() && g.kd_nm_s_per_rad.is_finite()
+                    })
+            }
+        }
+    }
+}
+
+/// What a drive can be asked for: the controller's clamp, and the PD gains it takes with
+/// each command.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DriveReach {
+    /// The largest link torque the drive is set up to deliver, N·m.
+    pub torque_limit_nm: f64,
+    /// The largest gains a command may carry (a MIT motor's kp and kd ranges); `None`: the
+    /// drive takes its gains at bring-up only (ODrive).
+    pub max_gains: Option<PdGains>,
+}
+
+impl DriveReach {
+    /// A drive that takes torque up to `torque_limit_nm` and no gains with its commands.
+    pub fn torque_only(torque_limit_nm: f64) -> Self {
+        DriveReach {
+            torque_limit_nm,
+            max_gains: None,
+        }
+    }
+
+    /// A MIT motor with wire `ranges`: its torque, kp and kd ranges.
+    pub fn mit(ranges: &canjoint_protocol::mit::MitRanges) -> Self {
+        DriveReach {
+            torque_limit_nm: f64::from(ranges.t_max_nm),
+            max_gains: Some(PdGains {
+                kp_nm_per_rad: f64::from(ranges.kp_max),
+                kd_nm_s_per_rad: f64::from(ranges.kd_max),
+            }),
         }
     }
 }

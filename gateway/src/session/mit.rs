@@ -23,7 +23,8 @@ use canjoint_protocol::{DriveProtocol, Frame, ProtocolError, TimedFrame};
 
 use super::plan::{Step, Wait};
 use super::{
-    DriveCommand, DriveSession, Fault, JointFeedback, WatchdogUnavailable, watchdog_unavailable,
+    DriveCommand, DriveReach, DriveSession, Fault, JointFeedback, WatchdogUnavailable,
+    watchdog_unavailable,
 };
 
 /// Replies beyond the frames we sent before the motor counts as commanded by someone else.
@@ -160,8 +161,8 @@ impl DriveSession for MitSession {
         }
     }
 
-    fn torque_limit_nm(&self) -> f64 {
-        f64::from(self.config.ranges.t_max_nm)
+    fn reach(&self) -> DriveReach {
+        DriveReach::mit(&self.config.ranges)
     }
 
     fn startup_plan(&self) -> Vec<Step> {
@@ -284,13 +285,19 @@ impl DriveSession for MitSession {
                 q_rad,
                 qd_rad_s,
                 torque_ff_nm,
-            } => MitCommand {
-                pos_rad: q_rad as f32,
-                vel_rad_s: qd_rad_s as f32,
-                kp,
-                kd,
-                torque_ff_nm: torque_ff_nm as f32,
-            },
+                gains,
+            } => {
+                let (kp, kd) = gains.map_or((kp, kd), |g| {
+                    (g.kp_nm_per_rad as f32, g.kd_nm_s_per_rad as f32)
+                });
+                MitCommand {
+                    pos_rad: q_rad as f32,
+                    vel_rad_s: qd_rad_s as f32,
+                    kp,
+                    kd,
+                    torque_ff_nm: torque_ff_nm as f32,
+                }
+            }
         };
         let frame = self.encode(&next).map_err(|e| Fault::CommandRejected {
             reason: e.to_string(),

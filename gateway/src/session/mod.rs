@@ -49,7 +49,7 @@ pub use calibrate::{
     CalibrationPhase, CalibrationReport, DriveCalibration, NotACalibration, calibration_states,
 };
 pub use clear::{ClearReport, DamiaoClearing, ErrorClearing};
-pub use command::DriveCommand;
+pub use command::{DriveCommand, DriveReach, PdGains};
 pub use detect::{
     DetectedDrive, FirmwareDetection, SILENT_HEARTBEATS, SILENT_MIN_S, heartbeat_node,
 };
@@ -142,8 +142,9 @@ pub trait DriveSession: Send {
     /// The protocol this session speaks.
     fn protocol(&self) -> DriveProtocol;
 
-    /// The largest link torque this drive is set up to deliver, N·m (the controller's clamp).
-    fn torque_limit_nm(&self) -> f64;
+    /// What this drive can be asked for: its torque limit (the controller's clamp), and the
+    /// gains its commands may carry.
+    fn reach(&self) -> DriveReach;
 
     /// Frames that bring the drive up, in order, with what to wait for after each batch.
     fn startup_plan(&self) -> Vec<Step>;

@@ -12,6 +12,38 @@ use crate::server::motion::{Motion, check_points};
 use crate::server::supervisor::{MAX_DURATION_S, MotionRefused};
 
 impl JointController {
+    /// A spring–damper for the drive's PD: the drive must take gains with its commands, and
+    /// these must lie within its ranges.
+    fn check_drive_gains(&self, law: &Impedance) -> Result<(), MotionRefused> {
+        let max = self
+            .max_gains
+            .ok_or(MotionRefused::ImpedanceNeedsDriveGains)?;
+        for (what, value, limit, unit) in [
+            (
+                "stiffness",
+                law.stiffness_nm_per_rad,
+                max.kp_nm_per_rad,
+                "N·m/rad",
+            ),
+            (
+                "damping",
+                law.damping_nm_s_per_rad,
+                max.kd_nm_s_per_rad,
+                "N·m·s/rad",
+            ),
+        ] {
+            if value > limit {
+                return Err(MotionRefused::DriveGainOverRange {
+                    what,
+                    value,
+                    limit,
+                    unit,
+                });
+            }
+        }
+        Ok(())
+    }
+
     fn friction_reserve_nm(&self, vel_rad_s: f64) -> f64 {
         self.config
             .friction_model
@@ -210,9 +242,10 @@ impl JointController {
             } => {
                 let law = Impedance::new(*stiffness_nm_per_rad, *damping_nm_s_per_rad)?;
                 if self.config.drive_closes_loop {
-                    return Err(MotionRefused::ImpedanceNeedsTorqueLaw);
+                    self.check_drive_gains(&law)?;
+                } else {
+                    self.supervisor.check_impedance(&law)?;
                 }
-                self.supervisor.check_impedance(&law)?;
                 check_impedance_compensation(self.config.compensation)?;
                 self.supervisor
                     .check_motion(&Peaks::default(), *duration_s, 0.0)?;

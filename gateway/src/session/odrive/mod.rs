@@ -34,8 +34,8 @@ pub use value::{ValueError, ValueType};
 
 use super::plan::{Step, Wait};
 use super::{
-    DriveCommand, DriveSession, Fault, JointFeedback, STATE_CONFIRM_MARGIN_S, WatchdogUnavailable,
-    watchdog_unavailable,
+    DriveCommand, DriveReach, DriveSession, Fault, JointFeedback, STATE_CONFIRM_MARGIN_S,
+    WatchdogUnavailable, watchdog_unavailable,
 };
 
 /// How the session gets its feedback.
@@ -300,10 +300,12 @@ impl DriveSession for OdriveSession {
         DriveProtocol::Odrive(self.config.profile)
     }
 
-    fn torque_limit_nm(&self) -> f64 {
-        self.config
-            .units
-            .link_torque_from_current_nm(self.config.current_limit_a)
+    fn reach(&self) -> DriveReach {
+        DriveReach::torque_only(
+            self.config
+                .units
+                .link_torque_from_current_nm(self.config.current_limit_a),
+        )
     }
 
     fn startup_plan(&self) -> Vec<Step> {
@@ -469,10 +471,17 @@ impl DriveSession for OdriveSession {
             DriveCommand::Torque { torque_nm } => Message::SetInputTorque {
                 torque_nm: units.link_torque_to_motor_torque_nm(torque_nm) as f32,
             },
+            DriveCommand::Position { gains: Some(_), .. } => {
+                return Err(Fault::CommandRejected {
+                    reason: "an ODrive takes its position gains at bring-up, not with each command"
+                        .to_owned(),
+                });
+            }
             DriveCommand::Position {
                 q_rad,
                 qd_rad_s,
                 torque_ff_nm,
+                gains: None,
             } => Message::SetInputPos {
                 pos_turn: units.link_rad_to_motor_turns(q_rad) as f32,
                 vel_ff_turn_s: units.link_rad_s_to_motor_turns_per_s(qd_rad_s) as f32,

@@ -1,0 +1,181 @@
+//! Compensation through the drive's own position loop, on the embedded simulated joint in
+//! virtual time: the drive tracks the reference with its gains, and the friction compensation
+//! rides in its torque feed-forward. It must do what the gateway's own loop does for the
+//! paper's low sinusoid; a MIT motor's PD must hold a commanded spring–damper; and what the
+//! drive cannot take is refused before anything moves.
+
+mod sim_bench;
+
+use canjoint_gateway::controller::{Compensation, PositionLoop};
+use canjoint_gateway::experiment::{
+    CompareReport, Comparison, DEFAULT_REVERSAL_K_MU_PER_S, default_cases, default_push,
+    impedance_spec, run_impedance, score_impedance,
+};
+use canjoint_gateway::friction_model::CoulombViscous;
+use canjoint_gateway::impedance::Impedance;
+use canjoint_gateway::rig::{Bench, RigError};
+use canjoint_gateway::server::MotionRefused;
+use canjoint_protocol::DriveProtocol;
+use sim_bench::ODRIVE;
+
+/// What `gateway identify` finds on the plain (cold) simulated joint.
+const IDENTIFIED_COLD: CoulombViscous = CoulombViscous {
+    coulomb_nm: 2.513,
+    viscous_nm_s_per_rad: 0.995,
+    smoothing_rad_s: canjoint_gateway::friction_model::DEFAULT_SMOOTHING_RAD_S,
+};
+
+fn realistic_sine_low() -> CompareReport {
+    let mut bench = sim_bench::bench(ODRIVE);
+    bench.options.sim.realistic = true;
+    let cases: Vec<_> = default_cases(&[0.0])
+        .into_iter()
+        .filter(|c| c.label == "sine-low")
+        .collect();
+    Comparison {
+        bench: &bench,
+        cases: &cases,
+        k_mu_per_s: 100.0,
+        reversal_k_mu_per_s: DEFAULT_REVERSAL_K_MU_PER_S,
+        friction_model: IDENTIFIED_COLD,
+    }
+    .run(&mut |_, _, _| {})
+    .expect("the runs start")
+}
+
+#[test]
+fn the_drive_loop_with_compensation_tracks_as_well_as_the_gateway_loop() {
+    // Target: on the realistic joint the best compensation through the drive's loop is within
+    // 5 points of the gateway loop's model+observer on the low sinusoid, and at least 50
+    // points better than the drive's loop without compensation.
+    let report = realistic_sine_low();
+    let pct = |mode: &str| {
+        let row = report
+            .rows
+            .iter()
+            .find(|r| r.mode == mode)
+            .unwrap_or_else(|| panic!("a {mode} row"));
+        assert!(row.fault.is_none(), "{mode}: {:?}", row.fault);
+        row.vel_improvement_pct
+    };
+    let host = pct("model+observer");
+    let drive_none = pct("drive");
+    let best = [
+        "drive+model",
+        "drive+model+observer",
+        "drive+observer",
+        "drive+observer+",
+    ]
+    .into_iter()
+    .map(pct)
+    .fold(f64::NEG_INFINITY, f64::max);
+    eprintln!("host model+observer {host:.1} %, drive {drive_none:.1} %, best drive {best:.1} %");
+    assert!(best >= host - 5.0, "{}", report.to_text());
+    assert!(best >= drive_none + 50.0, "{}", report.to_text());
+    // Each compensation does in the drive's loop about what it does in the gateway's.
+    for mode in ["model", "model+observer", "observer"] {
+        let (gateway, drive) = (pct(mode), pct(&format!("drive+{mode}")));
+        assert!(
+            (gateway - drive).abs() < 10.0,
+            "{mode}: {gateway} vs {drive}"
+        );
+    }
+}
+
+fn mit_bench(position_loop: PositionLoop) -> Bench {
+    let mut bench = sim_bench::bench(DriveProtocol::Mit);
+    bench.config.friction_model = Some(IDENTIFIED_COLD);
+    bench.config.control.position_loop = position_loop;
+    bench
+}
+
+#[test]
+fn a_mit_motor_holds_the_commanded_spring_in_its_own_pd() {
+    // The spring–damper goes to the motor's kp and kd, the model torque and the friction
+    // compensation to its feed-forward; scored against the push the simulated joint got.
+    let mut bench = mit_bench(PositionLoop::Drive);
+    bench.options.sim.disturbance = default_push();
+    for law in [
+        Impedance {
+            stiffness_nm_per_rad: 20.0,
+            damping_nm_s_per_rad: 2.0,
+        },
+        Impedance {
+            stiffness_nm_per_rad: 100.0,
+            damping_nm_s_per_rad: 2.0,
+        },
+    ] {
+        let result = run_impedance(&bench, law, 12.0, Compensation::Model, None, &mut |_| {})
+            .expect("the run starts");
+        assert!(result.fault.is_none(), "{law:?}: {:?}", result.fault);
+        let rows = result.rows_of(1);
+        // The drive closed the loop: every cycle sent only the feed-forward (on this horizontal
+        // joint at rest in the command, the friction compensation), not the spring's torque.
+        assert!(
+            rows.iter()
+                .all(|r| (r.torque_out_nm - r.friction_comp_nm).abs() < 1e-9),
+            "{law:?}"
+        );
+        let m = score_impedance(&bench, 1, &rows, law).expect("the push moves the joint");
+        let error = m.stiffness_nm_per_rad / law.stiffness_nm_per_rad - 1.0;
+        eprintln!("{law:?}: {m:?}");
+        assert!(
+            error.abs() < 0.05,
+            "{law:?}: stiffness off by {error}: {m:?}"
+        );
+        let error = m.damping_nm_s_per_rad / law.damping_nm_s_per_rad - 1.0;
+        assert!(error.abs() < 0.15, "{law:?}: damping off by {error}: {m:?}");
+    }
+}
+
+fn refusal(bench: &Bench, law: Impedance) -> MotionRefused {
+    match bench.check(&impedance_spec(bench, law, 1.0, Compensation::None)) {
+        Err(RigError::Motion { refusal, .. }) => refusal,
+        other => panic!("{law:?}: {other:?}"),
+    }
+}
+
+#[test]
+fn what_the_drive_cannot_take_is_refused_before_anything_moves() {
+    // Beyond the motor's 12-bit kp range (0–500 N·m/rad by default).
+    let too_stiff = Impedance {
+        stiffness_nm_per_rad: 600.0,
+        damping_nm_s_per_rad: 1.0,
+    };
+    let e = refusal(&mit_bench(PositionLoop::Drive), too_stiff);
+    assert!(
+        matches!(
+            e,
+            MotionRefused::DriveGainOverRange {
+                what: "stiffness",
+                ..
+            }
+        ),
+        "{e}"
+    );
+    assert!(e.to_string().contains("600"), "{e}");
+    let too_damped = Impedance {
+        stiffness_nm_per_rad: 10.0,
+        damping_nm_s_per_rad: 6.0,
+    };
+    let e = refusal(&mit_bench(PositionLoop::Drive), too_damped);
+    assert!(
+        matches!(
+            e,
+            MotionRefused::DriveGainOverRange {
+                what: "damping",
+                ..
+            }
+        ),
+        "{e}"
+    );
+    // An ODrive takes its gains at bring-up: no spring–damper through its loop.
+    let mut odrive = sim_bench::bench(ODRIVE);
+    odrive.config.control.position_loop = PositionLoop::Drive;
+    let law = Impedance {
+        stiffness_nm_per_rad: 20.0,
+        damping_nm_s_per_rad: 2.0,
+    };
+    let e = refusal(&odrive, law);
+    assert_eq!(e, MotionRefused::ImpedanceNeedsDriveGains, "{e}");
+}
