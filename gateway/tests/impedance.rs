@@ -14,6 +14,7 @@ use canjoint_gateway::impedance::Impedance;
 use canjoint_gateway::metrics::ImpedanceMetrics;
 use canjoint_gateway::rig::Bench;
 use canjoint_gateway::server::{Command, JointConfig, MotionRefused, check_command};
+use canjoint_gateway::session::DriveReach;
 use sim_bench::ODRIVE;
 
 /// What `gateway identify` finds on the plain (cold) simulated joint.
@@ -121,14 +122,28 @@ fn impedance_refuses_the_raw_observer_which_would_hold_the_push() {
         ..server.joints[0]
     };
     for mode in [Compensation::Observer, Compensation::ModelObserver] {
-        let e = check_command(&joint(mode), 90.0, 1000.0, 10.0, &command).unwrap_err();
+        let e = check_command(
+            &joint(mode),
+            DriveReach::torque_only(90.0),
+            1000.0,
+            10.0,
+            &command,
+        )
+        .unwrap_err();
         assert!(
             matches!(e, MotionRefused::ImpedanceWithObserver { mode: m } if m == mode),
             "{mode}: {e}"
         );
         assert!(e.to_string().contains("rigid"), "{mode}: {e}");
     }
-    check_command(&joint(Compensation::Model), 90.0, 1000.0, 10.0, &command).unwrap();
+    check_command(
+        &joint(Compensation::Model),
+        DriveReach::torque_only(90.0),
+        1000.0,
+        10.0,
+        &command,
+    )
+    .unwrap();
     let bad = Command::Impedance {
         joint: None,
         stiffness_nm_per_rad: -1.0,
@@ -136,7 +151,14 @@ fn impedance_refuses_the_raw_observer_which_would_hold_the_push() {
         duration_s: 5.0,
         then: Default::default(),
     };
-    let e = check_command(&joint(Compensation::None), 90.0, 1000.0, 10.0, &bad).unwrap_err();
+    let e = check_command(
+        &joint(Compensation::None),
+        DriveReach::torque_only(90.0),
+        1000.0,
+        10.0,
+        &bad,
+    )
+    .unwrap_err();
     assert!(matches!(e, MotionRefused::Impedance(_)), "{e}");
     assert!(e.to_string().contains("stiffness_nm_per_rad -1"), "{e}");
 }
