@@ -280,6 +280,9 @@ fn parse_latency_s(value: &str) -> Result<f64, FaultReason> {
 pub struct LinkFaults {
     /// Probability that a frame is lost.
     pub drop_probability: f64,
+    /// The bus's configured one-way latency in s (`[bus] latency_s`,
+    /// [`crate::bus_config::BusConfig`]): not a fault, the adapter's, so a `delay` adds to it.
+    pub latency_s: f64,
     /// Fixed extra latency in s.
     pub delay_s: f64,
     /// Upper bound of the uniform random extra latency in s.
@@ -311,7 +314,8 @@ impl LinkFaults {
     }
 
     /// What becomes of `frame`, sent by a node (`from_node`) or by the host: `None` if lost,
-    /// else the (maybe corrupted) frame and its extra latency in s.
+    /// else the (maybe corrupted) frame and its latency in s beyond the wire (the configured
+    /// latency, the delay and the jitter).
     pub fn transmit(
         &self,
         frame: Frame,
@@ -339,7 +343,7 @@ impl LinkFaults {
         } else {
             0.0
         };
-        Some((frame, self.delay_s + jitter_s))
+        Some((frame, self.latency_s + self.delay_s + jitter_s))
     }
 }
 
@@ -439,19 +443,21 @@ mod tests {
     }
 
     #[test]
-    fn latency_is_delay_plus_bounded_jitter() {
+    fn latency_is_the_configured_latency_plus_delay_plus_bounded_jitter() {
         let frame = Frame::data(CanId::standard(1).unwrap(), &[1]).unwrap();
-        let faults = LinkFaults {
-            delay_s: 0.002,
+        let mut faults = LinkFaults {
+            latency_s: 0.001,
             jitter_s: 0.001,
             ..LinkFaults::default()
         };
+        // A delay fault adds to the bus's latency, it does not replace it.
+        assert!(faults.apply_spec(FaultSpec::Delay { delay_s: 0.002 }));
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let latencies: Vec<f64> = (0..1000)
             .map(|_| faults.transmit(frame, true, &mut rng).unwrap().1)
             .collect();
-        assert!(latencies.iter().all(|l| (0.002..0.003).contains(l)));
+        assert!(latencies.iter().all(|l| (0.003..0.004).contains(l)));
         let mean = latencies.iter().sum::<f64>() / 1000.0;
-        assert!((mean - 0.0025).abs() < 1e-4, "{mean}");
+        assert!((mean - 0.0035).abs() < 1e-4, "{mean}");
     }
 }

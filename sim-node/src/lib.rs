@@ -14,7 +14,7 @@
 //! - [`plant`]: sans-IO physics stepped with explicit `dt`; [`plant::PlantConfig`] (TOML, validated)
 //! - [`node`]: the emulated drivers; [`node_config`]: their settings
 //! - [`virtual_bus`]: several nodes and a host on one in-process bus in lockstep virtual time
-//!   (the gateway's `--bus sim` and the tests)
+//!   (the gateway's `--bus sim` and the tests); [`bus_config`]: its settings (latency)
 //! - [`faults`]: fault injection (`--fault` specs)
 //! - [`attach`]: wall-clock runners for the binary — socketcand raw-mode TCP server, SocketCAN
 //! - [`config_file`]: how the files a user names are read (regular, of bounded size)
@@ -44,6 +44,7 @@
 
 pub mod arm_file;
 pub mod attach;
+pub mod bus_config;
 pub mod config_file;
 pub mod faults;
 pub mod node;

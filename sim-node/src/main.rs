@@ -43,7 +43,7 @@ struct Args {
     /// Node (MIT: motor) id; repeat or give a comma list for several nodes [default: 0].
     #[arg(long, value_name = "N", value_delimiter = ',')]
     node: Vec<u8>,
-    /// TOML file with [plant] and [node] sections.
+    /// TOML file with [plant], [node] and [bus] sections.
     // The brackets are TOML table names in the --help text, not rustdoc links.
     #[allow(rustdoc::broken_intra_doc_links)]
     #[arg(long, value_name = "FILE")]
@@ -160,6 +160,9 @@ fn build_rig(args: &Args) -> anyhow::Result<(Rig, Vec<String>)> {
             (Rig::single(bus), Vec::new())
         }
     };
+    for bus in rig.0.buses_mut() {
+        bus.configure(&config.bus)?;
+    }
     for spec in &args.fault {
         for bus in rig.0.buses_mut() {
             // A bus-off here ends like one on a SocketCAN interface with restart-ms.

@@ -1,9 +1,12 @@
 //! The emulated drive's settings (`[node]` of the sim-node TOML file) and the combined file
-//! (`[plant]` = [`PlantConfig`], `[node]` = [`NodeConfig`]).
+//! (`[plant]` = [`PlantConfig`], `[node]` = [`NodeConfig`], `[bus]` = [`BusConfig`]).
 //!
 //! ```toml
 //! [plant.joint]
 //! payload_kg = 1.0
+//!
+//! [bus]
+//! latency_s = 0.001             # one way, each direction (a USB-CAN adapter's); default 0
 //!
 //! [node]
 //! watchdog_timeout_s = 0.2      # 0 = off (the firmware's default)
@@ -43,6 +46,7 @@ use canjoint_dynamics::small_file::SmallFileError;
 use canjoint_protocol::mit::{MitRanges, ReplyId, ReplyVariant};
 use canjoint_protocol::odrive::Profile;
 
+use crate::bus_config::BusConfig;
 use crate::config_file::read_config_file;
 use crate::plant::{ConfigError, PlantConfig};
 
@@ -357,7 +361,7 @@ fn positive(key: &str, value: f64) -> Result<(), SimConfigError> {
     }
 }
 
-/// The whole sim-node file: `[plant]` and `[node]`, both optional.
+/// The whole sim-node file: `[plant]`, `[node]` and `[bus]`, each optional.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SimConfig {
@@ -365,6 +369,8 @@ pub struct SimConfig {
     pub plant: PlantConfig,
     /// The emulated drive (`[node]`); absent = [`NodeConfig::default`].
     pub node: NodeConfig,
+    /// The simulated bus (`[bus]`); absent = [`BusConfig::default`] (no latency).
+    pub bus: BusConfig,
 }
 
 impl SimConfig {
@@ -376,6 +382,7 @@ impl SimConfig {
         })?;
         config.plant.validate()?;
         config.node.validate()?;
+        config.bus.validate()?;
         Ok(config)
     }
 
@@ -417,6 +424,26 @@ mod tests {
         assert_eq!(config.plant.joint.payload_kg, 1.5);
         assert_eq!(config.node.watchdog_timeout_s, 0.2);
         assert_eq!(config.node.cyclic.periods(Profile::Fw06).heartbeat_s, 0.05);
+    }
+
+    #[test]
+    fn the_bus_latency_is_read_and_checked() {
+        let config = SimConfig::from_toml_str("[bus]\nlatency_s = 0.001\n", "test").unwrap();
+        assert_eq!(config.bus.latency_s, 0.001);
+        for (text, value) in [
+            ("[bus]\nlatency_s = 0.25\n", "0.25"),
+            ("[bus]\nlatency_s = -0.001\n", "-0.001"),
+        ] {
+            let err = SimConfig::from_toml_str(text, "test")
+                .unwrap_err()
+                .to_string();
+            assert!(
+                err.contains("bus.latency_s") && err.contains(value),
+                "{err}"
+            );
+        }
+        let unknown = SimConfig::from_toml_str("[bus]\nlatency_ms = 1\n", "test").unwrap_err();
+        assert!(unknown.to_string().contains("latency_ms"), "{unknown}");
     }
 
     #[test]

@@ -13,6 +13,8 @@
 //! latency); node frames come out of [`VirtualBus::recv`] in order with the time they reached
 //! the host.
 //! [`VirtualBus::step`] advances every node and its plant in sub-steps of 50 µs.
+//! A configured one-way latency ([`VirtualBus::configure`], `[bus] latency_s`: a USB-CAN
+//! adapter's) delays every frame in both directions after the wire, as an injected `delay` does.
 //! Faults ([`crate::faults`]) apply to frames in both directions (`corrupt-feedback` to the
 //! nodes' frames only), with the bus's seeded RNG:
 //! a run is reproducible from its seed. Frames from one sender keep their order under jitter.
@@ -50,6 +52,7 @@ use rand_chacha::ChaCha8Rng;
 
 use canjoint_protocol::{DriveProtocol, Frame};
 
+use crate::bus_config::BusConfig;
 use crate::faults::{FaultSpec, LinkFaults};
 use crate::node::{MitNode, Node, OdriveNode, mit::MitNodeError};
 use crate::node_config::{NodeConfig, SimConfigError};
@@ -332,6 +335,14 @@ impl VirtualBus {
         self.wire = bitrate_bit_s
             .filter(|b| b.is_finite() && *b > 0.0)
             .map(|bitrate_bit_s| Wire::new(bitrate_bit_s, self.now_s));
+    }
+
+    /// Takes the bus's settings into force (checked first: an invalid latency changes nothing):
+    /// every frame sent from now on, either way, arrives `latency_s` after the wire carried it.
+    pub fn configure(&mut self, config: &BusConfig) -> Result<(), SimConfigError> {
+        config.validate()?;
+        self.link.latency_s = config.latency_s;
+        Ok(())
     }
 
     /// When the wire finishes a frame of `dlc` bytes put on it now, or `None` (counted) if

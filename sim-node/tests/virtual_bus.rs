@@ -234,3 +234,39 @@ fn two_drives_on_one_arm_move_the_same_coupled_plant() {
         "an arm joint has no plant of its own"
     );
 }
+
+#[test]
+fn the_bus_latency_adds_twice_itself_to_a_round_trip_and_adds_to_a_delay() {
+    use canjoint_sim::bus_config::BusConfig;
+
+    // The time from a Get_Version request to its answer, on an ideal wire (no wire time, so
+    // no contention with the cyclic frames that would depend on the latency).
+    let round_trip_s = |latency_s: f64, faults: &[&str]| {
+        let mut bus = bus_with_node(1, faults);
+        bus.set_bitrate(None);
+        bus.configure(&BusConfig { latency_s }).unwrap();
+        bus.step(0.01);
+        drain(&mut bus);
+        let asked_s = bus.now_s();
+        bus.send(odrive::request_empty_data(Profile::Fw06, 1, CmdId::GetVersion).unwrap());
+        bus.step(0.02);
+        let answer = drain(&mut bus)
+            .into_iter()
+            .find(|f| f.frame.id() == odrive::frame_id(1, CmdId::GetVersion).unwrap())
+            .expect("the version is answered");
+        answer.t_s - asked_s
+    };
+    let plain_s = round_trip_s(0.0, &[]);
+    assert!(plain_s.abs() < 1e-9, "{plain_s}");
+    let grown_s = round_trip_s(0.001, &[]) - plain_s;
+    assert!((grown_s - 0.002).abs() < 1e-9, "{grown_s}");
+    let with_delay_s = round_trip_s(0.001, &["delay=500us"]) - plain_s;
+    assert!((with_delay_s - 0.003).abs() < 1e-9, "{with_delay_s}");
+
+    let mut bus = bus_with_node(1, &[]);
+    let refused = bus.configure(&BusConfig { latency_s: 0.2 }).unwrap_err();
+    assert!(
+        refused.to_string().contains("bus.latency_s = 0.2"),
+        "{refused}"
+    );
+}

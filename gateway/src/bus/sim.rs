@@ -29,6 +29,7 @@ use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::time::{Duration, Instant};
 
 use canjoint_protocol::{DriveProtocol, Frame, TimedFrame};
+use canjoint_sim::bus_config::BusConfig;
 use canjoint_sim::faults::FaultSpec;
 use canjoint_sim::node_config::NodeConfig;
 use canjoint_sim::plant::{ArmJointConfig, ArmPlant, PlantConfig, SharedArmPlant};
@@ -57,6 +58,8 @@ pub struct SimSection {
     pub plant: PlantConfig,
     /// Driver-node parameters (`[sim.node]`, the simulator's `[node]`).
     pub node: NodeConfig,
+    /// The simulated bus (`[sim.bus]`, the simulator's `[bus]`): its one-way latency.
+    pub bus: BusConfig,
     /// Seed of the plant noise and the fault RNG.
     pub seed: u64,
 }
@@ -79,6 +82,9 @@ pub enum SimSetupError {
     /// The arm's plant refused its configuration.
     #[error("embedded sim arm: {0}")]
     Arm(canjoint_sim::plant::ConfigError),
+    /// `[sim.bus]` is out of range.
+    #[error("embedded sim bus: {0}")]
+    Bus(canjoint_sim::node_config::SimConfigError),
     /// A joint on a bus the arm does not have.
     #[error("embedded sim arm: joint {joint} is on bus {bus}, which the arm does not have")]
     NoSuchBus {
@@ -94,6 +100,7 @@ impl Default for SimSection {
         SimSection {
             plant: PlantConfig::default(),
             node: NodeConfig::default(),
+            bus: BusConfig::default(),
             seed: 1,
         }
     }
@@ -109,7 +116,7 @@ pub enum SimSectionError {
     /// `[sim.plant]` is out of range.
     #[error(transparent)]
     Plant(#[from] canjoint_sim::plant::ConfigError),
-    /// `[sim.node]` is out of range.
+    /// `[sim.node]` or `[sim.bus]` is out of range.
     #[error(transparent)]
     Node(#[from] canjoint_sim::node_config::SimConfigError),
 }
@@ -120,6 +127,7 @@ impl SimSection {
         let section: SimSection = table.clone().try_into().map_err(SimSectionError::Parse)?;
         section.plant.validate()?;
         section.node.validate()?;
+        section.bus.validate()?;
         Ok(section)
     }
 }
@@ -213,14 +221,15 @@ impl SimBus {
             name: "sim".to_owned(),
             nodes: node_ids.iter().map(|&id| (id, protocol)).collect(),
         };
-        Ok(Self::finish(
+        Self::finish(
             vec![bus],
             Vec::new(),
             vec![channel],
+            &section.bus,
             faults,
             pace,
             bitrate_bit_s,
-        ))
+        )
     }
 
     /// The virtual buses of `arm` (each at `bitrate_bit_s`, with the faults): one node per
@@ -268,32 +277,36 @@ impl SimBus {
                 })?;
             channels[j.bus].nodes.push((j.node, j.protocol));
         }
-        Ok(Self::finish(
+        Self::finish(
             buses,
             vec![plant],
             channels,
+            &section.bus,
             faults,
             pace,
             bitrate_bit_s,
-        ))
+        )
     }
 
+    #[allow(clippy::too_many_arguments)]
     fn finish(
         mut buses: Vec<VirtualBus>,
         arms: Vec<SharedArmPlant>,
         channels: Vec<Channel>,
+        bus_config: &BusConfig,
         faults: &[FaultSpec],
         pace: Pace,
         bitrate_bit_s: f64,
-    ) -> (Self, SimProbe) {
+    ) -> Result<(Self, SimProbe), BusError> {
         for bus in &mut buses {
             bus.set_bitrate(Some(bitrate_bit_s));
+            bus.configure(bus_config).map_err(SimSetupError::Bus)?;
             for fault in faults {
                 bus.inject(*fault);
             }
         }
         let rig = Arc::new(Mutex::new(Rig::new(buses, arms)));
-        (
+        Ok((
             SimBus {
                 rig: rig.clone(),
                 channels,
@@ -304,7 +317,7 @@ impl SimBus {
                 reached_s: 0.0,
             },
             SimProbe { rig },
-        )
+        ))
     }
 
     /// Which bus carries the drive `frame` is addressed to (the only one, with one).
@@ -453,6 +466,42 @@ impl Probe for SimProbe {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn section(text: &str) -> Result<SimSection, SimSectionError> {
+        let table: toml::Table = toml::from_str(text).unwrap();
+        SimSection::from_table(&table)
+    }
+
+    #[test]
+    fn the_bus_latency_is_read_checked_and_delays_the_drives_frames() {
+        let first_heartbeat_s = |section: &SimSection| {
+            let (mut bus, _probe) = SimBus::new(
+                section,
+                DriveProtocol::default(),
+                &[0],
+                &[],
+                Pace::Fast,
+                1e6,
+            )
+            .unwrap();
+            bus.recv_until(0.05)
+                .unwrap()
+                .expect("the heartbeat at 0")
+                .t_s
+        };
+        let slow = section("[bus]\nlatency_s = 0.002\n").unwrap();
+        assert_eq!(slow.bus.latency_s, 0.002);
+        let lag_s = first_heartbeat_s(&slow) - first_heartbeat_s(&SimSection::default());
+        assert!((lag_s - 0.002).abs() < 1e-9, "{lag_s}");
+        for (text, needle) in [
+            ("[bus]\nlatency_s = 0.5\n", "bus.latency_s = 0.5"),
+            ("[bus]\nlatency_s = -1e-3\n", "bus.latency_s = -0.001"),
+            ("[bus]\ndelay_s = 0.001\n", "delay_s"),
+        ] {
+            let e = section(text).unwrap_err().to_string();
+            assert!(e.contains(needle), "{e}");
+        }
+    }
 
     #[test]
     fn a_deadline_a_rounding_error_away_is_reached_not_spun_on() {
