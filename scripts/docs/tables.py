@@ -498,6 +498,63 @@ def _(gw):
     return table + "\n\nFriction the observer learned: " + "; ".join(learned) + "."
 
 
+# --- docs/drive-loop.md ---------------------------------------------------------------------
+
+DRIVE_MODES = ["drive", "drive+model", "drive+model+observer", "drive+observer", "drive+observer+"]
+
+# docs/drive-loop.md's adapter.toml: a USB-CAN adapter's 1 ms each way, and the setpoints led
+# by that round trip and half a 250 Hz period.
+ADAPTER = """\
+[sim.bus]
+latency_s = 0.001
+
+[control]
+setpoint_lead_s = 0.004
+"""
+
+
+def slow_host(gw):
+    return gw("compare", "--realistic", "--rate", "250", "--config",
+              gw.config("adapter.toml", ADAPTER))["result"]
+
+
+@table("docs/drive-loop.md", "drive-loop")
+def _(gw):
+    fast, slow = gw("compare", "--realistic")["result"], slow_host(gw)
+    rows = []
+    for case in ("sine-low", "sine-high"):
+        for mode in ["none", "model", "model+observer", "observer", "observer+"] + DRIVE_MODES:
+            f, s = row(fast, case, mode), row(slow, case, mode)
+            kept = "-" if mode in ("none", "drive") or None in (
+                s["vel_improvement_pct"], f["vel_improvement_pct"]) else pct(
+                100 * s["vel_improvement_pct"] / f["vel_improvement_pct"])
+            rows.append([f"`{case}`", f"`{mode}`", pct(f["vel_improvement_pct"]),
+                         pct(f["pos_improvement_pct"]),
+                         pct(s["vel_improvement_pct"]) + (" STOPPED" if s["fault"] else ""),
+                         pct(s["pos_improvement_pct"]), kept])
+    return markdown(["case", "mode", "velocity, 1 kHz", "position, 1 kHz",
+                     "velocity, 250 Hz + 1 ms", "position, 250 Hz + 1 ms",
+                     "velocity kept at 250 Hz"], rows)
+
+
+@table("docs/drive-loop.md", "drive-impedance")
+def _(gw):
+    rows = []
+    for k in ("20", "100", "500"):
+        for owner in ("gateway", "drive"):
+            run = gw("--protocol", "mit", "impedance", "--stiffness", k, "--damping", "2",
+                     "--compensation", "model", "--position-loop", owner)
+            m = run["metrics"]
+            stiffness = m["stiffness_nm_per_rad"]
+            rows.append([k, owner, f"{num(stiffness, 1)} ({signed(100 * (stiffness / float(k) - 1))})",
+                         f"{num(m['damping_nm_s_per_rad'], 2)} "
+                         f"({signed(100 * (m['damping_nm_s_per_rad'] / 2 - 1))})",
+                         f"{num(m['friction_nm'], 3)} N·m", f"{num(m['breakaway_nm'], 3)} N·m",
+                         f"{num(m['rms_deviation_rad'], 4)} rad"])
+    return markdown(["K, N·m/rad", "loop", "stiffness", "damping (D = 2)", "drag while moving",
+                     "felt breakaway", "RMS deviation"], rows)
+
+
 @table("docs/results.md", "planar2")
 def _(gw):
     report = gw("compare", "--model", "planar2")["result"]

@@ -8,7 +8,8 @@
 //!                    # heartbeat_timeout_s, poll_feedback, endpoints_file, watchdog_timeout_s
 //! [control]          # rate_hz, bandwidth_hz, ki_per_s3, k_mu_per_s, k_mu_reversal_per_s,
 //!                    # reversal_window_s, dual_encoder, max_missed_cycles, overrun_window_cycles,
-//!                    # overrun_max_fraction, bitrate_bit_s, stop_timeout_s, position_loop
+//!                    # overrun_max_fraction, bitrate_bit_s, stop_timeout_s, position_loop,
+//!                    # setpoint_lead_s
 //! [model]            # the controller's rigid-body model (SingleJoint fields)
 //! [friction_model]   # coulomb_nm, viscous_nm_s_per_rad (written by `gateway identify`)
 //! [mit]              # preset, torque_limit_nm, zero_on_start, reply_id
@@ -153,6 +154,10 @@ pub struct ControlConfig {
     /// Who closes the position loop: `gateway` (torque commands) or `drive` (the drive's own
     /// position controller, with the compensation in its torque feed-forward).
     pub position_loop: PositionLoop,
+    /// With `position_loop = "drive"`: how far ahead of each sample the setpoint sent is
+    /// taken, s (default: half a period, the middle of the period the drive holds it; add the
+    /// adapter's round trip where it is known).
+    pub setpoint_lead_s: Option<f64>,
 }
 
 impl Default for ControlConfig {
@@ -172,6 +177,7 @@ impl Default for ControlConfig {
             bitrate_bit_s: 1e6,
             stop_timeout_s: 0.5,
             position_loop: PositionLoop::Gateway,
+            setpoint_lead_s: None,
         }
     }
 }
@@ -362,6 +368,9 @@ impl GatewayConfig {
             c.positive("control.k_mu_reversal_per_s", kr, 1e6)?;
         }
         c.positive("control.reversal_window_s", k.reversal_window_s, 10.0)?;
+        if let Some(lead_s) = k.setpoint_lead_s {
+            c.range("control.setpoint_lead_s", lead_s, 0.0, 0.1, false)?;
+        }
         c.count(
             "control.max_missed_cycles",
             k.max_missed_cycles,

@@ -181,6 +181,10 @@ pub fn server_config(
         friction_model: config.friction_model,
         dual_encoder: config.control.dual_encoder,
         drive_closes_loop,
+        setpoint_lead_s: config
+            .control
+            .setpoint_lead_s
+            .unwrap_or(0.5 / config.control.rate_hz),
         // Checked on load: a joint's own keys over `[limits]` always make bounds.
         limits: arm_joint(node_id)
             .and_then(|j| j.limits(&config.limits).ok())

@@ -60,6 +60,11 @@ pub struct JointConfig {
     /// The drive's own position controller closes the loop (ODrive POSITION mode, MIT kp/kd)
     /// instead of the gateway's torque law; the observer still runs.
     pub drive_closes_loop: bool,
+    /// How far ahead of the sample's time the setpoints sent to a drive that closes the loop
+    /// are taken, s: the drive applies each one later (the adapter's way there) and holds it
+    /// for a period.
+    #[serde(default)]
+    pub setpoint_lead_s: f64,
     /// The supervisor's bounds.
     pub limits: Limits,
     /// How the drive sits on the joint (direction, zero offset).
@@ -390,6 +395,7 @@ impl JointController {
                 Some((q_link_rad, qd_link_rad_s)) => (q_link_rad, qd_link_rad_s, Some(fb.qd_rad_s)),
                 None => (fb.q_rad, fb.qd_rad_s, None),
             };
+        let mut setpoint = None;
         let (control, accel_rad_s2) = match demand {
             // A spring–damper asks for no acceleration: the model adds gravity and Coriolis.
             Demand::Torque(_) | Demand::Impedance { .. } => (None, 0.0),
@@ -403,8 +409,14 @@ impl JointController {
                 self.supervisor
                     .check_following(fb, reference.q_rad, reference.qd_rad_s)?;
                 if self.config.drive_closes_loop {
-                    // The drive's own loop gives the feedback; the model gives the feed-forward.
-                    (None, reference.qdd_rad_s2)
+                    // The drive's own loop gives the feedback; the model gives the feed-forward,
+                    // for the setpoint the drive will be holding.
+                    let ahead = self
+                        .active
+                        .reference_ahead(fb.t_s + self.config.setpoint_lead_s)
+                        .unwrap_or(reference);
+                    setpoint = Some(ahead);
+                    (None, ahead.qdd_rad_s2)
                 } else {
                     let control = self
                         .law
@@ -423,6 +435,7 @@ impl JointController {
             ended,
             elapsed_s,
             control,
+            setpoint,
             input: ArmInput {
                 q_rad: fb.q_rad,
                 qd_rad_s: fb.qd_rad_s,
@@ -513,7 +526,8 @@ impl JointController {
             }
             Demand::Track(reference) => {
                 self.last_ref = Some(reference);
-                let compensation_nm = self.law.friction_compensation_nm(estimate_nm, &reference);
+                let setpoint = p.setpoint.unwrap_or(reference);
+                let compensation_nm = self.law.friction_compensation_nm(estimate_nm, &setpoint);
                 match p.control {
                     None => {
                         // The drive's loop gives the feedback; the feed-forward is the model
@@ -524,8 +538,8 @@ impl JointController {
                             .map_err(|e| self.control_error(e))?;
                         (
                             DriveCommand::Position {
-                                q_rad: reference.q_rad,
-                                qd_rad_s: reference.qd_rad_s,
+                                q_rad: setpoint.q_rad,
+                                qd_rad_s: setpoint.qd_rad_s,
                                 torque_ff_nm: feed_forward.torque_nm,
                                 gains: None,
                             },
@@ -632,6 +646,8 @@ pub(crate) struct Prepared {
     elapsed_s: f64,
     /// The gateway's own law's acceleration (`None`: a torque motion, or the drive closes the loop).
     control: Option<Acceleration>,
+    /// The reference the drive is sent, where it closes the loop (ahead of the sample's).
+    setpoint: Option<ReferenceState>,
     /// What the joint brings to the model evaluation.
     pub input: ArmInput,
 }

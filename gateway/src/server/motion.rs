@@ -116,7 +116,6 @@ impl Active {
     /// here says so, and its demand is the hold at its end.
     pub(crate) fn demand(&mut self, t_s: f64, from_rad: f64) -> (Demand, Option<Ended>) {
         let (t0, q0) = *self.start.get_or_insert((t_s, from_rad));
-        let t_rel = t_s - t0;
         if let Motion::MoveTo {
             to_rad,
             duration_s,
@@ -132,8 +131,30 @@ impl Active {
                 then,
             };
         }
+        if let Motion::Stream(points) = &mut self.motion {
+            // The points behind the present are done with.
+            while points.len() >= 2 && points[1].t_s <= t_s {
+                points.pop_front();
+            }
+        }
+        self.demand_at(t_s, t0, q0)
+    }
+
+    /// The reference the motion, started, will have at `t_s` (a later time than the present
+    /// sample's: what a drive that applies a setpoint later is to get); `None` for a motion
+    /// without one.
+    pub(crate) fn reference_ahead(&self, t_s: f64) -> Option<ReferenceState> {
+        let (t0, q0) = self.start?;
+        match self.demand_at(t_s, t0, q0).0 {
+            Demand::Track(reference) => Some(reference),
+            Demand::Torque(_) | Demand::Impedance { .. } => None,
+        }
+    }
+
+    fn demand_at(&self, t_s: f64, t0: f64, q0: f64) -> (Demand, Option<Ended>) {
+        let t_rel = t_s - t0;
         let hold = |q: f64| Demand::Track(ReferenceState::hold(q));
-        match &mut self.motion {
+        match &self.motion {
             Motion::Hold => (hold(q0), None),
             Motion::ZeroTorque => (Demand::Torque(0.0), None),
             Motion::Torque(torque_nm) => (Demand::Torque(*torque_nm), None),
@@ -167,7 +188,7 @@ impl Active {
                 }
                 (Demand::Track(reference), ended)
             }
-            Motion::MoveTo { .. } => unreachable!("turned into a run above"),
+            Motion::MoveTo { .. } => unreachable!("a move becomes a run on its first cycle"),
             Motion::Stream(points) => (Demand::Track(stream_reference(points, t_s, q0)), None),
             Motion::Impedance {
                 law,
@@ -240,16 +261,15 @@ pub(crate) fn check_points(after_s: Option<f64>, points: &[Point]) -> Result<(),
 /// The reference between streamed points: cubic Hermite on position and velocity (velocity
 /// from the slope where a point gives none); before the first point it holds the start, after
 /// the last it holds the last point. Points that are behind are dropped.
-fn stream_reference(points: &mut VecDeque<Point>, t_s: f64, start_rad: f64) -> ReferenceState {
-    while points.len() >= 2 && points[1].t_s <= t_s {
-        points.pop_front();
-    }
+fn stream_reference(points: &VecDeque<Point>, t_s: f64, start_rad: f64) -> ReferenceState {
+    // The segment `t_s` is in: the last point at or before it, and the next.
+    let at = points.iter().skip(1).take_while(|p| p.t_s <= t_s).count();
     let reference = |q_rad, qd_rad_s, qdd_rad_s2| ReferenceState {
         q_rad,
         qd_rad_s,
         qdd_rad_s2,
     };
-    match (points.front(), points.get(1)) {
+    match (points.get(at), points.get(at + 1)) {
         (None, _) => reference(start_rad, 0.0, 0.0),
         (Some(p), _) if t_s < p.t_s => reference(start_rad, 0.0, 0.0),
         (Some(p), None) => reference(p.q_rad, 0.0, 0.0),

@@ -171,6 +171,7 @@ mod tests {
                     friction_model: None,
                     dual_encoder: false,
                     drive_closes_loop: false,
+                    setpoint_lead_s: 0.0,
                     limits: Limits::default(),
                     mounting: Mounting::default(),
                 };
