@@ -7,16 +7,13 @@
 //! and Damiao's own firmware do, so a value within rounding of a code boundary may land one
 //! code apart. The test allows that one code and requires 99 % of the frames to be identical.
 
-use std::io::Write;
-use std::path::PathBuf;
-use std::process::{Command, Stdio};
-
 use canjoint_protocol::mit::{
     self, DamiaoReply, DamiaoState, MitCommand, MitRanges, decode_damiao_reply, encode_damiao_reply,
 };
+use canjoint_system_tests::python_reference;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use serde_json::{Value, json};
+use serde_json::json;
 
 /// Our presets and the damiao-motor motor types they stand for.
 const MODELS: [(&str, &str); 8] = [
@@ -29,10 +26,6 @@ const MODELS: [(&str, &str); 8] = [
     ("damiao-j8009", "8009"),
     ("damiao-j10010", "10010"),
 ];
-
-fn script() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("python/damiao_reference.py")
-}
 
 /// The five fields of a command frame: p16, v12, kp12, kd12, t12.
 fn fields(payload: &[u8]) -> [i32; 5] {
@@ -96,26 +89,7 @@ fn damiao_frames_match_the_damiao_motor_package() {
         "commands": commands,
         "replies": reply_frames.iter().map(|f| hex(f.payload())).collect::<Vec<_>>(),
     });
-    let mut child = Command::new(&python)
-        .arg(script())
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("run the damiao-motor reference");
-    child
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(request.to_string().as_bytes())
-        .unwrap();
-    let out = child.wait_with_output().unwrap();
-    assert!(
-        out.status.success(),
-        "damiao_reference.py: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let reference: Value = serde_json::from_slice(&out.stdout).expect("its JSON");
+    let reference = python_reference::run(&python, "damiao_reference.py", request);
 
     // Commands: each field within one code, nearly every frame identical.
     let theirs = reference["commands"].as_array().unwrap();
