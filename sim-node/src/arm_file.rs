@@ -15,6 +15,7 @@ use canjoint_protocol::{DriveProtocol, ProtocolChoice, ProtocolError};
 pub use canjoint_dynamics::arm_file::{ArmFile, ArmJoint, ArmSection};
 
 use crate::config_file::read_config_file;
+use crate::node::integration_for;
 use crate::node_config::NodeConfig;
 use crate::plant::{ArmJointConfig, ArmPlant, ConfigError, IntegrationConfig, SharedArmPlant};
 use crate::rig::Rig;
@@ -146,8 +147,32 @@ pub fn rig(
             ..defaults.clone()
         })
         .collect();
-    let mut plant = ArmPlant::new(model, &joints, &IntegrationConfig::default(), seed)
+    // An emulated drive runs one firmware: `odrive` is fw 0.6.
+    let parse = |key: String, p: &str| -> Result<DriveProtocol, ArmRigError> {
+        p.parse::<ProtocolChoice>()
+            .map(ProtocolChoice::assumed)
+            .map_err(|source| ArmRigError::Protocol { key, source })
+    };
+    let arm_protocol = match &arm.protocol {
+        Some(p) => parse("arm.protocol".into(), p)?,
+        None => protocol,
+    };
+    let protocols = arm
+        .joints
+        .iter()
+        .enumerate()
+        .map(|(joint, spec)| match &spec.protocol {
+            Some(p) => parse(format!("arm.joints[{joint}].protocol"), p),
+            None => Ok(arm_protocol),
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    // The arm integrates fast enough for every drive's loop (a MIT drive's 40 kHz PD).
+    let integration = protocols
+        .iter()
+        .try_fold(IntegrationConfig::default(), |i, p| integration_for(&i, *p))
         .map_err(ArmRigError::Plant)?;
+    let mut plant =
+        ArmPlant::new(model, &joints, &integration, seed).map_err(ArmRigError::Plant)?;
     if let Some(start) = &arm.sim_start_rad {
         plant
             .set_state(start, &vec![0.0; start.len()])
@@ -160,25 +185,11 @@ pub fn rig(
         .enumerate()
         .map(|(k, _)| VirtualBus::new(seed.wrapping_add(k as u64)))
         .collect();
-    // An emulated drive runs one firmware: `odrive` is fw 0.6.
-    let parse = |key: String, p: &str| -> Result<DriveProtocol, ArmRigError> {
-        p.parse::<ProtocolChoice>()
-            .map(ProtocolChoice::assumed)
-            .map_err(|source| ArmRigError::Protocol { key, source })
-    };
-    let arm_protocol = match &arm.protocol {
-        Some(p) => parse("arm.protocol".into(), p)?,
-        None => protocol,
-    };
-    for (joint, spec) in arm.joints.iter().enumerate() {
+    for ((joint, spec), protocol) in arm.joints.iter().enumerate().zip(protocols) {
         let k = channels
             .iter()
             .position(|c| c == channel(spec))
             .expect("every joint's channel is listed");
-        let protocol = match &spec.protocol {
-            Some(p) => parse(format!("arm.joints[{joint}].protocol"), p)?,
-            None => arm_protocol,
-        };
         let mut node = node.clone();
         if let Some(preset) = &spec.mit_preset {
             node.mit.preset = preset.clone();

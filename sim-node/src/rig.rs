@@ -27,11 +27,17 @@ impl Rig {
         Rig { buses, arms }
     }
 
-    /// Advances every arm and bus by `dt_s`, in sub-steps of at most [`SUB_STEP_S`].
+    /// Advances every arm and bus by `dt_s`, in sub-steps of at most [`SUB_STEP_S`] (or the
+    /// shortest any bus takes, [`VirtualBus::sub_step_s`]).
     pub fn step(&mut self, dt_s: f64) {
         let end_s = self.now_s() + dt_s.max(0.0);
+        let sub_step_s = self
+            .buses
+            .iter()
+            .map(VirtualBus::sub_step_s)
+            .fold(SUB_STEP_S, f64::min);
         while self.now_s() < end_s - 1e-12 {
-            let h_s = SUB_STEP_S.min(end_s - self.now_s());
+            let h_s = sub_step_s.min(end_s - self.now_s());
             for arm in &self.arms {
                 lock_arm(arm).step(h_s);
             }

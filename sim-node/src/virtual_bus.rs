@@ -12,7 +12,9 @@
 //! ([`VirtualBus::send`]) reach the nodes when their transmission ends (plus injected
 //! latency); node frames come out of [`VirtualBus::recv`] in order with the time they reached
 //! the host.
-//! [`VirtualBus::step`] advances every node and its plant in sub-steps of 50 µs.
+//! [`VirtualBus::step`] advances every node and its plant in sub-steps of 50 µs ([`SUB_STEP_S`];
+//! a drive's loop runs at its own instants within them), or of 25 µs on a bus with a MIT drive
+//! on a shared arm, whose 40 kHz PD must find the arm moved at each evaluation.
 //! A configured one-way latency ([`VirtualBus::configure`], `[bus] latency_s`: a USB-CAN
 //! adapter's) delays every frame in both directions after the wire, as an injected `delay` does.
 //! Faults ([`crate::faults`]) apply to frames in both directions (`corrupt-feedback` to the
@@ -54,11 +56,11 @@ use canjoint_protocol::{DriveProtocol, Frame};
 
 use crate::bus_config::BusConfig;
 use crate::faults::{FaultSpec, LinkFaults};
-use crate::node::{MitNode, Node, OdriveNode, mit::MitNodeError};
+use crate::node::{MitNode, Node, OdriveNode, integration_for, mit::MitNodeError};
 use crate::node_config::{NodeConfig, SimConfigError};
 use crate::plant::{ConfigError, DrivenJoint, Plant, PlantConfig, SharedArmPlant, Truth, lock_arm};
 
-/// Default sub-step of [`VirtualBus::step`], s (the plant's 20 kHz).
+/// Longest sub-step of [`VirtualBus::step`], s (the plant's default 20 kHz).
 pub const SUB_STEP_S: f64 = 50e-6;
 
 /// Default bitrate of the wire, bit/s.
@@ -195,6 +197,7 @@ pub struct VirtualBus {
     rng: ChaCha8Rng,
     nodes: Vec<Node>,
     arms: Vec<SharedArmPlant>,
+    sub_step_s: f64,
     link: LinkFaults,
     wire: Option<Wire>,
     scheduled: Vec<Scheduled>,
@@ -237,6 +240,7 @@ impl VirtualBus {
             rng: ChaCha8Rng::seed_from_u64(seed),
             nodes: Vec::new(),
             arms: Vec::new(),
+            sub_step_s: SUB_STEP_S,
             link: LinkFaults::default(),
             wire: Some(Wire::new(DEFAULT_BITRATE_BIT_S, 0.0)),
             scheduled: Vec::new(),
@@ -277,7 +281,9 @@ impl VirtualBus {
         self.nodes.push(node);
     }
 
-    /// Adds a node speaking `protocol` with id `id` (ODrive node id, or MIT motor id).
+    /// Adds a node speaking `protocol` with id `id` (ODrive node id, or MIT motor id). A MIT
+    /// or Damiao drive's plant integrates at 40 kHz at least, its PD's rate
+    /// ([`integration_for`]).
     pub fn add_node(
         &mut self,
         protocol: DriveProtocol,
@@ -286,12 +292,18 @@ impl VirtualBus {
         config: NodeConfig,
     ) -> Result<(), VirtualBusError> {
         let seed = self.check_new_id(id)?;
+        let plant = PlantConfig {
+            integration: integration_for(&plant.integration, protocol)?,
+            ..plant
+        };
         self.push_drive(protocol, id, DrivenJoint::single(plant, seed)?, config)
     }
 
     /// Adds a node speaking `protocol` with id `id` that drives joint `joint` of `arm`. The
     /// arm moves when its owner steps it: this bus, after [`add_arm`](Self::add_arm), or the
-    /// runner of several buses that share it.
+    /// runner of several buses that share it. A MIT drive needs the arm integrated at its PD's
+    /// rate at least ([`integration_for`]), and makes the bus sub-step at its PD's period, so
+    /// that the arm moves between two of its evaluations.
     pub fn add_arm_node(
         &mut self,
         protocol: DriveProtocol,
@@ -301,7 +313,20 @@ impl VirtualBus {
         config: NodeConfig,
     ) -> Result<(), VirtualBusError> {
         self.check_new_id(id)?;
-        self.push_drive(protocol, id, DrivenJoint::arm(arm, joint)?, config)
+        let integration = crate::plant::IntegrationConfig {
+            rate_hz: Some(lock_arm(&arm).rate_hz()),
+        };
+        integration_for(&integration, protocol)?;
+        self.push_drive(protocol, id, DrivenJoint::arm(arm, joint)?, config)?;
+        let period_s = self.nodes.last().map_or(SUB_STEP_S, Node::loop_period_s);
+        self.sub_step_s = self.sub_step_s.min(period_s);
+        Ok(())
+    }
+
+    /// The longest sub-step [`step`](Self::step) takes, s: [`SUB_STEP_S`], or a MIT drive's PD
+    /// period where one drives a shared arm.
+    pub fn sub_step_s(&self) -> f64 {
+        self.sub_step_s
     }
 
     /// Makes this bus step `arm` every sub-step, before its nodes act.
@@ -484,11 +509,11 @@ impl VirtualBus {
     }
 
     /// Advances every node, its plant and the arms this bus steps by `dt_s` in sub-steps of at
-    /// most [`SUB_STEP_S`] (each arm first, then the drives act on what it did).
+    /// most [`Self::sub_step_s`] (each arm first, then the drives act on what it did).
     pub fn step(&mut self, dt_s: f64) {
         let end_s = self.now_s + dt_s.max(0.0);
         while self.now_s < end_s - 1e-12 {
-            let h_s = SUB_STEP_S.min(end_s - self.now_s);
+            let h_s = self.sub_step_s.min(end_s - self.now_s);
             self.fire_scheduled();
             self.deliver_to_nodes();
             for arm in &self.arms {

@@ -141,3 +141,123 @@ fn bad_frames_are_counted_and_not_answered() {
     assert!(bus.recv().is_none());
     assert_eq!(bus.node(MOTOR).unwrap().bad_frames(), 2);
 }
+
+#[test]
+fn a_stiff_pd_holds_with_the_stiffness_of_its_kp() {
+    // Without dry friction the deflection under a steady push is the PD's alone.
+    let mut plant = PlantConfig::default();
+    plant.friction.motor.coulomb_nm = 0.0;
+    plant.friction.motor.stiction_nm = 0.0;
+    plant.friction.link.coulomb_nm = 0.0;
+    plant.friction.link.stiction_nm = 0.0;
+    let mut bus = VirtualBus::new(5);
+    let config = NodeConfig::default();
+    bus.add_node(
+        canjoint_protocol::DriveProtocol::Mit,
+        MOTOR,
+        plant,
+        config.clone(),
+    )
+    .unwrap();
+    let ranges = config.mit.ranges().unwrap();
+    bus.send(mit::enter(MOTOR).unwrap());
+    let hold = MitCommand {
+        kp: 300.0,
+        kd: 4.0,
+        ..MitCommand::ZERO
+    };
+    // kp as the motor holds it: its 12-bit value.
+    let frame = mit::encode_command(MOTOR, &hold, &ranges).unwrap();
+    let mit::MitFrame::Command(held) = mit::decode_host_frame(&frame, &ranges).unwrap() else {
+        panic!("a command")
+    };
+    let push_nm = 30.0;
+    bus.plant_mut(MOTOR)
+        .unwrap()
+        .set_external_torque_nm(push_nm);
+    let mut deflections = Vec::new();
+    for k in 0..300 {
+        command(&mut bus, &ranges, hold);
+        bus.step(0.005);
+        if k >= 200 {
+            deflections.push(bus.truth(MOTOR).unwrap().q_rad);
+        }
+    }
+    let deflection_rad = deflections.iter().sum::<f64>() / deflections.len() as f64;
+    // The t_ff of 0 sits half a 12-bit step off zero; it is part of what the PD holds against.
+    let stiffness = (push_nm + f64::from(held.torque_ff_nm)) / deflection_rad;
+    let kp = f64::from(held.kp);
+    assert!(
+        (stiffness / kp - 1.0).abs() < 0.01,
+        "closed-loop stiffness {stiffness} N·m/rad against kp {kp}"
+    );
+}
+
+#[test]
+fn a_mit_plant_integrates_at_its_pd_rate_and_a_slower_rate_given_is_refused() {
+    let mut bus = VirtualBus::new(5);
+    let mut plant = PlantConfig::default();
+    plant.integration.rate_hz = Some(20_000.0);
+    let refused = bus
+        .add_node(
+            canjoint_protocol::DriveProtocol::Damiao,
+            MOTOR,
+            plant.clone(),
+            NodeConfig::default(),
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(
+        refused.contains("integration.rate_hz = 20000") && refused.contains("40000 Hz"),
+        "{refused}"
+    );
+    // The same rate is an ODrive's own choice.
+    bus.add_node(
+        canjoint_protocol::DriveProtocol::Odrive(canjoint_protocol::odrive::Profile::Fw06),
+        2,
+        plant,
+        NodeConfig::default(),
+    )
+    .unwrap();
+    assert_eq!(bus.node(2).unwrap().loop_period_s(), 1.0 / 8000.0);
+}
+
+#[test]
+fn a_mit_drive_on_a_shared_arm_makes_the_bus_step_at_its_pd_period() {
+    use canjoint_sim::plant::{IntegrationConfig, Planar2Config};
+    use std::sync::{Arc, Mutex};
+
+    let at = |rate_hz| {
+        let config = Planar2Config {
+            integration: IntegrationConfig {
+                rate_hz: Some(rate_hz),
+            },
+            ..Planar2Config::default()
+        };
+        Arc::new(Mutex::new(config.plant(3).unwrap()))
+    };
+    let mut bus = VirtualBus::new(3);
+    let too_slow = bus.add_arm_node(
+        canjoint_protocol::DriveProtocol::Mit,
+        MOTOR,
+        at(20_000.0),
+        1,
+        NodeConfig::default(),
+    );
+    assert!(
+        too_slow
+            .unwrap_err()
+            .to_string()
+            .contains("integration.rate_hz")
+    );
+    assert_eq!(bus.sub_step_s(), 50e-6);
+    bus.add_arm_node(
+        canjoint_protocol::DriveProtocol::Mit,
+        MOTOR,
+        at(40_000.0),
+        1,
+        NodeConfig::default(),
+    )
+    .unwrap();
+    assert!((bus.sub_step_s() - 25e-6).abs() < 1e-15);
+}

@@ -606,7 +606,7 @@ fn bad_values_name_their_key() {
     }
     for rate_hz in [1e3, 1e5] {
         let mut config = PlantConfig::default();
-        config.integration.rate_hz = rate_hz;
+        config.integration.rate_hz = Some(rate_hz);
         assert!(config.validate().is_ok(), "{rate_hz}");
     }
     assert_eq!(
@@ -670,7 +670,7 @@ fn planar_config_errors_name_the_joint() {
         "invalid arm.m1_kg = -0.5: must be a finite number ≥ 0"
     );
     let mut config = Planar2Config::default();
-    config.integration.rate_hz = 1e9;
+    config.integration.rate_hz = Some(1e9);
     assert!(
         matches!(config.plant(0), Err(ConfigError::Invalid { key, value, .. }) if key == "integration.rate_hz" && value == "1000000000")
     );

@@ -31,6 +31,7 @@ use std::time::{Duration, Instant};
 use canjoint_protocol::{DriveProtocol, Frame, TimedFrame};
 use canjoint_sim::bus_config::BusConfig;
 use canjoint_sim::faults::FaultSpec;
+use canjoint_sim::node::integration_for;
 use canjoint_sim::node_config::NodeConfig;
 use canjoint_sim::plant::{ArmJointConfig, ArmPlant, PlantConfig, SharedArmPlant};
 use canjoint_sim::rig::Rig;
@@ -245,7 +246,15 @@ impl SimBus {
             return Err(SimSetupError::TooManyBuses(arm.buses.len()).into());
         }
         let joints: Vec<_> = arm.joints.iter().map(|j| j.drive.clone()).collect();
-        let mut plant = ArmPlant::new(arm.model, &joints, &section.plant.integration, section.seed)
+        // Integrated fast enough for every drive's loop (a MIT drive's 40 kHz PD).
+        let integration = arm
+            .joints
+            .iter()
+            .try_fold(section.plant.integration.clone(), |i, j| {
+                integration_for(&i, j.protocol)
+            })
+            .map_err(SimSetupError::Arm)?;
+        let mut plant = ArmPlant::new(arm.model, &joints, &integration, section.seed)
             .map_err(SimSetupError::Arm)?;
         plant
             .set_state(&arm.start_rad, &vec![0.0; joints.len()])

@@ -10,11 +10,19 @@
 //!   error; replies are Damiao's (id nibble and state, MOS and rotor temperature) under the
 //!   master id. An error latches until cleared, and enable is refused while one is latched.
 //!   The command timeout disables the motor with COMMUNICATION_LOST.
-//! - Drive law, link side: `τ = kp·(p_des − q) + kd·(v_des − q̇) + t_ff`, clamped to ±t_max of
-//!   the ranges, current `τ / (η·N·K_t)`. An MIT actuator reports its output shaft after its
-//!   internal gear, so position, velocity and torque here are the plant's link-side q, q̇ and
-//!   `η·N·K_t·i_q`. Positions beyond ±p_max saturate in the reply, as on the real motors.
-//! - Without a command for `command_timeout_s` (0 = never) kp, kd and t_ff become zero.
+//! - Drive law, link side, as the Katz motor-control firmware (which CubeMars and T-Motor MIT
+//!   mode derive from) runs it with its current loop at [`PD_RATE_HZ`] = 40 kHz: every cycle
+//!   the torque feed-forward is filtered, `t_ff_f ← 0.9·t_ff_f + 0.1·t_ff` (a step reaches 63 %
+//!   after 9.5 cycles, 237 µs), then `τ = kp·(p_des − q) + kd·(v_des − q̇) + t_ff_f` and the
+//!   current `i_q = clamp(τ / (η·N·K_t), ±I_max)`. kp, kd and the setpoints are the 12- and
+//!   16-bit fields' values as the frame carries them. Damiao documents no rate: the same law at
+//!   the same rate is assumed. Each evaluation finds the plant stepped up to it: a MIT node's
+//!   plant integrates at 40 kHz at least (`[plant.integration] rate_hz`). An MIT actuator
+//!   reports its output shaft after its internal gear, so position, velocity and torque here are
+//!   the plant's link-side q, q̇ and `η·N·K_t·i_q`. Positions beyond ±p_max saturate in the
+//!   reply, as on the real motors.
+//! - Without a command for `command_timeout_s` (0 = never) kp, kd, t_ff, p_des and v_des
+//!   become zero, as the firmware's timeout does.
 //! - An injected drive error ends motor mode and is reported in the error byte (CubeMars codes:
 //!   1 motor over-temperature, 2 over-current, 3 over-voltage, 4 under-voltage, 6 FET
 //!   over-temperature) until the next enter. Commands outside motor mode are answered, not applied.
@@ -26,12 +34,16 @@ use canjoint_protocol::mit::{
     ReplyVariant,
 };
 
+use super::loop_clock::LoopClock;
 use crate::faults::DriveErrorKind;
 use crate::node_config::{NodeConfig, SimConfigError};
 use crate::plant::{DrivenJoint, Sensors};
 
-/// Longest plant step between two drive-law updates, s.
-const CONTROL_STEP_S: f64 = 1.0 / 8000.0;
+/// The rate of the drive law (and of the firmware's current loop), Hz.
+pub const PD_RATE_HZ: f64 = 40_000.0;
+
+/// Weight of the new torque feed-forward in the firmware's filter, per cycle.
+const TORQUE_FF_FILTER_GAIN: f64 = 0.1;
 
 /// Why a MIT node cannot be built.
 #[derive(Debug, thiserror::Error)]
@@ -55,10 +67,14 @@ pub struct MitNode {
     reply_id: ReplyId,
     damiao: bool,
     link_nm_per_a: f64,
+    current_max_a: f64,
     command_timeout_s: f64,
     reboot_delay_s: f64,
     motor_mode: bool,
     command: MitCommand,
+    /// The torque feed-forward after the firmware's filter, N·m.
+    torque_ff_filtered_nm: f64,
+    loop_clock: LoopClock,
     last_command_s: f64,
     pos_offset_rad: f64,
     error: Option<DriveErrorKind>,
@@ -86,7 +102,7 @@ impl MitNode {
         }
         let ranges = config.mit.ranges()?;
         let variant = config.mit.reply_variant()?;
-        let link_nm_per_a = plant.params().torque_per_amp_nm_per_a;
+        let params = plant.params();
         Ok(MitNode {
             motor_id,
             last_command_s: plant.time_s(),
@@ -95,11 +111,14 @@ impl MitNode {
             variant,
             reply_id,
             damiao,
-            link_nm_per_a,
+            link_nm_per_a: params.torque_per_amp_nm_per_a,
+            current_max_a: params.current_max_a,
             command_timeout_s: config.mit.command_timeout_s,
             reboot_delay_s: config.reboot_delay_s,
             motor_mode: false,
             command: MitCommand::ZERO,
+            torque_ff_filtered_nm: 0.0,
+            loop_clock: LoopClock::new(PD_RATE_HZ),
             pos_offset_rad: 0.0,
             error: None,
             communication_lost: false,
@@ -159,6 +178,7 @@ impl MitNode {
             }
             Ok(MitFrame::Exit) => {
                 self.motor_mode = false;
+                self.torque_ff_filtered_nm = 0.0;
                 self.plant.set_current_command_a(0.0);
             }
             Ok(MitFrame::Zero) => self.pos_offset_rad = self.plant.sensors().link_pos_rad,
@@ -232,13 +252,17 @@ impl MitNode {
         }
     }
 
-    /// Advances the motor and its plant by `dt_s` (MIT motors send only replies).
+    /// Advances the motor and its plant by `dt_s` (MIT motors send only replies): the drive
+    /// law at each of its instants in it, the plant stepped up to each.
     pub fn advance(&mut self, dt_s: f64) {
         let mut remaining_s = dt_s;
         while remaining_s > 1e-12 {
-            let h_s = remaining_s.min(CONTROL_STEP_S);
-            self.control();
+            if self.loop_clock.take_due() {
+                self.control();
+            }
+            let h_s = remaining_s.min(self.loop_clock.next_s());
             self.plant.step(h_s);
+            self.loop_clock.advance(h_s);
             remaining_s -= h_s;
             if self
                 .rebooting_until_s
@@ -249,41 +273,49 @@ impl MitNode {
         }
     }
 
+    /// The drive law's period, s.
+    pub fn loop_period_s(&self) -> f64 {
+        self.loop_clock.period_s()
+    }
+
+    /// One cycle of the drive law.
     fn control(&mut self) {
         let now_s = self.plant.time_s();
         if self.command_timeout_s > 0.0 && now_s - self.last_command_s > self.command_timeout_s {
-            self.command.kp = 0.0;
-            self.command.kd = 0.0;
-            self.command.torque_ff_nm = 0.0;
+            self.command = MitCommand::ZERO;
             if self.damiao && self.motor_mode {
                 self.motor_mode = false;
                 self.communication_lost = true;
             }
         }
         if !self.motor_mode || self.error.is_some() || self.rebooting_until_s.is_some() {
+            self.torque_ff_filtered_nm = 0.0;
             self.plant.set_current_command_a(0.0);
             return;
         }
-        let s = self.plant.sensors();
         let c = &self.command;
+        self.torque_ff_filtered_nm +=
+            TORQUE_FF_FILTER_GAIN * (f64::from(c.torque_ff_nm) - self.torque_ff_filtered_nm);
+        let s = self.plant.sensors();
         let torque_nm = f64::from(c.kp)
             * (f64::from(c.pos_rad) - (s.link_pos_rad - self.pos_offset_rad))
             + f64::from(c.kd) * (f64::from(c.vel_rad_s) - s.link_vel_rad_s)
-            + f64::from(c.torque_ff_nm);
-        let t_max_nm = f64::from(self.ranges.t_max_nm);
-        let torque_nm = if torque_nm.is_finite() {
-            torque_nm.clamp(-t_max_nm, t_max_nm)
+            + self.torque_ff_filtered_nm;
+        let current_a = torque_nm / self.link_nm_per_a;
+        let current_a = if current_a.is_finite() {
+            current_a.clamp(-self.current_max_a, self.current_max_a)
         } else {
+            self.torque_ff_filtered_nm = 0.0;
             0.0
         };
-        self.plant
-            .set_current_command_a(torque_nm / self.link_nm_per_a);
+        self.plant.set_current_command_a(current_a);
     }
 
     /// Raises a drive error: motor mode ends until the next enter.
     pub fn raise_drive_error(&mut self, kind: DriveErrorKind) {
         self.error = Some(kind);
         self.motor_mode = false;
+        self.torque_ff_filtered_nm = 0.0;
         self.plant.set_current_command_a(0.0);
     }
 
@@ -291,6 +323,7 @@ impl MitNode {
     pub fn reboot(&mut self) {
         self.motor_mode = false;
         self.command = MitCommand::ZERO;
+        self.torque_ff_filtered_nm = 0.0;
         self.error = None;
         self.plant.set_current_command_a(0.0);
         self.rebooting_until_s = Some(self.plant.time_s() + self.reboot_delay_s);
@@ -316,5 +349,130 @@ fn cubemars_error_code(kind: DriveErrorKind) -> u8 {
         DriveErrorKind::OverVoltage => 3,
         DriveErrorKind::UnderVoltage => 4,
         DriveErrorKind::FetOverTemp => 6,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::node::integration_for;
+    use crate::plant::PlantConfig;
+    use canjoint_protocol::DriveProtocol;
+
+    const MOTOR: u8 = 1;
+
+    /// A motor in motor mode on the default plant, at rest at 0.
+    fn motor() -> MitNode {
+        let mut plant = PlantConfig::default();
+        plant.integration = integration_for(&plant.integration, DriveProtocol::Mit).unwrap();
+        let plant = DrivenJoint::single(plant, 3).unwrap();
+        let mut node = MitNode::new(MOTOR, plant, &NodeConfig::default(), false).unwrap();
+        let mut replies = Vec::new();
+        node.handle_frame(&mit::enter(MOTOR).unwrap(), 0.0, &mut replies);
+        assert!(node.motor_mode());
+        node
+    }
+
+    fn command(node: &mut MitNode, c: MitCommand) -> MitCommand {
+        let frame = mit::encode_command(MOTOR, &c, &node.ranges()).unwrap();
+        node.handle_frame(&frame, node.plant().time_s(), &mut Vec::new());
+        node.command
+    }
+
+    /// The link torque the drive law asks for now, N·m.
+    fn commanded_nm(node: &MitNode) -> f64 {
+        node.plant().sensors().iq_setpoint_a * node.link_nm_per_a
+    }
+
+    #[test]
+    fn the_plant_of_a_mit_motor_integrates_at_the_pd_rate_and_the_pd_runs_at_it() {
+        let node = motor();
+        let DrivenJoint::Single(plant) = node.plant() else {
+            panic!("a single joint")
+        };
+        assert_eq!(plant.config().integration.rate_hz(), PD_RATE_HZ);
+        assert!((node.loop_period_s() - 25e-6).abs() < 1e-15);
+    }
+
+    #[test]
+    fn a_torque_step_passes_the_firmware_filter_63_percent_after_9_5_cycles() {
+        let mut node = motor();
+        let sent = command(
+            &mut node,
+            MitCommand {
+                torque_ff_nm: 10.0,
+                ..MitCommand::ZERO
+            },
+        );
+        let t_ff_nm = f64::from(sent.torque_ff_nm);
+        let period_s = 1.0 / PD_RATE_HZ;
+        let mut fractions = Vec::new();
+        for k in 1..=40 {
+            node.advance(period_s);
+            let fraction = commanded_nm(&node) / t_ff_nm;
+            // Exactly the first-order filter of the firmware, cycle by cycle.
+            assert!(
+                (fraction - (1.0 - 0.9f64.powi(k))).abs() < 1e-9,
+                "{k}: {fraction}"
+            );
+            fractions.push(fraction);
+        }
+        let target = 1.0 - (-1.0f64).exp();
+        let k = fractions.iter().position(|f| *f >= target).unwrap();
+        // fractions[i] is the fraction after i + 1 cycles.
+        let cycles = k as f64 + (target - fractions[k - 1]) / (fractions[k] - fractions[k - 1]);
+        assert!((cycles - 9.5).abs() < 0.1, "{cycles} cycles");
+        let t_s = cycles * period_s;
+        assert!((t_s - 237e-6).abs() < 3e-6, "{t_s} s");
+    }
+
+    #[test]
+    fn kp_off_the_12_bit_grid_acts_as_its_quantised_value() {
+        let mut node = motor();
+        let asked = MitCommand {
+            pos_rad: 0.5,
+            kp: 100.3,
+            ..MitCommand::ZERO
+        };
+        let held = command(&mut node, asked);
+        let step = node.ranges().kp_max / 4095.0;
+        assert!(
+            (held.kp - 100.3).abs() > 1e-3
+                && (held.kp / step - (held.kp / step).round()).abs() < 1e-3,
+            "{} is not on the grid of {step}",
+            held.kp
+        );
+        node.advance(1.0 / PD_RATE_HZ);
+        // At rest at 0: kd·(0 − 0) adds nothing, the first cycle of the filter a tenth of the
+        // feed-forward (0 on the 12-bit grid is ±24 mN·m away from zero).
+        let expected_nm = f64::from(held.kp) * f64::from(held.pos_rad)
+            + TORQUE_FF_FILTER_GAIN * f64::from(held.torque_ff_nm);
+        let commanded = commanded_nm(&node);
+        assert!(
+            (commanded - expected_nm).abs() < 1e-9,
+            "{commanded} vs {expected_nm}"
+        );
+        assert!((commanded - 100.3 * f64::from(held.pos_rad)).abs() > 1e-3);
+    }
+
+    #[test]
+    fn the_command_timeout_zeroes_gains_torque_and_setpoints() {
+        let mut node = motor();
+        command(
+            &mut node,
+            MitCommand {
+                pos_rad: 0.3,
+                vel_rad_s: 1.0,
+                kp: 50.0,
+                kd: 2.0,
+                torque_ff_nm: 5.0,
+            },
+        );
+        node.advance(0.4);
+        assert!(commanded_nm(&node).abs() > 1.0);
+        node.advance(0.2);
+        assert_eq!(node.command, MitCommand::ZERO);
+        // The filtered feed-forward decays with the firmware's filter: gone within 1 ms.
+        assert!(commanded_nm(&node).abs() < 1e-6, "{}", commanded_nm(&node));
     }
 }

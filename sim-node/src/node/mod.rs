@@ -3,13 +3,14 @@
 //! frames into the caller's vector; buses and runners ([`crate::virtual_bus`],
 //! [`crate::attach`]) move the frames.
 
+mod loop_clock;
 pub mod mit;
 pub mod odrive;
 
-use canjoint_protocol::Frame;
+use canjoint_protocol::{DriveProtocol, Frame};
 
 use crate::faults::DriveErrorKind;
-use crate::plant::DrivenJoint;
+use crate::plant::{ConfigError, DrivenJoint, IntegrationConfig};
 pub use mit::MitNode;
 pub use odrive::OdriveNode;
 
@@ -45,6 +46,15 @@ impl Node {
         match self {
             Node::Odrive(n) => n.advance(dt_s, out),
             Node::Mit(n) => n.advance(dt_s),
+        }
+    }
+
+    /// The period of the drive's control loop, s (an ODrive's controller 125 µs, a MIT
+    /// drive's PD 25 µs).
+    pub fn loop_period_s(&self) -> f64 {
+        match self {
+            Node::Odrive(n) => n.loop_period_s(),
+            Node::Mit(n) => n.loop_period_s(),
         }
     }
 
@@ -100,5 +110,21 @@ impl Node {
         if let Node::Odrive(n) = self {
             n.fail_calibrations();
         }
+    }
+}
+
+/// The integration a plant driven by a `protocol` drive needs: a MIT or Damiao drive's PD
+/// evaluates at [`mit::PD_RATE_HZ`], each time on sensors that moved, so its plant integrates
+/// at least that fast ([`IntegrationConfig::for_loop`]); an ODrive's 8 kHz controller fits in
+/// the default 20 kHz.
+pub fn integration_for(
+    integration: &IntegrationConfig,
+    protocol: DriveProtocol,
+) -> Result<IntegrationConfig, ConfigError> {
+    match protocol {
+        DriveProtocol::Mit | DriveProtocol::Damiao => {
+            integration.for_loop(mit::PD_RATE_HZ, "a MIT drive's PD")
+        }
+        _ => Ok(integration.clone()),
     }
 }

@@ -208,7 +208,7 @@ impl ArmPlant {
                 "must be positive definite (check masses, inertias and rotor inertias)",
             ));
         }
-        let clock = SubStepClock::new(integration.rate_hz);
+        let clock = SubStepClock::new(integration.rate_hz());
         let h_s = clock.h_s();
         let mut plant = ArmPlant {
             joints: joints.iter().map(|j| JointState::new(j, h_s)).collect(),
@@ -372,6 +372,11 @@ impl ArmPlant {
     /// Plant time, s: the sum of every `dt` stepped so far.
     pub fn time_s(&self) -> f64 {
         self.clock.time_s()
+    }
+
+    /// The sub-step rate it integrates at, Hz.
+    pub fn rate_hz(&self) -> f64 {
+        1.0 / self.clock.h_s()
     }
 
     /// The true rigid-body model.

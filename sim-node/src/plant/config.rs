@@ -286,17 +286,14 @@ impl Default for ThermalConfig {
 }
 
 /// The integrator's fixed sub-step.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct IntegrationConfig {
-    /// Sub-step rate, Hz, 1000 to 100000. Default 20000 (50 µs).
-    pub rate_hz: f64,
-}
-
-impl Default for IntegrationConfig {
-    fn default() -> Self {
-        IntegrationConfig { rate_hz: 20_000.0 }
-    }
+    /// Sub-step rate, Hz, 1000 to 100000. Absent: [`DEFAULT_RATE_HZ`](Self::DEFAULT_RATE_HZ)
+    /// (20 kHz, 50 µs), or the rate of the drive's loop where that is faster: 40 kHz under a
+    /// MIT or Damiao drive, whose PD runs at 40 kHz and must find sensors that moved at each
+    /// evaluation ([`for_loop`](Self::for_loop)).
+    pub rate_hz: Option<f64>,
 }
 
 impl IntegrationConfig {
@@ -305,18 +302,47 @@ impl IntegrationConfig {
     /// Highest sub-step rate, Hz (10 µs): a plant stepped faster cannot keep up with the wall
     /// clock in sim-node, nor finish a run of the virtual clock in reasonable time.
     pub const MAX_RATE_HZ: f64 = 1e5;
+    /// Sub-step rate without a `rate_hz` and without a faster drive loop, Hz.
+    pub const DEFAULT_RATE_HZ: f64 = 20e3;
 
-    /// Checks `rate_hz` against [`MIN_RATE_HZ`](Self::MIN_RATE_HZ) and
+    /// The sub-step rate, Hz: `rate_hz`, or [`DEFAULT_RATE_HZ`](Self::DEFAULT_RATE_HZ).
+    pub fn rate_hz(&self) -> f64 {
+        self.rate_hz.unwrap_or(Self::DEFAULT_RATE_HZ)
+    }
+
+    /// The integration under a drive (`drive`, e.g. "a MIT drive's PD") whose loop runs at
+    /// `loop_rate_hz`: a configured rate at least as fast is kept; without one, the faster of
+    /// the default and the loop's rate. A configured rate below the loop's is refused, naming
+    /// it: each loop evaluation would then find the sensors of the one before.
+    pub fn for_loop(&self, loop_rate_hz: f64, drive: &str) -> Result<Self, ConfigError> {
+        match self.rate_hz {
+            None => Ok(IntegrationConfig {
+                rate_hz: Some(Self::DEFAULT_RATE_HZ.max(loop_rate_hz)),
+            }),
+            Some(rate_hz) if rate_hz >= loop_rate_hz => Ok(self.clone()),
+            Some(rate_hz) => Err(invalid(
+                "integration.rate_hz",
+                rate_hz,
+                &format!(
+                    "{drive} runs at {loop_rate_hz} Hz and each evaluation must see sensors that \
+                     moved: integrate at least that fast (or leave rate_hz out)"
+                ),
+            )),
+        }
+    }
+
+    /// Checks a configured `rate_hz` against [`MIN_RATE_HZ`](Self::MIN_RATE_HZ) and
     /// [`MAX_RATE_HZ`](Self::MAX_RATE_HZ).
     pub fn validate(&self) -> Result<(), ConfigError> {
-        if (Self::MIN_RATE_HZ..=Self::MAX_RATE_HZ).contains(&self.rate_hz) {
-            Ok(())
-        } else {
-            Err(invalid(
-                "integration.rate_hz",
-                self.rate_hz,
-                &format!("must be {} to {} Hz", Self::MIN_RATE_HZ, Self::MAX_RATE_HZ),
-            ))
+        match self.rate_hz {
+            Some(rate_hz) if !(Self::MIN_RATE_HZ..=Self::MAX_RATE_HZ).contains(&rate_hz) => {
+                Err(invalid(
+                    "integration.rate_hz",
+                    rate_hz,
+                    &format!("must be {} to {} Hz", Self::MIN_RATE_HZ, Self::MAX_RATE_HZ),
+                ))
+            }
+            _ => Ok(()),
         }
     }
 }
@@ -357,7 +383,7 @@ pub struct PlantConfig {
     pub sensors: SensorsConfig,
     /// Motor and FET temperatures (`[thermal]`).
     pub thermal: ThermalConfig,
-    /// The integrator's sub-step rate (`[integration]`).
+    /// The integrator's sub-step rate (`[integration]`; under a MIT drive at least 40 kHz).
     pub integration: IntegrationConfig,
     /// `None` (no `[elastic]` table): rigid joint.
     pub elastic: Option<ElasticConfig>,
@@ -472,7 +498,7 @@ impl PlantConfig {
             ));
         }
         // The spring and damper are integrated explicitly: keep ω·h and D·h/m well inside stability.
-        let h = 1.0 / self.integration.rate_hz;
+        let h = 1.0 / self.integration.rate_hz();
         let inv_mass = 1.0 / link + 1.0 / rotor;
         if h * (e.stiffness_nm_per_rad * inv_mass).sqrt() > 0.5
             || h * e.damping_nm_s_per_rad * inv_mass > 0.5

@@ -65,7 +65,7 @@ impl Plant {
     /// Validates `config` and builds the plant at rest at `q = 0`; `seed` fixes the noise.
     pub fn new(config: PlantConfig, seed: u64) -> Result<Plant, ConfigError> {
         config.validate()?;
-        let clock = SubStepClock::new(config.integration.rate_hz);
+        let clock = SubStepClock::new(config.integration.rate_hz());
         let h_s = clock.h_s();
         let elastic = config.elastic.as_ref().map(|e| Elastic {
             stiffness_nm_per_rad: e.stiffness_nm_per_rad,

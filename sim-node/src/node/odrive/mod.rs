@@ -54,6 +54,7 @@ use canjoint_protocol::odrive::{
 };
 use canjoint_protocol::{Frame, ProtocolError};
 
+use super::loop_clock::LoopClock;
 use crate::faults::DriveErrorKind;
 use crate::node_config::NodeConfig;
 use crate::plant::{ConfigError, DrivenJoint, Sensors};
@@ -68,8 +69,8 @@ pub const FIRMWARE_VERSION: [u8; 3] = [0, 6, 10];
 /// The hardware version it reports.
 pub const HARDWARE_VERSION: [u8; 3] = [4, 4, 58];
 
-/// Longest plant step between two controller updates, s (the firmware runs at 8 kHz).
-const CONTROL_STEP_S: f64 = 1.0 / 8000.0;
+/// The controller's rate, Hz (the firmware's control loop runs at 8 kHz).
+pub const CONTROL_RATE_HZ: f64 = 8000.0;
 /// The serial number the axis reports (fw 0.6 Address).
 const SERIAL_NUMBER: u64 = 0x0000_3A5C_0DE0_0001;
 
@@ -95,6 +96,7 @@ pub struct OdriveNode {
     inputs: Inputs,
     tuning: Tuning,
     controller: Controller,
+    loop_clock: LoopClock,
     torque_target_nm: f64,
     pos_offset_turn: f64,
     last_feed_s: f64,
@@ -145,6 +147,7 @@ impl OdriveNode {
             inputs: Inputs::default(),
             tuning: Tuning::from_config(&config.controller, current_max_a),
             controller: Controller::new(&config.controller),
+            loop_clock: LoopClock::new(CONTROL_RATE_HZ),
             torque_target_nm: 0.0,
             pos_offset_turn: 0.0,
             last_feed_s: start_s,
@@ -547,16 +550,25 @@ impl OdriveNode {
         turn_from_rad(sensors.motor_pos_rad) + self.pos_offset_turn
     }
 
-    /// Advances the axis and its plant by `dt_s`; cyclic messages that fall due go to `out`.
+    /// Advances the axis and its plant by `dt_s`: the controller at each of its 8 kHz instants
+    /// in it, the plant stepped up to each; cyclic messages that fall due go to `out`.
     pub fn advance(&mut self, dt_s: f64, out: &mut Vec<Frame>) {
         let mut remaining_s = dt_s;
         while remaining_s > 1e-12 {
-            let h_s = remaining_s.min(CONTROL_STEP_S);
-            self.control(h_s);
+            if self.loop_clock.take_due() {
+                self.control(self.loop_clock.period_s());
+            }
+            let h_s = remaining_s.min(self.loop_clock.next_s());
             self.plant.step(h_s);
+            self.loop_clock.advance(h_s);
             remaining_s -= h_s;
             self.poll(out);
         }
+    }
+
+    /// The controller's period, s.
+    pub fn loop_period_s(&self) -> f64 {
+        self.loop_clock.period_s()
     }
 
     fn control(&mut self, dt_s: f64) {
