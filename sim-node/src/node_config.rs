@@ -180,6 +180,14 @@ pub struct ControllerConfig {
     pub enable_torque_mode_vel_limit: bool,
     /// Raise VELOCITY_LIMIT_VIOLATION (fw 0.5: CONTROLLER_FAILED/OVERSPEED) above the tolerance. Default true.
     pub enable_overspeed_error: bool,
+    /// Bandwidth of the POS_FILTER input mode's second-order filter, 1/s, ≥ 0. Default 2
+    /// (ODrive's `input_filter_bandwidth`).
+    pub input_filter_bandwidth_per_s: f64,
+    /// Rate of the VEL_RAMP input mode, turn/s², ≥ 0. Default 1 (ODrive's `vel_ramp_rate`).
+    pub vel_ramp_rate_turn_s2: f64,
+    /// Load inertia behind the input modes' torque feed-forward, N·m/(turn/s²), ≥ 0
+    /// (Set_Traj_Inertia sets it). Default 0 (ODrive's `inertia`).
+    pub inertia_nm_per_turn_s2: f64,
 }
 
 impl Default for ControllerConfig {
@@ -193,6 +201,9 @@ impl Default for ControllerConfig {
             current_limit_a: None,
             enable_torque_mode_vel_limit: true,
             enable_overspeed_error: true,
+            input_filter_bandwidth_per_s: 2.0,
+            vel_ramp_rate_turn_s2: 1.0,
+            inertia_nm_per_turn_s2: 0.0,
         }
     }
 }
@@ -222,7 +233,18 @@ impl ControllerConfig {
         if let Some(current_a) = self.current_limit_a {
             positive("node.controller.current_limit_a", current_a)?;
         }
-        Ok(())
+        non_negative(
+            "node.controller.input_filter_bandwidth_per_s",
+            self.input_filter_bandwidth_per_s,
+        )?;
+        non_negative(
+            "node.controller.vel_ramp_rate_turn_s2",
+            self.vel_ramp_rate_turn_s2,
+        )?;
+        non_negative(
+            "node.controller.inertia_nm_per_turn_s2",
+            self.inertia_nm_per_turn_s2,
+        )
     }
 }
 

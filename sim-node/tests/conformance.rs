@@ -12,6 +12,7 @@ use canjoint_sim::node_config::{CyclicConfig, NodeConfig};
 use canjoint_sim::plant::PlantConfig;
 use canjoint_sim::virtual_bus::VirtualBus;
 use proptest::prelude::*;
+use std::f64::consts::TAU;
 
 const NODE: u8 = 1;
 
@@ -659,5 +660,215 @@ proptest! {
         rig.run(0.01);
         let Some(Node::Odrive(node)) = rig.bus.node(NODE) else { panic!() };
         prop_assert!(node.bad_frames() <= 40);
+    }
+}
+
+/// A rig on a plant without dry friction, so that the cascade alone holds the joint.
+fn frictionless(profile: Profile, config: NodeConfig) -> Rig {
+    let mut plant = PlantConfig::default();
+    plant.friction.motor.coulomb_nm = 0.0;
+    plant.friction.motor.stiction_nm = 0.0;
+    plant.friction.link.coulomb_nm = 0.0;
+    plant.friction.link.stiction_nm = 0.0;
+    let mut bus = VirtualBus::new(42);
+    bus.add_node(
+        canjoint_protocol::DriveProtocol::Odrive(profile),
+        NODE,
+        plant,
+        config,
+    )
+    .unwrap();
+    Rig { bus, profile }
+}
+
+/// The torque target the axis reports now (fw 0.6 Get_Torques), motor-side N·m.
+fn torque_target_nm(rig: &mut Rig) -> f64 {
+    rig.bus
+        .send(odrive::request(Profile::Fw06, NODE, CmdId::GetTorques).unwrap());
+    rig.run(0.0005)
+        .into_iter()
+        .find_map(|(_, d)| match d.body {
+            Body::Message(Message::Torques { target_nm, .. }) => Some(f64::from(target_nm)),
+            _ => None,
+        })
+        .expect("Get_Torques is answered")
+}
+
+#[test]
+fn position_gains_set_over_can_change_the_holding_stiffness_at_once() {
+    let config = NodeConfig {
+        controller: canjoint_sim::node_config::ControllerConfig {
+            vel_integrator_gain_nm_per_turn: 0.0,
+            ..Default::default()
+        },
+        ..no_cyclic()
+    };
+    let mut rig = frictionless(Profile::Fw06, config);
+    rig.send(Message::SetAxisState(AxisState::ClosedLoopControl));
+    rig.bus
+        .plant_mut(NODE)
+        .unwrap()
+        .set_external_torque_nm(30.0);
+    // Without an integrator the cascade holds with k = η·N·K_vel·K_pos·N/(2π) N·m/rad at the
+    // link: vel_gain·pos_gain N·m per motor turn of error.
+    let stiffness = |pos_gain: f64, vel_gain: f64| 0.9 * 50.0 * vel_gain * pos_gain * 50.0 / TAU;
+    let mut held = Vec::new();
+    for (pos_gain, vel_gain) in [
+        (20.0f32, 1.0f32 / 6.0),
+        (40.0, 1.0 / 6.0),
+        (40.0, 1.0 / 3.0),
+    ] {
+        rig.send(Message::SetPosGain {
+            pos_gain_turn_s_per_turn: pos_gain,
+        });
+        rig.send(Message::SetVelGains {
+            vel_gain_nm_s_per_turn: vel_gain,
+            vel_integrator_gain_nm_per_turn: 0.0,
+        });
+        rig.run(1.5);
+        let deflection_rad = rig.bus.truth(NODE).unwrap().q_rad;
+        let measured = 30.0 / deflection_rad;
+        let expected = stiffness(f64::from(pos_gain), f64::from(vel_gain));
+        assert!(
+            (measured / expected - 1.0).abs() < 0.02,
+            "pos_gain {pos_gain}, vel_gain {vel_gain}: {measured} N·m/rad, expected {expected}"
+        );
+        held.push(deflection_rad);
+    }
+    assert!(
+        held[0] > 1.9 * held[1] && held[1] > 1.9 * held[2],
+        "{held:?}"
+    );
+}
+
+#[test]
+fn set_input_pos_feeds_its_velocity_and_torque_forward_in_position_control() {
+    let mut rig = Rig::new(Profile::Fw06, no_cyclic());
+    // Only the feed-forwards: no position gain, no integrator, no velocity gain yet.
+    rig.send(Message::SetPosGain {
+        pos_gain_turn_s_per_turn: 0.0,
+    });
+    rig.send(Message::SetVelGains {
+        vel_gain_nm_s_per_turn: 0.0,
+        vel_integrator_gain_nm_per_turn: 0.0,
+    });
+    rig.send(Message::SetAxisState(AxisState::ClosedLoopControl));
+    rig.run(0.01);
+    // 0.0304 N·m travels as 30 mN·m (×0.001 in an i16), 1.0304 turn/s as 1.030 turn/s.
+    rig.send(Message::SetInputPos {
+        pos_turn: 5.0,
+        vel_ff_turn_s: 1.0304,
+        torque_ff_nm: 0.0304,
+    });
+    rig.run(0.01);
+    let torque_only = torque_target_nm(&mut rig);
+    assert!((torque_only - 0.030).abs() < 1e-6, "{torque_only}");
+    rig.send(Message::SetVelGains {
+        vel_gain_nm_s_per_turn: 0.04,
+        vel_integrator_gain_nm_per_turn: 0.0,
+    });
+    // A hand holds the joint against what the feed-forwards will ask (η·N = 45 times the
+    // motor's torque at the link), so that it stays at rest.
+    let expected_nm = 0.030 + 0.04 * 1.030;
+    rig.bus
+        .plant_mut(NODE)
+        .unwrap()
+        .set_external_torque_nm(-45.0 * expected_nm);
+    rig.run(0.01);
+    // vel_gain·(vel_ff − 0) adds to the torque feed-forward, give or take the PLL's
+    // quantisation noise, averaged out.
+    let both = (0..20).map(|_| torque_target_nm(&mut rig)).sum::<f64>() / 20.0;
+    assert!((both - expected_nm).abs() < 1e-3, "{both}");
+    assert!(rig.bus.truth(NODE).unwrap().qd_rad_s.abs() < 1e-3);
+}
+
+#[test]
+fn pos_filter_follows_a_step_along_the_filters_response_and_passthrough_does_not() {
+    let bandwidth_per_s = 8.0;
+    let config = NodeConfig {
+        controller: canjoint_sim::node_config::ControllerConfig {
+            input_filter_bandwidth_per_s: bandwidth_per_s,
+            ..Default::default()
+        },
+        ..NodeConfig::default()
+    };
+    let mut errors = Vec::new();
+    for input_mode in [InputMode::PosFilter, InputMode::Passthrough] {
+        let mut rig = frictionless(Profile::Fw06, config.clone());
+        rig.send(Message::SetControllerMode {
+            control_mode: ControlMode::PositionControl,
+            input_mode,
+        });
+        rig.send(Message::SetAxisState(AxisState::ClosedLoopControl));
+        rig.run(0.01);
+        rig.send(Message::SetInputPos {
+            pos_turn: 1.0,
+            vel_ff_turn_s: 0.0,
+            torque_ff_nm: 0.0,
+        });
+        let start_s = rig.bus.now_s();
+        let frames = rig.run(1.5);
+        let (mut worst, mut peak) = (0.0f64, 0.0f64);
+        for (t_s, d) in &frames {
+            if let Body::Message(Message::EncoderEstimates { pos_turn, .. }) = d.body {
+                let wt = bandwidth_per_s * (t_s - start_s);
+                let filtered = 1.0 - (1.0 + wt) * (-wt).exp();
+                worst = worst.max((f64::from(pos_turn) - filtered).abs());
+                peak = peak.max(f64::from(pos_turn));
+            }
+        }
+        errors.push((worst, peak));
+    }
+    let ((filtered_error, filtered_peak), (passthrough_error, passthrough_peak)) =
+        (errors[0], errors[1]);
+    assert!(
+        filtered_error < 0.03 && filtered_peak < 1.01,
+        "POS_FILTER: {filtered_error} turn from the filter's response, peak {filtered_peak}"
+    );
+    // The cascade alone reaches the step far sooner than the filter lets it.
+    assert!(
+        passthrough_error > 0.2 && passthrough_peak > 0.99,
+        "PASSTHROUGH: {passthrough_error}, peak {passthrough_peak}"
+    );
+}
+
+#[test]
+fn an_input_mode_not_emulated_disarms_the_axis_with_the_firmwares_error() {
+    for profile in Profile::ALL {
+        let mut rig = Rig::new(profile, NodeConfig::default());
+        rig.send(Message::SetControllerMode {
+            control_mode: ControlMode::PositionControl,
+            input_mode: InputMode::TrapTraj,
+        });
+        rig.send(Message::SetAxisState(AxisState::ClosedLoopControl));
+        let hb = last_heartbeat(&rig.run(0.25));
+        assert_eq!(hb.axis_state, AxisState::Idle, "{profile}");
+        let expected = match profile {
+            Profile::Fw06 => AxisErrorV06::BAD_CONFIG.bits(),
+            Profile::Fw05 => AxisErrorV05::CONTROLLER_FAILED.bits(),
+        };
+        assert_eq!(hb.axis_error, expected, "{profile}");
+        assert!(rig.bus.truth(NODE).unwrap().iq_a.abs() < 1e-6);
+        // VEL_RAMP is emulated: after Clear_Errors the axis arms with it and stays armed.
+        let mut rig = frictionless(profile, NodeConfig::default());
+        rig.send(Message::SetControllerMode {
+            control_mode: ControlMode::VelocityControl,
+            input_mode: InputMode::VelRamp,
+        });
+        rig.send(Message::SetAxisState(AxisState::ClosedLoopControl));
+        rig.send(Message::SetInputVel {
+            vel_turn_s: 10.0,
+            torque_ff_nm: 0.0,
+        });
+        let frames = rig.run(0.5);
+        let hb = last_heartbeat(&frames);
+        assert_eq!(
+            (hb.axis_state, hb.axis_error),
+            (AxisState::ClosedLoopControl, 0),
+            "{profile}"
+        );
+        // The default ramp of 1 turn/s² has reached 0.5 turn/s, far from the input's 10.
+        let (_, vel_turn_s) = last_encoder(&frames);
+        assert!((vel_turn_s - 0.5).abs() < 0.03, "{profile}: {vel_turn_s}");
     }
 }

@@ -1,22 +1,18 @@
 //! The ODrive controller cascade in ODrive units (turns, turn/s, motor-side N·m), after
-//! `Controller::update` of the firmware: position P → velocity PI → torque, with input
-//! feed-forwards, the velocity limit, the torque-mode velocity limit and the torque limit.
+//! `Controller::update` of the firmware: position P → velocity PI → torque on the setpoints of
+//! the input stage ([`super::input`]), with their feed-forwards, the velocity limit, the
+//! torque-mode velocity limit and the torque limit. The estimates it acts on are the drive's:
+//! the encoder's position and the velocity of its PLL (`[plant.sensors]`
+//! `velocity_filter_bandwidth_hz`, `axis0.config.encoder_bandwidth` over SDO), never the
+//! plant's true velocity.
 
 use canjoint_protocol::odrive::ControlMode;
 
+use super::input::Targets;
 use crate::node_config::ControllerConfig;
 
-/// Inputs set by Set_Input_Pos / Set_Input_Vel / Set_Input_Torque. As in the firmware one
-/// variable serves as setpoint and feed-forward: `vel_turn_s` is the velocity setpoint in
-/// VELOCITY mode and the feed-forward in POSITION mode; `torque_nm` likewise.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct Inputs {
-    pub pos_turn: f64,
-    pub vel_turn_s: f64,
-    pub torque_nm: f64,
-}
-
-/// Gains and limits, changed at run time by Set_Pos_Gain, Set_Vel_Gains and Set_Limits.
+/// Gains and limits, changed at run time by Set_Pos_Gain, Set_Vel_Gains, Set_Limits,
+/// Set_Traj_Inertia and over SDO.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Tuning {
     pub pos_gain_turn_s_per_turn: f64,
@@ -24,6 +20,12 @@ pub struct Tuning {
     pub vel_integrator_gain_nm_per_turn: f64,
     pub vel_limit_turn_s: f64,
     pub current_limit_a: f64,
+    /// POS_FILTER's bandwidth, 1/s.
+    pub input_filter_bandwidth_per_s: f64,
+    /// VEL_RAMP's rate, turn/s².
+    pub vel_ramp_rate_turn_s2: f64,
+    /// The load inertia the input stage's torque feed-forward assumes, N·m/(turn/s²).
+    pub inertia_nm_per_turn_s2: f64,
 }
 
 impl Tuning {
@@ -35,6 +37,9 @@ impl Tuning {
             vel_integrator_gain_nm_per_turn: config.vel_integrator_gain_nm_per_turn,
             vel_limit_turn_s: config.vel_limit_turn_s,
             current_limit_a: config.current_limit_a.unwrap_or(current_max_a),
+            input_filter_bandwidth_per_s: config.input_filter_bandwidth_per_s,
+            vel_ramp_rate_turn_s2: config.vel_ramp_rate_turn_s2,
+            inertia_nm_per_turn_s2: config.inertia_nm_per_turn_s2,
         }
     }
 }
@@ -72,12 +77,12 @@ impl Controller {
         self.integrator_nm = 0.0;
     }
 
-    /// One update over `dt_s` from the estimates `pos_turn`, `vel_turn_s`.
+    /// One update over `dt_s` on the `setpoints` from the estimates `pos_turn`, `vel_turn_s`.
     #[allow(clippy::too_many_arguments)]
     pub fn update(
         &mut self,
         mode: ControlMode,
-        inputs: &Inputs,
+        setpoints: &Targets,
         tuning: &Tuning,
         kt_nm_per_a: f64,
         pos_turn: f64,
@@ -95,9 +100,10 @@ impl Controller {
         let vel_limit = tuning.vel_limit_turn_s;
         let vel_des = match mode {
             ControlMode::PositionControl => {
-                inputs.vel_turn_s + tuning.pos_gain_turn_s_per_turn * (inputs.pos_turn - pos_turn)
+                setpoints.vel_turn_s
+                    + tuning.pos_gain_turn_s_per_turn * (setpoints.pos_turn - pos_turn)
             }
-            _ => inputs.vel_turn_s,
+            _ => setpoints.vel_turn_s,
         }
         .clamp(-vel_limit, vel_limit);
         let closed_velocity_loop = matches!(
@@ -105,7 +111,7 @@ impl Controller {
             ControlMode::PositionControl | ControlMode::VelocityControl
         );
         let vel_error = vel_des - vel_turn_s;
-        let mut torque_nm = inputs.torque_nm;
+        let mut torque_nm = setpoints.torque_nm;
         if closed_velocity_loop {
             torque_nm += tuning.vel_gain_nm_s_per_turn * vel_error + self.integrator_nm;
         } else if self.torque_mode_vel_limit {
@@ -149,9 +155,9 @@ mod tests {
             enable_torque_mode_vel_limit: true,
             ..ControllerConfig::default()
         });
-        let inputs = Inputs {
+        let inputs = Targets {
             torque_nm: 1.0,
-            ..Inputs::default()
+            ..Targets::default()
         };
         for mode in [ControlMode::TorqueControl, ControlMode::PositionControl] {
             let out = c.update(mode, &inputs, &tuning(), 0.08, 0.0, f64::NAN, 1e-3);
@@ -168,9 +174,9 @@ mod tests {
     #[test]
     fn torque_mode_passes_through_and_clamps() {
         let mut c = Controller::new(&ControllerConfig::default());
-        let inputs = Inputs {
+        let inputs = Targets {
             torque_nm: 0.5,
-            ..Inputs::default()
+            ..Targets::default()
         };
         let out = c.update(
             ControlMode::TorqueControl,
@@ -182,9 +188,9 @@ mod tests {
             1e-4,
         );
         assert_eq!(out.torque_nm, 0.5);
-        let big = Inputs {
+        let big = Targets {
             torque_nm: 5.0,
-            ..Inputs::default()
+            ..Targets::default()
         };
         assert_eq!(
             c.update(
@@ -204,9 +210,9 @@ mod tests {
     #[test]
     fn torque_mode_velocity_limit_cuts_torque_near_the_limit() {
         let mut c = Controller::new(&ControllerConfig::default());
-        let inputs = Inputs {
+        let inputs = Targets {
             torque_nm: 1.0,
-            ..Inputs::default()
+            ..Targets::default()
         };
         let near = c.update(
             ControlMode::TorqueControl,
@@ -249,9 +255,9 @@ mod tests {
     #[test]
     fn position_mode_is_p_then_pi() {
         let mut c = Controller::new(&ControllerConfig::default());
-        let inputs = Inputs {
+        let inputs = Targets {
             pos_turn: 0.01,
-            ..Inputs::default()
+            ..Targets::default()
         };
         let out = c.update(
             ControlMode::PositionControl,

@@ -10,6 +10,7 @@
 //! | watchdog | WATCHDOG_TIMER_EXPIRED | WATCHDOG_TIMER_EXPIRED |
 //! | Estop | ESTOP_REQUESTED | ESTOP_REQUESTED |
 //! | failed motor calibration | CALIBRATION_ERROR | MOTOR_FAILED (motor PHASE_RESISTANCE_OUT_OF_RANGE 0x1) |
+//! | input mode not run | BAD_CONFIG (the sim's choice: fw 0.6 names no error of its own for it) | CONTROLLER_FAILED (controller INVALID_INPUT_MODE 0x2) |
 
 use canjoint_protocol::odrive::{AxisErrorV05, AxisErrorV06, Profile};
 
@@ -30,6 +31,9 @@ pub enum AxisFault {
     Estop,
     /// A motor calibration failed (`--fault calibration-fails`).
     Calibration,
+    /// In closed loop with an input mode the controller does not run (only PASSTHROUGH,
+    /// POS_FILTER, VEL_RAMP and INACTIVE are emulated).
+    InvalidInputMode,
 }
 
 /// fw 0.5 motor error bits this emulation raises (`Motor.Error`, fw 0.5.2+).
@@ -40,9 +44,11 @@ const V05_FET_THERMISTOR_OVER_TEMP: u64 = 0x4_0000;
 const V05_MOTOR_SYSTEM_LEVEL: u64 = 0x100_0000;
 /// fw 0.5 `Controller.Error.OVERSPEED`.
 const V05_CONTROLLER_OVERSPEED: u32 = 0x1;
+/// fw 0.5 `Controller.Error.INVALID_INPUT_MODE`.
+const V05_CONTROLLER_INVALID_INPUT_MODE: u32 = 0x2;
 
 impl AxisFault {
-    const ALL: [AxisFault; 9] = [
+    const ALL: [AxisFault; 10] = [
         AxisFault::Drive(DriveErrorKind::MotorOverTemp),
         AxisFault::Drive(DriveErrorKind::FetOverTemp),
         AxisFault::Drive(DriveErrorKind::OverVoltage),
@@ -52,6 +58,7 @@ impl AxisFault {
         AxisFault::Watchdog,
         AxisFault::Estop,
         AxisFault::Calibration,
+        AxisFault::InvalidInputMode,
     ];
 
     fn bit(self) -> u16 {
@@ -69,13 +76,14 @@ impl AxisFault {
             AxisFault::Watchdog => AxisErrorV06::WATCHDOG_TIMER_EXPIRED,
             AxisFault::Estop => AxisErrorV06::ESTOP_REQUESTED,
             AxisFault::Calibration => AxisErrorV06::CALIBRATION_ERROR,
+            AxisFault::InvalidInputMode => AxisErrorV06::BAD_CONFIG,
         }
     }
 
     fn v05(self) -> AxisErrorV05 {
         match self {
             AxisFault::Drive(_) | AxisFault::Calibration => AxisErrorV05::MOTOR_FAILED,
-            AxisFault::Overspeed => AxisErrorV05::CONTROLLER_FAILED,
+            AxisFault::Overspeed | AxisFault::InvalidInputMode => AxisErrorV05::CONTROLLER_FAILED,
             AxisFault::Watchdog => AxisErrorV05::WATCHDOG_TIMER_EXPIRED,
             AxisFault::Estop => AxisErrorV05::ESTOP_REQUESTED,
         }
@@ -147,11 +155,12 @@ impl FaultSet {
 
     /// fw 0.5 controller error word (Get_Controller_Error).
     pub fn v05_controller_error(self) -> u32 {
-        if self.contains(AxisFault::Overspeed) {
-            V05_CONTROLLER_OVERSPEED
-        } else {
-            0
-        }
+        let bit = |fault, word| if self.contains(fault) { word } else { 0 };
+        bit(AxisFault::Overspeed, V05_CONTROLLER_OVERSPEED)
+            | bit(
+                AxisFault::InvalidInputMode,
+                V05_CONTROLLER_INVALID_INPUT_MODE,
+            )
     }
 }
 
@@ -176,5 +185,8 @@ mod tests {
         assert_eq!(set.v05_controller_error(), 0);
         set.insert(AxisFault::Overspeed);
         assert_eq!(set.v05_controller_error(), 1);
+        set.insert(AxisFault::InvalidInputMode);
+        assert_eq!(set.v05_controller_error(), 3);
+        assert!(set.v06().contains(AxisErrorV06::BAD_CONFIG));
     }
 }

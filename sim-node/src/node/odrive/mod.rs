@@ -22,12 +22,19 @@
 //!   limits and endpoint values from the configuration, with a heartbeat at once. Save
 //!   (the action, or the `save_configuration` endpoint) keeps every writable endpoint's value
 //!   for later boots, then restarts; erase forgets what was saved. DFU does nothing.
-//! - **Controller** (the crate-internal `controller` module): TORQUE (passthrough, torque-mode velocity limit),
-//!   VELOCITY and POSITION (P → PI cascade with feed-forwards). Input modes are accepted and
-//!   all act as PASSTHROUGH. On arming in POSITION mode, and on switching to it, the position
-//!   input takes the current position (no jump). Set_Limits sets the velocity limit (clamps the
-//!   velocity setpoint, drives the torque-mode limit and the overspeed error) and the current
-//!   limit (clamps the torque to `current_limit·K_t`).
+//! - **Controller** (the crate-internal `controller` module), at the firmware's 8 kHz on the
+//!   drive's estimates (encoder position, PLL velocity): TORQUE (passthrough, torque-mode
+//!   velocity limit), VELOCITY and POSITION (P → PI cascade with feed-forwards; Set_Input_Pos's
+//!   Vel_FF and Torque_FF, ×0.001 on the wire, are the velocity and torque feed-forwards).
+//!   Its setpoints come from the input stage (`input` module): PASSTHROUGH, POS_FILTER (the
+//!   firmware's critically damped filter at `input_filter_bandwidth`, with velocity and torque
+//!   feed-forward from the filtered trajectory), VEL_RAMP and INACTIVE; any other input mode
+//!   disarms the axis in closed loop (fw 0.6 BAD_CONFIG, fw 0.5 CONTROLLER_FAILED with
+//!   INVALID_INPUT_MODE). On arming, and on switching control mode, the position input and the
+//!   setpoints take the current position (no jump). Set_Pos_Gain and Set_Vel_Gains change the
+//!   gains at once; Set_Traj_Inertia sets the input stage's inertia. Set_Limits sets the
+//!   velocity limit (clamps the velocity setpoint, drives the torque-mode limit and the
+//!   overspeed error) and the current limit (clamps the torque to `current_limit·K_t`).
 //! - **Endpoints** (fw 0.6, [`sdo`]): the sim's own endpoint table, read and written over SDO.
 //! - **Watchdog**: armed by `watchdog_timeout_s > 0` in the configuration or, fw 0.6, over SDO
 //!   (`axis0.config.watchdog_timeout`, `axis0.config.enable_watchdog`); in closed
@@ -44,6 +51,7 @@ mod calibration;
 pub(crate) mod controller;
 mod cyclic;
 mod errors;
+mod input;
 pub mod sdo;
 
 use std::f64::consts::TAU;
@@ -59,9 +67,10 @@ use crate::faults::DriveErrorKind;
 use crate::node_config::NodeConfig;
 use crate::plant::{ConfigError, DrivenJoint, Sensors};
 use calibration::{Calibration, Progress};
-use controller::{Controller, Inputs, Tuning};
+use controller::{Controller, Tuning};
 use cyclic::Cyclic;
 pub use errors::{AxisFault, FaultSet};
+use input::{InputStage, Targets};
 use sdo::{SdoOutcome, WatchdogSettings};
 
 /// The firmware version the axis reports in `Get_Version` (and its endpoint file names).
@@ -93,7 +102,8 @@ pub struct OdriveNode {
     disarm_reason: FaultSet,
     control_mode: ControlMode,
     input_mode: InputMode,
-    inputs: Inputs,
+    inputs: Targets,
+    input_stage: InputStage,
     tuning: Tuning,
     controller: Controller,
     loop_clock: LoopClock,
@@ -144,7 +154,8 @@ impl OdriveNode {
             disarm_reason: FaultSet::default(),
             control_mode: ControlMode::PositionControl,
             input_mode: InputMode::Passthrough,
-            inputs: Inputs::default(),
+            inputs: Targets::default(),
+            input_stage: InputStage::default(),
             tuning: Tuning::from_config(&config.controller, current_max_a),
             controller: Controller::new(&config.controller),
             loop_clock: LoopClock::new(CONTROL_RATE_HZ),
@@ -284,7 +295,7 @@ impl OdriveNode {
                 vel_ff_turn_s,
                 torque_ff_nm,
             } => {
-                self.inputs = Inputs {
+                self.inputs = Targets {
                     pos_turn: f64::from(pos_turn),
                     vel_turn_s: f64::from(vel_ff_turn_s),
                     torque_nm: f64::from(torque_ff_nm),
@@ -341,9 +352,18 @@ impl OdriveNode {
             Message::GetAdcVoltage { .. } => {
                 self.send(&Message::AdcVoltage { voltage_v: 0.0 }, out)
             }
+            Message::SetTrajInertia {
+                inertia_nm_per_turn_s2,
+            } => {
+                let inertia = f64::from(inertia_nm_per_turn_s2);
+                if inertia.is_finite() && inertia >= 0.0 {
+                    self.tuning.inertia_nm_per_turn_s2 = inertia;
+                } else {
+                    self.count_bad(frame, "Set_Traj_Inertia needs a finite inertia ≥ 0");
+                }
+            }
             Message::SetTrajVelLimit { .. }
             | Message::SetTrajAccelLimits { .. }
-            | Message::SetTrajInertia { .. }
             | Message::StartAnticogging
             | Message::Address { .. }
             | Message::SetAxisNodeId(_) => {
@@ -378,14 +398,12 @@ impl OdriveNode {
             );
             return;
         }
-        if control_mode != self.control_mode {
-            self.controller.reset();
-            if control_mode == ControlMode::PositionControl {
-                self.inputs.pos_turn = self.pos_turn(&self.plant.sensors());
-            }
-        }
+        let changed = control_mode != self.control_mode;
         self.control_mode = control_mode;
         self.input_mode = input_mode;
+        if changed {
+            self.start_from_here();
+        }
     }
 
     fn request_state(&mut self, requested: AxisState) {
@@ -428,17 +446,26 @@ impl OdriveNode {
             AxisState::ClosedLoopControl => {
                 self.state = AxisState::ClosedLoopControl;
                 self.procedure_result = ProcedureResult::Success;
-                self.controller.reset();
                 self.last_feed_s = self.plant.time_s();
-                if self.control_mode == ControlMode::PositionControl {
-                    self.inputs.pos_turn = self.pos_turn(&self.plant.sensors());
-                }
+                self.start_from_here();
             }
             _ => {
                 self.state = AxisState::Idle;
                 self.procedure_result = ProcedureResult::Success;
                 self.plant.set_current_command_a(0.0);
             }
+        }
+    }
+
+    /// Clears the velocity integrator and starts the setpoints from rest at the present
+    /// position (the position input too, in POSITION mode): arming or changing the control
+    /// mode makes no jump.
+    fn start_from_here(&mut self) {
+        self.controller.reset();
+        let pos_turn = self.pos_turn(&self.plant.sensors());
+        self.input_stage.reset(pos_turn);
+        if self.control_mode == ControlMode::PositionControl {
+            self.inputs.pos_turn = pos_turn;
         }
     }
 
@@ -523,7 +550,8 @@ impl OdriveNode {
         self.procedure_result = ProcedureResult::Success;
         self.control_mode = ControlMode::PositionControl;
         self.input_mode = InputMode::Passthrough;
-        self.inputs = Inputs::default();
+        self.inputs = Targets::default();
+        self.input_stage = InputStage::default();
         self.tuning =
             Tuning::from_config(&self.config.controller, self.plant.params().current_max_a);
         self.controller = Controller::new(&self.config.controller);
@@ -577,10 +605,22 @@ impl OdriveNode {
             self.plant.set_current_command_a(0.0);
             return;
         }
+        let Some(setpoints) =
+            self.input_stage
+                .update(self.input_mode, &self.inputs, &self.tuning, dt_s)
+        else {
+            tracing::warn!(
+                node = self.node_id,
+                input_mode = ?self.input_mode,
+                "input mode not emulated (PASSTHROUGH, POS_FILTER, VEL_RAMP and INACTIVE are)"
+            );
+            self.disarm(AxisFault::InvalidInputMode);
+            return;
+        };
         let sensors = self.plant.sensors();
         let output = self.controller.update(
             self.control_mode,
-            &self.inputs,
+            &setpoints,
             &self.tuning,
             self.kt_nm_per_a,
             self.pos_turn(&sensors),
@@ -734,4 +774,63 @@ fn watchdog_from(config: &NodeConfig) -> WatchdogSettings {
 /// The node id a standard CANSimple id addresses.
 fn addressed_node(frame: &Frame) -> Option<u8> {
     frame.id().as_standard().map(|raw| (raw >> 5) as u8)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::node_config::ControllerConfig;
+    use crate::plant::PlantConfig;
+
+    #[test]
+    fn the_cascade_acts_on_the_pll_velocity_not_the_true_one() {
+        // A slow estimate (5 Hz) lags far behind a pushed joint.
+        let mut plant = PlantConfig::default();
+        plant.sensors.velocity_filter_bandwidth_hz = 5.0;
+        let config = NodeConfig {
+            controller: ControllerConfig {
+                vel_integrator_gain_nm_per_turn: 0.0,
+                ..ControllerConfig::default()
+            },
+            ..NodeConfig::default()
+        };
+        let plant = DrivenJoint::single(plant, 1).unwrap();
+        let mut axis = OdriveNode::new(1, Profile::Fw06, plant, config).unwrap();
+        let mut out = Vec::new();
+        for message in [
+            Message::SetControllerMode {
+                control_mode: ControlMode::VelocityControl,
+                input_mode: InputMode::Passthrough,
+            },
+            Message::SetAxisState(AxisState::ClosedLoopControl),
+        ] {
+            let frame = odrive::encode(Profile::Fw06, 1, &message).unwrap();
+            axis.handle_frame(&frame, 0.0, &mut out);
+        }
+        axis.plant_mut()
+            .single_mut()
+            .unwrap()
+            .set_external_torque_nm(40.0);
+        let mut apart = 0.0f64;
+        for _ in 0..40 {
+            // Up to a controller instant, then the update there.
+            axis.advance(0.005, &mut out);
+            let sensors = axis.plant().sensors();
+            let true_motor_turn_s = turn_from_rad(50.0 * axis.plant().truth().theta_dot_rad_s);
+            axis.advance(1e-9, &mut out);
+            let pll_turn_s = turn_from_rad(sensors.motor_vel_rad_s);
+            let vel_gain = 1.0 / 6.0;
+            let from_pll = (-vel_gain * pll_turn_s).clamp(-2.0, 2.0);
+            assert!(
+                (axis.torque_target_nm - from_pll).abs() < 1e-9,
+                "{} vs {from_pll}",
+                axis.torque_target_nm
+            );
+            apart = apart.max((from_pll - (-vel_gain * true_motor_turn_s).clamp(-2.0, 2.0)).abs());
+        }
+        assert!(
+            apart > 0.1,
+            "the estimate never lagged: {apart} N·m apart at most"
+        );
+    }
 }

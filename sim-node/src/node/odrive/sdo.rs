@@ -5,7 +5,8 @@
 //! the gateway's `--endpoints`.
 //!
 //! Some endpoints act on the emulation (the watchdog, the controller's gains and limits, the
-//! axis state, the bus voltage); the others are only held, so that a configuration can be
+//! input modes' filter bandwidth, ramp rate and inertia, the axis state, the bus voltage); the
+//! others are only held, so that a configuration can be
 //! read, changed and restored. A write is confirmed with a TxSdo carrying the value the
 //! endpoint then holds, as fw 0.6.11 and later do; a write the endpoint refuses (read-only,
 //! or a value out of range) leaves it as it was. An unknown endpoint is counted as a bad
@@ -38,6 +39,12 @@ pub enum Slot {
     VelLimit,
     /// The current limit, A.
     CurrentLimit,
+    /// POS_FILTER's bandwidth, 1/s.
+    InputFilterBandwidth,
+    /// VEL_RAMP's rate, turn/s².
+    VelRampRate,
+    /// The load inertia of the input modes' torque feed-forward, N·m/(turn/s²).
+    Inertia,
     /// The axis state (read-only).
     CurrentState,
     /// The DC bus voltage, V (read-only).
@@ -207,15 +214,22 @@ pub const TABLE: &[EndpointDef] = &[
         304,
         "float",
         "rw",
-        Slot::Held(0x4000_0000),
-    ), // 2.0
+        Slot::InputFilterBandwidth,
+    ),
     value(
         "axis0.controller.config.vel_ramp_rate",
         305,
         "float",
         "rw",
-        Slot::Held(0x3F80_0000),
-    ), // 1.0
+        Slot::VelRampRate,
+    ),
+    value(
+        "axis0.controller.config.inertia",
+        306,
+        "float",
+        "rw",
+        Slot::Inertia,
+    ),
     function("axis0.watchdog_feed", 593, Slot::WatchdogFeed),
 ];
 
@@ -312,6 +326,9 @@ impl Endpoints<'_> {
             Slot::VelIntegratorGain => float(t.vel_integrator_gain_nm_per_turn),
             Slot::VelLimit => float(t.vel_limit_turn_s),
             Slot::CurrentLimit => float(t.current_limit_a),
+            Slot::InputFilterBandwidth => float(t.input_filter_bandwidth_per_s),
+            Slot::VelRampRate => float(t.vel_ramp_rate_turn_s2),
+            Slot::Inertia => float(t.inertia_nm_per_turn_s2),
             Slot::CurrentState => u32::from(self.axis_state),
             Slot::BusVoltage => float(self.bus_voltage_v),
             Slot::TorqueConstant => float(self.kt_nm_per_a),
@@ -345,6 +362,16 @@ impl Endpoints<'_> {
             Slot::VelLimit => t.vel_limit_turn_s = non_negative(raw).unwrap_or(t.vel_limit_turn_s),
             Slot::CurrentLimit => {
                 t.current_limit_a = non_negative(raw).unwrap_or(t.current_limit_a)
+            }
+            Slot::InputFilterBandwidth => {
+                t.input_filter_bandwidth_per_s =
+                    non_negative(raw).unwrap_or(t.input_filter_bandwidth_per_s)
+            }
+            Slot::VelRampRate => {
+                t.vel_ramp_rate_turn_s2 = non_negative(raw).unwrap_or(t.vel_ramp_rate_turn_s2)
+            }
+            Slot::Inertia => {
+                t.inertia_nm_per_turn_s2 = non_negative(raw).unwrap_or(t.inertia_nm_per_turn_s2)
             }
             Slot::Held(_) => {
                 self.held.insert(def.id, raw);
@@ -406,6 +433,9 @@ mod tests {
             vel_integrator_gain_nm_per_turn: 0.32,
             vel_limit_turn_s: 10.0,
             current_limit_a: 20.0,
+            input_filter_bandwidth_per_s: 2.0,
+            vel_ramp_rate_turn_s2: 1.0,
+            inertia_nm_per_turn_s2: 0.0,
         }
     }
 
@@ -437,6 +467,10 @@ mod tests {
             SdoOutcome::Reply(2.5f32.to_bits())
         );
         assert_eq!(e.access(1, 250, 50), SdoOutcome::Reply(50));
+        assert_eq!(
+            e.access(1, 304, 25.0f32.to_bits()),
+            SdoOutcome::Reply(25.0f32.to_bits())
+        );
         // Refused: a negative limit, a read-only value.
         assert_eq!(
             e.access(1, 303, (-1.0f32).to_bits()),
@@ -457,6 +491,7 @@ mod tests {
         assert_eq!(w.timeout_s, 0.1);
         assert!(w.enabled);
         assert_eq!(t.vel_limit_turn_s, 2.5);
+        assert_eq!(t.input_filter_bandwidth_per_s, 25.0);
     }
 
     #[test]
