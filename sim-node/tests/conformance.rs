@@ -872,3 +872,97 @@ fn an_input_mode_not_emulated_disarms_the_axis_with_the_firmwares_error() {
         assert!((vel_turn_s - 0.5).abs() < 0.03, "{profile}: {vel_turn_s}");
     }
 }
+
+/// `axis0.config.encoder_bandwidth` in the sim's endpoint table.
+const ENCODER_BANDWIDTH: u16 = 243;
+
+/// An SDO access (0 read, 1 write) and the value the axis answers with.
+fn sdo(rig: &mut Rig, opcode: u8, endpoint_id: u16, value: f32) -> f32 {
+    rig.send(Message::RxSdo {
+        opcode,
+        endpoint_id,
+        value: value.to_bits(),
+    });
+    rig.run(0.001)
+        .into_iter()
+        .find_map(|(_, d)| match d.body {
+            Body::Message(Message::TxSdo {
+                endpoint_id: id,
+                value,
+            }) if id == endpoint_id => Some(f32::from_bits(value)),
+            _ => None,
+        })
+        .expect("the SDO access is answered")
+}
+
+#[test]
+fn the_encoder_bandwidth_written_over_sdo_retunes_the_velocity_estimate_live() {
+    // How far the reported velocity is behind the true one, at most, while a torque step
+    // accelerates the joint, rad/s at the motor.
+    let lag = |rig: &mut Rig| {
+        rig.send(Message::SetInputTorque { torque_nm: 0.1 });
+        let mut worst = 0.0f64;
+        for _ in 0..100 {
+            let frames = rig.run(0.001);
+            let truth = rig.bus.truth(NODE).unwrap();
+            let (_, vel_turn_s) = last_encoder(&frames);
+            worst = worst.max((TAU * f64::from(vel_turn_s) - 50.0 * truth.theta_dot_rad_s).abs());
+        }
+        rig.send(Message::SetInputTorque { torque_nm: 0.0 });
+        rig.run(0.5);
+        worst
+    };
+    let mut rig = frictionless(Profile::Fw06, NodeConfig::default());
+    rig.closed_loop_torque_mode();
+    rig.run(0.01);
+    let boot = sdo(&mut rig, 0, ENCODER_BANDWIDTH, 0.0);
+    assert!((f64::from(boot) - TAU * 160.0).abs() < 1e-3, "{boot}");
+    let fast_lag = lag(&mut rig);
+    assert_eq!(sdo(&mut rig, 1, ENCODER_BANDWIDTH, 40.0), 40.0);
+    assert_eq!(sdo(&mut rig, 0, ENCODER_BANDWIDTH, 0.0), 40.0);
+    let slow_lag = lag(&mut rig);
+    // A 25 times slower estimate: the joint in closed loop all along, the lag ≈ 25 times longer.
+    assert!(
+        slow_lag > 10.0 * fast_lag,
+        "lag {slow_lag} rad/s at 40 rad/s, {fast_lag} at 1005"
+    );
+    let hb = last_heartbeat(&rig.run(0.2));
+    assert_eq!(
+        (hb.axis_state, hb.axis_error),
+        (AxisState::ClosedLoopControl, 0)
+    );
+    assert_eq!(rig.bad_frames(), 0);
+    // A reboot returns to the configured bandwidth; saved, the written one survives it.
+    rig.send(Message::Reboot(RebootAction::Reboot));
+    rig.run(0.5);
+    assert_eq!(sdo(&mut rig, 0, ENCODER_BANDWIDTH, 0.0), boot);
+    assert_eq!(sdo(&mut rig, 1, ENCODER_BANDWIDTH, 300.0), 300.0);
+    rig.send(Message::Reboot(RebootAction::SaveConfiguration));
+    rig.run(0.5);
+    assert_eq!(sdo(&mut rig, 0, ENCODER_BANDWIDTH, 0.0), 300.0);
+}
+
+#[test]
+fn the_test_endpoint_file_names_the_emulated_axis_endpoints() {
+    // The gateway's tests arm the watchdog, read K_t and retune the estimate on the sim with
+    // this file: where the sim serves one of its paths, it serves it under the file's id.
+    let file: serde_json::Value =
+        serde_json::from_str(include_str!("../../tests/data/flat_endpoints.json")).unwrap();
+    let endpoints = file["endpoints"].as_object().unwrap();
+    let mut served = Vec::new();
+    for (path, entry) in endpoints {
+        let table = canjoint_sim::node::odrive::sdo::TABLE.iter();
+        if let Some(def) = table.into_iter().find(|e| e.path == path) {
+            assert_eq!(entry["id"], def.id, "{path}");
+            assert_eq!(entry["type"], def.kind, "{path}");
+            served.push(path.as_str());
+        }
+    }
+    for path in [
+        "axis0.config.watchdog_timeout",
+        "axis0.config.motor.torque_constant",
+        "axis0.config.encoder_bandwidth",
+    ] {
+        assert!(served.contains(&path), "{path}: {served:?}");
+    }
+}

@@ -231,6 +231,7 @@ impl ArmPlant {
             torque_per_amp_nm_per_a: j.torque_per_amp_nm_per_a(),
             current_max_a: j.current_max_a,
             encoder_bits: j.sensors.encoder_bits,
+            velocity_bandwidth_hz: j.sensors.velocity_filter_bandwidth_hz,
             gear_ratio: j.gear_ratio,
             direction: j.direction,
             zero_offset_rad: j.zero_offset_rad,
@@ -247,6 +248,20 @@ impl ArmPlant {
         if let Some(j) = self.joints.get_mut(joint) {
             j.current.set_command_a(current_a);
         }
+    }
+
+    /// The bandwidth of joint `joint`'s velocity estimate (its encoder's PLL) now, Hz.
+    pub fn velocity_bandwidth_hz(&self, joint: usize) -> f64 {
+        self.joints[joint].pll.bandwidth_hz()
+    }
+
+    /// Joint `joint`'s velocity estimate (its encoder's PLL) retuned to `bandwidth_hz` as it
+    /// runs, if that is finite, > 0 and stable at the arm's sub-step; returns whether it was.
+    pub fn set_velocity_bandwidth_hz(&mut self, joint: usize, bandwidth_hz: f64) -> bool {
+        let h_s = self.clock.h_s();
+        self.joints
+            .get_mut(joint)
+            .is_some_and(|j| j.pll.set_bandwidth_hz(bandwidth_hz, h_s))
     }
 
     /// Disturbance torques at the links, N·m (non-finite means 0), one per joint.

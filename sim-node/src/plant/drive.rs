@@ -73,21 +73,52 @@ impl Encoder {
 /// `x̂ += h·v̂; e = x_meas − x̂; x̂ += h·k_p·e; v̂ += h·k_i·e`.
 #[derive(Debug, Clone)]
 pub struct VelocityPll {
+    bandwidth_hz: f64,
     kp_per_s: f64,
     ki_per_s2: f64,
     pos_rad: f64,
     vel_rad_s: f64,
 }
 
+/// Largest `ω·h` of the PLL, its bandwidth in rad/s times its update's period: beyond it the
+/// discrete loop is far from the continuous one it stands for, and near 1 it is unstable.
+pub const MAX_PLL_OMEGA_H: f64 = 0.5;
+
 impl VelocityPll {
     pub fn new(bandwidth_hz: f64) -> Self {
-        let omega = TAU * bandwidth_hz;
-        VelocityPll {
-            kp_per_s: 2.0 * omega,
-            ki_per_s2: omega * omega,
+        let mut pll = VelocityPll {
+            bandwidth_hz,
+            kp_per_s: 0.0,
+            ki_per_s2: 0.0,
             pos_rad: 0.0,
             vel_rad_s: 0.0,
+        };
+        pll.set_gains(bandwidth_hz);
+        pll
+    }
+
+    fn set_gains(&mut self, bandwidth_hz: f64) {
+        let omega = TAU * bandwidth_hz;
+        self.bandwidth_hz = bandwidth_hz;
+        self.kp_per_s = 2.0 * omega;
+        self.ki_per_s2 = omega * omega;
+    }
+
+    /// The bandwidth, Hz.
+    pub fn bandwidth_hz(&self) -> f64 {
+        self.bandwidth_hz
+    }
+
+    /// Retunes the loop to `bandwidth_hz` as it runs (its estimates kept), if that is finite,
+    /// > 0 and within [`MAX_PLL_OMEGA_H`] at updates of `h_s`; returns whether it did.
+    pub fn set_bandwidth_hz(&mut self, bandwidth_hz: f64, h_s: f64) -> bool {
+        let fits = bandwidth_hz.is_finite()
+            && bandwidth_hz > 0.0
+            && TAU * bandwidth_hz * h_s <= MAX_PLL_OMEGA_H;
+        if fits {
+            self.set_gains(bandwidth_hz);
         }
+        fits
     }
 
     /// Locks onto `pos_rad` at rest.

@@ -20,6 +20,8 @@ pub struct DriveParams {
     pub current_max_a: f64,
     /// Encoder resolution, bits per motor turn.
     pub encoder_bits: u32,
+    /// The configured bandwidth of the drive's velocity estimate (its PLL), Hz.
+    pub velocity_bandwidth_hz: f64,
     /// Gear ratio `N`.
     pub gear_ratio: f64,
     /// `1`, or `-1` for a drive mounted the other way round on its joint.
@@ -76,6 +78,7 @@ impl DrivenJoint {
                     torque_per_amp_nm_per_a: c.torque_per_amp_nm_per_a(),
                     current_max_a: c.motor.current_max_a,
                     encoder_bits: c.sensors.encoder_bits,
+                    velocity_bandwidth_hz: c.sensors.velocity_filter_bandwidth_hz,
                     gear_ratio: c.joint.gear_ratio,
                     direction: 1.0,
                     zero_offset_rad: 0.0,
@@ -128,6 +131,25 @@ impl DrivenJoint {
             DrivenJoint::Single(p) => p.set_current_command_a(current_a),
             DrivenJoint::Arm { arm, joint, params } => {
                 lock(arm).set_current_command_a(*joint, params.direction * current_a)
+            }
+        }
+    }
+
+    /// The bandwidth of the drive's velocity estimate (its PLL) now, Hz.
+    pub fn velocity_bandwidth_hz(&self) -> f64 {
+        match self {
+            DrivenJoint::Single(p) => p.velocity_bandwidth_hz(),
+            DrivenJoint::Arm { arm, joint, .. } => lock(arm).velocity_bandwidth_hz(*joint),
+        }
+    }
+
+    /// The drive's velocity estimate retuned to `bandwidth_hz` as it runs, if that is finite,
+    /// > 0 and stable at the plant's sub-step; returns whether it was.
+    pub fn set_velocity_bandwidth_hz(&mut self, bandwidth_hz: f64) -> bool {
+        match self {
+            DrivenJoint::Single(p) => p.set_velocity_bandwidth_hz(bandwidth_hz),
+            DrivenJoint::Arm { arm, joint, .. } => {
+                lock(arm).set_velocity_bandwidth_hz(*joint, bandwidth_hz)
             }
         }
     }

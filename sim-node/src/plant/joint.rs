@@ -289,6 +289,18 @@ impl Plant {
         Ok(())
     }
 
+    /// The bandwidth of the drive's velocity estimate (the motor encoder's PLL) now, Hz.
+    pub fn velocity_bandwidth_hz(&self) -> f64 {
+        self.motor_pll.bandwidth_hz()
+    }
+
+    /// The drive's velocity estimate (the motor encoder's PLL) retuned to `bandwidth_hz` as it
+    /// runs, if that is finite, > 0 and stable at the plant's sub-step; returns whether it was.
+    pub fn set_velocity_bandwidth_hz(&mut self, bandwidth_hz: f64) -> bool {
+        self.motor_pll
+            .set_bandwidth_hz(bandwidth_hz, self.clock.h_s())
+    }
+
     /// Disturbance torque at the link, N·m (positive accelerates `q` positively); non-finite means 0.
     pub fn set_external_torque_nm(&mut self, torque_nm: f64) {
         self.tau_external_nm = if torque_nm.is_finite() {

@@ -35,7 +35,9 @@
 //!   gains at once; Set_Traj_Inertia sets the input stage's inertia. Set_Limits sets the
 //!   velocity limit (clamps the velocity setpoint, drives the torque-mode limit and the
 //!   overspeed error) and the current limit (clamps the torque to `current_limit·K_t`).
-//! - **Endpoints** (fw 0.6, [`sdo`]): the sim's own endpoint table, read and written over SDO.
+//! - **Endpoints** (fw 0.6, [`sdo`]): the sim's own endpoint table, read and written over SDO;
+//!   `axis0.config.encoder_bandwidth` (rad/s) retunes the velocity estimate the controller acts
+//!   on while it runs.
 //! - **Watchdog**: armed by `watchdog_timeout_s > 0` in the configuration or, fw 0.6, over SDO
 //!   (`axis0.config.watchdog_timeout`, `axis0.config.enable_watchdog`); in closed
 //!   loop, any frame addressed to the axis feeds it; expiry latches WATCHDOG_TIMER_EXPIRED and
@@ -522,6 +524,7 @@ impl OdriveNode {
             axis_state: self.state.raw() as u8,
             bus_voltage_v: self.plant.sensors().bus_voltage_v,
             kt_nm_per_a: self.kt_nm_per_a,
+            plant: &mut self.plant,
         }
     }
 
@@ -557,6 +560,8 @@ impl OdriveNode {
         self.controller = Controller::new(&self.config.controller);
         self.watchdog = watchdog_from(&self.config);
         self.held = sdo::held_defaults();
+        let configured_hz = self.plant.params().velocity_bandwidth_hz;
+        self.plant.set_velocity_bandwidth_hz(configured_hz);
         if let Some(saved) = self.saved.take() {
             self.endpoints().apply(&saved);
             self.saved = Some(saved);

@@ -14,9 +14,12 @@
 
 use std::collections::BTreeMap;
 
+use std::f64::consts::TAU;
+
 use serde_json::json;
 
 use super::controller::Tuning;
+use crate::plant::DrivenJoint;
 
 /// What an endpoint is bound to.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -52,6 +55,9 @@ pub enum Slot {
     /// The torque constant the drive converts with, N·m/A (read-only here: the sim's motor
     /// has the one its plant was configured with).
     TorqueConstant,
+    /// The bandwidth of the velocity estimate (the encoder's PLL), rad/s: the plant's
+    /// `sensors.velocity_filter_bandwidth_hz` at boot, retuned live by a write.
+    EncoderBandwidth,
     /// A value only held, with its default (raw).
     Held(u32),
 }
@@ -138,6 +144,13 @@ pub const TABLE: &[EndpointDef] = &[
         "bool",
         "rw",
         Slot::EnableWatchdog,
+    ),
+    value(
+        "axis0.config.encoder_bandwidth",
+        243,
+        "float",
+        "rw",
+        Slot::EncoderBandwidth,
     ),
     value(
         "axis0.config.startup_closed_loop_control",
@@ -292,6 +305,8 @@ pub struct Endpoints<'a> {
     pub bus_voltage_v: f64,
     /// The torque constant the drive converts with, N·m/A.
     pub kt_nm_per_a: f64,
+    /// The joint, whose velocity estimate the encoder bandwidth tunes.
+    pub plant: &'a mut DrivenJoint,
 }
 
 /// The held values at boot: each held endpoint's default.
@@ -332,6 +347,7 @@ impl Endpoints<'_> {
             Slot::CurrentState => u32::from(self.axis_state),
             Slot::BusVoltage => float(self.bus_voltage_v),
             Slot::TorqueConstant => float(self.kt_nm_per_a),
+            Slot::EncoderBandwidth => float(TAU * self.plant.velocity_bandwidth_hz()),
             Slot::Held(default) => self.held.get(&def.id).copied().unwrap_or(default),
             Slot::WatchdogFeed | Slot::SaveConfiguration => 0,
         }
@@ -372,6 +388,11 @@ impl Endpoints<'_> {
             }
             Slot::Inertia => {
                 t.inertia_nm_per_turn_s2 = non_negative(raw).unwrap_or(t.inertia_nm_per_turn_s2)
+            }
+            Slot::EncoderBandwidth => {
+                // A bandwidth ≤ 0 or one the estimate cannot run at is refused by the plant.
+                let rad_s = f64::from(f32::from_bits(raw));
+                self.plant.set_velocity_bandwidth_hz(rad_s / TAU);
             }
             Slot::Held(_) => {
                 self.held.insert(def.id, raw);
@@ -449,6 +470,7 @@ mod tests {
             },
             held_defaults(),
         );
+        let mut plant = DrivenJoint::single(crate::plant::PlantConfig::default(), 1).unwrap();
         let mut e = Endpoints {
             tuning: &mut t,
             watchdog: &mut w,
@@ -456,6 +478,7 @@ mod tests {
             axis_state: 8,
             bus_voltage_v: 24.0,
             kt_nm_per_a: 0.0827,
+            plant: &mut plant,
         };
         assert_eq!(
             e.access(1, 233, 0.1f32.to_bits()),
@@ -482,6 +505,21 @@ mod tests {
             e.access(1, 262, 0.1f32.to_bits()),
             SdoOutcome::Reply(0.0827f32.to_bits())
         );
+        // The encoder bandwidth: 2π·160 Hz at boot; a write retunes the PLL, one ≤ 0 or
+        // beyond what the PLL runs stably at its 20 kHz is refused.
+        let boot = float(TAU * 160.0);
+        assert_eq!(e.access(0, 243, 0), SdoOutcome::Reply(boot));
+        assert_eq!(
+            e.access(1, 243, 250.0f32.to_bits()),
+            SdoOutcome::Reply(250.0f32.to_bits())
+        );
+        for refused in [0.0f32, -5.0, f32::NAN, 1e5] {
+            assert_eq!(
+                e.access(1, 243, refused.to_bits()),
+                SdoOutcome::Reply(250.0f32.to_bits()),
+                "{refused}"
+            );
+        }
         assert_eq!(e.access(1, 593, 0), SdoOutcome::Fed);
         assert_eq!(e.access(1, 3, 0), SdoOutcome::Save);
         assert_eq!(e.access(1, 999, 0), SdoOutcome::Unknown);
@@ -492,6 +530,7 @@ mod tests {
         assert!(w.enabled);
         assert_eq!(t.vel_limit_turn_s, 2.5);
         assert_eq!(t.input_filter_bandwidth_per_s, 25.0);
+        assert!((plant.velocity_bandwidth_hz() - 250.0 / TAU).abs() < 1e-9);
     }
 
     #[test]
