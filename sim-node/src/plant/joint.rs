@@ -65,7 +65,7 @@ impl Plant {
     /// Validates `config` and builds the plant at rest at `q = 0`; `seed` fixes the noise.
     pub fn new(config: PlantConfig, seed: u64) -> Result<Plant, ConfigError> {
         config.validate()?;
-        let clock = SubStepClock::new(config.integration.rate_hz);
+        let clock = SubStepClock::new(config.integration.rate_hz());
         let h_s = clock.h_s();
         let elastic = config.elastic.as_ref().map(|e| Elastic {
             stiffness_nm_per_rad: e.stiffness_nm_per_rad,
@@ -287,6 +287,18 @@ impl Plant {
         self.link_friction.set_load_nm(config.friction_load_nm());
         self.config = config;
         Ok(())
+    }
+
+    /// The bandwidth of the drive's velocity estimate (the motor encoder's PLL) now, Hz.
+    pub fn velocity_bandwidth_hz(&self) -> f64 {
+        self.motor_pll.bandwidth_hz()
+    }
+
+    /// The drive's velocity estimate (the motor encoder's PLL) retuned to `bandwidth_hz` as it
+    /// runs, if that is finite, > 0 and stable at the plant's sub-step; returns whether it was.
+    pub fn set_velocity_bandwidth_hz(&mut self, bandwidth_hz: f64) -> bool {
+        self.motor_pll
+            .set_bandwidth_hz(bandwidth_hz, self.clock.h_s())
     }
 
     /// Disturbance torque at the link, N·m (positive accelerates `q` positively); non-finite means 0.

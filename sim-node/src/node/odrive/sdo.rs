@@ -5,7 +5,8 @@
 //! the gateway's `--endpoints`.
 //!
 //! Some endpoints act on the emulation (the watchdog, the controller's gains and limits, the
-//! axis state, the bus voltage); the others are only held, so that a configuration can be
+//! input modes' filter bandwidth, ramp rate and inertia, the axis state, the bus voltage); the
+//! others are only held, so that a configuration can be
 //! read, changed and restored. A write is confirmed with a TxSdo carrying the value the
 //! endpoint then holds, as fw 0.6.11 and later do; a write the endpoint refuses (read-only,
 //! or a value out of range) leaves it as it was. An unknown endpoint is counted as a bad
@@ -13,9 +14,12 @@
 
 use std::collections::BTreeMap;
 
+use std::f64::consts::TAU;
+
 use serde_json::json;
 
 use super::controller::Tuning;
+use crate::plant::DrivenJoint;
 
 /// What an endpoint is bound to.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -38,6 +42,12 @@ pub enum Slot {
     VelLimit,
     /// The current limit, A.
     CurrentLimit,
+    /// POS_FILTER's bandwidth, 1/s.
+    InputFilterBandwidth,
+    /// VEL_RAMP's rate, turn/s².
+    VelRampRate,
+    /// The load inertia of the input modes' torque feed-forward, N·m/(turn/s²).
+    Inertia,
     /// The axis state (read-only).
     CurrentState,
     /// The DC bus voltage, V (read-only).
@@ -45,6 +55,9 @@ pub enum Slot {
     /// The torque constant the drive converts with, N·m/A (read-only here: the sim's motor
     /// has the one its plant was configured with).
     TorqueConstant,
+    /// The bandwidth of the velocity estimate (the encoder's PLL), rad/s: the plant's
+    /// `sensors.velocity_filter_bandwidth_hz` at boot, retuned live by a write.
+    EncoderBandwidth,
     /// A value only held, with its default (raw).
     Held(u32),
 }
@@ -133,6 +146,13 @@ pub const TABLE: &[EndpointDef] = &[
         Slot::EnableWatchdog,
     ),
     value(
+        "axis0.config.encoder_bandwidth",
+        243,
+        "float",
+        "rw",
+        Slot::EncoderBandwidth,
+    ),
+    value(
         "axis0.config.startup_closed_loop_control",
         240,
         "bool",
@@ -207,15 +227,22 @@ pub const TABLE: &[EndpointDef] = &[
         304,
         "float",
         "rw",
-        Slot::Held(0x4000_0000),
-    ), // 2.0
+        Slot::InputFilterBandwidth,
+    ),
     value(
         "axis0.controller.config.vel_ramp_rate",
         305,
         "float",
         "rw",
-        Slot::Held(0x3F80_0000),
-    ), // 1.0
+        Slot::VelRampRate,
+    ),
+    value(
+        "axis0.controller.config.inertia",
+        306,
+        "float",
+        "rw",
+        Slot::Inertia,
+    ),
     function("axis0.watchdog_feed", 593, Slot::WatchdogFeed),
 ];
 
@@ -278,6 +305,8 @@ pub struct Endpoints<'a> {
     pub bus_voltage_v: f64,
     /// The torque constant the drive converts with, N·m/A.
     pub kt_nm_per_a: f64,
+    /// The joint, whose velocity estimate the encoder bandwidth tunes.
+    pub plant: &'a mut DrivenJoint,
 }
 
 /// The held values at boot: each held endpoint's default.
@@ -312,9 +341,13 @@ impl Endpoints<'_> {
             Slot::VelIntegratorGain => float(t.vel_integrator_gain_nm_per_turn),
             Slot::VelLimit => float(t.vel_limit_turn_s),
             Slot::CurrentLimit => float(t.current_limit_a),
+            Slot::InputFilterBandwidth => float(t.input_filter_bandwidth_per_s),
+            Slot::VelRampRate => float(t.vel_ramp_rate_turn_s2),
+            Slot::Inertia => float(t.inertia_nm_per_turn_s2),
             Slot::CurrentState => u32::from(self.axis_state),
             Slot::BusVoltage => float(self.bus_voltage_v),
             Slot::TorqueConstant => float(self.kt_nm_per_a),
+            Slot::EncoderBandwidth => float(TAU * self.plant.velocity_bandwidth_hz()),
             Slot::Held(default) => self.held.get(&def.id).copied().unwrap_or(default),
             Slot::WatchdogFeed | Slot::SaveConfiguration => 0,
         }
@@ -345,6 +378,21 @@ impl Endpoints<'_> {
             Slot::VelLimit => t.vel_limit_turn_s = non_negative(raw).unwrap_or(t.vel_limit_turn_s),
             Slot::CurrentLimit => {
                 t.current_limit_a = non_negative(raw).unwrap_or(t.current_limit_a)
+            }
+            Slot::InputFilterBandwidth => {
+                t.input_filter_bandwidth_per_s =
+                    non_negative(raw).unwrap_or(t.input_filter_bandwidth_per_s)
+            }
+            Slot::VelRampRate => {
+                t.vel_ramp_rate_turn_s2 = non_negative(raw).unwrap_or(t.vel_ramp_rate_turn_s2)
+            }
+            Slot::Inertia => {
+                t.inertia_nm_per_turn_s2 = non_negative(raw).unwrap_or(t.inertia_nm_per_turn_s2)
+            }
+            Slot::EncoderBandwidth => {
+                // A bandwidth ≤ 0 or one the estimate cannot run at is refused by the plant.
+                let rad_s = f64::from(f32::from_bits(raw));
+                self.plant.set_velocity_bandwidth_hz(rad_s / TAU);
             }
             Slot::Held(_) => {
                 self.held.insert(def.id, raw);
@@ -406,6 +454,9 @@ mod tests {
             vel_integrator_gain_nm_per_turn: 0.32,
             vel_limit_turn_s: 10.0,
             current_limit_a: 20.0,
+            input_filter_bandwidth_per_s: 2.0,
+            vel_ramp_rate_turn_s2: 1.0,
+            inertia_nm_per_turn_s2: 0.0,
         }
     }
 
@@ -419,6 +470,7 @@ mod tests {
             },
             held_defaults(),
         );
+        let mut plant = DrivenJoint::single(crate::plant::PlantConfig::default(), 1).unwrap();
         let mut e = Endpoints {
             tuning: &mut t,
             watchdog: &mut w,
@@ -426,6 +478,7 @@ mod tests {
             axis_state: 8,
             bus_voltage_v: 24.0,
             kt_nm_per_a: 0.0827,
+            plant: &mut plant,
         };
         assert_eq!(
             e.access(1, 233, 0.1f32.to_bits()),
@@ -437,6 +490,10 @@ mod tests {
             SdoOutcome::Reply(2.5f32.to_bits())
         );
         assert_eq!(e.access(1, 250, 50), SdoOutcome::Reply(50));
+        assert_eq!(
+            e.access(1, 304, 25.0f32.to_bits()),
+            SdoOutcome::Reply(25.0f32.to_bits())
+        );
         // Refused: a negative limit, a read-only value.
         assert_eq!(
             e.access(1, 303, (-1.0f32).to_bits()),
@@ -448,6 +505,21 @@ mod tests {
             e.access(1, 262, 0.1f32.to_bits()),
             SdoOutcome::Reply(0.0827f32.to_bits())
         );
+        // The encoder bandwidth: 2π·160 Hz at boot; a write retunes the PLL, one ≤ 0 or
+        // beyond what the PLL runs stably at its 20 kHz is refused.
+        let boot = float(TAU * 160.0);
+        assert_eq!(e.access(0, 243, 0), SdoOutcome::Reply(boot));
+        assert_eq!(
+            e.access(1, 243, 250.0f32.to_bits()),
+            SdoOutcome::Reply(250.0f32.to_bits())
+        );
+        for refused in [0.0f32, -5.0, f32::NAN, 1e5] {
+            assert_eq!(
+                e.access(1, 243, refused.to_bits()),
+                SdoOutcome::Reply(250.0f32.to_bits()),
+                "{refused}"
+            );
+        }
         assert_eq!(e.access(1, 593, 0), SdoOutcome::Fed);
         assert_eq!(e.access(1, 3, 0), SdoOutcome::Save);
         assert_eq!(e.access(1, 999, 0), SdoOutcome::Unknown);
@@ -457,6 +529,8 @@ mod tests {
         assert_eq!(w.timeout_s, 0.1);
         assert!(w.enabled);
         assert_eq!(t.vel_limit_turn_s, 2.5);
+        assert_eq!(t.input_filter_bandwidth_per_s, 25.0);
+        assert!((plant.velocity_bandwidth_hz() - 250.0 / TAU).abs() < 1e-9);
     }
 
     #[test]
