@@ -179,3 +179,92 @@ fn what_the_drive_cannot_take_is_refused_before_anything_moves() {
     let e = refusal(&odrive, law);
     assert_eq!(e, MotionRefused::ImpedanceNeedsDriveGains, "{e}");
 }
+
+/// The RMS of the drive's velocity estimate against the simulated joint's true velocity over
+/// the low sinusoid, with `[drive] encoder_bandwidth_rad_s` written at bring-up.
+fn velocity_estimate_error(bandwidth_rad_s: f64) -> f64 {
+    let endpoints = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../tests/data/flat_endpoints.json");
+    let config = canjoint_gateway::config::GatewayConfig::from_toml_str(
+        &format!(
+            "[drive]\nendpoints_file = {:?}\nencoder_bandwidth_rad_s = {bandwidth_rad_s}\n",
+            endpoints.to_str().unwrap()
+        ),
+        "test",
+    )
+    .expect("the configuration parses");
+    let bench = sim_bench::sim_bench(vec![1], ODRIVE, config);
+    let spec = canjoint_gateway::experiment::RunSpec {
+        label: "bandwidth".into(),
+        owner: canjoint_gateway::experiment::LoopOwner::Gateway(Compensation::None),
+        k_mu_per_s: 100.0,
+        reversal_k_mu_per_s: None,
+        payload_kg: None,
+        trajectory: sim_bench::LOW_SINE,
+        per_joint: Vec::new(),
+        impedance: None,
+        duration_s: 2.0,
+    };
+    let result = bench.run(&spec, None, &mut |_| {}).expect("the run starts");
+    assert!(result.fault.is_none(), "{:?}", result.fault);
+    let rows = result.rows_of(1);
+    let sum: f64 = rows
+        .iter()
+        .map(|r| (r.qd_rad_s - r.qd_true_rad_s).powi(2))
+        .sum();
+    (sum / rows.len() as f64).sqrt()
+}
+
+#[test]
+fn bring_up_writes_the_velocity_estimate_bandwidth_over_sdo() {
+    // The simulated fw 0.6 drive retunes its velocity estimate when axis0.config.encoder_bandwidth
+    // is written over RxSdo: a slow estimate lags the joint by more.
+    let (slow, fast) = (
+        velocity_estimate_error(400.0),
+        velocity_estimate_error(3000.0),
+    );
+    eprintln!("velocity estimate RMS error: 400 rad/s {slow:.5}, 3000 rad/s {fast:.5} rad/s");
+    assert!(slow > 2.0 * fast, "400 rad/s: {slow}, 3000 rad/s: {fast}");
+}
+
+#[test]
+fn a_bandwidth_without_the_endpoint_file_is_refused_naming_the_key() {
+    let config = canjoint_gateway::config::GatewayConfig::from_toml_str(
+        "[drive]\nencoder_bandwidth_rad_s = 500\n",
+        "test",
+    )
+    .expect("the configuration parses");
+    let e = canjoint_gateway::rig::Setup::new(
+        canjoint_gateway::bus::BusSpec::Sim,
+        ODRIVE.into(),
+        vec![1],
+        config,
+        canjoint_gateway::Interrupt::new(),
+    )
+    .prepare(canjoint_gateway::rig::Sends::Commands)
+    .and_then(|bench| {
+        bench
+            .run(
+                &canjoint_gateway::experiment::RunSpec {
+                    label: "x".into(),
+                    owner: canjoint_gateway::experiment::LoopOwner::Gateway(Compensation::None),
+                    k_mu_per_s: 100.0,
+                    reversal_k_mu_per_s: None,
+                    payload_kg: None,
+                    trajectory: sim_bench::HIGH_SINE,
+                    per_joint: Vec::new(),
+                    impedance: None,
+                    duration_s: 0.5,
+                },
+                None,
+                &mut |_| {},
+            )
+            .map(|_| ())
+    })
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("drive.encoder_bandwidth_rad_s") && e.contains("endpoints_file"),
+        "{e}"
+    );
+}

@@ -27,6 +27,7 @@ fn odrive_config(profile: Profile) -> OdriveSessionConfig {
         watchdog: None,
         kt_endpoint_id: None,
         pair_window_s: 0.5e-3,
+        encoder_bandwidth: None,
     }
 }
 

@@ -5,7 +5,8 @@
 //!
 //! ```toml
 //! [drive]            # gear_ratio, kt_nm_per_a, efficiency, current_limit_a, vel_limit_rad_s,
-//!                    # heartbeat_timeout_s, poll_feedback, endpoints_file, watchdog_timeout_s
+//!                    # heartbeat_timeout_s, poll_feedback, endpoints_file, watchdog_timeout_s,
+//!                    # encoder_bandwidth_rad_s
 //! [control]          # rate_hz, bandwidth_hz, ki_per_s3, k_mu_per_s, k_mu_reversal_per_s,
 //!                    # reversal_window_s, dual_encoder, max_missed_cycles, overrun_window_cycles,
 //!                    # overrun_max_fraction, bitrate_bit_s, stop_timeout_s, position_loop,
@@ -105,6 +106,10 @@ pub struct DriveConfig {
     pub endpoints_file: Option<PathBuf>,
     /// The watchdog's timeout when it is armed, s.
     pub watchdog_timeout_s: f64,
+    /// The drive's velocity-estimate bandwidth, rad/s, written at bring-up (fw 0.6: its
+    /// `axis0.config.encoder_bandwidth`, through the endpoint file; fw 0.5 has no endpoint
+    /// access over CAN, so it is set with odrivetool there). Absent: the drive's own.
+    pub encoder_bandwidth_rad_s: Option<f64>,
 }
 
 impl Default for DriveConfig {
@@ -117,6 +122,7 @@ impl Default for DriveConfig {
             poll_feedback: false,
             endpoints_file: None,
             watchdog_timeout_s: 0.1,
+            encoder_bandwidth_rad_s: None,
         }
     }
 }
@@ -351,6 +357,9 @@ impl GatewayConfig {
             10.0,
             false,
         )?;
+        if let Some(bandwidth) = d.encoder_bandwidth_rad_s {
+            c.positive("drive.encoder_bandwidth_rad_s", bandwidth, 1e5)?;
+        }
         let k = &self.control;
         c.range(
             "control.rate_hz",

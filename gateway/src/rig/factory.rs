@@ -41,6 +41,20 @@ fn joint_models(config: &GatewayConfig, node_ids: &[u8]) -> Vec<SingleJoint> {
         .collect()
 }
 
+/// fw 0.5 has no endpoint access over CAN: what the gateway cannot check or set there.
+fn warn_fw05_unchecked(node_id: u8, encoder_bandwidth_rad_s: Option<f64>) {
+    tracing::warn!(
+        node = node_id,
+        "fw 0.5 reads no configuration over CAN: the drive's torque constant is not checked against [drive] kt_nm_per_a (compare axis0.motor.config.torque_constant in odrivetool)"
+    );
+    if let Some(bandwidth) = encoder_bandwidth_rad_s {
+        tracing::warn!(
+            node = node_id,
+            "[drive] encoder_bandwidth_rad_s = {bandwidth} is not written on fw 0.5: set axis0.encoder.config.bandwidth in odrivetool and save the configuration"
+        );
+    }
+}
+
 /// One drive session per node for `protocol` on `bus`. `drive_closes_loop` sets the
 /// drives' own position controllers up (ODrive POSITION mode, MIT kp/kd) instead of
 /// torque passthrough.
@@ -64,7 +78,7 @@ pub fn sessions(
     let uses_fw06 = node_ids
         .iter()
         .any(|&n| config.protocol_of(protocol, n) == DriveProtocol::Odrive(Profile::Fw06));
-    let (watchdog, kt_endpoint_id) = match (&config.drive.endpoints_file, uses_fw06) {
+    let (watchdog, kt_endpoint_id, bandwidth_id) = match (&config.drive.endpoints_file, uses_fw06) {
         (Some(path), true) => {
             let refused = |e: EndpointError| {
                 invalid(
@@ -82,10 +96,30 @@ pub fn sessions(
                     "the endpoint file has no float axis0.config.motor.torque_constant: the drive's K_t is not checked against [drive] kt_nm_per_a"
                 );
             }
-            (Some((ids, config.drive.watchdog_timeout_s)), kt_id)
+            let bandwidth_id = match config.drive.encoder_bandwidth_rad_s {
+                Some(_) => Some(endpoints.encoder_bandwidth_id().map_err(refused)?),
+                None => None,
+            };
+            (
+                Some((ids, config.drive.watchdog_timeout_s)),
+                kt_id,
+                bandwidth_id,
+            )
         }
-        _ => (None, None),
+        _ => (None, None, None),
     };
+    if let (Some(bandwidth), true, None) = (
+        config.drive.encoder_bandwidth_rad_s,
+        uses_fw06,
+        &config.drive.endpoints_file,
+    ) {
+        return Err(invalid(
+            "drive.encoder_bandwidth_rad_s",
+            canjoint_protocol::Shortest(bandwidth).to_string(),
+            "a fw 0.6 drive takes it over CAN through its endpoint ids: set [drive] endpoints_file"
+                .into(),
+        ));
+    }
     node_ids
         .iter()
         .zip(&models)
@@ -94,6 +128,9 @@ pub fn sessions(
             let drive = config.drive_of(node_id);
             match config.protocol_of(protocol, node_id) {
                 DriveProtocol::Odrive(profile) => {
+                    if profile == Profile::Fw05 {
+                        warn_fw05_unchecked(node_id, config.drive.encoder_bandwidth_rad_s);
+                    }
                     let feedback = match (config.drive.poll_feedback, bus.carries_remote_frames(), profile) {
                         (false, _, _) => FeedbackMode::Cyclic,
                         (true, true, _) => FeedbackMode::PollRtr,
@@ -124,6 +161,9 @@ pub fn sessions(
                         watchdog: watchdog.filter(|_| profile == Profile::Fw06),
                         kt_endpoint_id: kt_endpoint_id.filter(|_| profile == Profile::Fw06),
                         pair_window_s: PAIR_WINDOW_PERIODS / config.control.rate_hz,
+                        encoder_bandwidth: bandwidth_id
+                            .filter(|_| profile == Profile::Fw06)
+                            .zip(config.drive.encoder_bandwidth_rad_s.map(|b| b as f32)),
                     };
                     Ok(Box::new(OdriveSession::new(config).map_err(|e| {
                         invalid("node id", node_id.to_string(), e.to_string())

@@ -34,6 +34,8 @@ pub const WATCHDOG_TIMEOUT: &str = "axis0.config.watchdog_timeout";
 pub const ENABLE_WATCHDOG: &str = "axis0.config.enable_watchdog";
 /// The endpoint path of the torque constant the drive converts with (float, N·m/A).
 pub const TORQUE_CONSTANT: &str = "axis0.config.motor.torque_constant";
+/// The bandwidth of the drive's position and velocity estimate, rad/s (float, fw 0.6).
+pub const ENCODER_BANDWIDTH: &str = "axis0.config.encoder_bandwidth";
 
 /// Why an endpoint file cannot be used; the message names the file.
 #[derive(Debug, thiserror::Error)]
@@ -241,6 +243,11 @@ impl Endpoints {
     /// The id of the drive's torque constant, if the file has it as a float.
     pub fn torque_constant_id(&self) -> Option<u16> {
         self.id_of(TORQUE_CONSTANT, "float").ok()
+    }
+
+    /// The id of the velocity estimate's bandwidth.
+    pub fn encoder_bandwidth_id(&self) -> Result<u16, EndpointError> {
+        self.id_of(ENCODER_BANDWIDTH, "float")
     }
 
     /// The watchdog's endpoints.

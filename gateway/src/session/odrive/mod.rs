@@ -95,6 +95,9 @@ pub struct OdriveSessionConfig {
     /// Encoder and Iq frames further apart than this (s) are of different drive cycles and
     /// do not make a sample together (three quarters of the loop period is a good value).
     pub pair_window_s: f64,
+    /// The velocity estimate's bandwidth to write at bring-up (fw 0.6): its endpoint and the
+    /// value, rad/s.
+    pub encoder_bandwidth: Option<(u16, f32)>,
 }
 
 /// How far apart the drive's torque constant and the gateway's may be, as a fraction. The
@@ -355,6 +358,13 @@ impl DriveSession for OdriveSession {
                 wait: Wait::Nothing,
             },
         ];
+        if let Some((endpoint_id, bandwidth_rad_s)) = self.config.encoder_bandwidth {
+            plan.push(Step {
+                name: "write the velocity-estimate bandwidth",
+                frames: vec![self.sdo_write(endpoint_id, bandwidth_rad_s.to_bits())],
+                wait: Wait::Nothing,
+            });
+        }
         if let Some(endpoint_id) = self.config.kt_endpoint_id {
             plan.push(Step {
                 name: KT_STEP,
