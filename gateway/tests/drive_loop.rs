@@ -90,6 +90,29 @@ fn mit_bench(position_loop: PositionLoop) -> Bench {
 }
 
 #[test]
+fn an_odrive_holds_the_commanded_spring_in_its_cascade() {
+    // The gains go out as Set_Pos_Gain = K/D and Set_Vel_Gains = D (no integrator) when the
+    // motion starts; the bring-up gains come back with the next tracking setpoint.
+    let mut bench = sim_bench::bench(ODRIVE);
+    bench.config.friction_model = Some(IDENTIFIED_COLD);
+    bench.config.control.position_loop = PositionLoop::Drive;
+    bench.options.sim.disturbance = default_push();
+    let law = Impedance {
+        stiffness_nm_per_rad: 20.0,
+        damping_nm_s_per_rad: 2.0,
+    };
+    let result = run_impedance(&bench, law, 12.0, Compensation::Model, None, &mut |_| {})
+        .expect("the run starts");
+    assert!(result.fault.is_none(), "{:?}", result.fault);
+    let m = score_impedance(&bench, 1, &result.rows_of(1), law).expect("the push moves the joint");
+    eprintln!("{m:?}");
+    let error = m.stiffness_nm_per_rad / law.stiffness_nm_per_rad - 1.0;
+    assert!(error.abs() < 0.05, "stiffness off by {error}: {m:?}");
+    let error = m.damping_nm_s_per_rad / law.damping_nm_s_per_rad - 1.0;
+    assert!(error.abs() < 0.15, "damping off by {error}: {m:?}");
+}
+
+#[test]
 fn a_mit_motor_holds_the_commanded_spring_in_its_own_pd() {
     // The spring–damper goes to the motor's kp and kd, the model torque and the friction
     // compensation to its feed-forward; scored against the push the simulated joint got.
@@ -169,15 +192,16 @@ fn what_the_drive_cannot_take_is_refused_before_anything_moves() {
         ),
         "{e}"
     );
-    // An ODrive takes its gains at bring-up: no spring–damper through its loop.
+    // An ODrive's stiffness is its velocity gain times its position gain: a spring needs a
+    // damper there.
     let mut odrive = sim_bench::bench(ODRIVE);
     odrive.config.control.position_loop = PositionLoop::Drive;
-    let law = Impedance {
+    let undamped = Impedance {
         stiffness_nm_per_rad: 20.0,
-        damping_nm_s_per_rad: 2.0,
+        damping_nm_s_per_rad: 0.0,
     };
-    let e = refusal(&odrive, law);
-    assert_eq!(e, MotionRefused::ImpedanceNeedsDriveGains, "{e}");
+    let e = refusal(&odrive, undamped);
+    assert_eq!(e, MotionRefused::ImpedanceNeedsDamping, "{e}");
 }
 
 /// The RMS of the drive's velocity estimate against the simulated joint's true velocity over

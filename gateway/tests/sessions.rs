@@ -4,7 +4,7 @@
 
 use canjoint_gateway::session::{
     DriveCommand, DriveSession, DriveUnits, Fault, FeedbackMode, MitDialect, MitSession,
-    MitSessionConfig, OdriveSession, OdriveSessionConfig,
+    MitSessionConfig, OdriveSession, OdriveSessionConfig, PdGains, PositionGains,
 };
 use canjoint_protocol::candump::{frame_text, parse_frame_text};
 use canjoint_protocol::mit::{self, MitRanges, MitReply, ReplyId, ReplyVariant};
@@ -161,6 +161,79 @@ fn odrive_bring_up_reads_the_drive_torque_constant_and_refuses_one_that_disagree
     // A value that is no torque constant is refused too.
     let mut s = kt_checking_session(0.1);
     assert!(s.on_frame(&tx_sdo(262, f32::NAN)).is_err());
+}
+
+/// The messages of `frames`, decoded as fw 0.6.
+fn decoded(frames: &[Frame]) -> Vec<Message> {
+    frames
+        .iter()
+        .map(|f| match odrive::decode(Profile::Fw06, f).unwrap().body {
+            odrive::Body::Message(m) => m,
+            other => panic!("{other:?}"),
+        })
+        .collect()
+}
+
+#[test]
+fn an_odrive_gets_a_commands_own_gains_once_and_its_bring_up_gains_back_after() {
+    let omega = std::f64::consts::TAU * 10.0;
+    let mut s = OdriveSession::new(OdriveSessionConfig {
+        position_gains: Some(PositionGains {
+            kp_per_s2: omega * omega,
+            kd_per_s: 2.0 * omega,
+            inertia_kg_m2: 0.1,
+            bandwidth_hz: 10.0,
+        }),
+        ..odrive_config(Profile::Fw06)
+    })
+    .unwrap();
+    let spring = DriveCommand::Position {
+        q_rad: 0.0,
+        qd_rad_s: 0.0,
+        torque_ff_nm: 0.0,
+        gains: Some(PdGains {
+            kp_nm_per_rad: 20.0,
+            kd_nm_s_per_rad: 2.0,
+        }),
+    };
+    let mut out = Vec::new();
+    s.gain_frames(&spring, &mut out);
+    // Stiffness = velocity gain × position gain, damping = velocity gain (motor side: 2 N·m·s/rad
+    // at the link through 50:1 at 90 % and 2π rad per turn), no integrator.
+    let vel_gain = (2.0 / (50.0 * 0.9) * std::f64::consts::TAU / 50.0) as f32;
+    assert_eq!(
+        decoded(&out),
+        [
+            Message::SetPosGain {
+                pos_gain_turn_s_per_turn: 10.0
+            },
+            Message::SetVelGains {
+                vel_gain_nm_s_per_turn: vel_gain,
+                vel_integrator_gain_nm_per_turn: 0.0
+            }
+        ]
+    );
+    out.clear();
+    s.gain_frames(&spring, &mut out);
+    assert!(out.is_empty(), "the same gains are not sent again");
+    let track = DriveCommand::Position {
+        q_rad: 0.0,
+        qd_rad_s: 0.0,
+        torque_ff_nm: 0.0,
+        gains: None,
+    };
+    s.gain_frames(&track, &mut out);
+    let Message::SetPosGain {
+        pos_gain_turn_s_per_turn,
+    } = decoded(&out)[0]
+    else {
+        panic!("{out:?}");
+    };
+    // The bring-up's critically damped PD: K_P / K_D = ω / 2.
+    assert!((f64::from(pos_gain_turn_s_per_turn) - omega / 2.0).abs() < 1e-4);
+    out.clear();
+    s.gain_frames(&DriveCommand::Torque { torque_nm: 1.0 }, &mut out);
+    assert!(out.is_empty());
 }
 
 #[test]

@@ -540,18 +540,19 @@ def _(gw):
 @table("docs/drive-loop.md", "drive-impedance")
 def _(gw):
     rows = []
-    for k in ("20", "100", "500"):
+    for protocol, k in (("odrive", "20"), ("mit", "20"), ("mit", "100"), ("mit", "500")):
         for owner in ("gateway", "drive"):
-            run = gw("--protocol", "mit", "impedance", "--stiffness", k, "--damping", "2",
+            run = gw("--protocol", protocol, "impedance", "--stiffness", k, "--damping", "2",
                      "--compensation", "model", "--position-loop", owner)
             m = run["metrics"]
             stiffness = m["stiffness_nm_per_rad"]
-            rows.append([k, owner, f"{num(stiffness, 1)} ({signed(100 * (stiffness / float(k) - 1))})",
+            rows.append([protocol, k, owner,
+                         f"{num(stiffness, 1)} ({signed(100 * (stiffness / float(k) - 1))})",
                          f"{num(m['damping_nm_s_per_rad'], 2)} "
                          f"({signed(100 * (m['damping_nm_s_per_rad'] / 2 - 1))})",
                          f"{num(m['friction_nm'], 3)} N·m", f"{num(m['breakaway_nm'], 3)} N·m",
                          f"{num(m['rms_deviation_rad'], 4)} rad"])
-    return markdown(["K, N·m/rad", "loop", "stiffness", "damping (D = 2)", "drag while moving",
+    return markdown(["drive", "K, N·m/rad", "loop", "stiffness", "damping (D = 2)", "drag while moving",
                      "felt breakaway", "RMS deviation"], rows)
 
 

@@ -468,7 +468,7 @@ impl GatewayConfig {
             DriveProtocol::Mit | DriveProtocol::Damiao => {
                 DriveReach::mit(&self.mit_ranges_of(node_id)?)
             }
-            _ => DriveReach::torque_only(
+            _ => DriveReach::odrive(
                 drive
                     .units
                     .link_torque_from_current_nm(drive.current_limit_a),

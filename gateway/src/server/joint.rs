@@ -179,8 +179,8 @@ pub(crate) struct JointController {
     sent_torques: SentTorques<TRACKED_COMMANDS>,
     /// The time step of a first sample, s: the loop's period.
     nominal_dt_s: f64,
-    /// The largest PD gains the drive takes with a command (`None`: none with a command).
-    max_gains: Option<PdGains>,
+    /// What the drive can be asked for.
+    reach: DriveReach,
 }
 
 impl JointController {
@@ -204,7 +204,7 @@ impl JointController {
         );
         Ok(JointController {
             law: JointLaw::new(&config, torque_limit_nm)?,
-            max_gains: reach.max_gains,
+            reach,
             sent_torques: SentTorques::new(supervisor.max_feedback_age_s()),
             supervisor,
             active: Active::new(idle_motion(idle), 0),

@@ -176,11 +176,17 @@ pub enum MotionRefused {
     /// The spring–damper's parameters are invalid.
     #[error(transparent)]
     Impedance(#[from] ImpedanceError),
-    /// An impedance through a drive that takes its gains at bring-up only.
+    /// An impedance through a drive that takes no gains while it runs.
     #[error(
-        "impedance through the drive's loop needs a drive that takes its gains with each command (MIT, Damiao); this one sets them at bring-up: use `position_loop = \"gateway\"`"
+        "impedance through the drive's loop needs a drive whose gains can be set while it runs; use `position_loop = \"gateway\"`"
     )]
     ImpedanceNeedsDriveGains,
+    /// A spring without damping through a cascade whose stiffness acts through its
+    /// velocity gain.
+    #[error(
+        "impedance through an ODrive's cascade needs damping > 0: its stiffness is the velocity gain times the position gain"
+    )]
+    ImpedanceNeedsDamping,
     /// A spring–damper gain beyond what the drive's command can carry.
     #[error("{what} {shown} {unit}: the drive takes at most {shown_limit} {unit}", shown = Shortest(*.value), shown_limit = Shortest(*.limit))]
     DriveGainOverRange {

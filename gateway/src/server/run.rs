@@ -584,6 +584,11 @@ impl Loop {
             let fb_rx_s = ready.input_rx_s();
             let out = self.joints[j].finish(ready, &terms[j])?;
             let command = self.config.joints[j].mounting.drive_side(&out.command);
+            let mut gains = Vec::new();
+            self.io.sessions[j].gain_frames(&command, &mut gains);
+            for frame in &gains {
+                self.send(j, frame)?;
+            }
             let frame = self.io.sessions[j].command_frame(&command)?;
             self.send(j, &frame)?;
             self.states[j] = Some(out.state);

@@ -71,9 +71,12 @@ impl DriveCommand {
 pub struct DriveReach {
     /// The largest link torque the drive is set up to deliver, N·m.
     pub torque_limit_nm: f64,
-    /// The largest gains a command may carry (a MIT motor's kp and kd ranges); `None`: the
-    /// drive takes its gains at bring-up only (ODrive).
+    /// The largest gains a command may carry (a MIT motor's kp and kd ranges, unbounded for
+    /// an ODrive's float gains); `None`: the drive takes no gains with its commands.
     pub max_gains: Option<PdGains>,
+    /// The drive's stiffness acts through its velocity gain (ODrive's position → velocity
+    /// cascade), so a spring needs damping.
+    pub stiffness_needs_damping: bool,
 }
 
 impl DriveReach {
@@ -82,6 +85,20 @@ impl DriveReach {
         DriveReach {
             torque_limit_nm,
             max_gains: None,
+            stiffness_needs_damping: false,
+        }
+    }
+
+    /// An ODrive delivering up to `torque_limit_nm`: its position and velocity gains are
+    /// floats, changed with their own messages.
+    pub fn odrive(torque_limit_nm: f64) -> Self {
+        DriveReach {
+            torque_limit_nm,
+            max_gains: Some(PdGains {
+                kp_nm_per_rad: f64::INFINITY,
+                kd_nm_s_per_rad: f64::INFINITY,
+            }),
+            stiffness_needs_damping: true,
         }
     }
 
@@ -93,6 +110,7 @@ impl DriveReach {
                 kp_nm_per_rad: f64::from(ranges.kp_max),
                 kd_nm_s_per_rad: f64::from(ranges.kd_max),
             }),
+            stiffness_needs_damping: false,
         }
     }
 }

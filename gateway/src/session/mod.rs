@@ -165,6 +165,10 @@ pub trait DriveSession: Send {
     /// Frames that request this cycle's feedback when the drive does not stream it.
     fn poll_frames(&mut self, out: &mut Vec<Frame>);
 
+    /// Frames that must precede `command`'s frame this cycle: a drive that takes its gains in
+    /// messages of their own (ODrive) gets them when a command's gains change.
+    fn gain_frames(&mut self, _command: &DriveCommand, _out: &mut Vec<Frame>) {}
+
     /// The frame that carries `command` this cycle.
     fn command_frame(&mut self, command: &DriveCommand) -> Result<Frame, Fault>;
 

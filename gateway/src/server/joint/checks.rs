@@ -16,8 +16,12 @@ impl JointController {
     /// these must lie within its ranges.
     fn check_drive_gains(&self, law: &Impedance) -> Result<(), MotionRefused> {
         let max = self
+            .reach
             .max_gains
             .ok_or(MotionRefused::ImpedanceNeedsDriveGains)?;
+        if self.reach.stiffness_needs_damping && law.damping_nm_s_per_rad <= 0.0 {
+            return Err(MotionRefused::ImpedanceNeedsDamping);
+        }
         for (what, value, limit, unit) in [
             (
                 "stiffness",
@@ -243,9 +247,8 @@ impl JointController {
                 let law = Impedance::new(*stiffness_nm_per_rad, *damping_nm_s_per_rad)?;
                 if self.config.drive_closes_loop {
                     self.check_drive_gains(&law)?;
-                } else {
-                    self.supervisor.check_impedance(&law)?;
                 }
+                self.supervisor.check_impedance(&law)?;
                 check_impedance_compensation(self.config.compensation)?;
                 self.supervisor
                     .check_motion(&Peaks::default(), *duration_s, 0.0)?;

@@ -34,7 +34,7 @@ pub use value::{ValueError, ValueType};
 
 use super::plan::{Step, Wait};
 use super::{
-    DriveCommand, DriveReach, DriveSession, Fault, JointFeedback, STATE_CONFIRM_MARGIN_S,
+    DriveCommand, DriveReach, DriveSession, Fault, JointFeedback, PdGains, STATE_CONFIRM_MARGIN_S,
     WatchdogUnavailable, watchdog_unavailable,
 };
 
@@ -150,6 +150,8 @@ pub struct OdriveSession {
     idle_confirmed: bool,
     /// The drive's torque constant was read back and agrees with ours.
     kt_checked: bool,
+    /// The gains of the last command that carried its own (`None`: the bring-up gains).
+    sent_gains: Option<PdGains>,
 }
 
 impl OdriveSession {
@@ -169,6 +171,7 @@ impl OdriveSession {
             stop_sent_s: None,
             idle_confirmed: false,
             kt_checked: false,
+            sent_gains: None,
         })
     }
 
@@ -261,13 +264,35 @@ impl OdriveSession {
     /// and vel_gain = M̂·K_D reflected to the motor; vel_integrator_gain = 0.5·f_bw·vel_gain,
     /// the ODrive tuning guide's starting point.
     fn drive_gains(&self, gains: &PositionGains) -> (f32, f32, f32) {
+        let (pos_gain, vel_gain) = self.cascade_gains(&PdGains {
+            kp_nm_per_rad: gains.inertia_kg_m2 * gains.kp_per_s2,
+            kd_nm_s_per_rad: gains.inertia_kg_m2 * gains.kd_per_s,
+        });
+        let vel_integrator_gain = (0.5 * gains.bandwidth_hz * f64::from(vel_gain)) as f32;
+        (pos_gain, vel_gain, vel_integrator_gain)
+    }
+
+    /// The cascade's position and velocity gains that make the link-side `gains`: the
+    /// velocity gain is the damping, and the position gain times it the stiffness.
+    fn cascade_gains(&self, gains: &PdGains) -> (f32, f32) {
         let units = &self.config.units;
-        let pos_gain = gains.kp_per_s2 / gains.kd_per_s;
+        let pos_gain = gains.kp_nm_per_rad / gains.kd_nm_s_per_rad;
         // link N·m per link rad/s  →  motor N·m per motor turn/s
-        let vel_gain = units.link_torque_to_motor_torque_nm(gains.inertia_kg_m2 * gains.kd_per_s)
+        let vel_gain = units.link_torque_to_motor_torque_nm(gains.kd_nm_s_per_rad)
             / units.link_rad_s_to_motor_turns_per_s(1.0);
-        let vel_integrator_gain = 0.5 * gains.bandwidth_hz * vel_gain;
-        (pos_gain as f32, vel_gain as f32, vel_integrator_gain as f32)
+        (pos_gain as f32, vel_gain as f32)
+    }
+
+    fn gain_messages(&self, pos_gain: f32, vel_gain: f32, vel_integrator_gain: f32) -> [Frame; 2] {
+        [
+            self.encode(&Message::SetPosGain {
+                pos_gain_turn_s_per_turn: pos_gain,
+            }),
+            self.encode(&Message::SetVelGains {
+                vel_gain_nm_s_per_turn: vel_gain,
+                vel_integrator_gain_nm_per_turn: vel_integrator_gain,
+            }),
+        ]
     }
 
     /// The drive's answer to the torque constant's read: agreeing, or the start-up's fault.
@@ -304,7 +329,7 @@ impl DriveSession for OdriveSession {
     }
 
     fn reach(&self) -> DriveReach {
-        DriveReach::torque_only(
+        DriveReach::odrive(
             self.config
                 .units
                 .link_torque_from_current_nm(self.config.current_limit_a),
@@ -324,13 +349,7 @@ impl DriveSession for OdriveSession {
         })];
         if let Some(gains) = &c.position_gains {
             let (pos_gain, vel_gain, vel_integrator_gain) = self.drive_gains(gains);
-            mode_frames.push(self.encode(&Message::SetPosGain {
-                pos_gain_turn_s_per_turn: pos_gain,
-            }));
-            mode_frames.push(self.encode(&Message::SetVelGains {
-                vel_gain_nm_s_per_turn: vel_gain,
-                vel_integrator_gain_nm_per_turn: vel_integrator_gain,
-            }));
+            mode_frames.extend(self.gain_messages(pos_gain, vel_gain, vel_integrator_gain));
         }
         let mut plan = vec![
             Step {
@@ -400,6 +419,7 @@ impl DriveSession for OdriveSession {
         self.stop_sent_s = None;
         self.idle_confirmed = false;
         self.kt_checked = false;
+        self.sent_gains = None;
     }
 
     fn on_frame(&mut self, frame: &TimedFrame) -> Result<Option<JointFeedback>, Fault> {
@@ -481,17 +501,11 @@ impl DriveSession for OdriveSession {
             DriveCommand::Torque { torque_nm } => Message::SetInputTorque {
                 torque_nm: units.link_torque_to_motor_torque_nm(torque_nm) as f32,
             },
-            DriveCommand::Position { gains: Some(_), .. } => {
-                return Err(Fault::CommandRejected {
-                    reason: "an ODrive takes its position gains at bring-up, not with each command"
-                        .to_owned(),
-                });
-            }
             DriveCommand::Position {
                 q_rad,
                 qd_rad_s,
                 torque_ff_nm,
-                gains: None,
+                ..
             } => Message::SetInputPos {
                 pos_turn: units.link_rad_to_motor_turns(q_rad) as f32,
                 vel_ff_turn_s: units.link_rad_s_to_motor_turns_per_s(qd_rad_s) as f32,
@@ -503,6 +517,30 @@ impl DriveSession for OdriveSession {
                 reason: e.to_string(),
             }
         })
+    }
+
+    fn gain_frames(&mut self, command: &DriveCommand, out: &mut Vec<Frame>) {
+        let DriveCommand::Position { gains, .. } = *command else {
+            return;
+        };
+        if gains == self.sent_gains {
+            return;
+        }
+        let frames = match (gains, &self.config.position_gains) {
+            // A spring–damper of its own: no integrator, which would pull the joint back to
+            // the rest position against any steady push.
+            (Some(g), _) => {
+                let (pos_gain, vel_gain) = self.cascade_gains(&g);
+                self.gain_messages(pos_gain, vel_gain, 0.0)
+            }
+            (None, Some(bring_up)) => {
+                let (pos_gain, vel_gain, vel_integrator_gain) = self.drive_gains(bring_up);
+                self.gain_messages(pos_gain, vel_gain, vel_integrator_gain)
+            }
+            (None, None) => return,
+        };
+        out.extend(frames);
+        self.sent_gains = gains;
     }
 
     fn stop_frames(&self) -> Vec<Frame> {
