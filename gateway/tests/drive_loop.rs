@@ -292,3 +292,34 @@ fn a_bandwidth_without_the_endpoint_file_is_refused_naming_the_key() {
         "{e}"
     );
 }
+
+#[test]
+fn a_joint_pushed_off_its_setpoint_in_the_drives_loop_is_a_following_error_and_a_safe_stop() {
+    // 200 N·m on the link, more than the drive's 90 N·m: its position loop cannot hold the
+    // sinusoid, and the supervisor stops the run as it would in the gateway's loop.
+    let mut bench = sim_bench::bench(ODRIVE);
+    bench.config.control.position_loop = PositionLoop::Drive;
+    bench.options.sim.disturbance = vec![canjoint_sim::plant::Disturbance::Step {
+        at_s: 1.0,
+        torque_nm: 200.0,
+    }];
+    let spec = canjoint_gateway::experiment::RunSpec {
+        label: "pushed".into(),
+        owner: canjoint_gateway::experiment::LoopOwner::Drive(Compensation::None),
+        k_mu_per_s: 100.0,
+        reversal_k_mu_per_s: None,
+        payload_kg: None,
+        trajectory: sim_bench::LOW_SINE,
+        per_joint: Vec::new(),
+        impedance: None,
+        duration_s: 3.0,
+    };
+    let result = bench.run(&spec, None, &mut |_| {}).expect("the run starts");
+    let fault = result.fault.expect("a fault");
+    assert!(
+        matches!(fault, canjoint_gateway::session::Fault::FollowingError(_)),
+        "{fault}"
+    );
+    let last = result.rows.last().expect("rows");
+    assert!(last.t_s < 1.5, "stopped at {} s", last.t_s);
+}

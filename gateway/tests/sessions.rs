@@ -240,6 +240,26 @@ fn an_odrive_gets_a_commands_own_gains_once_and_its_bring_up_gains_back_after() 
 fn odrive_safe_stop_frames_are_zero_torque_then_idle() {
     let s = odrive_session(Profile::Fw06);
     assert_eq!(texts(&s.stop_frames()), ["06E#00000000", "067#01000000"]);
+    // With the drive's position loop: the feed-forward and the gains zero, then IDLE.
+    let s = OdriveSession::new(OdriveSessionConfig {
+        position_gains: Some(PositionGains {
+            kp_per_s2: 100.0,
+            kd_per_s: 20.0,
+            inertia_kg_m2: 0.1,
+            bandwidth_hz: 10.0,
+        }),
+        ..odrive_config(Profile::Fw06)
+    })
+    .unwrap();
+    assert_eq!(
+        texts(&s.stop_frames()),
+        [
+            "06E#00000000",
+            "07A#00000000",
+            "07B#0000000000000000",
+            "067#01000000"
+        ]
+    );
 }
 
 #[test]

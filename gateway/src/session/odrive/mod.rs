@@ -544,10 +544,14 @@ impl DriveSession for OdriveSession {
     }
 
     fn stop_frames(&self) -> Vec<Frame> {
-        vec![
-            self.encode(&Message::SetInputTorque { torque_nm: 0.0 }),
-            self.encode(&Message::SetAxisState(AxisState::Idle)),
-        ]
+        let mut frames = vec![self.encode(&Message::SetInputTorque { torque_nm: 0.0 })];
+        if self.config.position_gains.is_some() {
+            // In POSITION_CONTROL a zero input torque is only a zero feed-forward: with its
+            // gains zero too, the axis makes no torque even if the IDLE request is lost.
+            frames.extend(self.gain_messages(0.0, 0.0, 0.0));
+        }
+        frames.push(self.encode(&Message::SetAxisState(AxisState::Idle)));
+        frames
     }
 
     fn sent(&mut self, frame: &Frame, t_s: f64) {
