@@ -64,6 +64,7 @@
 #![deny(missing_docs)]
 
 pub mod bus;
+pub mod collision;
 pub mod config;
 pub mod controller;
 pub mod experiment;

@@ -11,6 +11,9 @@
 //!                    # overrun_max_fraction, bitrate_bit_s, stop_timeout_s
 //! [model]            # the controller's rigid-body model (SingleJoint fields)
 //! [friction_model]   # coulomb_nm, viscous_nm_s_per_rad (written by `gateway identify`)
+//! [external_torque_noise] # rms_nm, peak_nm (written by `gateway identify`), see [`collision`]
+//! [collision]        # threshold_nm, min_duration_s, reaction, inertia_margin,
+//!                    # stiction_velocity_rad_s
 //! [mit]              # preset, torque_limit_nm, zero_on_start, reply_id
 //! [limits]           # position_rad, velocity_rad_s, following_error_rad, following_error_rad_s,
 //!                    # max_feedback_age_s, max_accel_rad_s2, velocity_noise_rad_s
@@ -34,6 +37,7 @@ use canjoint_protocol::mit::MitRanges;
 use canjoint_protocol::{DriveProtocol, ProtocolChoice, Shortest};
 use serde::{Deserialize, Serialize};
 
+use crate::collision::{CollisionConfig, ExternalTorqueNoise};
 use crate::controller::Gains;
 use crate::friction_model::CoulombViscous;
 use crate::model::{SingleJoint, bench_joint};
@@ -42,6 +46,7 @@ use crate::session::DriveUnits;
 use canjoint_dynamics::small_file::read_small_file;
 
 pub mod arm;
+pub mod collision;
 mod mit;
 
 pub use arm::{ArmFile, ArmJoint, ArmSection, GatewayArm, GatewayArmJoint};
@@ -192,6 +197,10 @@ pub struct GatewayConfig {
     pub model: SingleJoint,
     /// Coulomb + viscous parameters for `--compensation model`.
     pub friction_model: Option<CoulombViscous>,
+    /// The external-torque estimate's noise on the joint the model was identified on.
+    pub external_torque_noise: Option<ExternalTorqueNoise>,
+    /// `[collision]`: the collision detector.
+    pub collision: CollisionConfig,
     /// `[mit]`.
     pub mit: MitHostConfig,
     /// `[limits]`: the supervisor's bounds.
@@ -211,6 +220,8 @@ impl Default for GatewayConfig {
             control: ControlConfig::default(),
             model: bench_joint(),
             friction_model: None,
+            external_torque_noise: None,
+            collision: CollisionConfig::default(),
             mit: MitHostConfig::default(),
             limits: Limits::default(),
             server: ServerSection::default(),
@@ -400,6 +411,7 @@ impl GatewayConfig {
             fm.validate()
                 .map_err(|e| c.invalid("friction_model", "", e.to_string()))?;
         }
+        collision::check(&c, self)?;
         if let Some(t) = self.mit.torque_limit_nm {
             c.positive("mit.torque_limit_nm", t, 1e4)?;
         }

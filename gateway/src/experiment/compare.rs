@@ -15,6 +15,7 @@ use crate::metrics;
 use crate::trajectory::Trajectory;
 
 use super::evaluate::{RunMetrics, step_metrics, tracking_metrics};
+use super::external_torque::ExternalTorqueSummary;
 use super::run::{LoopOwner, RunSpec};
 use crate::metrics::FrictionScore;
 use crate::rig::{Bench, RigError};
@@ -125,6 +126,8 @@ pub struct CompareRow {
     pub observer_rmse_nm: Option<f64>,
     /// RMSE of the Coulomb + viscous model at the measured velocity on the same motion, N·m.
     pub model_estimate_rmse_nm: Option<f64>,
+    /// The external-torque estimate and the collision detector over the run.
+    pub external_torque: ExternalTorqueSummary,
     /// The fault, if the run stopped early.
     pub fault: Option<String>,
 }
@@ -331,6 +334,10 @@ impl Comparison<'_> {
                     compensation_rmse_nm: s.applied.filter(|_| compensates).map(|f| f.rmse_nm),
                     observer_rmse_nm: s.observer.map(|f| f.rmse_nm),
                     model_estimate_rmse_nm: s.model.map(|f| f.rmse_nm),
+                    external_torque: ExternalTorqueSummary::of(
+                        &result.rows,
+                        bench.config.collision.min_duration_s,
+                    ),
                     fault: result.fault.map(|f| f.to_string()),
                 });
             }

@@ -1,15 +1,21 @@
 //! `identify`: Coulomb + viscous friction by least squares from constant-velocity plateaus
 //! (the paper's baseline model). At a settled plateau the motor torque balances friction, so
 //! each plateau gives one (velocity, torque) sample; the fit is `τ = F_c·sgn(v) + F_v·v`.
+//! Over the same run it measures the noise of the external-torque estimate with the fitted
+//! model, from which the collision detector's default threshold comes
+//! ([`ExternalTorqueNoise::threshold_nm`]).
 
 use serde::Serialize;
 
+use crate::collision::ExternalTorqueNoise;
 use crate::controller::Compensation;
 use crate::friction_model::{CoulombViscous, FitError, fit_coulomb_viscous};
 use crate::trajectory::{Trajectory, TrajectoryError};
 
+use super::external_torque::identification_noise;
 use super::run::{LoopOwner, RunResult, RunSpec};
 use crate::rig::{Bench, RigError};
+use crate::server::supervisor::reference_grace_s;
 use crate::session::Fault;
 
 /// Plateau velocities used by default, rad/s (each visited in both directions).
@@ -39,6 +45,8 @@ pub struct IdentifyReport {
     pub samples: Vec<PlateauSample>,
     /// RMS of the fit residuals, N·m.
     pub residual_rms_nm: f64,
+    /// The external-torque estimate's noise over the run, with the fitted model.
+    pub noise: ExternalTorqueNoise,
 }
 
 /// Why identification failed.
@@ -110,26 +118,45 @@ pub fn identify(
         .sum::<f64>()
         / pairs.len().max(1) as f64)
         .sqrt();
+    let first: Vec<_> = rows
+        .iter()
+        .filter(|r| r.node == bench.first_node())
+        .copied()
+        .collect();
+    let noise = identification_noise(
+        &first,
+        model,
+        spec.k_mu_per_s,
+        &bench.config.collision,
+        bench.config.model.total_inertia_kg_m2(),
+        reference_grace_s(bench.config.control.bandwidth_hz),
+    );
     Ok(IdentifyReport {
         model,
         samples,
         residual_rms_nm,
+        noise,
     })
 }
 
 impl IdentifyReport {
-    /// The `[friction_model]` section for a gateway config file.
+    /// The `[friction_model]` and `[external_torque_noise]` sections for a gateway config
+    /// file (the second makes the collision detector's default threshold).
     pub fn to_toml(&self) -> Result<String, toml::ser::Error> {
         #[derive(Serialize)]
         struct File<'a> {
             friction_model: &'a CoulombViscous,
+            external_torque_noise: &'a ExternalTorqueNoise,
         }
         Ok(format!(
-            "# Written by `gateway identify`: Coulomb + viscous fit over {} plateaus, residual RMS {:.4} N·m.\n{}",
+            "# Written by `gateway identify`: Coulomb + viscous fit over {} plateaus, residual RMS {:.4} N·m;\n\
+             # the external-torque estimate's noise over the run (collision threshold {:.3} N·m unless [collision] threshold_nm says otherwise).\n{}",
             self.samples.len(),
             self.residual_rms_nm,
+            self.noise.threshold_nm(),
             toml::to_string(&File {
-                friction_model: &self.model
+                friction_model: &self.model,
+                external_torque_noise: &self.noise,
             })?
         ))
     }

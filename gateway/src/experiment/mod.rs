@@ -8,6 +8,7 @@
 mod arm;
 mod compare;
 mod evaluate;
+mod external_torque;
 mod identify;
 mod impedance;
 mod limits;
@@ -24,6 +25,7 @@ pub use compare::{
     PAYLOAD_KG, default_cases,
 };
 pub use evaluate::{RunMetrics, step_metrics, tracking_metrics};
+pub use external_torque::{ExternalTorqueSummary, identification_noise};
 pub use identify::{
     DEFAULT_DWELL_S, DEFAULT_PLATEAUS_RAD_S, IdentifyError, IdentifyReport, PlateauSample, identify,
 };

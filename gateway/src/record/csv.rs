@@ -58,6 +58,9 @@ pub(crate) mod tests {
             friction_true_nm: 2.1,
             qd_true_rad_s: 0.05,
             tau_ext_true_nm: 0.0,
+            tau_ext_est_nm: -0.1,
+            collision_excess_nm: -0.4,
+            collision: false,
         }
     }
 
@@ -76,7 +79,7 @@ pub(crate) mod tests {
         let mut lines = text.lines();
         assert_eq!(
             lines.next().unwrap(),
-            "node,t_s,q_ref_rad,qd_ref_rad_s,q_rad,qd_rad_s,iq_measured_a,tau_m_nm,tau_cmd_nm,torque_out_nm,saturated,friction_est_nm,friction_comp_nm,friction_model_nm,friction_true_nm,qd_true_rad_s,tau_ext_true_nm"
+            "node,t_s,q_ref_rad,qd_ref_rad_s,q_rad,qd_rad_s,iq_measured_a,tau_m_nm,tau_cmd_nm,torque_out_nm,saturated,friction_est_nm,friction_comp_nm,friction_model_nm,friction_true_nm,qd_true_rad_s,tau_ext_true_nm,tau_ext_est_nm,collision_excess_nm,collision"
         );
         assert_eq!(lines.count(), 2);
         std::fs::remove_dir_all(&dir).unwrap();

@@ -79,6 +79,21 @@ pub struct CycleRow {
     #[schemars(with = "Option<f64>")]
     #[serde(deserialize_with = "null_is_nan", default = "nan")]
     pub tau_ext_true_nm: f64,
+    /// The external torque estimate (the observer's estimate less the friction model), N·m,
+    /// where a friction model is configured. Absent in records from before this column: NaN.
+    #[schemars(with = "Option<f64>")]
+    #[serde(deserialize_with = "null_is_nan", default = "nan")]
+    pub tau_ext_est_nm: f64,
+    /// `|tau_ext_est_nm|` beyond what the models allow for, N·m, where the sample is watched:
+    /// the joint tracks a motion, past the grace after a jump of its reference (a collision:
+    /// beyond `[collision] threshold_nm` for `min_duration_s`). Absent in records from before
+    /// this column: NaN.
+    #[schemars(with = "Option<f64>")]
+    #[serde(deserialize_with = "null_is_nan", default = "nan")]
+    pub collision_excess_nm: f64,
+    /// Whether the detector raised a collision at this sample. Absent in older records: false.
+    #[serde(default)]
+    pub collision: bool,
 }
 
 impl CycleRow {
@@ -107,6 +122,9 @@ impl CycleRow {
             friction_true_nm: j.probe.friction_nm.unwrap_or(f64::NAN),
             qd_true_rad_s: j.probe.vel_rad_s.unwrap_or(f64::NAN),
             tau_ext_true_nm: j.probe.external_torque_nm.unwrap_or(f64::NAN),
+            tau_ext_est_nm: j.external_torque_nm.unwrap_or(f64::NAN),
+            collision_excess_nm: j.collision_excess_nm.unwrap_or(f64::NAN),
+            collision: j.collision_raised(),
         }
     }
 }

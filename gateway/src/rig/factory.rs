@@ -188,6 +188,7 @@ pub fn server_config(
         mounting: arm_joint(node_id)
             .map(ArmJoint::mounting)
             .unwrap_or_default(),
+        collision: config.collision_settings(),
     };
     let models = joint_models(config, node_ids);
     ServerConfig {

@@ -5,6 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::collision::{CollisionConfig, CollisionEvent, Reaction};
 use crate::controller::{Compensation, ControllerError, Gains};
 use crate::friction_model::CoulombViscous;
 use crate::model::SingleJoint;
@@ -14,6 +15,7 @@ use crate::session::{DriveCommand, Fault, JointFeedback};
 use crate::trajectory::Trajectory;
 
 use super::arm::{ArmInput, JointTerms};
+use super::collision::{JointCollision, float_friction_nm};
 use super::command::IdleBehaviour;
 use super::law::{Acceleration, JointLaw, LawTorque};
 use super::motion::{Active, Demand, Ended, Motion};
@@ -65,6 +67,9 @@ pub struct JointConfig {
     /// How the drive sits on the joint (direction, zero offset).
     #[serde(default)]
     pub mounting: super::Mounting,
+    /// The collision detector, its threshold resolved (none: the detector is off).
+    #[serde(default)]
+    pub collision: CollisionConfig,
 }
 
 /// Why a joint cannot be built.
@@ -143,6 +148,22 @@ pub struct JointState {
     pub motion: MotionState,
     /// The probe's independent measurements (the simulator's truth), where there is one.
     pub probe: ProbeSample,
+    /// The external torque on the link the friction model leaves in the observer's estimate,
+    /// N·m, positive along `q`, where a friction model is configured.
+    pub external_torque_nm: Option<f64>,
+    /// `|external_torque_nm|` beyond what the models allow for at this sample, N·m, where the
+    /// sample is watched: the joint tracks a motion, past the grace after a jump of its
+    /// reference (a collision: beyond the threshold for the minimum duration).
+    pub collision_excess_nm: Option<f64>,
+    /// The joint's last collision (it stays until the next one).
+    pub collision: Option<CollisionEvent>,
+}
+
+impl JointState {
+    /// Whether this cycle's sample raised the joint's last collision.
+    pub fn collision_raised(&self) -> bool {
+        self.collision.is_some_and(|c| c.t_s == self.t_s)
+    }
 }
 
 /// A cycle's result for one joint.
@@ -173,6 +194,8 @@ pub(crate) struct JointController {
     sent_torques: SentTorques<TRACKED_COMMANDS>,
     /// The time step of a first sample, s: the loop's period.
     nominal_dt_s: f64,
+    /// The external torque estimate and the collision detector.
+    collision: JointCollision,
 }
 
 impl JointController {
@@ -195,6 +218,7 @@ impl JointController {
         );
         Ok(JointController {
             law: JointLaw::new(&config, torque_limit_nm)?,
+            collision: JointCollision::new(&config),
             sent_torques: SentTorques::new(supervisor.max_feedback_age_s()),
             supervisor,
             active: Active::new(idle_motion(idle), 0),
@@ -236,6 +260,7 @@ impl JointController {
     /// Forget the samples (after the drives were idle): the next cycle starts afresh.
     pub(crate) fn restart(&mut self) {
         self.law.restart();
+        self.collision.restart();
         self.supervisor.restart();
         self.last_sample = None;
         self.last_ref = None;
@@ -352,6 +377,7 @@ impl JointController {
         if step.is_none() && self.last_sample.is_some() {
             // A gap: the observer and the following checks start again.
             self.law.restart();
+            self.collision.restart();
             self.supervisor.restart();
             self.last_sample = None;
         }
@@ -389,7 +415,7 @@ impl JointController {
             };
         let (control, accel_rad_s2) = match demand {
             // A spring–damper asks for no acceleration: the model adds gravity and Coriolis.
-            Demand::Torque(_) | Demand::Impedance { .. } => (None, 0.0),
+            Demand::Torque(_) | Demand::Impedance { .. } | Demand::Float => (None, 0.0),
             Demand::Track(reference) => {
                 let jump = self.last_ref.map_or(reference.qd_rad_s.abs(), |r| {
                     (reference.qd_rad_s - r.qd_rad_s).abs()
@@ -448,6 +474,26 @@ impl JointController {
             fb.qd_rad_s,
             p.dt_s,
         );
+        let friction_nm = self.law.total_friction_nm(estimate_nm, fb.qd_rad_s);
+        let watched = matches!(p.demand, Demand::Track(_)) && !self.supervisor.in_grace(fb.t_s);
+        let sensed = self.collision.step(
+            fb.t_s,
+            p.dt_s,
+            self.law.k_mu_per_s(),
+            fb.qd_rad_s,
+            estimate_nm,
+            friction_nm - estimate_nm,
+            watched,
+        );
+        if let Some(event) = sensed.raised {
+            match event.reaction {
+                Reaction::Stop => return Err(Fault::Collision(event)),
+                // From the next cycle on.
+                Reaction::Float => self.active.float(),
+                Reaction::Report => {}
+            }
+            tracing::warn!("{event} ([collision] reaction `{}`)", event.reaction);
+        }
         let unclamped = |torque_nm| LawTorque {
             tau_cmd_nm: torque_nm,
             torque_nm,
@@ -486,6 +532,27 @@ impl JointController {
                     compensation_nm,
                 )
             }
+            Demand::Float => {
+                // The hold after it starts where the contact left the joint.
+                self.last_ref = None;
+                let compensation_nm = float_friction_nm(
+                    self.config.compensation,
+                    self.config.friction_model,
+                    fb.qd_rad_s,
+                );
+                let out = self
+                    .law
+                    .clamp(terms.command_torque_nm + compensation_nm)
+                    .map_err(|e| self.control_error(e))?;
+                (
+                    DriveCommand::Torque {
+                        torque_nm: out.torque_nm,
+                    },
+                    None,
+                    out,
+                    compensation_nm,
+                )
+            }
             Demand::Track(reference) => {
                 self.last_ref = Some(reference);
                 match p.control {
@@ -519,7 +586,6 @@ impl JointController {
             }
         };
         // Near the velocity limit, no torque that would carry the joint past it.
-        let friction_nm = self.law.total_friction_nm(estimate_nm, fb.qd_rad_s);
         let (command, torque_out_nm) = match command {
             DriveCommand::Torque { torque_nm } => {
                 let last_nm = self.sent_torques.last_nm().unwrap_or(0.0);
@@ -571,6 +637,9 @@ impl JointController {
                 origin_rad: self.active.origin_rad(),
             },
             probe: p.probe,
+            external_torque_nm: sensed.external_torque_nm,
+            collision_excess_nm: sensed.excess_nm,
+            collision: self.collision.last(),
         };
         Ok(CycleOut {
             command,

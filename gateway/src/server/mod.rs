@@ -41,6 +41,7 @@
 mod arm;
 mod bringup;
 mod bus_load;
+mod collision;
 mod command;
 mod joint;
 mod law;

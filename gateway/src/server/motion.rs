@@ -46,6 +46,11 @@ pub(crate) enum Motion {
         duration_s: f64,
         then: Then,
     },
+    /// The joint floats after a collision (`[collision] reaction = "float"`): no position or
+    /// velocity feedback, only the model torque and the friction model, so it yields to the
+    /// contact. `ends`: the interrupted motion's duration (from its start) and what follows
+    /// it; without one it floats until the next command.
+    Float { ends: Option<(f64, Then)> },
 }
 
 impl Motion {
@@ -60,6 +65,7 @@ impl Motion {
             Motion::MoveTo { .. } => "ramp",
             Motion::Stream(_) => "points",
             Motion::Impedance { .. } => "impedance",
+            Motion::Float { .. } => "float",
         }
     }
 }
@@ -74,6 +80,10 @@ pub(crate) enum Demand {
     /// Hold this spring–damper around `rest_rad` (with the compensation at the measured
     /// velocity).
     Impedance { rest_rad: f64, law: Impedance },
+    /// Float: the model torque (gravity, Coriolis) and the friction model at the measured
+    /// velocity, no feedback. The gateway's loop sends it as a torque; a drive that closes
+    /// the loop itself would float with its position and velocity gains at zero.
+    Float,
 }
 
 /// A motion in progress: the motion, its id, and where and when it started.
@@ -104,6 +114,31 @@ impl Active {
     /// Seconds since the motion's first cycle.
     pub(crate) fn elapsed_s(&self, t_s: f64) -> f64 {
         self.start.map_or(0.0, |(t0, _)| t_s - t0)
+    }
+
+    /// Ends the motion after a collision: the joint floats, until the motion would have ended
+    /// (and then does what it would have done), or, for a motion without an end, until the
+    /// next command. The id and start stay the motion's.
+    pub(crate) fn float(&mut self) {
+        let ends = match self.motion {
+            Motion::Run {
+                duration_s, then, ..
+            }
+            | Motion::MoveTo {
+                duration_s, then, ..
+            }
+            | Motion::Impedance {
+                duration_s, then, ..
+            } => Some((duration_s, then)),
+            Motion::Float { ends } => ends,
+            Motion::Hold
+            | Motion::ZeroTorque
+            | Motion::Torque(_)
+            | Motion::Velocity(_)
+            | Motion::Position(_)
+            | Motion::Stream(_) => None,
+        };
+        self.motion = Motion::Float { ends };
     }
 
     /// The position the motion is relative to.
@@ -183,6 +218,11 @@ impl Active {
                     then: *then,
                 }),
             ),
+            Motion::Float { ends } => (
+                Demand::Float,
+                ends.filter(|(duration_s, _)| t_rel >= *duration_s)
+                    .map(|(_, then)| Ended { id: self.id, then }),
+            ),
         }
     }
 
@@ -195,6 +235,12 @@ impl Active {
                 }
                 | Motion::Impedance {
                     duration_s, then, ..
+                },
+                Some((t0, _)),
+            ) if t_s - t0 >= *duration_s => Some(*then),
+            (
+                Motion::Float {
+                    ends: Some((duration_s, then)),
                 },
                 Some((t0, _)),
             ) if t_s - t0 >= *duration_s => Some(*then),
@@ -285,7 +331,9 @@ mod tests {
     fn track(d: Demand) -> ReferenceState {
         match d {
             Demand::Track(r) => r,
-            Demand::Torque(_) | Demand::Impedance { .. } => panic!("expected a reference"),
+            Demand::Torque(_) | Demand::Impedance { .. } | Demand::Float => {
+                panic!("expected a reference")
+            }
         }
     }
 
@@ -333,6 +381,35 @@ mod tests {
         let (d, ended) = ramp.demand(2.0, 0.0);
         assert!((track(d).q_rad - 1.0).abs() < 1e-12);
         assert!(ended.is_some());
+    }
+
+    #[test]
+    fn a_floating_run_ends_when_the_run_would_have() {
+        let mut run = Active::new(
+            Motion::Run {
+                trajectory: Trajectory::VelocityStep {
+                    vel_rad_s: 1.0,
+                    ramp_s: 0.0,
+                    start_s: 0.0,
+                },
+                duration_s: 1.0,
+                then: Then::Shutdown,
+            },
+            7,
+        );
+        run.demand(10.0, 2.0);
+        run.float();
+        assert_eq!(run.motion.kind(), "float");
+        assert_eq!(run.demand(10.5, 0.0), (Demand::Float, None));
+        assert_eq!(run.ended_by(10.9), None);
+        assert_eq!(run.ended_by(11.0), Some(Then::Shutdown));
+        let (_, ended) = run.demand(11.0, 0.0);
+        assert_eq!(ended.map(|e| (e.id, e.then)), Some((7, Then::Shutdown)));
+        // A motion without an end floats until the next command.
+        let mut hold = Active::new(Motion::Velocity(0.5), 2);
+        hold.demand(0.0, 0.0);
+        hold.float();
+        assert_eq!(hold.demand(1e6, 0.0), (Demand::Float, None));
     }
 
     #[test]

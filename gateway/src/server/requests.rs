@@ -172,6 +172,7 @@ mod tests {
                     drive_closes_loop: false,
                     limits: Limits::default(),
                     mounting: Mounting::default(),
+                    collision: Default::default(),
                 };
                 JointController::new(config, 10.0, 1000.0, 10.0, IdleBehaviour::Hold).unwrap()
             })

@@ -49,6 +49,11 @@ pub const MIN_RATE_PER_BANDWIDTH: f64 = 20.0;
 pub const MAX_DURATION_S: f64 = 86_400.0;
 /// The velocity following-error check waits this many `1/ω` after a reference velocity jump.
 pub const GRACE_OMEGA_TIMES: f64 = 5.0;
+/// How long the velocity following-error check (and the collision detector) waits after a
+/// jump of the reference velocity in a loop of `bandwidth_hz`: [`GRACE_OMEGA_TIMES`]`/ω`, s.
+pub fn reference_grace_s(bandwidth_hz: f64) -> f64 {
+    GRACE_OMEGA_TIMES / (std::f64::consts::TAU * bandwidth_hz)
+}
 /// Delay of the drive's current loop counted in the budget, s.
 pub(crate) const CURRENT_LOOP_DELAY_S: f64 = 0.2e-3;
 /// How far a sample's bus stamp may lie from the instant its position was taken (queueing on
@@ -234,7 +239,7 @@ impl Supervisor {
             rate_hz,
             period_s: 1.0 / rate_hz,
             gravity_nm: model.gravity_moment_nm().abs(),
-            grace_s: GRACE_OMEGA_TIMES / (std::f64::consts::TAU * bandwidth_hz),
+            grace_s: reference_grace_s(bandwidth_hz),
             grace_until_s: f64::NEG_INFINITY,
             stale_in_a_row: 0,
         }
@@ -437,6 +442,11 @@ impl Supervisor {
     /// Tells the supervisor that the reference velocity jumped at `t_s`.
     pub fn reference_jumped(&mut self, t_s: f64) {
         self.grace_until_s = t_s + self.grace_s;
+    }
+
+    /// Whether `t_s` is within the grace after the last jump of the reference velocity.
+    pub fn in_grace(&self, t_s: f64) -> bool {
+        t_s < self.grace_until_s
     }
 
     /// Checks how well the joint follows its reference.

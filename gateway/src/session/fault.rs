@@ -3,6 +3,7 @@
 use canjoint_protocol::Shortest;
 
 use crate::bus::BusError;
+use crate::collision::CollisionEvent;
 
 /// A condition that ends a run with the safe stop. Each names the quantity, its value and
 /// its bound where there is one.
@@ -186,6 +187,9 @@ pub enum Fault {
         /// The panic message.
         message: String,
     },
+    /// The collision detector raised a collision and `[collision] reaction` is `stop`.
+    #[error("{0}")]
+    Collision(CollisionEvent),
     /// Stopped by a signal (SIGINT, SIGTERM, or any other terminating signal).
     #[error("interrupted ({signal})")]
     Interrupted {
