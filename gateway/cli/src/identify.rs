@@ -1,5 +1,7 @@
 //! `gateway identify [--output FILE]`: Coulomb + viscous friction from velocity plateaus,
-//! written as a `[friction_model]` config section that `--compensation model` reads.
+//! written as a `[friction_model]` config section that `--compensation model` reads, with the
+//! external-torque estimate's noise (`[external_torque_noise]`) that gives the collision
+//! detector its default threshold.
 
 use std::path::PathBuf;
 
@@ -25,7 +27,8 @@ pub struct IdentifyArgs {
     /// Dwell on each plateau, s (the second half is averaged).
     #[arg(long, default_value_t = DEFAULT_DWELL_S)]
     pub dwell: f64,
-    /// Write the `[friction_model]` section to this TOML file (use it with `--config`).
+    /// Write the `[friction_model]` and `[external_torque_noise]` sections to this TOML file
+    /// (use it with `--config`; the second turns the collision detector on).
     #[arg(long)]
     pub output: Option<PathBuf>,
     #[command(flatten)]
@@ -78,6 +81,12 @@ pub fn run(cli: &Cli, args: &IdentifyArgs) -> anyhow::Result<()> {
             report.model.coulomb_nm,
             report.model.viscous_nm_s_per_rad,
             report.residual_rms_nm
+        );
+        outln!(
+            "external-torque estimate over the run: RMS {:.4} N·m, largest excess {:.4} N·m: collision threshold {:.3} N·m",
+            report.noise.rms_nm,
+            report.noise.peak_nm,
+            report.noise.threshold_nm()
         );
         match &args.output {
             Some(path) => outln!(

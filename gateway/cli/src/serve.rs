@@ -5,7 +5,9 @@
 //! reply line on standard output: `{"ok":true,"cmd":"step","motion":2}` or
 //! `{"ok":false,"cmd":"step","error":"…"}`; a line that is not a command gets an error reply
 //! and causes no motion. With `--state-rate HZ`, state lines `{"state":{…}}` (the server's
-//! snapshots) follow at that rate. End of input shuts the server down (the safe stop, exit 0),
+//! snapshots) follow at that rate. Each collision the detector raises (reaction `float` or
+//! `report`) is an event line `{"event":"collision","collision":{…}}`; a `stop` ends the
+//! server with the `collision` fault. End of input shuts the server down (the safe stop, exit 0),
 //! except with `--zenoh`: a network server runs until `{"cmd":"shutdown"}` (on stdin or on
 //! the gateway's Zenoh `cmd` key) or a signal, so it can run with stdin closed. SIGINT,
 //! SIGTERM or any other terminating signal give the safe stop and exit 130.
@@ -38,6 +40,11 @@ const MAX_LINE_BYTES: u64 = 64 * 1024;
 
 /// Lines waiting for stdout.
 const OUT_QUEUE: usize = 1024;
+
+/// How often the joints' last collisions are looked at, Hz: each stays in the snapshots until
+/// the next one on its joint, so only collisions of one joint closer together than this
+/// period share a line (the later one's).
+const EVENT_RATE_HZ: f64 = 50.0;
 
 /// How long the end of the run waits for the last lines to reach stdout.
 const FLUSH_WAIT: Duration = Duration::from_secs(2);
@@ -113,11 +120,17 @@ pub fn run(cli: &Cli, args: &ServeArgs) -> anyhow::Result<()> {
     }
     let bench = setup.prepare(Sends::Commands)?;
     warn_unarmed_watchdog(&bench);
+    if let Some(note) = bench.config.collision_note() {
+        eprintln!("gateway: {note}");
+    }
     let mut builder = bench.server_builder(false);
     let states = (args.state_rate > 0.0).then(|| {
         let every = (rate_hz / args.state_rate).round().max(1.0) as u64;
         builder.subscribe(Subscription::decimated(every))
     });
+    let events = builder.subscribe(Subscription::decimated(
+        (rate_hz / EVENT_RATE_HZ).round().max(1.0) as u64,
+    ));
     let (server, candump) = bench.serve_recorded(builder)?;
     let net = match args.net.start(&server, &bench, rate_hz) {
         Ok(net) => net,
@@ -167,6 +180,13 @@ pub fn run(cli: &Cli, args: &ServeArgs) -> anyhow::Result<()> {
         }
         None => None,
     };
+    let event_thread = {
+        let out = out.clone();
+        std::thread::Builder::new()
+            .name("serve-events".into())
+            .spawn(move || print_events(events, &out))
+            .context("starting the event thread")?
+    };
     let client = server.client();
     let replies = out.clone();
     let networked = net.is_some();
@@ -185,6 +205,7 @@ pub fn run(cli: &Cli, args: &ServeArgs) -> anyhow::Result<()> {
     if let Some(thread) = state_thread {
         let _ = thread.join();
     }
+    let _ = event_thread.join();
     if send_before(&out, Out::End, give_up) {
         let _ = flushed.recv_timeout(give_up.saturating_duration_since(Instant::now()));
     }
@@ -221,6 +242,29 @@ fn print_states(
     }
     if let Some(last) = dropped {
         send_before(out, last, Instant::now() + FLUSH_WAIT);
+    }
+}
+
+/// Prints an event line for each new collision of a joint until the server has gone; event
+/// lines wait for room on stdout, as replies do.
+fn print_events(
+    snapshots: impl IntoIterator<Item = std::sync::Arc<canjoint_gateway::server::Snapshot>>,
+    out: &SyncSender<Out>,
+) {
+    let mut printed = std::collections::BTreeMap::new();
+    for snapshot in snapshots {
+        for joint in &snapshot.joints {
+            let Some(collision) = joint.collision else {
+                continue;
+            };
+            if printed.insert(joint.node, collision) == Some(collision) {
+                continue;
+            }
+            let event = json!({ "event": "collision", "collision": collision });
+            if out.send(Out::Line(line(&event))).is_err() {
+                return;
+            }
+        }
     }
 }
 

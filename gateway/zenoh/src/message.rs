@@ -15,6 +15,7 @@
 //! assert!(state.row.iq_measured_a.is_nan(), "null reads back as NaN");
 //! ```
 
+use canjoint_gateway::collision::CollisionEvent;
 use canjoint_gateway::controller::Compensation;
 use canjoint_gateway::record::CycleRow;
 use canjoint_gateway::server::{BusLoad, CycleTiming, JointState, Phase, Snapshot};
@@ -88,6 +89,9 @@ pub struct StatusMessage {
     pub fault: Option<String>,
     /// The last thing the network side did to this joint on its own (a watchdog fall-back).
     pub event: Option<String>,
+    /// The joint's last collision, from the collision detector (published when it changes).
+    #[serde(default)]
+    pub collision: Option<CollisionEvent>,
     /// When, on the server's clock, s.
     pub server_t_s: f64,
 }
@@ -112,6 +116,7 @@ impl StatusMessage {
             k_mu_per_s: joint.k_mu_per_s,
             fault: snapshot.fault.clone(),
             event,
+            collision: joint.collision,
             server_t_s: snapshot.t_s,
         }
     }

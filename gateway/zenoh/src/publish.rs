@@ -7,7 +7,7 @@
 use std::collections::BTreeMap;
 use std::sync::mpsc::Receiver;
 use std::sync::{Arc, Mutex};
-use std::time::{SystemTime, UNIX_EPOCH};
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use canjoint_gateway::server::{BusLoad, Snapshot};
 use zenoh::Wait;
@@ -45,29 +45,24 @@ struct JointPublishers {
     timing: Publisher<'static>,
 }
 
-/// The ROS 2 `JointState` publication.
-pub struct RosStates {
+/// One ROS 2 publication: its publisher, its id in the attachments and its sequence.
+struct RosPublication {
     publisher: Publisher<'static>,
     gid: [u8; 16],
     sequence: i64,
 }
 
-impl RosStates {
-    /// Declares the publication of `topic` with the publisher id `gid`.
-    pub fn declare(session: &zenoh::Session, topic: &Topic, gid: [u8; 16]) -> zenoh::Result<Self> {
-        Ok(RosStates {
+impl RosPublication {
+    fn declare(session: &zenoh::Session, topic: &Topic, gid: [u8; 16]) -> zenoh::Result<Self> {
+        Ok(RosPublication {
             publisher: declare(session, topic.key.clone())?,
             gid,
             sequence: 0,
         })
     }
 
-    fn publish(&mut self, snapshot: &Snapshot) {
-        let now = SystemTime::now()
-            .duration_since(UNIX_EPOCH)
-            .unwrap_or_default();
-        let msg = JointStateMsg::of(snapshot, now);
-        let Ok(payload) = cdr_encode(&msg) else {
+    fn put(&mut self, msg: &JointStateMsg, now: Duration) {
+        let Ok(payload) = cdr_encode(msg) else {
             return;
         };
         self.sequence += 1;
@@ -76,6 +71,39 @@ impl RosStates {
             .publisher
             .put(payload)
             .attachment(attachment(self.sequence, stamp_ns, self.gid)));
+    }
+}
+
+/// The ROS 2 `JointState` publications: the joint states, and the external torques as the
+/// efforts of a `JointState` of their own.
+pub struct RosStates {
+    joint_states: RosPublication,
+    external_torque: RosPublication,
+}
+
+impl RosStates {
+    /// Declares the publications of `joint_states` and `external_torque`, with the publisher
+    /// ids `gids` (one each).
+    pub fn declare(
+        session: &zenoh::Session,
+        joint_states: &Topic,
+        external_torque: &Topic,
+        gids: [[u8; 16]; 2],
+    ) -> zenoh::Result<Self> {
+        Ok(RosStates {
+            joint_states: RosPublication::declare(session, joint_states, gids[0])?,
+            external_torque: RosPublication::declare(session, external_torque, gids[1])?,
+        })
+    }
+
+    fn publish(&mut self, snapshot: &Snapshot) {
+        let now = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .unwrap_or_default();
+        self.joint_states
+            .put(&JointStateMsg::of(snapshot, now), now);
+        self.external_torque
+            .put(&JointStateMsg::external_torques(snapshot, now), now);
     }
 }
 

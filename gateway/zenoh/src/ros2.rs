@@ -127,6 +127,24 @@ impl JointStateMsg {
         )
     }
 
+    /// The external torques of every joint of `snapshot` as efforts (N·m, NaN where a joint
+    /// has no friction model to estimate it with), no positions or velocities, stamped
+    /// `unix`: what the `external_torque` topic carries.
+    pub fn external_torques(snapshot: &Snapshot, unix: Duration) -> Self {
+        let joints = &snapshot.joints;
+        JointStateMsg::new(
+            i32::try_from(unix.as_secs()).unwrap_or(i32::MAX),
+            unix.subsec_nanos(),
+            joints.iter().map(|j| joint_name(j.node)).collect(),
+            Vec::new(),
+            Vec::new(),
+            joints
+                .iter()
+                .map(|j| j.external_torque_nm.unwrap_or(f64::NAN))
+                .collect(),
+        )
+    }
+
     /// A message stamped `sec`.`nanosec` with no frame.
     pub fn new(
         sec: i32,
@@ -307,6 +325,68 @@ mod tests {
         ];
         let msg = JointStateMsg::new(1, 2, vec!["j1".into()], vec![1.0], vec![], vec![]);
         assert_eq!(cdr_encode(&msg).unwrap(), golden);
+    }
+
+    /// A snapshot of two joints, node 1 with an external torque estimate, node 2 without.
+    fn two_joints() -> Snapshot {
+        use canjoint_gateway::controller::Compensation;
+        use canjoint_gateway::probe::ProbeSample;
+        use canjoint_gateway::server::{CycleTiming, JointState, MotionState, Phase};
+        let joint = |node, external_torque_nm| JointState {
+            node,
+            fresh: true,
+            t_s: 1.0,
+            q_rad: 0.5,
+            qd_rad_s: 0.25,
+            iq_measured_a: None,
+            tau_m_nm: 3.0,
+            reference: None,
+            tau_cmd_nm: 3.0,
+            torque_out_nm: 3.0,
+            saturated: false,
+            friction_est_nm: 2.5,
+            friction_comp_nm: 2.5,
+            friction_model_nm: None,
+            compensation: Compensation::Observer,
+            k_mu_per_s: 100.0,
+            motion: MotionState {
+                id: 1,
+                kind: "hold",
+                elapsed_s: 0.0,
+                origin_rad: 0.0,
+            },
+            probe: ProbeSample::default(),
+            external_torque_nm,
+            collision_excess_nm: None,
+            collision: None,
+        };
+        Snapshot {
+            seq: 7,
+            t_s: 1.0,
+            phase: Phase::Running,
+            joints: vec![joint(1, Some(-1.5)), joint(2, None)],
+            timing: CycleTiming::default(),
+            fault: None,
+            missed: 0,
+        }
+    }
+
+    #[test]
+    fn the_external_torques_are_the_efforts_of_a_joint_state() {
+        let msg = JointStateMsg::external_torques(&two_joints(), Duration::new(1, 2));
+        assert_eq!(msg.name, ["node1", "node2"]);
+        assert!(msg.position.is_empty() && msg.velocity.is_empty());
+        assert_eq!(msg.effort[0], -1.5);
+        assert!(msg.effort[1].is_nan(), "no friction model: no estimate");
+        // The same CDR a JointState reader takes: the golden header, then the efforts last.
+        let bytes = cdr_encode(&msg).unwrap();
+        assert_eq!(&bytes[..12], &[0, 1, 0, 0, 1, 0, 0, 0, 2, 0, 0, 0]);
+        assert_eq!(
+            &bytes[bytes.len() - 16..bytes.len() - 8],
+            &(-1.5f64).to_le_bytes()
+        );
+        let back: JointStateMsg = cdr_decode(&bytes).unwrap();
+        assert_eq!((back.name, back.effort[0]), (msg.name, -1.5));
     }
 
     #[test]

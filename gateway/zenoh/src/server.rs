@@ -31,6 +31,9 @@ pub struct Ros2Options {
     pub domain: u32,
     /// Where `sensor_msgs/msg/JointState` is published.
     pub joint_states: String,
+    /// Where the external torques are published, as the efforts of a
+    /// `sensor_msgs/msg/JointState` (N·m, NaN without a friction model).
+    pub external_torque: String,
     /// `std_msgs/msg/Float64MultiArray` link torques, N·m, one per joint.
     pub effort_command: String,
     /// `std_msgs/msg/Float64MultiArray` positions, rad, one per joint.
@@ -61,6 +64,7 @@ impl Default for Ros2Options {
         Ros2Options {
             domain: 0,
             joint_states: "/canjoint/joint_states".into(),
+            external_torque: "/canjoint/external_torque".into(),
             effort_command: "/canjoint/effort_command".into(),
             position_command: "/canjoint/position_command".into(),
         }
@@ -286,12 +290,14 @@ impl NetServer {
                 let topic =
                     |name: &str, t, h| Topic::new(ros2.domain, name, t, h).map_err(NetError::Topic);
                 let states = topic(&ros2.joint_states, JOINT_STATE_TYPE, JOINT_STATE_HASH)?;
+                let external = topic(&ros2.external_torque, JOINT_STATE_TYPE, JOINT_STATE_HASH)?;
                 let commands = ros2.command_topics()?;
                 let mut graph = vec![
                     node_token(ros2.domain, &zid, ROS_NODE_NAME, 0),
                     states.endpoint_token(ros2.domain, &zid, ROS_NODE_NAME, 0, 1, "MP"),
+                    external.endpoint_token(ros2.domain, &zid, ROS_NODE_NAME, 0, 2, "MP"),
                 ];
-                for (entity, (topic, _)) in (2..).zip(&commands) {
+                for (entity, (topic, _)) in (3..).zip(&commands) {
                     graph.push(topic.endpoint_token(
                         ros2.domain,
                         &zid,
@@ -324,8 +330,14 @@ impl NetServer {
                         .map_err(NetError::Zenoh)?;
                     declared.push(Box::new(subscriber));
                 }
+                // One publisher id each: the session's, its last byte told apart by the entity.
                 let gid = session.zid().to_le_bytes();
-                Some(RosStates::declare(&session, &states, gid).map_err(NetError::Zenoh)?)
+                let mut external_gid = gid;
+                external_gid[15] ^= 2;
+                Some(
+                    RosStates::declare(&session, &states, &external, [gid, external_gid])
+                        .map_err(NetError::Zenoh)?,
+                )
             }
             None => None,
         };
