@@ -10,6 +10,7 @@ mod sim_bench;
 use std::sync::OnceLock;
 
 use canjoint_gateway::collision::{ExternalTorqueNoise, Reaction};
+use canjoint_gateway::config::GatewayConfig;
 use canjoint_gateway::controller::Compensation;
 use canjoint_gateway::experiment::{
     Comparison, DEFAULT_DWELL_S, DEFAULT_PLATEAUS_RAD_S, DEFAULT_REVERSAL_K_MU_PER_S, LoopOwner,
@@ -33,16 +34,17 @@ const VEL_RAD_S: f64 = 0.5;
 /// The detection must come this soon after the push starts, s.
 const DETECTED_WITHIN_S: f64 = 0.030;
 
+/// The simulated joint as `gateway` runs it by default: node 0 (its noise is its own).
+fn plain_joint() -> Bench {
+    sim_bench::sim_bench(vec![0], ODRIVE, GatewayConfig::default())
+}
+
 /// What `identify` finds on the plain joint: the model and the estimate's noise.
 fn identified() -> (CoulombViscous, ExternalTorqueNoise) {
     static IDENTIFIED: OnceLock<(CoulombViscous, ExternalTorqueNoise)> = OnceLock::new();
     *IDENTIFIED.get_or_init(|| {
-        let report = identify(
-            &sim_bench::bench(ODRIVE),
-            &DEFAULT_PLATEAUS_RAD_S,
-            DEFAULT_DWELL_S,
-        )
-        .expect("identify on the plain joint");
+        let report = identify(&plain_joint(), &DEFAULT_PLATEAUS_RAD_S, DEFAULT_DWELL_S)
+            .expect("identify on the plain joint");
         eprintln!(
             "identified: {:?}; noise {:?}: threshold {:.3} N·m",
             report.model,
@@ -58,7 +60,7 @@ fn identified() -> (CoulombViscous, ExternalTorqueNoise) {
 /// [`PUSH_S`].
 fn worked_joint(reaction: Reaction, push_nm: Option<f64>) -> Bench {
     let (model, noise) = identified();
-    let mut bench = sim_bench::bench(ODRIVE);
+    let mut bench = plain_joint();
     bench.config.friction_model = Some(model);
     bench.config.external_torque_noise = Some(noise);
     bench.config.collision.reaction = reaction;
@@ -222,14 +224,14 @@ fn pushed_step(
 
 #[test]
 fn stop_ends_in_the_safe_stop_within_the_stop_time() {
-    let stop_timeout_s = sim_bench::bench(ODRIVE).config.control.stop_timeout_s;
+    let stop_timeout_s = GatewayConfig::default().control.stop_timeout_s;
     let (snapshots, fault) = pushed_step(Reaction::Stop, PUSH_NM);
     let Some(Fault::Collision(event)) = fault else {
         panic!("a collision fault, got {fault:?}");
     };
     let message = Fault::Collision(event).to_string();
     assert!(
-        message.starts_with("node 1: collision: external torque -") && message.contains(" ms"),
+        message.starts_with("node 0: collision: external torque -") && message.contains(" ms"),
         "{message}"
     );
     let stopped = snapshots.last().expect("snapshots");

@@ -64,7 +64,7 @@ pub use estimate::{Estimate, ExternalTorque};
 
 /// The default threshold is this many times the largest excess `identify` saw (the joint the
 /// model was identified on, in its identification run).
-pub const NOISE_FACTOR: f64 = 5.5;
+pub const NOISE_FACTOR: f64 = 6.0;
 /// The default threshold is never below this, N·m: a joint identified without noise still
 /// drifts from its model.
 pub const THRESHOLD_FLOOR_NM: f64 = 0.5;
@@ -204,7 +204,7 @@ mod tests {
             rms_nm: 0.05,
             peak_nm: 0.2,
         };
-        assert!((noisy.threshold_nm() - 1.1).abs() < 1e-12);
+        assert!((noisy.threshold_nm() - 1.2).abs() < 1e-12);
         let quiet = ExternalTorqueNoise {
             rms_nm: 0.0,
             peak_nm: 0.01,
