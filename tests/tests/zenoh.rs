@@ -15,6 +15,8 @@
 //!   behaviour within the watchdog timeout, and say so on status.
 //! - `rosbags` decodes the JointState (type name and RIHS01 hash in the key match its own),
 //!   and a position command it encodes moves the joint.
+//! - A collision the detector reports is an event line on `serve`'s stdout and in the joint's
+//!   status, and `rosbags` reads the push as the effort on the ROS 2 `external_torque` topic.
 //!
 //! Python comes from `$CANJOINT_PYTHON` (the venv scripts/test.sh makes, with
 //! scripts/requirements-zenoh.txt and rosbags); without it the test says it is skipped.
@@ -582,6 +584,80 @@ fn remote_without_a_joint_talks_to_the_servers_only_joint() {
     serve.until_running(&[0]);
     let status = remote_status(&endpoint);
     assert_eq!(status["joint"], "node0", "{status}");
+    serve.write_line(r#"{"cmd":"shutdown"}"#);
+    let ended = serve.finish(Duration::from_secs(15));
+    assert_eq!(ended.code, 0, "serve: {}", ended.stderr);
+}
+
+/// A collision on the embedded sim with `[collision] reaction = "report"`: a −2 N·m push on
+/// the joint turning at +0.5 rad/s is an event line on `serve`'s stdout, the joint's status
+/// over Zenoh carries it, the motion goes on, and the ROS 2 `external_torque` topic, read by
+/// rosbags, carries the push as the joint's effort.
+#[test]
+fn a_collision_is_an_event_line_and_a_status_and_the_external_torque_topic_reads_the_push() {
+    let _slot = exclusive();
+    build_binaries();
+    let scratch = Scratch::new("zenoh-collision");
+    let endpoint = free_endpoint();
+    // What `gateway identify` writes for the default joint, and the push, 3 s into the sim.
+    let rest = "[friction_model]\ncoulomb_nm = 2.513\nviscous_nm_s_per_rad = 0.995\n\n\
+                [external_torque_noise]\nrms_nm = 0.256\npeak_nm = 0.19\n\n\
+                [collision]\nreaction = \"report\"\n\n\
+                [sim.plant]\ndisturbance = [\"step:3:-2\"]";
+    let mut serve = zenoh_serve("sim", 0, &test_config("", rest), &endpoint, &scratch).spawn();
+    serve.until_running(&[0]);
+    let motion = serve.motion(&serde_json::json!({"cmd": "velocity", "vel_rad_s": 0.5}));
+    let give_up = Instant::now() + RUN_LIMIT;
+    let event = loop {
+        serve.watch(Duration::from_millis(100));
+        if let Some(line) = serve.others.iter().find(|l| l.contains("\"event\"")) {
+            break state(line);
+        }
+        assert!(
+            Instant::now() < give_up,
+            "no event line; {:?}",
+            serve.others
+        );
+    };
+    eprintln!("event line: {event}");
+    assert_eq!(event["event"], "collision", "{event}");
+    let collision = &event["collision"];
+    assert_eq!(collision["node"], 0, "{event}");
+    assert_eq!(collision["reaction"], "report", "{event}");
+    let torque_nm = collision["torque_nm"].as_f64().unwrap();
+    assert!(
+        torque_nm < -1.141 && torque_nm > -3.0,
+        "the push's sign and size: {event}"
+    );
+    let status = remote_status(&endpoint);
+    assert_eq!(status["collision"], *collision, "{status}");
+    assert_eq!(status["motion_id"], motion, "the motion goes on: {status}");
+    assert_eq!(status["motion"], "velocity", "{status}");
+
+    if let Some(python) = python() {
+        let mut command = Command::new(&python);
+        command
+            .arg(repo("tests/python/ros2_external_torque.py"))
+            .args([&endpoint, "0", "canjoint"])
+            .stdin(Stdio::null());
+        let mut ros = LineChild::spawn(command, "the ROS 2 reference", &scratch.path("ros.stderr"));
+        let report = state(&ros.expect_line(RUN_LIMIT));
+        let _ = wait_bounded(&mut ros.child, Duration::from_secs(10), "ROS 2 reference");
+        eprintln!("rosbags: {report}");
+        assert_eq!(report["samples"], 50, "{report}");
+        assert_eq!(report["key_type"], report["rosbags_type"], "{report}");
+        assert_eq!(report["key_hash"], report["rosbags_hash"], "{report}");
+        assert_eq!(report["names"], serde_json::json!(["node0"]));
+        assert_eq!(report["lengths"], serde_json::json!([0, 0, 1]));
+        assert_eq!(report["attachment_lengths"], serde_json::json!([33]));
+        assert_eq!(report["sequences_increase"], true, "{report}");
+        let (lo, hi) = (
+            report["effort_min_nm"].as_f64().unwrap(),
+            report["effort_max_nm"].as_f64().unwrap(),
+        );
+        assert!(lo > -2.6 && hi < -1.4, "the push as the effort: {report}");
+    }
+
     serve.write_line(r#"{"cmd":"shutdown"}"#);
     let ended = serve.finish(Duration::from_secs(15));
     assert_eq!(ended.code, 0, "serve: {}", ended.stderr);

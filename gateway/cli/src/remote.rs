@@ -230,7 +230,7 @@ pub fn run(args: &RemoteArgs) -> anyhow::Result<()> {
                 outln!("{}", serde_json::to_string(&status)?);
             } else {
                 outln!(
-                    "{}: {:?}, motion {} ({}), compensation {}, K_μ {} 1/s{}{}",
+                    "{}: {:?}, motion {} ({}), compensation {}, K_μ {} 1/s{}{}{}",
                     status.joint,
                     status.phase,
                     status.motion_id,
@@ -244,6 +244,10 @@ pub fn run(args: &RemoteArgs) -> anyhow::Result<()> {
                     status
                         .event
                         .map(|e| format!(", last event: {e}"))
+                        .unwrap_or_default(),
+                    status
+                        .collision
+                        .map(|c| format!(", last collision: {c} at t = {} s", c.t_s))
                         .unwrap_or_default(),
                 );
             }

@@ -380,6 +380,16 @@ fn identify_writes_a_model_that_model_compensation_reads() {
         (coulomb - 2.5).abs() < 0.15 && (viscous - 1.0).abs() < 0.1,
         "F_c {coulomb}, F_v {viscous}"
     );
+    // The external-torque estimate's noise beside the model: the collision detector's
+    // threshold (6 × its largest excess, at least 0.5 N·m), which the step below runs with.
+    let rms = value["external_torque_noise"]["rms_nm"].as_float().unwrap();
+    let peak = value["external_torque_noise"]["peak_nm"]
+        .as_float()
+        .unwrap();
+    assert!(
+        rms > 0.0 && (0.01..0.5).contains(&peak),
+        "rms {rms}, peak {peak}"
+    );
     let out = gateway(&[
         "--config",
         file.to_str().unwrap(),
