@@ -15,7 +15,7 @@ use crate::session::{DriveCommand, Fault, JointFeedback};
 use crate::trajectory::Trajectory;
 
 use super::arm::{ArmInput, JointTerms};
-use super::collision::{JointCollision, float_friction_nm};
+use super::collision::{CollisionOut, JointCollision, float_friction_nm};
 use super::command::IdleBehaviour;
 use super::law::{Acceleration, JointLaw, LawTorque};
 use super::motion::{Active, Demand, Ended, Motion};
@@ -463,6 +463,64 @@ impl JointController {
         }
     }
 
+    /// The collision sensing of the cycle `p`, after the observer's step to `estimate_nm`
+    /// (the total friction `friction_nm`), and the reaction to a collision it raises: a
+    /// `stop` is the fault, a `float` ends the motion from the next cycle on.
+    fn sense_collision(
+        &mut self,
+        p: &Prepared,
+        estimate_nm: f64,
+        friction_nm: f64,
+    ) -> Result<CollisionOut, Fault> {
+        let watched = matches!(p.demand, Demand::Track(_)) && !self.supervisor.in_grace(p.fb.t_s);
+        let sensed = self.collision.step(
+            p.fb.t_s,
+            p.dt_s,
+            self.law.k_mu_per_s(),
+            p.fb.qd_rad_s,
+            estimate_nm,
+            friction_nm - estimate_nm,
+            watched,
+        );
+        if let Some(event) = sensed.raised {
+            match event.reaction {
+                Reaction::Stop => return Err(Fault::Collision(event)),
+                Reaction::Float => self.active.float(),
+                Reaction::Report => {}
+            }
+            tracing::warn!("{event} ([collision] reaction `{}`)", event.reaction);
+        }
+        Ok(sensed)
+    }
+
+    /// A floating joint's command: the model torque `model_torque_nm` (gravity and Coriolis,
+    /// no acceleration) and the friction model at the measured `qd_rad_s`, clamped.
+    fn float_command(
+        &mut self,
+        model_torque_nm: f64,
+        qd_rad_s: f64,
+    ) -> Result<(DriveCommand, Option<ReferenceState>, LawTorque, f64), Fault> {
+        // The hold after it starts where the contact left the joint.
+        self.last_ref = None;
+        let compensation_nm = float_friction_nm(
+            self.config.compensation,
+            self.config.friction_model,
+            qd_rad_s,
+        );
+        let out = self
+            .law
+            .clamp(model_torque_nm + compensation_nm)
+            .map_err(|e| self.control_error(e))?;
+        Ok((
+            DriveCommand::Torque {
+                torque_nm: out.torque_nm,
+            },
+            None,
+            out,
+            compensation_nm,
+        ))
+    }
+
     /// The second half of the cycle: the observer steps with the joint's momentum and model
     /// torque, and the command adds the friction term to the model torque.
     pub(crate) fn finish(&mut self, p: Prepared, terms: &JointTerms) -> Result<CycleOut, Fault> {
@@ -475,25 +533,7 @@ impl JointController {
             p.dt_s,
         );
         let friction_nm = self.law.total_friction_nm(estimate_nm, fb.qd_rad_s);
-        let watched = matches!(p.demand, Demand::Track(_)) && !self.supervisor.in_grace(fb.t_s);
-        let sensed = self.collision.step(
-            fb.t_s,
-            p.dt_s,
-            self.law.k_mu_per_s(),
-            fb.qd_rad_s,
-            estimate_nm,
-            friction_nm - estimate_nm,
-            watched,
-        );
-        if let Some(event) = sensed.raised {
-            match event.reaction {
-                Reaction::Stop => return Err(Fault::Collision(event)),
-                // From the next cycle on.
-                Reaction::Float => self.active.float(),
-                Reaction::Report => {}
-            }
-            tracing::warn!("{event} ([collision] reaction `{}`)", event.reaction);
-        }
+        let sensed = self.sense_collision(&p, estimate_nm, friction_nm)?;
         let unclamped = |torque_nm| LawTorque {
             tau_cmd_nm: torque_nm,
             torque_nm,
@@ -532,27 +572,7 @@ impl JointController {
                     compensation_nm,
                 )
             }
-            Demand::Float => {
-                // The hold after it starts where the contact left the joint.
-                self.last_ref = None;
-                let compensation_nm = float_friction_nm(
-                    self.config.compensation,
-                    self.config.friction_model,
-                    fb.qd_rad_s,
-                );
-                let out = self
-                    .law
-                    .clamp(terms.command_torque_nm + compensation_nm)
-                    .map_err(|e| self.control_error(e))?;
-                (
-                    DriveCommand::Torque {
-                        torque_nm: out.torque_nm,
-                    },
-                    None,
-                    out,
-                    compensation_nm,
-                )
-            }
+            Demand::Float => self.float_command(terms.command_torque_nm, fb.qd_rad_s)?,
             Demand::Track(reference) => {
                 self.last_ref = Some(reference);
                 match p.control {
