@@ -46,11 +46,6 @@ impl CollisionDetector {
         }
     }
 
-    /// The threshold, N·m.
-    pub fn threshold_nm(&self) -> f64 {
-        self.threshold_nm
-    }
-
     /// The sample at `t_s`: its estimate, or `None` where the detector does not watch (it
     /// forgets an excursion in progress). A detection the first time an excursion has lasted
     /// the minimum duration.
