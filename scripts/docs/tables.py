@@ -498,6 +498,37 @@ def _(gw):
     return table + "\n\nFriction the observer learned: " + "; ".join(learned) + "."
 
 
+# --- docs/collision.md ----------------------------------------------------------------------
+
+@table("docs/collision.md", "collision-quiet")
+def _(gw):
+    friction = Path(gw.scratch) / "friction.toml"
+    noise = gw("identify", "--output", str(friction))["result"]["noise"]
+    config = gw.config("collision.toml", friction.read_text() + '\n[collision]\nreaction = "report"\n')
+    report = gw("compare", "--realistic", "--config", config)["result"]
+    threshold = max(6 * noise["peak_nm"], 0.5)
+    cases, worst = {}, (float("-inf"), None)
+    for r in report["rows"]:
+        e = r["external_torque"]
+        peak, quiet = cases.get(r["case"], (float("-inf"), float("-inf")))
+        cases[r["case"]] = (max(peak, e["peak_nm"] or float("-inf")),
+                            max(quiet, e["quiet_threshold_nm"] or float("-inf")))
+        if (e["quiet_threshold_nm"] or float("-inf")) > worst[0]:
+            worst = (e["quiet_threshold_nm"], f"`{r['case']}`, `{r['mode']}`")
+    plain = [c for c in cases if not c.endswith("-payload")]
+    rows = [[c, num(cases[c][0], 2), num(cases[c][1], 2), "", c + "-payload",
+             num(cases[c + "-payload"][0], 2), num(cases[c + "-payload"][1], 2)] for c in plain]
+    collisions = sum(r["external_torque"]["collisions"] for r in report["rows"])
+    table = markdown(["case", "largest \\|τ̂_ext\\|, N·m", "quiet from, N·m", "", "case",
+                      "largest \\|τ̂_ext\\|, N·m", "quiet from, N·m"], rows)
+    return (f"`identify`: RMS {num(noise['rms_nm'], 3)} N·m, largest excess "
+            f"{num(noise['peak_nm'], 3)} N·m, so a threshold of {num(threshold, 3)} N·m.\n\n"
+            + table + f"\n\n{len(report['rows'])} runs, {collisions} collisions. The whole suite "
+            f"is quiet from {num(worst[0], 3)} N·m ({worst[1]}), "
+            f"{num(worst[0] / noise['peak_nm'], 1)} × the identification's largest excess; the "
+            f"threshold is {num(threshold / worst[0], 2)} × that.")
+
+
 # --- docs/drive-loop.md ---------------------------------------------------------------------
 
 DRIVE_MODES = ["drive", "drive+model", "drive+model+observer", "drive+observer", "drive+observer+"]

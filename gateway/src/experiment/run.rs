@@ -181,7 +181,6 @@ impl Bench {
         progress: &mut dyn FnMut(f64),
     ) -> Result<RunResult, RigError> {
         let (config, commands) = self.plan(spec)?;
-        let drive_closes_loop = spec.owner.is_drive();
         // Queued before the first cycle: every joint's motion starts on the same cycle, with
         // the ids 1, 2, … in order.
         let motion_ids = 1..=commands.len() as u64;
@@ -193,8 +192,7 @@ impl Bench {
             builder = builder.watch(writer.health());
         }
         let snapshots = builder.subscribe(Subscription::record());
-        let (server, candump) =
-            self.start(builder, drive_closes_loop, &spec.label, spec.payload_kg)?;
+        let (server, candump) = self.start(builder, &spec.label, spec.payload_kg)?;
         let mut rows = Vec::new();
         let mut origins_rad: Vec<(u8, f64)> = Vec::new();
         for snapshot in snapshots.iter() {

@@ -209,9 +209,10 @@ impl Bench {
         )?)
     }
 
-    /// Opens the bus and the drives' sessions and starts `builder`'s joint server on them,
-    /// torque passthrough (the builder from [`Bench::server_builder`]`(false)`). From its first
-    /// frame the server brings the drives up itself, and every way it ends is its safe stop.
+    /// Opens the bus and the drives' sessions and starts `builder`'s joint server on them
+    /// (the builder from [`Bench::server_builder`]: the sessions set the drives up for the
+    /// position loop it was made for). From its first frame the server brings the drives up
+    /// itself, and every way it ends is its safe stop.
     pub fn serve(&self, builder: ServerBuilder) -> Result<JointServer, RigError> {
         Ok(self.serve_recorded(builder)?.0)
     }
@@ -222,7 +223,7 @@ impl Bench {
         &self,
         builder: ServerBuilder,
     ) -> Result<(JointServer, Option<Health>), RigError> {
-        self.start(builder, false, "", None)
+        self.start(builder, "", None)
     }
 
     /// [`Bench::serve`] for one run of several: `label` names the run's candump file when
@@ -231,11 +232,10 @@ impl Bench {
     pub(crate) fn start(
         &self,
         builder: ServerBuilder,
-        drive_closes_loop: bool,
         label: &str,
         payload_kg: Option<f64>,
     ) -> Result<(JointServer, Option<Health>), RigError> {
-        let opened = self.open(drive_closes_loop, label, payload_kg)?;
+        let opened = self.open(builder.drive_closes_loop(), label, payload_kg)?;
         let builder = match &opened.candump {
             Some(health) => builder.watch(health.clone()),
             None => builder,

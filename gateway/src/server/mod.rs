@@ -41,6 +41,7 @@
 mod arm;
 mod bringup;
 mod bus_load;
+mod collision;
 mod command;
 mod joint;
 mod law;
@@ -269,6 +270,11 @@ pub struct ServerBuilder {
 }
 
 impl ServerBuilder {
+    /// Whether the drives close the position loop (the sessions must set them up for it).
+    pub fn drive_closes_loop(&self) -> bool {
+        self.config.joints.iter().any(|j| j.drive_closes_loop)
+    }
+
     /// Queues a command for the first cycle.
     pub fn queue(mut self, command: Command) -> Self {
         self.queued.push(Request::Command(command, None));

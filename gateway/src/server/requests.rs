@@ -174,6 +174,7 @@ mod tests {
                     setpoint_lead_s: 0.0,
                     limits: Limits::default(),
                     mounting: Mounting::default(),
+                    collision: Default::default(),
                 };
                 JointController::new(
                     config,

@@ -276,7 +276,12 @@ impl OdriveSession {
     /// velocity gain is the damping, and the position gain times it the stiffness.
     fn cascade_gains(&self, gains: &PdGains) -> (f32, f32) {
         let units = &self.config.units;
-        let pos_gain = gains.kp_nm_per_rad / gains.kd_nm_s_per_rad;
+        // No damping, no stiffness (the impedance checks refuse a spring without a damper).
+        let pos_gain = if gains.kd_nm_s_per_rad > 0.0 {
+            gains.kp_nm_per_rad / gains.kd_nm_s_per_rad
+        } else {
+            0.0
+        };
         // link N·m per link rad/s  →  motor N·m per motor turn/s
         let vel_gain = units.link_torque_to_motor_torque_nm(gains.kd_nm_s_per_rad)
             / units.link_rad_s_to_motor_turns_per_s(1.0);
