@@ -14,6 +14,7 @@
 //! | `calibration-fails` | every motor calibration fails (PHASE_RESISTANCE_OUT_OF_RANGE) |
 //! | `drive-error=KIND[@T]` | the drive raises KIND at T (default 0) |
 //! | `bus-off@T` | the bus goes bus-off at T: no frame moves any more (in-process); the sim-node reports it as a bus-off error frame (`< error 40 … >` over socketcand) and restarts the controller 0.1 s later, as `restart-ms 100` does |
+//! | `push=T:NM[:D]` | a torque of NM on each single joint's link from T on, for D s (for ever without): the disturbance `step:T:NM[:D]` ([`crate::plant::Disturbance`]), part of the plant's external torque; not on an arm |
 //!
 //! Drive error kinds: `motor-over-temp`, `fet-over-temp`, `over-voltage`, `under-voltage`,
 //! `over-current`.
@@ -24,6 +25,8 @@ use std::str::FromStr;
 use rand::Rng;
 
 use canjoint_protocol::Frame;
+
+use crate::plant::Disturbance;
 
 /// A drive error that a fault can raise.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -126,6 +129,11 @@ pub enum FaultSpec {
         /// Bus time from which no frame moves, s since the bus started, ≥ 0.
         at_s: f64,
     },
+    /// Push the single joints' links: an external torque over time.
+    Push {
+        /// The push, a [`Disturbance::Step`] (plant time, which is bus time).
+        disturbance: Disturbance,
+    },
 }
 
 /// A `--fault` string that could not be understood; the message names it.
@@ -145,15 +153,18 @@ pub enum FaultReason {
     /// Neither `KEY=VALUE` nor one of the faults without a value.
     #[error(
         "expected KEY=VALUE, no-heartbeat, calibration-fails or bus-off@T (keys: drop, delay, jitter, corrupt, corrupt-feedback, \
-         silent-after, reboot-at, drive-error)"
+         silent-after, reboot-at, drive-error, push)"
     )]
     NotKeyValue,
     /// A key that names no fault.
     #[error(
         "unknown fault '{0}' (expected drop, delay, jitter, corrupt, corrupt-feedback, silent-after, reboot-at, \
-         drive-error, no-heartbeat, calibration-fails, bus-off@T)"
+         drive-error, push, no-heartbeat, calibration-fails, bus-off@T)"
     )]
     UnknownFault(String),
+    /// A `push=` that is no `T:NM[:DURATION]`.
+    #[error("expected push=T:NM[:DURATION] (start s, N·m, s): {0}")]
+    Push(String),
     /// A `drive-error=KIND` whose kind is none of [`DriveErrorKind`]'s names.
     #[error(
         "unknown drive error '{name}' (expected one of: {})",
@@ -172,6 +183,13 @@ pub enum FaultReason {
     /// A `delay` or `jitter` longer than [`MAX_LATENCY_S`].
     #[error("latency '{0}' is more than the {MAX_LATENCY_S} s a frame may be delayed")]
     Latency(String),
+}
+
+impl FaultSpec {
+    /// True for a `push`, which acts on a single joint's plant only.
+    pub fn pushes(&self) -> bool {
+        matches!(self, FaultSpec::Push { .. })
+    }
 }
 
 impl FromStr for FaultSpec {
@@ -217,6 +235,10 @@ impl FromStr for FaultSpec {
             "reboot-at" => Ok(FaultSpec::RebootAt {
                 t_s: parse_duration_s(value).map_err(fail)?,
             }),
+            "push" => format!("step:{value}")
+                .parse::<Disturbance>()
+                .map(|disturbance| FaultSpec::Push { disturbance })
+                .map_err(|e| fail(FaultReason::Push(e.to_string()))),
             "drive-error" => {
                 let (name, at) = value.split_once('@').unwrap_or((value, "0"));
                 let kind = DriveErrorKind::ALL
@@ -393,6 +415,26 @@ mod tests {
                 },
             ),
             ("bus-off@1.5s", FaultSpec::BusOff { at_s: 1.5 }),
+            (
+                "push=2:-15:0.3",
+                FaultSpec::Push {
+                    disturbance: Disturbance::Step {
+                        at_s: 2.0,
+                        torque_nm: -15.0,
+                        duration_s: Some(0.3),
+                    },
+                },
+            ),
+            (
+                "push=1:4",
+                FaultSpec::Push {
+                    disturbance: Disturbance::Step {
+                        at_s: 1.0,
+                        torque_nm: 4.0,
+                        duration_s: None,
+                    },
+                },
+            ),
         ];
         for (text, expected) in cases {
             assert_eq!(text.parse::<FaultSpec>().unwrap(), expected, "{text}");
@@ -411,6 +453,9 @@ mod tests {
             ("explode=1", "'explode'"),
             ("whatever", "'whatever'"),
             ("bus-off@soon", "'soon'"),
+            ("push=1", "expected push=T:NM[:DURATION]"),
+            ("push=1:2:0", "the duration 0.0 s"),
+            ("push=1:1e9", "the torque 1000000000.0 N·m"),
         ] {
             let err = text.parse::<FaultSpec>().unwrap_err().to_string();
             assert!(err.contains(needle) && err.contains(text), "{err}");

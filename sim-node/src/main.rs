@@ -52,7 +52,7 @@ struct Args {
     /// beyond what the arm file's model assumes).
     #[arg(long, value_name = "KG")]
     payload: Option<f64>,
-    /// External torque on the joint's link over time, added to plant.disturbance: `step:T:NM`,
+    /// External torque on the joint's link over time, added to plant.disturbance: `step:T:NM[:D]`,
     /// `sine:NM:HZ[:T]` or `ramp:T:NM_PER_S:MAX_NM` (plant time in s, N·m); repeat to add.
     #[arg(long, value_name = "SPEC")]
     disturbance: Vec<canjoint_sim::plant::Disturbance>,
@@ -68,7 +68,8 @@ struct Args {
     #[arg(long, value_name = "FILE.csv")]
     truth: Option<PathBuf>,
     /// Inject a fault, e.g. drop=0.1, delay=2ms, jitter=1ms, corrupt=0.01, silent-after=3s,
-    /// reboot-at=2s, no-heartbeat, calibration-fails, drive-error=motor-over-temp@2s (repeatable).
+    /// reboot-at=2s, no-heartbeat, calibration-fails, drive-error=motor-over-temp@2s,
+    /// push=T:NM[:DURATION] (repeatable).
     #[arg(long, value_name = "SPEC")]
     fault: Vec<FaultSpec>,
     /// Stop after this many seconds, in (0, 1e7].
@@ -116,6 +117,9 @@ fn build_rig(args: &Args) -> anyhow::Result<(Rig, Vec<String>)> {
             let arm = arm_file::load(path).map_err(|e| anyhow::anyhow!("{e}"))?;
             if !args.disturbance.is_empty() {
                 bail!("--disturbance acts on the single-joint plant, not on an --arm");
+            }
+            if args.fault.iter().any(FaultSpec::pushes) {
+                bail!("--fault push acts on the single-joint plant, not on an --arm");
             }
             let payload_kg = args.payload.unwrap_or(0.0);
             if !(payload_kg.is_finite() && payload_kg >= 0.0) {

@@ -410,7 +410,9 @@ impl VirtualBus {
 
     /// Puts a fault into force. Link faults act from now on; node faults at their time
     /// (`silent-after`, `reboot-at`, `drive-error`, `bus-off` are bus times); `no-heartbeat` and
-    /// `calibration-fails` at once.
+    /// `calibration-fails` at once; `push` joins the disturbance of each single joint's plant
+    /// (on the plant's clock, the bus's; an arm's joints have none: a push there is ignored and
+    /// warned about, which is why the sim-node and the gateway refuse one for an arm).
     pub fn inject(&mut self, spec: FaultSpec) {
         if self.link.apply_spec(spec) {
             return;
@@ -429,6 +431,18 @@ impl VirtualBus {
             | FaultSpec::DriveError { at_s, .. }
             | FaultSpec::BusOff { at_s } => {
                 self.scheduled.push(Scheduled { at_s, spec });
+            }
+            FaultSpec::Push { disturbance } => {
+                for node in &mut self.nodes {
+                    let id = node.id();
+                    match node.plant_mut().single_mut() {
+                        Some(plant) => plant.add_disturbance(disturbance),
+                        None => tracing::warn!(
+                            node = id,
+                            "push acts on a single joint's plant, not on an arm's joint: ignored"
+                        ),
+                    }
+                }
             }
             _ => {}
         }

@@ -4,8 +4,8 @@ use std::f64::consts::TAU;
 
 use canjoint_dynamics::RigidBodyModel;
 use canjoint_sim::plant::{
-    ConfigError, ElasticConfig, FrictionConfig, LinkFrictionConfig, LuGreConfig, Planar2Config,
-    Plant, PlantConfig, STANDARD_GRAVITY_M_S2, Truth,
+    ConfigError, ContactConfig, ContactSide, ElasticConfig, FrictionConfig, LinkFrictionConfig,
+    LuGreConfig, Planar2Config, Plant, PlantConfig, STANDARD_GRAVITY_M_S2, Truth,
 };
 use nalgebra::Vector2;
 
@@ -508,6 +508,7 @@ fn time_carries_the_remainder_exactly() {
 fn truth_csv_row_matches_header() {
     let mut plant = Plant::new(PlantConfig::default(), 16).unwrap();
     plant.set_current_command_a(2.0);
+    plant.set_external_torque_nm(1.25);
     plant.step(0.01);
     let mut out = Vec::new();
     plant.truth().write_csv_row(&mut out).unwrap();
@@ -528,6 +529,10 @@ fn truth_csv_row_matches_header() {
     assert_eq!(
         fields[header.iter().position(|h| *h == "t_s").unwrap()],
         t.t_s
+    );
+    assert_eq!(
+        fields[header.iter().position(|h| *h == "tau_external_nm").unwrap()],
+        1.25
     );
 }
 
@@ -673,5 +678,79 @@ fn planar_config_errors_name_the_joint() {
     config.integration.rate_hz = Some(1e9);
     assert!(
         matches!(config.plant(0), Err(ConfigError::Invalid { key, value, .. }) if key == "integration.rate_hz" && value == "1000000000")
+    );
+}
+
+#[test]
+fn a_wall_pushes_back_with_penetration_times_stiffness_and_shows_as_external_torque() {
+    let (wall_rad, k, d, push_nm) = (0.2, 2000.0, 30.0, 20.0);
+    for side in [ContactSide::Above, ContactSide::Below] {
+        let sign = if side == ContactSide::Above {
+            1.0
+        } else {
+            -1.0
+        };
+        let config = PlantConfig {
+            friction: frictionless(),
+            contact: Some(ContactConfig {
+                wall_rad: sign * wall_rad,
+                side,
+                stiffness_nm_per_rad: k,
+                damping_nm_s_per_rad: d,
+            }),
+            ..PlantConfig::default()
+        };
+        let mut plant = Plant::new(config, 1).unwrap();
+        plant.set_external_torque_nm(sign * push_nm);
+        let mut touched = false;
+        for _ in 0..3000 {
+            plant.step(DT_S);
+            let t = plant.truth();
+            let penetration_rad = sign * (t.q_rad - sign * wall_rad);
+            if penetration_rad <= 0.0 {
+                // Out of the wall (before it, or bounced off): only the push acts.
+                assert_eq!(t.tau_external_nm, sign * push_nm, "{side:?}: {t:?}");
+            } else {
+                touched = true;
+            }
+        }
+        let t = plant.truth();
+        // At rest against the wall the push and the wall's spring cancel: k·penetration = push.
+        let penetration_rad = sign * (t.q_rad - sign * wall_rad);
+        assert!(touched && t.qd_rad_s.abs() < 1e-6, "{side:?}: {t:?}");
+        assert!(
+            (k * penetration_rad - push_nm).abs() < 1e-6,
+            "{side:?}: {penetration_rad} rad into the wall"
+        );
+        assert!(t.tau_external_nm.abs() < 1e-6, "{side:?}: {t:?}");
+    }
+}
+
+#[test]
+fn a_wall_too_stiff_for_the_sub_step_is_refused_naming_it() {
+    let text = "[contact]\nwall_rad = 0.5\nstiffness_nm_per_rad = 1e8\n";
+    let e = PlantConfig::from_toml_str(text).unwrap_err().to_string();
+    assert!(
+        e.contains("contact.stiffness_nm_per_rad = 100000000"),
+        "{e}"
+    );
+    let e = PlantConfig::from_toml_str("[contact]\nwall_rad = 0.5\n")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("stiffness_nm_per_rad"), "{e}");
+    let e = PlantConfig::from_toml_str(
+        "[contact]\nwall_rad = 0.5\nstiffness_nm_per_rad = 100.0\nside = \"left\"\n",
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("left"), "{e}");
+    let wall = PlantConfig::from_toml_str(
+        "[contact]\nwall_rad = -0.5\nstiffness_nm_per_rad = 100.0\nside = \"below\"\n",
+    )
+    .unwrap();
+    let contact = wall.contact.unwrap();
+    assert_eq!(
+        (contact.side, contact.damping_nm_s_per_rad),
+        (ContactSide::Below, 0.0)
     );
 }

@@ -541,3 +541,35 @@ fn plant_values_out_of_range_are_refused_naming_the_key_and_value() {
     let e = refused(&["--disturbance".as_ref(), "step:1e300:1".as_ref()]);
     assert!(e.contains("the start time 1e300 s"), "{e}");
 }
+
+#[test]
+fn a_push_is_refused_for_an_arm_and_a_bad_push_or_bus_latency_names_its_value() {
+    let dir = Scratch::new("push");
+    let arm = dir.0.join("planar.toml");
+    std::fs::write(
+        &arm,
+        "[arm]\nplanar2 = {}\n\
+         [[arm.joints]]\nname = \"shoulder\"\nnode = 1\nrotor_inertia_kg_m2 = 0.25\n\
+         [[arm.joints]]\nname = \"elbow\"\nnode = 2\nrotor_inertia_kg_m2 = 0.25\n",
+    )
+    .unwrap();
+    let e = refused(&[
+        "--arm".as_ref(),
+        arm.as_os_str(),
+        "--fault".as_ref(),
+        "push=1:2".as_ref(),
+    ]);
+    assert!(
+        e.contains("--fault push acts on the single-joint plant"),
+        "{e}"
+    );
+    let e = usage_error(&["--fault", "push=1:2:-3"]);
+    assert!(
+        e.contains("push=1:2:-3") && e.contains("the duration -3.0 s"),
+        "{e}"
+    );
+    let config = dir.0.join("slow-bus.toml");
+    std::fs::write(&config, "[bus]\nlatency_s = 0.5\n").unwrap();
+    let e = refused(&["--config".as_ref(), config.as_os_str()]);
+    assert!(e.contains("bus.latency_s = 0.5"), "{e}");
+}

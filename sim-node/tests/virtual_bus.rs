@@ -270,3 +270,26 @@ fn the_bus_latency_adds_twice_itself_to_a_round_trip_and_adds_to_a_delay() {
         "{refused}"
     );
 }
+
+#[test]
+fn a_push_fault_starts_and_ends_on_time_in_the_plants_external_torque() {
+    let mut bus = bus_with_node(1, &["push=0.1:5:0.05"]);
+    let (mut on_s, mut off_s) = (None, None);
+    while bus.now_s() < 0.2 {
+        bus.step(50e-6);
+        let truth = bus.truth(1).unwrap();
+        match (truth.tau_external_nm, on_s) {
+            (5.0, None) => on_s = Some(truth.t_s),
+            (0.0, Some(_)) if off_s.is_none() => off_s = Some(truth.t_s),
+            (torque_nm, _) => assert!(torque_nm == 0.0 || torque_nm == 5.0, "{torque_nm}"),
+        }
+    }
+    // The torque of a sub-step is the push's at its start: it shows one sub-step after.
+    let (on_s, off_s) = (on_s.unwrap(), off_s.unwrap());
+    assert!((on_s - 0.1).abs() < 60e-6, "on at {on_s}");
+    assert!((off_s - 0.15).abs() < 60e-6, "off at {off_s}");
+    assert!(
+        bus.truth(1).unwrap().qd_rad_s.abs() > 1e-6,
+        "the push moved the joint"
+    );
+}

@@ -46,7 +46,7 @@ pub struct ExperimentArgs {
     /// Payload of the embedded simulated joint, kg (sim only).
     #[arg(long)]
     pub payload: Option<f64>,
-    /// External torque on the embedded simulated joint's link (sim only): `step:T:NM`,
+    /// External torque on the embedded simulated joint's link (sim only): `step:T:NM[:D]`,
     /// `sine:NM:HZ[:T]` or `ramp:T:NM_PER_S:MAX_NM` (sim time in s, N·m); repeat to add.
     #[cfg(feature = "sim")]
     #[arg(long, value_name = "SPEC")]
@@ -64,7 +64,8 @@ pub struct ExperimentArgs {
     /// Print one JSON object on stdout instead of text.
     #[arg(long)]
     pub json: bool,
-    /// Inject a fault into the embedded sim (repeatable), e.g. `silent-after=1s`, `drop=0.1`.
+    /// Inject a fault into the embedded sim (repeatable), e.g. `silent-after=1s`, `drop=0.1`,
+    /// `push=T:NM[:DURATION]`.
     #[arg(long)]
     pub fault: Vec<String>,
     /// Seed of the embedded sim (default: `[sim] seed`).

@@ -83,6 +83,9 @@ pub enum SimSetupError {
     /// The arm's plant refused its configuration.
     #[error("embedded sim arm: {0}")]
     Arm(canjoint_sim::plant::ConfigError),
+    /// A `push` fault for an arm: it acts on a single joint's plant only.
+    #[error("embedded sim arm: --fault push acts on the single simulated joint, not on an arm")]
+    PushOnArm,
     /// `[sim.bus]` is out of range.
     #[error("embedded sim bus: {0}")]
     Bus(canjoint_sim::node_config::SimConfigError),
@@ -244,6 +247,9 @@ impl SimBus {
     ) -> Result<(Self, SimProbe), BusError> {
         if arm.buses.len() > super::MAX_BUSES {
             return Err(SimSetupError::TooManyBuses(arm.buses.len()).into());
+        }
+        if faults.iter().any(FaultSpec::pushes) {
+            return Err(SimSetupError::PushOnArm.into());
         }
         let joints: Vec<_> = arm.joints.iter().map(|j| j.drive.clone()).collect();
         // Integrated fast enough for every drive's loop (a MIT drive's 40 kHz PD).
@@ -510,6 +516,79 @@ mod tests {
             let e = section(text).unwrap_err().to_string();
             assert!(e.contains(needle), "{e}");
         }
+    }
+
+    #[test]
+    fn a_push_into_the_wall_of_sim_plant_contact_shows_in_the_probes_external_torque() {
+        use crate::probe::Probe;
+
+        let section = section(
+            "[plant.contact]\nwall_rad = 0.1\nstiffness_nm_per_rad = 1000.0\n\
+             damping_nm_s_per_rad = 50.0\n",
+        )
+        .unwrap();
+        let push = "push=0.2:12".parse().unwrap();
+        let (mut bus, mut probe) = SimBus::new(
+            &section,
+            DriveProtocol::default(),
+            &[0],
+            &[push],
+            Pace::Fast,
+            1e6,
+        )
+        .unwrap();
+        while bus.recv_until(0.1).unwrap().is_some() {}
+        assert_eq!(probe.sample(0).external_torque_nm, Some(0.0));
+        while bus.recv_until(3.0).unwrap().is_some() {}
+        // The idle joint rests in the wall: the wall's torque and the push balance but for what
+        // the dry friction holds (its 3.5 N·m stiction at most, either way).
+        let sample = probe.sample(0);
+        let (pos_rad, vel_rad_s) = sample.link_encoder.unwrap();
+        let external_nm = sample.external_torque_nm.unwrap();
+        assert!(vel_rad_s.abs() < 0.01, "{vel_rad_s}");
+        let wall_nm = external_nm - 12.0;
+        assert!(
+            (wall_nm + 1000.0 * (pos_rad - 0.1)).abs() < 0.05,
+            "the wall's {wall_nm} N·m at {pos_rad} rad"
+        );
+        assert!((-15.5..=-8.5).contains(&wall_nm), "{wall_nm}");
+    }
+
+    #[test]
+    fn a_push_on_an_arm_is_refused_and_a_mit_joint_gets_the_arm_at_its_pd_rate() {
+        let arm = |protocol: DriveProtocol| SimArm {
+            model: Arc::new(canjoint_dynamics::Planar2::default()),
+            joints: (1..=2)
+                .map(|node| SimArmJoint {
+                    node,
+                    protocol,
+                    bus: 0,
+                    mit_preset: None,
+                    drive: ArmJointConfig::default(),
+                })
+                .collect(),
+            start_rad: vec![0.0, 0.0],
+            buses: vec!["sim".into()],
+        };
+        let push = "push=1:2".parse().unwrap();
+        let odrive = DriveProtocol::default();
+        let e = SimBus::with_arm(
+            &SimSection::default(),
+            arm(odrive),
+            &[push],
+            Pace::Fast,
+            1e6,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("push"), "{e}");
+        // A MIT joint's PD needs the arm at 40 kHz: without a rate given it gets it.
+        let section = SimSection::default();
+        let (mut bus, _) =
+            SimBus::with_arm(&section, arm(DriveProtocol::Mit), &[], Pace::Fast, 1e6).unwrap();
+        assert!(bus.recv_until(0.01).is_ok());
+        let rig = lock(&bus.rig);
+        assert!((rig.buses()[0].sub_step_s() - 25e-6).abs() < 1e-15);
     }
 
     #[test]

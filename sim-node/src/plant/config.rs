@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use super::contact::ContactConfig;
 use super::departures::RippleConfig;
 use super::disturbance::Disturbance;
 
@@ -387,6 +388,8 @@ pub struct PlantConfig {
     pub integration: IntegrationConfig,
     /// `None` (no `[elastic]` table): rigid joint.
     pub elastic: Option<ElasticConfig>,
+    /// A wall the link runs into (`[contact]`); `None`: free motion.
+    pub contact: Option<ContactConfig>,
     /// External torque on the link over time, e.g. `disturbance = ["step:1:2", "sine:0.5:2"]`
     /// (see [`Disturbance`]). Default none.
     pub disturbance: Vec<Disturbance>,
@@ -480,6 +483,15 @@ impl PlantConfig {
         self.integration.validate()?;
         if let Some(e) = &self.elastic {
             self.validate_elastic(e)?;
+        }
+        if let Some(contact) = &self.contact {
+            // The wall pushes the link: the whole joint when rigid, the link body when elastic.
+            let model = self.single_joint_model();
+            let inertia_kg_m2 = match self.elastic {
+                Some(_) => model.link_side_inertia_kg_m2(),
+                None => model.total_inertia_kg_m2(),
+            };
+            contact.validate(1.0 / self.integration.rate_hz(), inertia_kg_m2)?;
         }
         Ok(())
     }

@@ -3,12 +3,12 @@
 //!
 //! | spec | torque at plant time `t` |
 //! |---|---|
-//! | `step:T:NM` | `NM` from `T` s on |
+//! | `step:T:NM[:D]` | `NM` from `T` s on (for `D` s: a push; `--fault push=T:NM[:D]` is this) |
 //! | `sine:NM:HZ[:T]` | `NM·sin(2π·HZ·(t − T))` from `T` s on (default 0) |
 //! | `ramp:T:NM_PER_S:MAX_NM` | from `T` s on, rising at `NM_PER_S` until `MAX_NM` (signs alike) |
 //!
-//! Torques (`NM`, `MAX_NM`) are at most [`MAX_TORQUE_NM`] either way, start times at most
-//! [`MAX_START_S`], frequencies at most [`MAX_FREQUENCY_HZ`]: a spec beyond them is refused,
+//! Torques (`NM`, `MAX_NM`) are at most [`MAX_TORQUE_NM`] either way, start times and durations
+//! at most [`MAX_START_S`], frequencies at most [`MAX_FREQUENCY_HZ`]: a spec beyond them is refused,
 //! naming the value, before it can drive the plant to infinity.
 //!
 //! ```
@@ -17,6 +17,9 @@
 //! let push: Disturbance = "step:1.0:2.5".parse().unwrap();
 //! assert_eq!(push.torque_nm(0.5), 0.0);
 //! assert_eq!(push.torque_nm(1.5), 2.5);
+//! let short: Disturbance = "step:1.0:2.5:0.2".parse().unwrap();
+//! assert_eq!(short.torque_nm(1.1), 2.5);
+//! assert_eq!(short.torque_nm(1.3), 0.0);
 //! let ramp: Disturbance = "ramp:1:0.5:2".parse().unwrap();
 //! assert_eq!(ramp.torque_nm(3.0), 1.0);
 //! assert_eq!(ramp.torque_nm(9.0), 2.0);
@@ -40,12 +43,14 @@ pub const MAX_FREQUENCY_HZ: f64 = 1e4;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "String", into = "String")]
 pub enum Disturbance {
-    /// `step:T:NM`.
+    /// `step:T:NM[:D]`.
     Step {
         /// When it starts, s.
         at_s: f64,
         /// Its torque, N·m.
         torque_nm: f64,
+        /// How long it lasts, s (`None`: for ever).
+        duration_s: Option<f64>,
     },
     /// `sine:NM:HZ[:T]`.
     Sine {
@@ -71,7 +76,11 @@ impl Disturbance {
     /// The torque at plant time `t_s`, N·m.
     pub fn torque_nm(&self, t_s: f64) -> f64 {
         match *self {
-            Disturbance::Step { at_s, torque_nm } if t_s >= at_s => torque_nm,
+            Disturbance::Step {
+                at_s,
+                torque_nm,
+                duration_s,
+            } if t_s >= at_s && duration_s.is_none_or(|d| t_s < at_s + d) => torque_nm,
             Disturbance::Sine {
                 amplitude_nm,
                 frequency_hz,
@@ -97,7 +106,7 @@ impl Disturbance {
 /// A disturbance spec that does not parse; the message names it and what was expected.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error(
-    "disturbance `{spec}`: {reason} (expected step:T:NM, sine:NM:HZ[:T] or ramp:T:NM_PER_S:MAX_NM)"
+    "disturbance `{spec}`: {reason} (expected step:T:NM[:D], sine:NM:HZ[:T] or ramp:T:NM_PER_S:MAX_NM)"
 )]
 pub struct DisturbanceError {
     spec: String,
@@ -142,10 +151,22 @@ impl FromStr for Disturbance {
             }
         };
         match (kind, numbers.as_slice()) {
-            ("step", &[at_s, torque_nm]) => Ok(Disturbance::Step {
-                at_s: start(at_s)?,
-                torque_nm: torque("torque", torque_nm)?,
-            }),
+            ("step", &[at_s, torque_nm, ref rest @ ..]) if rest.len() <= 1 => {
+                let duration_s = match rest.first() {
+                    Some(&d) if d > 0.0 && d <= MAX_START_S => Some(d),
+                    Some(&d) => {
+                        return Err(fail(format!(
+                            "the duration {d:?} s must be in (0, {MAX_START_S:?}] s"
+                        )));
+                    }
+                    None => None,
+                };
+                Ok(Disturbance::Step {
+                    at_s: start(at_s)?,
+                    torque_nm: torque("torque", torque_nm)?,
+                    duration_s,
+                })
+            }
             ("sine", &[amplitude_nm, frequency_hz, ref rest @ ..]) if rest.len() <= 1 => {
                 if !(frequency_hz > 0.0 && frequency_hz <= MAX_FREQUENCY_HZ) {
                     return Err(fail(format!(
@@ -179,7 +200,16 @@ impl FromStr for Disturbance {
 impl fmt::Display for Disturbance {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Disturbance::Step { at_s, torque_nm } => write!(f, "step:{at_s}:{torque_nm}"),
+            Disturbance::Step {
+                at_s,
+                torque_nm,
+                duration_s: None,
+            } => write!(f, "step:{at_s}:{torque_nm}"),
+            Disturbance::Step {
+                at_s,
+                torque_nm,
+                duration_s: Some(d),
+            } => write!(f, "step:{at_s}:{torque_nm}:{d}"),
             Disturbance::Sine {
                 amplitude_nm,
                 frequency_hz,
@@ -230,6 +260,16 @@ mod tests {
     }
 
     #[test]
+    fn a_push_starts_and_ends_on_time() {
+        let push: Disturbance = "step:1:3:0.5".parse().unwrap();
+        assert_eq!(push.torque_nm(0.999_999), 0.0);
+        assert_eq!(push.torque_nm(1.0), 3.0);
+        assert_eq!(push.torque_nm(1.499_999), 3.0);
+        assert_eq!(push.torque_nm(1.5), 0.0);
+        assert_eq!(push.torque_nm(100.0), 0.0);
+    }
+
+    #[test]
     fn the_largest_specs_allowed_are_taken() {
         for spec in ["step:1e6:1e4", "sine:-1e4:1e4:0", "ramp:0:-1e9:-1e4"] {
             assert!(spec.parse::<Disturbance>().is_ok(), "{spec}");
@@ -241,7 +281,12 @@ mod tests {
 
     #[test]
     fn specs_round_trip_through_text() {
-        for spec in ["step:1:2.5", "sine:0.5:2:0", "ramp:1:0.5:6"] {
+        for spec in [
+            "step:1:2.5",
+            "step:1:2.5:0.25",
+            "sine:0.5:2:0",
+            "ramp:1:0.5:6",
+        ] {
             let d: Disturbance = spec.parse().unwrap();
             assert_eq!(d.to_string().parse::<Disturbance>().unwrap(), d);
         }
@@ -252,6 +297,12 @@ mod tests {
         for (spec, needle) in [
             ("push:1:2", "unknown kind `push`"),
             ("step:1", "wrong number"),
+            ("step:1:2:3:4", "wrong number"),
+            (
+                "step:1:2:0",
+                "the duration 0.0 s must be in (0, 1000000.0] s",
+            ),
+            ("step:1:2:-1", "the duration -1.0 s"),
             ("step:-1:2", "start time -1"),
             ("step:1:abc", "`abc` is not a finite number"),
             ("sine:1:0", "frequency 0"),

@@ -6,7 +6,7 @@ use rand_distr::StandardNormal;
 
 use super::clock::SubStepClock;
 use super::config::{ConfigError, PlantConfig, invalid, non_negative};
-use super::disturbance::total_nm;
+use super::disturbance::{Disturbance, total_nm};
 use super::drive::{CurrentLoop, Encoder, VelocityPll};
 use super::friction::{LinkFriction, LuGre};
 use super::implicit::solve_velocity;
@@ -25,11 +25,11 @@ struct Elastic {
 }
 
 /// A simulated joint: motor, current loop, gear, link, payload, motor-side LuGre and link-side
-/// Stribeck friction, encoders, PLL, current noise and temperatures.
+/// Stribeck friction, encoders, PLL, current noise and temperatures, and a wall to run into.
 ///
 /// Integration, per sub-step `h = 1/integration.rate_hz`: the current loop is advanced exactly,
 /// then each body's velocity by backward Euler with its friction implicit and the smooth forces
-/// (motor torque, gravity, spring, external torque) from the start of the sub-step, then the
+/// (motor torque, gravity, spring, external torque, the wall's) from the start of the sub-step, then the
 /// positions by `q⁺ = q + h·q̇⁺` (semi-implicit Euler), then the sensors. A rigid joint is one
 /// body of inertia `M + B` carrying both frictions; an elastic joint is a link body `M` with the
 /// link friction and a motor body `B` with the LuGre friction, coupled by `τ_J`.
@@ -50,6 +50,8 @@ pub struct Plant {
     tau_external_nm: f64,
     /// The configured disturbance profile's torque at the last sub-step, N·m.
     disturbance_nm: f64,
+    /// The wall's torque on the link at the last sub-step, N·m (`[contact]`).
+    contact_nm: f64,
     tau_f_motor_nm: f64,
     tau_f_link_nm: f64,
     motor_encoder: Encoder,
@@ -97,6 +99,7 @@ impl Plant {
             theta_dot_rad_s: 0.0,
             tau_external_nm: 0.0,
             disturbance_nm: 0.0,
+            contact_nm: 0.0,
             tau_f_motor_nm: 0.0,
             tau_f_link_nm: 0.0,
             motor_encoder: Encoder::new(config.sensors.encoder_bits),
@@ -135,7 +138,12 @@ impl Plant {
         let tau_m_nm = self.tau_m_nm();
         let gravity_nm = self.model.gravity_moment_nm() * self.q_rad.sin();
         self.disturbance_nm = total_nm(&self.config.disturbance, self.clock.time_s());
-        let external_nm = self.tau_external_nm + self.disturbance_nm;
+        self.contact_nm = self
+            .config
+            .contact
+            .as_ref()
+            .map_or(0.0, |wall| wall.torque_nm(self.q_rad, self.qd_rad_s));
+        let external_nm = self.tau_external_nm + self.disturbance_nm + self.contact_nm;
         match &self.elastic {
             None => self.rigid_substep(tau_m_nm - gravity_nm + external_nm, h_s),
             Some(e) => {
@@ -273,7 +281,7 @@ impl Plant {
             tau_f_link_nm: self.tau_f_link_nm,
             tau_f_total_nm: self.tau_f_motor_nm + self.tau_f_link_nm,
             payload_kg: self.config.joint.payload_kg,
-            tau_external_nm: self.tau_external_nm + self.disturbance_nm,
+            tau_external_nm: self.tau_external_nm + self.disturbance_nm + self.contact_nm,
         }
     }
 
@@ -299,6 +307,11 @@ impl Plant {
     pub fn set_velocity_bandwidth_hz(&mut self, bandwidth_hz: f64) -> bool {
         self.motor_pll
             .set_bandwidth_hz(bandwidth_hz, self.clock.h_s())
+    }
+
+    /// Adds a component to the disturbance profile (`disturbance`, on the plant's clock).
+    pub fn add_disturbance(&mut self, disturbance: Disturbance) {
+        self.config.disturbance.push(disturbance);
     }
 
     /// Disturbance torque at the link, N·m (positive accelerates `q` positively); non-finite means 0.

@@ -24,6 +24,7 @@
 mod arm;
 mod clock;
 mod config;
+mod contact;
 mod departures;
 mod disturbance;
 mod drive;
@@ -40,6 +41,7 @@ pub use config::{
     ConfigError, ElasticConfig, FrictionConfig, IntegrationConfig, JointConfig, LinkFrictionConfig,
     LuGreConfig, MotorConfig, PlantConfig, STANDARD_GRAVITY_M_S2, SensorsConfig, ThermalConfig,
 };
+pub use contact::{ContactConfig, ContactSide};
 pub use departures::{REALISTIC_START_RISE_K, RippleConfig};
 pub use disturbance::{Disturbance, DisturbanceError};
 pub use driven::{DriveParams, DrivenJoint, SharedArmPlant, lock as lock_arm};

@@ -57,20 +57,21 @@ pub struct Truth {
     pub tau_f_total_nm: f64,
     /// Payload mass in force, kg (`joint.payload_kg`, or the last [`super::Plant::set_payload_kg`]).
     pub payload_kg: f64,
-    /// External disturbance torque at the link, N·m.
+    /// External torque on the link, N·m: the disturbance profile, a torque set from outside
+    /// and the wall's (`[contact]`) together.
     pub tau_external_nm: f64,
 }
 
 impl Truth {
     /// Header of the `--truth FILE.csv` table (no line end); [`Truth::write_csv_row`] writes its rows.
-    pub const CSV_HEADER: &'static str = "t_s,q_rad,qd_rad_s,theta_dot_rad_s,iq_a,tau_m_nm,tau_f_motor_nm,tau_f_link_nm,tau_f_total_nm,payload_kg";
+    pub const CSV_HEADER: &'static str = "t_s,q_rad,qd_rad_s,theta_dot_rad_s,iq_a,tau_m_nm,tau_f_motor_nm,tau_f_link_nm,tau_f_total_nm,payload_kg,tau_external_nm";
 
     /// Writes one row matching [`Truth::CSV_HEADER`], ending in `\n` (shortest round-trip floats,
     /// scientific beyond everyday magnitudes: [`Shortest`]).
     pub fn write_csv_row(&self, out: &mut impl Write) -> io::Result<()> {
         writeln!(
             out,
-            "{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{}",
             Shortest(self.t_s),
             Shortest(self.q_rad),
             Shortest(self.qd_rad_s),
@@ -80,7 +81,8 @@ impl Truth {
             Shortest(self.tau_f_motor_nm),
             Shortest(self.tau_f_link_nm),
             Shortest(self.tau_f_total_nm),
-            Shortest(self.payload_kg)
+            Shortest(self.payload_kg),
+            Shortest(self.tau_external_nm)
         )
     }
 }
