@@ -40,8 +40,9 @@ pub struct CompareArgs {
     #[arg(long)]
     pub no_payload: bool,
     /// Identify the model on the embedded sim's plain joint (cold, unloaded), then run every
-    /// case on the joint as it is after a while of work: 40 K warm (thinner grease), worn, with
-    /// friction ripple over the angle (and the payload cases' load on its bearings).
+    /// case on the joint as it is after a while of work: 40 K warm (thinner grease, a 4.4 %
+    /// weaker motor), worn, with friction ripple over the angle (and the payload cases' load on
+    /// its bearings).
     #[arg(long)]
     pub realistic: bool,
     /// Run the table again with the controller's model wrong in each corner of ±20 % inertia

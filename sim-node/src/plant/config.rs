@@ -22,6 +22,9 @@ use crate::config_file::read_config_file;
 /// when the joint turns in a horizontal plane (`joint.gravity_m_s2 = 0`).
 pub const STANDARD_GRAVITY_M_S2: f64 = 9.80665;
 
+/// Largest temperature coefficient of K_t either way, 1/K: ten times a magnet's.
+pub const MAX_KT_TEMPERATURE_COEFFICIENT_PER_K: f64 = 0.01;
+
 /// A configuration that could not be read or makes no physical sense.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -104,6 +107,12 @@ pub struct MotorConfig {
     /// hot motor makes less torque per ampere than its drive assumes. The drive converts with
     /// `kt_nm_per_a` and the rotor receives `kt_true_factor` times that torque. Default 1.
     pub kt_true_factor: f64,
+    /// Temperature coefficient `α` of the true K_t, 1/K, in ±0.01: the rotor receives
+    /// `max(0, 1 + α·ΔT)` times the torque above, `ΔT` the motor's temperature above ambient
+    /// (`[thermal]`: its start rise and its I²R and friction heating). NdFeB magnets lose about
+    /// 0.1–0.12 % of their flux per kelvin: −0.0011. Default 0 (off); the realistic preset
+    /// sets −0.0011.
+    pub kt_temperature_coefficient_per_k: f64,
     /// Gear efficiency `η` in (0, 1], the same in both power-flow directions, so the link sees
     /// `τ_m = η·N·K_t·i_q` exactly as the gateway models it. Default 0.9.
     pub efficiency: f64,
@@ -123,6 +132,7 @@ impl Default for MotorConfig {
             rotor_inertia_motor_kg_m2: 1.0e-4,
             kt_nm_per_a: 0.1,
             kt_true_factor: 1.0,
+            kt_temperature_coefficient_per_k: 0.0,
             efficiency: 0.9,
             current_max_a: 20.0,
             current_loop_tau_s: 2.0e-4,
@@ -438,6 +448,19 @@ impl PlantConfig {
         )?;
         positive("motor.kt_nm_per_a", m.kt_nm_per_a)?;
         positive("motor.kt_true_factor", m.kt_true_factor)?;
+        finite(
+            "motor.kt_temperature_coefficient_per_k",
+            m.kt_temperature_coefficient_per_k,
+        )?;
+        if m.kt_temperature_coefficient_per_k.abs() > MAX_KT_TEMPERATURE_COEFFICIENT_PER_K {
+            return Err(invalid(
+                "motor.kt_temperature_coefficient_per_k",
+                m.kt_temperature_coefficient_per_k,
+                &format!(
+                    "must be within ±{MAX_KT_TEMPERATURE_COEFFICIENT_PER_K} per K (NdFeB: −0.0011)"
+                ),
+            ));
+        }
         positive("motor.efficiency", m.efficiency)?;
         if m.efficiency > 1.0 {
             return Err(invalid(

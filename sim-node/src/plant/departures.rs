@@ -18,7 +18,10 @@
 //!   `[thermal] start_rise_k`, a joint warm from earlier work;
 //! - position ripple: [`RippleConfig`] (`[friction.link.ripple]`);
 //! - load: `[friction.link] load_coefficient` (on by default), with the payload;
-//! - wear: `[friction.link] wear_coulomb_nm`, dry friction added since identification.
+//! - wear: `[friction.link] wear_coulomb_nm`, dry friction added since identification;
+//! - the torque constant: `[motor] kt_temperature_coefficient_per_k` makes a warm motor give
+//!   less torque per ampere than the K_t the drive converts with (NdFeB magnets lose about
+//!   0.11 % of their flux per kelvin), following the same temperature.
 //!
 //! [`PlantConfig::with_realistic_departures`] sets all of them at once.
 
@@ -80,10 +83,14 @@ impl RippleConfig {
 /// The joint's start temperature above ambient in the realistic preset, K.
 pub const REALISTIC_START_RISE_K: f64 = 40.0;
 
+/// The temperature coefficient of the motor's K_t in the realistic preset, 1/K (sintered NdFeB).
+pub const REALISTIC_KT_TEMPERATURE_COEFFICIENT_PER_K: f64 = -0.0011;
+
 impl PlantConfig {
     /// This plant as a joint that has been working a while since its friction was identified
     /// cold and unloaded: 40 K warmer (the link side's viscous friction −1.25 %/K, i.e. half of
-    /// it gone, its dry friction −0.4 %/K), a 10 % ripple of the dry friction at 20 periods per
+    /// it gone, its dry friction −0.4 %/K, the motor's K_t −0.11 %/K: 4.4 % less torque per
+    /// ampere than the drive assumes), a 10 % ripple of the dry friction at 20 periods per
     /// link revolution (the output stage's mesh) and 5 % at 7 per motor revolution (a 7
     /// pole-pair motor), and 0.5 N·m more dry friction from wear. The load dependence is the
     /// plant's own. The values are chosen on the scale of the temperature and angle effects the
@@ -99,6 +106,7 @@ impl PlantConfig {
             motor_fraction: 0.05,
             motor_cycles_per_rev: 7.0,
         };
+        self.motor.kt_temperature_coefficient_per_k = REALISTIC_KT_TEMPERATURE_COEFFICIENT_PER_K;
         self.thermal.start_rise_k = REALISTIC_START_RISE_K;
         self
     }
@@ -162,6 +170,48 @@ mod tests {
         // Slowly, the dry friction dominates: wear outweighs the warm-up.
         let slow = warm_link.torque_nm(0.2) - cold_link.torque_nm(0.2);
         assert!(slow > 0.15, "{slow}");
+    }
+
+    #[test]
+    fn a_hot_motor_makes_less_torque_per_ampere_by_its_coefficient_times_its_rise() {
+        let nominal = PlantConfig::default().torque_per_amp_nm_per_a();
+        // The torque per ampere over the drive's, and the motor's rise above ambient, K.
+        let run = |config: PlantConfig| {
+            let mut plant = Plant::new(config, 1).unwrap();
+            plant.set_current_command_a(2.0);
+            plant.step(0.01);
+            let t = plant.truth();
+            let rise_k = plant.sensors().motor_temperature_c - 25.0;
+            (t.tau_m_nm / t.iq_a / nominal, rise_k)
+        };
+        let mut cold = PlantConfig::default();
+        cold.motor.kt_temperature_coefficient_per_k = -0.0011;
+        let (ratio, rise_k) = run(cold.clone());
+        assert!(rise_k.abs() < 1e-3 && (ratio - 1.0).abs() < 1e-6, "{ratio}");
+        let mut hot = cold;
+        hot.thermal.start_rise_k = 60.0;
+        let (ratio, rise_k) = run(hot.clone());
+        // 60 K above ambient (less the millikelvin it cooled by in 10 ms): 6.6 % less.
+        assert!((rise_k - 60.0).abs() < 0.01, "{rise_k}");
+        assert!((ratio - (1.0 - 0.0011 * rise_k)).abs() < 1e-9, "{ratio}");
+        assert!((ratio - 0.934).abs() < 1e-4, "{ratio}");
+        // Off by default: the same hot motor keeps its K_t.
+        hot.motor.kt_temperature_coefficient_per_k = 0.0;
+        assert!((run(hot).0 - 1.0).abs() < 1e-9);
+        // The realistic preset sets it: 40 K warm, 4.4 % less torque per ampere.
+        let (realistic, _) = run(PlantConfig::default().with_realistic_departures());
+        assert!((realistic - (1.0 - 0.044)).abs() < 1e-4, "{realistic}");
+    }
+
+    #[test]
+    fn an_out_of_range_kt_coefficient_is_refused_naming_it() {
+        let mut config = PlantConfig::default();
+        config.motor.kt_temperature_coefficient_per_k = -0.05;
+        let e = config.validate().unwrap_err().to_string();
+        assert!(
+            e.contains("motor.kt_temperature_coefficient_per_k = -0.05"),
+            "{e}"
+        );
     }
 
     #[test]

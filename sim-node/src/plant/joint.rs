@@ -227,6 +227,7 @@ impl Plant {
             .max(0.0);
         let shaft_w = self.config.motor.kt_nm_per_a
             * self.config.motor.kt_true_factor
+            * self.kt_thermal_factor()
             * iq_a
             * self.config.joint.gear_ratio
             * self.theta_dot_rad_s;
@@ -237,7 +238,14 @@ impl Plant {
     }
 
     fn tau_m_nm(&self) -> f64 {
-        self.torque_per_amp_nm_per_a * self.current.iq_a()
+        self.torque_per_amp_nm_per_a * self.kt_thermal_factor() * self.current.iq_a()
+    }
+
+    /// The true K_t's factor at the motor's temperature now: `max(0, 1 + α·ΔT)`, `ΔT` above
+    /// ambient, where K_t is the configured one.
+    fn kt_thermal_factor(&self) -> f64 {
+        let alpha = self.config.motor.kt_temperature_coefficient_per_k;
+        (1.0 + alpha * self.thermal.motor_rise_k()).max(0.0)
     }
 
     /// Plant time, s: the sum of every `dt` stepped so far.

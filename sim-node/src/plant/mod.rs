@@ -39,10 +39,13 @@ mod thermal;
 pub use arm::{ArmJointConfig, ArmPlant};
 pub use config::{
     ConfigError, ElasticConfig, FrictionConfig, IntegrationConfig, JointConfig, LinkFrictionConfig,
-    LuGreConfig, MotorConfig, PlantConfig, STANDARD_GRAVITY_M_S2, SensorsConfig, ThermalConfig,
+    LuGreConfig, MAX_KT_TEMPERATURE_COEFFICIENT_PER_K, MotorConfig, PlantConfig,
+    STANDARD_GRAVITY_M_S2, SensorsConfig, ThermalConfig,
 };
 pub use contact::{ContactConfig, ContactSide};
-pub use departures::{REALISTIC_START_RISE_K, RippleConfig};
+pub use departures::{
+    REALISTIC_KT_TEMPERATURE_COEFFICIENT_PER_K, REALISTIC_START_RISE_K, RippleConfig,
+};
 pub use disturbance::{Disturbance, DisturbanceError};
 pub use driven::{DriveParams, DrivenJoint, SharedArmPlant, lock as lock_arm};
 pub use joint::Plant;
