@@ -87,8 +87,8 @@ pub fn backup_change_restore_round_trips(transport: &Transport) {
     assert_eq!(original["fw_version"], "0.6.10", "{original}");
     assert_eq!(original["node"], NODE, "{original}");
     let values = &original["values"];
-    // The sim's configuration: 17 values, no read-only ones, no functions.
-    assert_eq!(values.as_object().unwrap().len(), 17, "{original}");
+    // The sim's configuration: 19 values, no read-only ones, no functions.
+    assert_eq!(values.as_object().unwrap().len(), 19, "{original}");
     assert!(values.get("vbus_voltage").is_none(), "{original}");
     assert_eq!(
         values["axis0.config.can.heartbeat_msg_rate_ms"], 100,
@@ -111,7 +111,7 @@ pub fn backup_change_restore_round_trips(transport: &Transport) {
     let restored = drive.gateway(&["config", "restore", before]);
     restored.assert_exit(0, LIMIT);
     assert!(
-        restored.stdout.contains("17 values written and read back"),
+        restored.stdout.contains("19 values written and read back"),
         "{}",
         restored.stdout
     );
