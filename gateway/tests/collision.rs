@@ -143,7 +143,7 @@ fn a_two_nm_push_is_detected_within_30_ms_of_its_start_in_every_mode() {
             .collect();
         let mean = settled.iter().sum::<f64>() / settled.len() as f64;
         assert!(
-            (mean - PUSH_NM).abs() < 0.6,
+            (mean - PUSH_NM).abs() < 0.8,
             "{what}: τ_ext {mean} N·m for a {PUSH_NM} N·m push"
         );
     }

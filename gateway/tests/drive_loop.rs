@@ -295,13 +295,15 @@ fn a_bandwidth_without_the_endpoint_file_is_refused_naming_the_key() {
 
 #[test]
 fn a_joint_pushed_off_its_setpoint_in_the_drives_loop_is_a_following_error_and_a_safe_stop() {
-    // 200 N·m on the link, more than the drive's 90 N·m: its position loop cannot hold the
-    // sinusoid, and the supervisor stops the run as it would in the gateway's loop.
+    // A push growing at 50 N·m/s to 150 N·m: past the drive's 90 N·m its position loop gives
+    // way, the joint leaves its setpoint by more than the 0.05 rad following-error limit, and
+    // the supervisor stops the run as it would in the gateway's loop.
     let mut bench = sim_bench::bench(ODRIVE);
     bench.config.control.position_loop = PositionLoop::Drive;
-    bench.options.sim.disturbance = vec![canjoint_sim::plant::Disturbance::Step {
+    bench.options.sim.disturbance = vec![canjoint_sim::plant::Disturbance::Ramp {
         at_s: 1.0,
-        torque_nm: 200.0,
+        rate_nm_per_s: 50.0,
+        max_nm: 150.0,
     }];
     let spec = canjoint_gateway::experiment::RunSpec {
         label: "pushed".into(),
@@ -312,7 +314,7 @@ fn a_joint_pushed_off_its_setpoint_in_the_drives_loop_is_a_following_error_and_a
         trajectory: sim_bench::LOW_SINE,
         per_joint: Vec::new(),
         impedance: None,
-        duration_s: 3.0,
+        duration_s: 5.0,
     };
     let result = bench.run(&spec, None, &mut |_| {}).expect("the run starts");
     let fault = result.fault.expect("a fault");
@@ -321,5 +323,5 @@ fn a_joint_pushed_off_its_setpoint_in_the_drives_loop_is_a_following_error_and_a
         "{fault}"
     );
     let last = result.rows.last().expect("rows");
-    assert!(last.t_s < 1.5, "stopped at {} s", last.t_s);
+    assert!(last.t_s < 4.0, "stopped at {} s", last.t_s);
 }

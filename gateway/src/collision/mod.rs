@@ -64,7 +64,7 @@ pub use estimate::{Estimate, ExternalTorque};
 
 /// The default threshold is this many times the largest excess `identify` saw (the joint the
 /// model was identified on, in its identification run).
-pub const NOISE_FACTOR: f64 = 6.0;
+pub const NOISE_FACTOR: f64 = 7.0;
 /// The default threshold is never below this, N·m: a joint identified without noise still
 /// drifts from its model.
 pub const THRESHOLD_FLOOR_NM: f64 = 0.5;

@@ -241,6 +241,7 @@ impl JointController {
                 config.limits.velocity_rad_s,
                 config.model.total_inertia_kg_m2(),
                 rate_hz,
+                reach.torque_lag_s,
             ),
             config,
         })

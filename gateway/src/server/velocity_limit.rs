@@ -17,7 +17,7 @@
 //! ```
 //! use canjoint_gateway::server::VelocityLimit;
 //!
-//! let limit = VelocityLimit::new(2.0, 0.3, 1000.0);
+//! let limit = VelocityLimit::new(2.0, 0.3, 1000.0, 0.0);
 //! // At 1 rad/s, coasting, the bound is 0.3·1/0.003 = 100 N·m beyond the friction.
 //! assert_eq!(limit.bound_nm(50.0, 1.0, 0.0, 2.0, 2.0), 50.0);
 //! // At 1.99 rad/s only 1 N·m beyond the 2 N·m of friction is left; braking is untouched.
@@ -47,13 +47,13 @@ pub struct VelocityLimit {
 
 impl VelocityLimit {
     /// The bound for a joint limited to `limit_rad_s` with inertia `inertia_kg_m2`, in a loop
-    /// at `rate_hz`.
-    pub fn new(limit_rad_s: f64, inertia_kg_m2: f64, rate_hz: f64) -> Self {
+    /// at `rate_hz`, whose drive applies a torque command `torque_lag_s` late (a filter on it).
+    pub fn new(limit_rad_s: f64, inertia_kg_m2: f64, rate_hz: f64, torque_lag_s: f64) -> Self {
         VelocityLimit {
             limit_rad_s,
             inertia_kg_m2,
-            lookahead_s: LOOKAHEAD_PERIODS / rate_hz,
-            lag_s: LAG_PERIODS / rate_hz,
+            lookahead_s: LOOKAHEAD_PERIODS / rate_hz + torque_lag_s,
+            lag_s: LAG_PERIODS / rate_hz + torque_lag_s,
         }
     }
 

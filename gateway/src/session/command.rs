@@ -77,7 +77,14 @@ pub struct DriveReach {
     /// The drive's stiffness acts through its velocity gain (ODrive's position → velocity
     /// cascade), so a spring needs damping.
     pub stiffness_needs_damping: bool,
+    /// How late the drive applies a torque command, s, beyond its current loop: a MIT
+    /// motor's firmware filters its τ_ff (`0.9·old + 0.1·new` each 25 µs cycle, 237 µs).
+    pub torque_lag_s: f64,
 }
+
+/// The time constant of the MIT firmware's feed-forward filter, s: a 25 µs cycle over
+/// `−ln 0.9`.
+pub const MIT_TORQUE_FILTER_S: f64 = 237.3e-6;
 
 impl DriveReach {
     /// A drive that takes torque up to `torque_limit_nm` and no gains with its commands.
@@ -86,6 +93,7 @@ impl DriveReach {
             torque_limit_nm,
             max_gains: None,
             stiffness_needs_damping: false,
+            torque_lag_s: 0.0,
         }
     }
 
@@ -99,6 +107,7 @@ impl DriveReach {
                 kd_nm_s_per_rad: f64::INFINITY,
             }),
             stiffness_needs_damping: true,
+            torque_lag_s: 0.0,
         }
     }
 
@@ -111,6 +120,7 @@ impl DriveReach {
                 kd_nm_s_per_rad: f64::from(ranges.kd_max),
             }),
             stiffness_needs_damping: false,
+            torque_lag_s: MIT_TORQUE_FILTER_S,
         }
     }
 }
