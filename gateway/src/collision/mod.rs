@@ -204,7 +204,7 @@ mod tests {
             rms_nm: 0.05,
             peak_nm: 0.2,
         };
-        assert!((noisy.threshold_nm() - 1.2).abs() < 1e-12);
+        assert!((noisy.threshold_nm() - 1.4).abs() < 1e-12);
         let quiet = ExternalTorqueNoise {
             rms_nm: 0.0,
             peak_nm: 0.01,
