@@ -503,10 +503,10 @@ def _(gw):
 @table("docs/collision.md", "collision-quiet")
 def _(gw):
     friction = Path(gw.scratch) / "friction.toml"
-    noise = gw("identify", "--output", str(friction))["result"]["noise"]
+    identified = gw("identify", "--output", str(friction))
+    noise, threshold = identified["result"]["noise"], identified["collision_threshold_nm"]
     config = gw.config("collision.toml", friction.read_text() + '\n[collision]\nreaction = "report"\n')
     report = gw("compare", "--realistic", "--config", config)["result"]
-    threshold = max(6 * noise["peak_nm"], 0.5)
     cases, worst = {}, (float("-inf"), None)
     for r in report["rows"]:
         e = r["external_torque"]

@@ -64,7 +64,7 @@ pub fn run(cli: &Cli, args: &IdentifyArgs) -> anyhow::Result<()> {
             .with_context(|| format!("--output {}", path.display()))?;
     }
     if args.exp.json {
-        let out = json!({ "command": "identify", "parameters": parameters_json(&bench, &args.exp), "result": report });
+        let out = json!({ "command": "identify", "parameters": parameters_json(&bench, &args.exp), "result": report, "collision_threshold_nm": report.noise.threshold_nm() });
         outln!("{out}");
     } else {
         outln!("{:>12} {:>12} {:>12}", "v_cmd rad/s", "v rad/s", "τ_m N·m");
