@@ -160,38 +160,22 @@ fn refusal(bench: &Bench, law: Impedance) -> MotionRefused {
 
 #[test]
 fn what_the_drive_cannot_take_is_refused_before_anything_moves() {
-    // Beyond the motor's 12-bit kp range (0–500 N·m/rad by default).
-    let too_stiff = Impedance {
-        stiffness_nm_per_rad: 600.0,
-        damping_nm_s_per_rad: 1.0,
-    };
-    let e = refusal(&mit_bench(PositionLoop::Drive), too_stiff);
-    assert!(
-        matches!(
-            e,
-            MotionRefused::DriveGainOverRange {
-                what: "stiffness",
-                ..
-            }
-        ),
-        "{e}"
-    );
-    assert!(e.to_string().contains("600"), "{e}");
-    let too_damped = Impedance {
-        stiffness_nm_per_rad: 10.0,
-        damping_nm_s_per_rad: 6.0,
-    };
-    let e = refusal(&mit_bench(PositionLoop::Drive), too_damped);
-    assert!(
-        matches!(
-            e,
-            MotionRefused::DriveGainOverRange {
-                what: "damping",
-                ..
-            }
-        ),
-        "{e}"
-    );
+    // Beyond the motor's 12-bit kp and kd ranges (0–500 N·m/rad, 0–5 N·m·s/rad by default).
+    for (stiffness_nm_per_rad, damping_nm_s_per_rad, named, shown) in [
+        (600.0, 1.0, "stiffness", "600"),
+        (10.0, 6.0, "damping", "6"),
+    ] {
+        let law = Impedance {
+            stiffness_nm_per_rad,
+            damping_nm_s_per_rad,
+        };
+        let e = refusal(&mit_bench(PositionLoop::Drive), law);
+        assert!(
+            matches!(e, MotionRefused::DriveGainOverRange { what, .. } if what == named),
+            "{e}"
+        );
+        assert!(e.to_string().contains(shown), "{e}");
+    }
     // An ODrive's stiffness is its velocity gain times its position gain: a spring needs a
     // damper there.
     let mut odrive = sim_bench::bench(ODRIVE);
@@ -202,6 +186,25 @@ fn what_the_drive_cannot_take_is_refused_before_anything_moves() {
     };
     let e = refusal(&odrive, undamped);
     assert_eq!(e, MotionRefused::ImpedanceNeedsDamping, "{e}");
+}
+
+/// A run of `trajectory` for `duration_s` with `owner` closing the loop.
+fn run_spec(
+    owner: canjoint_gateway::experiment::LoopOwner,
+    trajectory: canjoint_gateway::trajectory::Trajectory,
+    duration_s: f64,
+) -> canjoint_gateway::experiment::RunSpec {
+    canjoint_gateway::experiment::RunSpec {
+        label: "drive-loop".into(),
+        owner,
+        k_mu_per_s: 100.0,
+        reversal_k_mu_per_s: None,
+        payload_kg: None,
+        trajectory,
+        per_joint: Vec::new(),
+        impedance: None,
+        duration_s,
+    }
 }
 
 /// The RMS of the drive's velocity estimate against the simulated joint's true velocity over
@@ -218,17 +221,11 @@ fn velocity_estimate_error(bandwidth_rad_s: f64) -> f64 {
     )
     .expect("the configuration parses");
     let bench = sim_bench::sim_bench(vec![1], ODRIVE, config);
-    let spec = canjoint_gateway::experiment::RunSpec {
-        label: "bandwidth".into(),
-        owner: canjoint_gateway::experiment::LoopOwner::Gateway(Compensation::None),
-        k_mu_per_s: 100.0,
-        reversal_k_mu_per_s: None,
-        payload_kg: None,
-        trajectory: sim_bench::LOW_SINE,
-        per_joint: Vec::new(),
-        impedance: None,
-        duration_s: 2.0,
-    };
+    let spec = run_spec(
+        canjoint_gateway::experiment::LoopOwner::Gateway(Compensation::None),
+        sim_bench::LOW_SINE,
+        2.0,
+    );
     let result = bench.run(&spec, None, &mut |_| {}).expect("the run starts");
     assert!(result.fault.is_none(), "{:?}", result.fault);
     let rows = result.rows_of(1);
@@ -269,17 +266,11 @@ fn a_bandwidth_without_the_endpoint_file_is_refused_naming_the_key() {
     .and_then(|bench| {
         bench
             .run(
-                &canjoint_gateway::experiment::RunSpec {
-                    label: "x".into(),
-                    owner: canjoint_gateway::experiment::LoopOwner::Gateway(Compensation::None),
-                    k_mu_per_s: 100.0,
-                    reversal_k_mu_per_s: None,
-                    payload_kg: None,
-                    trajectory: sim_bench::HIGH_SINE,
-                    per_joint: Vec::new(),
-                    impedance: None,
-                    duration_s: 0.5,
-                },
+                &run_spec(
+                    canjoint_gateway::experiment::LoopOwner::Gateway(Compensation::None),
+                    sim_bench::HIGH_SINE,
+                    0.5,
+                ),
                 None,
                 &mut |_| {},
             )
@@ -305,17 +296,11 @@ fn a_joint_pushed_off_its_setpoint_in_the_drives_loop_is_a_following_error_and_a
         rate_nm_per_s: 50.0,
         max_nm: 150.0,
     }];
-    let spec = canjoint_gateway::experiment::RunSpec {
-        label: "pushed".into(),
-        owner: canjoint_gateway::experiment::LoopOwner::Drive(Compensation::None),
-        k_mu_per_s: 100.0,
-        reversal_k_mu_per_s: None,
-        payload_kg: None,
-        trajectory: sim_bench::LOW_SINE,
-        per_joint: Vec::new(),
-        impedance: None,
-        duration_s: 5.0,
-    };
+    let spec = run_spec(
+        canjoint_gateway::experiment::LoopOwner::Drive(Compensation::None),
+        sim_bench::LOW_SINE,
+        5.0,
+    );
     let result = bench.run(&spec, None, &mut |_| {}).expect("the run starts");
     let fault = result.fault.expect("a fault");
     assert!(
