@@ -17,24 +17,19 @@ mod sim_bench;
 
 use sim_bench::{HIGH_SINE, LOW_SINE, ODRIVE, bench};
 
-/// A run at `K_μ` = 100/s without `K_μ` scheduling, the payload the bench's.
+/// A run with the gateway closing the loop with `compensation`.
 fn spec(
     label: &str,
     compensation: Compensation,
     trajectory: Trajectory,
     duration_s: f64,
 ) -> RunSpec {
-    RunSpec {
-        label: label.into(),
-        owner: LoopOwner::Gateway(compensation),
-        k_mu_per_s: 100.0,
-        reversal_k_mu_per_s: None,
-        payload_kg: None,
+    sim_bench::run_spec(
+        label,
+        LoopOwner::Gateway(compensation),
         trajectory,
-        per_joint: Vec::new(),
-        impedance: None,
         duration_s,
-    }
+    )
 }
 
 /// Runs `spec`, which must start and end without a fault.

@@ -188,25 +188,6 @@ fn what_the_drive_cannot_take_is_refused_before_anything_moves() {
     assert_eq!(e, MotionRefused::ImpedanceNeedsDamping, "{e}");
 }
 
-/// A run of `trajectory` for `duration_s` with `owner` closing the loop.
-fn run_spec(
-    owner: canjoint_gateway::experiment::LoopOwner,
-    trajectory: canjoint_gateway::trajectory::Trajectory,
-    duration_s: f64,
-) -> canjoint_gateway::experiment::RunSpec {
-    canjoint_gateway::experiment::RunSpec {
-        label: "drive-loop".into(),
-        owner,
-        k_mu_per_s: 100.0,
-        reversal_k_mu_per_s: None,
-        payload_kg: None,
-        trajectory,
-        per_joint: Vec::new(),
-        impedance: None,
-        duration_s,
-    }
-}
-
 /// The RMS of the drive's velocity estimate against the simulated joint's true velocity over
 /// the low sinusoid, with `[drive] encoder_bandwidth_rad_s` written at bring-up.
 fn velocity_estimate_error(bandwidth_rad_s: f64) -> f64 {
@@ -221,7 +202,8 @@ fn velocity_estimate_error(bandwidth_rad_s: f64) -> f64 {
     )
     .expect("the configuration parses");
     let bench = sim_bench::sim_bench(vec![1], ODRIVE, config);
-    let spec = run_spec(
+    let spec = sim_bench::run_spec(
+        "drive-loop",
         canjoint_gateway::experiment::LoopOwner::Gateway(Compensation::None),
         sim_bench::LOW_SINE,
         2.0,
@@ -266,7 +248,8 @@ fn a_bandwidth_without_the_endpoint_file_is_refused_naming_the_key() {
     .and_then(|bench| {
         bench
             .run(
-                &run_spec(
+                &sim_bench::run_spec(
+                    "drive-loop",
                     canjoint_gateway::experiment::LoopOwner::Gateway(Compensation::None),
                     sim_bench::HIGH_SINE,
                     0.5,
@@ -296,7 +279,8 @@ fn a_joint_pushed_off_its_setpoint_in_the_drives_loop_is_a_following_error_and_a
         rate_nm_per_s: 50.0,
         max_nm: 150.0,
     }];
-    let spec = run_spec(
+    let spec = sim_bench::run_spec(
+        "drive-loop",
         canjoint_gateway::experiment::LoopOwner::Drive(Compensation::None),
         sim_bench::LOW_SINE,
         5.0,

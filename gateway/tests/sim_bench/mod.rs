@@ -5,6 +5,7 @@
 use canjoint_gateway::Interrupt;
 use canjoint_gateway::bus::BusSpec;
 use canjoint_gateway::config::GatewayConfig;
+use canjoint_gateway::experiment::{LoopOwner, RunSpec};
 use canjoint_gateway::rig::{Bench, Sends, Setup};
 use canjoint_gateway::trajectory::Trajectory;
 use canjoint_protocol::DriveProtocol;
@@ -42,3 +43,19 @@ pub const HIGH_SINE: Trajectory = Trajectory::Sine {
     amplitude_rad: 0.5,
     frequency_hz: 1.0,
 };
+
+/// A run of `trajectory` for `duration_s` with `owner` closing the loop, at `K_μ` = 100/s
+/// without `K_μ` scheduling, the payload the bench's.
+pub fn run_spec(label: &str, owner: LoopOwner, trajectory: Trajectory, duration_s: f64) -> RunSpec {
+    RunSpec {
+        label: label.into(),
+        owner,
+        k_mu_per_s: 100.0,
+        reversal_k_mu_per_s: None,
+        payload_kg: None,
+        trajectory,
+        per_joint: Vec::new(),
+        impedance: None,
+        duration_s,
+    }
+}
