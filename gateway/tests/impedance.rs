@@ -124,7 +124,7 @@ fn impedance_refuses_the_raw_observer_which_would_hold_the_push() {
     for mode in [Compensation::Observer, Compensation::ModelObserver] {
         let e = check_command(
             &joint(mode),
-            DriveReach::torque_only(90.0),
+            DriveReach::odrive(90.0),
             1000.0,
             10.0,
             &command,
@@ -138,7 +138,7 @@ fn impedance_refuses_the_raw_observer_which_would_hold_the_push() {
     }
     check_command(
         &joint(Compensation::Model),
-        DriveReach::torque_only(90.0),
+        DriveReach::odrive(90.0),
         1000.0,
         10.0,
         &command,
@@ -153,7 +153,7 @@ fn impedance_refuses_the_raw_observer_which_would_hold_the_push() {
     };
     let e = check_command(
         &joint(Compensation::None),
-        DriveReach::torque_only(90.0),
+        DriveReach::odrive(90.0),
         1000.0,
         10.0,
         &bad,

@@ -176,11 +176,6 @@ pub enum MotionRefused {
     /// The spring–damper's parameters are invalid.
     #[error(transparent)]
     Impedance(#[from] ImpedanceError),
-    /// An impedance through a drive that takes no gains while it runs.
-    #[error(
-        "impedance through the drive's loop needs a drive whose gains can be set while it runs; use `position_loop = \"gateway\"`"
-    )]
-    ImpedanceNeedsDriveGains,
     /// A spring without damping through a cascade whose stiffness acts through its
     /// velocity gain.
     #[error(

@@ -178,7 +178,7 @@ mod tests {
                 };
                 JointController::new(
                     config,
-                    DriveReach::torque_only(10.0),
+                    DriveReach::odrive(10.0),
                     1000.0,
                     10.0,
                     IdleBehaviour::Hold,

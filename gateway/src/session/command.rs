@@ -71,9 +71,9 @@ impl DriveCommand {
 pub struct DriveReach {
     /// The largest link torque the drive is set up to deliver, N·m.
     pub torque_limit_nm: f64,
-    /// The largest gains a command may carry (a MIT motor's kp and kd ranges, unbounded for
-    /// an ODrive's float gains); `None`: the drive takes no gains with its commands.
-    pub max_gains: Option<PdGains>,
+    /// The largest gains a command may carry: a MIT motor's kp and kd ranges, unbounded for
+    /// an ODrive's float gains.
+    pub max_gains: PdGains,
     /// The drive's stiffness acts through its velocity gain (ODrive's position → velocity
     /// cascade), so a spring needs damping.
     pub stiffness_needs_damping: bool,
@@ -87,25 +87,15 @@ pub struct DriveReach {
 pub const MIT_TORQUE_FILTER_S: f64 = 237.3e-6;
 
 impl DriveReach {
-    /// A drive that takes torque up to `torque_limit_nm` and no gains with its commands.
-    pub fn torque_only(torque_limit_nm: f64) -> Self {
-        DriveReach {
-            torque_limit_nm,
-            max_gains: None,
-            stiffness_needs_damping: false,
-            torque_lag_s: 0.0,
-        }
-    }
-
     /// An ODrive delivering up to `torque_limit_nm`: its position and velocity gains are
     /// floats, changed with their own messages.
     pub fn odrive(torque_limit_nm: f64) -> Self {
         DriveReach {
             torque_limit_nm,
-            max_gains: Some(PdGains {
+            max_gains: PdGains {
                 kp_nm_per_rad: f64::INFINITY,
                 kd_nm_s_per_rad: f64::INFINITY,
-            }),
+            },
             stiffness_needs_damping: true,
             torque_lag_s: 0.0,
         }
@@ -115,10 +105,10 @@ impl DriveReach {
     pub fn mit(ranges: &canjoint_protocol::mit::MitRanges) -> Self {
         DriveReach {
             torque_limit_nm: f64::from(ranges.t_max_nm),
-            max_gains: Some(PdGains {
+            max_gains: PdGains {
                 kp_nm_per_rad: f64::from(ranges.kp_max),
                 kd_nm_s_per_rad: f64::from(ranges.kd_max),
-            }),
+            },
             stiffness_needs_damping: false,
             torque_lag_s: MIT_TORQUE_FILTER_S,
         }

@@ -12,13 +12,9 @@ use crate::server::motion::{Motion, check_points};
 use crate::server::supervisor::{MAX_DURATION_S, MotionRefused};
 
 impl JointController {
-    /// A spring–damper for the drive's PD: the drive must take gains with its commands, and
-    /// these must lie within its ranges.
+    /// A spring–damper for the drive's PD: its gains must lie within the drive's ranges.
     fn check_drive_gains(&self, law: &Impedance) -> Result<(), MotionRefused> {
-        let max = self
-            .reach
-            .max_gains
-            .ok_or(MotionRefused::ImpedanceNeedsDriveGains)?;
+        let max = self.reach.max_gains;
         if self.reach.stiffness_needs_damping && law.damping_nm_s_per_rad <= 0.0 {
             return Err(MotionRefused::ImpedanceNeedsDamping);
         }
