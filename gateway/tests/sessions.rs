@@ -3,8 +3,8 @@
 //! and what a session refuses to trust. The expected frames are written out as cansend text.
 
 use canjoint_gateway::session::{
-    DriveCommand, DriveSession, DriveUnits, Fault, FeedbackMode, MitDialect, MitSession,
-    MitSessionConfig, OdriveSession, OdriveSessionConfig, PdGains, PositionGains,
+    DriveCommand, DriveSession, DriveUnits, Fault, FeedbackMode, GainEndpoints, MitDialect,
+    MitSession, MitSessionConfig, OdriveSession, OdriveSessionConfig, PdGains, PositionGains,
 };
 use canjoint_protocol::candump::{frame_text, parse_frame_text};
 use canjoint_protocol::mit::{self, MitRanges, MitReply, ReplyId, ReplyVariant};
@@ -28,6 +28,7 @@ fn odrive_config(profile: Profile) -> OdriveSessionConfig {
         kt_endpoint_id: None,
         pair_window_s: 0.5e-3,
         encoder_bandwidth: None,
+        gain_endpoints: None,
     }
 }
 
@@ -259,6 +260,68 @@ fn odrive_safe_stop_frames_are_zero_torque_then_idle() {
             "07B#0000000000000000",
             "067#01000000"
         ]
+    );
+}
+
+#[test]
+fn the_drive_loop_reads_the_drives_gains_before_setting_its_own_and_restores_them_idle() {
+    let s = OdriveSession::new(OdriveSessionConfig {
+        position_gains: Some(PositionGains {
+            kp_per_s2: 100.0,
+            kd_per_s: 20.0,
+            inertia_kg_m2: 0.1,
+            bandwidth_hz: 10.0,
+        }),
+        gain_endpoints: Some(GainEndpoints {
+            pos_gain_id: 300,
+            vel_gain_id: 301,
+            vel_integrator_gain_id: 302,
+        }),
+        ..odrive_config(Profile::Fw06)
+    })
+    .unwrap();
+    let plan = s.startup_plan();
+    let names: Vec<&str> = plan.iter().map(|s| s.name).collect();
+    let read = names.iter().position(|n| *n == "read the drive's gains");
+    let set = names.iter().position(|n| *n == "set the position gains");
+    assert!(read.is_some() && read < set, "{names:?}");
+    // RxSdo reads (opcode 0) of endpoints 300, 301 and 302 = 0x012C, 0x012D, 0x012E.
+    assert_eq!(
+        texts(&plan[read.unwrap()].frames),
+        [
+            "064#002C010000000000",
+            "064#002D010000000000",
+            "064#002E010000000000"
+        ]
+    );
+    let mut s = s;
+    assert!(!s.startup_checked());
+    assert!(
+        s.after_stop_frames().is_empty(),
+        "nothing read, nothing restored"
+    );
+    for (id, value) in [(300, 31.5), (301, 0.1875)] {
+        s.on_frame(&tx_sdo(id, value)).unwrap();
+    }
+    assert!(!s.startup_checked(), "one gain is still unread");
+    s.on_frame(&tx_sdo(302, 0.4375)).unwrap();
+    assert!(s.startup_checked());
+    assert_eq!(
+        decoded(&s.after_stop_frames()),
+        [
+            Message::SetPosGain {
+                pos_gain_turn_s_per_turn: 31.5
+            },
+            Message::SetVelGains {
+                vel_gain_nm_s_per_turn: 0.1875,
+                vel_integrator_gain_nm_per_turn: 0.4375
+            }
+        ]
+    );
+    // The stop itself still zeroes them: the restore waits for the drive to be idle.
+    assert_eq!(
+        texts(&s.stop_frames())[1..3],
+        ["07A#00000000", "07B#0000000000000000"]
     );
 }
 

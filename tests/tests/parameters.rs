@@ -18,3 +18,8 @@ fn restore_with_save_keeps_the_values_through_the_restart() {
 fn other_firmware_bad_values_and_fw_0_5_are_refused_before_writing() {
     parameters::wrong_files_values_and_firmware_are_refused(&Transport::Socketcand);
 }
+
+#[test]
+fn a_run_in_the_drives_position_loop_leaves_the_drive_its_own_gains() {
+    parameters::the_drive_loop_gives_the_drive_its_gains_back(&Transport::Socketcand);
+}

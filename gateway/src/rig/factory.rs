@@ -42,7 +42,7 @@ fn joint_models(config: &GatewayConfig, node_ids: &[u8]) -> Vec<SingleJoint> {
 }
 
 /// fw 0.5 has no endpoint access over CAN: what the gateway cannot check or set there.
-fn warn_fw05_unchecked(node_id: u8, encoder_bandwidth_rad_s: Option<f64>) {
+fn warn_fw05_unchecked(node_id: u8, encoder_bandwidth_rad_s: Option<f64>, drive_closes_loop: bool) {
     tracing::warn!(
         node = node_id,
         "fw 0.5 reads no configuration over CAN: the drive's torque constant is not checked against [drive] kt_nm_per_a (compare axis0.motor.config.torque_constant in odrivetool)"
@@ -51,6 +51,12 @@ fn warn_fw05_unchecked(node_id: u8, encoder_bandwidth_rad_s: Option<f64>) {
         tracing::warn!(
             node = node_id,
             "[drive] encoder_bandwidth_rad_s = {bandwidth} is not written on fw 0.5: set axis0.encoder.config.bandwidth in odrivetool and save the configuration"
+        );
+    }
+    if drive_closes_loop {
+        tracing::warn!(
+            node = node_id,
+            "fw 0.5 reads no gains over CAN: after the stop the drive's position loop keeps zero gains until it reboots with its saved configuration"
         );
     }
 }
@@ -78,7 +84,10 @@ pub fn sessions(
     let uses_fw06 = node_ids
         .iter()
         .any(|&n| config.protocol_of(protocol, n) == DriveProtocol::Odrive(Profile::Fw06));
-    let (watchdog, kt_endpoint_id, bandwidth_id) = match (&config.drive.endpoints_file, uses_fw06) {
+    let (watchdog, kt_endpoint_id, bandwidth_id, gain_ids) = match (
+        &config.drive.endpoints_file,
+        uses_fw06,
+    ) {
         (Some(path), true) => {
             let refused = |e: EndpointError| {
                 invalid(
@@ -100,14 +109,30 @@ pub fn sessions(
                 Some(_) => Some(endpoints.encoder_bandwidth_id().map_err(refused)?),
                 None => None,
             };
+            let gain_ids = match endpoints.gains() {
+                Ok(ids) => Some(ids),
+                Err(e) if drive_closes_loop => {
+                    tracing::warn!(
+                        "{e}: the drive's own gains are not read, so its position loop keeps zero gains after the stop until it reboots"
+                    );
+                    None
+                }
+                Err(_) => None,
+            };
             (
                 Some((ids, config.drive.watchdog_timeout_s)),
                 kt_id,
                 bandwidth_id,
+                gain_ids,
             )
         }
-        _ => (None, None, None),
+        _ => (None, None, None, None),
     };
+    if drive_closes_loop && uses_fw06 && config.drive.endpoints_file.is_none() {
+        tracing::warn!(
+            "no [drive] endpoints_file: the drive's own gains are not read, so its position loop keeps zero gains after the stop until it reboots with its saved configuration"
+        );
+    }
     if let (Some(bandwidth), true, None) = (
         config.drive.encoder_bandwidth_rad_s,
         uses_fw06,
@@ -129,7 +154,7 @@ pub fn sessions(
             match config.protocol_of(protocol, node_id) {
                 DriveProtocol::Odrive(profile) => {
                     if profile == Profile::Fw05 {
-                        warn_fw05_unchecked(node_id, config.drive.encoder_bandwidth_rad_s);
+                        warn_fw05_unchecked(node_id, config.drive.encoder_bandwidth_rad_s, drive_closes_loop);
                     }
                     let feedback = match (config.drive.poll_feedback, bus.carries_remote_frames(), profile) {
                         (false, _, _) => FeedbackMode::Cyclic,
@@ -164,6 +189,7 @@ pub fn sessions(
                         encoder_bandwidth: bandwidth_id
                             .filter(|_| profile == Profile::Fw06)
                             .zip(config.drive.encoder_bandwidth_rad_s.map(|b| b as f32)),
+                        gain_endpoints: gain_ids.filter(|_| profile == Profile::Fw06),
                     };
                     Ok(Box::new(OdriveSession::new(config).map_err(|e| {
                         invalid("node id", node_id.to_string(), e.to_string())

@@ -186,7 +186,8 @@ pub(crate) struct StopOutcome {
 }
 
 /// The safe stop of every session: zero torque and idle, each sent twice, confirmed by the
-/// drives within `timeout_s`; then the watchdogs are disarmed. Frames received meanwhile go
+/// drives within `timeout_s`; then what the bring-up changed goes back to the drives that
+/// confirmed ([`DriveSession::after_stop_frames`]) and the watchdogs are disarmed. Frames received meanwhile go
 /// through the sessions; of their faults only the drives' own error reports are kept.
 pub(crate) fn safe_stop(
     bus: &mut dyn Bus,
@@ -236,6 +237,15 @@ pub(crate) fn safe_stop(
             Err(e) => {
                 first_error.get_or_insert(Fault::Bus(e));
                 break;
+            }
+        }
+    }
+    // Only an idle drive gets back what the bring-up changed: restored gains on an axis still
+    // in closed loop would hold it.
+    for session in sessions.iter_mut().filter(|s| s.stop_confirmed()) {
+        for frame in session.after_stop_frames() {
+            if let Err(e) = send(bus, session.as_mut(), &frame) {
+                first_error.get_or_insert(e);
             }
         }
     }

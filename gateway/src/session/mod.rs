@@ -57,8 +57,8 @@ pub use fault::{Excess, Fault};
 pub use mit::{MitDialect, MitSession, MitSessionConfig};
 pub use odrive::{
     BackupFileError, ConfigBackup, DriveUnits, Endpoint, EndpointError, Endpoints, FeedbackMode,
-    KT_AGREEMENT, Mismatch, OdriveSession, OdriveSessionConfig, PlannedWrite, PositionGains,
-    UnitsError, ValueError, ValueType, kt_disagreement,
+    GainEndpoints, KT_AGREEMENT, Mismatch, OdriveSession, OdriveSessionConfig, PlannedWrite,
+    PositionGains, UnitsError, ValueError, ValueType, kt_disagreement,
 };
 pub use other_master::{LISTEN_S as OTHER_MASTER_LISTEN_S, OtherMaster, Watched};
 pub use plan::{Step, Wait};
@@ -174,6 +174,12 @@ pub trait DriveSession: Send {
 
     /// Frames that end in zero torque and an idle drive, in order.
     fn stop_frames(&self) -> Vec<Frame>;
+
+    /// Frames sent once the drive has confirmed the stop: what the bring-up changed and an
+    /// idle drive may have back (ODrive: its own gains, as read at start-up).
+    fn after_stop_frames(&self) -> Vec<Frame> {
+        Vec::new()
+    }
 
     /// `frame`, one of this session's frames, went out at `t_s` (bus clock). Sessions learn
     /// from it when a request was made (a state change is confirmed only by what the drive

@@ -215,3 +215,63 @@ pub fn wrong_files_values_and_firmware_are_refused(transport: &Transport) {
         .assert_exit(1, LIMIT)
         .assert_one_line_naming(&["fw 0.5", "no SDO"]);
 }
+
+/// The drive's own position loop: the bring-up reads the drive's cascade gains before it sets
+/// its own, and the stop writes them back once the drive is idle, so a run leaves the drive's
+/// tuning as it found it.
+pub fn the_drive_loop_gives_the_drive_its_gains_back(transport: &Transport) {
+    build_binaries();
+    let _slot = exclusive();
+    let scratch = Scratch::new("parameters-gains");
+    let sim = SimNode::start(transport, ODRIVE, NODE, &[], &scratch);
+    let drive = Drive {
+        sim: &sim,
+        endpoints: endpoint_file(&scratch),
+        scratch: &scratch,
+    };
+    // The user's tuning, unlike both the sim's defaults and the gains the run sets.
+    let tuning = [
+        ("axis0.controller.config.pos_gain", 31.5),
+        ("axis0.controller.config.vel_gain", 0.1875),
+        ("axis0.controller.config.vel_integrator_gain", 0.4375),
+    ];
+    for (path, value) in tuning {
+        drive
+            .gateway(&["param", "set", path, &value.to_string()])
+            .assert_exit(0, LIMIT);
+    }
+    let config = scratch.path("drive-loop.toml");
+    std::fs::write(
+        &config,
+        format!("[drive]\nendpoints_file = {:?}\n", drive.endpoints),
+    )
+    .unwrap();
+    let config = config.to_str().unwrap();
+    let node = NODE.to_string();
+    let run = gateway(
+        &[
+            "--bus",
+            sim.bus(),
+            "--node",
+            &node,
+            "--config",
+            config,
+            "step",
+            "--velocity",
+            "1",
+            "--position-loop",
+            "drive",
+            "--duration",
+            "1",
+        ],
+        &scratch,
+        LIMIT,
+    );
+    run.assert_exit(0, LIMIT);
+    for (path, value) in tuning {
+        let got = drive.gateway(&["param", "get", path, "--json"]);
+        got.assert_exit(0, LIMIT);
+        let j: Value = serde_json::from_str(got.stdout.trim()).expect("JSON");
+        assert_eq!(j["value"], value, "{path} after the run: {j}");
+    }
+}

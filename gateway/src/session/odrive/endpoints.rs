@@ -36,6 +36,12 @@ pub const ENABLE_WATCHDOG: &str = "axis0.config.enable_watchdog";
 pub const TORQUE_CONSTANT: &str = "axis0.config.motor.torque_constant";
 /// The bandwidth of the drive's position and velocity estimate, rad/s (float, fw 0.6).
 pub const ENCODER_BANDWIDTH: &str = "axis0.config.encoder_bandwidth";
+/// The position controller's gain, (turn/s)/turn (float).
+pub const POS_GAIN: &str = "axis0.controller.config.pos_gain";
+/// The velocity controller's proportional gain, N·m/(turn/s) (float).
+pub const VEL_GAIN: &str = "axis0.controller.config.vel_gain";
+/// The velocity controller's integrator gain, N·m/turn (float).
+pub const VEL_INTEGRATOR_GAIN: &str = "axis0.controller.config.vel_integrator_gain";
 
 /// Why an endpoint file cannot be used; the message names the file.
 #[derive(Debug, thiserror::Error)]
@@ -119,6 +125,29 @@ pub struct Endpoints {
     fw_version: String,
     hw_version: Option<String>,
     entries: BTreeMap<String, Endpoint>,
+}
+
+/// The three gains of the drive's position/velocity cascade: read before the bring-up sets
+/// its own, written back after the stop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GainEndpoints {
+    /// `axis0.controller.config.pos_gain` (float).
+    pub pos_gain_id: u16,
+    /// `axis0.controller.config.vel_gain` (float).
+    pub vel_gain_id: u16,
+    /// `axis0.controller.config.vel_integrator_gain` (float).
+    pub vel_integrator_gain_id: u16,
+}
+
+impl GainEndpoints {
+    /// The three ids, in the order pos_gain, vel_gain, vel_integrator_gain.
+    pub fn ids(&self) -> [u16; 3] {
+        [
+            self.pos_gain_id,
+            self.vel_gain_id,
+            self.vel_integrator_gain_id,
+        ]
+    }
 }
 
 /// The two endpoints that arm the axis watchdog.
@@ -248,6 +277,15 @@ impl Endpoints {
     /// The id of the velocity estimate's bandwidth.
     pub fn encoder_bandwidth_id(&self) -> Result<u16, EndpointError> {
         self.id_of(ENCODER_BANDWIDTH, "float")
+    }
+
+    /// The ids of the cascade's gains, if the file has all three as floats.
+    pub fn gains(&self) -> Result<GainEndpoints, EndpointError> {
+        Ok(GainEndpoints {
+            pos_gain_id: self.id_of(POS_GAIN, "float")?,
+            vel_gain_id: self.id_of(VEL_GAIN, "float")?,
+            vel_integrator_gain_id: self.id_of(VEL_INTEGRATOR_GAIN, "float")?,
+        })
     }
 
     /// The watchdog's endpoints.

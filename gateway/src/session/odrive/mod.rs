@@ -3,7 +3,9 @@
 //! Start-up, as real ODrives need it: wait for the heartbeat, clear errors, set the controller
 //! mode (TORQUE or POSITION, PASSTHROUGH), apply the limits, on fw 0.6 with an endpoint file
 //! read the drive's torque constant back and refuse one that disagrees with the gateway's
-//! ([`KT_AGREEMENT`]), request CLOSED_LOOP_CONTROL and confirm it through a heartbeat
+//! ([`KT_AGREEMENT`]) and, for the drive's own position loop, read its gains (written back
+//! after the stop, once it is idle) before setting the loop's own, request
+//! CLOSED_LOOP_CONTROL and confirm it through a heartbeat
 //! received after the request ([`STATE_CONFIRM_MARGIN_S`]), then arm the watchdog where it
 //! can be armed. Limits go in before closed loop so the axis is never
 //! enabled unlimited. Feedback is Get_Encoder_Estimates plus Get_Iq: the sample is complete
@@ -26,7 +28,7 @@ use canjoint_protocol::odrive::{
 use canjoint_protocol::{DriveProtocol, Frame, ProtocolError, TimedFrame};
 
 pub use backup::{BackupFileError, ConfigBackup, Mismatch, PlannedWrite};
-pub use endpoints::{Endpoint, EndpointError, Endpoints, WatchdogEndpoints};
+pub use endpoints::{Endpoint, EndpointError, Endpoints, GainEndpoints, WatchdogEndpoints};
 
 use endpoints::TORQUE_CONSTANT;
 pub use units::{DriveUnits, UnitsError};
@@ -98,6 +100,11 @@ pub struct OdriveSessionConfig {
     /// The velocity estimate's bandwidth to write at bring-up (fw 0.6): its endpoint and the
     /// value, rad/s.
     pub encoder_bandwidth: Option<(u16, f32)>,
+    /// The endpoints of the drive's own cascade gains (fw 0.6): with `position_gains`, the
+    /// bring-up reads them before it sets its own, and the stop writes them back once the
+    /// drive is idle. Without them the stop leaves the gains at zero, which the drive keeps
+    /// until it reboots with its saved configuration.
+    pub gain_endpoints: Option<GainEndpoints>,
 }
 
 /// How far apart the drive's torque constant and the gateway's may be, as a fraction. The
@@ -132,6 +139,10 @@ pub fn kt_disagreement(drive_kt: f32, gateway_kt_nm_per_a: f64) -> Option<String
 
 /// The start-up step that checks the drive's torque constant.
 const KT_STEP: &str = "check the drive's torque constant";
+/// The start-up step that reads the drive's own gains, to restore them after the stop.
+const GAINS_STEP: &str = "read the drive's gains";
+/// The start-up step that does both.
+const KT_AND_GAINS_STEP: &str = "check the drive's torque constant and read its gains";
 
 /// Sans-IO ODrive session state.
 #[derive(Debug, Clone)]
@@ -152,6 +163,9 @@ pub struct OdriveSession {
     kt_checked: bool,
     /// The gains of the last command that carried its own (`None`: the bring-up gains).
     sent_gains: Option<PdGains>,
+    /// The drive's own cascade gains as read at start-up (pos_gain, vel_gain,
+    /// vel_integrator_gain), each `None` until its answer arrived.
+    own_gains: [Option<f32>; 3],
 }
 
 impl OdriveSession {
@@ -172,6 +186,7 @@ impl OdriveSession {
             idle_confirmed: false,
             kt_checked: false,
             sent_gains: None,
+            own_gains: [None; 3],
         })
     }
 
@@ -315,6 +330,22 @@ impl OdriveSession {
         }
     }
 
+    /// The gain endpoints this run reads and restores: only the drive's position loop
+    /// changes the gains.
+    fn restored_gains(&self) -> Option<GainEndpoints> {
+        self.config
+            .gain_endpoints
+            .filter(|_| self.config.position_gains.is_some())
+    }
+
+    fn sdo_read(&self, endpoint_id: u16) -> Frame {
+        self.encode(&Message::RxSdo {
+            opcode: 0,
+            endpoint_id,
+            value: 0,
+        })
+    }
+
     fn sdo_write(&self, endpoint_id: u16, value: u32) -> Frame {
         self.encode(&Message::RxSdo {
             opcode: 1,
@@ -348,14 +379,6 @@ impl DriveSession for OdriveSession {
         } else {
             ControlMode::TorqueControl
         };
-        let mut mode_frames = vec![self.encode(&Message::SetControllerMode {
-            control_mode,
-            input_mode: InputMode::Passthrough,
-        })];
-        if let Some(gains) = &c.position_gains {
-            let (pos_gain, vel_gain, vel_integrator_gain) = self.drive_gains(gains);
-            mode_frames.extend(self.gain_messages(pos_gain, vel_gain, vel_integrator_gain));
-        }
         let mut plan = vec![
             Step {
                 name: "wait for the heartbeat",
@@ -369,7 +392,10 @@ impl DriveSession for OdriveSession {
             },
             Step {
                 name: "set controller mode",
-                frames: mode_frames,
+                frames: vec![self.encode(&Message::SetControllerMode {
+                    control_mode,
+                    input_mode: InputMode::Passthrough,
+                })],
                 wait: Wait::Nothing,
             },
             Step {
@@ -389,15 +415,33 @@ impl DriveSession for OdriveSession {
                 wait: Wait::Nothing,
             });
         }
-        if let Some(endpoint_id) = self.config.kt_endpoint_id {
+        // Read-backs, before the bring-up writes any gain of its own.
+        let gain_ids = self.restored_gains().map(|g| g.ids());
+        let name = match (self.config.kt_endpoint_id, gain_ids) {
+            (Some(_), Some(_)) => Some(KT_AND_GAINS_STEP),
+            (Some(_), None) => Some(KT_STEP),
+            (None, Some(_)) => Some(GAINS_STEP),
+            (None, None) => None,
+        };
+        if let Some(name) = name {
+            let ids = self.config.kt_endpoint_id.into_iter();
             plan.push(Step {
-                name: KT_STEP,
-                frames: vec![self.encode(&Message::RxSdo {
-                    opcode: 0,
-                    endpoint_id,
-                    value: 0,
-                })],
+                name,
+                frames: ids
+                    .chain(gain_ids.into_iter().flatten())
+                    .map(|id| self.sdo_read(id))
+                    .collect(),
                 wait: Wait::Checked { timeout_s: 0.5 },
+            });
+        }
+        if let Some(gains) = &c.position_gains {
+            let (pos_gain, vel_gain, vel_integrator_gain) = self.drive_gains(gains);
+            plan.push(Step {
+                name: "set the position gains",
+                frames: self
+                    .gain_messages(pos_gain, vel_gain, vel_integrator_gain)
+                    .to_vec(),
+                wait: Wait::Nothing,
             });
         }
         plan.push(Step {
@@ -425,6 +469,7 @@ impl DriveSession for OdriveSession {
         self.idle_confirmed = false;
         self.kt_checked = false;
         self.sent_gains = None;
+        self.own_gains = [None; 3];
     }
 
     fn on_frame(&mut self, frame: &TimedFrame) -> Result<Option<JointFeedback>, Fault> {
@@ -464,6 +509,16 @@ impl DriveSession for OdriveSession {
                 if Some(endpoint_id) == self.config.kt_endpoint_id && !self.kt_checked =>
             {
                 self.check_kt(value).map(|()| None)
+            }
+            Message::TxSdo { endpoint_id, value } => {
+                if let Some(ids) = self.restored_gains() {
+                    for (id, own) in ids.ids().into_iter().zip(&mut self.own_gains) {
+                        if id == endpoint_id && own.is_none() {
+                            *own = Some(f32::from_bits(value));
+                        }
+                    }
+                }
+                Ok(None)
             }
             _ => Ok(None),
         }
@@ -559,6 +614,15 @@ impl DriveSession for OdriveSession {
         frames
     }
 
+    fn after_stop_frames(&self) -> Vec<Frame> {
+        match self.own_gains {
+            [Some(pos_gain), Some(vel_gain), Some(vel_integrator_gain)] => self
+                .gain_messages(pos_gain, vel_gain, vel_integrator_gain)
+                .to_vec(),
+            _ => Vec::new(),
+        }
+    }
+
     fn sent(&mut self, frame: &Frame, t_s: f64) {
         if let Ok(odrive::Decoded {
             body: Body::Message(Message::SetAxisState(state)),
@@ -599,7 +663,9 @@ impl DriveSession for OdriveSession {
     }
 
     fn startup_checked(&self) -> bool {
-        self.kt_checked || self.config.kt_endpoint_id.is_none()
+        let gains_read =
+            self.restored_gains().is_none() || self.own_gains.iter().all(Option::is_some);
+        (self.kt_checked || self.config.kt_endpoint_id.is_none()) && gains_read
     }
 
     fn is_ready(&self) -> bool {
