@@ -587,6 +587,55 @@ def _(gw):
                      "felt breakaway", "RMS deviation"], rows)
 
 
+# The push of the stiffness sweep: firm enough to move a stiff spring, within the MIT joint's
+# torque limit.
+STIFF_PUSH = ("--disturbance", "ramp:1:3:6", "--disturbance", "sine:6:1:4")
+
+
+@table("docs/drive-loop.md", "host-stiffness")
+def _(gw):
+    rows = []
+    runs = [("gateway", k) for k in (250, 500, 1000, 2000, 4000)] + [("drive", 500)]
+    for owner, k in runs:
+        run = gw("--protocol", "mit", "impedance", "--stiffness", str(k), "--damping", "2",
+                 "--compensation", "model", "--position-loop", owner, *STIFF_PUSH)
+        m, fault = run["metrics"], run["fault"]
+        stiffness, damping = m["stiffness_nm_per_rad"], m["damping_nm_s_per_rad"]
+        holds = abs(stiffness / k - 1) < 0.1
+        verdict = ("stopped: the supervisor saw the torque oscillate at the limit" if fault
+                   else "holds" if holds and damping > 0
+                   else "holds, rings: the loop's damping is negative, the joint's friction "
+                        "stops it" if holds
+                   else "does not hold: it oscillates")
+        rows.append([owner, str(k), f"{num(stiffness, 0)} ({signed(100 * (stiffness / k - 1))})",
+                     num(damping, 2), verdict])
+    return markdown(["loop", "K, N·m/rad", "stiffness", "damping (D = 2)", "verdict"], rows)
+
+
+@table("docs/drive-loop.md", "damping-causes")
+def _(gw):
+    plants = [
+        ("the sim's joint", "model", None),
+        ("stiction at the Coulomb level", "model",
+         "[sim.plant.friction.motor]\nstiction_nm = 1.0\n[sim.plant.friction.link]\nstiction_nm = 1.5\n"),
+        ("no friction", "none",
+         "[sim.plant.friction.motor]\ncoulomb_nm = 0.0\nstiction_nm = 0.0\nviscous_nm_s_per_rad = 0.0\n"
+         "[sim.plant.friction.link]\ncoulomb_nm = 0.0\nstiction_nm = 0.0\nviscous_nm_s_per_rad = 0.0\n"
+         "load_coefficient = 0.0\n"),
+    ]
+    rows = []
+    for i, (plant, compensation, text) in enumerate(plants):
+        config = ("--config", gw.config(f"damping-{i}.toml", text)) if text else ()
+        cells = []
+        for owner in ("gateway", "drive"):
+            m = gw(*config, "--protocol", "mit", "impedance", "--stiffness", "500", "--damping", "2",
+                   "--compensation", compensation, "--position-loop", owner, *STIFF_PUSH)["metrics"]
+            d = m["damping_nm_s_per_rad"]
+            cells.append(f"{num(d, 2)} ({signed(100 * (d / 2 - 1))})")
+        rows.append([plant, f"`{compensation}`", *cells])
+    return markdown(["plant", "compensation", "damping, gateway loop", "damping, drive loop"], rows)
+
+
 @table("docs/results.md", "planar2")
 def _(gw):
     report = gw("compare", "--model", "planar2")["result"]
