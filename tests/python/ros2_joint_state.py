@@ -2,13 +2,14 @@
 API for the transport and the pure-Python `rosbags` package for the CDR bytes and the type
 hashes.
 
-Usage: ros2_joint_state.py ENDPOINT DOMAIN NAMESPACE
+Usage: ros2_joint_state.py ENDPOINT DOMAIN NAMESPACE [TOPIC]
 
-It subscribes to `<DOMAIN>/<NAMESPACE>/joint_states/**` (rmw_zenoh's key for the topic
-`/<NAMESPACE>/joint_states`), decodes 50 samples with rosbags, then publishes a
-`std_msgs/msg/Float64MultiArray` position command, encoded by rosbags, 10 mrad from where the
-joint is, for one second at 50 Hz, and reads where the joint went. One JSON line on stdout
-says what it saw; the Rust test judges it.
+It subscribes to `<DOMAIN>/<NAMESPACE>/<TOPIC>/**` (rmw_zenoh's key for the topic
+`/<NAMESPACE>/<TOPIC>`; TOPIC is `joint_states` unless given, or `external_torque`, both
+`sensor_msgs/msg/JointState`) and decodes 50 samples with rosbags. On `joint_states` it then
+publishes a `std_msgs/msg/Float64MultiArray` position command, encoded by rosbags, 10 mrad from
+where the joint is, for one second at 50 Hz, and reads where the joint went. One JSON line on
+stdout says what it saw; the Rust test judges it.
 """
 
 import json
@@ -41,6 +42,7 @@ def attachment(seq, gid):
 
 def main():
     endpoint, domain, namespace = sys.argv[1], sys.argv[2], sys.argv[3]
+    topic = sys.argv[4] if len(sys.argv) > 4 else "joint_states"
     store = get_typestore(Stores.ROS2_JAZZY)
     conf = zenoh.Config()
     conf.insert_json5("mode", '"client"')
@@ -59,7 +61,7 @@ def main():
                             sample.attachment.to_bytes() if sample.attachment else b"",
                             time.time_ns()))
 
-    sub = session.declare_subscriber(f"{domain}/{namespace}/joint_states/**", on_sample)
+    sub = session.declare_subscriber(f"{domain}/{namespace}/{topic}/**", on_sample)
     give_up = time.monotonic() + 20
     while time.monotonic() < give_up:
         with lock:
@@ -69,7 +71,7 @@ def main():
     with lock:
         seen = samples[:SAMPLES]
     if not seen:
-        print(json.dumps({"error": "no JointState sample within 20 s"}))
+        print(json.dumps({"error": f"no {topic} sample within 20 s"}), flush=True)
         return
     key = seen[0][0]
     messages = [store.deserialize_cdr(payload, JOINT_STATE) for _, payload, _, _ in seen]
@@ -86,7 +88,9 @@ def main():
         "names": list(last.name),
         "frame_id": last.header.frame_id,
         "lengths": [len(last.position), len(last.velocity), len(last.effort)],
-        "position_rad": float(last.position[0]),
+        "position_rad": float(last.position[0]) if len(last.position) else None,
+        "effort_min_nm": min(float(e) for m in messages for e in m.effort),
+        "effort_max_nm": max(float(e) for m in messages for e in m.effort),
         "all_finite": all(np.isfinite(m.position).all() and np.isfinite(m.velocity).all()
                           and np.isfinite(m.effort).all() for m in messages),
         "attachment_lengths": sorted({len(a) for _, _, a, _ in seen}),
@@ -97,12 +101,22 @@ def main():
         "stamps_increase": all(b > a for a, b in zip(stamps_ns, stamps_ns[1:])),
     }
 
+    if topic == "joint_states":
+        report.update(command_the_joint(session, store, domain, namespace, samples, lock,
+                                        report["position_rad"]))
+    sub.undeclare()
+    session.close()
+    print(json.dumps(report), flush=True)
+
+
+def command_the_joint(session, store, domain, namespace, samples, lock, position_rad):
+    """Publishes the position command and says where the joint went."""
     array_hash = store.hash_rihs01(ARRAY)
     command_key = f"{domain}/{namespace}/position_command/{dds_name(ARRAY)}/{array_hash}"
     publisher = session.declare_publisher(command_key)
     Array = store.types[ARRAY]
     Layout = store.types["std_msgs/msg/MultiArrayLayout"]
-    target = report["position_rad"] + MOVE_RAD
+    target = position_rad + MOVE_RAD
     message = Array(layout=Layout(dim=[], data_offset=0), data=np.array([target], dtype=np.float64))
     payload = bytes(store.serialize_cdr(message, ARRAY))
     gid = bytes(range(16))
@@ -112,16 +126,13 @@ def main():
     with lock:
         latest = samples[-1]
     reached = store.deserialize_cdr(latest[1], JOINT_STATE)
-    report.update({
+    publisher.undeclare()
+    return {
         "command_key": command_key,
         "command_bytes": payload.hex(),
         "target_rad": target,
         "reached_rad": float(reached.position[0]),
-    })
-    publisher.undeclare()
-    sub.undeclare()
-    session.close()
-    print(json.dumps(report), flush=True)
+    }
 
 
 if __name__ == "__main__":

@@ -637,8 +637,8 @@ fn a_collision_is_an_event_line_and_a_status_and_the_external_torque_topic_reads
     if let Some(python) = python() {
         let mut command = Command::new(&python);
         command
-            .arg(repo("tests/python/ros2_external_torque.py"))
-            .args([&endpoint, "0", "canjoint"])
+            .arg(repo("tests/python/ros2_joint_state.py"))
+            .args([&endpoint, "0", "canjoint", "external_torque"])
             .stdin(Stdio::null());
         let mut ros = LineChild::spawn(command, "the ROS 2 reference", &scratch.path("ros.stderr"));
         let report = state(&ros.expect_line(RUN_LIMIT));
