@@ -237,12 +237,9 @@ fn an_odrive_gets_a_commands_own_gains_once_and_its_bring_up_gains_back_after() 
     assert!(out.is_empty());
 }
 
-#[test]
-fn odrive_safe_stop_frames_are_zero_torque_then_idle() {
-    let s = odrive_session(Profile::Fw06);
-    assert_eq!(texts(&s.stop_frames()), ["06E#00000000", "067#01000000"]);
-    // With the drive's position loop: the feed-forward and the gains zero, then IDLE.
-    let s = OdriveSession::new(OdriveSessionConfig {
+/// A fw 0.6 session for the drive's own position loop (K_P = 100 s⁻², K_D = 20 s⁻¹).
+fn position_loop_config() -> OdriveSessionConfig {
+    OdriveSessionConfig {
         position_gains: Some(PositionGains {
             kp_per_s2: 100.0,
             kd_per_s: 20.0,
@@ -250,8 +247,15 @@ fn odrive_safe_stop_frames_are_zero_torque_then_idle() {
             bandwidth_hz: 10.0,
         }),
         ..odrive_config(Profile::Fw06)
-    })
-    .unwrap();
+    }
+}
+
+#[test]
+fn odrive_safe_stop_frames_are_zero_torque_then_idle() {
+    let s = odrive_session(Profile::Fw06);
+    assert_eq!(texts(&s.stop_frames()), ["06E#00000000", "067#01000000"]);
+    // With the drive's position loop: the feed-forward and the gains zero, then IDLE.
+    let s = OdriveSession::new(position_loop_config()).unwrap();
     assert_eq!(
         texts(&s.stop_frames()),
         [
@@ -266,18 +270,12 @@ fn odrive_safe_stop_frames_are_zero_torque_then_idle() {
 #[test]
 fn the_drive_loop_reads_the_drives_gains_before_setting_its_own_and_restores_them_idle() {
     let s = OdriveSession::new(OdriveSessionConfig {
-        position_gains: Some(PositionGains {
-            kp_per_s2: 100.0,
-            kd_per_s: 20.0,
-            inertia_kg_m2: 0.1,
-            bandwidth_hz: 10.0,
-        }),
         gain_endpoints: Some(GainEndpoints {
             pos_gain_id: 300,
             vel_gain_id: 301,
             vel_integrator_gain_id: 302,
         }),
-        ..odrive_config(Profile::Fw06)
+        ..position_loop_config()
     })
     .unwrap();
     let plan = s.startup_plan();

@@ -43,6 +43,37 @@ impl Drive<'_> {
     }
 }
 
+/// A fw 0.6 sim-node to run the binaries against, with its endpoint file.
+struct OnSim {
+    sim: SimNode,
+    endpoints: String,
+    scratch: Scratch,
+    _slot: std::sync::MutexGuard<'static, ()>,
+}
+
+impl OnSim {
+    fn start(transport: &Transport, name: &str) -> Self {
+        build_binaries();
+        let slot = exclusive();
+        let scratch = Scratch::new(name);
+        let sim = SimNode::start(transport, ODRIVE, NODE, &[], &scratch);
+        OnSim {
+            endpoints: endpoint_file(&scratch),
+            sim,
+            scratch,
+            _slot: slot,
+        }
+    }
+
+    fn drive(&self) -> Drive<'_> {
+        Drive {
+            sim: &self.sim,
+            endpoints: self.endpoints.clone(),
+            scratch: &self.scratch,
+        }
+    }
+}
+
 /// The sim's endpoint file, as `sim-node --write-endpoints` writes it.
 fn endpoint_file(scratch: &Scratch) -> String {
     let path = scratch.path("flat_endpoints.json");
@@ -74,15 +105,8 @@ fn changed(values: &Value) -> Vec<(String, String)> {
 /// Backup → change every value with `param set` → restore gives back every value, and
 /// `param get` reads them by name.
 pub fn backup_change_restore_round_trips(transport: &Transport) {
-    build_binaries();
-    let _slot = exclusive();
-    let scratch = Scratch::new("parameters");
-    let sim = SimNode::start(transport, ODRIVE, NODE, &[], &scratch);
-    let drive = Drive {
-        sim: &sim,
-        endpoints: endpoint_file(&scratch),
-        scratch: &scratch,
-    };
+    let on_sim = OnSim::start(transport, "parameters");
+    let drive = on_sim.drive();
     let original = drive.backup("before.json");
     assert_eq!(original["fw_version"], "0.6.10", "{original}");
     assert_eq!(original["node"], NODE, "{original}");
@@ -106,7 +130,7 @@ pub fn backup_change_restore_round_trips(transport: &Transport) {
         assert_ne!(&after_change["values"][path], v, "{path} did not change");
     }
 
-    let before = scratch.path("before.json");
+    let before = on_sim.scratch.path("before.json");
     let before = before.to_str().unwrap();
     let restored = drive.gateway(&["config", "restore", before]);
     restored.assert_exit(0, LIMIT);
@@ -135,20 +159,13 @@ pub fn backup_change_restore_round_trips(transport: &Transport) {
 /// `--save` keeps the restored values through the drive's restart; without it a reboot
 /// loses them.
 pub fn saved_values_survive_the_restart(transport: &Transport) {
-    build_binaries();
-    let _slot = exclusive();
-    let scratch = Scratch::new("parameters-save");
-    let sim = SimNode::start(transport, ODRIVE, NODE, &[], &scratch);
-    let drive = Drive {
-        sim: &sim,
-        endpoints: endpoint_file(&scratch),
-        scratch: &scratch,
-    };
+    let on_sim = OnSim::start(transport, "parameters-save");
+    let drive = on_sim.drive();
     let base = drive.backup("base.json");
     let mut backup = base.clone();
     backup["values"]["axis0.controller.config.vel_limit"] = 3.5.into();
     backup["values"]["axis0.config.can.heartbeat_msg_rate_ms"] = 20.into();
-    let file = scratch.path("edited.json");
+    let file = on_sim.scratch.path("edited.json");
     std::fs::write(&file, backup.to_string()).unwrap();
     let file = file.to_str().unwrap();
 
@@ -220,15 +237,8 @@ pub fn wrong_files_values_and_firmware_are_refused(transport: &Transport) {
 /// its own, and the stop writes them back once the drive is idle, so a run leaves the drive's
 /// tuning as it found it.
 pub fn the_drive_loop_gives_the_drive_its_gains_back(transport: &Transport) {
-    build_binaries();
-    let _slot = exclusive();
-    let scratch = Scratch::new("parameters-gains");
-    let sim = SimNode::start(transport, ODRIVE, NODE, &[], &scratch);
-    let drive = Drive {
-        sim: &sim,
-        endpoints: endpoint_file(&scratch),
-        scratch: &scratch,
-    };
+    let on_sim = OnSim::start(transport, "parameters-gains");
+    let drive = on_sim.drive();
     // The user's tuning, unlike both the sim's defaults and the gains the run sets.
     let tuning = [
         ("axis0.controller.config.pos_gain", 31.5),
@@ -240,7 +250,7 @@ pub fn the_drive_loop_gives_the_drive_its_gains_back(transport: &Transport) {
             .gateway(&["param", "set", path, &value.to_string()])
             .assert_exit(0, LIMIT);
     }
-    let config = scratch.path("drive-loop.toml");
+    let config = on_sim.scratch.path("drive-loop.toml");
     std::fs::write(
         &config,
         format!("[drive]\nendpoints_file = {:?}\n", drive.endpoints),
@@ -251,7 +261,7 @@ pub fn the_drive_loop_gives_the_drive_its_gains_back(transport: &Transport) {
     let run = gateway(
         &[
             "--bus",
-            sim.bus(),
+            on_sim.sim.bus(),
             "--node",
             &node,
             "--config",
@@ -264,7 +274,7 @@ pub fn the_drive_loop_gives_the_drive_its_gains_back(transport: &Transport) {
             "--duration",
             "1",
         ],
-        &scratch,
+        &on_sim.scratch,
         LIMIT,
     );
     run.assert_exit(0, LIMIT);
