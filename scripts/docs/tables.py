@@ -568,6 +568,19 @@ def _(gw):
                      "velocity kept at 250 Hz"], rows)
 
 
+@table("docs/drive-loop.md", "drive-loop-mit")
+def _(gw):
+    report = gw("--protocol", "mit", "compare", "--realistic")["result"]
+    rows = []
+    for case in ("sine-low", "sine-high"):
+        for mode in ["none", "model", "model+observer", "observer", "observer+"] + DRIVE_MODES:
+            r = row(report, case, mode)
+            stopped = " STOPPED" if r["fault"] else ""
+            rows.append([f"`{case}`", f"`{mode}`", pct(r["vel_improvement_pct"]) + stopped,
+                         pct(r["pos_improvement_pct"])])
+    return markdown(["case", "mode", "velocity, 1 kHz", "position, 1 kHz"], rows)
+
+
 @table("docs/drive-loop.md", "drive-impedance")
 def _(gw):
     rows = []

@@ -2,6 +2,7 @@
 //! resolved configuration, the joints' protocol and their nodes.
 
 use canjoint_protocol::DriveProtocol;
+use canjoint_protocol::mit::MitRanges;
 use canjoint_protocol::odrive::Profile;
 
 use crate::bus::Bus;
@@ -59,6 +60,28 @@ fn warn_fw05_unchecked(node_id: u8, encoder_bandwidth_rad_s: Option<f64>, drive_
             "fw 0.5 reads no gains over CAN: after the stop the drive's position loop keeps zero gains until it reboots with its saved configuration"
         );
     }
+}
+
+/// The MIT motor's kp and kd for the drive's own position loop: the gateway's PD
+/// (`kp_nm_per_rad`, `kd_nm_s_per_rad`), each capped at the motor's 12-bit range, with a warning
+/// where one is. (Slowing the whole PD until both fit, which keeps its damping ratio, tracked
+/// worse on the simulated MIT joint: the loop is then far slower than the reference.)
+fn mit_position_gains(
+    node_id: u8,
+    kp_nm_per_rad: f64,
+    kd_nm_s_per_rad: f64,
+    ranges: &MitRanges,
+    drive_closes_loop: bool,
+) -> (f32, f32) {
+    let (kp_max, kd_max) = (f64::from(ranges.kp_max), f64::from(ranges.kd_max));
+    let (kp, kd) = (kp_nm_per_rad.min(kp_max), kd_nm_s_per_rad.min(kd_max));
+    if drive_closes_loop && (kp < kp_nm_per_rad || kd < kd_nm_s_per_rad) {
+        tracing::warn!(
+            node = node_id,
+            "the position loop's kp = {kp_nm_per_rad:.1} N·m/rad, kd = {kd_nm_s_per_rad:.2} N·m·s/rad exceed the motor's ranges (kp ≤ {kp_max}, kd ≤ {kd_max}): the drive gets kp = {kp:.1}, kd = {kd:.2} and tracks with less damping than asked; lower [control] bandwidth_hz, or widen the ranges where the motor's firmware allows"
+        );
+    }
+    (kp as f32, kd as f32)
 }
 
 /// One drive session per node for `protocol` on `bus`. `drive_closes_loop` sets the
@@ -197,14 +220,19 @@ pub fn sessions(
                 }
                 protocol @ (DriveProtocol::Mit | DriveProtocol::Damiao) => {
                     let dialect = config.mit_dialect_of(protocol, node_id)?;
+                    let ranges = config.mit_ranges_of(node_id)?;
+                    let position_gains = mit_position_gains(
+                        node_id,
+                        inertia_kg_m2 * gains.kp_per_s2,
+                        inertia_kg_m2 * gains.kd_per_s,
+                        &ranges,
+                        drive_closes_loop,
+                    );
                     let config = MitSessionConfig {
                         motor_id: node_id,
                         bus: bus.bus_index_of(node_id),
-                        ranges: config.mit_ranges_of(node_id)?,
-                        position_gains: (
-                            (inertia_kg_m2 * gains.kp_per_s2) as f32,
-                            (inertia_kg_m2 * gains.kd_per_s) as f32,
-                        ),
+                        ranges,
+                        position_gains,
                         zero_on_start: config.mit.zero_on_start,
                         reply_timeout_s: config.drive.heartbeat_timeout_s,
                         dialect,
@@ -279,5 +307,25 @@ pub fn server_config(
             .filter(|arm| arm.node_ids() == node_ids)
             .and_then(|arm| arm.model().ok())
             .map(SharedArm),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_mit_pd_beyond_the_motors_ranges_is_capped_gain_by_gain() {
+        let ranges = MitRanges::custom(12.5, 65.0, 18.0, 500.0, 5.0).unwrap();
+        assert_eq!(mit_position_gains(1, 100.0, 2.0, &ranges, true), (100.0, 2.0));
+        // 10 Hz, critically damped, on 0.3 kg·m²: both over the 500 / 5 of the default ranges.
+        assert_eq!(
+            mit_position_gains(1, 1184.4, 37.7, &ranges, true),
+            (ranges.kp_max, ranges.kd_max)
+        );
+        assert_eq!(
+            mit_position_gains(1, 100.0, 37.7, &ranges, false),
+            (100.0, ranges.kd_max)
+        );
     }
 }
