@@ -128,4 +128,50 @@ pub enum ProtocolError {
         /// The 1-based column where the problem was found.
         column: usize,
     },
+    /// A payload length that no CAN FD DLC codes (or one above 64 bytes).
+    #[error(
+        "CAN FD payload of {len} bytes is not an FD length (0-8, 12, 16, 20, 24, 32, 48 or 64)"
+    )]
+    FdLength {
+        /// The payload length.
+        len: usize,
+    },
+    /// A malformed field of a candump `-L` line, with the text that is wrong.
+    #[error("bad candump line at column {column}: {reason} ('{value}')")]
+    BadLogField {
+        /// What is wrong.
+        reason: &'static str,
+        /// The offending text.
+        value: String,
+        /// The 1-based column where it starts.
+        column: usize,
+    },
+    /// A moteus multiplex frame that cannot be parsed.
+    #[error("moteus frame: {reason} at byte {offset}")]
+    BadMultiplex {
+        /// What is wrong.
+        reason: &'static str,
+        /// The offset into the payload where it was found.
+        offset: usize,
+    },
+    /// A RobStride / CyberGear frame of another communication type than the decoder's.
+    #[error("{message} needs communication type {expected}, got {actual}")]
+    WrongFrameType {
+        /// The name of the message being decoded.
+        message: &'static str,
+        /// The type it needs.
+        expected: u8,
+        /// The frame's type (id bits 24-28).
+        actual: u8,
+    },
+    /// A parameter value of another type than the parameter's.
+    #[error("parameter {name} holds {expected}, not {actual}")]
+    ParameterType {
+        /// The parameter's name.
+        name: &'static str,
+        /// Its type.
+        expected: &'static str,
+        /// The type of the value given.
+        actual: &'static str,
+    },
 }

@@ -1,11 +1,14 @@
 //! canjoint-protocol: the pure CAN codec of canjoint (no I/O, no allocation per frame).
 //!
 //! - [`frame`]: the classic CAN [`Frame`] and [`CanId`] every codec, bus and node shares.
+//! - [`fd`]: CAN FD frames ([`FdFrame`], up to 64 bytes, BRS and ESI) and [`AnyFrame`], either
+//!   kind.
+//! - [`wire`]: how many bits a classic or FD frame takes on the wire, for a bus budget.
 //! - [`drive`]: [`DriveProtocol`], which protocol a bus speaks.
 //! - [`odrive`]: ODrive CANSimple, fw 0.6 ([`odrive::Profile::Fw06`]) and fw 0.5
 //!   ([`odrive::Profile::Fw05`]), typed messages in the drive's units.
 //! - [`mit`]: MIT mode (Mini Cheetah protocol: CubeMars AK, T-Motor, Damiao), with range presets.
-//! - [`candump`]: candump `-L` log lines and cansend frame text.
+//! - [`candump`]: candump `-L` log lines and cansend frame text, classic and FD (`##`).
 //! - [`socketcand`]: the socketcand raw-mode ASCII protocol.
 //! - with the `socketcan` feature, `TryFrom` conversions to and from the socketcan crate's
 //!   frames.
@@ -33,6 +36,7 @@
 pub mod candump;
 pub mod drive;
 pub mod error;
+pub mod fd;
 mod finite;
 pub mod frame;
 pub mod mit;
@@ -45,5 +49,6 @@ pub mod wire;
 
 pub use drive::{DriveProtocol, ProtocolChoice};
 pub use error::ProtocolError;
+pub use fd::{AnyFrame, FdFlags, FdFrame};
 pub use frame::{CanId, Frame, TimedFrame};
 pub use number::Shortest;

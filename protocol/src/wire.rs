@@ -1,4 +1,4 @@
-//! How long a classic CAN frame occupies the wire.
+//! How long a classic or FD CAN frame occupies the wire.
 //!
 //! A standard (11-bit id) data frame with `dlc` data bytes has 44 + 8·dlc bits from start of
 //! frame to end of frame, plus 3 bits of interframe space: 47 + 8·dlc. The transmitter inserts
@@ -40,6 +40,60 @@ pub fn frame_bits(dlc: u8, stuffing: Stuffing) -> f64 {
     47.0 + data_bits + stuff_bits
 }
 
+/// The bits of a CAN FD data frame in its two phases: the arbitration phase (and the end of
+/// the frame) always at the nominal bit rate, the data phase at the data bit rate if the frame
+/// switches (BRS).
+///
+/// Arbitration phase: SOF, the id (11 bits, or 11 + SRR + IDE + 18), RRS, IDE (standard), FDF,
+/// res and BRS: 17 bits standard, 36 extended. Data phase: ESI, 4 DLC bits, the data, the
+/// 4-bit stuff count, the CRC (17 bits up to 16 data bytes, 21 above) and its fixed stuff bits
+/// (one before the stuff count and one after every 4 further bits: 6, or 7 with the longer
+/// CRC). Back at the nominal rate: the CRC delimiter, ACK slot and delimiter, 7 bits of end of
+/// frame and 3 of interframe space (13). Dynamic stuff bits are counted from SOF to the end of
+/// the data, as for a classic frame (at most one per four bits after the first), each phase
+/// charged with the ones in its bits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FdBits {
+    /// Bits sent at the nominal bit rate.
+    pub nominal: f64,
+    /// Bits sent at the data bit rate (with BRS), else at the nominal one too.
+    pub data: f64,
+}
+
+impl FdBits {
+    /// Seconds on the wire at `nominal_bps` and `data_bps`; with `brs` false every bit goes at
+    /// the nominal rate.
+    pub fn duration_s(&self, nominal_bps: f64, data_bps: f64, brs: bool) -> f64 {
+        if brs {
+            self.nominal / nominal_bps + self.data / data_bps
+        } else {
+            (self.nominal + self.data) / nominal_bps
+        }
+    }
+}
+
+/// The bits of an FD data frame with `len` payload bytes (rounded up to an FD length, 64 at
+/// most) and a standard or `extended` id.
+pub fn fd_frame_bits(len: usize, extended: bool, stuffing: Stuffing) -> FdBits {
+    let len = crate::fd::fd_len_for(len.min(crate::fd::FD_MAX_LEN)).map_or(64.0, f64::from);
+    let arbitration = if extended { 36.0 } else { 17.0 };
+    let (crc, fixed_stuff) = if len > 16.0 { (21.0, 7.0) } else { (17.0, 6.0) };
+    let stuffed_data = 5.0 + 8.0 * len;
+    let worst_total = ((arbitration + stuffed_data - 1.0) / 4.0).floor();
+    let worst_arbitration = ((arbitration - 1.0) / 4.0).floor();
+    let share = |worst: f64| match stuffing {
+        Stuffing::None => 0.0,
+        Stuffing::Typical => (0.5 * worst).floor(),
+        Stuffing::Worst => worst,
+    };
+    let arbitration_stuff = share(worst_arbitration);
+    let data_stuff = share(worst_total) - arbitration_stuff;
+    FdBits {
+        nominal: arbitration + arbitration_stuff + 13.0,
+        data: stuffed_data + data_stuff + 4.0 + crc + fixed_stuff,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -57,5 +111,45 @@ mod tests {
             );
             assert!(none < typical && typical < worst, "{dlc}");
         }
+    }
+
+    #[test]
+    fn fd_frame_by_hand() {
+        // 64 bytes, standard id, no stuffing: 17 + 13 = 30 nominal bits; 1 + 4 + 512 + 4 + 21
+        // + 7 = 549 data bits. At 1 Mbit/s and 5 Mbit/s: 30 µs + 109.8 µs.
+        let bits = fd_frame_bits(64, false, Stuffing::None);
+        assert_eq!(
+            bits,
+            FdBits {
+                nominal: 30.0,
+                data: 549.0
+            }
+        );
+        assert!((bits.duration_s(1e6, 5e6, true) - 139.8e-6).abs() < 1e-12);
+        assert!((bits.duration_s(1e6, 5e6, false) - 579e-6).abs() < 1e-12);
+        // 8 bytes, extended id: 36 + 13 nominal; 1 + 4 + 64 + 4 + 17 + 6 = 96 data bits.
+        let bits = fd_frame_bits(8, true, Stuffing::None);
+        assert_eq!(
+            bits,
+            FdBits {
+                nominal: 49.0,
+                data: 96.0
+            }
+        );
+        // 22 bytes are sent as 24. Worst stuffing: (17 + 5 + 192 - 1) / 4 = 53 bits, 4 of
+        // them in the arbitration phase: 17 + 4 + 13 nominal bits; 197 + 49 + 4 + 21 + 7 data bits.
+        let bits = fd_frame_bits(22, false, Stuffing::Worst);
+        assert_eq!(
+            bits,
+            FdBits {
+                nominal: 34.0,
+                data: 278.0
+            }
+        );
+        let typical = fd_frame_bits(22, false, Stuffing::Typical);
+        assert!(
+            typical.data < bits.data
+                && typical.data > fd_frame_bits(22, false, Stuffing::None).data
+        );
     }
 }

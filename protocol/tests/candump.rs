@@ -1,7 +1,10 @@
 //! candump -L lines: golden lines of every kind, and format(parse(x)) == x.
 
-use canjoint_protocol::candump::{self, Entry, LogLine, Timestamp, frame_text, parse_frame_text};
-use canjoint_protocol::{CanId, Frame, ProtocolError};
+use canjoint_protocol::candump::{
+    self, Entry, LogLine, Timestamp, fd_frame_text, frame_text, parse_any_frame_text,
+    parse_frame_text,
+};
+use canjoint_protocol::{AnyFrame, CanId, FdFlags, FdFrame, Frame, ProtocolError};
 use proptest::prelude::*;
 
 fn round_trip(line: &str) -> LogLine<'_> {
@@ -95,7 +98,9 @@ fn bad_lines_say_where() {
         ("(1436509052.249713) can0 029#GG", 30),
         ("(1436509052.249713) can0 0290#00", 26),
         ("(1436509052.249713) can0 800#00", 26),
-        ("(1436509052.249713) can0 029##100", 30),
+        ("(1436509052.249713) can0 029##", 31),
+        ("(1436509052.249713) can0 029##1G0", 32),
+        ("(1436509052.249713) can0 029##10", 32),
         ("(1436509052.249713) can0 029#R9", 31),
         ("(1436509052.249713) can0 029#001122334455667788", 46),
         ("(1436509052.249713) can0", 25),
@@ -164,5 +169,110 @@ proptest! {
         let parsed = candump::parse_line(&text).unwrap();
         prop_assert_eq!(parsed, line);
         prop_assert_eq!(parsed.to_string(), text);
+    }
+}
+
+#[test]
+fn fd_lines_round_trip() {
+    // A moteus position command with a query: extended id 0x8001, BRS, 32 bytes.
+    let line = round_trip(
+        "(1436509052.249713) can0 00008001##101000A0C05200000C07F0000003FCDCCCC3D000000000000803F11001F01130D",
+    );
+    let Entry::Fd(frame) = line.entry else {
+        panic!("{:?}", line.entry)
+    };
+    assert_eq!(frame.id(), CanId::extended(0x8001).unwrap());
+    assert!(frame.brs() && !frame.esi());
+    assert_eq!(frame.len(), 32);
+    assert_eq!(&frame.payload()[..3], [0x01, 0x00, 0x0A]);
+    assert_eq!(line.entry.frame(), None);
+    assert_eq!(line.entry.any_frame(), Some(AnyFrame::Fd(frame)));
+
+    let empty = round_trip("(0000000001.000000) can0 123##0");
+    assert_eq!(
+        empty.entry,
+        Entry::Fd(FdFrame::new(CanId::standard(0x123).unwrap(), &[], FdFlags::empty()).unwrap())
+    );
+    let text = format!("(0000000001.000000) vcan0 123##3{}", "AB".repeat(64));
+    let esi = round_trip(&text);
+    let Entry::Fd(frame) = esi.entry else {
+        panic!()
+    };
+    assert!(frame.brs() && frame.esi());
+    assert_eq!(frame.payload(), [0xAB; 64]);
+}
+
+#[test]
+fn fd_flags_digit_with_fdf_reads_and_writes_without_it() {
+    let line = candump::parse_line("(0000000001.000000) can0 123##5aabb").unwrap();
+    assert_eq!(line.to_string(), "(0000000001.000000) can0 123##1AABB");
+}
+
+#[test]
+fn fd_errors_name_the_bad_value() {
+    let flags = candump::parse_line("(0000000001.000000) can0 123##8AA").unwrap_err();
+    match &flags {
+        ProtocolError::BadLogField { value, column, .. } => {
+            assert_eq!((value.as_str(), *column), ("8", 31));
+        }
+        other => panic!("{other:?}"),
+    }
+    assert!(flags.to_string().contains("'8'"), "{flags}");
+    let length = candump::parse_line(&format!(
+        "(0000000001.000000) can0 123##1{}",
+        "00".repeat(9)
+    ))
+    .unwrap_err();
+    match &length {
+        ProtocolError::BadLogField { value, .. } => assert_eq!(value, "9 bytes"),
+        other => panic!("{other:?}"),
+    }
+    assert!(length.to_string().contains("9 bytes"), "{length}");
+    let long = candump::parse_line(&format!(
+        "(0000000001.000000) can0 123##1{}",
+        "00".repeat(65)
+    ))
+    .unwrap_err();
+    assert!(matches!(long, ProtocolError::BadLogLine { .. }), "{long:?}");
+    assert!(candump::parse_line("(0000000001.000000) can0 20000004##100").is_err());
+}
+
+#[test]
+fn fd_frame_text_for_cansend() {
+    let frame = parse_any_frame_text("00008001##1010000").unwrap();
+    let AnyFrame::Fd(fd) = frame else {
+        panic!("{frame:?}")
+    };
+    assert_eq!(fd_frame_text(&fd).to_string(), "00008001##1010000");
+    assert!(parse_frame_text("00008001##1010000").is_err());
+    assert_eq!(
+        parse_any_frame_text("02E#0000803F").unwrap(),
+        AnyFrame::Classic(parse_frame_text("02E#0000803F").unwrap())
+    );
+}
+
+fn fd_frame() -> impl Strategy<Value = FdFrame> {
+    let id = prop_oneof![
+        (0u16..=0x7FF).prop_map(|id| CanId::standard(id).unwrap()),
+        (0u32..=0x1FFF_FFFF).prop_map(|id| CanId::extended(id).unwrap()),
+    ];
+    (
+        id,
+        0usize..16,
+        proptest::collection::vec(any::<u8>(), 64),
+        0u8..4,
+    )
+        .prop_map(|(id, dlc, data, flags)| {
+            let len = usize::from(canjoint_protocol::fd::FD_LENGTHS[dlc]);
+            FdFrame::new(id, &data[..len], FdFlags::from_bits_truncate(flags)).unwrap()
+        })
+}
+
+proptest! {
+    #[test]
+    fn every_fd_frame_round_trips(frame in fd_frame(), secs in 0u64..10_000_000_000, micros in 0u32..1_000_000) {
+        let line = LogLine { timestamp: Timestamp { secs, micros }, interface: "can1", entry: Entry::Fd(frame) };
+        let text = line.to_string();
+        prop_assert_eq!(candump::parse_line(&text).unwrap(), line);
     }
 }

@@ -1,10 +1,17 @@
 //! The frame part of a candump line, which is also cansend's syntax: `02E#0000803F`,
-//! `12345678#DEAD`, `029#R`, `029#R8`, error frames `20000004#0000000000000000`.
+//! `12345678#DEAD`, `029#R`, `029#R8`, error frames `20000004#0000000000000000`, and CAN FD
+//! frames `00008001##1<data>`: two `#`, one hex digit of flags (1 = BRS, 2 = ESI; 4 = FDF,
+//! which newer kernels set on every FD frame, is accepted and not written back), then 0–64
+//! data bytes of an FD length.
 
 use std::fmt;
 
 use crate::error::ProtocolError;
+use crate::fd::{AnyFrame, FD_MAX_LEN, FdFlags, FdFrame, fd_dlc};
 use crate::frame::{CanId, Frame};
+
+/// The FD flag bit that marks the FD format itself (`CANFD_FDF` of `<linux/can.h>`).
+const FDF_FLAG: u8 = 0x04;
 
 /// `CAN_ERR_FLAG` of `<linux/can.h>`: set in the 8-digit id of an error frame.
 pub const CAN_ERR_FLAG: u32 = 0x2000_0000;
@@ -14,6 +21,8 @@ pub const CAN_ERR_FLAG: u32 = 0x2000_0000;
 pub(super) enum Part {
     /// A data frame, or a remote frame in its canonical form (`#R` for DLC 0, `#R<d>` otherwise).
     Frame(Frame),
+    /// A CAN FD frame.
+    Fd(FdFrame),
     /// A remote frame with DLC 0 written `#R0`.
     RemoteExplicitZero(CanId),
     /// An error frame: class bits and data.
@@ -47,15 +56,20 @@ pub(super) fn parse_part(text: &str, column: usize) -> Result<Part, ProtocolErro
     }
     let rest = &bytes[hash + 1..];
     let rest_column = column + hash + 1;
-    if rest.first() == Some(&b'#') {
-        return Err(bad("CAN FD frames ('##') are not supported", rest_column));
-    }
+    let fd = rest.first() == Some(&b'#');
     match hash {
         3 => {
             let id = CanId::standard(id as u16)
                 .map_err(|_| bad("3-digit CAN id above 0x7FF", column))?;
+            if fd {
+                return parse_fd(id, &rest[1..], rest_column + 1);
+            }
             parse_body(id, rest, rest_column)
         }
+        8 if fd && id & CAN_ERR_FLAG != 0 => Err(bad(
+            "an error frame cannot be a CAN FD frame ('##')",
+            rest_column,
+        )),
         8 if id & CAN_ERR_FLAG != 0 => {
             if id > (CAN_ERR_FLAG | crate::frame::EXTENDED_ID_MAX) {
                 return Err(bad(
@@ -73,6 +87,9 @@ pub(super) fn parse_part(text: &str, column: usize) -> Result<Part, ProtocolErro
         8 => {
             let id =
                 CanId::extended(id).map_err(|_| bad("8-digit CAN id above 0x1FFFFFFF", column))?;
+            if fd {
+                return parse_fd(id, &rest[1..], rest_column + 1);
+            }
             parse_body(id, rest, rest_column)
         }
         _ => Err(bad(
@@ -103,31 +120,93 @@ fn parse_body(id: CanId, rest: &[u8], column: usize) -> Result<Part, ProtocolErr
     }
 }
 
+/// The flags digit and data of an FD frame (after `##`); `column` is the flags digit's.
+fn parse_fd(id: CanId, rest: &[u8], column: usize) -> Result<Part, ProtocolError> {
+    let (&digit, data) = rest
+        .split_first()
+        .ok_or(bad("missing the CAN FD flags digit after '##'", column))?;
+    let flags = nibble(digit)
+        .filter(|f| f & !(FdFlags::all().bits() | FDF_FLAG) == 0)
+        .ok_or_else(|| ProtocolError::BadLogField {
+            reason: "CAN FD flags must be a hex digit of BRS (1), ESI (2) and FDF (4)",
+            value: char::from(digit).to_string(),
+            column,
+        })?;
+    let (bytes, len) = parse_hex::<FD_MAX_LEN>(data, column + 1, "more than 64 data bytes")?;
+    if fd_dlc(len).is_none() {
+        return Err(ProtocolError::BadLogField {
+            reason: "CAN FD data length must be 0-8, 12, 16, 20, 24, 32, 48 or 64 bytes",
+            value: format!("{len} bytes"),
+            column: column + 1,
+        });
+    }
+    FdFrame::new(id, &bytes[..len], FdFlags::from_bits_truncate(flags)).map(Part::Fd)
+}
+
 fn parse_data(rest: &[u8], column: usize) -> Result<([u8; 8], u8), ProtocolError> {
+    let (data, len) = parse_hex::<8>(rest, column, "more than 8 data bytes")?;
+    Ok((data, len as u8))
+}
+
+/// Pairs of hex digits into at most `N` bytes; `too_long` is the error for more.
+fn parse_hex<const N: usize>(
+    rest: &[u8],
+    column: usize,
+    too_long: &'static str,
+) -> Result<([u8; N], usize), ProtocolError> {
     if rest.len() % 2 != 0 {
         return Err(bad(
             "odd number of hex digits in the data",
             column + rest.len() - 1,
         ));
     }
-    if rest.len() > 16 {
-        return Err(bad("more than 8 data bytes", column + 16));
+    if rest.len() > 2 * N {
+        return Err(bad(too_long, column + 2 * N));
     }
-    let mut data = [0u8; 8];
+    let mut data = [0u8; N];
     for (i, pair) in rest.chunks_exact(2).enumerate() {
         let high = nibble(pair[0]).ok_or(bad("data is not hexadecimal", column + 2 * i))?;
         let low = nibble(pair[1]).ok_or(bad("data is not hexadecimal", column + 2 * i + 1))?;
         data[i] = high << 4 | low;
     }
-    Ok((data, (rest.len() / 2) as u8))
+    Ok((data, rest.len() / 2))
 }
 
-/// Parses cansend frame text (`02E#0000803F`, `029#R`) into a data or remote frame.
+/// Parses cansend frame text (`02E#0000803F`, `029#R`) into a classic data or remote frame.
 pub fn parse_frame_text(text: &str) -> Result<Frame, ProtocolError> {
+    match parse_any_frame_text(text)? {
+        AnyFrame::Classic(frame) => Ok(frame),
+        AnyFrame::Fd(_) => Err(bad(
+            "a CAN FD frame ('##') where a classic one is needed",
+            1,
+        )),
+    }
+}
+
+/// Parses cansend frame text, classic (`02E#0000803F`) or FD (`00008001##1010000`).
+pub fn parse_any_frame_text(text: &str) -> Result<AnyFrame, ProtocolError> {
     match parse_part(text, 1)? {
-        Part::Frame(frame) => Ok(frame),
-        Part::RemoteExplicitZero(id) => Frame::remote(id, 0),
+        Part::Frame(frame) => Ok(AnyFrame::Classic(frame)),
+        Part::Fd(frame) => Ok(AnyFrame::Fd(frame)),
+        Part::RemoteExplicitZero(id) => Frame::remote(id, 0).map(AnyFrame::Classic),
         Part::Error { .. } => Err(bad("an error frame cannot be sent", 1)),
+    }
+}
+
+/// The FD frame as cansend / candump write it: id, `##`, the flags digit (BRS 1, ESI 2), the
+/// data in uppercase hex.
+pub fn fd_frame_text(frame: &FdFrame) -> FdFrameText {
+    FdFrameText(*frame)
+}
+
+/// [`fd_frame_text`]'s `Display` value.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FdFrameText(FdFrame);
+
+impl fmt::Display for FdFrameText {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}##{:X}", self.0.id(), self.0.flags().bits())?;
+        write_hex(f, self.0.payload())
     }
 }
 
