@@ -174,4 +174,16 @@ pub enum ProtocolError {
         /// The type of the value given.
         actual: &'static str,
     },
+    /// A value outside the range its field can carry.
+    #[error("{field} = {value} is outside {min}..={max}")]
+    ValueOutOfBounds {
+        /// The name of the field.
+        field: &'static str,
+        /// The rejected value.
+        value: f64,
+        /// The smallest accepted value.
+        min: f64,
+        /// The largest accepted value.
+        max: f64,
+    },
 }

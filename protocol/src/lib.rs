@@ -8,6 +8,8 @@
 //! - [`odrive`]: ODrive CANSimple, fw 0.6 ([`odrive::Profile::Fw06`]) and fw 0.5
 //!   ([`odrive::Profile::Fw05`]), typed messages in the drive's units.
 //! - [`mit`]: MIT mode (Mini Cheetah protocol: CubeMars AK, T-Motor, Damiao), with range presets.
+//! - [`moteus`]: mjbots moteus's register protocol over CAN FD: ids, multiplex subframes,
+//!   register scalings, position / torque / current / stop / brake commands, queries, replies.
 //! - [`candump`]: candump `-L` log lines and cansend frame text, classic and FD (`##`).
 //! - [`socketcand`]: the socketcand raw-mode ASCII protocol.
 //! - with the `socketcan` feature, `TryFrom` conversions to and from the socketcan crate's
@@ -40,6 +42,7 @@ pub mod fd;
 mod finite;
 pub mod frame;
 pub mod mit;
+pub mod moteus;
 mod number;
 pub mod odrive;
 #[cfg(feature = "socketcan")]
