@@ -24,13 +24,14 @@ if cargo tree -p canjoint-gateway --no-default-features --prefix none | grep -q 
     exit 1
 fi
 
-echo "== python clients and references (python-can, mcap, eclipse-zenoh, rosbags, damiao-motor, odrive-can with cantools) in a venv under target/"
+echo "== python clients and references (python-can, mcap, eclipse-zenoh, rosbags, damiao-motor, odrive-can with cantools, moteus, robstride-dynamics, CyberGearDriver) in a venv under target/"
 venv=target/test-venv
 if [ ! -x "$venv/bin/python" ]; then
     python3 -m venv "$venv"
 fi
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check python-can mcap rosbags \
-    damiao-motor==1.0.6 odrive-can==2.1.0 cantools==45.1.0 -r scripts/requirements-zenoh.txt
+    damiao-motor==1.0.6 odrive-can==2.1.0 cantools==45.1.0 \
+    moteus==1.1.1 robstride-dynamics==0.0.1 CyberGearDriver==0.2.0 -r scripts/requirements-zenoh.txt
 export CANJOINT_PYTHON="$PWD/$venv/bin/python"
 
 echo "== build every test and binary first (not under load)"
