@@ -186,4 +186,12 @@ pub enum ProtocolError {
         /// The largest accepted value.
         max: f64,
     },
+    /// A frame or parameter the drive model does not have.
+    #[error("{what} does not exist on the {model}")]
+    NotOnModel {
+        /// What was asked for.
+        what: &'static str,
+        /// The model's name.
+        model: &'static str,
+    },
 }

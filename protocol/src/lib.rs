@@ -10,6 +10,8 @@
 //! - [`mit`]: MIT mode (Mini Cheetah protocol: CubeMars AK, T-Motor, Damiao), with range presets.
 //! - [`moteus`]: mjbots moteus's register protocol over CAN FD: ids, multiplex subframes,
 //!   register scalings, position / torque / current / stop / brake commands, queries, replies.
+//! - [`robstride`]: the RobStride (RS00–RS06, EL05) and Xiaomi CyberGear private protocol:
+//!   29-bit ids, operation control, feedback, parameters by name and fault reports, per model.
 //! - [`candump`]: candump `-L` log lines and cansend frame text, classic and FD (`##`).
 //! - [`socketcand`]: the socketcand raw-mode ASCII protocol.
 //! - with the `socketcan` feature, `TryFrom` conversions to and from the socketcan crate's
@@ -45,6 +47,7 @@ pub mod mit;
 pub mod moteus;
 mod number;
 pub mod odrive;
+pub mod robstride;
 #[cfg(feature = "socketcan")]
 mod socketcan_frame;
 pub mod socketcand;
