@@ -136,6 +136,12 @@ pub enum ProtocolError {
         /// The payload length.
         len: usize,
     },
+    /// A CAN FD frame where only classic frames can go (a classic socket or bus).
+    #[error("a CAN FD frame of {len} bytes cannot go on a classic CAN bus")]
+    FdOnClassicBus {
+        /// The payload length.
+        len: usize,
+    },
     /// A malformed field of a candump `-L` line, with the text that is wrong.
     #[error("bad candump line at column {column}: {reason} ('{value}')")]
     BadLogField {

@@ -1,6 +1,7 @@
 //! The CAN frame value shared by every codec, bus and node.
 
 use crate::error::ProtocolError;
+use crate::fd::{FD_MAX_LEN, FdFlags, fd_dlc, fd_len_for};
 
 /// Largest standard (11-bit) identifier.
 pub const STANDARD_ID_MAX: u16 = 0x7FF;
@@ -80,34 +81,42 @@ impl serde::Serialize for CanId {
     }
 }
 
-/// A classic CAN frame: a data frame with 0–8 bytes, or a remote (RTR) frame with a DLC.
+/// What kind of frame a [`Frame`] is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum FrameKind {
+    /// A classic CAN 2.0 data frame, 0–8 bytes.
+    Data,
+    /// A classic remote (RTR) frame, asking for `dlc` bytes.
+    Remote,
+    /// A CAN FD frame, 0–64 bytes of an FD length, with its flags.
+    Fd(FdFlags),
+}
+
+/// A CAN frame: a classic data frame with 0–8 bytes, a classic remote (RTR) frame with a DLC,
+/// or a CAN FD frame with 0–64 bytes of one of the [`FD_LENGTHS`](crate::fd::FD_LENGTHS) and
+/// its BRS / ESI flags. One type serves every bus, codec and node: a classic bus refuses the FD
+/// kind where it sends.
 ///
-/// Stored inline (no heap). Construct with [`Frame::data`] or [`Frame::remote`].
+/// Stored inline (no heap). Construct with [`Frame::data`], [`Frame::remote`], [`Frame::fd`]
+/// or [`Frame::fd_padded`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct Frame {
     id: CanId,
-    remote: bool,
+    kind: FrameKind,
     len: u8,
-    bytes: [u8; 8],
+    bytes: [u8; FD_MAX_LEN],
 }
 
 impl Frame {
-    /// A data frame; fails if `data` is longer than 8 bytes.
+    /// A classic data frame; fails if `data` is longer than 8 bytes.
     pub fn data(id: CanId, data: &[u8]) -> Result<Self, ProtocolError> {
         if data.len() > 8 {
             return Err(ProtocolError::DataTooLong { len: data.len() });
         }
-        let mut bytes = [0u8; 8];
-        bytes[..data.len()].copy_from_slice(data);
-        Ok(Frame {
-            id,
-            remote: false,
-            len: data.len() as u8,
-            bytes,
-        })
+        Ok(Self::filled(id, FrameKind::Data, data, 0))
     }
 
-    /// A remote (RTR) frame; fails if `dlc` is above 8.
+    /// A classic remote (RTR) frame; fails if `dlc` is above 8.
     pub fn remote(id: CanId, dlc: u8) -> Result<Self, ProtocolError> {
         if dlc > 8 {
             return Err(ProtocolError::DataTooLong {
@@ -116,10 +125,42 @@ impl Frame {
         }
         Ok(Frame {
             id,
-            remote: true,
+            kind: FrameKind::Remote,
             len: dlc,
-            bytes: [0; 8],
+            bytes: [0; FD_MAX_LEN],
         })
+    }
+
+    /// A CAN FD frame carrying exactly `data`; fails unless its length is an FD length.
+    pub fn fd(id: CanId, data: &[u8], flags: FdFlags) -> Result<Self, ProtocolError> {
+        fd_dlc(data.len()).ok_or(ProtocolError::FdLength { len: data.len() })?;
+        Ok(Self::filled(id, FrameKind::Fd(flags), data, 0))
+    }
+
+    /// A CAN FD frame carrying `data` followed by `pad` bytes up to the next FD length; fails
+    /// above 64 bytes.
+    pub fn fd_padded(
+        id: CanId,
+        data: &[u8],
+        flags: FdFlags,
+        pad: u8,
+    ) -> Result<Self, ProtocolError> {
+        let len = fd_len_for(data.len()).ok_or(ProtocolError::FdLength { len: data.len() })?;
+        let mut frame = Self::filled(id, FrameKind::Fd(flags), data, pad);
+        frame.len = len;
+        Ok(frame)
+    }
+
+    /// `data` (at most 64 bytes, checked by the callers) with the rest of the buffer `pad`.
+    fn filled(id: CanId, kind: FrameKind, data: &[u8], pad: u8) -> Self {
+        let mut bytes = [pad; FD_MAX_LEN];
+        bytes[..data.len()].copy_from_slice(data);
+        Frame {
+            id,
+            kind,
+            len: data.len() as u8,
+            bytes,
+        }
     }
 
     /// The identifier.
@@ -127,22 +168,51 @@ impl Frame {
         self.id
     }
 
-    /// True for a remote (RTR) frame.
-    pub fn is_remote(&self) -> bool {
-        self.remote
+    /// The frame's kind.
+    pub fn kind(&self) -> FrameKind {
+        self.kind
     }
 
-    /// The data length code (payload length of a data frame, requested length of a remote frame).
+    /// True for a remote (RTR) frame.
+    pub fn is_remote(&self) -> bool {
+        self.kind == FrameKind::Remote
+    }
+
+    /// True for a CAN FD frame.
+    pub fn is_fd(&self) -> bool {
+        matches!(self.kind, FrameKind::Fd(_))
+    }
+
+    /// An FD frame's flags, `None` for a classic frame.
+    pub fn fd_flags(&self) -> Option<FdFlags> {
+        match self.kind {
+            FrameKind::Fd(flags) => Some(flags),
+            _ => None,
+        }
+    }
+
+    /// The payload length of a data or FD frame (padding included), the requested length of a
+    /// remote frame.
     pub fn dlc(&self) -> u8 {
         self.len
     }
 
     /// The payload; empty for a remote frame.
     pub fn payload(&self) -> &[u8] {
-        if self.remote {
+        if self.is_remote() {
             &[]
         } else {
             &self.bytes[..usize::from(self.len)]
+        }
+    }
+
+    /// The same id and payload as a classic data frame (a drive answers a classic request
+    /// classically); fails above 8 bytes. FD flags have no classic meaning and are dropped; a
+    /// remote frame comes back as it is.
+    pub fn to_classic(&self) -> Result<Self, ProtocolError> {
+        match self.kind {
+            FrameKind::Remote => Ok(*self),
+            _ => Frame::data(self.id, self.payload()),
         }
     }
 }

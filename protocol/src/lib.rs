@@ -1,8 +1,8 @@
 //! canjoint-protocol: the pure CAN codec of canjoint (no I/O, no allocation per frame).
 //!
-//! - [`frame`]: the classic CAN [`Frame`] and [`CanId`] every codec, bus and node shares.
-//! - [`fd`]: CAN FD frames ([`FdFrame`], up to 64 bytes, BRS and ESI) and [`AnyFrame`], either
-//!   kind.
+//! - [`frame`]: the CAN [`Frame`] (classic data or remote, or CAN FD) and [`CanId`] every
+//!   codec, bus and node shares.
+//! - [`fd`]: CAN FD's lengths (up to 64 bytes) and flags ([`FdFlags`]: BRS and ESI).
 //! - [`wire`]: how many bits a classic or FD frame takes on the wire, for a bus budget.
 //! - [`drive`]: [`DriveProtocol`], which protocol a bus speaks.
 //! - [`odrive`]: ODrive CANSimple, fw 0.6 ([`odrive::Profile::Fw06`]) and fw 0.5
@@ -55,6 +55,6 @@ pub mod wire;
 
 pub use drive::{DriveProtocol, ProtocolChoice};
 pub use error::ProtocolError;
-pub use fd::{AnyFrame, FdFlags, FdFrame};
-pub use frame::{CanId, Frame, TimedFrame};
+pub use fd::FdFlags;
+pub use frame::{CanId, Frame, FrameKind, TimedFrame};
 pub use number::Shortest;

@@ -1,5 +1,6 @@
 //! Conversion between [`Frame`] and the `socketcan` crate's frame types (feature `socketcan`):
-//! the one place where a frame crosses into a Linux SocketCAN socket and back.
+//! the one place where a frame crosses into a Linux SocketCAN socket and back. A classic
+//! socket takes [`CanFrame`], which has no FD kind; an FD socket takes [`CanAnyFrame`].
 //!
 //! ```
 //! use canjoint_protocol::{CanId, Frame};
@@ -10,26 +11,43 @@
 //! # Ok::<(), canjoint_protocol::ProtocolError>(())
 //! ```
 
-use socketcan::{CanFrame, EmbeddedFrame, ExtendedId, Id, StandardId};
+use socketcan::{CanAnyFrame, CanFdFrame, CanFrame, EmbeddedFrame, ExtendedId, Id, StandardId};
 
-use crate::{CanId, Frame, ProtocolError};
+use crate::{CanId, FdFlags, Frame, ProtocolError};
+
+/// The socketcan crate's id of `frame`. Our ids are range-checked when built, so this fails
+/// only where the two crates' limits could disagree.
+fn socketcan_id(frame: &Frame) -> Result<Id, ProtocolError> {
+    let out_of_range = || ProtocolError::IdOutOfRange {
+        id: frame.id().raw(),
+        extended: frame.id().is_extended(),
+    };
+    Ok(match frame.id().as_standard() {
+        Some(raw) => StandardId::new(raw).ok_or_else(out_of_range)?.into(),
+        None => ExtendedId::new(frame.id().raw())
+            .ok_or_else(out_of_range)?
+            .into(),
+    })
+}
+
+fn our_id(id: Id) -> Result<CanId, ProtocolError> {
+    match id {
+        Id::Standard(id) => CanId::standard(id.as_raw()),
+        Id::Extended(id) => CanId::extended(id.as_raw()),
+    }
+}
 
 impl TryFrom<&Frame> for CanFrame {
     type Error = ProtocolError;
 
-    /// Our ids are range-checked when built, so this fails only where the two crates'
-    /// classic-frame limits could disagree.
+    /// A classic frame; an FD frame is [`ProtocolError::FdOnClassicBus`].
     fn try_from(frame: &Frame) -> Result<Self, ProtocolError> {
-        let out_of_range = || ProtocolError::IdOutOfRange {
-            id: frame.id().raw(),
-            extended: frame.id().is_extended(),
-        };
-        let id: Id = match frame.id().as_standard() {
-            Some(raw) => StandardId::new(raw).ok_or_else(out_of_range)?.into(),
-            None => ExtendedId::new(frame.id().raw())
-                .ok_or_else(out_of_range)?
-                .into(),
-        };
+        if frame.is_fd() {
+            return Err(ProtocolError::FdOnClassicBus {
+                len: frame.payload().len(),
+            });
+        }
+        let id = socketcan_id(frame)?;
         let converted = if frame.is_remote() {
             CanFrame::new_remote(id, usize::from(frame.dlc()))
         } else {
@@ -47,10 +65,7 @@ impl TryFrom<&CanFrame> for Frame {
     /// A data or remote frame; an error frame is [`ProtocolError::ErrorFrame`] (decode it
     /// with the socketcan crate's error types instead).
     fn try_from(frame: &CanFrame) -> Result<Self, ProtocolError> {
-        let id = match frame.id() {
-            Id::Standard(id) => CanId::standard(id.as_raw())?,
-            Id::Extended(id) => CanId::extended(id.as_raw())?,
-        };
+        let id = our_id(frame.id())?;
         match frame {
             CanFrame::Data(_) => Frame::data(id, frame.data()),
             CanFrame::Remote(_) => Frame::remote(
@@ -59,6 +74,44 @@ impl TryFrom<&CanFrame> for Frame {
                     .map_err(|_| ProtocolError::DataTooLong { len: frame.dlc() })?,
             ),
             CanFrame::Error(_) => Err(ProtocolError::ErrorFrame),
+        }
+    }
+}
+
+impl TryFrom<&Frame> for CanAnyFrame {
+    type Error = ProtocolError;
+
+    /// Any frame, for an FD socket: classic frames stay classic.
+    fn try_from(frame: &Frame) -> Result<Self, ProtocolError> {
+        let Some(flags) = frame.fd_flags() else {
+            return CanFrame::try_from(frame).map(CanAnyFrame::from);
+        };
+        let mut kernel_flags = socketcan::id::FdFlags::empty();
+        kernel_flags.set(socketcan::id::FdFlags::BRS, flags.contains(FdFlags::BRS));
+        kernel_flags.set(socketcan::id::FdFlags::ESI, flags.contains(FdFlags::ESI));
+        CanFdFrame::with_flags(socketcan_id(frame)?, frame.payload(), kernel_flags)
+            .map(CanAnyFrame::Fd)
+            .ok_or(ProtocolError::FdLength {
+                len: frame.payload().len(),
+            })
+    }
+}
+
+impl TryFrom<&CanAnyFrame> for Frame {
+    type Error = ProtocolError;
+
+    /// A classic, remote or FD frame; an error frame is [`ProtocolError::ErrorFrame`].
+    fn try_from(frame: &CanAnyFrame) -> Result<Self, ProtocolError> {
+        match frame {
+            CanAnyFrame::Normal(f) => Frame::try_from(&CanFrame::Data(*f)),
+            CanAnyFrame::Remote(f) => Frame::try_from(&CanFrame::Remote(*f)),
+            CanAnyFrame::Error(_) => Err(ProtocolError::ErrorFrame),
+            CanAnyFrame::Fd(f) => {
+                let mut flags = FdFlags::empty();
+                flags.set(FdFlags::BRS, f.is_brs());
+                flags.set(FdFlags::ESI, f.is_esi());
+                Frame::fd(our_id(f.id())?, f.data(), flags)
+            }
         }
     }
 }
@@ -98,6 +151,29 @@ mod tests {
             );
             assert_eq!(can_frame.dlc(), usize::from(frame.dlc()), "{frame:?}");
             assert_eq!(Frame::try_from(&can_frame).unwrap(), frame);
+        }
+    }
+
+    #[test]
+    fn fd_frames_cross_an_fd_socket_and_are_refused_by_a_classic_one() {
+        let id = CanId::extended(0x8001).unwrap();
+        for flags in [FdFlags::empty(), FdFlags::BRS, FdFlags::BRS | FdFlags::ESI] {
+            for len in crate::fd::FD_LENGTHS {
+                let payload: Vec<u8> = (0..len).collect();
+                let frame = Frame::fd(id, &payload, flags).unwrap();
+                let any = CanAnyFrame::try_from(&frame).unwrap();
+                assert!(matches!(any, CanAnyFrame::Fd(_)), "{frame:?}");
+                assert_eq!(Frame::try_from(&any).unwrap(), frame);
+                assert!(matches!(
+                    CanFrame::try_from(&frame),
+                    Err(ProtocolError::FdOnClassicBus { .. })
+                ));
+            }
+        }
+        for frame in frames() {
+            let any = CanAnyFrame::try_from(&frame).unwrap();
+            assert!(!matches!(any, CanAnyFrame::Fd(_)), "classic stays classic");
+            assert_eq!(Frame::try_from(&any).unwrap(), frame);
         }
     }
 

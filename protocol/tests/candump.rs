@@ -1,10 +1,7 @@
 //! candump -L lines: golden lines of every kind, and format(parse(x)) == x.
 
-use canjoint_protocol::candump::{
-    self, Entry, LogLine, Timestamp, fd_frame_text, frame_text, parse_any_frame_text,
-    parse_frame_text,
-};
-use canjoint_protocol::{AnyFrame, CanId, FdFlags, FdFrame, Frame, ProtocolError};
+use canjoint_protocol::candump::{self, Entry, LogLine, Timestamp, frame_text, parse_frame_text};
+use canjoint_protocol::{CanId, FdFlags, Frame, ProtocolError};
 use proptest::prelude::*;
 
 fn round_trip(line: &str) -> LogLine<'_> {
@@ -178,27 +175,21 @@ fn fd_lines_round_trip() {
     let line = round_trip(
         "(1436509052.249713) can0 00008001##101000A0C05200000C07F0000003FCDCCCC3D000000000000803F11001F01130D",
     );
-    let Entry::Fd(frame) = line.entry else {
-        panic!("{:?}", line.entry)
-    };
+    let frame = line.entry.frame().expect("a frame");
     assert_eq!(frame.id(), CanId::extended(0x8001).unwrap());
-    assert!(frame.brs() && !frame.esi());
-    assert_eq!(frame.len(), 32);
+    assert_eq!(frame.fd_flags(), Some(FdFlags::BRS));
+    assert_eq!(frame.dlc(), 32);
     assert_eq!(&frame.payload()[..3], [0x01, 0x00, 0x0A]);
-    assert_eq!(line.entry.frame(), None);
-    assert_eq!(line.entry.any_frame(), Some(AnyFrame::Fd(frame)));
 
     let empty = round_trip("(0000000001.000000) can0 123##0");
     assert_eq!(
         empty.entry,
-        Entry::Fd(FdFrame::new(CanId::standard(0x123).unwrap(), &[], FdFlags::empty()).unwrap())
+        Entry::Frame(Frame::fd(CanId::standard(0x123).unwrap(), &[], FdFlags::empty()).unwrap())
     );
     let text = format!("(0000000001.000000) vcan0 123##3{}", "AB".repeat(64));
     let esi = round_trip(&text);
-    let Entry::Fd(frame) = esi.entry else {
-        panic!()
-    };
-    assert!(frame.brs() && frame.esi());
+    let frame = esi.entry.frame().unwrap();
+    assert_eq!(frame.fd_flags(), Some(FdFlags::BRS | FdFlags::ESI));
     assert_eq!(frame.payload(), [0xAB; 64]);
 }
 
@@ -239,19 +230,15 @@ fn fd_errors_name_the_bad_value() {
 
 #[test]
 fn fd_frame_text_for_cansend() {
-    let frame = parse_any_frame_text("00008001##1010000").unwrap();
-    let AnyFrame::Fd(fd) = frame else {
-        panic!("{frame:?}")
-    };
-    assert_eq!(fd_frame_text(&fd).to_string(), "00008001##1010000");
-    assert!(parse_frame_text("00008001##1010000").is_err());
-    assert_eq!(
-        parse_any_frame_text("02E#0000803F").unwrap(),
-        AnyFrame::Classic(parse_frame_text("02E#0000803F").unwrap())
-    );
+    let fd = parse_frame_text("00008001##1010000").unwrap();
+    assert!(fd.is_fd());
+    assert_eq!(frame_text(&fd).to_string(), "00008001##1010000");
+    let classic = parse_frame_text("02E#0000803F").unwrap();
+    assert!(!classic.is_fd());
+    assert_eq!(frame_text(&classic).to_string(), "02E#0000803F");
 }
 
-fn fd_frame() -> impl Strategy<Value = FdFrame> {
+fn fd_frame() -> impl Strategy<Value = Frame> {
     let id = prop_oneof![
         (0u16..=0x7FF).prop_map(|id| CanId::standard(id).unwrap()),
         (0u32..=0x1FFF_FFFF).prop_map(|id| CanId::extended(id).unwrap()),
@@ -264,14 +251,14 @@ fn fd_frame() -> impl Strategy<Value = FdFrame> {
     )
         .prop_map(|(id, dlc, data, flags)| {
             let len = usize::from(canjoint_protocol::fd::FD_LENGTHS[dlc]);
-            FdFrame::new(id, &data[..len], FdFlags::from_bits_truncate(flags)).unwrap()
+            Frame::fd(id, &data[..len], FdFlags::from_bits_truncate(flags)).unwrap()
         })
 }
 
 proptest! {
     #[test]
     fn every_fd_frame_round_trips(frame in fd_frame(), secs in 0u64..10_000_000_000, micros in 0u32..1_000_000) {
-        let line = LogLine { timestamp: Timestamp { secs, micros }, interface: "can1", entry: Entry::Fd(frame) };
+        let line = LogLine { timestamp: Timestamp { secs, micros }, interface: "can1", entry: Entry::Frame(frame) };
         let text = line.to_string();
         prop_assert_eq!(candump::parse_line(&text).unwrap(), line);
     }

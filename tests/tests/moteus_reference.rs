@@ -26,7 +26,7 @@ use canjoint_protocol::moteus::{
     self, Addressing, PositionCommand, PositionResolution, Quantity, QueryResolution, Raw,
     Resolution,
 };
-use canjoint_protocol::{FdFrame, ProtocolError};
+use canjoint_protocol::{Frame, ProtocolError};
 use canjoint_system_tests::python_reference;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -141,7 +141,7 @@ fn random_value(
 struct Case {
     to: Addressing,
     query: Option<QueryResolution>,
-    ours: FdFrame,
+    ours: Frame,
     request: Value,
 }
 
@@ -247,7 +247,7 @@ fn current_case(rng: &mut ChaCha8Rng) -> Case {
     }
 }
 
-type Encoder = fn(&Addressing, Option<&QueryResolution>) -> Result<FdFrame, ProtocolError>;
+type Encoder = fn(&Addressing, Option<&QueryResolution>) -> Result<Frame, ProtocolError>;
 
 fn mode_only_case(rng: &mut ChaCha8Rng, encode: Encoder) -> Case {
     let to = random_addressing(rng);
@@ -289,11 +289,18 @@ fn check_frame(kind: &str, case: &Case, theirs: &Value) {
         "{}",
         context()
     );
-    assert_eq!(theirs[2].as_bool(), Some(ours.brs()), "{}", context());
+    assert!(ours.is_fd(), "{}", context());
+    assert_eq!(
+        theirs[2].as_bool(),
+        ours.fd_flags()
+            .map(|f| f.contains(canjoint_protocol::FdFlags::BRS)),
+        "{}",
+        context()
+    );
     let data = theirs[3].as_str().unwrap();
     let n = data.len() / 2;
     assert_eq!(
-        Some(ours.len()),
+        Some(ours.payload().len()),
         fd_len_for(n).map(usize::from),
         "{}",
         context()

@@ -200,10 +200,10 @@ pub enum BusError {
     )]
     NoSim,
     /// A frame the transport cannot encode.
-    #[error("{frame:?}: {error}")]
+    #[error("{frame}: {error}")]
     Unencodable {
-        /// The frame.
-        frame: Frame,
+        /// The frame, as cansend text.
+        frame: String,
         /// Why.
         error: canjoint_protocol::ProtocolError,
     },
@@ -217,14 +217,24 @@ pub enum BusError {
         /// The request's CAN id.
         id: canjoint_protocol::CanId,
     },
+    /// A CAN FD frame on a transport or interface without FD.
+    #[error("{bus}: {reason}, so the CAN FD frame for id 0x{id} cannot be sent")]
+    NoFdFrames {
+        /// The bus.
+        bus: String,
+        /// Why it carries no FD.
+        reason: &'static str,
+        /// The frame's CAN id.
+        id: canjoint_protocol::CanId,
+    },
     /// Buses joined into one that cannot be.
     #[error("{0}")]
     Join(JoinProblem),
     /// A frame addressed to no drive of the joined buses.
-    #[error("{frame:?} is for no drive on {bus}: nothing to send it on")]
+    #[error("{frame} is for no drive on {bus}: nothing to send it on")]
     NoRoute {
-        /// The frame.
-        frame: Frame,
+        /// The frame, as cansend text.
+        frame: String,
         /// The joined buses.
         bus: String,
     },

@@ -122,7 +122,7 @@ impl Bus for MultiBus {
         let route = self
             .route_of_frame(frame)
             .ok_or_else(|| BusError::NoRoute {
-                frame: *frame,
+                frame: canjoint_protocol::candump::frame_text(frame).to_string(),
                 bus: self.describe(),
             })?;
         self.routes[route].io.send(frame)

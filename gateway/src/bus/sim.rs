@@ -348,7 +348,7 @@ impl SimBus {
                     .any(|&(id, protocol)| protocol.addressee(frame) == Some(id))
             })
             .ok_or_else(|| BusError::NoRoute {
-                frame: *frame,
+                frame: canjoint_protocol::candump::frame_text(frame).to_string(),
                 bus: self.describe(),
             })
     }

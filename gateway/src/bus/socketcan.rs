@@ -65,7 +65,7 @@ impl Link for SocketCanLink {
 
     fn send_frame(&mut self, frame: &Frame) -> Result<(), BusError> {
         let can_frame = CanFrame::try_from(frame).map_err(|error| BusError::Unencodable {
-            frame: *frame,
+            frame: canjoint_protocol::candump::frame_text(frame).to_string(),
             error,
         })?;
         let queue_full = |e: &io::Error| {

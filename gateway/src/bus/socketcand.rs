@@ -410,6 +410,13 @@ impl Link for SocketcandLink {
     }
 
     fn send_frame(&mut self, frame: &Frame) -> Result<(), BusError> {
+        if frame.is_fd() {
+            return Err(BusError::NoFdFrames {
+                bus: self.port.name().to_owned(),
+                reason: "socketcand's protocol has no CAN FD frames",
+                id: frame.id(),
+            });
+        }
         if frame.is_remote() {
             return Err(BusError::NoRemoteFrames {
                 bus: self.port.name().to_owned(),

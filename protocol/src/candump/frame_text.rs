@@ -7,8 +7,8 @@
 use std::fmt;
 
 use crate::error::ProtocolError;
-use crate::fd::{AnyFrame, FD_MAX_LEN, FdFlags, FdFrame, fd_dlc};
-use crate::frame::{CanId, Frame};
+use crate::fd::{FD_MAX_LEN, FdFlags, fd_dlc};
+use crate::frame::{CanId, Frame, FrameKind};
 
 /// The FD flag bit that marks the FD format itself (`CANFD_FDF` of `<linux/can.h>`).
 const FDF_FLAG: u8 = 0x04;
@@ -19,10 +19,9 @@ pub const CAN_ERR_FLAG: u32 = 0x2000_0000;
 /// A parsed frame part.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(super) enum Part {
-    /// A data frame, or a remote frame in its canonical form (`#R` for DLC 0, `#R<d>` otherwise).
+    /// A data frame, a remote frame in its canonical form (`#R` for DLC 0, `#R<d>` otherwise),
+    /// or a CAN FD frame.
     Frame(Frame),
-    /// A CAN FD frame.
-    Fd(FdFrame),
     /// A remote frame with DLC 0 written `#R0`.
     RemoteExplicitZero(CanId),
     /// An error frame: class bits and data.
@@ -140,7 +139,7 @@ fn parse_fd(id: CanId, rest: &[u8], column: usize) -> Result<Part, ProtocolError
             column: column + 1,
         });
     }
-    FdFrame::new(id, &bytes[..len], FdFlags::from_bits_truncate(flags)).map(Part::Fd)
+    Frame::fd(id, &bytes[..len], FdFlags::from_bits_truncate(flags)).map(Part::Frame)
 }
 
 fn parse_data(rest: &[u8], column: usize) -> Result<([u8; 8], u8), ProtocolError> {
@@ -172,46 +171,18 @@ fn parse_hex<const N: usize>(
     Ok((data, rest.len() / 2))
 }
 
-/// Parses cansend frame text (`02E#0000803F`, `029#R`) into a classic data or remote frame.
+/// Parses cansend frame text: classic (`02E#0000803F`, `029#R`) or FD (`00008001##1010000`).
 pub fn parse_frame_text(text: &str) -> Result<Frame, ProtocolError> {
-    match parse_any_frame_text(text)? {
-        AnyFrame::Classic(frame) => Ok(frame),
-        AnyFrame::Fd(_) => Err(bad(
-            "a CAN FD frame ('##') where a classic one is needed",
-            1,
-        )),
-    }
-}
-
-/// Parses cansend frame text, classic (`02E#0000803F`) or FD (`00008001##1010000`).
-pub fn parse_any_frame_text(text: &str) -> Result<AnyFrame, ProtocolError> {
     match parse_part(text, 1)? {
-        Part::Frame(frame) => Ok(AnyFrame::Classic(frame)),
-        Part::Fd(frame) => Ok(AnyFrame::Fd(frame)),
-        Part::RemoteExplicitZero(id) => Frame::remote(id, 0).map(AnyFrame::Classic),
+        Part::Frame(frame) => Ok(frame),
+        Part::RemoteExplicitZero(id) => Frame::remote(id, 0),
         Part::Error { .. } => Err(bad("an error frame cannot be sent", 1)),
     }
 }
 
-/// The FD frame as cansend / candump write it: id, `##`, the flags digit (BRS 1, ESI 2), the
-/// data in uppercase hex.
-pub fn fd_frame_text(frame: &FdFrame) -> FdFrameText {
-    FdFrameText(*frame)
-}
-
-/// [`fd_frame_text`]'s `Display` value.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct FdFrameText(FdFrame);
-
-impl fmt::Display for FdFrameText {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}##{:X}", self.0.id(), self.0.flags().bits())?;
-        write_hex(f, self.0.payload())
-    }
-}
-
 /// The frame as cansend / candump write it: uppercase hex, id `%03X` or `%08X`,
-/// remote frames `#R` (DLC 0) or `#R<dlc>`.
+/// remote frames `#R` (DLC 0) or `#R<dlc>`, FD frames `##` with the flags digit (BRS 1, ESI 2)
+/// before the data.
 pub fn frame_text(frame: &Frame) -> FrameText {
     FrameText(*frame)
 }
@@ -227,11 +198,17 @@ pub(super) fn write_hex(f: &mut fmt::Formatter<'_>, data: &[u8]) -> fmt::Result 
 impl fmt::Display for FrameText {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(f, "{}", self.0.id())?;
-        f.write_str("#")?;
-        match (self.0.is_remote(), self.0.dlc()) {
-            (true, 0) => f.write_str("R"),
-            (true, dlc) => write!(f, "R{dlc}"),
-            (false, _) => write_hex(f, self.0.payload()),
+        match (self.0.kind(), self.0.dlc()) {
+            (FrameKind::Remote, 0) => f.write_str("#R"),
+            (FrameKind::Remote, dlc) => write!(f, "#R{dlc}"),
+            (FrameKind::Data, _) => {
+                f.write_str("#")?;
+                write_hex(f, self.0.payload())
+            }
+            (FrameKind::Fd(flags), _) => {
+                write!(f, "##{:X}", flags.bits())?;
+                write_hex(f, self.0.payload())
+            }
         }
     }
 }

@@ -5,20 +5,17 @@
 //! cansend frame part (see [`frame_text`]). Error frames carry `CAN_ERR_FLAG` (0x20000000) in an
 //! 8-digit id. Parsing accepts lowercase hex and shorter second fields too; formatting writes the
 //! canonical form, so `format(parse(line)) == line` for every line candump writes. CAN FD
-//! lines (`##<flags><data>`) are [`Entry::Fd`]; their FDF flag bit is not written back.
+//! lines (`##<flags><data>`) are [`Entry::Frame`]s of the FD kind; their FDF flag bit is not
+//! written back.
 
 mod frame_text;
 
 use std::fmt;
 
 pub use crate::socketcand::Timestamp;
-pub use frame_text::{
-    CAN_ERR_FLAG, FdFrameText, FrameText, fd_frame_text, frame_text, parse_any_frame_text,
-    parse_frame_text,
-};
+pub use frame_text::{CAN_ERR_FLAG, FrameText, frame_text, parse_frame_text};
 
 use crate::error::ProtocolError;
-use crate::fd::{AnyFrame, FdFrame};
 use crate::frame::{CanId, Frame};
 use frame_text::{Part, parse_part, write_hex};
 
@@ -36,12 +33,11 @@ pub struct LogLine<'a> {
 /// What a log line records.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Entry {
-    /// A data frame, or a remote frame written `#R` (DLC 0) or `#R<dlc>` (DLC 1–8).
+    /// A data frame, a remote frame written `#R` (DLC 0) or `#R<dlc>` (DLC 1–8), or a CAN FD
+    /// frame, `##<flags><data>`.
     Frame(Frame),
     /// A remote frame with DLC 0 written with its length, `#R0`.
     RemoteExplicitZero(CanId),
-    /// A CAN FD frame, `##<flags><data>`.
-    Fd(FdFrame),
     /// An error frame: the error class bits (id without `CAN_ERR_FLAG`) and its data.
     Error {
         /// The error class bits (the id without `CAN_ERR_FLAG`).
@@ -54,20 +50,12 @@ pub enum Entry {
 }
 
 impl Entry {
-    /// The classic data or remote frame, if this is neither an error frame nor an FD frame.
+    /// The data, remote or FD frame, if this is not an error frame.
     pub fn frame(&self) -> Option<Frame> {
         match *self {
             Entry::Frame(frame) => Some(frame),
             Entry::RemoteExplicitZero(id) => Frame::remote(id, 0).ok(),
-            Entry::Fd(_) | Entry::Error { .. } => None,
-        }
-    }
-
-    /// The classic or FD frame, if this is not an error frame.
-    pub fn any_frame(&self) -> Option<AnyFrame> {
-        match *self {
-            Entry::Fd(frame) => Some(AnyFrame::Fd(frame)),
-            _ => self.frame().map(AnyFrame::Classic),
+            Entry::Error { .. } => None,
         }
     }
 }
@@ -106,7 +94,6 @@ pub fn parse_line(line: &str) -> Result<LogLine<'_>, ProtocolError> {
     let entry = match parse_part(&after[space + 1..], part_column)? {
         Part::Frame(frame) => Entry::Frame(frame),
         Part::RemoteExplicitZero(id) => Entry::RemoteExplicitZero(id),
-        Part::Fd(frame) => Entry::Fd(frame),
         Part::Error { class, data, len } => Entry::Error { class, data, len },
     };
     Ok(LogLine {
@@ -148,7 +135,6 @@ impl fmt::Display for LogLine<'_> {
         )?;
         match self.entry {
             Entry::Frame(frame) => write!(f, "{}", frame_text(&frame)),
-            Entry::Fd(frame) => write!(f, "{}", fd_frame_text(&frame)),
             Entry::RemoteExplicitZero(id) => {
                 write!(f, "{id}")?;
                 f.write_str("#R0")

@@ -6,7 +6,8 @@ use super::mode::Mode;
 use super::multiplex::{Raw, Resolution, Writer};
 use super::register::{Quantity, Register};
 use crate::error::ProtocolError;
-use crate::fd::{FdFlags, FdFrame};
+use crate::fd::FdFlags;
+use crate::frame::Frame;
 
 /// Who a command goes to and how.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -215,7 +216,7 @@ fn finish(
     addressing: &Addressing,
     mut writer: Writer,
     query: Option<&QueryResolution>,
-) -> Result<FdFrame, ProtocolError> {
+) -> Result<Frame, ProtocolError> {
     if let Some(query) = query {
         query.write(&mut writer)?;
     }
@@ -241,7 +242,7 @@ pub fn encode_position(
     command: &PositionCommand,
     resolution: &PositionResolution,
     query: Option<&QueryResolution>,
-) -> Result<FdFrame, ProtocolError> {
+) -> Result<Frame, ProtocolError> {
     let slot =
         |field, quantity: Quantity, value: f64, res| quantity.encode(field, value, res).map(Some);
     let c = command;
@@ -309,7 +310,7 @@ pub fn encode_current(
     d_current_a: f32,
     resolution: Resolution,
     query: Option<&QueryResolution>,
-) -> Result<FdFrame, ProtocolError> {
+) -> Result<Frame, ProtocolError> {
     let q = number("q_current_a", q_current_a)?;
     let d = number("d_current_a", d_current_a)?;
     let mut writer = mode_first(Mode::Current)?;
@@ -327,7 +328,7 @@ pub fn encode_current(
 pub fn encode_stop(
     addressing: &Addressing,
     query: Option<&QueryResolution>,
-) -> Result<FdFrame, ProtocolError> {
+) -> Result<Frame, ProtocolError> {
     finish(addressing, mode_first(Mode::Stopped)?, query)
 }
 
@@ -335,7 +336,7 @@ pub fn encode_stop(
 pub fn encode_brake(
     addressing: &Addressing,
     query: Option<&QueryResolution>,
-) -> Result<FdFrame, ProtocolError> {
+) -> Result<Frame, ProtocolError> {
     finish(addressing, mode_first(Mode::Brake)?, query)
 }
 
@@ -343,7 +344,7 @@ pub fn encode_brake(
 pub fn encode_query(
     addressing: &Addressing,
     query: &QueryResolution,
-) -> Result<FdFrame, ProtocolError> {
+) -> Result<Frame, ProtocolError> {
     finish(addressing, Writer::new(), Some(query))
 }
 
@@ -381,7 +382,7 @@ mod tests {
         )
         .unwrap();
         assert_eq!(frame.id(), CanId::extended(0x8001).unwrap());
-        assert!(frame.brs());
+        assert_eq!(frame.fd_flags(), Some(FdFlags::BRS));
         assert_eq!(
             frame.payload(),
             hex("01000a 0c0520 0000c07f 0000003f cdcccc3d 00000000 0000803f 1100 1f01 130d")

@@ -9,8 +9,8 @@
 //! follow, at most 5 bytes.
 
 use crate::error::ProtocolError;
-use crate::fd::{FD_MAX_LEN, FdFlags, FdFrame};
-use crate::frame::CanId;
+use crate::fd::{FD_MAX_LEN, FdFlags};
+use crate::frame::{CanId, Frame};
 
 /// The no-op byte that pads a frame.
 pub const NOP: u8 = 0x50;
@@ -259,8 +259,8 @@ impl Writer {
     }
 
     /// The frame: the subframes padded with NOPs to the next FD length.
-    pub fn frame(&self, id: CanId, flags: FdFlags) -> Result<FdFrame, ProtocolError> {
-        FdFrame::padded(id, self.bytes(), flags, NOP)
+    pub fn frame(&self, id: CanId, flags: FdFlags) -> Result<Frame, ProtocolError> {
+        Frame::fd_padded(id, self.bytes(), flags, NOP)
     }
 }
 
