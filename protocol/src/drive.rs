@@ -1,6 +1,7 @@
 //! Which drive protocol a bus speaks: the one definition every binary, session, emulated node
 //! and test uses. [`DriveProtocol`] is a protocol for certain (`odrive-0.6`, `odrive-0.5` or
-//! its alias `odrive-v3`, `mit`, `damiao`); [`ProtocolChoice`] is what `--protocol` may also say:
+//! its alias `odrive-v3`, `mit`, `damiao`, `moteus`, `robstride`, `cybergear`);
+//! [`ProtocolChoice`] is what `--protocol` may also say:
 //! `odrive`, an ODrive whose firmware is found out by asking it.
 
 use std::fmt;
@@ -19,24 +20,50 @@ pub enum DriveProtocol {
     Mit,
     /// Damiao's MIT mode: MIT commands, replies of its own under the master id; `damiao`.
     Damiao,
+    /// mjbots moteus: registers in multiplex subframes over CAN FD; `moteus`.
+    Moteus,
+    /// RobStride's private protocol (RS00–RS06, EL05), 29-bit ids; `robstride`.
+    Robstride,
+    /// Xiaomi CyberGear, RobStride's protocol of an earlier generation; `cybergear`.
+    Cybergear,
 }
 
 impl DriveProtocol {
     /// Every protocol, in the order the command line lists them.
-    pub const ALL: [DriveProtocol; 4] = [
+    pub const ALL: [DriveProtocol; 7] = [
         DriveProtocol::Odrive(Profile::Fw06),
         DriveProtocol::Odrive(Profile::Fw05),
         DriveProtocol::Mit,
         DriveProtocol::Damiao,
+        DriveProtocol::Moteus,
+        DriveProtocol::Robstride,
+        DriveProtocol::Cybergear,
     ];
 
-    /// The command-line name: `odrive-0.6`, `odrive-0.5`, `mit` or `damiao`.
+    /// The command-line name: `odrive-0.6`, `odrive-0.5`, `mit`, `damiao`, `moteus`,
+    /// `robstride` or `cybergear`.
     pub const fn cli_name(self) -> &'static str {
         match self {
             DriveProtocol::Odrive(profile) => profile.cli_name(),
             DriveProtocol::Mit => "mit",
             DriveProtocol::Damiao => "damiao",
+            DriveProtocol::Moteus => "moteus",
+            DriveProtocol::Robstride => "robstride",
+            DriveProtocol::Cybergear => "cybergear",
         }
+    }
+
+    /// Whether the protocol's frames are CAN FD (moteus): such a drive needs an FD bus.
+    pub const fn needs_fd(self) -> bool {
+        matches!(self, DriveProtocol::Moteus)
+    }
+
+    /// Whether the protocol uses 29-bit identifiers (moteus, RobStride, CyberGear).
+    pub const fn extended_ids(self) -> bool {
+        matches!(
+            self,
+            DriveProtocol::Moteus | DriveProtocol::Robstride | DriveProtocol::Cybergear
+        )
     }
 
     /// Whether it is MIT mode, Damiao's included.
@@ -45,13 +72,18 @@ impl DriveProtocol {
     }
 
     /// The drive a frame the host sends is addressed to: the node id of an ODrive frame
-    /// (identifier bits 10..5), the motor id of an MIT command (its identifier). `None` for an
-    /// extended identifier, or one outside the protocol's node range.
+    /// (identifier bits 10..5), the motor id of an MIT command (its identifier), the
+    /// destination of a moteus frame (bits 0..6) or a RobStride / CyberGear one (bits 0..7).
+    /// `None` for an identifier of the wrong width, or outside the protocol's node range.
     pub fn addressee(self, frame: &crate::Frame) -> Option<u8> {
-        let id = frame.id().as_standard()?;
+        let id = frame.id();
         match self {
-            DriveProtocol::Odrive(_) => u8::try_from(id >> 5).ok(),
-            DriveProtocol::Mit | DriveProtocol::Damiao => u8::try_from(id).ok(),
+            DriveProtocol::Odrive(_) => u8::try_from(id.as_standard()? >> 5).ok(),
+            DriveProtocol::Mit | DriveProtocol::Damiao => u8::try_from(id.as_standard()?).ok(),
+            DriveProtocol::Moteus => Some((id.raw() & 0x7F) as u8),
+            DriveProtocol::Robstride | DriveProtocol::Cybergear => {
+                id.is_extended().then_some((id.raw() & 0xFF) as u8)
+            }
         }
     }
 
@@ -59,7 +91,7 @@ impl DriveProtocol {
     pub const fn odrive_profile(self) -> Option<Profile> {
         match self {
             DriveProtocol::Odrive(profile) => Some(profile),
-            DriveProtocol::Mit | DriveProtocol::Damiao => None,
+            _ => None,
         }
     }
 }
@@ -90,7 +122,8 @@ impl FromStr for DriveProtocol {
             .ok_or_else(|| ProtocolError::UnknownName {
                 kind: "protocol",
                 value: s.to_owned(),
-                expected: "odrive-0.6, odrive-0.5 (alias odrive-v3), mit, damiao".to_owned(),
+                expected: "odrive-0.6, odrive-0.5 (alias odrive-v3), mit, damiao, moteus, robstride, cybergear"
+                    .to_owned(),
             })
     }
 }
