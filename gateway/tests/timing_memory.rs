@@ -65,7 +65,7 @@ fn ten_million_cycles_allocate_nothing() {
             n => 1e-6 * (n as f64),
         };
         timing.command_sent(t_s - latency_s, t_s - latency_s / 2.0, t_s);
-        timing.frame_on_bus(0, 8);
+        timing.frame_on_bus(0, 135.0);
         if k % 97 == 0 {
             timing.late();
             timing.lost(1);

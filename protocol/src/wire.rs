@@ -94,6 +94,71 @@ pub fn fd_frame_bits(len: usize, extended: bool, stuffing: Stuffing) -> FdBits {
     }
 }
 
+/// Bits a classic data frame with `dlc` data bytes (8 at most counted) and a standard or
+/// `extended` id occupies on the wire, interframe space included: an extended id adds 20 bits
+/// (18 id bits, SRR and IDE), and its stuff bits.
+pub fn classic_frame_bits(dlc: u8, extended: bool, stuffing: Stuffing) -> f64 {
+    if !extended {
+        return frame_bits(dlc, stuffing);
+    }
+    let data_bits = 8.0 * f64::from(dlc.min(8));
+    let worst_stuff_bits = ((53.0 + data_bits) / 4.0).floor();
+    let stuff_bits = match stuffing {
+        Stuffing::None => 0.0,
+        Stuffing::Typical => (0.5 * worst_stuff_bits).floor(),
+        Stuffing::Worst => worst_stuff_bits,
+    };
+    67.0 + data_bits + stuff_bits
+}
+
+/// What a bus budget needs to know of a frame: its payload length, its id's width, and
+/// whether it is CAN FD with bit-rate switching.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct WireFrame {
+    /// Payload bytes (an FD frame's padding included; a remote frame's 0).
+    pub len: u8,
+    /// A 29-bit id.
+    pub extended: bool,
+    /// `None` for a classic frame; for an FD frame, whether its data phase switches to the
+    /// data bit rate (BRS).
+    pub fd_brs: Option<bool>,
+}
+
+impl WireFrame {
+    /// A classic frame with a standard id and `len` bytes.
+    pub const fn classic(len: u8) -> Self {
+        WireFrame {
+            len,
+            extended: false,
+            fd_brs: None,
+        }
+    }
+
+    /// What `frame` puts on the wire.
+    pub fn of(frame: &crate::Frame) -> Self {
+        WireFrame {
+            len: if frame.is_remote() { 0 } else { frame.dlc() },
+            extended: frame.id().is_extended(),
+            fd_brs: frame
+                .fd_flags()
+                .map(|flags| flags.contains(crate::FdFlags::BRS)),
+        }
+    }
+
+    /// Seconds on the wire at `nominal_bps`, and for an FD frame's switched data phase
+    /// `data_bps`.
+    pub fn duration_s(&self, stuffing: Stuffing, nominal_bps: f64, data_bps: f64) -> f64 {
+        match self.fd_brs {
+            None => classic_frame_bits(self.len, self.extended, stuffing) / nominal_bps,
+            Some(brs) => fd_frame_bits(usize::from(self.len), self.extended, stuffing).duration_s(
+                nominal_bps,
+                data_bps,
+                brs,
+            ),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -111,6 +176,32 @@ mod tests {
             );
             assert!(none < typical && typical < worst, "{dlc}");
         }
+    }
+
+    #[test]
+    fn extended_classic_frames_and_wire_frames() {
+        // 8 bytes, extended, no stuffing: 67 + 64 = 131 bits; worst (53 + 64) / 4 = 29 more.
+        assert_eq!(classic_frame_bits(8, true, Stuffing::None), 131.0);
+        assert_eq!(classic_frame_bits(8, true, Stuffing::Worst), 160.0);
+        assert_eq!(classic_frame_bits(8, false, Stuffing::Worst), 135.0);
+        let id = crate::CanId::extended(0x8001).unwrap();
+        let fd = crate::Frame::fd(id, &[0; 64], crate::FdFlags::BRS).unwrap();
+        let wire = WireFrame::of(&fd);
+        assert_eq!(
+            wire,
+            WireFrame {
+                len: 64,
+                extended: true,
+                fd_brs: Some(true)
+            }
+        );
+        let bits = fd_frame_bits(64, true, Stuffing::None);
+        assert_eq!(
+            wire.duration_s(Stuffing::None, 1e6, 5e6),
+            bits.nominal / 1e6 + bits.data / 5e6
+        );
+        let classic = WireFrame::classic(8);
+        assert_eq!(classic.duration_s(Stuffing::Worst, 1e6, 5e6), 135e-6);
     }
 
     #[test]

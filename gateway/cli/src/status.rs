@@ -47,6 +47,7 @@ pub fn run(cli: &Cli, args: &StatusArgs) -> anyhow::Result<()> {
         control.rate_hz,
         control.bandwidth_hz,
         control.bitrate_bit_s,
+        control.data_bitrate_bit_s,
     );
     for (session, &node) in sessions.iter().zip(&bench.node_ids) {
         let mut report = status_of(&bench, bus.as_mut(), node, args.timeout)?;

@@ -9,7 +9,8 @@
 //!                    # encoder_bandwidth_rad_s
 //! [control]          # rate_hz, bandwidth_hz, ki_per_s3, k_mu_per_s, k_mu_reversal_per_s,
 //!                    # reversal_window_s, dual_encoder, max_missed_cycles, overrun_window_cycles,
-//!                    # overrun_max_fraction, bitrate_bit_s, stop_timeout_s, position_loop,
+//!                    # overrun_max_fraction, bitrate_bit_s, data_bitrate_bit_s (CAN FD),
+//!                    # stop_timeout_s, position_loop,
 //!                    # setpoint_lead_s
 //! [model]            # the controller's rigid-body model (SingleJoint fields)
 //! [friction_model]   # coulomb_nm, viscous_nm_s_per_rad (written by `gateway identify`)
@@ -158,8 +159,10 @@ pub struct ControlConfig {
     pub overrun_window_cycles: u32,
     /// Largest share of late or lost cycles in that window before the run stops.
     pub overrun_max_fraction: f64,
-    /// Bus bitrate, bit/s.
+    /// Bus bitrate, bit/s (a CAN FD bus's nominal, arbitration-phase rate).
     pub bitrate_bit_s: f64,
+    /// A CAN FD bus's data-phase bitrate, bit/s, for frames that switch to it (BRS).
+    pub data_bitrate_bit_s: f64,
     /// How long the drives have to confirm the safe stop, s.
     pub stop_timeout_s: f64,
     /// Who closes the position loop: `gateway` (torque commands) or `drive` (the drive's own
@@ -186,6 +189,7 @@ impl Default for ControlConfig {
             overrun_window_cycles: pacing.overrun_window_cycles,
             overrun_max_fraction: pacing.overrun_max_fraction,
             bitrate_bit_s: 1e6,
+            data_bitrate_bit_s: 5e6,
             stop_timeout_s: 0.5,
             position_loop: PositionLoop::Gateway,
             setpoint_lead_s: None,
@@ -405,6 +409,13 @@ impl GatewayConfig {
         )?;
         c.positive("control.overrun_max_fraction", k.overrun_max_fraction, 1.0)?;
         c.range("control.bitrate_bit_s", k.bitrate_bit_s, 10e3, 8e6, false)?;
+        c.range(
+            "control.data_bitrate_bit_s",
+            k.data_bitrate_bit_s,
+            k.bitrate_bit_s,
+            12e6,
+            false,
+        )?;
         c.range(
             "control.stop_timeout_s",
             k.stop_timeout_s,

@@ -299,6 +299,7 @@ pub fn server_config(
             overrun_max_fraction: config.control.overrun_max_fraction,
         },
         bitrate_bit_s: config.control.bitrate_bit_s,
+        data_bitrate_bit_s: config.control.data_bitrate_bit_s,
         stop_timeout_s: config.control.stop_timeout_s,
         joints: node_ids.iter().copied().zip(models).map(joint).collect(),
         arm: config

@@ -1,8 +1,9 @@
 //! Whether the bus can carry the joints: checked before the loop starts, with the loop's own
 //! frames, and after listening to the bus, with the drives' own traffic.
 //!
-//! - The loop's frames per cycle (each session's [`cycle_frame_lengths`]) at the rate must fit
-//!   the bitrate with the stuffing random data needs; the refusal names the highest rate that
+//! - The loop's frames per cycle (each session's [`cycle_frames`]) at the rate must fit the
+//!   bus with the stuffing random data needs (CAN FD frames with their data phase at the data
+//!   bitrate; loads are in time on the wire, quoted in bits at the nominal bitrate); the refusal names the highest rate that
 //!   keeps them under [`WARN_PCT`] at worst-case stuffing, which leaves room for heartbeats and
 //!   other traffic (and, where that rate's delay needs it, a bandwidth that fits). Above
 //!   [`WARN_PCT`] at worst case it warns.
@@ -13,9 +14,9 @@
 //! - Measured: what the drives send on their own (cyclic feedback, heartbeats) while the
 //!   gateway listens before the bring-up, plus the loop's commands, must fit too.
 //!
-//! [`cycle_frame_lengths`]: crate::session::DriveSession::cycle_frame_lengths
+//! [`cycle_frames`]: crate::session::DriveSession::cycle_frames
 
-use canjoint_protocol::wire::{Stuffing, frame_bits};
+use canjoint_protocol::wire::{Stuffing, WireFrame, frame_bits};
 
 use super::supervisor::{CURRENT_LOOP_DELAY_S, delay_budget_s};
 use crate::bus::Bus;
@@ -47,6 +48,7 @@ pub fn plan(
     rate_hz: f64,
     bandwidth_hz: f64,
     bitrate_bit_s: f64,
+    data_bitrate_bit_s: f64,
 ) -> Vec<Result<BusLoad, BusLoadRefused>> {
     let mut planned: Vec<(String, Result<BusLoad, BusLoadRefused>)> = Vec::new();
     for session in sessions {
@@ -59,14 +61,14 @@ pub fn plan(
             .filter(|s| bus.bus_of(s.node_id()) == name)
             .map(|s| s.as_ref())
             .collect();
-        let load =
-            check_loop(&name, &on_it, rate_hz, bandwidth_hz, bitrate_bit_s).map(|pct| BusLoad {
-                bus: name.clone(),
-                index: bus.bus_index_of(session.node_id()),
-                nodes: on_it.iter().map(|s| s.node_id()).collect(),
-                planned_load_pct: pct,
-                measured_load_pct: None,
-            });
+        let rates = (bitrate_bit_s, data_bitrate_bit_s);
+        let load = check_loop(&name, &on_it, rate_hz, bandwidth_hz, rates).map(|pct| BusLoad {
+            bus: name.clone(),
+            index: bus.bus_index_of(session.node_id()),
+            nodes: on_it.iter().map(|s| s.node_id()).collect(),
+            planned_load_pct: pct,
+            measured_load_pct: None,
+        });
         planned.push((name, load));
     }
     planned.into_iter().map(|(_, load)| load).collect()
@@ -156,13 +158,16 @@ fn check_loop(
     sessions: &[&dyn DriveSession],
     rate_hz: f64,
     bandwidth_hz: f64,
-    bitrate_bit_s: f64,
+    (bitrate_bit_s, data_bitrate_bit_s): (f64, f64),
 ) -> Result<f64, BusLoadRefused> {
-    let lengths: Vec<u8> = sessions
-        .iter()
-        .flat_map(|s| s.cycle_frame_lengths())
-        .collect();
-    let bits = |stuffing| -> f64 { lengths.iter().map(|&n| frame_bits(n, stuffing)).sum() };
+    let frames: Vec<WireFrame> = sessions.iter().flat_map(|s| s.cycle_frames()).collect();
+    // Time on the wire, in bits at the nominal rate.
+    let bits = |stuffing| -> f64 {
+        frames
+            .iter()
+            .map(|f| f.duration_s(stuffing, bitrate_bit_s, data_bitrate_bit_s) * bitrate_bit_s)
+            .sum()
+    };
     let (typical_bits, worst_bits) = (bits(Stuffing::Typical), bits(Stuffing::Worst));
     let joints = sessions.len();
     let wire_s = worst_bits / bitrate_bit_s;

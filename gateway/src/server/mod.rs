@@ -118,8 +118,10 @@ pub struct ServerConfig {
     pub idle: IdleBehaviour,
     /// The schedule's thresholds.
     pub pacing: PacingConfig,
-    /// The bus bitrate, bit/s (load figures, flood limit).
+    /// The bus bitrate, bit/s (load figures, flood limit); a CAN FD bus's nominal rate.
     pub bitrate_bit_s: f64,
+    /// A CAN FD bus's data-phase bitrate, bit/s (frames with BRS).
+    pub data_bitrate_bit_s: f64,
     /// How long the drives have to confirm the safe stop, s.
     pub stop_timeout_s: f64,
     /// One entry per joint, in the order of the sessions.
@@ -456,6 +458,7 @@ mod tests {
             idle: IdleBehaviour::Hold,
             pacing: PacingConfig::default(),
             bitrate_bit_s: 1e6,
+            data_bitrate_bit_s: 5e6,
             stop_timeout_s,
             joints: Vec::new(),
             arm: None,

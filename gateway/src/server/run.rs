@@ -4,6 +4,7 @@
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::mpsc::{Receiver, TryRecvError};
 
+use canjoint_protocol::wire::{Stuffing, WireFrame};
 use canjoint_protocol::{Frame, TimedFrame};
 
 use super::arm::Arm;
@@ -113,6 +114,7 @@ impl Loop {
             config.rate_hz,
             config.bandwidth_hz,
             config.bitrate_bit_s,
+            config.data_bitrate_bit_s,
         )
         .into_iter()
         .collect::<Result<Vec<BusLoad>, _>>()?;
@@ -421,7 +423,8 @@ impl Loop {
     /// Hands one received frame to every session; with `collect`, new samples become the
     /// coming cycle's.
     fn dispatch(&mut self, frame: &TimedFrame, collect: bool) -> Result<(), Fault> {
-        self.timing.frame_on_bus(frame.bus, frame.frame.dlc());
+        self.timing
+            .frame_on_bus(frame.bus, self.wire_bits(&frame.frame));
         for (j, session) in self.io.sessions.iter_mut().enumerate() {
             if let Some(fb) = session.on_frame(frame)? {
                 let fb = self.config.joints[j].mounting.joint_side(fb);
@@ -434,8 +437,15 @@ impl Loop {
     fn send(&mut self, j: usize, frame: &Frame) -> Result<(), Fault> {
         bringup::send(self.io.bus.as_mut(), self.io.sessions[j].as_mut(), frame)?;
         let bus = self.io.bus.bus_index_of(self.io.sessions[j].node_id());
-        self.timing.frame_on_bus(bus, frame.dlc());
+        self.timing.frame_on_bus(bus, self.wire_bits(frame));
         Ok(())
+    }
+
+    /// The bits `frame` occupies on the wire at worst-case stuffing, counted at the nominal
+    /// bitrate (an FD frame's switched data phase in the nominal bits of the same time).
+    fn wire_bits(&self, frame: &Frame) -> f64 {
+        let (nominal, data) = (self.config.bitrate_bit_s, self.config.data_bitrate_bit_s);
+        WireFrame::of(frame).duration_s(Stuffing::Worst, nominal, data) * nominal
     }
 
     fn poll(&mut self) -> Result<(), Fault> {

@@ -4,7 +4,6 @@
 //! nothing is stored per cycle.
 
 use crate::bus::MAX_BUSES;
-use canjoint_protocol::wire::{Stuffing, frame_bits};
 use hdrhistogram::Histogram;
 use serde::Serialize;
 
@@ -176,9 +175,9 @@ impl TimingRecorder {
         (self.late, self.lost)
     }
 
-    /// A frame seen on bus `bus` (its index) in either direction.
-    pub fn frame_on_bus(&mut self, bus: u8, dlc: u8) {
-        let bits = frame_bits(dlc, Stuffing::Worst);
+    /// A frame of `bits` (at the nominal bitrate, worst-case stuffing) seen on bus `bus` (its
+    /// index) in either direction.
+    pub fn frame_on_bus(&mut self, bus: u8, bits: f64) {
         self.bus_frames += 1;
         self.bus_bits += bits;
         if let Some(each) = self.bus_bits_each.get_mut(usize::from(bus)) {
@@ -235,6 +234,7 @@ impl TimingRecorder {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use canjoint_protocol::wire::{Stuffing, frame_bits};
 
     #[test]
     fn percentiles_of_a_known_set() {
@@ -254,7 +254,7 @@ mod tests {
         let mut r = TimingRecorder::new(1000.0);
         for k in 0..1000 {
             for _ in 0..3 {
-                r.frame_on_bus(0, 8);
+                r.frame_on_bus(0, frame_bits(8, Stuffing::Worst));
             }
             let t = f64::from(k) * 1e-3;
             r.command_sent(t - 1e-6, t, t + 5e-6);

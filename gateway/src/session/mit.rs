@@ -19,6 +19,7 @@
 //! wire can carry, so the value is not a measurement.
 
 use canjoint_protocol::mit::{self, DamiaoState, MitCommand, MitRanges, MitReply, ReplyId};
+use canjoint_protocol::wire::WireFrame;
 use canjoint_protocol::{DriveProtocol, Frame, ProtocolError, TimedFrame};
 
 use super::plan::{Step, Wait};
@@ -353,10 +354,10 @@ impl DriveSession for MitSession {
         "no reply to the enter-motor-mode frame".to_owned()
     }
 
-    fn cycle_frame_lengths(&self) -> Vec<u8> {
+    fn cycle_frames(&self) -> Vec<WireFrame> {
         // The poll (the last command again) and its reply, which is the cycle's sample, then
         // the new command and its reply (8 bytes at most): a MIT motor sends nothing unasked.
-        vec![8; 4]
+        vec![WireFrame::classic(8); 4]
     }
 
     fn accepts(&self, frame: &TimedFrame) -> bool {

@@ -208,7 +208,7 @@ pub trait DriveSession: Send {
     /// Whether `frame` comes from this session's node (on its bus).
     fn accepts(&self, frame: &TimedFrame) -> bool;
 
-    /// The data lengths of the frames one control cycle puts on the bus for this drive, both
-    /// directions (for the bus-load check at start-up).
-    fn cycle_frame_lengths(&self) -> Vec<u8>;
+    /// The frames one control cycle puts on the bus for this drive, both directions (for the
+    /// bus-load check at start-up).
+    fn cycle_frames(&self) -> Vec<canjoint_protocol::wire::WireFrame>;
 }

@@ -25,6 +25,7 @@ use canjoint_protocol::odrive::{
     self, AxisState, Body, CmdId, ControlMode, Heartbeat, InputMode, Message, Profile,
     axis_error_names,
 };
+use canjoint_protocol::wire::WireFrame;
 use canjoint_protocol::{DriveProtocol, Frame, ProtocolError, TimedFrame};
 
 pub use backup::{BackupFileError, ConfigBackup, Mismatch, PlannedWrite};
@@ -687,12 +688,13 @@ impl DriveSession for OdriveSession {
         }
     }
 
-    fn cycle_frame_lengths(&self) -> Vec<u8> {
+    fn cycle_frames(&self) -> Vec<WireFrame> {
         // The command, encoder estimates and Iq; polled, the two requests (no data).
-        match self.config.feedback {
-            FeedbackMode::Cyclic => vec![8, 8, 8],
-            FeedbackMode::PollRtr | FeedbackMode::PollEmptyData => vec![8, 0, 8, 0, 8],
-        }
+        let lengths: &[u8] = match self.config.feedback {
+            FeedbackMode::Cyclic => &[8, 8, 8],
+            FeedbackMode::PollRtr | FeedbackMode::PollEmptyData => &[8, 0, 8, 0, 8],
+        };
+        lengths.iter().map(|&len| WireFrame::classic(len)).collect()
     }
 
     fn accepts(&self, frame: &TimedFrame) -> bool {
