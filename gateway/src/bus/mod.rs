@@ -327,6 +327,12 @@ pub trait Bus: Send {
         0.0
     }
 
+    /// Whether the transport carries CAN FD frames (the embedded sim does; socketcand's
+    /// protocol has none, and SocketCAN interfaces are opened as classic sockets).
+    fn carries_fd(&self) -> bool {
+        false
+    }
+
     /// Whether the transport carries remote (RTR) frames (socketcand raw mode does not).
     fn carries_remote_frames(&self) -> bool {
         true
@@ -416,6 +422,9 @@ impl<D: Decorator> Bus for D {
     }
     fn carries_remote_frames(&self) -> bool {
         self.inner().carries_remote_frames()
+    }
+    fn carries_fd(&self) -> bool {
+        self.inner().carries_fd()
     }
     fn describe(&self) -> String {
         self.inner().describe()

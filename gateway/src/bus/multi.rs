@@ -39,6 +39,7 @@ pub struct MultiBus {
     epoch: Instant,
     unix_epoch_s: f64,
     remote_frames: bool,
+    fd: bool,
 }
 
 impl MultiBus {
@@ -70,6 +71,7 @@ impl MultiBus {
         let epoch = at - Duration::from_secs_f64(first_s);
         let unix_epoch_s = members[0].bus.unix_epoch_s();
         let remote_frames = members.iter().all(|m| m.bus.carries_remote_frames());
+        let fd = members.iter().all(|m| m.bus.carries_fd());
         let (events_tx, events) = mpsc::channel();
         if members.len() > MAX_BUSES {
             return Err(BusError::Join(JoinProblem::TooMany(members.len())));
@@ -93,6 +95,7 @@ impl MultiBus {
             epoch,
             unix_epoch_s,
             remote_frames,
+            fd,
         })
     }
 
@@ -160,6 +163,10 @@ impl Bus for MultiBus {
 
     fn carries_remote_frames(&self) -> bool {
         self.remote_frames
+    }
+
+    fn carries_fd(&self) -> bool {
+        self.fd
     }
 
     fn describe(&self) -> String {

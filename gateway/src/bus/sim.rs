@@ -378,6 +378,10 @@ impl SimBus {
 }
 
 impl Bus for SimBus {
+    fn carries_fd(&self) -> bool {
+        true
+    }
+
     fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
         let k = self.route(frame)?;
         let mut rig = lock(&self.rig);

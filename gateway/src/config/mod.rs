@@ -51,9 +51,11 @@ use canjoint_dynamics::small_file::read_small_file;
 pub mod arm;
 pub mod collision;
 mod mit;
+mod moteus;
 
 pub use arm::{ArmFile, ArmJoint, ArmSection, GatewayArm, GatewayArmJoint};
 pub use mit::MitHostConfig;
+pub use moteus::{MoteusHostConfig, MoteusResolution};
 
 /// Largest configuration file read, bytes.
 const MAX_FILE_BYTES: u64 = 1 << 20;
@@ -223,6 +225,8 @@ pub struct GatewayConfig {
     pub collision: CollisionConfig,
     /// `[mit]`.
     pub mit: MitHostConfig,
+    /// `[moteus]`.
+    pub moteus: MoteusHostConfig,
     /// `[limits]`: the supervisor's bounds.
     pub limits: Limits,
     /// `[server]`.
@@ -243,6 +247,7 @@ impl Default for GatewayConfig {
             external_torque_noise: None,
             collision: CollisionConfig::default(),
             mit: MitHostConfig::default(),
+            moteus: MoteusHostConfig::default(),
             limits: Limits::default(),
             server: ServerSection::default(),
             arm: None,
@@ -450,6 +455,12 @@ impl GatewayConfig {
         }
         MitRanges::preset(&self.mit.preset)
             .map_err(|e| c.invalid("mit.preset", &self.mit.preset, e.to_string()))?;
+        let m = &self.moteus;
+        c.count("moteus.source_id", u32::from(m.source_id), 0, 126)?;
+        c.count("moteus.can_prefix", u32::from(m.can_prefix), 0, 0x1FFF)?;
+        c.positive("moteus.torque_limit_nm", m.torque_limit_nm, 1e4)?;
+        c.positive("moteus.kp_nm_per_rev", m.kp_nm_per_rev, 1e6)?;
+        c.positive("moteus.kd_nm_s_per_rev", m.kd_nm_s_per_rev, 1e6)?;
         let l = &self.limits;
         if let Some([lo, hi]) = l.position_rad {
             if !(lo.is_finite() && hi.is_finite() && lo < hi) {

@@ -3,6 +3,7 @@
 
 use canjoint_protocol::DriveProtocol;
 use canjoint_protocol::mit::MitRanges;
+use canjoint_protocol::moteus::Addressing;
 use canjoint_protocol::odrive::Profile;
 
 use crate::bus::Bus;
@@ -14,7 +15,7 @@ use crate::model::SingleJoint;
 use crate::server::{JointConfig, PacingConfig, ServerConfig, SharedArm};
 use crate::session::{
     DriveSession, EndpointError, Endpoints, FeedbackMode, MitSession, MitSessionConfig,
-    OdriveSession, OdriveSessionConfig, PositionGains,
+    MoteusSession, MoteusSessionConfig, OdriveSession, OdriveSessionConfig, PdGains, PositionGains,
 };
 
 /// ODrive encoder and Iq frames further apart than this many loop periods are of different
@@ -168,6 +169,21 @@ pub fn sessions(
                 .into(),
         ));
     }
+    if let Some(fd) = node_ids
+        .iter()
+        .map(|&n| config.protocol_of(protocol, n))
+        .find(|p| p.needs_fd())
+        .filter(|_| !bus.carries_fd())
+    {
+        return Err(invalid(
+            "protocol",
+            fd.to_string(),
+            format!(
+                "{fd} speaks CAN FD, and {} carries no CAN FD frames (socketcand's protocol has none; this gateway opens SocketCAN interfaces as classic sockets so far): nothing was sent",
+                bus.describe()
+            ),
+        ));
+    }
     node_ids
         .iter()
         .zip(&models)
@@ -241,10 +257,34 @@ pub fn sessions(
                         invalid("node id", node_id.to_string(), e.to_string())
                     })?))
                 }
+                DriveProtocol::Moteus => {
+                    let m = &config.moteus;
+                    let session = MoteusSession::new(MoteusSessionConfig {
+                        addressing: Addressing {
+                            destination: node_id,
+                            source: m.source_id,
+                            prefix: m.can_prefix,
+                            brs: m.brs,
+                        },
+                        bus: bus.bus_index_of(node_id),
+                        query: m.query(),
+                        position: m.command(),
+                        watchdog_timeout_s: config.drive.watchdog_timeout_s as f32,
+                        torque_limit_nm: m.torque_limit_nm as f32,
+                        drive_gains: (m.kp_nm_per_rev, m.kd_nm_s_per_rev),
+                        position_gains: drive_closes_loop.then_some(PdGains {
+                            kp_nm_per_rad: inertia_kg_m2 * gains.kp_per_s2,
+                            kd_nm_s_per_rad: inertia_kg_m2 * gains.kd_per_s,
+                        }),
+                        reply_timeout_s: config.drive.heartbeat_timeout_s,
+                    })
+                    .map_err(|e| invalid("node id", node_id.to_string(), e.to_string()))?;
+                    Ok(Box::new(session))
+                }
                 other => Err(invalid(
                     "protocol",
                     other.to_string(),
-                    "no session for this protocol".into(),
+                    "no session for this protocol yet".into(),
                 )),
             }
         })

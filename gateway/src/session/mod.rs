@@ -38,6 +38,7 @@ mod command;
 mod detect;
 mod fault;
 mod mit;
+mod moteus;
 mod odrive;
 mod other_master;
 mod plan;
@@ -55,6 +56,7 @@ pub use detect::{
 };
 pub use fault::{Excess, Fault};
 pub use mit::{MitDialect, MitSession, MitSessionConfig};
+pub use moteus::{MoteusSession, MoteusSessionConfig};
 pub use odrive::{
     BackupFileError, ConfigBackup, DriveUnits, Endpoint, EndpointError, Endpoints, FeedbackMode,
     GainEndpoints, KT_AGREEMENT, Mismatch, OdriveSession, OdriveSessionConfig, PlannedWrite,
