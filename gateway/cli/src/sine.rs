@@ -15,7 +15,7 @@ use crate::experiment::{
 };
 
 /// Start of the run the metrics skip, s (the paper's sinusoid experiments).
-pub const SKIP_S: f64 = 1.0;
+pub use canjoint_gateway::experiment::SINE_SKIP_S as SKIP_S;
 
 /// Arguments of `sine`.
 #[derive(Debug, Clone, Args)]

@@ -10,6 +10,10 @@ use crate::metrics::{FrictionScore, StepMetrics, TrackingMetrics, TrackingSeries
 
 use crate::record::CycleRow;
 
+/// The start of a sinusoid's run that its tracking metrics skip, s (the paper's sinusoid
+/// experiments): `gateway sine` and the Python binding's `sine` score the same cycles.
+pub const SINE_SKIP_S: f64 = 1.0;
+
 /// A run's metrics: the motion's and, on the sim, the friction estimate's.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct RunMetrics<M> {

@@ -24,7 +24,7 @@ pub use compare::{
     CompareCase, CompareReport, CompareRow, Comparison, DEFAULT_REVERSAL_K_MU_PER_S, MODES, Motion,
     PAYLOAD_KG, default_cases,
 };
-pub use evaluate::{RunMetrics, step_metrics, tracking_metrics};
+pub use evaluate::{RunMetrics, SINE_SKIP_S, step_metrics, tracking_metrics};
 pub use external_torque::{ExternalTorqueSummary, identification_noise};
 pub use identify::{
     DEFAULT_DWELL_S, DEFAULT_PLATEAUS_RAD_S, IdentifyError, IdentifyReport, PlateauSample, identify,
