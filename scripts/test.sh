@@ -31,6 +31,8 @@ if [ ! -x "$venv/bin/python" ]; then
 fi
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check python-can mcap rosbags \
     damiao-motor==1.0.6 odrive-can==2.1.0 cantools==45.1.0 -r scripts/requirements-zenoh.txt
+# The Python package's build backend and test runner (gateway/python, docs/python.md).
+"$venv/bin/python" -m pip install --quiet --disable-pip-version-check maturin pytest numpy
 export CANJOINT_PYTHON="$PWD/$venv/bin/python"
 
 echo "== build every test and binary first (not under load)"
@@ -39,6 +41,12 @@ cargo test --workspace --no-run
 # unification differs from a workspace build, and a build under the hogs would be slow).
 cargo build -p canjoint-gateway-cli --bin gateway
 cargo build -p canjoint-sim --bin sim-node
+# The Python package: its wheel built by maturin in the venv (the dev profile shares the
+# workspace's build), installed there for the pytest suite below.
+echo "== the canjoint wheel (maturin, dev profile), installed in $venv"
+rm -rf target/wheels
+(cd gateway/python && "../../$venv/bin/maturin" build --quiet --profile dev --out ../../target/wheels)
+"$venv/bin/python" -m pip install --quiet --disable-pip-version-check --force-reinstall --no-deps target/wheels/canjoint-*.whl
 
 # Virtual time: the same numbers on every machine, so a table that differs is a stale doc.
 echo "== the docs' generated tables are what the code produces (scripts/docs/tables.py --check)"
@@ -65,6 +73,8 @@ else
     echo "== cargo test --workspace (no CPU hogs: CANJOINT_HOGS=0)"
 fi
 cargo test --workspace --no-fail-fast
+echo "== pytest gateway/python/tests (the Python package, against the gateway binary), hogs still on"
+CANJOINT_GATEWAY="${CARGO_TARGET_DIR:-target}/debug/gateway" "$venv/bin/python" -m pytest -q gateway/python/tests
 stop_hogs
 
 # Real SocketCAN: natively where this kernel has vcan, else in a VM.

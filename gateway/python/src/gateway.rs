@@ -523,8 +523,8 @@ impl Gateway {
 
     /// The joints' node ids, in joint order.
     #[getter]
-    fn nodes(&self) -> Vec<u8> {
-        self.nodes.clone()
+    fn nodes(&self) -> Vec<u32> {
+        self.nodes.iter().map(|&n| u32::from(n)).collect()
     }
 
     /// The control loop's rate, Hz.
