@@ -11,8 +11,8 @@ use canjoint_gateway::controller::{Compensation, PositionLoop};
 use canjoint_gateway::record::Health;
 use canjoint_gateway::rig::Bench;
 use canjoint_gateway::server::{
-    Client, Command, JointServer, Outcome, Point, Reply, ServerConfig, Subscription as Wanted,
-    Then, check_command,
+    Client, Command, JointServer, Outcome, Phase, Point, Reply, ServerConfig,
+    Subscription as Wanted, Then, check_command,
 };
 use numpy::PyReadonlyArray1;
 use pyo3::prelude::*;
@@ -154,6 +154,9 @@ impl Gateway {
     fn send(&self, command: Command, duration_s: f64) -> Result<Option<u64>, Raised> {
         let mut inner = self.lock();
         self.reap(&mut inner);
+        if matches!(inner.life, Life::Running { .. }) && needs_position(&command) {
+            self.first_state(&mut inner)?;
+        }
         match &mut inner.life {
             Life::Running { client, .. } => {
                 let client = client.clone();
@@ -190,8 +193,8 @@ impl Gateway {
     }
 
     /// The first command: the server starts with it queued for its first cycle (checked first,
-    /// as the CLI checks an experiment), or, for a motion that needs the joints' position,
-    /// holding, with the command sent once the joints report.
+    /// as the CLI checks an experiment), or, for a motion from the joints' position, in its
+    /// idle behaviour (holding), with the command sent once the joints report.
     fn start(
         &self,
         inner: &mut Inner,
@@ -216,10 +219,7 @@ impl Gateway {
                 }
             },
         };
-        let needs_position = matches!(
-            command,
-            Command::Position { .. } | Command::Ramp { .. } | Command::Points { .. }
-        );
+        let needs_position = needs_position(&command);
         match &command {
             Command::Stop { .. } => return Ok(None),
             Command::Compensation {
@@ -254,14 +254,10 @@ impl Gateway {
         else {
             return Err(errors::closed());
         };
-        let first = if needs_position {
-            Command::Hold { joint: None }
-        } else {
-            command.clone()
-        };
-        let mut builder = JointServer::builder(config)
-            .realtime(bench.options.realtime)
-            .queue(first);
+        let mut builder = JointServer::builder(config).realtime(bench.options.realtime);
+        if !needs_position {
+            builder = builder.queue(command.clone());
+        }
         for (feed, every, queue) in &feeds {
             feed.open(builder.subscribe(Wanted {
                 every: *every,
@@ -303,32 +299,7 @@ impl Gateway {
             return Ok(Some(1));
         }
         self.collector.register(None);
-        let deadline = Instant::now() + FIRST_STATE_TIMEOUT;
-        loop {
-            let reported = self.collector.wait_for(crate::wait::SLICE, |k| {
-                if k.ended {
-                    return Some(false);
-                }
-                let s = k.latest.as_ref()?;
-                (s.seq > 0 && !s.joints.is_empty()).then_some(true)
-            });
-            match reported {
-                Some(true) => break,
-                Some(false) => {
-                    self.end(inner, false);
-                    return Err(self.gone(inner));
-                }
-                None if Instant::now() >= deadline => {
-                    self.end(inner, true);
-                    return Err(errors::raise(
-                        errors::Kind::Fault,
-                        "NoFirstState",
-                        "the joints did not report within 10 s of the bring-up",
-                    ));
-                }
-                None => {}
-            }
-        }
+        self.first_state(inner)?;
         drop(bench);
         let Life::Running { client, .. } = &inner.life else {
             return Err(errors::closed());
@@ -347,6 +318,39 @@ impl Gateway {
             Err(_) => {
                 self.end(inner, false);
                 Err(self.gone(inner))
+            }
+        }
+    }
+
+    /// Waits until the joints have reported in a cycle (a motion from the present position
+    /// needs it), or the server has ended.
+    fn first_state(&self, inner: &mut Inner) -> Result<(), Raised> {
+        let deadline = Instant::now() + FIRST_STATE_TIMEOUT;
+        loop {
+            let reported = self.collector.wait_for(crate::wait::SLICE, |k| {
+                if k.ended {
+                    return Some(false);
+                }
+                let s = k.latest.as_ref()?;
+                // Drives kept idle until a motion (`[server] idle = "idle"`) report no cycle.
+                let idle = s.phase == Phase::Idle;
+                (idle || (s.seq > 0 && s.joints.len() == self.nodes.len())).then_some(true)
+            });
+            match reported {
+                Some(true) => return Ok(()),
+                Some(false) => {
+                    self.end(inner, false);
+                    return Err(self.gone(inner));
+                }
+                None if Instant::now() >= deadline => {
+                    self.end(inner, true);
+                    return Err(errors::raise(
+                        errors::Kind::Fault,
+                        "NoFirstState",
+                        "the joints did not report within 10 s of the bring-up",
+                    ));
+                }
+                None => {}
             }
         }
     }
@@ -412,6 +416,18 @@ impl Gateway {
             .and_then(|s| s.joints.iter().find(|j| j.node == node))
             .map_or(self.default_k_mu_per_s, |j| j.k_mu_per_s)
     }
+}
+
+/// Whether `command` starts from the joints' present position, which the server knows once
+/// they have reported in a cycle (a hold before then would hold position 0).
+fn needs_position(command: &Command) -> bool {
+    matches!(
+        command,
+        Command::Hold { .. }
+            | Command::Position { .. }
+            | Command::Ramp { .. }
+            | Command::Points { .. }
+    )
 }
 
 /// The outcome's record: its fault to raise and the dict `outcome` shows.

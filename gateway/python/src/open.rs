@@ -96,7 +96,7 @@ pub fn open(args: &OpenArgs) -> Result<Opened, Raised> {
     let spec: BusSpec = args
         .bus
         .parse()
-        .map_err(|e| errors::argument("bus", e_str(e)))?;
+        .map_err(|e| errors::argument(&errors::variant_name(&e), e_str(&e)))?;
     let protocol: ProtocolChoice = args
         .protocol
         .parse()

@@ -44,10 +44,12 @@ def test_a_1_khz_subscription_over_10_s_of_virtual_time_accounts_for_every_snaps
         motion.wait(timeout=120)
         complete.close()
 
-    # The big queue got every cycle of the motion: 10 s at 1 kHz, consecutive.
+    # The big queue got every cycle of the motion, consecutive: 10 s at 1 kHz (the cycles
+    # follow the drive's samples, so one more or less than 10 000).
     own = [s for s in everything if s.motion_id[0] == motion.id]
-    assert len(own) == int(SPAN_S * RATE_HZ)
     assert check_accounting(own) == 0
+    assert len(own) == own[-1].seq - own[0].seq + 1
+    assert abs(len(own) - SPAN_S * RATE_HZ) <= 2
     assert complete.dropped == 0
     # The small queue lost some (its consumer sleeps), and counted each one it lost.
     lost = check_accounting(slow)

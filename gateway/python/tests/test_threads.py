@@ -12,15 +12,10 @@ def test_two_threads_are_serialised():
     with canjoint.Gateway() as gw:
         gw.hold()
         ids = {"a": [], "b": []}
-        order = []
-        lock = threading.Lock()
 
         def commander(name, velocity):
             for _ in range(COMMANDS):
-                motion = gw.velocity(velocity)
-                with lock:
-                    order.append(motion.id)
-                ids[name].append(motion.id)
+                ids[name].append(gw.velocity(velocity).id)
 
         threads = [
             threading.Thread(target=commander, args=("a", 0.05)),
@@ -30,12 +25,14 @@ def test_two_threads_are_serialised():
             t.start()
         for t in threads:
             t.join()
-        # One id per command, none twice, in the order the answers came, with no gap.
+        # One id per command, none twice, with no gap: each command was answered before the
+        # next was sent; each thread's in the order it sent them.
         every = ids["a"] + ids["b"]
         assert len(set(every)) == 2 * COMMANDS
         assert sorted(every) == list(range(2, 2 + 2 * COMMANDS))
         assert ids["a"] == sorted(ids["a"]) and ids["b"] == sorted(ids["b"])
-        assert order == sorted(order)
+        # Both threads were answered while the other was running (the commands interleaved).
+        assert min(ids["b"]) < max(ids["a"]) and min(ids["a"]) < max(ids["b"])
         # The last command answered is the motion that runs.
         last = next(iter(gw.subscribe()))
         assert last.motion_id[0] == max(every)
