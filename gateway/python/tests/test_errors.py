@@ -71,7 +71,7 @@ def test_a_refused_command_leaves_the_running_motion_as_it_was():
             gw.position(3.0)
         with pytest.raises(canjoint.RefusedError):
             gw.points(np.array([1.0, 2.0]), np.array([0.0, math.nan]))
-        after = gw.state
+        after = next(iter(gw.subscribe()))  # a state from after the refusals
         assert after.seq > before.seq
         assert list(after.motion_id) == [hold.id]
         assert abs(after.q_rad[0] - before.q_rad[0]) < 1e-3
