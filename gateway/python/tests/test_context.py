@@ -37,3 +37,18 @@ def test_a_run_that_never_moved_sends_no_motion(tmp_path):
     assert gw.close() is None
     # The server never started: no frame of a run was written.
     assert not record.exists() or record.read_text() == ""
+
+
+def test_a_gateway_left_open_is_stopped_at_the_interpreters_exit(tmp_path):
+    import subprocess
+    import sys
+
+    record = tmp_path / "run.log"
+    script = (
+        "import sys, canjoint\n"
+        "gw = canjoint.Gateway(candump=sys.argv[1])\n"
+        "gw.velocity(0.2)\n"
+        "next(iter(gw.subscribe()))\n"
+    )
+    subprocess.run([sys.executable, "-c", script, str(record)], check=True, timeout=60)
+    assert safe_stop_recorded(record)

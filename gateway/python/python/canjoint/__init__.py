@@ -47,8 +47,12 @@ _open = weakref.WeakSet()
 
 class Gateway(_Gateway):
     __doc__ = _Gateway.__doc__
+    __slots__ = ()
 
-    def __init__(self, *args, **kwargs):
+    def __init__(self, bus="sim", protocol="odrive", nodes=None, config=None, arm=None, **options):
+        """Opens the run (see the class's doc); ``options``: compensation, k_mu, rate_hz,
+        faults, seed, payload_kg, real_time, candump. A gateway left open is closed (the safe
+        stop) when the interpreter exits."""
         _open.add(self)
 
 
