@@ -31,8 +31,6 @@ if [ ! -x "$venv/bin/python" ]; then
 fi
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check python-can mcap rosbags \
     damiao-motor==1.0.6 odrive-can==2.1.0 cantools==45.1.0 -r scripts/requirements-zenoh.txt
-# The Python package's build backend and test runner (gateway/python, docs/python.md).
-"$venv/bin/python" -m pip install --quiet --disable-pip-version-check maturin pytest numpy
 export CANJOINT_PYTHON="$PWD/$venv/bin/python"
 
 echo "== build every test and binary first (not under load)"
@@ -44,6 +42,7 @@ cargo build -p canjoint-sim --bin sim-node
 # The Python package: its wheel built by maturin in the venv (the dev profile shares the
 # workspace's build), installed there for the pytest suite below.
 echo "== the canjoint wheel (maturin, dev profile), installed in $venv"
+"$venv/bin/python" -m pip install --quiet --disable-pip-version-check maturin pytest numpy
 rm -rf target/wheels
 (cd gateway/python && "../../$venv/bin/maturin" build --quiet --profile dev --out ../../target/wheels)
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check --force-reinstall --no-deps target/wheels/canjoint-*.whl
