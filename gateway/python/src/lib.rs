@@ -10,6 +10,7 @@ mod gateway;
 mod json;
 mod motion;
 mod open;
+mod run;
 mod state;
 mod subscription;
 mod wait;
