@@ -40,6 +40,13 @@ cargo test --workspace --no-run
 # unification differs from a workspace build, and a build under the hogs would be slow).
 cargo build -p canjoint-gateway-cli --bin gateway
 cargo build -p canjoint-sim --bin sim-node
+# The Python package: its wheel built by maturin in the venv (the dev profile shares the
+# workspace's build), installed there for the pytest suite below.
+echo "== the canjoint wheel (maturin, dev profile), installed in $venv"
+"$venv/bin/python" -m pip install --quiet --disable-pip-version-check maturin pytest numpy
+rm -rf target/wheels
+(cd gateway/python && "../../$venv/bin/maturin" build --quiet --profile dev --out ../../target/wheels)
+"$venv/bin/python" -m pip install --quiet --disable-pip-version-check --force-reinstall --no-deps target/wheels/canjoint-*.whl
 
 # Virtual time: the same numbers on every machine, so a table that differs is a stale doc.
 echo "== the docs' generated tables are what the code produces (scripts/docs/tables.py --check)"
@@ -66,6 +73,8 @@ else
     echo "== cargo test --workspace (no CPU hogs: CANJOINT_HOGS=0)"
 fi
 cargo test --workspace --no-fail-fast
+echo "== pytest gateway/python/tests (the Python package, against the gateway binary), hogs still on"
+CANJOINT_GATEWAY="${CARGO_TARGET_DIR:-target}/debug/gateway" "$venv/bin/python" -m pytest -q gateway/python/tests
 stop_hogs
 
 # Real SocketCAN: natively where this kernel has vcan, else in a VM.
