@@ -33,6 +33,18 @@ fi
     damiao-motor==1.0.6 odrive-can==2.1.0 cantools==45.1.0 -r scripts/requirements-zenoh.txt
 export CANJOINT_PYTHON="$PWD/$venv/bin/python"
 
+echo "== the Foxglove test client's npm packages (@foxglove/ws-protocol, ws, ajv) under target/"
+node_dir="${CARGO_TARGET_DIR:-target}/foxglove-node"
+case "$node_dir" in /*) ;; *) node_dir="$PWD/$node_dir" ;; esac
+if command -v node >/dev/null && command -v npm >/dev/null; then
+    mkdir -p "$node_dir"
+    cp tests/node/package.json "$node_dir/package.json"
+    npm install --prefix "$node_dir" --no-audit --no-fund --loglevel=error
+    export CANJOINT_NODE_MODULES="$node_dir"
+else
+    echo "node or npm is missing: the Foxglove system test (tests/tests/foxglove.rs) will be skipped" >&2
+fi
+
 echo "== build every test and binary first (not under load)"
 cargo test --workspace --no-run
 # The system tests start the binaries built per package, as tests/src/lib.rs does (feature

@@ -12,7 +12,8 @@
 //! `--candump` and `--record` files read back and checked) and [`scenarios`] (the checks
 //! themselves, shared by the socketcand tests and the `vcan_tests` variants), [`observer`]
 //! (a second socketcand client that records what the drive did) and [`cli`] (short runs
-//! that must end by themselves: bad input, parse errors). [`python_reference`] runs one of the
+//! that must end by themselves: bad input, parse errors), [`node`] (the Foxglove test client
+//! in Node.js). [`python_reference`] runs one of the
 //! independent Python references in `tests/python/` (JSON in, JSON out).
 //!
 //! ```
@@ -26,6 +27,7 @@
 pub mod cli;
 pub mod gateway;
 pub mod lines;
+pub mod node;
 pub mod observer;
 pub mod process;
 pub mod python_reference;

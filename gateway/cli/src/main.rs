@@ -17,6 +17,7 @@ mod encode;
 mod enumerate;
 mod exit;
 mod experiment;
+mod foxglove;
 mod identify;
 mod impedance;
 mod lines;

@@ -8,8 +8,9 @@
 //! snapshots) follow at that rate. Each collision the detector raises (reaction `float` or
 //! `report`) is an event line `{"event":"collision","collision":{…}}`; a `stop` ends the
 //! server with the `collision` fault. End of input shuts the server down (the safe stop, exit 0),
-//! except with `--zenoh`: a network server runs until `{"cmd":"shutdown"}` (on stdin or on
-//! the gateway's Zenoh `cmd` key) or a signal, so it can run with stdin closed. SIGINT,
+//! except with `--zenoh` or `--foxglove`: a network server runs until `{"cmd":"shutdown"}` (on
+//! stdin, on the gateway's Zenoh `cmd` key, or from Foxglove with `--foxglove-commands`) or a
+//! signal, so it can run with stdin closed. SIGINT,
 //! SIGTERM or any other terminating signal give the safe stop and exit 130.
 //!
 //! ```text
@@ -88,6 +89,9 @@ pub struct ServeArgs {
     /// queries, ROS 2 JointState (see the README's "On the network").
     #[command(flatten)]
     pub net: crate::net::NetArgs,
+    /// Serve the joints live to Foxglove as well (see docs/foxglove.md).
+    #[command(flatten)]
+    pub foxglove: crate::foxglove::FoxgloveArgs,
 }
 
 /// One line for stdout.
@@ -102,6 +106,7 @@ pub fn run(cli: &Cli, args: &ServeArgs) -> anyhow::Result<()> {
     if args.state_rate != 0.0 {
         check_range("--state-rate", args.state_rate, 0.01, rate_hz, "Hz")?;
     }
+    args.foxglove.check(rate_hz)?;
     if let Some(idle) = args.idle {
         config.server.idle = idle;
     }
@@ -150,13 +155,30 @@ pub fn run(cli: &Cli, args: &ServeArgs) -> anyhow::Result<()> {
             return Err(e);
         }
     };
+    let live = match args.foxglove.start(&server, &bench.node_ids, rate_hz) {
+        Ok(live) => live,
+        Err(e) => {
+            let _ = server.shutdown();
+            if let Some((net, _)) = net {
+                net.close();
+            }
+            return Err(e);
+        }
+    };
     eprintln!(
-        "gateway: serving node {:?} on {} ({}); commands as JSON lines on stdin{}",
+        "gateway: serving node {:?} on {} ({}); commands as JSON lines on stdin{}{}",
         bench.node_ids,
         bench.bus,
         bench.protocol,
         net.as_ref()
             .map(|(_, at)| format!(" and over Zenoh at {at}"))
+            .unwrap_or_default(),
+        live.as_ref()
+            .map(|live| format!(
+                "; live in Foxglove at ws://{} (commands {})",
+                live.local_addr(),
+                if args.foxglove.foxglove_commands { "on" } else { "off" }
+            ))
             .unwrap_or_default()
     );
 
@@ -199,7 +221,7 @@ pub fn run(cli: &Cli, args: &ServeArgs) -> anyhow::Result<()> {
     };
     let client = server.client();
     let replies = out.clone();
-    let networked = net.is_some();
+    let networked = net.is_some() || live.is_some();
     std::thread::Builder::new()
         .name("serve-stdin".into())
         .spawn(move || read_commands(&client, &replies, !networked))
@@ -208,6 +230,9 @@ pub fn run(cli: &Cli, args: &ServeArgs) -> anyhow::Result<()> {
     let outcome = server.join();
     if let Some((net, _)) = net {
         net.close();
+    }
+    if let Some(live) = live {
+        live.close();
     }
     // The server is gone, so the state thread has its last snapshot: print everything before
     // exiting, within FLUSH_WAIT in case stdout is blocked.

@@ -87,13 +87,30 @@ impl McapSink {
     }
 }
 
-fn add_schema<T: JsonSchema>(
+/// The JSON Schema of the messages on each [`cycle_topic`] ([`CycleRow`], named
+/// [`CYCLE_SCHEMA_NAME`]), as the file carries it; the live view (`serve --foxglove`) advertises
+/// the same bytes.
+pub fn cycle_schema() -> Vec<u8> {
+    json_schema::<CycleRow>()
+}
+
+/// The JSON Schema of the messages on [`TIMING_TOPIC`] ([`TimingRow`], named
+/// [`TIMING_SCHEMA_NAME`]), as the file carries it.
+pub fn timing_schema() -> Vec<u8> {
+    json_schema::<TimingRow>()
+}
+
+fn json_schema<T: JsonSchema>() -> Vec<u8> {
+    serde_json::to_vec(&schemars::schema_for!(T)).expect("a derived JSON Schema serialises")
+}
+
+fn add_schema(
     writer: &mut mcap::Writer<BufWriter<File>>,
     name: &str,
+    schema: &[u8],
 ) -> io::Result<u16> {
-    let schema = serde_json::to_vec(&schemars::schema_for!(T)).map_err(io::Error::other)?;
     writer
-        .add_schema(name, "jsonschema", &schema)
+        .add_schema(name, "jsonschema", schema)
         .map_err(mcap_error)
 }
 
@@ -143,8 +160,8 @@ pub fn mcap_writer(
 ) -> io::Result<RecordWriter<CycleRecord>> {
     let mut writer =
         mcap::Writer::new(BufWriter::with_capacity(1 << 16, file)).map_err(mcap_error)?;
-    let row_schema_id = add_schema::<CycleRow>(&mut writer, CYCLE_SCHEMA_NAME)?;
-    let timing_schema_id = add_schema::<TimingRow>(&mut writer, TIMING_SCHEMA_NAME)?;
+    let row_schema_id = add_schema(&mut writer, CYCLE_SCHEMA_NAME, &cycle_schema())?;
+    let timing_schema_id = add_schema(&mut writer, TIMING_SCHEMA_NAME, &timing_schema())?;
     let timing_channel_id = add_channel(&mut writer, timing_schema_id, TIMING_TOPIC)?;
     let sink = McapSink {
         writer: Some(writer),

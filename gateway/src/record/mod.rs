@@ -9,7 +9,8 @@ mod mcap;
 mod writer;
 
 pub use self::mcap::{
-    CYCLE_SCHEMA_NAME, TIMING_SCHEMA_NAME, TIMING_TOPIC, cycle_topic, mcap_writer,
+    CYCLE_SCHEMA_NAME, TIMING_SCHEMA_NAME, TIMING_TOPIC, cycle_schema, cycle_topic, mcap_writer,
+    timing_schema,
 };
 pub use candump::RecordingBus;
 pub use csv::csv_writer;
