@@ -24,7 +24,9 @@ pub fn node() -> Option<PathBuf> {
         .status()
         .is_ok_and(|s| s.success());
     if !found {
-        eprintln!("skipped: node is not installed (scripts/test.sh needs node and npm for this test)");
+        eprintln!(
+            "skipped: node is not installed (scripts/test.sh needs node and npm for this test)"
+        );
     }
     found.then(|| PathBuf::from("node"))
 }

@@ -22,10 +22,10 @@
 use std::time::{Duration, Instant};
 
 use canjoint_gateway::record::{cycle_schema, timing_schema};
+use canjoint_system_tests::ODRIVE;
 use canjoint_system_tests::node::{FoxgloveClient, node, packages};
 use canjoint_system_tests::process::{Scratch, Signal, signal};
 use canjoint_system_tests::serve::{Serve, ServeCommand, State, exclusive, test_config};
-use canjoint_system_tests::ODRIVE;
 use serde_json::{Value, json};
 
 const NODE: u8 = 1;
@@ -63,7 +63,10 @@ fn serve(scratch: &Scratch, label: &str, extra: &[&str]) -> (Serve, u16) {
             let digits: String = at.chars().take_while(char::is_ascii_digit).collect();
             break digits.parse::<u16>().expect("a port");
         }
-        assert!(Instant::now() < give_up, "serve said no foxglove address: {stderr}");
+        assert!(
+            Instant::now() < give_up,
+            "serve said no foxglove address: {stderr}"
+        );
         std::thread::sleep(Duration::from_millis(50));
     };
     (serve, port)
@@ -104,7 +107,12 @@ fn client(scratch: &Scratch, port: u16, label: &str) -> Option<(FoxgloveClient, 
     );
     // The server's info, then one advertisement per channel.
     let mut events = Vec::new();
-    while events.iter().filter(|e: &&Value| e["event"] == "advertise").count() < 2 {
+    while events
+        .iter()
+        .filter(|e: &&Value| e["event"] == "advertise")
+        .count()
+        < 2
+    {
         events.push(client.line(LIMIT));
     }
     Some((client, events))
@@ -121,7 +129,9 @@ fn request(client: &mut FoxgloveClient, request: Value) -> Value {
 }
 
 fn k_mu(state: &State) -> f64 {
-    state.value["joints"][0]["k_mu_per_s"].as_f64().unwrap_or(f64::NAN)
+    state.value["joints"][0]["k_mu_per_s"]
+        .as_f64()
+        .unwrap_or(f64::NAN)
 }
 
 /// Late plus lost cycles so far, from a state line's timing.
@@ -140,7 +150,10 @@ fn missed_during(serve: &mut Serve, window: Duration, during: impl FnOnce()) -> 
 }
 
 fn assert_schemas(events: &[Value]) {
-    let info = events.iter().find(|e| e["event"] == "serverInfo").expect("serverInfo");
+    let info = events
+        .iter()
+        .find(|e| e["event"] == "serverInfo")
+        .expect("serverInfo");
     let capabilities = info["capabilities"].to_string();
     assert!(
         capabilities.contains("clientPublish") && capabilities.contains("parameters"),
@@ -158,7 +171,11 @@ fn assert_schemas(events: &[Value]) {
         assert_eq!(advertised["schemaName"], name, "{advertised}");
         assert_eq!(advertised["encoding"], "json", "{advertised}");
         assert_eq!(advertised["schemaEncoding"], "jsonschema", "{advertised}");
-        assert_eq!(advertised["schemaError"], Value::Null, "ajv compiles {topic}'s schema");
+        assert_eq!(
+            advertised["schemaError"],
+            Value::Null,
+            "ajv compiles {topic}'s schema"
+        );
         assert_eq!(
             advertised["schema"].as_str().map(str::as_bytes),
             Some(schema.as_slice()),
@@ -185,38 +202,78 @@ fn a_foxglove_client_sees_the_recordings_channels_at_the_rate_sets_k_mu_and_comm
     assert_schemas(&events);
 
     let count = request(&mut client, json!({"op": "count", "seconds": COUNT_S}));
-    assert_eq!(count["invalid"], 0, "messages against their schemas: {count}");
+    assert_eq!(
+        count["invalid"], 0,
+        "messages against their schemas: {count}"
+    );
     for topic in ["/canjoint/node1/cycle", "/canjoint/timing"] {
         let seen = &count["topics"][topic];
         let rate_hz = seen["n"].as_f64().unwrap_or(0.0) / count["seconds"].as_f64().unwrap();
-        eprintln!("{topic}: {rate_hz:.1} Hz (configured {RATE_HZ}), longest gap {} ms", seen["arrival_gap_max_ms"]);
+        eprintln!(
+            "{topic}: {rate_hz:.1} Hz (configured {RATE_HZ}), longest gap {} ms",
+            seen["arrival_gap_max_ms"]
+        );
         assert!(
             (RATE_TOLERANCE.0 * RATE_HZ..=RATE_TOLERANCE.1 * RATE_HZ).contains(&rate_hz),
             "{topic} at {rate_hz:.1} Hz, configured {RATE_HZ}: {seen}"
         );
     }
-    assert_eq!(count["topics"]["/canjoint/node1/cycle"]["last"]["node"], NODE);
+    assert_eq!(
+        count["topics"]["/canjoint/node1/cycle"]["last"]["node"],
+        NODE
+    );
 
     // K_μ through a parameter: applied by the server, seen in its state and as an update.
     let name = "node1/k_mu_per_s";
     let got = request(&mut client, json!({"op": "get", "names": [name]}));
-    assert_eq!(got["values"], json!([{"name": name, "type": "float64", "value": K_MU_PER_S}]), "{got}");
-    request(&mut client, json!({"op": "subscribe_params", "names": [name]}));
-    let set = request(&mut client, json!({"op": "set", "parameters": [{"name": name, "value": 150.0, "type": "float64"}]}));
+    assert_eq!(
+        got["values"],
+        json!([{"name": name, "type": "float64", "value": K_MU_PER_S}]),
+        "{got}"
+    );
+    request(
+        &mut client,
+        json!({"op": "subscribe_params", "names": [name]}),
+    );
+    let set = request(
+        &mut client,
+        json!({"op": "set", "parameters": [{"name": name, "value": 150.0, "type": "float64"}]}),
+    );
     assert_eq!(set["values"][0]["value"], 150.0, "{set}");
-    assert!(set["statuses"].to_string().contains(r#"\"ok\":true"#), "{set}");
+    assert!(
+        set["statuses"].to_string().contains(r#"\"ok\":true"#),
+        "{set}"
+    );
     serve.until(LIMIT, "K_μ 150", |s| k_mu(s) == 150.0);
     std::thread::sleep(Duration::from_millis(300));
     let updates = request(&mut client, json!({"op": "updates"}));
     assert!(
-        updates["parameters"].as_array().unwrap().iter().any(|p| p["name"] == name && p["value"] == 150.0),
+        updates["parameters"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|p| p["name"] == name && p["value"] == 150.0),
         "the snapshot's new K_μ as a parameter update: {updates}"
     );
-    let set = request(&mut client, json!({"op": "set", "parameters": [{"name": name, "value": -5.0, "type": "float64"}]}));
-    assert_eq!(set["values"][0]["value"], 150.0, "a refused value keeps the old one: {set}");
+    let set = request(
+        &mut client,
+        json!({"op": "set", "parameters": [{"name": name, "value": -5.0, "type": "float64"}]}),
+    );
+    assert_eq!(
+        set["values"][0]["value"], 150.0,
+        "a refused value keeps the old one: {set}"
+    );
     let statuses = set["statuses"].to_string();
-    assert!(statuses.contains("k_mu_per_s -5: must be in (0, 1e6]"), "{set}");
-    assert!(serve.watch(Duration::from_millis(300)).iter().all(|s| k_mu(s) == 150.0));
+    assert!(
+        statuses.contains("k_mu_per_s -5: must be in (0, 1e6]"),
+        "{set}"
+    );
+    assert!(
+        serve
+            .watch(Duration::from_millis(300))
+            .iter()
+            .all(|s| k_mu(s) == 150.0)
+    );
 
     // Commands: the server's replies and refusals.
     let step = json!({"cmd": "step", "vel_rad_s": 0.2, "duration_s": 1.0});
@@ -224,13 +281,24 @@ fn a_foxglove_client_sees_the_recordings_channels_at_the_rate_sets_k_mu_and_comm
     let status = &answer["status"];
     assert_eq!(status["level"], 0, "{answer}");
     let reply: Value = serde_json::from_str(status["message"].as_str().unwrap()).unwrap();
-    assert_eq!((reply["ok"].as_bool(), reply["cmd"].as_str()), (Some(true), Some("step")));
+    assert_eq!(
+        (reply["ok"].as_bool(), reply["cmd"].as_str()),
+        (Some(true), Some("step"))
+    );
     let motion = reply["motion"].as_u64().expect("motion id");
-    serve.until(LIMIT, "the step's motion", |s| s.joint(NODE).motion_id == motion);
+    serve.until(LIMIT, "the step's motion", |s| {
+        s.joint(NODE).motion_id == motion
+    });
     let torque = json!({"cmd": "torque", "torque_nm": 1000.0});
     let answer = request(&mut client, json!({"op": "command", "json": torque}));
     assert_eq!(answer["status"]["level"], 2, "{answer}");
-    assert!(answer["status"]["message"].as_str().unwrap().contains("must be within"), "{answer}");
+    assert!(
+        answer["status"]["message"]
+            .as_str()
+            .unwrap()
+            .contains("must be within"),
+        "{answer}"
+    );
 
     frozen_client(&mut serve, &mut client);
 
@@ -250,7 +318,10 @@ fn frozen_client(serve: &mut Serve, client: &mut FoxgloveClient) {
     let frozen = missed_during(serve, FREEZE, || signal(pid, Signal::Stop));
     signal(pid, Signal::Cont);
     let after = request(client, json!({"op": "count", "seconds": 2.0}));
-    let (lo, hi) = (*baseline.iter().min().unwrap(), *baseline.iter().max().unwrap());
+    let (lo, hi) = (
+        *baseline.iter().min().unwrap(),
+        *baseline.iter().max().unwrap(),
+    );
     eprintln!(
         "late + lost cycles per {FREEZE:?}: {baseline:?} without a freeze, {frozen} with the client frozen; thawed: {}",
         after["topics"]["/canjoint/timing"]
@@ -259,8 +330,13 @@ fn frozen_client(serve: &mut Serve, client: &mut FoxgloveClient) {
         frozen <= hi + (hi - lo).max(1),
         "a frozen client cost the loop {frozen} late or lost cycles in {FREEZE:?}, {baseline:?} without it"
     );
-    let lag_ms = after["topics"]["/canjoint/timing"]["lag_ms"].as_f64().unwrap_or(f64::INFINITY);
-    assert!(lag_ms < 1000.0, "the thawed client is {lag_ms} ms behind: {after}");
+    let lag_ms = after["topics"]["/canjoint/timing"]["lag_ms"]
+        .as_f64()
+        .unwrap_or(f64::INFINITY);
+    assert!(
+        lag_ms < 1000.0,
+        "the thawed client is {lag_ms} ms behind: {after}"
+    );
     assert_eq!(after["invalid"], 0, "{after}");
 }
 
@@ -278,14 +354,28 @@ fn without_foxglove_commands_a_command_and_a_parameter_change_are_refused() {
     assert_eq!(answer["status"]["level"], 2, "{answer}");
     let reply: Value = serde_json::from_str(answer["status"]["message"].as_str().unwrap()).unwrap();
     assert_eq!(reply["ok"], false);
-    assert!(reply["error"].as_str().unwrap().contains("--foxglove-commands"), "{reply}");
+    assert!(
+        reply["error"]
+            .as_str()
+            .unwrap()
+            .contains("--foxglove-commands"),
+        "{reply}"
+    );
     let name = "node1/k_mu_per_s";
-    let set = request(&mut client, json!({"op": "set", "parameters": [{"name": name, "value": 150.0, "type": "float64"}]}));
+    let set = request(
+        &mut client,
+        json!({"op": "set", "parameters": [{"name": name, "value": 150.0, "type": "float64"}]}),
+    );
     assert_eq!(set["values"][0]["value"], K_MU_PER_S, "not applied: {set}");
-    assert!(set["statuses"].to_string().contains("--foxglove-commands"), "{set}");
+    assert!(
+        set["statuses"].to_string().contains("--foxglove-commands"),
+        "{set}"
+    );
     let states = serve.watch(Duration::from_millis(500));
     assert!(
-        states.iter().all(|s| k_mu(s) == K_MU_PER_S && s.joint(NODE).kind == "hold"),
+        states
+            .iter()
+            .all(|s| k_mu(s) == K_MU_PER_S && s.joint(NODE).kind == "hold"),
         "nothing changed: {:?}",
         states.last()
     );
@@ -305,5 +395,8 @@ fn a_non_loopback_foxglove_address_needs_bind_any() {
         .expect("run gateway");
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{stderr}");
-    assert!(stderr.contains("--foxglove-bind-any") && !stderr.contains("serving node"), "{stderr}");
+    assert!(
+        stderr.contains("--foxglove-bind-any") && !stderr.contains("serving node"),
+        "{stderr}"
+    );
 }

@@ -177,7 +177,11 @@ pub fn run(cli: &Cli, args: &ServeArgs) -> anyhow::Result<()> {
             .map(|live| format!(
                 "; live in Foxglove at ws://{} (commands {})",
                 live.local_addr(),
-                if args.foxglove.foxglove_commands { "on" } else { "off" }
+                if args.foxglove.foxglove_commands {
+                    "on"
+                } else {
+                    "off"
+                }
             ))
             .unwrap_or_default()
     );

@@ -10,8 +10,8 @@ use std::sync::mpsc::{Receiver, Sender};
 
 use canjoint_gateway::server::{Client, Command, Reply};
 use foxglove::websocket::{
-    AnyClient, ClientChannel, GetParametersResponder, Parameter, ParameterHandler,
-    ServerListener, SetParametersResponder, Status,
+    AnyClient, ClientChannel, GetParametersResponder, Parameter, ParameterHandler, ServerListener,
+    SetParametersResponder, Status,
 };
 
 use crate::params::command_for;
@@ -166,7 +166,12 @@ impl Commands {
                     .send(command)
                     .unwrap_or_else(|gone| Reply::error("?", gone.to_string())),
             };
-            let text = format!("{} = {}: {}", parameter.name, value_text(&parameter), reply_text(&reply));
+            let text = format!(
+                "{} = {}: {}",
+                parameter.name,
+                value_text(&parameter),
+                reply_text(&reply)
+            );
             tracing::info!("foxglove parameter {text}");
             if reply.is_ok() {
                 client.send_info(text);

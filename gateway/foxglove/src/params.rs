@@ -41,7 +41,9 @@ impl Settings {
             Parameter {
                 name: name(node, COMPENSATION),
                 r#type: None,
-                value: Some(ParameterValue::String(self.compensation.as_str().to_owned())),
+                value: Some(ParameterValue::String(
+                    self.compensation.as_str().to_owned(),
+                )),
             },
             Parameter {
                 name: name(node, K_MU),
@@ -110,7 +112,10 @@ mod tests {
 
     #[test]
     fn a_new_value_is_the_compensation_command_of_its_joint() {
-        let command = command_for(&set("node3/k_mu_per_s", ParameterValue::Float64(150.0)), &[1, 3]);
+        let command = command_for(
+            &set("node3/k_mu_per_s", ParameterValue::Float64(150.0)),
+            &[1, 3],
+        );
         assert_eq!(command, Ok(k_mu(Some(3), 150.0)));
         let command = command_for(&set("node1/k_mu_per_s", ParameterValue::Integer(80)), &[1]);
         assert_eq!(command, Ok(k_mu(Some(1), 80.0)));
@@ -124,7 +129,10 @@ mod tests {
             })
         );
         // The range is the server's to check, as for a JSON command.
-        let command = command_for(&set("node1/k_mu_per_s", ParameterValue::Float64(-1.0)), &[1]);
+        let command = command_for(
+            &set("node1/k_mu_per_s", ParameterValue::Float64(-1.0)),
+            &[1],
+        );
         assert_eq!(command, Ok(k_mu(Some(1), -1.0)));
     }
 
@@ -136,7 +144,10 @@ mod tests {
         assert!(err.unwrap_err().starts_with("no parameter `node1/gain`"));
         let err = command_for(&set("node1/k_mu_per_s", ParameterValue::Bool(true)), &[1]);
         assert_eq!(err.unwrap_err(), "node1/k_mu_per_s: a number, 1/s");
-        let err = command_for(&set("node1/compensation", ParameterValue::String("pid".into())), &[1]);
+        let err = command_for(
+            &set("node1/compensation", ParameterValue::String("pid".into())),
+            &[1],
+        );
         assert!(err.unwrap_err().contains("pid"));
     }
 

@@ -89,7 +89,11 @@ impl Channels {
         let timing = context
             .channel_builder(TIMING_TOPIC)
             .message_encoding("json")
-            .schema(Schema::new(TIMING_SCHEMA_NAME, "jsonschema", timing_schema()))
+            .schema(Schema::new(
+                TIMING_SCHEMA_NAME,
+                "jsonschema",
+                timing_schema(),
+            ))
             .build_raw()?;
         Ok(Channels { joints, timing })
     }

@@ -7,10 +7,16 @@ use serde_json::Value;
 
 #[test]
 fn every_plotted_path_is_a_field_of_its_channels_schema() {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../docs/foxglove/canjoint-layout.json");
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../docs/foxglove/canjoint-layout.json"
+    );
     let layout: Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
     let schema = |bytes: Vec<u8>| serde_json::from_slice::<Value>(&bytes).unwrap();
-    let topics = [(cycle_topic(1), schema(cycle_schema())), (TIMING_TOPIC.to_owned(), schema(timing_schema()))];
+    let topics = [
+        (cycle_topic(1), schema(cycle_schema())),
+        (TIMING_TOPIC.to_owned(), schema(timing_schema())),
+    ];
     let mut plotted = 0;
     for (id, panel) in layout["configById"].as_object().unwrap() {
         for series in panel["paths"].as_array().into_iter().flatten() {

@@ -317,7 +317,10 @@ mod tests {
     #[test]
     fn a_mit_pd_beyond_the_motors_ranges_is_capped_gain_by_gain() {
         let ranges = MitRanges::custom(12.5, 65.0, 18.0, 500.0, 5.0).unwrap();
-        assert_eq!(mit_position_gains(1, 100.0, 2.0, &ranges, true), (100.0, 2.0));
+        assert_eq!(
+            mit_position_gains(1, 100.0, 2.0, &ranges, true),
+            (100.0, 2.0)
+        );
         // 10 Hz, critically damped, on 0.3 kg·m²: both over the 500 / 5 of the default ranges.
         assert_eq!(
             mit_position_gains(1, 1184.4, 37.7, &ranges, true),
