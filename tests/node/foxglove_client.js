@@ -35,7 +35,9 @@ ajv.addFormat("double", { type: "number", validate: () => true });
 const out = (value) => process.stdout.write(JSON.stringify(value) + "\n");
 const decoder = new TextDecoder();
 
-const ws = new WebSocket(url, [FoxgloveClient.SUPPORTED_SUBPROTOCOL]);
+// The SDK names the protocol of @foxglove/ws-protocol's spec (inline schemas) foxglove.sdk.v1;
+// the package's own name for it is offered too.
+const ws = new WebSocket(url, ["foxglove.sdk.v1", FoxgloveClient.SUPPORTED_SUBPROTOCOL]);
 const client = new FoxgloveClient({ ws });
 
 const channels = new Map(); // channel id → {topic, validate}

@@ -90,6 +90,8 @@ pub enum FoxgloveError {
 
 /// The Foxglove side of a running joint server.
 pub struct FoxgloveServer {
+    /// The channels' context: channels close when it is dropped.
+    _context: Arc<Context>,
     handle: Arc<WebSocketServerHandle>,
     addr: SocketAddr,
     shared: Arc<Shared>,
@@ -153,6 +155,7 @@ impl FoxgloveServer {
             .name("foxglove-commands".into())
             .spawn(move || commands.run(rx))?;
         Ok(FoxgloveServer {
+            _context: context,
             handle,
             addr,
             shared,
