@@ -226,9 +226,11 @@ fn a_foxglove_client_sees_the_recordings_channels_at_the_rate_sets_k_mu_and_comm
     // K_μ through a parameter: applied by the server, seen in its state and as an update.
     let name = "node1/k_mu_per_s";
     let got = request(&mut client, json!({"op": "get", "names": [name]}));
+    // The client's JSON writes 100.0 as 100: compare the number, not its spelling.
+    let value = &got["values"][0];
     assert_eq!(
-        got["values"],
-        json!([{"name": name, "type": "float64", "value": K_MU_PER_S}]),
+        (&value["name"], &value["type"], value["value"].as_f64()),
+        (&json!(name), &json!("float64"), Some(K_MU_PER_S)),
         "{got}"
     );
     request(
