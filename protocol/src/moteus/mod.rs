@@ -9,7 +9,8 @@
 //! Every command writes the mode first ([`encode_position`], [`encode_current`],
 //! [`encode_stop`], [`encode_brake`]) and may end with a query ([`QueryResolution`], which the
 //! gateway can configure); [`encode_query`] asks without commanding. [`decode_reply`] reads
-//! the reply, with the [`Mode`] and [`Fault`] by name.
+//! the reply, with the [`Mode`] and [`Fault`] by name. The drive's side (what an emulated
+//! moteus reads and answers) is in [`node`].
 //!
 //! ```
 //! use canjoint_protocol::moteus::{self, Addressing, PositionCommand, PositionResolution, QueryResolution};
@@ -29,6 +30,7 @@ mod command;
 mod id;
 mod mode;
 pub mod multiplex;
+pub mod node;
 mod register;
 mod reply;
 

@@ -178,14 +178,42 @@ impl Writer {
         count: u32,
         start: u32,
     ) -> Result<(), ProtocolError> {
+        self.header_in_form(action, resolution, count, start, (1..=3).contains(&count))
+    }
+
+    /// A subframe header with the count in the opcode (`count_in_opcode`, for a count of 1–3)
+    /// or as a varuint after it, whatever the count: a drive answers a read in the form the
+    /// read was written in.
+    pub fn header_in_form(
+        &mut self,
+        action: Action,
+        resolution: Resolution,
+        count: u32,
+        start: u32,
+        count_in_opcode: bool,
+    ) -> Result<(), ProtocolError> {
         let op = action.base() | resolution.code() << 2;
-        if (1..=3).contains(&count) {
+        if count_in_opcode {
+            if !(1..=3).contains(&count) {
+                return Err(ProtocolError::BadMultiplex {
+                    reason: "only a count of 1 to 3 fits in the opcode",
+                    offset: self.len,
+                });
+            }
             self.push(op | count as u8)?;
         } else {
             self.push(op)?;
             self.varuint(count)?;
         }
         self.varuint(start)
+    }
+
+    /// A write error (`read` false, 0x30) or read error (0x31) subframe: the register and the
+    /// code (1 unknown register, 2 not writeable).
+    pub fn error(&mut self, read: bool, register: u32, code: u32) -> Result<(), ProtocolError> {
+        self.push(if read { 0x31 } else { 0x30 })?;
+        self.varuint(register)?;
+        self.varuint(code)
     }
 
     /// One value.
@@ -330,6 +358,12 @@ pub struct Subframes<'a> {
 }
 
 impl<'a> Subframes<'a> {
+    /// How many payload bytes the subframes parsed so far took: the next subframe (after any
+    /// NOP bytes) starts there.
+    pub fn position(&self) -> usize {
+        self.offset
+    }
+
     fn byte(&mut self) -> Result<u8, ProtocolError> {
         let byte = *self
             .payload
