@@ -25,6 +25,13 @@
 //! preset = "ak80-6-v2"
 //! torque_limit_nm = 100.0
 //! reply_id = 0                  # the master id replies go under, or "motor"
+//!
+//! [node.moteus]                 # output shaft: rev, rev/s, N·m
+//! control_rate_hz = 30000.0     # the position loop's rate
+//! kp_nm_per_rev = 4.0           # servo.pid_position.kp (the firmware's default)
+//! kd_nm_s_per_rev = 0.05        # servo.pid_position.kd
+//! default_timeout_s = 0.1       # servo.default_timeout_s
+//! timeout_mode = "zero-velocity" # or "stop"
 //! ```
 //!
 //! Sim defaults of the cyclic messages (they differ from the firmware's on purpose, so that a
@@ -313,6 +320,96 @@ impl Default for MitConfig {
     }
 }
 
+/// What an emulated moteus does when its watchdog expires (`servo.timeout_mode`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum MoteusTimeoutMode {
+    /// Damp toward zero velocity with the configured kd, the torque capped at
+    /// `timeout_max_torque_nm` (the firmware's default, mode 12).
+    #[default]
+    ZeroVelocity,
+    /// No torque (mode 0's behaviour).
+    Stop,
+}
+
+/// moteus settings (`[node.moteus]`), in the drive's units at its output shaft: rev, rev/s,
+/// N·m.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MoteusConfig {
+    /// Rate of the position loop, Hz, in 1 000–100 000. Default 30 000 (the firmware runs it
+    /// at 15–30 kHz, its PWM rate capped at 30 kHz). The plant integrates at least as fast.
+    pub control_rate_hz: f64,
+    /// Position gain `servo.pid_position.kp`, N·m/rev, ≥ 0. Default 4 (the firmware's).
+    pub kp_nm_per_rev: f64,
+    /// Velocity gain `servo.pid_position.kd`, N·m/(rev/s), ≥ 0. Default 0.05 (the firmware's).
+    pub kd_nm_s_per_rev: f64,
+    /// Torque limit, N·m, > 0; absent: the plant's current limit times its torque per amp.
+    pub max_torque_nm: Option<f64>,
+    /// Watchdog timeout of a position command that does not set one (`servo.default_timeout_s`),
+    /// s, > 0. Default 0.1.
+    pub default_timeout_s: f64,
+    /// What the drive does once the watchdog expired (`zero-velocity` or `stop`).
+    pub timeout_mode: MoteusTimeoutMode,
+    /// Torque cap of the zero-velocity damping after a timeout, N·m, ≥ 0. Default 5.
+    pub timeout_max_torque_nm: f64,
+    /// Phase resistance the shorted windings of brake mode carry the back-EMF current
+    /// through, Ω, > 0. Default 0.05 (the default plant's).
+    pub phase_resistance_ohm: f64,
+    /// The 13-bit `can.prefix`, 0–8191. Default 0.
+    pub can_prefix: u16,
+}
+
+impl Default for MoteusConfig {
+    fn default() -> Self {
+        MoteusConfig {
+            control_rate_hz: 30_000.0,
+            kp_nm_per_rev: 4.0,
+            kd_nm_s_per_rev: 0.05,
+            max_torque_nm: None,
+            default_timeout_s: 0.1,
+            timeout_mode: MoteusTimeoutMode::default(),
+            timeout_max_torque_nm: 5.0,
+            phase_resistance_ohm: 0.05,
+            can_prefix: 0,
+        }
+    }
+}
+
+impl MoteusConfig {
+    fn validate(&self) -> Result<(), SimConfigError> {
+        if !(1e3..=1e5).contains(&self.control_rate_hz) {
+            return Err(invalid(
+                "node.moteus.control_rate_hz",
+                self.control_rate_hz,
+                "must be in 1000..=100000 Hz",
+            ));
+        }
+        non_negative("node.moteus.kp_nm_per_rev", self.kp_nm_per_rev)?;
+        non_negative("node.moteus.kd_nm_s_per_rev", self.kd_nm_s_per_rev)?;
+        if let Some(torque_nm) = self.max_torque_nm {
+            positive("node.moteus.max_torque_nm", torque_nm)?;
+        }
+        positive("node.moteus.default_timeout_s", self.default_timeout_s)?;
+        non_negative(
+            "node.moteus.timeout_max_torque_nm",
+            self.timeout_max_torque_nm,
+        )?;
+        positive(
+            "node.moteus.phase_resistance_ohm",
+            self.phase_resistance_ohm,
+        )?;
+        if self.can_prefix > 0x1FFF {
+            return Err(invalid(
+                "node.moteus.can_prefix",
+                self.can_prefix,
+                "must be in 0..=8191 (13 bits)",
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// The emulated drive's settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -333,6 +430,8 @@ pub struct NodeConfig {
     pub controller: ControllerConfig,
     /// The MIT motor's settings (`[node.mit]`); ignored by ODrive nodes.
     pub mit: MitConfig,
+    /// The moteus's settings (`[node.moteus]`); ignored by other nodes.
+    pub moteus: MoteusConfig,
 }
 
 impl Default for NodeConfig {
@@ -345,6 +444,7 @@ impl Default for NodeConfig {
             cyclic: CyclicConfig::default(),
             controller: ControllerConfig::default(),
             mit: MitConfig::default(),
+            moteus: MoteusConfig::default(),
         }
     }
 }
@@ -363,6 +463,7 @@ impl NodeConfig {
         self.mit.ranges()?;
         self.mit.reply_variant()?;
         self.cyclic.validate()?;
+        self.moteus.validate()?;
         self.controller.validate()
     }
 }

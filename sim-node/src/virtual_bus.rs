@@ -2,9 +2,10 @@
 //! wall clock). The gateway's `sim` bus and the tests step it; the sim-node binary's realtime
 //! runner steps it by elapsed wall time.
 //!
-//! The bus is one wire: every frame, in either direction, occupies it for its transmission
-//! time at the bitrate ([`frame_time_s`]: 123 µs for 8 data bytes at 1 Mbit/s), one after the
-//! other, so a bus loaded near its capacity delivers late. At most [`WIRE_QUEUE_FRAMES`] frames
+//! The bus is one wire that carries classic and CAN FD frames: every frame, in either
+//! direction, occupies it for its transmission time ([`any_frame_time_s`]: 123 µs for 8 data
+//! bytes with an 11-bit id at 1 Mbit/s; an FD frame with BRS sends its data phase at the data
+//! bit rate, `[bus] data_bitrate_bit_s`, 5 Mbit/s by default), one after the other, so a bus loaded near its capacity delivers late. At most [`WIRE_QUEUE_FRAMES`] frames
 //! of the host and [`NODE_QUEUE_FRAMES`] of the nodes wait for the wire: a bus loaded beyond
 //! its capacity falls that far behind and then loses the frames that find their side's queue
 //! full, as a real controller refuses a frame when its transmit queue is full; they are counted
@@ -48,15 +49,16 @@
 
 use std::collections::VecDeque;
 
-use canjoint_protocol::wire::{Stuffing, frame_bits};
+use canjoint_protocol::wire::{Stuffing, fd_frame_bits, frame_bits};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use canjoint_protocol::{DriveProtocol, Frame};
+use canjoint_protocol::{DriveProtocol, FdFlags, Frame};
 
 use crate::bus_config::BusConfig;
 use crate::faults::{FaultSpec, LinkFaults};
-use crate::node::{MitNode, Node, OdriveNode, integration_for, mit::MitNodeError};
+use crate::node::moteus::MoteusNodeError;
+use crate::node::{MitNode, MoteusNode, Node, OdriveNode, integration_for_node, mit::MitNodeError};
 use crate::node_config::{NodeConfig, SimConfigError};
 use crate::plant::{ConfigError, DrivenJoint, Plant, PlantConfig, SharedArmPlant, Truth, lock_arm};
 
@@ -71,6 +73,34 @@ pub const DEFAULT_BITRATE_BIT_S: f64 = 1e6;
 /// unstuffed, 135 µs at worst).
 pub fn frame_time_s(dlc: u8, bitrate_bit_s: f64) -> f64 {
     frame_bits(dlc, Stuffing::Typical) / bitrate_bit_s
+}
+
+/// Bits a 29-bit id adds to a classic frame: the 18 id bits of its extension, SRR and IDE.
+const EXTENDED_ID_EXTRA_BITS: f64 = 20.0;
+
+/// Time `frame` occupies the wire, with the stuff bits random data needs: a classic frame at
+/// `bitrate_bit_s` (a 29-bit id adds 20 bits and their stuff bits), an FD frame's arbitration
+/// phase at `bitrate_bit_s` and, if it switches (BRS), its data phase at `data_bitrate_bit_s`
+/// ([`fd_frame_bits`]): a 24-byte moteus reply with an 11-bit id takes 82.6 µs at 1 and 5 Mbit/s.
+pub fn any_frame_time_s(frame: &Frame, bitrate_bit_s: f64, data_bitrate_bit_s: f64) -> f64 {
+    let extended = frame.id().is_extended();
+    match frame.fd_flags() {
+        Some(flags) => fd_frame_bits(usize::from(frame.dlc()), extended, Stuffing::Typical)
+            .duration_s(
+                bitrate_bit_s,
+                data_bitrate_bit_s,
+                flags.contains(FdFlags::BRS),
+            ),
+        None if extended => {
+            // 67 + 8·dlc bits; stuff bits in the 54 + 8·dlc from start of frame to the CRC's
+            // end, half the worst case as for an 11-bit id.
+            let data_bits = 8.0 * f64::from(frame.dlc().min(8));
+            let worst_stuff_bits = ((53.0 + data_bits) / 4.0).floor();
+            (47.0 + EXTENDED_ID_EXTRA_BITS + data_bits + (0.5 * worst_stuff_bits).floor())
+                / bitrate_bit_s
+        }
+        None => frame_time_s(frame.dlc(), bitrate_bit_s),
+    }
 }
 
 /// Host frames waiting for the wire, at most (its controller's transmit queue, SocketCAN's
@@ -110,6 +140,7 @@ enum Side {
 #[derive(Debug, Clone)]
 struct Wire {
     bitrate_bit_s: f64,
+    data_bitrate_bit_s: f64,
     free_at_s: f64,
     /// Per [`Side`]: when each of its frames waiting for the wire (or on it) will have been
     /// sent, in order.
@@ -117,9 +148,10 @@ struct Wire {
 }
 
 impl Wire {
-    fn new(bitrate_bit_s: f64, now_s: f64) -> Self {
+    fn new(bitrate_bit_s: f64, data_bitrate_bit_s: f64, now_s: f64) -> Self {
         Wire {
             bitrate_bit_s,
+            data_bitrate_bit_s,
             free_at_s: now_s,
             waiting_end_s: [
                 VecDeque::with_capacity(WIRE_QUEUE_FRAMES),
@@ -131,7 +163,7 @@ impl Wire {
     /// Puts a frame of `side` on the wire at `now_s` (or when it is free); returns when it has
     /// been sent, or `None` if that side's queue ([`WIRE_QUEUE_FRAMES`], [`NODE_QUEUE_FRAMES`])
     /// is full.
-    fn transmit(&mut self, now_s: f64, dlc: u8, side: Side) -> Option<f64> {
+    fn transmit(&mut self, now_s: f64, frame: &Frame, side: Side) -> Option<f64> {
         let waiting = &mut self.waiting_end_s[side as usize];
         while waiting.front().is_some_and(|end_s| *end_s <= now_s) {
             waiting.pop_front();
@@ -143,7 +175,8 @@ impl Wire {
         if waiting.len() >= most {
             return None;
         }
-        let end_s = now_s.max(self.free_at_s) + frame_time_s(dlc, self.bitrate_bit_s);
+        let end_s = now_s.max(self.free_at_s)
+            + any_frame_time_s(frame, self.bitrate_bit_s, self.data_bitrate_bit_s);
         self.free_at_s = end_s;
         waiting.push_back(end_s);
         Some(end_s)
@@ -171,6 +204,9 @@ pub enum VirtualBusError {
     /// The MIT motor could not be built from its settings.
     #[error(transparent)]
     Mit(#[from] MitNodeError),
+    /// The moteus could not be built (its id or settings).
+    #[error(transparent)]
+    Moteus(#[from] MoteusNodeError),
     /// The protocol has no emulated node (the simulator emulates ODrive and MIT drives only).
     #[error("the simulator has no node for protocol {0}")]
     Unsupported(DriveProtocol),
@@ -200,6 +236,7 @@ pub struct VirtualBus {
     sub_step_s: f64,
     link: LinkFaults,
     wire: Option<Wire>,
+    data_bitrate_bit_s: f64,
     scheduled: Vec<Scheduled>,
     silent_after_s: Option<f64>,
     no_heartbeat: bool,
@@ -242,7 +279,12 @@ impl VirtualBus {
             arms: Vec::new(),
             sub_step_s: SUB_STEP_S,
             link: LinkFaults::default(),
-            wire: Some(Wire::new(DEFAULT_BITRATE_BIT_S, 0.0)),
+            wire: Some(Wire::new(
+                DEFAULT_BITRATE_BIT_S,
+                crate::bus_config::DEFAULT_DATA_BITRATE_BIT_S,
+                0.0,
+            )),
+            data_bitrate_bit_s: crate::bus_config::DEFAULT_DATA_BITRATE_BIT_S,
             scheduled: Vec::new(),
             silent_after_s: None,
             no_heartbeat: false,
@@ -293,7 +335,7 @@ impl VirtualBus {
     ) -> Result<(), VirtualBusError> {
         let seed = self.check_new_id(id)?;
         let plant = PlantConfig {
-            integration: integration_for(&plant.integration, protocol)?,
+            integration: integration_for_node(&plant.integration, protocol, &config)?,
             ..plant
         };
         self.push_drive(protocol, id, DrivenJoint::single(plant, seed)?, config)
@@ -316,7 +358,7 @@ impl VirtualBus {
         let integration = crate::plant::IntegrationConfig {
             rate_hz: Some(lock_arm(&arm).rate_hz()),
         };
-        integration_for(&integration, protocol)?;
+        integration_for_node(&integration, protocol, &config)?;
         self.push_drive(protocol, id, DrivenJoint::arm(arm, joint)?, config)?;
         let period_s = self.nodes.last().map_or(SUB_STEP_S, Node::loop_period_s);
         self.sub_step_s = self.sub_step_s.min(period_s);
@@ -348,35 +390,42 @@ impl VirtualBus {
             }
             DriveProtocol::Mit => Node::Mit(MitNode::new(id, plant, &config, false)?),
             DriveProtocol::Damiao => Node::Mit(MitNode::new(id, plant, &config, true)?),
+            DriveProtocol::Moteus => Node::Moteus(MoteusNode::new(id, plant, &config)?),
             other => return Err(VirtualBusError::Unsupported(other)),
         };
         self.push_node(node);
         Ok(())
     }
 
-    /// Sets the wire's bitrate in bit/s; `None` makes frames instantaneous (an ideal bus,
-    /// for tests of exact timing).
+    /// Sets the wire's (nominal) bitrate in bit/s; `None` makes frames instantaneous (an
+    /// ideal bus, for tests of exact timing).
     pub fn set_bitrate(&mut self, bitrate_bit_s: Option<f64>) {
+        let data_bitrate_bit_s = self.data_bitrate_bit_s;
         self.wire = bitrate_bit_s
             .filter(|b| b.is_finite() && *b > 0.0)
-            .map(|bitrate_bit_s| Wire::new(bitrate_bit_s, self.now_s));
+            .map(|bitrate_bit_s| Wire::new(bitrate_bit_s, data_bitrate_bit_s, self.now_s));
     }
 
-    /// Takes the bus's settings into force (checked first: an invalid latency changes nothing):
-    /// every frame sent from now on, either way, arrives `latency_s` after the wire carried it.
+    /// Takes the bus's settings into force (checked first: an invalid value changes nothing):
+    /// every frame sent from now on, either way, arrives `latency_s` after the wire carried it,
+    /// and FD frames with BRS send their data phase at `data_bitrate_bit_s`.
     pub fn configure(&mut self, config: &BusConfig) -> Result<(), SimConfigError> {
         config.validate()?;
         self.link.latency_s = config.latency_s;
+        self.data_bitrate_bit_s = config.data_bitrate_bit_s;
+        if let Some(wire) = &mut self.wire {
+            wire.data_bitrate_bit_s = config.data_bitrate_bit_s;
+        }
         Ok(())
     }
 
-    /// When the wire finishes a frame of `dlc` bytes put on it now, or `None` (counted) if
-    /// the wire's queue is full.
-    fn on_wire(&mut self, dlc: u8, side: Side) -> Option<f64> {
+    /// When the wire finishes `frame` put on it now, or `None` (counted) if the wire's queue
+    /// is full.
+    fn on_wire(&mut self, frame: &Frame, side: Side) -> Option<f64> {
         let Some(wire) = &mut self.wire else {
             return Some(self.now_s);
         };
-        let sent_s = wire.transmit(self.now_s, dlc, side);
+        let sent_s = wire.transmit(self.now_s, frame, side);
         if sent_s.is_none() {
             self.note_drop(side);
         }
@@ -509,7 +558,7 @@ impl VirtualBus {
             return true;
         }
         if let Some((frame, latency_s)) = self.link.transmit(frame, false, &mut self.rng) {
-            let Some(sent_s) = self.on_wire(frame.dlc(), Side::Host) else {
+            let Some(sent_s) = self.on_wire(&frame, Side::Host) else {
                 return false;
             };
             enqueue(&mut self.to_nodes, sent_s + latency_s, frame);
@@ -617,7 +666,7 @@ impl VirtualBus {
                 continue;
             }
             if let Some((frame, latency_s)) = self.link.transmit(frame, true, &mut self.rng) {
-                if let Some(sent_s) = self.on_wire(frame.dlc(), Side::Nodes) {
+                if let Some(sent_s) = self.on_wire(&frame, Side::Nodes) {
                     enqueue(&mut self.to_host, sent_s + latency_s, frame);
                 }
             }
@@ -641,6 +690,47 @@ mod tests {
     /// The longest a frame takes on the wire at the default bitrate, s (8 bytes, worst stuffing).
     fn worst_frame_time_s() -> f64 {
         frame_bits(8, Stuffing::Worst) / DEFAULT_BITRATE_BIT_S
+    }
+
+    #[test]
+    fn fd_frames_spend_their_data_phase_at_the_data_bit_rate() {
+        let id = CanId::standard(0x100).unwrap();
+        let reply = Frame::fd_padded(id, &[0x21; 22], FdFlags::BRS, 0x50).unwrap();
+        let bits = fd_frame_bits(24, false, Stuffing::Typical);
+        let brs_s = any_frame_time_s(&reply, 1e6, 5e6);
+        assert!((brs_s - (bits.nominal / 1e6 + bits.data / 5e6)).abs() < 1e-15);
+        assert!((brs_s - 82.6e-6).abs() < 1e-9, "{brs_s} s");
+        let slow = Frame::fd_padded(id, &[0x21; 22], FdFlags::empty(), 0x50).unwrap();
+        let slow_s = any_frame_time_s(&slow, 1e6, 5e6);
+        assert!((slow_s - (bits.nominal + bits.data) / 1e6).abs() < 1e-15);
+        assert!(any_frame_time_s(&reply, 1e6, 2e6) > brs_s);
+        // Classic: 123 µs for 8 bytes with an 11-bit id; a 29-bit id adds 20 bits and 7
+        // stuff bits at most, 2 more than half the worst case here.
+        let classic = Frame::data(id, &[0; 8]).unwrap();
+        assert_eq!(any_frame_time_s(&classic, 1e6, 5e6), frame_time_s(8, 1e6));
+        let extended = Frame::data(CanId::extended(0x0180_6C01).unwrap(), &[0; 8]).unwrap();
+        assert!((any_frame_time_s(&extended, 1e6, 5e6) - 145e-6).abs() < 1e-12);
+
+        // On the bus: a host that sends back-to-back FD frames occupies the wire for exactly
+        // their time at the configured data rate.
+        for data_bitrate_bit_s in [5e6, 2e6] {
+            let mut bus = VirtualBus::new(1);
+            bus.configure(&BusConfig {
+                data_bitrate_bit_s,
+                ..BusConfig::default()
+            })
+            .unwrap();
+            for _ in 0..10 {
+                assert!(bus.send(reply));
+            }
+            let wire = bus.wire.as_ref().unwrap();
+            let expected_s = 10.0 * any_frame_time_s(&reply, 1e6, data_bitrate_bit_s);
+            assert!(
+                (wire.free_at_s - expected_s).abs() < 1e-12,
+                "{}",
+                wire.free_at_s
+            );
+        }
     }
 
     #[test]

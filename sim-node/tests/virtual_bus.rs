@@ -244,7 +244,11 @@ fn the_bus_latency_adds_twice_itself_to_a_round_trip_and_adds_to_a_delay() {
     let round_trip_s = |latency_s: f64, faults: &[&str]| {
         let mut bus = bus_with_node(1, faults);
         bus.set_bitrate(None);
-        bus.configure(&BusConfig { latency_s }).unwrap();
+        bus.configure(&BusConfig {
+            latency_s,
+            ..BusConfig::default()
+        })
+        .unwrap();
         bus.step(0.01);
         drain(&mut bus);
         let asked_s = bus.now_s();
@@ -264,7 +268,12 @@ fn the_bus_latency_adds_twice_itself_to_a_round_trip_and_adds_to_a_delay() {
     assert!((with_delay_s - 0.003).abs() < 1e-9, "{with_delay_s}");
 
     let mut bus = bus_with_node(1, &[]);
-    let refused = bus.configure(&BusConfig { latency_s: 0.2 }).unwrap_err();
+    let refused = bus
+        .configure(&BusConfig {
+            latency_s: 0.2,
+            ..BusConfig::default()
+        })
+        .unwrap_err();
     assert!(
         refused.to_string().contains("bus.latency_s = 0.2"),
         "{refused}"

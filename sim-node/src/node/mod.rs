@@ -1,17 +1,20 @@
-//! The emulated drive nodes: an ODrive axis ([`odrive::OdriveNode`]) or an MIT motor
-//! ([`mit::MitNode`]), each driving its joint (its own plant, or a joint of a shared arm). Sans-IO: they take frames and time, and put
+//! The emulated drive nodes: an ODrive axis ([`odrive::OdriveNode`]), an MIT motor
+//! ([`mit::MitNode`]) or a moteus ([`moteus::MoteusNode`]), each driving its joint (its own plant, or a joint of a shared arm). Sans-IO: they take frames and time, and put
 //! frames into the caller's vector; buses and runners ([`crate::virtual_bus`],
 //! [`crate::attach`]) move the frames.
 
 mod loop_clock;
 pub mod mit;
+pub mod moteus;
 pub mod odrive;
 
 use canjoint_protocol::{DriveProtocol, Frame};
 
 use crate::faults::DriveErrorKind;
+use crate::node_config::NodeConfig;
 use crate::plant::{ConfigError, DrivenJoint, IntegrationConfig};
 pub use mit::MitNode;
+pub use moteus::MoteusNode;
 pub use odrive::OdriveNode;
 
 /// Any emulated node. (A few of them live in one `Vec`; the size difference does not matter.)
@@ -22,6 +25,8 @@ pub enum Node {
     Odrive(OdriveNode),
     /// A motor speaking the MIT (Mini Cheetah) protocol.
     Mit(MitNode),
+    /// An mjbots moteus (registers over CAN FD).
+    Moteus(MoteusNode),
 }
 
 impl Node {
@@ -30,6 +35,7 @@ impl Node {
         match self {
             Node::Odrive(n) => n.node_id(),
             Node::Mit(n) => n.motor_id(),
+            Node::Moteus(n) => n.id(),
         }
     }
 
@@ -38,6 +44,7 @@ impl Node {
         match self {
             Node::Odrive(n) => n.handle_frame(frame, now_s, out),
             Node::Mit(n) => n.handle_frame(frame, now_s, out),
+            Node::Moteus(n) => n.handle_frame(frame, now_s, out),
         }
     }
 
@@ -46,15 +53,17 @@ impl Node {
         match self {
             Node::Odrive(n) => n.advance(dt_s, out),
             Node::Mit(n) => n.advance(dt_s),
+            Node::Moteus(n) => n.advance(dt_s),
         }
     }
 
     /// The period of the drive's control loop, s (an ODrive's controller 125 µs, a MIT
-    /// drive's PD 25 µs).
+    /// drive's PD 25 µs, a moteus's position loop 33 µs by default).
     pub fn loop_period_s(&self) -> f64 {
         match self {
             Node::Odrive(n) => n.loop_period_s(),
             Node::Mit(n) => n.loop_period_s(),
+            Node::Moteus(n) => n.loop_period_s(),
         }
     }
 
@@ -63,6 +72,7 @@ impl Node {
         match self {
             Node::Odrive(n) => n.plant(),
             Node::Mit(n) => n.plant(),
+            Node::Moteus(n) => n.plant(),
         }
     }
 
@@ -71,6 +81,7 @@ impl Node {
         match self {
             Node::Odrive(n) => n.plant_mut(),
             Node::Mit(n) => n.plant_mut(),
+            Node::Moteus(n) => n.plant_mut(),
         }
     }
 
@@ -79,6 +90,7 @@ impl Node {
         match self {
             Node::Odrive(n) => n.bad_frames(),
             Node::Mit(n) => n.bad_frames(),
+            Node::Moteus(n) => n.bad_frames(),
         }
     }
 
@@ -87,6 +99,7 @@ impl Node {
         match self {
             Node::Odrive(n) => n.reboot(),
             Node::Mit(n) => n.reboot(),
+            Node::Moteus(n) => n.reboot(),
         }
     }
 
@@ -95,6 +108,7 @@ impl Node {
         match self {
             Node::Odrive(n) => n.raise_drive_error(kind),
             Node::Mit(n) => n.raise_drive_error(kind),
+            Node::Moteus(n) => n.raise_drive_error(kind),
         }
     }
 
@@ -113,18 +127,33 @@ impl Node {
     }
 }
 
-/// The integration a plant driven by a `protocol` drive needs: a MIT or Damiao drive's PD
-/// evaluates at [`mit::PD_RATE_HZ`], each time on sensors that moved, so its plant integrates
-/// at least that fast ([`IntegrationConfig::for_loop`]); an ODrive's 8 kHz controller fits in
-/// the default 20 kHz.
+/// The integration a plant driven by a `protocol` drive needs, with the drive's default
+/// settings ([`integration_for_node`]).
 pub fn integration_for(
     integration: &IntegrationConfig,
     protocol: DriveProtocol,
+) -> Result<IntegrationConfig, ConfigError> {
+    integration_for_node(integration, protocol, &NodeConfig::default())
+}
+
+/// The integration a plant driven by a `protocol` drive with settings `node` needs: a MIT or
+/// Damiao drive's PD evaluates at [`mit::PD_RATE_HZ`], a moteus's position loop at
+/// `[node.moteus] control_rate_hz`, each time on sensors that moved, so its plant integrates
+/// at least that fast ([`IntegrationConfig::for_loop`]); an ODrive's 8 kHz controller fits in
+/// the default 20 kHz.
+pub fn integration_for_node(
+    integration: &IntegrationConfig,
+    protocol: DriveProtocol,
+    node: &NodeConfig,
 ) -> Result<IntegrationConfig, ConfigError> {
     match protocol {
         DriveProtocol::Mit | DriveProtocol::Damiao => {
             integration.for_loop(mit::PD_RATE_HZ, "a MIT drive's PD")
         }
+        DriveProtocol::Moteus => integration.for_loop(
+            node.moteus.control_rate_hz,
+            "a moteus's position loop ([node.moteus] control_rate_hz)",
+        ),
         _ => Ok(integration.clone()),
     }
 }
