@@ -9,6 +9,7 @@
 //! Parameters go by name ([`Param::named`]; [`encode_read`], [`encode_write`],
 //! [`decode_read_reply`]), among them `run_mode`, `iq_ref` for current mode, the limits,
 //! `mechPos` / `mechVel`, and `canTimeout`, the drive's watchdog ([`CAN_TIMEOUT_STEP_S`]).
+//! The motor's side (what an emulated motor reads and answers) is in [`node`].
 //!
 //! ```
 //! use canjoint_protocol::robstride::{self, Control, Model};
@@ -22,6 +23,7 @@
 
 mod frame;
 mod model;
+pub mod node;
 mod param;
 
 pub use frame::{

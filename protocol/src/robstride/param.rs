@@ -62,7 +62,7 @@ impl ParamValue {
         }
     }
 
-    fn bytes(self) -> [u8; 4] {
+    pub(super) fn bytes(self) -> [u8; 4] {
         match self {
             ParamValue::U8(v) => [v, 0, 0, 0],
             ParamValue::I16(v) => {
@@ -78,7 +78,7 @@ impl ParamValue {
         }
     }
 
-    fn read(kind: ParamType, b: [u8; 4]) -> Self {
+    pub(super) fn read(kind: ParamType, b: [u8; 4]) -> Self {
         match kind {
             ParamType::U8 => ParamValue::U8(b[0]),
             ParamType::I16 => ParamValue::I16(i16::from_le_bytes([b[0], b[1]])),
