@@ -13,6 +13,7 @@
 //! reboot_delay_s = 0.2
 //! motor_calibration_s = 1.0     # MOTOR_CALIBRATION's duration
 //! encoder_calibration_s = 2.0   # ENCODER_OFFSET_CALIBRATION's (and the other encoder ones')
+//! model = "rs-03"               # a RobStride's model: rs-00 … rs-06, el-05
 //!
 //! [node.cyclic]                 # periods in s, 0 = off; absent = the profile's sim default
 //! heartbeat_s = 0.1
@@ -32,6 +33,10 @@
 //! kd_nm_s_per_rev = 0.05        # servo.pid_position.kd
 //! default_timeout_s = 0.1       # servo.default_timeout_s
 //! timeout_mode = "zero-velocity" # or "stop"
+//!
+//! [node.robstride]              # RobStride and CyberGear
+//! can_timeout_s = 0.0           # the CAN timeout at power-up, 0 = off
+//! host_id = 0xFD                # where operation-control feedback goes until a host names itself
 //! ```
 //!
 //! Sim defaults of the cyclic messages (they differ from the firmware's on purpose, so that a
@@ -52,6 +57,7 @@ use serde::{Deserialize, Serialize};
 use canjoint_dynamics::small_file::SmallFileError;
 use canjoint_protocol::mit::{MitRanges, ReplyId, ReplyVariant};
 use canjoint_protocol::odrive::Profile;
+use canjoint_protocol::robstride::Model;
 
 use crate::bus_config::BusConfig;
 use crate::config_file::read_config_file;
@@ -410,6 +416,45 @@ impl MoteusConfig {
     }
 }
 
+/// RobStride / CyberGear settings (`[node.robstride]`); the model is `[node] model`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobstrideConfig {
+    /// The CAN timeout the motor powers up with, s, ≥ 0 (0: off, the factory default): a
+    /// RobStride's saved `canTimeout` (0x7028, which the host may change), a CyberGear's
+    /// `CAN_TIMEOUT` (set with the vendor's tool; not a type-17/18 parameter). At most
+    /// 100 000 steps of 50 µs (5 s).
+    pub can_timeout_s: f64,
+    /// The host id feedback to operation control goes to until a request that names one
+    /// (any other type) has arrived. Default 0xFD.
+    pub host_id: u8,
+}
+
+impl Default for RobstrideConfig {
+    fn default() -> Self {
+        RobstrideConfig {
+            can_timeout_s: 0.0,
+            host_id: 0xFD,
+        }
+    }
+}
+
+impl RobstrideConfig {
+    /// Longest CAN timeout, s (100 000 steps of 50 µs).
+    pub const MAX_CAN_TIMEOUT_S: f64 = 5.0;
+
+    fn validate(&self) -> Result<(), SimConfigError> {
+        if !(0.0..=Self::MAX_CAN_TIMEOUT_S).contains(&self.can_timeout_s) {
+            return Err(invalid(
+                "node.robstride.can_timeout_s",
+                self.can_timeout_s,
+                "must be in 0..=5 s (0: off)",
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// The emulated drive's settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -432,6 +477,11 @@ pub struct NodeConfig {
     pub mit: MitConfig,
     /// The moteus's settings (`[node.moteus]`); ignored by other nodes.
     pub moteus: MoteusConfig,
+    /// The RobStride model (`rs-00` … `rs-06`, `el-05`), which fixes the operation-control
+    /// ranges. Default `rs-03`. A CyberGear node is a CyberGear whatever this says.
+    pub model: String,
+    /// The RobStride / CyberGear settings (`[node.robstride]`).
+    pub robstride: RobstrideConfig,
 }
 
 impl Default for NodeConfig {
@@ -445,6 +495,8 @@ impl Default for NodeConfig {
             controller: ControllerConfig::default(),
             mit: MitConfig::default(),
             moteus: MoteusConfig::default(),
+            model: "rs-03".into(),
+            robstride: RobstrideConfig::default(),
         }
     }
 }
@@ -464,7 +516,23 @@ impl NodeConfig {
         self.mit.reply_variant()?;
         self.cyclic.validate()?;
         self.moteus.validate()?;
+        self.robstride.validate()?;
+        self.robstride_model()?;
         self.controller.validate()
+    }
+
+    /// The RobStride model `model` names; the CyberGear is refused here (it is a protocol of
+    /// its own, `cybergear`).
+    pub fn robstride_model(&self) -> Result<Model, SimConfigError> {
+        match Model::from_name(&self.model) {
+            Ok(model) if !model.is_cybergear() => Ok(model),
+            Ok(_) => Err(invalid(
+                "node.model",
+                &self.model,
+                "is a protocol of its own: run the node as cybergear",
+            )),
+            Err(err) => Err(invalid("node.model", &self.model, &err.to_string())),
+        }
     }
 }
 

@@ -58,7 +58,10 @@ use canjoint_protocol::{DriveProtocol, FdFlags, Frame};
 use crate::bus_config::BusConfig;
 use crate::faults::{FaultSpec, LinkFaults};
 use crate::node::moteus::MoteusNodeError;
-use crate::node::{MitNode, MoteusNode, Node, OdriveNode, integration_for_node, mit::MitNodeError};
+use crate::node::robstride::RobstrideNodeError;
+use crate::node::{
+    MitNode, MoteusNode, Node, OdriveNode, RobstrideNode, integration_for_node, mit::MitNodeError,
+};
 use crate::node_config::{NodeConfig, SimConfigError};
 use crate::plant::{ConfigError, DrivenJoint, Plant, PlantConfig, SharedArmPlant, Truth, lock_arm};
 
@@ -207,7 +210,10 @@ pub enum VirtualBusError {
     /// The moteus could not be built (its id or settings).
     #[error(transparent)]
     Moteus(#[from] MoteusNodeError),
-    /// The protocol has no emulated node (the simulator emulates ODrive and MIT drives only).
+    /// The RobStride / CyberGear motor could not be built (its id or settings).
+    #[error(transparent)]
+    Robstride(#[from] RobstrideNodeError),
+    /// The protocol has no emulated node.
     #[error("the simulator has no node for protocol {0}")]
     Unsupported(DriveProtocol),
 }
@@ -391,6 +397,12 @@ impl VirtualBus {
             DriveProtocol::Mit => Node::Mit(MitNode::new(id, plant, &config, false)?),
             DriveProtocol::Damiao => Node::Mit(MitNode::new(id, plant, &config, true)?),
             DriveProtocol::Moteus => Node::Moteus(MoteusNode::new(id, plant, &config)?),
+            DriveProtocol::Robstride => {
+                Node::Robstride(RobstrideNode::new(id, plant, &config, false)?)
+            }
+            DriveProtocol::Cybergear => {
+                Node::Robstride(RobstrideNode::new(id, plant, &config, true)?)
+            }
             other => return Err(VirtualBusError::Unsupported(other)),
         };
         self.push_node(node);

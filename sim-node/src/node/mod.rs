@@ -1,5 +1,6 @@
 //! The emulated drive nodes: an ODrive axis ([`odrive::OdriveNode`]), an MIT motor
-//! ([`mit::MitNode`]) or a moteus ([`moteus::MoteusNode`]), each driving its joint (its own plant, or a joint of a shared arm). Sans-IO: they take frames and time, and put
+//! ([`mit::MitNode`]), a moteus ([`moteus::MoteusNode`]) or a RobStride / CyberGear motor
+//! ([`robstride::RobstrideNode`]), each driving its joint (its own plant, or a joint of a shared arm). Sans-IO: they take frames and time, and put
 //! frames into the caller's vector; buses and runners ([`crate::virtual_bus`],
 //! [`crate::attach`]) move the frames.
 
@@ -7,6 +8,7 @@ mod loop_clock;
 pub mod mit;
 pub mod moteus;
 pub mod odrive;
+pub mod robstride;
 
 use canjoint_protocol::{DriveProtocol, Frame};
 
@@ -16,6 +18,7 @@ use crate::plant::{ConfigError, DrivenJoint, IntegrationConfig};
 pub use mit::MitNode;
 pub use moteus::MoteusNode;
 pub use odrive::OdriveNode;
+pub use robstride::RobstrideNode;
 
 /// Any emulated node. (A few of them live in one `Vec`; the size difference does not matter.)
 #[derive(Debug)]
@@ -27,6 +30,8 @@ pub enum Node {
     Mit(MitNode),
     /// An mjbots moteus (registers over CAN FD).
     Moteus(MoteusNode),
+    /// A RobStride or CyberGear motor (private protocol, 29-bit ids).
+    Robstride(RobstrideNode),
 }
 
 impl Node {
@@ -36,6 +41,7 @@ impl Node {
             Node::Odrive(n) => n.node_id(),
             Node::Mit(n) => n.motor_id(),
             Node::Moteus(n) => n.id(),
+            Node::Robstride(n) => n.motor_id(),
         }
     }
 
@@ -45,6 +51,7 @@ impl Node {
             Node::Odrive(n) => n.handle_frame(frame, now_s, out),
             Node::Mit(n) => n.handle_frame(frame, now_s, out),
             Node::Moteus(n) => n.handle_frame(frame, now_s, out),
+            Node::Robstride(n) => n.handle_frame(frame, now_s, out),
         }
     }
 
@@ -54,16 +61,18 @@ impl Node {
             Node::Odrive(n) => n.advance(dt_s, out),
             Node::Mit(n) => n.advance(dt_s),
             Node::Moteus(n) => n.advance(dt_s),
+            Node::Robstride(n) => n.advance(dt_s, out),
         }
     }
 
     /// The period of the drive's control loop, s (an ODrive's controller 125 µs, a MIT
-    /// drive's PD 25 µs, a moteus's position loop 33 µs by default).
+    /// drive's PD 25 µs, a moteus's position loop 33 µs by default, a RobStride's law 50 µs).
     pub fn loop_period_s(&self) -> f64 {
         match self {
             Node::Odrive(n) => n.loop_period_s(),
             Node::Mit(n) => n.loop_period_s(),
             Node::Moteus(n) => n.loop_period_s(),
+            Node::Robstride(n) => n.loop_period_s(),
         }
     }
 
@@ -73,6 +82,7 @@ impl Node {
             Node::Odrive(n) => n.plant(),
             Node::Mit(n) => n.plant(),
             Node::Moteus(n) => n.plant(),
+            Node::Robstride(n) => n.plant(),
         }
     }
 
@@ -82,6 +92,7 @@ impl Node {
             Node::Odrive(n) => n.plant_mut(),
             Node::Mit(n) => n.plant_mut(),
             Node::Moteus(n) => n.plant_mut(),
+            Node::Robstride(n) => n.plant_mut(),
         }
     }
 
@@ -91,6 +102,7 @@ impl Node {
             Node::Odrive(n) => n.bad_frames(),
             Node::Mit(n) => n.bad_frames(),
             Node::Moteus(n) => n.bad_frames(),
+            Node::Robstride(n) => n.bad_frames(),
         }
     }
 
@@ -100,6 +112,7 @@ impl Node {
             Node::Odrive(n) => n.reboot(),
             Node::Mit(n) => n.reboot(),
             Node::Moteus(n) => n.reboot(),
+            Node::Robstride(n) => n.reboot(),
         }
     }
 
@@ -109,6 +122,7 @@ impl Node {
             Node::Odrive(n) => n.raise_drive_error(kind),
             Node::Mit(n) => n.raise_drive_error(kind),
             Node::Moteus(n) => n.raise_drive_error(kind),
+            Node::Robstride(n) => n.raise_drive_error(kind),
         }
     }
 
