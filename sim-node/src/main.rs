@@ -26,7 +26,8 @@ use canjoint_sim::virtual_bus::VirtualBus;
 use clap::Parser;
 use tracing_subscriber::EnvFilter;
 
-/// Emulated ODrive / MIT joint drivers with a physical plant, on socketcand TCP or SocketCAN.
+/// Emulated ODrive / MIT / moteus / RobStride / CyberGear joint drivers with a physical plant,
+/// on socketcand TCP or SocketCAN (CAN FD for moteus).
 #[derive(Debug, Parser)]
 #[command(name = "sim-node", version)]
 struct Args {
@@ -36,11 +37,13 @@ struct Args {
     /// socketcand raw-mode TCP address to listen on [default: 127.0.0.1:29536].
     #[arg(long, value_name = "ADDR:PORT")]
     listen: Option<SocketAddr>,
-    /// Protocol: odrive-0.6, odrive-0.5 (alias odrive-v3) or mit; odrive is an ODrive on
-    /// fw 0.6.
+    /// Protocol: odrive-0.6, odrive-0.5 (alias odrive-v3), mit, damiao, moteus (CAN FD: on
+    /// SocketCAN only), robstride (model from [node] model) or cybergear; odrive is an ODrive
+    /// on fw 0.6.
     #[arg(long, default_value = "odrive", value_parser = emulated_protocol)]
     protocol: DriveProtocol,
-    /// Node (MIT: motor) id; repeat or give a comma list for several nodes [default: 0].
+    /// Node (MIT: motor) id; repeat or give a comma list for several nodes [default: 0; 1 for
+    /// moteus, robstride and cybergear].
     #[arg(long, value_name = "N", value_delimiter = ',')]
     node: Vec<u8>,
     /// TOML file with [plant], [node] and [bus] sections.
@@ -150,9 +153,10 @@ fn build_rig(args: &Args) -> anyhow::Result<(Rig, Vec<String>)> {
                     .validate()
                     .with_context(|| format!("--payload {payload_kg}"))?;
             }
-            // Node 0 by default for every protocol, matching the gateway's default `--node`.
+            // Node 0 by default, matching the gateway's default `--node`; 1 for the drives
+            // whose id 0 is no drive's (moteus, RobStride, CyberGear).
             let ids = if args.node.is_empty() {
-                vec![0]
+                vec![default_node(args.protocol)]
             } else {
                 args.node.clone()
             };
@@ -215,6 +219,7 @@ async fn run(args: Args) -> anyhow::Result<()> {
     let transport = match &args.bus {
         Some(interface) => Transport::Socketcan(interface.clone(), hub.tap()),
         None => {
+            socketcand::refuse_fd(args.protocol)?;
             let addr = args
                 .listen
                 .unwrap_or_else(|| SocketAddr::from(([127, 0, 0, 1], 29536)));
@@ -229,11 +234,17 @@ async fn run(args: Args) -> anyhow::Result<()> {
         realtime: args.rt,
         quirk: args.quirk,
     };
+    let protocol = args.protocol;
     let runner =
         Runner::start_rig(rig, hub, options).context("cannot start the realtime thread")?;
     let transport = match transport {
         Transport::Socketcan(interface, tap) => tokio::spawn(async move {
-            socketcan::serve(&interface, link, tap)
+            let mode = if protocol.needs_fd() {
+                socketcan::Mode::Fd
+            } else {
+                socketcan::Mode::Classic
+            };
+            socketcan::serve(&interface, mode, link, tap)
                 .await
                 .map_err(anyhow::Error::from)
         }),
@@ -301,6 +312,14 @@ fn parse_args() -> Result<Args, ExitCode> {
         eprintln!("sim-node: {reason} (see --help)");
         ExitCode::FAILURE
     })
+}
+
+/// The node id without `--node`.
+fn default_node(protocol: DriveProtocol) -> u8 {
+    match protocol {
+        DriveProtocol::Moteus | DriveProtocol::Robstride | DriveProtocol::Cybergear => 1,
+        _ => 0,
+    }
 }
 
 /// `--protocol`: an emulated drive runs one firmware, so `odrive` is fw 0.6.

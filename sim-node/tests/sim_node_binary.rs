@@ -573,3 +573,21 @@ fn a_push_is_refused_for_an_arm_and_a_bad_push_or_bus_latency_names_its_value() 
     let e = refused(&["--config".as_ref(), config.as_os_str()]);
     assert!(e.contains("bus.latency_s = 0.5"), "{e}");
 }
+
+#[test]
+fn a_can_fd_drive_is_refused_on_socketcand_before_anything_is_served() {
+    let reason = refused(&["--protocol".as_ref(), "moteus".as_ref()]);
+    assert!(
+        reason.contains("moteus speaks CAN FD") && reason.contains("socketcand"),
+        "{reason}"
+    );
+    assert!(!reason.contains("listening"), "{reason}");
+    // A classic 29-bit drive is served there; an id the drive cannot have is refused.
+    let reason = refused(&[
+        "--protocol".as_ref(),
+        "robstride".as_ref(),
+        "--node".as_ref(),
+        "0".as_ref(),
+    ]);
+    assert!(reason.contains("1 to 127"), "{reason}");
+}

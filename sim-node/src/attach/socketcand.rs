@@ -22,10 +22,14 @@
 //! Warnings are rate-limited ([`super::stats`]). No UDP beacon is ever sent. How a client's
 //! close is handled, by default and with `--quirk reset-on-close` ([`super::Quirk`]), is
 //! described in [`super::raw`].
+//!
+//! socketcand has no CAN FD: nodes that speak it (moteus) are refused before the server
+//! starts ([`refuse_fd`]).
 
 use std::net::SocketAddr;
 use std::time::{Duration, Instant};
 
+use canjoint_protocol::DriveProtocol;
 use canjoint_protocol::socketcand::{Message, SocketcandError, Splitter};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::{TcpListener, TcpStream};
@@ -68,6 +72,26 @@ impl Default for Limits {
 /// [`Limits`].
 pub async fn serve(listener: TcpListener, link: BusLink) {
     serve_with(listener, link, Limits::default()).await;
+}
+
+/// A CAN FD drive offered to the socketcand transport, which has no FD frames.
+#[derive(Debug, thiserror::Error, PartialEq, Eq)]
+#[error(
+    "{protocol} speaks CAN FD and socketcand carries classic CAN frames only: serve it on a \
+     SocketCAN interface with MTU 72 (--bus vcan0), or use the gateway's --bus sim"
+)]
+pub struct FdOverSocketcand {
+    /// The protocol that needs FD.
+    pub protocol: DriveProtocol,
+}
+
+/// Refuses, before anything is served, nodes of a `protocol` that needs CAN FD (moteus).
+pub fn refuse_fd(protocol: DriveProtocol) -> Result<(), FdOverSocketcand> {
+    if protocol.needs_fd() {
+        Err(FdOverSocketcand { protocol })
+    } else {
+        Ok(())
+    }
 }
 
 /// Accepts clients on `listener` for ever (until the task is dropped).
