@@ -1,7 +1,8 @@
 //! canjoint-sim: the simulated joint hardware — a physical plant (motor, gear, link, payload,
 //! motor-side LuGre and link-side Stribeck friction, current loop, encoders, noise) behind an
-//! emulated motor driver (ODrive CANSimple fw 0.6 / 0.5, or MIT mode) that speaks the same
-//! frames as the real thing.
+//! emulated motor driver (ODrive CANSimple fw 0.6 / 0.5, MIT mode or Damiao's, mjbots moteus
+//! over CAN FD, RobStride RS00–RS06 / EL05 or CyberGear) that speaks the same frames as the
+//! real thing.
 //!
 //! This crate is test equipment. It stands in for the drives and the mechanics so that the
 //! gateway can be developed, tested and benchmarked without hardware: in process (the
@@ -14,9 +15,11 @@
 //! - [`plant`]: sans-IO physics stepped with explicit `dt`; [`plant::PlantConfig`] (TOML, validated)
 //! - [`node`]: the emulated drivers; [`node_config`]: their settings
 //! - [`virtual_bus`]: several nodes and a host on one in-process bus in lockstep virtual time
-//!   (the gateway's `--bus sim` and the tests); [`bus_config`]: its settings (latency)
+//!   (the gateway's `--bus sim` and the tests), classic and CAN FD frames on one wire;
+//!   [`bus_config`]: its settings (latency, FD data bit rate)
 //! - [`faults`]: fault injection (`--fault` specs)
-//! - [`attach`]: wall-clock runners for the binary — socketcand raw-mode TCP server, SocketCAN
+//! - [`attach`]: wall-clock runners for the binary — socketcand raw-mode TCP server (classic
+//!   frames only), SocketCAN (an FD socket for FD drives)
 //! - [`config_file`]: how the files a user names are read (regular, of bounded size)
 //!
 //! # Example
