@@ -13,6 +13,7 @@
 //! reboot_delay_s = 0.2
 //! motor_calibration_s = 1.0     # MOTOR_CALIBRATION's duration
 //! encoder_calibration_s = 2.0   # ENCODER_OFFSET_CALIBRATION's (and the other encoder ones')
+//! model = "rs-03"               # a RobStride's model: rs-00 … rs-06, el-05
 //!
 //! [node.cyclic]                 # periods in s, 0 = off; absent = the profile's sim default
 //! heartbeat_s = 0.1
@@ -25,6 +26,17 @@
 //! preset = "ak80-6-v2"
 //! torque_limit_nm = 100.0
 //! reply_id = 0                  # the master id replies go under, or "motor"
+//!
+//! [node.moteus]                 # output shaft: rev, rev/s, N·m
+//! control_rate_hz = 30000.0     # the position loop's rate
+//! kp_nm_per_rev = 4.0           # servo.pid_position.kp (the firmware's default)
+//! kd_nm_s_per_rev = 0.05        # servo.pid_position.kd
+//! default_timeout_s = 0.1       # servo.default_timeout_s
+//! timeout_mode = "zero-velocity" # or "stop"
+//!
+//! [node.robstride]              # RobStride and CyberGear
+//! can_timeout_s = 0.0           # the CAN timeout at power-up, 0 = off
+//! host_id = 0xFD                # where operation-control feedback goes until a host names itself
 //! ```
 //!
 //! Sim defaults of the cyclic messages (they differ from the firmware's on purpose, so that a
@@ -45,6 +57,7 @@ use serde::{Deserialize, Serialize};
 use canjoint_dynamics::small_file::SmallFileError;
 use canjoint_protocol::mit::{MitRanges, ReplyId, ReplyVariant};
 use canjoint_protocol::odrive::Profile;
+use canjoint_protocol::robstride::Model;
 
 use crate::bus_config::BusConfig;
 use crate::config_file::read_config_file;
@@ -313,6 +326,135 @@ impl Default for MitConfig {
     }
 }
 
+/// What an emulated moteus does when its watchdog expires (`servo.timeout_mode`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum MoteusTimeoutMode {
+    /// Damp toward zero velocity with the configured kd, the torque capped at
+    /// `timeout_max_torque_nm` (the firmware's default, mode 12).
+    #[default]
+    ZeroVelocity,
+    /// No torque (mode 0's behaviour).
+    Stop,
+}
+
+/// moteus settings (`[node.moteus]`), in the drive's units at its output shaft: rev, rev/s,
+/// N·m.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MoteusConfig {
+    /// Rate of the position loop, Hz, in 1 000–100 000. Default 30 000 (the firmware runs it
+    /// at 15–30 kHz, its PWM rate capped at 30 kHz). The plant integrates at least as fast.
+    pub control_rate_hz: f64,
+    /// Position gain `servo.pid_position.kp`, N·m/rev, ≥ 0. Default 4 (the firmware's).
+    pub kp_nm_per_rev: f64,
+    /// Velocity gain `servo.pid_position.kd`, N·m/(rev/s), ≥ 0. Default 0.05 (the firmware's).
+    pub kd_nm_s_per_rev: f64,
+    /// Torque limit, N·m, > 0; absent: the plant's current limit times its torque per amp.
+    pub max_torque_nm: Option<f64>,
+    /// Watchdog timeout of a position command that does not set one (`servo.default_timeout_s`),
+    /// s, > 0. Default 0.1.
+    pub default_timeout_s: f64,
+    /// What the drive does once the watchdog expired (`zero-velocity` or `stop`).
+    pub timeout_mode: MoteusTimeoutMode,
+    /// Torque cap of the zero-velocity damping after a timeout, N·m, ≥ 0. Default 5.
+    pub timeout_max_torque_nm: f64,
+    /// Phase resistance the shorted windings of brake mode carry the back-EMF current
+    /// through, Ω, > 0. Default 0.05 (the default plant's).
+    pub phase_resistance_ohm: f64,
+    /// The 13-bit `can.prefix`, 0–8191. Default 0.
+    pub can_prefix: u16,
+}
+
+impl Default for MoteusConfig {
+    fn default() -> Self {
+        MoteusConfig {
+            control_rate_hz: 30_000.0,
+            kp_nm_per_rev: 4.0,
+            kd_nm_s_per_rev: 0.05,
+            max_torque_nm: None,
+            default_timeout_s: 0.1,
+            timeout_mode: MoteusTimeoutMode::default(),
+            timeout_max_torque_nm: 5.0,
+            phase_resistance_ohm: 0.05,
+            can_prefix: 0,
+        }
+    }
+}
+
+impl MoteusConfig {
+    fn validate(&self) -> Result<(), SimConfigError> {
+        if !(1e3..=1e5).contains(&self.control_rate_hz) {
+            return Err(invalid(
+                "node.moteus.control_rate_hz",
+                self.control_rate_hz,
+                "must be in 1000..=100000 Hz",
+            ));
+        }
+        non_negative("node.moteus.kp_nm_per_rev", self.kp_nm_per_rev)?;
+        non_negative("node.moteus.kd_nm_s_per_rev", self.kd_nm_s_per_rev)?;
+        if let Some(torque_nm) = self.max_torque_nm {
+            positive("node.moteus.max_torque_nm", torque_nm)?;
+        }
+        positive("node.moteus.default_timeout_s", self.default_timeout_s)?;
+        non_negative(
+            "node.moteus.timeout_max_torque_nm",
+            self.timeout_max_torque_nm,
+        )?;
+        positive(
+            "node.moteus.phase_resistance_ohm",
+            self.phase_resistance_ohm,
+        )?;
+        if self.can_prefix > 0x1FFF {
+            return Err(invalid(
+                "node.moteus.can_prefix",
+                self.can_prefix,
+                "must be in 0..=8191 (13 bits)",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// RobStride / CyberGear settings (`[node.robstride]`); the model is `[node] model`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobstrideConfig {
+    /// The CAN timeout the motor powers up with, s, ≥ 0 (0: off, the factory default): a
+    /// RobStride's saved `canTimeout` (0x7028, which the host may change), a CyberGear's
+    /// `CAN_TIMEOUT` (set with the vendor's tool; not a type-17/18 parameter). At most
+    /// 100 000 steps of 50 µs (5 s).
+    pub can_timeout_s: f64,
+    /// The host id feedback to operation control goes to until a request that names one
+    /// (any other type) has arrived. Default 0xFD.
+    pub host_id: u8,
+}
+
+impl Default for RobstrideConfig {
+    fn default() -> Self {
+        RobstrideConfig {
+            can_timeout_s: 0.0,
+            host_id: 0xFD,
+        }
+    }
+}
+
+impl RobstrideConfig {
+    /// Longest CAN timeout, s (100 000 steps of 50 µs).
+    pub const MAX_CAN_TIMEOUT_S: f64 = 5.0;
+
+    fn validate(&self) -> Result<(), SimConfigError> {
+        if !(0.0..=Self::MAX_CAN_TIMEOUT_S).contains(&self.can_timeout_s) {
+            return Err(invalid(
+                "node.robstride.can_timeout_s",
+                self.can_timeout_s,
+                "must be in 0..=5 s (0: off)",
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// The emulated drive's settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -333,6 +475,13 @@ pub struct NodeConfig {
     pub controller: ControllerConfig,
     /// The MIT motor's settings (`[node.mit]`); ignored by ODrive nodes.
     pub mit: MitConfig,
+    /// The moteus's settings (`[node.moteus]`); ignored by other nodes.
+    pub moteus: MoteusConfig,
+    /// The RobStride model (`rs-00` … `rs-06`, `el-05`), which fixes the operation-control
+    /// ranges. Default `rs-03`. A CyberGear node is a CyberGear whatever this says.
+    pub model: String,
+    /// The RobStride / CyberGear settings (`[node.robstride]`).
+    pub robstride: RobstrideConfig,
 }
 
 impl Default for NodeConfig {
@@ -345,6 +494,9 @@ impl Default for NodeConfig {
             cyclic: CyclicConfig::default(),
             controller: ControllerConfig::default(),
             mit: MitConfig::default(),
+            moteus: MoteusConfig::default(),
+            model: "rs-03".into(),
+            robstride: RobstrideConfig::default(),
         }
     }
 }
@@ -363,7 +515,24 @@ impl NodeConfig {
         self.mit.ranges()?;
         self.mit.reply_variant()?;
         self.cyclic.validate()?;
+        self.moteus.validate()?;
+        self.robstride.validate()?;
+        self.robstride_model()?;
         self.controller.validate()
+    }
+
+    /// The RobStride model `model` names; the CyberGear is refused here (it is a protocol of
+    /// its own, `cybergear`).
+    pub fn robstride_model(&self) -> Result<Model, SimConfigError> {
+        match Model::from_name(&self.model) {
+            Ok(model) if !model.is_cybergear() => Ok(model),
+            Ok(_) => Err(invalid(
+                "node.model",
+                &self.model,
+                "is a protocol of its own: run the node as cybergear",
+            )),
+            Err(err) => Err(invalid("node.model", &self.model, &err.to_string())),
+        }
     }
 }
 
