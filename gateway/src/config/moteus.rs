@@ -8,7 +8,7 @@
 //! brs = true                 # data phase at [control] data_bitrate_bit_s
 //! query_resolution = "f32"   # position, velocity, torque, q current: "int16", "int32" or "f32"
 //! command_resolution = "f32" # a command's fields
-//! torque_limit_nm = 10.0     # the largest torque a command allows, at the output
+//! torque_limit_nm = 100.0    # the largest torque a command allows, at the output
 //! kp_nm_per_rev = 4.0        # the drive's servo.pid_position.kp
 //! kd_nm_s_per_rev = 0.05     # and kd: the drive's loop scales them
 //! ```
@@ -61,7 +61,9 @@ pub struct MoteusHostConfig {
 }
 
 impl Default for MoteusHostConfig {
-    /// Host 0, no prefix, BRS on, f32 throughout, 10 N·m, the firmware's default gains.
+    /// Host 0, no prefix, BRS on, f32 throughout, the firmware's default gains, and 100 N·m,
+    /// which covers the reference bench joint's 90 N·m (as `[mit]`'s default does): set it to
+    /// the drive's own limit.
     fn default() -> Self {
         MoteusHostConfig {
             source_id: 0,
@@ -69,7 +71,7 @@ impl Default for MoteusHostConfig {
             brs: true,
             query_resolution: MoteusResolution::F32,
             command_resolution: MoteusResolution::F32,
-            torque_limit_nm: 10.0,
+            torque_limit_nm: 100.0,
             kp_nm_per_rev: 4.0,
             kd_nm_s_per_rev: 0.05,
         }
