@@ -17,7 +17,7 @@ fn every_plotted_path_is_a_field_of_its_channels_schema() {
         (cycle_topic(1), schema(cycle_schema())),
         (TIMING_TOPIC.to_owned(), schema(timing_schema())),
     ];
-    let mut plotted = 0;
+    let mut plotted = Vec::new();
     for (id, panel) in layout["configById"].as_object().unwrap() {
         for series in panel["paths"].as_array().into_iter().flatten() {
             let value = series["value"].as_str().unwrap();
@@ -30,8 +30,21 @@ fn every_plotted_path_is_a_field_of_its_channels_schema() {
                 schema["properties"].get(field).is_some(),
                 "{id}: {field} is no field of {topic}"
             );
-            plotted += 1;
+            plotted.push(value.to_owned());
         }
     }
-    assert!(plotted >= 15, "{plotted} series");
+    // What the layout is for: q against q_d, q̇, τ_m, the friction estimate against the sim's
+    // truth, and the loop's timing.
+    let cycle = cycle_topic(1);
+    for wanted in [
+        format!("{cycle}.q_rad"),
+        format!("{cycle}.q_ref_rad"),
+        format!("{cycle}.qd_rad_s"),
+        format!("{cycle}.tau_m_nm"),
+        format!("{cycle}.friction_est_nm"),
+        format!("{cycle}.friction_true_nm"),
+        format!("{TIMING_TOPIC}.latency_s"),
+    ] {
+        assert!(plotted.contains(&wanted), "{wanted} is not plotted: {plotted:?}");
+    }
 }
