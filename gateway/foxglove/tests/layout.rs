@@ -45,6 +45,9 @@ fn every_plotted_path_is_a_field_of_its_channels_schema() {
         format!("{cycle}.friction_true_nm"),
         format!("{TIMING_TOPIC}.latency_s"),
     ] {
-        assert!(plotted.contains(&wanted), "{wanted} is not plotted: {plotted:?}");
+        assert!(
+            plotted.contains(&wanted),
+            "{wanted} is not plotted: {plotted:?}"
+        );
     }
 }

@@ -3,6 +3,8 @@
 //! before the next evaluation, so that each evaluation falls on its instant and finds the
 //! sensors of the plant stepped up to it.
 
+use crate::plant::DrivenJoint;
+
 /// A remainder within this of a whole period is rounding noise, s.
 const EPS_S: f64 = 1e-12;
 
@@ -47,6 +49,40 @@ impl LoopClock {
         if self.since_s >= self.period_s - EPS_S {
             self.since_s = 0.0;
             self.due = true;
+        }
+    }
+}
+
+/// A drive whose control loop runs on a [`LoopClock`] over its plant, and that may be
+/// rebooting: the ODrive-less nodes (MIT, moteus, RobStride) advance alike.
+pub(crate) trait ClockedDrive {
+    /// The loop's clock and the plant.
+    fn clock_and_plant(&mut self) -> (&mut LoopClock, &mut DrivenJoint);
+
+    /// The end of a reboot under way, plant time, s.
+    fn rebooting_until_s(&mut self) -> &mut Option<f64>;
+
+    /// One evaluation of the drive's control loop.
+    fn control(&mut self);
+
+    /// Advances the drive and its plant by `dt_s`: the loop at each of its instants, each
+    /// finding the plant stepped up to it; a reboot ends once its time has come.
+    fn run_loop_for(&mut self, dt_s: f64) {
+        let mut remaining_s = dt_s;
+        while remaining_s > EPS_S {
+            if self.clock_and_plant().0.take_due() {
+                self.control();
+            }
+            let (clock, plant) = self.clock_and_plant();
+            let h_s = remaining_s.min(clock.next_s());
+            plant.step(h_s);
+            clock.advance(h_s);
+            let now_s = plant.time_s();
+            remaining_s -= h_s;
+            let rebooting = self.rebooting_until_s();
+            if rebooting.is_some_and(|until_s| now_s + 1e-9 >= until_s) {
+                *rebooting = None;
+            }
         }
     }
 }

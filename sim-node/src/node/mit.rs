@@ -34,7 +34,7 @@ use canjoint_protocol::mit::{
     ReplyVariant,
 };
 
-use super::loop_clock::LoopClock;
+use super::loop_clock::{ClockedDrive, LoopClock};
 use crate::faults::DriveErrorKind;
 use crate::node_config::{NodeConfig, SimConfigError};
 use crate::plant::{DrivenJoint, Sensors};
@@ -255,22 +255,7 @@ impl MitNode {
     /// Advances the motor and its plant by `dt_s` (MIT motors send only replies): the drive
     /// law at each of its instants in it, the plant stepped up to each.
     pub fn advance(&mut self, dt_s: f64) {
-        let mut remaining_s = dt_s;
-        while remaining_s > 1e-12 {
-            if self.loop_clock.take_due() {
-                self.control();
-            }
-            let h_s = remaining_s.min(self.loop_clock.next_s());
-            self.plant.step(h_s);
-            self.loop_clock.advance(h_s);
-            remaining_s -= h_s;
-            if self
-                .rebooting_until_s
-                .is_some_and(|until_s| self.plant.time_s() + 1e-9 >= until_s)
-            {
-                self.rebooting_until_s = None;
-            }
-        }
+        self.run_loop_for(dt_s);
     }
 
     /// The drive law's period, s.
@@ -279,7 +264,7 @@ impl MitNode {
     }
 
     /// One cycle of the drive law.
-    fn control(&mut self) {
+    fn control_law(&mut self) {
         let now_s = self.plant.time_s();
         if self.command_timeout_s > 0.0 && now_s - self.last_command_s > self.command_timeout_s {
             self.command = MitCommand::ZERO;
@@ -349,6 +334,20 @@ fn cubemars_error_code(kind: DriveErrorKind) -> u8 {
         DriveErrorKind::OverVoltage => 3,
         DriveErrorKind::UnderVoltage => 4,
         DriveErrorKind::FetOverTemp => 6,
+    }
+}
+
+impl ClockedDrive for MitNode {
+    fn clock_and_plant(&mut self) -> (&mut LoopClock, &mut DrivenJoint) {
+        (&mut self.loop_clock, &mut self.plant)
+    }
+
+    fn rebooting_until_s(&mut self) -> &mut Option<f64> {
+        &mut self.rebooting_until_s
+    }
+
+    fn control(&mut self) {
+        self.control_law();
     }
 }
 

@@ -44,7 +44,7 @@ use canjoint_protocol::moteus::node::{
 };
 use canjoint_protocol::moteus::{BROADCAST, Mode, Quantity, Raw, Register};
 
-use super::loop_clock::LoopClock;
+use super::loop_clock::{ClockedDrive, LoopClock};
 use crate::faults::DriveErrorKind;
 use crate::node_config::{MoteusConfig, MoteusTimeoutMode, NodeConfig, SimConfigError};
 use crate::plant::DrivenJoint;
@@ -411,22 +411,7 @@ impl MoteusNode {
 
     /// Advances the drive and its plant by `dt_s`: the loop at each of its instants in it.
     pub fn advance(&mut self, dt_s: f64) {
-        let mut remaining_s = dt_s;
-        while remaining_s > 1e-12 {
-            if self.loop_clock.take_due() {
-                self.control();
-            }
-            let h_s = remaining_s.min(self.loop_clock.next_s());
-            self.plant.step(h_s);
-            self.loop_clock.advance(h_s);
-            remaining_s -= h_s;
-            if self
-                .rebooting_until_s
-                .is_some_and(|until_s| self.plant.time_s() + 1e-9 >= until_s)
-            {
-                self.rebooting_until_s = None;
-            }
-        }
+        self.run_loop_for(dt_s);
     }
 
     /// The torque limit of the present command, N·m.
@@ -444,7 +429,7 @@ impl MoteusNode {
     }
 
     /// One cycle of the loop.
-    fn control(&mut self) {
+    fn control_law(&mut self) {
         let now_s = self.plant.time_s();
         if self.mode == Mode::Position
             && self
@@ -532,5 +517,19 @@ fn fault_code(kind: DriveErrorKind) -> u8 {
         DriveErrorKind::OverVoltage => 34,
         DriveErrorKind::MotorOverTemp | DriveErrorKind::FetOverTemp => 38,
         DriveErrorKind::UnderVoltage => 40,
+    }
+}
+
+impl ClockedDrive for MoteusNode {
+    fn clock_and_plant(&mut self) -> (&mut LoopClock, &mut DrivenJoint) {
+        (&mut self.loop_clock, &mut self.plant)
+    }
+
+    fn rebooting_until_s(&mut self) -> &mut Option<f64> {
+        &mut self.rebooting_until_s
+    }
+
+    fn control(&mut self) {
+        self.control_law();
     }
 }

@@ -48,7 +48,7 @@ use canjoint_protocol::robstride::{
     Param, ParamValue, ReportFaults, RunMode,
 };
 
-use super::loop_clock::LoopClock;
+use super::loop_clock::{ClockedDrive, LoopClock};
 use crate::faults::DriveErrorKind;
 use crate::node_config::{NodeConfig, SimConfigError};
 use crate::plant::DrivenJoint;
@@ -371,22 +371,7 @@ impl RobstrideNode {
                 self.send(out, encode_fault_report(&report));
             }
         }
-        let mut remaining_s = dt_s;
-        while remaining_s > 1e-12 {
-            if self.loop_clock.take_due() {
-                self.control_law();
-            }
-            let h_s = remaining_s.min(self.loop_clock.next_s());
-            self.plant.step(h_s);
-            self.loop_clock.advance(h_s);
-            remaining_s -= h_s;
-            if self
-                .rebooting_until_s
-                .is_some_and(|until_s| self.plant.time_s() + 1e-9 >= until_s)
-            {
-                self.rebooting_until_s = None;
-            }
-        }
+        self.run_loop_for(dt_s);
     }
 
     fn control_law(&mut self) {
@@ -477,5 +462,19 @@ fn report_bits(kind: DriveErrorKind) -> ReportFaults {
         DriveErrorKind::MotorOverTemp | DriveErrorKind::FetOverTemp => {
             ReportFaults::OVER_TEMPERATURE
         }
+    }
+}
+
+impl ClockedDrive for RobstrideNode {
+    fn clock_and_plant(&mut self) -> (&mut LoopClock, &mut DrivenJoint) {
+        (&mut self.loop_clock, &mut self.plant)
+    }
+
+    fn rebooting_until_s(&mut self) -> &mut Option<f64> {
+        &mut self.rebooting_until_s
+    }
+
+    fn control(&mut self) {
+        self.control_law();
     }
 }
