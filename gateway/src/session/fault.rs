@@ -198,6 +198,28 @@ pub enum Fault {
     },
 }
 
+impl Fault {
+    /// A drive that answers each request (MIT, moteus) silent for longer than `limit_s` since
+    /// its last reply at `last_reply_s` (`None`: none yet, or the stop is under way, when
+    /// silence is no fault).
+    pub fn reply_silence(
+        node_id: u8,
+        last_reply_s: Option<f64>,
+        now_s: f64,
+        limit_s: f64,
+    ) -> Result<(), Fault> {
+        match last_reply_s {
+            Some(t) if now_s - t > limit_s => Err(Fault::NodeSilent {
+                node_id,
+                what: "reply",
+                silent_for_ms: (now_s - t) * 1e3,
+                limit_ms: limit_s * 1e3,
+            }),
+            _ => Ok(()),
+        }
+    }
+}
+
 /// A quantity of a joint beyond its bound, as a fault names it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Excess {

@@ -252,17 +252,13 @@ impl DriveSession for MitSession {
     }
 
     fn check(&self, now_s: f64) -> Result<(), Fault> {
-        match self.last_reply_s {
-            Some(t) if !self.exit_sent && now_s - t > self.config.reply_timeout_s => {
-                Err(Fault::NodeSilent {
-                    node_id: self.config.motor_id,
-                    what: "reply",
-                    silent_for_ms: (now_s - t) * 1e3,
-                    limit_ms: self.config.reply_timeout_s * 1e3,
-                })
-            }
-            _ => Ok(()),
-        }
+        let last_reply_s = self.last_reply_s.filter(|_| !self.exit_sent);
+        Fault::reply_silence(
+            self.config.motor_id,
+            last_reply_s,
+            now_s,
+            self.config.reply_timeout_s,
+        )
     }
 
     fn needs_polling(&self) -> bool {

@@ -282,17 +282,8 @@ impl DriveSession for MoteusSession {
     }
 
     fn check(&self, now_s: f64) -> Result<(), Fault> {
-        match self.last_reply_s {
-            Some(t) if self.stop_sent_s.is_none() && now_s - t > self.config.reply_timeout_s => {
-                Err(Fault::NodeSilent {
-                    node_id: self.id(),
-                    what: "reply",
-                    silent_for_ms: (now_s - t) * 1e3,
-                    limit_ms: self.config.reply_timeout_s * 1e3,
-                })
-            }
-            _ => Ok(()),
-        }
+        let last_reply_s = self.last_reply_s.filter(|_| self.stop_sent_s.is_none());
+        Fault::reply_silence(self.id(), last_reply_s, now_s, self.config.reply_timeout_s)
     }
 
     fn needs_polling(&self) -> bool {
