@@ -101,15 +101,13 @@ fn no_watchdog(torque_nm: f32) -> Frame {
 
 fn hex(text: &str) -> Vec<u8> {
     let text: String = text.split_whitespace().collect();
-    (0..text.len() / 2)
-        .map(|i| u8::from_str_radix(&text[2 * i..2 * i + 2], 16).unwrap())
-        .collect()
+    ::hex::decode(text).expect("hex")
 }
 
 #[test]
 fn the_golden_position_command_gets_the_golden_reply() {
     let mut bus = rig();
-    // §1.4's second example, byte for byte as moteus 1.1.1 builds it.
+    // moteus 1.1.1's make_position with the default resolutions, byte for byte.
     let request = Frame::fd(
         CanId::extended(0x8001).unwrap(),
         &hex("01000a 0c0520 0000c07f 0000003f cdcccc3d 00000000 0000803f 1100 1f01 130d"),

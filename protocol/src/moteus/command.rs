@@ -367,9 +367,7 @@ mod tests {
 
     fn hex(text: &str) -> Vec<u8> {
         let text: String = text.split_whitespace().collect();
-        (0..text.len() / 2)
-            .map(|i| u8::from_str_radix(&text[2 * i..2 * i + 2], 16).unwrap())
-            .collect()
+        ::hex::decode(text).expect("hex")
     }
 
     #[test]

@@ -209,14 +209,12 @@ mod tests {
 
     fn hex(text: &str) -> Vec<u8> {
         let text: String = text.split_whitespace().collect();
-        (0..text.len() / 2)
-            .map(|i| u8::from_str_radix(&text[2 * i..2 * i + 2], 16).unwrap())
-            .collect()
+        ::hex::decode(text).expect("hex")
     }
 
     #[test]
     fn the_golden_position_command_reads_as_its_writes_and_reads() {
-        // §1.4: NaN position, 0.5 rev/s, 0.1 N·m, kp scale 0, kd scale 1, default query.
+        // moteus 1.1.1's make_position: NaN position, 0.5 rev/s, 0.1 N·m, kp scale 0, kd scale 1, default query.
         let frame = Frame::fd(
             CanId::extended(0x8001).unwrap(),
             &hex("01000a 0c0520 0000c07f 0000003f cdcccc3d 00000000 0000803f 1100 1f01 130d"),
